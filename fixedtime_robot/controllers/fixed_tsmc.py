@@ -1,0 +1,220 @@
+r"""The robust approximate fixed-time TSMC of Su, Zheng and Mercorelli (2020), (20)-(25), (60).
+
+.. math::
+
+    s &= \dot e + K_1 S_\alpha(e) + K_2 \operatorname{Sig}^\beta(e)                   && (20)\\
+    \tau &= \tau_0 + \tau_1 + \tau_2                                                  && (21)\\
+    \tau_0 &= M_0 \ddot q_d + C_0(q,\dot q)\dot q + g_0(q)                            && (22)\\
+    \tau_1 &= -K_0 \operatorname{Sig}^r(s) - M_0\,(K_1 F_\alpha(e) + \beta K_2 H_\beta(e))\,\dot e
+                                                                                       && (23)\\
+    \tau_2 &= -u\, D s / \|s\|_D \quad\text{or}\quad -u\, D s / (\|s\|_D + \varphi) && (24), (60)\\
+    u &= \frac{k + b_0 + b_2\|\dot q\|^2 + c\,\|\tau_0 + \tau_1\|_W}{1 - c}           && (25)
+
+with the constant inertia :math:`M_0 = \frac{2}{m_1 + m_2} D` of (30)-(33), where
+:math:`m_1 \le \lambda(D^{1/2} M^{-1}(q) D^{1/2}) \le m_2` and
+:math:`c = (m_2 - m_1)/(m_1 + m_2) < 1`. The norms are
+:math:`\|x\|_W = \|D^{-1/2}x\|` (torques) and :math:`\|s\|_D = \sqrt{s^\top D s}`.
+With :math:`D = I` this is exactly the paper's law; a diagonal :math:`D > 0` is the
+preconditioner of ``docs/diagonal_preconditioner.md``.
+
+Sampled-data boundary layer (``phi="auto"``): inside the layer :math:`\tau_2` acts as the
+linear gain :math:`(u/\varphi) D` on :math:`s`, which speeds :math:`s` up by at most
+:math:`(u/\varphi) m_2`. Under a hold of period :math:`dt` that loop is well damped while
+:math:`dt\,(u/\varphi)\,m_2 \le \kappa` with :math:`\kappa < 1`, and unstable past 2. The auto
+layer therefore takes, at every sample,
+
+.. math:: \varphi = \max(\varphi_{\min},\; u\, m_2\, dt / \kappa)
+
+(derivation in ``docs/boundary_layer.md``).
+"""
+
+from __future__ import annotations
+
+import warnings
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from ..dynamics import Dynamics
+from ..exceptions import InvalidBoundError, InvalidGainError
+from ..functions import f_alpha, h_beta, s_alpha, sig
+from ..trajectories import Reference
+from . import register_controller
+from .base import Array, Controller, in_range, positive_diagonal, unit_direction
+
+__all__ = ["FixedTSMC", "LayerGainWarning"]
+
+
+class LayerGainWarning(UserWarning):
+    """The boundary layer is too thin for the control period: dt (u/phi) m2 > 2."""
+
+
+@register_controller
+class FixedTSMC(Controller):
+    r"""Fixed TSMC (20)-(25), discontinuous (24) or continuous (60).
+
+    Args:
+        nominal: nominal model; gives :math:`C_0\dot q + g_0` of (22).
+        K0: positive diagonal gain on :math:`\operatorname{Sig}^r(s)`, ``(n,)`` or scalar.
+        K1: positive diagonal gain on :math:`S_\alpha(e)`.
+        K2: positive diagonal gain on :math:`\operatorname{Sig}^\beta(e)`.
+        alpha: exponent :math:`0 < \alpha < 1`.
+        beta: exponent :math:`\beta > 1`.
+        r: exponent :math:`r > 1`.
+        delta: linear-zone width :math:`0 < \delta \le 1` of :math:`s_\alpha`.
+        k: reaching gain :math:`k > 0` [N m].
+        m1: lower bound of :math:`\lambda(D^{1/2}M^{-1}D^{1/2})`, > 0.
+        m2: upper bound, >= m1.
+        b0: constant part of the bound (34) [N m], >= 0.
+        b2: velocity part of the bound (34) [N m s^2], >= 0.
+        c: inertia-mismatch bound of (33), default :math:`(m_2 - m_1)/(m_1 + m_2)`; a larger
+            value (more conservative, as the paper's Table 1 uses) is allowed, a smaller one
+            is not. Must be < 1.
+        D: diagonal preconditioner ``(n,)`` > 0; default ones (the paper's law).
+        phi: boundary layer: ``None`` (discontinuous (24)), a width > 0 (60), or ``"auto"``.
+        dt: control period [s]; needed for ``phi="auto"`` and for the layer-gain warning.
+        kappa: target :math:`dt\,(u/\varphi)\,m_2` of the auto layer, in (0, 2).
+        phi_min: floor of the auto layer, > 0.
+
+    Raises:
+        InvalidGainError: a gain out of its range.
+        InvalidBoundError: bounds with ``c >= 1``, ``m1 <= 0`` or ``m2 < m1``, negative b.
+    """
+
+    name = "fixed-tsmc"
+
+    def __init__(
+        self,
+        nominal: Dynamics,
+        *,
+        K0: ArrayLike = 2.0,
+        K1: ArrayLike = 2.0,
+        K2: ArrayLike = 2.0,
+        alpha: float = 0.5,
+        beta: float = 1.2,
+        r: float = 1.2,
+        delta: float = 0.01,
+        k: float = 1.0,
+        m1: float,
+        m2: float,
+        b0: float,
+        b2: float,
+        c: float | None = None,
+        D: ArrayLike | None = None,
+        phi: float | str | None = None,
+        dt: float | None = None,
+        kappa: float = 0.5,
+        phi_min: float = 1e-4,
+    ) -> None:
+        super().__init__(nominal)
+        n = self.n
+        self.K0 = positive_diagonal("K0", K0, n)
+        self.K1 = positive_diagonal("K1", K1, n)
+        self.K2 = positive_diagonal("K2", K2, n)
+        self.alpha = in_range("alpha", alpha, 0.0, 1.0)
+        self.beta = in_range("beta", beta, 1.0, np.inf)
+        self.r = in_range("r", r, 1.0, np.inf)
+        self.delta = in_range("delta", delta, 0.0, 1.0, hi_open=False)
+        self.k = in_range("k", k, 0.0, np.inf)
+        self.D = np.ones(n) if D is None else positive_diagonal("D", D, n)
+        if not (np.isfinite(m1) and m1 > 0):
+            raise InvalidBoundError(f"m1 must be > 0 (a lower bound of lambda(M^-1)), got {m1}")
+        if not (np.isfinite(m2) and m2 >= m1):
+            raise InvalidBoundError(f"m2 must be >= m1 = {m1:g}, got {m2}")
+        c_min = (m2 - m1) / (m1 + m2)
+        self.c = c_min if c is None else float(c)
+        if not 0.0 <= self.c < 1.0:
+            raise InvalidBoundError(
+                f"c must be in [0, 1) for the law (25) to exist, got c = {self.c:.6g}; "
+                "tighten m1, m2 or use the diagonal preconditioner D"
+            )
+        if self.c < c_min - 1e-12:
+            raise InvalidBoundError(
+                f"c = {self.c:.6g} is below (m2 - m1)/(m1 + m2) = {c_min:.6g}, which (33) needs"
+            )
+        for label, b in (("b0", b0), ("b2", b2)):
+            if not (np.isfinite(b) and b >= 0):
+                raise InvalidBoundError(f"{label} must be >= 0, got {b}")
+        self.m1, self.m2, self.b0, self.b2 = float(m1), float(m2), float(b0), float(b2)
+        self.m0 = 2.0 / (self.m1 + self.m2)
+        self.M0 = self.m0 * self.D  # diagonal of the constant M0 of (30)  # (n,)
+        self._sqrtD = np.sqrt(self.D)
+
+        self.dt = None if dt is None else in_range("dt", dt, 0.0, np.inf)
+        self.kappa = in_range("kappa", kappa, 0.0, 2.0)
+        self.phi_min = in_range("phi_min", phi_min, 0.0, np.inf)
+        if isinstance(phi, str):
+            if phi != "auto":
+                raise InvalidGainError(f"phi must be None, a width > 0 or 'auto', got {phi!r}")
+            if self.dt is None:
+                raise InvalidGainError("phi='auto' needs the control period dt")
+            self.phi: float | str | None = "auto"
+        elif phi is None or float(phi) == 0.0:
+            self.phi = None
+        else:
+            self.phi = in_range("phi", phi, 0.0, np.inf)
+        self._max_layer_gain = 0.0
+        self._phi_used = (np.inf, 0.0)  # (min, max) of the auto layer
+        if isinstance(self.phi, float) and self.dt is not None:
+            u_min = (self.k + self.b0) / (1.0 - self.c)
+            figure = self.dt * u_min / self.phi * self.m2
+            if figure > 2.0:
+                warnings.warn(
+                    f"boundary layer phi = {self.phi:g} is too thin for dt = {self.dt:g} s: "
+                    f"dt (u/phi) m2 >= {figure:.3g} > 2 even at the smallest u, so the sampled "
+                    "loop chatters; use phi='auto' or phi >= "
+                    f"{self.dt * u_min * self.m2 / self.kappa:.3g}",
+                    LayerGainWarning, stacklevel=2,
+                )
+        self._record(K0=self.K0, K1=self.K1, K2=self.K2, alpha=self.alpha, beta=self.beta,
+                     r=self.r, delta=self.delta, k=self.k, m1=self.m1, m2=self.m2, b0=self.b0,
+                     b2=self.b2, c=self.c, D=self.D, phi=self.phi, dt=self.dt,
+                     kappa=self.kappa, phi_min=self.phi_min)
+
+    def sliding_variable(self, e: Array, e_dot: Array) -> Array:
+        r""":math:`s = \dot e + K_1 S_\alpha(e) + K_2\operatorname{Sig}^\beta(e)` (20)."""
+        return e_dot + self.K1 * s_alpha(e, self.alpha, self.delta) + self.K2 * sig(e, self.beta)
+
+    def compute_torque(self, t: float, q: Array, v: Array, ref: Reference) -> Array:
+        """The torque (21) = (22) + (23) + (24)/(60). See the class for arguments."""
+        e, e_dot = self.errors(q, v, ref)
+        s = self.sliding_variable(e, e_dot)  # (..., n)
+        tau0 = self.M0 * ref.a + self.nominal.nle(q, v)  # (22)  [N m]
+        gain = self.K1 * f_alpha(e, self.alpha, self.delta) \
+            + self.beta * self.K2 * h_beta(e, self.beta)
+        tau1 = -self.K0 * sig(s, self.r) - self.M0 * gain * e_dot  # (23)
+        v_sq = np.sum(v * v, axis=-1, keepdims=True)
+        tau01_W = np.linalg.norm((tau0 + tau1) / self._sqrtD, axis=-1, keepdims=True)
+        u = (self.k + self.b0 + self.b2 * v_sq + self.c * tau01_W) / (1.0 - self.c)  # (25)
+        s_D = np.sqrt(np.sum(self.D * s * s, axis=-1, keepdims=True))
+        if self.phi is None:
+            phi: float | Array = 0.0
+        elif self.phi == "auto":
+            phi = np.maximum(self.phi_min, u * self.m2 * self.dt / self.kappa)
+            self._phi_used = (min(self._phi_used[0], float(np.min(phi))),
+                              max(self._phi_used[1], float(np.max(phi))))
+        else:
+            phi = self.phi
+        if self.phi is not None and self.dt is not None:
+            figure = float(np.max(self.dt * u / phi * self.m2))
+            self._max_layer_gain = max(self._max_layer_gain, figure)
+        tau2 = -u * self.D * unit_direction(s, s_D, phi)  # (24) / (60)
+        self.s = s
+        self.u = u
+        return tau0 + tau1 + tau2
+
+    def diagnostics(self) -> dict[str, Any]:
+        """The largest sampled-data layer gain dt (u/phi) m2 seen, and the auto layer's range."""
+        out: dict[str, Any] = {}
+        if self.phi is not None and self.dt is not None:
+            out["max_layer_gain"] = self._max_layer_gain
+            out["layer_gain_stable"] = self._max_layer_gain < 2.0
+        if self.phi == "auto" and np.isfinite(self._phi_used[0]):
+            out["phi_min_used"], out["phi_max_used"] = self._phi_used
+        return out
+
+    def reset(self) -> None:
+        super().reset()
+        self._max_layer_gain = 0.0
+        self._phi_used = (np.inf, 0.0)

@@ -1,0 +1,76 @@
+r"""Nonsingular fast terminal sliding mode, the paper's [20], (70)-(71).
+
+.. math::
+
+    s &= e + \operatorname{Sig}^{\Gamma_1}(e) + \operatorname{Sig}^{\Gamma_2}(\dot e)   && (71)\\
+    \tau &= M_0(q)\ddot q_d + C_0\dot q + g_0 + u_0 + u_1\\
+    u_0 &= -M_0(q)\big[k_2 s + \Gamma_2^{-1}(I + \Gamma_1 \operatorname{diag}(|e_i|^{\Gamma_{1,i}-1}))
+            \operatorname{Sig}^{2-\Gamma_2}(\dot e)\big]                           && (70)
+
+and :math:`u_1` as (69) with this :math:`s`. :math:`\Gamma_1 > \Gamma_2`, :math:`1 < \Gamma_2 < 2`
+(diagonal). At :math:`\dot e = 0` the law is regular (:math:`2 - \Gamma_2 > 0`); at
+:math:`s = 0` the switching direction is 0.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from ..dynamics import Dynamics
+from ..exceptions import InvalidGainError
+from ..functions import h_beta, sig
+from ..trajectories import Reference
+from . import register_controller
+from .base import Array, NominalInertiaSMC, in_range, positive_diagonal
+
+__all__ = ["FTSMC"]
+
+
+@register_controller
+class FTSMC(NominalInertiaSMC):
+    """Nonsingular fast TSMC (70)-(71).
+
+    Args:
+        nominal: nominal model.
+        Gamma1: exponents on e, diagonal ``(n,)`` or scalar, each > Gamma2.
+        Gamma2: exponents on e_dot, each in (1, 2).
+        k1: reaching gain > 0 of (69).
+        k2: linear gain > 0 on s in (70).
+        b0: bound constant [N m] >= 0.
+        b1: bound on the ||q|| part >= 0.
+        b2: bound on the ||q_dot||^2 part >= 0.
+        phi: boundary layer > 0, or None (discontinuous).
+
+    Raises:
+        InvalidGainError: exponents out of range, or a gain out of range.
+    """
+
+    name = "ftsmc"
+
+    def __init__(self, nominal: Dynamics, *, Gamma1: ArrayLike = 2.0,
+                 Gamma2: ArrayLike = 5.0 / 3.0, k1: float = 1.0, k2: float = 2.0,
+                 b0: float = 12.0, b1: float = 2.2, b2: float = 2.8,
+                 phi: float | None = None) -> None:
+        super().__init__(nominal, k1=k1, b0=b0, b1=b1, b2=b2, phi=phi)
+        self.Gamma1 = positive_diagonal("Gamma1", Gamma1, self.n)
+        self.Gamma2 = positive_diagonal("Gamma2", Gamma2, self.n)
+        if np.any(self.Gamma2 <= 1.0) or np.any(self.Gamma2 >= 2.0):
+            raise InvalidGainError(f"Gamma2 must be in (1, 2), got {self.Gamma2.tolist()}")
+        if np.any(self.Gamma1 <= self.Gamma2):
+            raise InvalidGainError(
+                f"Gamma1 must exceed Gamma2 entry-wise, got Gamma1 = {self.Gamma1.tolist()}, "
+                f"Gamma2 = {self.Gamma2.tolist()}"
+            )
+        self.k2 = in_range("k2", k2, 0.0, np.inf)
+        self._record(Gamma1=self.Gamma1, Gamma2=self.Gamma2, k1=self.k1, k2=self.k2,
+                     b0=self.b0, b1=self.b1, b2=self.b2, phi=self.phi)
+
+    def compute_torque(self, t: float, q: Array, v: Array, ref: Reference) -> Array:
+        """The torque (70). See :class:`~fixedtime_robot.controllers.base.Controller`."""
+        e, e_dot = self.errors(q, v, ref)
+        s = e + sig(e, self.Gamma1) + sig(e_dot, self.Gamma2)  # (71)
+        inner = self.k2 * s + (1.0 + self.Gamma1 * h_beta(e, self.Gamma1)) \
+            * sig(e_dot, 2.0 - self.Gamma2) / self.Gamma2
+        self.s = s
+        return self.nominal.inverse_dynamics(q, v, ref.a - inner) + self.robust_term(q, v, s)

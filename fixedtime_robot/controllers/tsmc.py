@@ -1,0 +1,69 @@
+r"""Nonsingular terminal sliding mode of Feng, Yu and Man (Automatica 2002), the paper's [17].
+
+.. math::
+
+    s &= e + \operatorname{Sig}^{m/n}(\dot e)                                  && (66)\\
+    \tau &= M_0(q)\ddot q_d + C_0\dot q + g_0 + u_0 + u_1                     && (67)\\
+    u_0 &= -\tfrac{n}{m} M_0(q) \operatorname{Sig}^{2 - m/n}(\dot e)          && (68)\\
+    u_1 &= -\big(b_0 + b_1\|q\| + b_2\|\dot q\|^2 + k_1/\|M_0^{-1}(q)\|\big) s/\|s\|  && (69)
+
+with odd integers :math:`m > n > 0`, :math:`1 < m/n < 2`, and the nominal inertia matrix
+:math:`M_0(q)`. The continuous form replaces :math:`s/\|s\|` by :math:`s/(\|s\| + \varphi)`.
+At :math:`\dot e = 0` the law is regular (:math:`2 - m/n > 0`), and at :math:`s = 0`
+the switching direction is taken as 0.
+"""
+
+from __future__ import annotations
+
+from ..dynamics import Dynamics
+from ..exceptions import InvalidGainError
+from ..functions import sig
+from ..trajectories import Reference
+from . import register_controller
+from .base import Array, NominalInertiaSMC
+
+__all__ = ["TSMC"]
+
+
+@register_controller
+class TSMC(NominalInertiaSMC):
+    """Nonsingular TSMC (66)-(69).
+
+    Args:
+        nominal: nominal model, gives :math:`M_0(q)`, :math:`C_0`, :math:`g_0`.
+        m: odd numerator of the exponent, > n.
+        n: odd denominator, with 1 < m/n < 2.
+        k1: reaching gain > 0.
+        b0: bound constant [N m] >= 0.
+        b1: bound on the ||q|| part >= 0.
+        b2: bound on the ||q_dot||^2 part >= 0.
+        phi: boundary layer > 0, or None (discontinuous).
+
+    Raises:
+        InvalidGainError: m, n not odd positive integers with 1 < m/n < 2, or a gain out of
+            range.
+    """
+
+    name = "tsmc"
+
+    def __init__(self, nominal: Dynamics, *, m: int = 5, n: int = 3, k1: float = 4.0,
+                 b0: float = 12.0, b1: float = 2.2, b2: float = 2.8,
+                 phi: float | None = None) -> None:
+        super().__init__(nominal, k1=k1, b0=b0, b1=b1, b2=b2, phi=phi)
+        if not all(float(x).is_integer() and int(x) > 0 and int(x) % 2 == 1 for x in (m, n)):
+            raise InvalidGainError(f"m and n must be positive odd integers, got m={m}, n={n}")
+        self.m, self.n_exp = int(m), int(n)
+        self.gamma = self.m / self.n_exp
+        if not 1.0 < self.gamma < 2.0:
+            raise InvalidGainError(f"m/n must be in (1, 2), got {m}/{n} = {self.gamma:.4g}")
+        self._record(m=self.m, n=self.n_exp, k1=self.k1, b0=self.b0, b1=self.b1, b2=self.b2,
+                     phi=self.phi)
+
+    def compute_torque(self, t: float, q: Array, v: Array, ref: Reference) -> Array:
+        """The torque (67). See :class:`~fixedtime_robot.controllers.base.Controller`."""
+        e, e_dot = self.errors(q, v, ref)
+        s = e + sig(e_dot, self.gamma)  # (66)
+        # tau0 + u0 = M0(q) (q_dd_d - (n/m) Sig^(2-m/n)(e_dot)) + C0 q_dot + g0, one RNEA call
+        a = ref.a - sig(e_dot, 2.0 - self.gamma) / self.gamma  # (67)-(68)
+        self.s = s
+        return self.nominal.inverse_dynamics(q, v, a) + self.robust_term(q, v, s)

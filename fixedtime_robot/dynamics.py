@@ -1,0 +1,139 @@
+r"""Rigid-body dynamics of a model in generalized coordinates, single or batched.
+
+For a state :math:`(q, \dot q)` with :math:`q \in \mathbb{R}^n` (joint angles and
+displacements; a continuous joint's angle unwrapped) the plant (1) is
+
+.. math:: M(q)\ddot q + C(q, \dot q)\dot q + g(q) = \tau.
+
+:class:`Dynamics` evaluates its terms with Pinocchio. Every method takes either one state,
+arrays of shape ``(n,)``, or a batch, arrays of shape ``(B, n)``; a batch goes through
+Pinocchio's parallel calls (``rneaInParallel`` / ``abaInParallel`` on a ``ModelPool``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import NDArray
+
+__all__ = ["Dynamics"]
+
+Array = NDArray[np.float64]
+
+
+class Dynamics:
+    """The dynamics terms of one Pinocchio model.
+
+    Args:
+        model: the Pinocchio model. It is copied, so later changes to it do not leak in.
+        threads: threads for batched calls.
+
+    Attributes:
+        model: the (copied) model.
+        n: number of generalized coordinates, ``model.nv``.
+    """
+
+    def __init__(self, model: pin.Model, threads: int = 1) -> None:
+        self.model = pin.Model(model)
+        self.data = self.model.createData()
+        self.n = int(self.model.nv)
+        self.threads = max(1, int(threads))
+        self._pool: pin.ModelPool | None = None
+        # Continuous joints: nq = 2 (cos, sin) for nv = 1 (the angle).
+        self._identity = self.model.nq == self.model.nv
+        self._cont_q: list[int] = []
+        self._cont_v: list[int] = []
+        self._plain_q: list[int] = []
+        self._plain_v: list[int] = []
+        for j in range(1, self.model.njoints):
+            jm = self.model.joints[j]
+            if jm.nq == 2 and jm.nv == 1:
+                self._cont_q.append(jm.idx_q)
+                self._cont_v.append(jm.idx_v)
+            else:
+                self._plain_q += list(range(jm.idx_q, jm.idx_q + jm.nq))
+                self._plain_v += list(range(jm.idx_v, jm.idx_v + jm.nv))
+
+    # ------------------------------------------------------------------ coordinates
+    def configuration(self, q: Array) -> Array:
+        """Pinocchio configuration from generalized coordinates.
+
+        Args:
+            q: generalized coordinates, ``(n,)`` or ``(B, n)``.
+
+        Returns:
+            ``(nq,)`` or ``(B, nq)``.
+        """
+        if self._identity:
+            return q
+        q = np.asarray(q, dtype=float)
+        out = np.empty(q.shape[:-1] + (self.model.nq,))
+        out[..., self._plain_q] = q[..., self._plain_v]
+        angle = q[..., self._cont_v]
+        out[..., self._cont_q] = np.cos(angle)
+        out[..., [i + 1 for i in self._cont_q]] = np.sin(angle)
+        return out
+
+    def _batch(self, B: int) -> pin.ModelPool:
+        if self._pool is None or self._pool.size() < B:
+            self._pool = pin.ModelPool(self.model, max(B, 1))
+        return self._pool
+
+    def _rnea(self, q: Array, v: Array, a: Array) -> Array:
+        if np.ndim(q) == 1:
+            return pin.rnea(self.model, self.data, self.configuration(q), v, a).copy()
+        B = q.shape[0]
+        qp = np.asfortranarray(self.configuration(q).T)
+        out = np.zeros((self.n, B), order="F")
+        pin.rneaInParallel(self.threads, self._batch(B), qp, np.asfortranarray(v.T),
+                           np.asfortranarray(a.T), out)
+        return out.T
+
+    # ------------------------------------------------------------------ terms
+    def nle(self, q: Array, v: Array) -> Array:
+        r"""Nonlinear effects :math:`C(q, \dot q)\dot q + g(q)` [N m].
+
+        Args:
+            q: ``(n,)`` or ``(B, n)``.
+            v: velocities, same shape.
+
+        Returns:
+            Same shape as ``v``.
+        """
+        return self._rnea(q, v, np.zeros_like(v))
+
+    def gravity(self, q: Array) -> Array:
+        """Gravity torque :math:`g(q)` [N m], shape of ``q``."""
+        z = np.zeros_like(q)
+        return self._rnea(q, z, z)
+
+    def inverse_dynamics(self, q: Array, v: Array, a: Array) -> Array:
+        r""":math:`M(q)\ddot q + C(q,\dot q)\dot q + g(q)` [N m] (RNEA), shape of ``v``."""
+        return self._rnea(q, v, a)
+
+    def mass_times(self, q: Array, x: Array) -> Array:
+        """:math:`M(q) x` without forming :math:`M`, shape of ``x``."""
+        z = np.zeros_like(x)
+        return self._rnea(q, z, x) - self._rnea(q, z, z)
+
+    def mass_matrix(self, q: Array) -> Array:
+        """:math:`M(q)`, ``(n, n)`` or ``(B, n, n)``, symmetric, armature included."""
+        if np.ndim(q) == 1:
+            M = pin.crba(self.model, self.data, self.configuration(q))
+            return np.triu(M) + np.triu(M, 1).T
+        return np.stack([self.mass_matrix(qi) for qi in q])
+
+    def coriolis_matrix(self, q: Array, v: Array) -> Array:
+        r""":math:`C(q, \dot q)` with :math:`\dot M - 2C` skew-symmetric, ``(n, n)``."""
+        return pin.computeCoriolisMatrix(self.model, self.data, self.configuration(q), v).copy()
+
+    def forward_dynamics(self, q: Array, v: Array, tau: Array) -> Array:
+        r""":math:`\ddot q = M^{-1}(\tau - C\dot q - g)` (ABA), shape of ``v``."""
+        if np.ndim(q) == 1:
+            return pin.aba(self.model, self.data, self.configuration(q), v, tau).copy()
+        B = q.shape[0]
+        out = np.zeros((self.n, B), order="F")
+        pin.abaInParallel(self.threads, self._batch(B),
+                          np.asfortranarray(self.configuration(q).T), np.asfortranarray(v.T),
+                          np.asfortranarray(tau.T), out)
+        return out.T

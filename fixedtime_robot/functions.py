@@ -1,0 +1,96 @@
+r"""The element-wise nonlinear functions of the Fixed TSMC, eqs. (13)-(19).
+
+All functions act element-wise on arrays of any shape and never modify their input.
+
+.. math::
+
+    s_\alpha(x) = \begin{cases} |x|^\alpha \operatorname{sgn}(x) & |x| \ge \delta \\
+                                \delta^{\alpha-1} x & |x| < \delta \end{cases}
+    \qquad
+    f_\alpha(x) = \begin{cases} \alpha |x|^{\alpha-1} & |x| \ge \delta \\
+                                \delta^{\alpha-1} & |x| < \delta \end{cases}
+
+    \operatorname{sig}^\beta(x) = |x|^\beta \operatorname{sgn}(x), \qquad
+    H_\beta(x) = |x|^{\beta-1}
+
+with :math:`0 < \alpha < 1`, :math:`0 < \delta \le 1` and :math:`\beta > 0`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = ["s_alpha", "f_alpha", "sig", "h_beta"]
+
+
+def s_alpha(x: ArrayLike, alpha: float | ArrayLike, delta: float) -> NDArray[np.float64]:
+    r"""The saturated power function :math:`s_\alpha` of (13)-(14).
+
+    Linear with slope :math:`\delta^{\alpha-1}` inside :math:`|x| < \delta`, so that it is
+    continuous at :math:`\pm\delta` and has a bounded derivative (no singularity at 0).
+
+    Args:
+        x: input, any shape.
+        alpha: exponent, 0 < alpha < 1 (scalar or broadcastable to ``x``).
+        delta: width of the linear zone, 0 < delta <= 1.
+
+    Returns:
+        Array of the shape of ``x``.
+    """
+    x = np.asarray(x, dtype=float)
+    ax = np.abs(x)
+    outer = np.sign(x) * np.power(np.maximum(ax, delta), alpha)
+    inner = np.power(delta, np.asarray(alpha) - 1.0) * x
+    return np.where(ax >= delta, outer, inner)
+
+
+def f_alpha(x: ArrayLike, alpha: float | ArrayLike, delta: float) -> NDArray[np.float64]:
+    r"""The derivative :math:`f_\alpha = ds_\alpha/dx` of (15)-(16), bounded by
+    :math:`\delta^{\alpha-1}`.
+
+    Args:
+        x: input, any shape.
+        alpha: exponent, 0 < alpha < 1.
+        delta: width of the linear zone, 0 < delta <= 1.
+
+    Returns:
+        Array of the shape of ``x``.
+    """
+    x = np.asarray(x, dtype=float)
+    ax = np.abs(x)
+    outer = alpha * np.power(np.maximum(ax, delta), np.asarray(alpha) - 1.0)
+    inner = np.broadcast_to(np.power(delta, np.asarray(alpha) - 1.0), x.shape)
+    return np.where(ax >= delta, outer, inner)
+
+
+def sig(x: ArrayLike, beta: float | ArrayLike) -> NDArray[np.float64]:
+    r"""The signed power :math:`\operatorname{sig}^\beta(x) = |x|^\beta \operatorname{sgn}(x)`
+    of (17).
+
+    Args:
+        x: input, any shape.
+        beta: exponent, > 0 (scalar or broadcastable to ``x``).
+
+    Returns:
+        Array of the shape of ``x``; 0 where ``x`` is 0.
+    """
+    x = np.asarray(x, dtype=float)
+    return np.sign(x) * np.power(np.abs(x), beta)
+
+
+def h_beta(x: ArrayLike, beta: float | ArrayLike) -> NDArray[np.float64]:
+    r"""The diagonal of :math:`H_\beta(e) = \operatorname{diag}(|e_i|^{\beta-1})` of (19).
+
+    This is :math:`\frac{d}{dx}\operatorname{sig}^\beta(x) / \beta`, bounded for
+    :math:`\beta \ge 1`.
+
+    Args:
+        x: input, any shape.
+        beta: exponent, >= 1.
+
+    Returns:
+        Array of the shape of ``x``.
+    """
+    x = np.asarray(x, dtype=float)
+    return np.power(np.abs(x), np.asarray(beta) - 1.0)

@@ -1,0 +1,524 @@
+"""Load a robot arm from a URDF (a bundled name or a path) into Pinocchio, and check it.
+
+A :class:`Robot` is the *true plant*: the Pinocchio model with its rotor inertia
+(``model.armature``) and gravity set, fixed base only, locked joints removed. Loading checks what
+would otherwise surface later as a NaN or a wrong answer, and says so in one line:
+
+- a missing file or an unknown bundled name (:class:`RobotNotFoundError`);
+- malformed XML, quoting urdfdom's own reason, which Pinocchio prints to file descriptor 2 and
+  leaves out of its exception (:class:`URDFParseError`);
+- a floating base, no movable joint, an unlocked mimic joint (:class:`UnsupportedRobotError`);
+- negative mass, an inertia tensor that is not positive semi-definite or breaks the triangle
+  inequality, a moving body with neither mass nor inertia (:class:`NonPhysicalInertiaError`).
+
+URDF has no field for rotor inertia or gravity. Two extension elements carry them, and are read
+here:
+
+- ``<drake:rotor_inertia value="J"/>`` and ``<drake:gear_ratio value="G"/>`` inside a
+  ``<transmission>``'s ``<actuator>`` (Drake's convention): the reflected inertia
+  :math:`G^2 J` [kg m^2] becomes the armature of the transmission's joint.
+- ``<fixedtime:gravity xyz="gx gy gz"/>`` at robot level: the gravity vector [m/s^2]
+  (default ``0 0 -9.81``).
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import sys
+import tempfile
+import xml.etree.ElementTree as ET
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from functools import cache
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from .exceptions import (
+    InvalidArgumentError,
+    NonPhysicalInertiaError,
+    RobotNotFoundError,
+    UnsupportedRobotError,
+    URDFParseError,
+)
+
+__all__ = [
+    "Robot",
+    "BundledRobot",
+    "BUNDLED_ROBOTS",
+    "load_robot",
+    "list_robots",
+    "example_robot_data_share",
+]
+
+log = logging.getLogger(__name__)
+
+#: Joint types whose generalized coordinates this package supports. ``RUB*`` is a continuous
+#: (unbounded) revolute joint: nq = 2 (cos, sin), nv = 1.
+_SUPPORTED_JOINTS = ("JointModelR", "JointModelP", "JointModelRUB")
+_FLOATING_JOINTS = ("JointModelFreeFlyer", "JointModelPlanar", "JointModelSpherical")
+_GEAR_TAG = "{http://drake.mit.edu}gear_ratio"
+_ROTOR_TAG = "{http://drake.mit.edu}rotor_inertia"
+_GRAVITY_TAG = "{urn:fixedtime-robot}gravity"
+
+
+@dataclass(frozen=True)
+class BundledRobot:
+    """A robot known by name.
+
+    Attributes:
+        name: the name used on the command line.
+        source: ``"fixedtime-robot"`` (shipped in ``urdf/``) or ``"example-robot-data"``.
+        urdf: path of the URDF relative to the source's robots directory.
+        lock_joints: joints locked at their neutral position (e.g. Panda's fingers).
+        description: one line for ``fixedtime-robot robots``.
+    """
+
+    name: str
+    source: str
+    urdf: str
+    lock_joints: tuple[str, ...] = ()
+    description: str = ""
+
+
+BUNDLED_ROBOTS: dict[str, BundledRobot] = {
+    r.name: r
+    for r in (
+        BundledRobot("su2020_2dof", "fixedtime-robot", "su2020_2dof.urdf", (),
+                     "the paper's 2-DOF arm (61)-(64), vertical plane, J = 5 kg m^2 rotors"),
+        BundledRobot("panda", "example-robot-data", "panda_description/urdf/panda.urdf",
+                     ("panda_finger_joint1", "panda_finger_joint2"),
+                     "Franka Emika Panda, 7 DOF, fingers locked"),
+        BundledRobot("ur5", "example-robot-data", "ur_description/urdf/ur5_robot.urdf", (),
+                     "Universal Robots UR5, 6 DOF"),
+        BundledRobot("ur10", "example-robot-data", "ur_description/urdf/ur10_robot.urdf", (),
+                     "Universal Robots UR10, 6 DOF"),
+        BundledRobot("z1", "example-robot-data", "z1_description/urdf/z1.urdf", (),
+                     "Unitree Z1, 6 DOF + gripper joint"),
+        BundledRobot("xarm7", "example-robot-data", "xarm_description/urdf/xarm7.urdf", (),
+                     "UFactory xArm7, 7 DOF"),
+        BundledRobot("so100", "example-robot-data", "so_arm_description/urdf/so100.urdf", (),
+                     "SO-100 low-cost arm, 5 DOF + gripper joint"),
+        BundledRobot("double_pendulum", "example-robot-data",
+                     "double_pendulum_description/urdf/double_pendulum.urdf", (),
+                     "double pendulum, 2 DOF, no effort limits"),
+        BundledRobot("double_pendulum_continuous", "example-robot-data",
+                     "double_pendulum_description/urdf/double_pendulum_continuous.urdf", (),
+                     "double pendulum with continuous joints (nq = 4, nv = 2)"),
+    )
+}
+
+
+@dataclass
+class Robot:
+    """A fixed-base arm: the true plant.
+
+    Generalized coordinates throughout this package are joint angles and displacements,
+    ``q`` of shape ``(n,)`` with ``n = model.nv``; a continuous joint's angle is unwrapped.
+    :class:`~fixedtime_robot.dynamics.Dynamics` maps them to Pinocchio's configuration.
+
+    Attributes:
+        name: bundled name, or the URDF's file stem.
+        model: the Pinocchio model (armature and gravity set, locked joints removed).
+        urdf_path: the URDF file.
+        package_dirs: directories that ``package://`` mesh URIs resolve against.
+        source: where it came from (``"fixedtime-robot"``, ``"example-robot-data"``, ``"path"``).
+        locked_joints: names of the joints removed by locking.
+        armature_source: where the rotor inertia came from: ``"urdf"``, ``"argument"`` or
+            ``"none"`` (all zero). Always stated, never silent.
+        extra: anything else a loader wants to record.
+    """
+
+    name: str
+    model: pin.Model
+    urdf_path: Path
+    package_dirs: tuple[str, ...] = ()
+    source: str = "path"
+    locked_joints: tuple[str, ...] = ()
+    armature_source: str = "none"
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def n(self) -> int:
+        """Number of degrees of freedom, ``model.nv``."""
+        return int(self.model.nv)
+
+    @property
+    def joint_names(self) -> list[str]:
+        """Names of the movable joints, in the order of ``q``."""
+        return [str(self.model.names[j]) for j in range(1, self.model.njoints)]
+
+    @property
+    def armature(self) -> np.ndarray:
+        """Rotor inertia per joint [kg m^2] (or [kg] for prismatic), shape ``(n,)``."""
+        return np.array(self.model.armature, dtype=float)
+
+    @property
+    def effort_limit(self) -> np.ndarray:
+        """Torque limits [N m] (or [N]), shape ``(n,)``; ``inf`` where the URDF gives none."""
+        lim = np.array(self.model.effortLimit, dtype=float)
+        return np.where(lim > 0, lim, np.inf)
+
+    @property
+    def position_limits(self) -> tuple[np.ndarray, np.ndarray]:
+        """Lower and upper joint limits in generalized coordinates, each ``(n,)``.
+
+        A continuous joint, or a joint whose URDF limits are empty (lower == upper), gets
+        ``[-pi, pi]``.
+        """
+        lo = np.full(self.n, -np.pi)
+        hi = np.full(self.n, np.pi)
+        m = self.model
+        for j in range(1, m.njoints):
+            jm = m.joints[j]
+            if jm.nq == jm.nv:
+                a, b = m.lowerPositionLimit[jm.idx_q], m.upperPositionLimit[jm.idx_q]
+                if np.isfinite(a) and np.isfinite(b) and b > a:
+                    lo[jm.idx_v], hi[jm.idx_v] = a, b
+        return lo, hi
+
+    @property
+    def gravity(self) -> np.ndarray:
+        """Gravity vector [m/s^2], shape ``(3,)``."""
+        return np.array(self.model.gravity.linear, dtype=float)
+
+    def describe(self) -> dict[str, Any]:
+        """A JSON-ready summary: name, source, DOF, joints, limits, armature and its source."""
+        lo, hi = self.position_limits
+        return {
+            "name": self.name,
+            "source": self.source,
+            "urdf": str(self.urdf_path),
+            "n": self.n,
+            "joints": self.joint_names,
+            "locked_joints": list(self.locked_joints),
+            "effort_limit": [None if not np.isfinite(x) else float(x) for x in self.effort_limit],
+            "position_lower": lo.tolist(),
+            "position_upper": hi.tolist(),
+            "armature": self.armature.tolist(),
+            "armature_source": self.armature_source,
+            "gravity": self.gravity.tolist(),
+        }
+
+
+@cache
+def example_robot_data_share() -> Path:
+    """The directory that example-robot-data's ``package://`` URIs resolve against.
+
+    example-robot-data installs no Python module, only data under the cmeel prefix:
+    ``<site-packages>/cmeel.prefix/share/example-robot-data/robots/...``.
+
+    Returns:
+        ``<site-packages>/cmeel.prefix/share``.
+
+    Raises:
+        RobotNotFoundError: if example-robot-data is not installed.
+    """
+    candidates = []
+    try:
+        import cmeel  # noqa: PLC0415
+
+        candidates.append(Path(cmeel.__file__).resolve().parent.parent / "cmeel.prefix" / "share")
+    except ImportError:
+        pass
+    candidates += [Path(p) / "cmeel.prefix" / "share" for p in sys.path if p]
+    for c in candidates:
+        if (c / "example-robot-data" / "robots").is_dir():
+            return c
+    raise RobotNotFoundError(
+        "example-robot-data is not installed; install it with `pip install example-robot-data`"
+    )
+
+
+def _bundled_urdf(entry: BundledRobot) -> tuple[Path, tuple[str, ...]]:
+    if entry.source == "fixedtime-robot":
+        path = Path(str(resources.files("fixedtime_robot._urdf").joinpath(entry.urdf)))
+        return path, ()
+    share = example_robot_data_share()
+    return share / "example-robot-data" / "robots" / entry.urdf, (str(share),)
+
+
+def list_robots() -> list[BundledRobot]:
+    """The robots known by name, in a stable order.
+
+    Returns:
+        The entries of :data:`BUNDLED_ROBOTS`.
+    """
+    return list(BUNDLED_ROBOTS.values())
+
+
+def _find_example_robot(name: str) -> Path | None:
+    """Any ``<name>.urdf`` in example-robot-data's installed robots."""
+    try:
+        robots = example_robot_data_share() / "example-robot-data" / "robots"
+    except RobotNotFoundError:
+        return None
+    hits = sorted(robots.glob(f"*/urdf/{name}.urdf")) + sorted(robots.glob(f"*/robots/{name}.urdf"))
+    return hits[0] if hits else None
+
+
+def _call_capturing_fd2(fn: Callable[[], Any]) -> tuple[Any, BaseException | None, str]:
+    """Run ``fn`` with file descriptor 2 redirected, and return what it printed there."""
+    sys.stderr.flush()
+    saved = os.dup(2)
+    with tempfile.TemporaryFile() as tmp:
+        os.dup2(tmp.fileno(), 2)
+        result, error = None, None
+        try:
+            result = fn()
+        except Exception as exc:  # noqa: BLE001 - reported below with urdfdom's reason
+            error = exc
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+        tmp.seek(0)
+        text = tmp.read().decode(errors="replace")
+    return result, error, text
+
+
+def _urdfdom_reason(text: str) -> str:
+    lines = [ln.strip() for ln in text.splitlines() if ln.strip()]
+    useful = [ln for ln in lines if "ReadPixels" not in ln]
+    return "; ".join(useful[:3]) if useful else "no reason given by the parser"
+
+
+def _parse_xml(path: Path) -> ET.Element:
+    try:
+        return ET.parse(path).getroot()
+    except ET.ParseError as exc:
+        raise URDFParseError(f"{path}: malformed XML: {exc}; fix the file") from None
+
+
+def _check_link_inertias(root: ET.Element, path: Path, tol: float = 1e-9) -> None:
+    """Reject negative masses and inertia tensors that no rigid body can have."""
+    for link in root.findall("link"):
+        inertial = link.find("inertial")
+        if inertial is None:
+            continue
+        name = link.get("name", "?")
+        mass_el = inertial.find("mass")
+        mass = float(mass_el.get("value", "0")) if mass_el is not None else 0.0
+        if mass < 0:
+            raise NonPhysicalInertiaError(
+                f"{path.name}: link '{name}' has negative mass {mass:g} kg; a mass must be >= 0"
+            )
+        el = inertial.find("inertia")
+        if el is None:
+            continue
+        g = {k: float(el.get(k, "0")) for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")}
+        inertia = np.array([[g["ixx"], g["ixy"], g["ixz"]],
+                            [g["ixy"], g["iyy"], g["iyz"]],
+                            [g["ixz"], g["iyz"], g["izz"]]])
+        lam = np.linalg.eigvalsh(inertia)
+        scale = tol * max(1.0, float(np.abs(lam).max()))
+        if lam[0] < -scale:
+            raise NonPhysicalInertiaError(
+                f"{path.name}: link '{name}' has an inertia tensor with a negative principal "
+                f"moment {lam[0]:.4g} kg m^2; all principal moments must be >= 0"
+            )
+        if lam[0] + lam[1] < lam[2] - scale:
+            raise NonPhysicalInertiaError(
+                f"{path.name}: link '{name}' has principal moments {lam.round(6).tolist()} that "
+                "violate the triangle inequality (I1 + I2 >= I3); no rigid body has them"
+            )
+
+
+def _rotor_inertia(root: ET.Element) -> dict[str, float]:
+    """Reflected rotor inertia G^2 J per joint, from Drake's transmission extension."""
+    out: dict[str, float] = {}
+    for tr in root.iter("transmission"):
+        joint = tr.find("joint")
+        actuator = tr.find("actuator")
+        if joint is None or actuator is None:
+            continue
+        rotor = actuator.find(_ROTOR_TAG)
+        if rotor is None:
+            continue
+        gear = actuator.find(_GEAR_TAG)
+        ratio = float(gear.get("value", "1")) if gear is not None else 1.0
+        out[joint.get("name", "")] = float(rotor.get("value", "0")) * ratio**2
+    return out
+
+
+def _check_structure(model: pin.Model, root: ET.Element, path: Path,
+                     lock: Sequence[str]) -> None:
+    for j in range(1, model.njoints):
+        short = model.joints[j].shortname()
+        if short.startswith(_FLOATING_JOINTS):
+            raise UnsupportedRobotError(
+                f"{path.name}: joint '{model.names[j]}' is a floating base ({short}); this tool "
+                "controls fixed-base arms: make the root joint fixed in the URDF"
+            )
+        if not short.startswith(_SUPPORTED_JOINTS):
+            raise UnsupportedRobotError(
+                f"{path.name}: joint '{model.names[j]}' has unsupported type {short}; use "
+                "revolute, continuous, prismatic or fixed joints, or lock it"
+            )
+    for joint in root.findall("joint"):
+        mimic = joint.find("mimic")
+        name = joint.get("name", "?")
+        if mimic is not None and name not in lock:
+            raise UnsupportedRobotError(
+                f"{path.name}: joint '{name}' mimics '{mimic.get('joint')}'; mimic joints are not "
+                f"supported: lock it (lock_joints=['{name}'] or --lock {name})"
+            )
+    movable = [j for j in range(1, model.njoints) if model.names[j] not in lock]
+    if not movable:
+        raise UnsupportedRobotError(
+            f"{path.name}: the robot has no movable joint"
+            + (" left after locking" if lock else "")
+            + "; a controller needs at least one revolute, continuous or prismatic joint"
+        )
+
+
+def _check_mass_matrix(model: pin.Model, path: Path) -> None:
+    """Every moving body needs mass or inertia somewhere beyond it, or M(q) is singular."""
+    for j in range(1, model.njoints):
+        sub = [i for i in model.subtrees[j]]
+        inertial = sum(model.inertias[i].mass + np.trace(model.inertias[i].inertia) for i in sub)
+        if inertial <= 0 and model.armature[model.joints[j].idx_v] <= 0:
+            body = next((f.name for f in model.frames
+                         if f.parentJoint == j and f.type == pin.FrameType.BODY), "?")
+            raise NonPhysicalInertiaError(
+                f"{path.name}: link '{body}' (moved by joint '{model.names[j]}') has no mass and "
+                "no inertia, and nothing beyond it does, so M(q) is singular; give it an "
+                "<inertial> or a rotor inertia"
+            )
+    data = model.createData()
+    rng = np.random.default_rng(0)
+    lo, hi = model.lowerPositionLimit, model.upperPositionLimit
+    box = np.isfinite(lo) & np.isfinite(hi) & (hi > lo)
+    for trial in range(4):
+        q = pin.neutral(model)
+        if trial:
+            q[box] = rng.uniform(lo[box], hi[box])
+            q = pin.normalize(model, q)
+        M = pin.crba(model, data, q)
+        M = np.triu(M) + np.triu(M, 1).T
+        lam = np.linalg.eigvalsh(M)
+        if lam[0] <= 1e-12 * max(1.0, lam[-1]):
+            raise NonPhysicalInertiaError(
+                f"{path.name}: the mass matrix is singular (smallest eigenvalue {lam[0]:.3g}) at "
+                f"q = {np.round(q, 3).tolist()}; a moving body has too little inertia about its "
+                "joint axis"
+            )
+
+
+def load_robot(
+    robot: str | os.PathLike[str],
+    *,
+    package_dirs: Sequence[str | os.PathLike[str]] = (),
+    lock_joints: Sequence[str] | None = None,
+    armature: float | Sequence[float] | None = None,
+    gravity: Sequence[float] | None = None,
+) -> Robot:
+    """Load a fixed-base arm by bundled name or URDF path, and check it.
+
+    Args:
+        robot: a bundled name (see :func:`list_robots`), any URDF stem in example-robot-data
+            (e.g. ``"ur3"``), or a path to a URDF file.
+        package_dirs: directories that ``package://`` mesh URIs resolve against (meshes are only
+            needed for playback).
+        lock_joints: joint names locked at their neutral position. ``None`` keeps the bundled
+            default (Panda's fingers); ``[]`` locks nothing.
+        armature: rotor inertia [kg m^2] for every joint (scalar) or per joint (``(n,)``). It
+            replaces what the URDF's ``drake:rotor_inertia`` says. ``None`` keeps the URDF's.
+        gravity: gravity vector [m/s^2], ``(3,)``; ``None`` keeps the URDF's
+            ``fixedtime:gravity`` or ``[0, 0, -9.81]``.
+
+    Returns:
+        The checked :class:`Robot`.
+
+    Raises:
+        RobotNotFoundError: unknown name or missing file.
+        URDFParseError: the URDF parser rejects the file; the message quotes its reason.
+        UnsupportedRobotError: floating base, no movable joint, unlocked mimic joint.
+        NonPhysicalInertiaError: a link inertia no rigid body can have.
+        InvalidArgumentError: a lock name that is not a joint, or a bad armature shape.
+    """
+    name = str(robot)
+    entry = BUNDLED_ROBOTS.get(name)
+    dirs = tuple(str(d) for d in package_dirs)
+    if entry is not None:
+        path, default_dirs = _bundled_urdf(entry)
+        source = entry.source
+        dirs = dirs + default_dirs
+        lock = tuple(entry.lock_joints if lock_joints is None else lock_joints)
+    else:
+        path = Path(name).expanduser()
+        source = "path"
+        if not path.suffix and not path.exists():
+            found = _find_example_robot(name)
+            if found is None:
+                known = ", ".join(BUNDLED_ROBOTS)
+                raise RobotNotFoundError(
+                    f"unknown robot '{name}': give a URDF path or one of {known} "
+                    "(`fixedtime-robot robots` lists them)"
+                )
+            path, source = found, "example-robot-data"
+            dirs = dirs + (str(example_robot_data_share()),)
+        name = path.stem
+        lock = tuple(lock_joints or ())
+    if not path.is_file():
+        raise RobotNotFoundError(f"URDF file not found: {path}; check the path")
+
+    root = _parse_xml(path)
+    if root.tag != "robot":
+        raise URDFParseError(f"{path}: the root element is <{root.tag}>, not <robot>; not a URDF")
+    model, error, printed = _call_capturing_fd2(lambda: pin.buildModelFromUrdf(str(path)))
+    if error is not None or model is None:
+        raise URDFParseError(f"{path.name}: not a valid URDF: {_urdfdom_reason(printed)}")
+    if printed.strip():
+        log.debug("urdfdom on %s: %s", path, printed.strip())
+
+    _check_link_inertias(root, path)
+    _check_structure(model, root, path, lock)
+    unknown = [j for j in lock if not model.existJointName(j)]
+    if unknown:
+        raise InvalidArgumentError(
+            f"{path.name}: cannot lock {unknown}: no such joint; joints are "
+            f"{[str(n) for n in model.names[1:]]}"
+        )
+    if lock:
+        ids = [model.getJointId(j) for j in lock]
+        model = pin.buildReducedModel(model, ids, pin.neutral(model))
+
+    g_el = root.find(_GRAVITY_TAG)
+    if gravity is not None:
+        model.gravity.linear = np.asarray(gravity, dtype=float).reshape(3)
+    elif g_el is not None:
+        model.gravity.linear = np.array([float(x) for x in g_el.get("xyz", "0 0 -9.81").split()])
+
+    rotor = _rotor_inertia(root)
+    armature_source = "none"
+    if armature is not None:
+        arm = np.broadcast_to(np.asarray(armature, dtype=float), (model.nv,)) \
+            if np.ndim(armature) == 0 else np.asarray(armature, dtype=float)
+        if arm.shape != (model.nv,) or np.any(arm < 0) or not np.all(np.isfinite(arm)):
+            raise InvalidArgumentError(
+                f"armature must be a scalar or {model.nv} values >= 0 [kg m^2], got "
+                f"{np.asarray(armature).tolist()}"
+            )
+        model.armature = arm.copy()
+        armature_source = "argument"
+    elif rotor:
+        arm = np.zeros(model.nv)
+        for jname, value in rotor.items():
+            if model.existJointName(jname):
+                arm[model.joints[model.getJointId(jname)].idx_v] = value
+        model.armature = arm
+        armature_source = "urdf"
+    _check_mass_matrix(model, path)
+    return Robot(
+        name=entry.name if entry is not None else name,
+        model=model,
+        urdf_path=path.resolve(),
+        package_dirs=dirs,
+        source=source,
+        locked_joints=lock,
+        armature_source=armature_source,
+    )

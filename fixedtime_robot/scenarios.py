@@ -1,0 +1,329 @@
+"""Named runs: robot + nominal model + reference + initial state + controller + gains + bounds.
+
+The paper's runs (SPEC's table) are ``paper-A`` ... ``paper-E`` and ``paper-X`` on
+``su2020_2dof``; ``generic`` fits any arm (a smooth reference inside the joint limits, an initial
+offset, a 20% lighter nominal model, bounds estimated by sampling, the diagonal preconditioner and
+the sampling-aware boundary layer).
+
+>>> run = build_run("su2020_2dof", "paper-A")          # doctest: +SKIP
+>>> result = run.simulate()                             # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import ArrayLike
+
+from .bounds import Bounds, estimate_bounds
+from .controllers import CONTROLLERS, Controller, make_controller
+from .disturbances import Disturbance, PaperD1
+from .dynamics import Dynamics
+from .exceptions import InvalidArgumentError, UnknownNameError
+from .results import SimulationResult
+from .robots import Robot, load_robot
+from .simulator import simulate
+from .trajectories import ExperimentX, PaperSine72, PaperStep65, Sinusoid, Trajectory
+from .uncertainty import perturb_model
+
+__all__ = ["Scenario", "Run", "SCENARIOS", "build_run", "default_scenario", "PAPER_ROBOT"]
+
+PAPER_ROBOT = "su2020_2dof"
+
+_FIXED_SIM = dict(delta=0.01, alpha=0.5, beta=1.2, r=1.2, k=1.0, K0=2.0, K1=2.0, K2=2.0)
+_TSMC = dict(m=5, n=3, k1=4.0)
+_FTSMC = dict(k1=1.0, k2=2.0, Gamma1=2.0, Gamma2=5.0 / 3.0)
+_PAPER_BOUNDS = dict(m1=0.09, m2=0.2, b0=12.0, b1=2.2, b2=2.8)
+_CT = dict(Kp=100.0, Kd=20.0)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A named run.
+
+    Attributes:
+        name: e.g. ``"paper-A"``.
+        description: one line.
+        reference: the trajectory, or a factory ``robot -> Trajectory`` for any arm.
+        q0: initial positions, or None for the reference's start plus ``offset``.
+        duration: final time [s].
+        controllers: default gains per controller name; the first is the default law.
+        bounds: the paper's bound values (``m1, m2, c?, b0, b1, b2``), or None to estimate.
+        disturbance: d(t), or None.
+        gravity: False lays the arm in a horizontal plane (run X).
+        tau_max: torque limits [N m] replacing the URDF's, or None.
+        robot: the robot the scenario is written for (None = any).
+        offset: initial offset [rad] from the reference for ``q0 = None``.
+        mass_scale: nominal masses and inertias = true times this factor.
+        preconditioner: ``"auto"`` (diagonal D) or None (the paper's scalar M0).
+    """
+
+    name: str
+    description: str
+    reference: Trajectory | Callable[[Robot], Trajectory]
+    q0: tuple[float, ...] | None
+    duration: float
+    controllers: dict[str, dict[str, Any]]
+    bounds: dict[str, float] | None = None
+    disturbance: Disturbance | None = None
+    gravity: bool = True
+    tau_max: tuple[float, ...] | None = None
+    robot: str | None = PAPER_ROBOT
+    offset: float = 0.1
+    mass_scale: float = 0.8
+    preconditioner: str | None = None
+
+    def trajectory(self, robot: Robot) -> Trajectory:
+        """The reference for ``robot``."""
+        return self.reference if isinstance(self.reference, Trajectory) else self.reference(robot)
+
+
+def _generic_reference(robot: Robot) -> Trajectory:
+    lo, hi = robot.position_limits
+    return Sinusoid.inside_limits(lo, hi, fraction=0.3, max_amplitude=0.4, period=4.0)
+
+
+def _paper(name: str, description: str, reference: Trajectory, q0: tuple[float, ...],
+           controllers: dict[str, dict[str, Any]], duration: float = 5.0, **kw: Any) -> Scenario:
+    return Scenario(name, description, reference, q0, duration, controllers,
+                    bounds=kw.pop("bounds", _PAPER_BOUNDS), **kw)
+
+
+_C = 0.005  # the paper's boundary layer phi
+SCENARIOS: dict[str, Scenario] = {
+    s.name: s
+    for s in (
+        _paper("paper-A", "run A (figs 2-4): reference (65), discontinuous laws (24)",
+               PaperStep65(), (1.0, 1.5),
+               {"fixed-tsmc": _FIXED_SIM, "tsmc": _TSMC, "ftsmc": _FTSMC,
+                "computed-torque": _CT}),
+        _paper("paper-B", "run B (figs 5-6): reference (65), continuous Fixed TSMC (60)",
+               PaperStep65(), (1.0, 1.5),
+               {"fixed-tsmc": {**_FIXED_SIM, "phi": _C}, "tsmc": {**_TSMC, "phi": _C},
+                "ftsmc": {**_FTSMC, "phi": _C}, "computed-torque": _CT}),
+        _paper("paper-C", "run C (figs 7-8): reference (65) from [3, 2.5] with d1, continuous",
+               PaperStep65(), (3.0, 2.5),
+               {"fixed-tsmc": {**_FIXED_SIM, "phi": _C}, "ftsmc": {**_FTSMC, "phi": _C},
+                "tsmc": {**_TSMC, "phi": _C}, "computed-torque": _CT},
+               disturbance=PaperD1()),
+        _paper("paper-D", "run D (figs 9-10): as C with K0 = diag(5, 4)",
+               PaperStep65(), (3.0, 2.5),
+               {"fixed-tsmc": {**_FIXED_SIM, "K0": [5.0, 4.0], "phi": _C},
+                "ftsmc": {**_FTSMC, "phi": _C}, "tsmc": {**_TSMC, "phi": _C},
+                "computed-torque": _CT},
+               disturbance=PaperD1()),
+        _paper("paper-E", "run E (figs 11-13): reference (72) with d1, continuous",
+               PaperSine72(), (1.0, 1.5),
+               {"fixed-tsmc": {**_FIXED_SIM, "phi": _C}, "ftsmc": {**_FTSMC, "phi": _C},
+                "tsmc": {**_TSMC, "phi": _C}, "computed-torque": _CT},
+               disturbance=PaperD1(), duration=10.0),
+        _paper("paper-X", "experiment (figs 17-20) replayed: horizontal plane, tau_max = 30 N m",
+               ExperimentX(), (0.0, 0.0),
+               {"fixed-tsmc": dict(delta=0.01, alpha=0.5, beta=1.2, r=1.5, k=1.0,
+                                   K0=[4.0, 3.0], K1=2.0, K2=2.0, phi=_C),
+                "tsmc": {**_TSMC, "phi": _C}, "ftsmc": {**_FTSMC, "k2": 3.0, "phi": _C},
+                "computed-torque": _CT},
+               duration=10.0, gravity=False, tau_max=(30.0, 30.0),
+               bounds=dict(m1=0.09, m2=0.2, c=0.5, b0=15.0, b1=3.0, b2=4.0)),
+        Scenario("generic", "any arm: sinusoids inside the joint limits, 0.1 rad initial offset",
+                 _generic_reference, None, 5.0,
+                 {"fixed-tsmc": {**_FIXED_SIM, "phi": "auto"},
+                  "tsmc": {**_TSMC, "phi": 0.05}, "ftsmc": {**_FTSMC, "phi": 0.05},
+                  "computed-torque": _CT},
+                 robot=None, preconditioner="auto"),
+    )
+}
+
+
+def default_scenario(robot: str) -> str:
+    """``paper-A`` on the paper's arm, ``generic`` on any other."""
+    return "paper-A" if robot == PAPER_ROBOT else "generic"
+
+
+@dataclass
+class Run:
+    """Everything one simulation needs, built by :func:`build_run`.
+
+    Attributes:
+        robot: the true plant.
+        nominal: the nominal model the controller knows.
+        controller: the law.
+        reference: the trajectory.
+        q0: initial positions ``(n,)``.
+        v0: initial velocities ``(n,)``.
+        duration: final time [s].
+        dt: control period [s].
+        substeps: RK4 steps per period.
+        tau_max: torque limits [N m] ``(n,)``.
+        disturbance: d(t) or None.
+        bounds: the bounds the laws use (a :class:`Bounds`, or the paper's values as a dict).
+        meta: what the result records (robot, scenario, mass scale, seed, ...).
+    """
+
+    robot: Robot
+    nominal: pin.Model
+    controller: Controller
+    reference: Trajectory
+    q0: np.ndarray
+    v0: np.ndarray
+    duration: float
+    dt: float
+    substeps: int
+    tau_max: np.ndarray
+    disturbance: Disturbance | None
+    bounds: Bounds | dict[str, float]
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    def simulate(self, **kw: Any) -> SimulationResult:
+        """Run it (keywords override :func:`~fixedtime_robot.simulator.simulate`'s)."""
+        args: dict[str, Any] = dict(duration=self.duration, q0=self.q0, v0=self.v0, dt=self.dt,
+                                    substeps=self.substeps, tau_max=self.tau_max,
+                                    disturbance=self.disturbance, meta=self.meta)
+        args.update(kw)
+        return simulate(self.robot, self.controller, self.reference, **args)
+
+
+def _bounds_dict(b: Bounds | dict[str, float]) -> dict[str, Any]:
+    return b.to_dict() if isinstance(b, Bounds) else dict(b)
+
+
+def build_run(
+    robot: str | os.PathLike[str] | Robot,
+    scenario: str | None = None,
+    controller: str | None = None,
+    *,
+    gains: dict[str, Any] | None = None,
+    bounds: str | Bounds | os.PathLike[str] | None = None,
+    dt: float = 1e-3,
+    substeps: int = 1,
+    duration: float | None = None,
+    mass_scale: float | None = None,
+    uncertainty: float | None = None,
+    seed: int = 0,
+    armature: float | list[float] | None = None,
+    lock_joints: list[str] | None = None,
+    bound_samples: int = 4096,
+    q0: ArrayLike | None = None,
+) -> Run:
+    """Assemble a run from names and overrides.
+
+    Args:
+        robot: bundled name, URDF path, or a loaded :class:`Robot`.
+        scenario: scenario name; default :func:`default_scenario`.
+        controller: controller name; default the scenario's first.
+        gains: gain overrides for the controller.
+        bounds: ``None`` (the paper's values on paper runs, estimated elsewhere), ``"paper"``,
+            ``"auto"`` (estimate now), a :class:`Bounds`, or a bounds JSON path.
+        dt: control period [s].
+        substeps: RK4 steps per period.
+        duration: final time [s]; default the scenario's.
+        mass_scale: nominal mass factor; default the scenario's (0.8).
+        uncertainty: instead of ``mass_scale``, nominal factors uniform in ``[1-a, 1+a]``.
+        seed: seed for ``uncertainty`` and the bound sampling.
+        armature: rotor inertia [kg m^2] per joint (scalar or list), replacing the URDF's.
+        lock_joints: joints to lock (default: the bundled robot's).
+        bound_samples: samples for bound estimation.
+        q0: initial positions, replacing the scenario's.
+
+    Returns:
+        The :class:`Run`.
+
+    Raises:
+        UnknownNameError: unknown scenario or controller.
+        InvalidArgumentError: a paper scenario on another robot, or bad values.
+        FixedTimeRobotError: anything the loaders and constructors reject.
+    """
+    name = robot.name if isinstance(robot, Robot) else str(robot)
+    if scenario is None:
+        scenario = default_scenario(name)
+    if scenario not in SCENARIOS:
+        raise UnknownNameError(
+            f"unknown scenario {scenario!r}; choose one of {', '.join(SCENARIOS)}")
+    sc = SCENARIOS[scenario]
+    plant = robot if isinstance(robot, Robot) else load_robot(
+        robot, lock_joints=lock_joints, armature=armature)
+    if sc.robot is not None and plant.name != sc.robot:
+        raise InvalidArgumentError(
+            f"scenario {scenario!r} is written for {sc.robot}, not {plant.name}; use "
+            "--scenario generic for other arms"
+        )
+    if not sc.gravity:
+        plant = dataclasses.replace(plant, model=pin.Model(plant.model))
+        plant.model.gravity.linear = np.zeros(3)
+    controller = controller or next(iter(sc.controllers))
+    if controller not in CONTROLLERS:
+        raise UnknownNameError(
+            f"unknown controller {controller!r}; choose one of {', '.join(sorted(CONTROLLERS))}")
+
+    if uncertainty is not None:
+        nominal = perturb_model(plant.model, uncertainty=uncertainty, seed=seed)
+        nominal_desc: dict[str, Any] = {"uncertainty": uncertainty, "seed": seed}
+    else:
+        scale = sc.mass_scale if mass_scale is None else mass_scale
+        nominal = perturb_model(plant.model, mass_scale=scale)
+        nominal_desc = {"mass_scale": scale}
+    d_M = sc.disturbance.bound if sc.disturbance is not None else 0.0
+
+    if bounds is None:
+        bounds = "paper" if sc.bounds is not None else "auto"
+    if isinstance(bounds, Bounds):
+        b: Bounds | dict[str, float] = bounds
+    elif bounds == "paper":
+        if sc.bounds is None:
+            raise InvalidArgumentError(
+                f"scenario {scenario!r} has no paper bounds; use --bounds auto or a JSON file")
+        b = dict(sc.bounds)
+    elif bounds == "auto":
+        b = estimate_bounds(plant, nominal, D=sc.preconditioner, disturbance_bound=d_M,
+                            samples=bound_samples, seed=seed, holdout=0)
+    else:
+        b = Bounds.load(Path(bounds))
+
+    user = dict(gains or {})
+    params: dict[str, Any] = dict(sc.controllers.get(controller, {}))
+    if controller == "fixed-tsmc":
+        if isinstance(b, Bounds):
+            params.update(b.fixed_tsmc_kwargs())
+        else:
+            params.update({k: b[k] for k in ("m1", "m2", "b0", "b2")})
+            if "c" in b:
+                params["c"] = b["c"]
+        params["dt"] = dt
+    elif controller in ("tsmc", "ftsmc"):
+        params.update(b.baseline_kwargs() if isinstance(b, Bounds)
+                      else {k: b[k] for k in ("b0", "b1", "b2")})
+    params.update(user)
+    ctrl = make_controller(controller, Dynamics(nominal), **params)
+
+    ref = sc.trajectory(plant)
+    if ref.n != plant.n:
+        raise InvalidArgumentError(f"the reference has {ref.n} joints, {plant.name} has {plant.n}")
+    if q0 is not None:
+        q_init = np.asarray(q0, dtype=float).reshape(-1)
+    elif sc.q0 is not None:
+        q_init = np.asarray(sc.q0, dtype=float)
+    else:
+        lo, hi = plant.position_limits
+        r0 = ref(0.0).q
+        q_init = np.clip(r0 + sc.offset, lo, hi)
+        q_init = np.where(q_init == r0, r0 - sc.offset, q_init)
+    tau_max = plant.effort_limit if sc.tau_max is None else np.asarray(sc.tau_max, float)
+    meta = {
+        "robot": plant.describe(),
+        "scenario": scenario,
+        "scenario_description": sc.description,
+        "nominal": nominal_desc,
+        "bounds": _bounds_dict(b),
+        "gravity": plant.gravity.tolist(),
+        "disturbance_bound": d_M,
+    }
+    return Run(plant, nominal, ctrl, ref, q_init, np.zeros(plant.n),
+               sc.duration if duration is None else float(duration), dt, substeps, tau_max,
+               sc.disturbance, b, meta)

@@ -1,0 +1,178 @@
+r"""Sample-and-hold closed loop: a controller at period ``dt``, the plant by RK4.
+
+At each control step :math:`k` the controller sees :math:`(q_k, \dot q_k)` and the reference at
+:math:`t_k`, and asks for :math:`\tau^{cmd}_k`; the simulator saturates it,
+:math:`\tau_k = \operatorname{clip}(\tau^{cmd}_k, -\tau_{max}, \tau_{max})`, and holds it while
+RK4 integrates the true plant (1)
+
+.. math:: \ddot q = M^{-1}(q)\,(\tau_k - d(t) - C(q,\dot q)\dot q - g(q))
+
+over :math:`[t_k, t_k + dt]` in ``substeps`` steps, with :math:`d(t)` evaluated at each stage.
+
+A non-finite state, or :math:`\|e\|` past ``error_bound``, stops the run: the samples computed so
+far are kept and the result says why it stopped.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from .controllers.base import Controller
+from .disturbances import Disturbance
+from .dynamics import Dynamics
+from .exceptions import InvalidArgumentError
+from .results import SimulationResult
+from .robots import Robot
+from .trajectories import Reference, Trajectory
+
+__all__ = ["simulate", "check_timing"]
+
+
+def check_timing(duration: float, dt: float, substeps: int) -> int:
+    """Validate the timing and return the number of samples ``N = round(duration/dt) + 1``.
+
+    Raises:
+        InvalidArgumentError: ``dt <= 0``, ``duration < dt`` or ``substeps < 1``.
+    """
+    if not (np.isfinite(dt) and dt > 0):
+        raise InvalidArgumentError(f"dt (control period) must be > 0 s, got {dt}")
+    if not (np.isfinite(duration) and duration >= dt):
+        raise InvalidArgumentError(f"duration must be >= dt = {dt:g} s, got {duration}")
+    if int(substeps) != substeps or substeps < 1:
+        raise InvalidArgumentError(f"substeps must be an integer >= 1, got {substeps}")
+    return int(round(duration / dt)) + 1
+
+
+def simulate(
+    plant: Robot | Dynamics,
+    controller: Controller,
+    reference: Trajectory,
+    *,
+    duration: float,
+    q0: ArrayLike,
+    v0: ArrayLike | None = None,
+    dt: float = 1e-3,
+    substeps: int = 1,
+    tau_max: ArrayLike | None = None,
+    disturbance: Disturbance | None = None,
+    error_bound: float = np.inf,
+    meta: dict[str, Any] | None = None,
+) -> SimulationResult:
+    """Run the closed loop.
+
+    Args:
+        plant: the true plant; a :class:`Robot` also gives the torque limits.
+        controller: the control law (reset before the run).
+        reference: desired trajectory.
+        duration: final time [s].
+        q0: initial positions ``(n,)``.
+        v0: initial velocities ``(n,)``, default 0.
+        dt: control period [s]; the torque is held between samples.
+        substeps: RK4 steps per control period.
+        tau_max: torque limits [N m], scalar or ``(n,)``; default the URDF's effort limits
+            (inf where none, or when ``plant`` is a bare :class:`Dynamics`).
+        disturbance: :math:`d(t)`, default none.
+        error_bound: stop when ||e|| exceeds it [rad].
+        meta: extra entries for the result's metadata.
+
+    Returns:
+        The :class:`SimulationResult`; ``status`` says whether it completed.
+
+    Raises:
+        InvalidArgumentError: bad timing, shapes, or limits.
+    """
+    dyn = plant if isinstance(plant, Dynamics) else Dynamics(plant.model)
+    n = dyn.n
+    N = check_timing(duration, dt, substeps)
+    if tau_max is None:
+        lim = plant.effort_limit if isinstance(plant, Robot) else np.full(n, np.inf)
+    else:
+        lim = np.broadcast_to(np.asarray(tau_max, dtype=float), (n,)).copy()
+    if np.any(lim <= 0):
+        raise InvalidArgumentError(f"torque limits must be > 0, got {lim.tolist()}")
+    q = np.array(q0, dtype=float).reshape(-1)
+    v = np.zeros(n) if v0 is None else np.array(v0, dtype=float).reshape(-1)
+    if q.shape != (n,) or v.shape != (n,):
+        raise InvalidArgumentError(f"q0 and v0 must have {n} entries, got {q.size} and {v.size}")
+    if reference.n != n:
+        raise InvalidArgumentError(f"the reference has {reference.n} joints, the plant has {n}")
+
+    t = np.arange(N) * dt
+    ref_all = reference(t)
+    h = dt / substeps
+    if disturbance is not None:
+        # d at every RK4 stage time t_k + j h / 2, j = 0 .. 2 substeps
+        t_stage = (np.arange(N - 1)[:, None] * dt + np.arange(2 * substeps + 1) * h / 2)
+        d_all = disturbance(t_stage)  # (N-1, 2 substeps + 1, n)
+    rec = {k: np.full((N, n), np.nan) for k in ("q", "v", "tau", "tau_cmd", "s")}
+    controller.reset()
+    fwd = dyn.forward_dynamics
+    status, message, last = "completed", "", N - 1
+    started = time.perf_counter()
+    for k in range(N):
+        rq, rv, ra = ref_all.q[k], ref_all.v[k], ref_all.a[k]
+        tau_cmd = controller.compute_torque(t[k], q, v, Reference(rq, rv, ra))
+        tau = np.clip(tau_cmd, -lim, lim)
+        rec["q"][k], rec["v"][k], rec["tau_cmd"][k], rec["tau"][k] = q, v, tau_cmd, tau
+        rec["s"][k] = controller.s
+        if not np.all(np.isfinite(tau_cmd)):
+            status, last = "diverged", k
+            message = f"the controller returned a non-finite torque at t = {t[k]:.4g} s"
+            break
+        if k == N - 1:
+            break
+        for j in range(substeps):
+            if disturbance is None:
+                u0 = u1 = u2 = tau
+            else:
+                dk = d_all[k]
+                u0, u1, u2 = tau - dk[2 * j], tau - dk[2 * j + 1], tau - dk[2 * j + 2]
+            a1 = fwd(q, v, u0)
+            q2, v2 = q + 0.5 * h * v, v + 0.5 * h * a1
+            a2 = fwd(q2, v2, u1)
+            q3, v3 = q + 0.5 * h * v2, v + 0.5 * h * a2
+            a3 = fwd(q3, v3, u1)
+            q4, v4 = q + h * v3, v + h * a3
+            a4 = fwd(q4, v4, u2)
+            q = q + h / 6.0 * (v + 2 * v2 + 2 * v3 + v4)
+            v = v + h / 6.0 * (a1 + 2 * a2 + 2 * a3 + a4)
+        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
+            status, last = "diverged", k
+            message = (f"the state became non-finite between t = {t[k]:.4g} and "
+                       f"{t[k + 1]:.4g} s; kept the {k + 1} samples before")
+            break
+        err = float(np.linalg.norm(q - ref_all.q[k + 1]))
+        if err > error_bound:
+            status, last = "error-bound", k
+            message = (f"||e|| = {err:.3g} exceeded the error bound {error_bound:g} at "
+                       f"t = {t[k + 1]:.4g} s; kept the {k + 1} samples before")
+            break
+    wall = time.perf_counter() - started
+    keep = slice(0, last + 1)
+    if status == "completed":
+        message = f"completed {N} samples to t = {t[-1]:.4g} s"
+    q_des, v_des, a_des = (x[keep] for x in ref_all)
+    info = {
+        "controller": controller.name,
+        "gains": controller.params,
+        "dt": dt,
+        "substeps": substeps,
+        "duration": duration,
+        "tau_max": lim,
+        "q0": np.array(q0, dtype=float).reshape(-1),
+        "v0": np.zeros(n) if v0 is None else np.asarray(v0, dtype=float).reshape(-1),
+        "reference": reference.to_dict(),
+        "disturbance": None if disturbance is None else disturbance.to_dict(),
+        "diagnostics": controller.diagnostics(),
+        "wall_time": wall,
+        **(meta or {}),
+    }
+    return SimulationResult(
+        t=t[keep], q=rec["q"][keep], v=rec["v"][keep], q_des=q_des, v_des=v_des, a_des=a_des,
+        tau=rec["tau"][keep], tau_cmd=rec["tau_cmd"][keep], e=rec["q"][keep] - q_des,
+        s=rec["s"][keep], tau_max=lim, status=status, message=message, meta=info,
+    )

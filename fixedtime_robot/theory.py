@@ -1,0 +1,98 @@
+r"""Theorem 1: the a-priori bound on the convergence time, (38)-(40).
+
+.. math::
+
+    T &\le T_s + T_e \\
+    T_s &= \frac{2}{k\sqrt{m_1+m_2}}
+        + \frac{2\, n^{(r-1)/2}\, d_{\max}^{(r+1)/2}}{(r-1)\,\lambda(K_0)\,(m_1+m_2)^{(r+1)/2}}
+        && \text{(reaching } s = 0\text{)} \\
+    T_e &= \frac{2^{(1-\alpha)/2}}{(1-\alpha)\,\lambda(K_1)}
+        + \frac{2^{(1-\beta)/2}\, n^{(\beta-1)/2}}{(\beta-1)\,\lambda(K_2)}
+        && (\|e\| \le \delta)
+
+with :math:`\lambda(K)` the smallest diagonal entry and :math:`d_{\max}` the largest entry of the
+preconditioner :math:`D` (1 for the paper's law). Both terms follow from Lemma 1,
+:math:`T \le \frac{1}{a(1-p)} + \frac{1}{b(q-1)}` for :math:`\dot V \le -aV^p - bV^q`, applied to
+(49) and (56). The printed :math:`T_e` term for :math:`K_2` is garbled in the paper; this is the
+form (56) gives. The theorem assumes the discontinuous law and no torque saturation.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from .controllers.base import in_range, positive_diagonal
+from .exceptions import InvalidBoundError
+
+__all__ = ["ConvergenceTime", "convergence_time"]
+
+
+class ConvergenceTime(NamedTuple):
+    """Theorem 1's bound.
+
+    Attributes:
+        Ts: time to reach s = 0 [s].
+        Te: time from s = 0 to ||e|| <= delta [s].
+        T: Ts + Te [s].
+    """
+
+    Ts: float
+    Te: float
+    T: float
+
+
+def convergence_time(
+    *,
+    n: int,
+    k: float,
+    r: float,
+    K0: ArrayLike,
+    K1: ArrayLike,
+    K2: ArrayLike,
+    alpha: float,
+    beta: float,
+    m1: float,
+    m2: float,
+    D: ArrayLike | None = None,
+) -> ConvergenceTime:
+    """Theorem 1's fixed-time bound for the given gains and bounds.
+
+    Args:
+        n: number of joints.
+        k: reaching gain > 0.
+        r: exponent > 1.
+        K0: positive diagonal gain, ``(n,)`` or scalar.
+        K1: positive diagonal gain.
+        K2: positive diagonal gain.
+        alpha: exponent in (0, 1).
+        beta: exponent > 1.
+        m1: lower inverse-inertia bound > 0.
+        m2: upper inverse-inertia bound >= m1.
+        D: diagonal preconditioner (default ones).
+
+    Returns:
+        The :class:`ConvergenceTime`; it does not depend on the initial state.
+
+    Raises:
+        InvalidGainError: a gain out of range.
+        InvalidBoundError: m1 <= 0 or m2 < m1.
+    """
+    if not (m1 > 0 and m2 >= m1):
+        raise InvalidBoundError(f"need 0 < m1 <= m2, got m1 = {m1}, m2 = {m2}")
+    k = in_range("k", k, 0.0, np.inf)
+    r = in_range("r", r, 1.0, np.inf)
+    alpha = in_range("alpha", alpha, 0.0, 1.0)
+    beta = in_range("beta", beta, 1.0, np.inf)
+    k0 = positive_diagonal("K0", K0, n).min()
+    k1 = positive_diagonal("K1", K1, n).min()
+    k2 = positive_diagonal("K2", K2, n).min()
+    d_max = 1.0 if D is None else float(positive_diagonal("D", D, n).max())
+    msum = m1 + m2
+    Ts = 2.0 / (k * np.sqrt(msum)) + 2.0 * n ** ((r - 1) / 2) * d_max ** ((r + 1) / 2) / (
+        (r - 1) * k0 * msum ** ((r + 1) / 2))
+    Te = 2.0 ** ((1 - alpha) / 2) / ((1 - alpha) * k1) + 2.0 ** ((1 - beta) / 2) * n ** (
+        (beta - 1) / 2) / ((beta - 1) * k2)
+    return ConvergenceTime(float(Ts), float(Te), float(Ts + Te))

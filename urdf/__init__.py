@@ -1,0 +1,1 @@
+"""Bundled URDFs, installed as the package data ``fixedtime_robot._urdf``."""
