@@ -73,7 +73,8 @@ from .dynamics import Dynamics
 from .exceptions import InvalidArgumentError, InvalidBoundError, ResultNotFoundError
 from .robots import Robot
 
-__all__ = ["Bounds", "estimate_bounds", "choose_preconditioner", "sample_inverse_inertia"]
+__all__ = ["Bounds", "estimate_bounds", "verify_bounds", "choose_preconditioner",
+           "sample_inverse_inertia"]
 
 Array = NDArray[np.float64]
 _QUANTITIES = ("m1", "m2", "b2", "b0_gravity", "b0_disturbance", "baseline_b2",
@@ -254,17 +255,11 @@ class _Family:
 
     def components(self, q: Array, u: Array) -> tuple[Array, Array, Array]:
         """Per component: M_b (B, K, n, n), (C u)_b (B, K, n), g_b (B, K, n)."""
-        B, n = q.shape
         Ms, Cus, gs = [], [], []
-        eye = np.eye(n)
-        z = np.zeros_like(q)
         for part in self.parts:
             g = part.gravity(q)
-            Cu = part.nle(q, u) - g
-            M = np.stack([part.inverse_dynamics(q, z, np.broadcast_to(eye[j], q.shape).copy())
-                          - g for j in range(n)], axis=-1)  # (B, n, n), column j = M e_j
-            Ms.append(0.5 * (M + np.swapaxes(M, -1, -2)))
-            Cus.append(Cu)
+            Cus.append(part.nle(q, u) - g)
+            Ms.append(part.mass_matrix(q))
             gs.append(g)
         return np.stack(Ms, 1), np.stack(Cus, 1), np.stack(gs, 1)
 
@@ -347,7 +342,7 @@ def sample_inverse_inertia(model: pin.Model, q: Array, D: Array | None = None) -
     return np.sort(1.0 / np.linalg.eigvalsh(N), axis=-1)
 
 
-def choose_preconditioner(M: Array, *, iterations: int = 4000) -> tuple[Array, float]:
+def choose_preconditioner(M: Array, *, iterations: int = 1500) -> tuple[Array, float]:
     r"""The diagonal :math:`D` that minimises the sampled condition number of
     :math:`D^{-1/2}M D^{-1/2}` (equivalently of :math:`D^{1/2}M^{-1}D^{1/2}`).
 
@@ -369,6 +364,7 @@ def choose_preconditioner(M: Array, *, iterations: int = 4000) -> tuple[Array, f
         lam = np.linalg.eigvalsh(M * s[:, None] * s[None, :])
         return float(np.log(lam[:, -1].max()) - np.log(lam[:, 0].min()))
 
+    M = M[:: max(1, len(M) // 256)]  # a subsample keeps each evaluation cheap
     x0 = np.log(np.mean(np.diagonal(M, axis1=1, axis2=2), axis=0))
     best = min((x0, np.zeros(n)), key=cond)
     res = minimize(cond, best, method="Nelder-Mead",
@@ -451,26 +447,34 @@ def _running_max(values: Array, sign: float) -> list[list[float]]:
 
 def _refine(evaluator: _Evaluator, sampler: _Sampler, s: dict[str, Array], values: Array,
             key: str, sign: float, starts: int) -> float:
-    """Local search from the worst samples; returns the best value of ``key`` found."""
+    """Local search (L-BFGS-B) from the worst samples; returns the best ``key`` found.
+
+    The search runs over (q, u) with the other sample coordinates held; the objective and its
+    forward-difference gradient are evaluated in one batched call per iterate.
+    """
     n = sampler.n
     lo, hi = sampler.lo, sampler.hi
     order = np.argsort(-sign * values)[:starts]
-    best = float(sign * values[order[0]]) * sign
+    best = float(values[order[0]])
+    h = 1e-7
     for i in order:
-        fixed = {k: v[i:i + 1] for k, v in s.items()}
+        fixed = {k: np.repeat(v[i:i + 1], 2 * n + 1, axis=0) for k, v in s.items()}
 
-        def f(x: Array, fixed: dict[str, Array] = fixed) -> float:
+        def f(x: Array, fixed: dict[str, Array] = fixed) -> tuple[float, Array]:
+            X = np.repeat(x[None, :], 2 * n + 1, axis=0)
+            X[1:] += h * np.eye(2 * n)
             trial = dict(fixed)
-            trial["q"] = np.clip(x[:n], lo, hi)[None, :]
-            uu = x[n:]
-            trial["u"] = (uu / max(np.linalg.norm(uu), 1e-12))[None, :]
-            return -sign * float(evaluator.all(trial)[key][0])
+            trial["q"] = np.clip(X[:, :n], lo, hi)
+            uu = X[:, n:]
+            trial["u"] = uu / np.maximum(np.linalg.norm(uu, axis=1, keepdims=True), 1e-12)
+            vals = -sign * evaluator.all(trial)[key]
+            return float(vals[0]), (vals[1:] - vals[0]) / h
 
         x0 = np.concatenate([fixed["q"][0], fixed["u"][0]])
-        res = minimize(f, x0, method="L-BFGS-B",
-                       bounds=[(a, b) for a, b in zip(lo, hi)] + [(None, None)] * n,
-                       options={"maxiter": 200, "ftol": 1e-15, "gtol": 1e-12})
-        val = -sign * res.fun
+        res = minimize(f, x0, jac=True, method="L-BFGS-B",
+                       bounds=[(a, b) for a, b in zip(lo, hi - h)] + [(None, None)] * n,
+                       options={"maxiter": 100, "ftol": 1e-15, "gtol": 1e-10})
+        val = -sign * float(res.fun)
         best = max(best, val) if sign > 0 else min(best, val)
     return best
 
@@ -635,3 +639,38 @@ def holdout_check(bounds: Bounds, ev: _Evaluator, sampler: _Sampler, samples: in
                 worst[k] = max(worst[k], float(r[k].max() / max(lim, 1e-300)))
     return {"samples": samples, "violations": count, "violations_total": sum(count.values()),
             "worst_ratio": worst}
+
+
+def verify_bounds(bounds: Bounds, plant: Robot, nominal: pin.Model | None = None, *,
+                  samples: int = 100_000, seed: int = 1, threads: int = 2) -> dict[str, Any]:
+    """Check reported bounds on fresh uniform samples (independent of the estimation's).
+
+    Args:
+        bounds: the bounds to check.
+        plant: the robot (true plant, or nominal in uncertainty-set mode).
+        nominal: the nominal model (known-plant mode).
+        samples: number of fresh samples.
+        seed: seed of the generator.
+        threads: threads for the batched calls.
+
+    Returns:
+        ``{"samples", "violations": {quantity: count}, "violations_total", "worst_ratio"}``.
+
+    Raises:
+        InvalidArgumentError: known-plant bounds without a nominal model.
+    """
+    model = plant.model
+    a = bounds.uncertainty
+    if a is not None:
+        family = _Family(_body_models(model), np.asarray(model.armature), threads)
+        nominal_dyn = Dynamics(model, threads=threads)
+    elif nominal is None:
+        raise InvalidArgumentError("known-plant bounds need the nominal model to be verified")
+    else:
+        family = _Family([model], np.zeros(model.nv), threads)
+        nominal_dyn = Dynamics(nominal, threads=threads)
+    ev = _Evaluator(family, nominal_dyn, np.asarray(bounds.D, dtype=float), a)
+    ev.m0 = bounds.m0
+    lo, hi = plant.position_limits
+    sampler = _Sampler(lo, hi, plant.effort_limit, family.size, a, seed)
+    return holdout_check(bounds, ev, sampler, samples, seed)

@@ -74,9 +74,15 @@ class Dynamics:
         out[..., [i + 1 for i in self._cont_q]] = np.sin(angle)
         return out
 
+    def _threads(self, B: int) -> int:
+        # Small batches run on one thread: OpenMP workers spinning beside BLAS threads cost
+        # far more than they save there (measured 8x slower on 15-row batches).
+        return self.threads if B >= 512 else 1
+
     def _batch(self, B: int) -> pin.ModelPool:
-        if self._pool is None or self._pool.size() < B:
-            self._pool = pin.ModelPool(self.model, max(B, 1))
+        # One model/data copy per thread; the parallel calls split any batch size among them.
+        if self._pool is None:
+            self._pool = pin.ModelPool(self.model, self.threads)
         return self._pool
 
     def _rnea(self, q: Array, v: Array, a: Array) -> Array:
@@ -85,7 +91,7 @@ class Dynamics:
         B = q.shape[0]
         qp = np.asfortranarray(self.configuration(q).T)
         out = np.zeros((self.n, B), order="F")
-        pin.rneaInParallel(self.threads, self._batch(B), qp, np.asfortranarray(v.T),
+        pin.rneaInParallel(self._threads(B), self._batch(B), qp, np.asfortranarray(v.T),
                            np.asfortranarray(a.T), out)
         return out.T
 
@@ -121,7 +127,12 @@ class Dynamics:
         if np.ndim(q) == 1:
             M = pin.crba(self.model, self.data, self.configuration(q))
             return np.triu(M) + np.triu(M, 1).T
-        return np.stack([self.mass_matrix(qi) for qi in q])
+        out = np.empty((q.shape[0], self.n, self.n))
+        qp = self.configuration(q)
+        for i in range(q.shape[0]):
+            out[i] = pin.crba(self.model, self.data, qp[i])
+        upper = np.triu(out)
+        return upper + np.swapaxes(np.triu(out, 1), -1, -2)
 
     def coriolis_matrix(self, q: Array, v: Array) -> Array:
         r""":math:`C(q, \dot q)` with :math:`\dot M - 2C` skew-symmetric, ``(n, n)``."""
@@ -133,7 +144,7 @@ class Dynamics:
             return pin.aba(self.model, self.data, self.configuration(q), v, tau).copy()
         B = q.shape[0]
         out = np.zeros((self.n, B), order="F")
-        pin.abaInParallel(self.threads, self._batch(B),
+        pin.abaInParallel(self._threads(B), self._batch(B),
                           np.asfortranarray(self.configuration(q).T), np.asfortranarray(v.T),
                           np.asfortranarray(tau.T), out)
         return out.T

@@ -134,7 +134,7 @@ SCENARIOS: dict[str, Scenario] = {
                bounds=dict(m1=0.09, m2=0.2, c=0.5, b0=15.0, b1=3.0, b2=4.0)),
         Scenario("generic", "any arm: sinusoids inside the joint limits, 0.1 rad initial offset",
                  _generic_reference, None, 5.0,
-                 {"fixed-tsmc": {**_FIXED_SIM, "phi": "auto"},
+                 {"fixed-tsmc": {**_FIXED_SIM, "K1": 8.0, "K2": 8.0, "phi": "auto"},
                   "tsmc": {**_TSMC, "phi": 0.05}, "ftsmc": {**_FTSMC, "phi": 0.05},
                   "computed-torque": _CT},
                  robot=None, preconditioner="auto"),
@@ -282,7 +282,7 @@ def build_run(
         b = dict(sc.bounds)
     elif bounds == "auto":
         b = estimate_bounds(plant, nominal, D=sc.preconditioner, disturbance_bound=d_M,
-                            samples=bound_samples, seed=seed, holdout=0)
+                            samples=bound_samples, seed=seed, holdout=0, refine=2)
     else:
         b = Bounds.load(Path(bounds))
 

@@ -104,7 +104,7 @@ class FixedTSMC(Controller):
         D: ArrayLike | None = None,
         phi: float | str | None = None,
         dt: float | None = None,
-        kappa: float = 0.5,
+        kappa: float = 0.8,
         phi_min: float = 1e-4,
     ) -> None:
         super().__init__(nominal)
@@ -141,7 +141,7 @@ class FixedTSMC(Controller):
         self.M0 = self.m0 * self.D  # diagonal of the constant M0 of (30)  # (n,)
         self._sqrtD = np.sqrt(self.D)
 
-        self.dt = None if dt is None else in_range("dt", dt, 0.0, np.inf)
+        self.dt = None if dt is None else in_range("dt (control period)", dt, 0.0, np.inf)
         self.kappa = in_range("kappa", kappa, 0.0, 2.0)
         self.phi_min = in_range("phi_min", phi_min, 0.0, np.inf)
         if isinstance(phi, str):

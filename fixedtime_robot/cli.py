@@ -1,0 +1,335 @@
+"""The ``fixedtime-robot`` command line.
+
+Every subcommand returns an exit code: 0 on success, 1 when a run did not complete (diverged),
+2 on bad input, with a one-line message and no traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import warnings
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .exceptions import FixedTimeRobotError, InvalidArgumentError
+
+__all__ = ["main"]
+
+PROG = "fixedtime-robot"
+
+
+def _one_line_warning(message: Warning | str, category: type[Warning], filename: str,
+                      lineno: int, line: str | None = None) -> str:
+    return f"{PROG}: warning: {message}\n"
+
+
+def _parse_value(text: str) -> Any:
+    low = text.strip().lower()
+    if low in ("none", "null"):
+        return None
+    if low == "auto":
+        return "auto"
+    parts = [p for p in text.split(",") if p.strip()]
+    try:
+        nums = [float(p) for p in parts]
+    except ValueError:
+        return text
+    return nums[0] if len(nums) == 1 and "," not in text else nums
+
+
+def _parse_gains(items: Sequence[str] | None) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for item in items or ():
+        if "=" not in item:
+            raise InvalidArgumentError(f"--gain expects NAME=VALUE (e.g. K0=5,4), got {item!r}")
+        key, value = item.split("=", 1)
+        out[key.strip()] = _parse_value(value)
+    return out
+
+
+def _armature(text: str | None) -> float | list[float] | None:
+    if text is None:
+        return None
+    value = _parse_value(text)
+    if isinstance(value, str) or value is None:
+        raise InvalidArgumentError(f"--armature expects a number or a comma list, got {text!r}")
+    return value
+
+
+def _robot_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("robot", help="bundled name (see `robots`) or path to a URDF")
+    p.add_argument("--armature", metavar="J", help="rotor inertia [kg m^2]: one value or a "
+                   "comma list per joint (replaces the URDF's drake:rotor_inertia)")
+    p.add_argument("--lock", action="append", metavar="JOINT",
+                   help="lock a joint at its neutral position (repeatable)")
+    p.add_argument("--package-dir", action="append", default=[], metavar="DIR",
+                   help="directory for package:// mesh URIs (repeatable)")
+
+
+def _load(args: argparse.Namespace) -> Any:
+    from .robots import load_robot
+
+    return load_robot(args.robot, package_dirs=args.package_dir, lock_joints=args.lock,
+                      armature=_armature(args.armature))
+
+
+# ------------------------------------------------------------------------------ commands
+def cmd_robots(args: argparse.Namespace) -> int:
+    """List the bundled robots with DOF, source and effort limits."""
+    from .robots import list_robots, load_robot
+
+    print(f"{'name':<28} {'DOF':>3}  {'source':<18} effort limits [N m]  description")
+    for entry in list_robots():
+        try:
+            r = load_robot(entry.name)
+            lim = ", ".join("none" if not np.isfinite(x) else f"{x:g}" for x in r.effort_limit)
+            dof = str(r.n)
+        except FixedTimeRobotError as exc:
+            lim, dof = f"unavailable: {exc}", "?"
+        print(f"{entry.name:<28} {dof:>3}  {entry.source:<18} [{lim}]  {entry.description}")
+    return 0
+
+
+def cmd_info(args: argparse.Namespace) -> int:
+    """Joints, limits, masses, rotor inertia and c (scalar and diagonal)."""
+    from scipy.stats import qmc
+
+    from .bounds import choose_preconditioner
+    from .dynamics import Dynamics
+
+    robot = _load(args)
+    m = robot.model
+    lo, hi = robot.position_limits
+    print(f"{robot.name}: {robot.n} DOF from {robot.urdf_path} ({robot.source})")
+    if robot.locked_joints:
+        print(f"locked joints: {', '.join(robot.locked_joints)}")
+    print(f"gravity: {robot.gravity.tolist()} m/s^2")
+    print(f"rotor inertia (armature) source: {robot.armature_source}")
+    print(f"{'joint':<24} {'type':<22} {'lower':>9} {'upper':>9} {'effort':>8} {'body mass':>10}"
+          f" {'armature':>9}")
+    for j in range(1, m.njoints):
+        jm = m.joints[j]
+        i = jm.idx_v
+        eff = robot.effort_limit[i]
+        print(f"{m.names[j]:<24} {jm.shortname():<22} {lo[i]:9.4g} {hi[i]:9.4g} "
+              f"{'none' if not np.isfinite(eff) else f'{eff:g}':>8} {m.inertias[j].mass:10.4g} "
+              f"{m.armature[i]:9.4g}")
+    q = lo + (hi - lo) * qmc.Sobol(robot.n, seed=args.seed).random(args.samples)
+    M = Dynamics(m).mass_matrix(q)
+    lam = np.linalg.eigvalsh(M)
+    m1, m2 = float((1 / lam[:, -1]).min()), float((1 / lam[:, 0]).max())
+    c_scalar = (m2 - m1) / (m1 + m2)
+    D, c_diag = choose_preconditioner(M[: min(len(M), 1024)])
+    print(f"lambda(M^-1) in [{m1:.6g}, {m2:.6g}] over {args.samples} samples")
+    print(f"c (scalar M0):   {c_scalar:.6g}   switching gain 1/(1-c) = {1 / (1 - c_scalar):.4g}")
+    print(f"c (diagonal D):  {c_diag:.6g}   switching gain 1/(1-c) = {1 / (1 - c_diag):.4g}")
+    print(f"D = {np.round(D, 5).tolist()}")
+    return 0
+
+
+def cmd_bounds(args: argparse.Namespace) -> int:
+    """Estimate the bounds, print them with Theorem 1's T, and write JSON."""
+    from .bounds import estimate_bounds
+    from .theory import convergence_time
+    from .uncertainty import perturb_model
+
+    robot = _load(args)
+    if args.mass_uncertainty is not None:
+        nominal = None
+    else:
+        nominal = perturb_model(robot.model, mass_scale=args.mass_scale)
+    D = "auto" if args.preconditioner == "diagonal" else None
+    b = estimate_bounds(robot, nominal, uncertainty=args.mass_uncertainty, D=D,
+                        disturbance_bound=args.disturbance_bound, samples=args.samples,
+                        seed=args.seed, margin=args.margin, holdout=args.holdout)
+    print(f"bounds for {robot.name} ({b.mode}"
+          + (f", nominal = {args.mass_scale:g} x masses" if nominal is not None else
+             f", masses within +-{args.mass_uncertainty:g}") + ")")
+    print(b.table())
+    gains = dict(n=robot.n, k=1.0, r=1.2, K0=2.0, K1=2.0, K2=2.0, alpha=0.5, beta=1.2)
+    gains.update({k: v for k, v in _parse_gains(args.gain).items()})
+    T = convergence_time(m1=b.m1, m2=b.m2, D=b.D, **gains)
+    print(f"Theorem 1 (k={gains['k']:g}, r={gains['r']:g}, K0={gains['K0']}, K1={gains['K1']}, "
+          f"K2={gains['K2']}, alpha={gains['alpha']:g}, beta={gains['beta']:g}): "
+          f"Ts = {T.Ts:.4g} s, Te = {T.Te:.4g} s, T = {T.T:.4g} s")
+    out = Path(args.json or f"results/bounds-{robot.name}.json")
+    doc = b.to_dict()
+    doc["theorem1"] = {"gains": gains, **T._asdict()}
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(doc, indent=2) + "\n")
+    print(f"wrote {out}")
+    return 0
+
+
+def _summary(result: Any) -> str:
+    m = result.metrics
+    lines = [f"{result.status}: {result.message}"]
+    st = ", ".join(f"{k:g}: " + ("never" if np.isnan(v) else f"{v:.3f} s")
+                   for k, v in m.settling.items())
+    lines.append(f"time to stay in ||e|| <= eps   {st}")
+    lines.append(f"after {m.transient:g} s: RMS ||e|| = {m.rms_after:.3g} rad, max = "
+                 f"{m.max_after:.3g} rad; final ||e|| = {m.final_error:.3g} rad")
+    peak = ", ".join(f"{p:.3g}" for p in m.peak_torque)
+    ratio = ", ".join(f"{r:.0%}" for r in m.peak_torque_ratio)
+    lines.append(f"peak |tau| = [{peak}] N m ([{ratio}] of the limits)")
+    lines.append(f"chattering = {m.chattering:.4g} N m/s; saturated samples = "
+                 f"{m.saturated_fraction:.2%} ({m.saturated_after} after {m.transient:g} s)")
+    diag = result.meta.get("diagnostics") or {}
+    if "max_layer_gain" in diag:
+        lines.append(f"boundary layer: max dt (u/phi) m2 = {diag['max_layer_gain']:.3g}"
+                     + (f", auto phi in [{diag['phi_min_used']:.3g}, {diag['phi_max_used']:.3g}]"
+                        if "phi_min_used" in diag else ""))
+    if "theorem1" in result.meta:
+        t1 = result.meta["theorem1"]
+        lines.append(f"Theorem 1: T <= Ts + Te = {t1['Ts']:.3g} + {t1['Te']:.3g} = "
+                     f"{t1['T']:.3g} s")
+    return "\n".join(lines)
+
+
+def _theorem1(run: Any) -> dict[str, float] | None:
+    from .controllers.fixed_tsmc import FixedTSMC
+    from .theory import convergence_time
+
+    c = run.controller
+    if not isinstance(c, FixedTSMC):
+        return None
+    return convergence_time(n=c.n, k=c.k, r=c.r, K0=c.K0, K1=c.K1, K2=c.K2, alpha=c.alpha,
+                            beta=c.beta, m1=c.m1, m2=c.m2, D=c.D)._asdict()
+
+
+def _build(args: argparse.Namespace, controller: str | None) -> Any:
+    from .scenarios import build_run
+
+    gains = _parse_gains(args.gain)
+    if args.phi is not None:
+        gains["phi"] = _parse_value(args.phi)
+    return build_run(
+        args.robot, args.scenario, controller, gains=gains, bounds=args.bounds, dt=args.dt,
+        substeps=args.substeps, duration=args.duration, mass_scale=args.mass_scale,
+        uncertainty=args.mass_uncertainty, seed=args.seed, armature=_armature(args.armature),
+        lock_joints=args.lock, q0=None if args.q0 is None else _parse_value(args.q0),
+    )
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    """Run one scenario, save result.npz/json and a PNG, print the metrics."""
+    from .plotting import plot_result
+    from .scenarios import default_scenario
+
+    scenario = args.scenario or default_scenario(Path(args.robot).stem
+                                                 if args.robot.endswith(".urdf") else args.robot)
+    args.scenario = scenario
+    run = _build(args, args.controller)
+    t1 = _theorem1(run)
+    if t1 is not None:
+        run.meta["theorem1"] = t1
+    result = run.simulate(error_bound=args.max_error)
+    out = Path(args.out or f"results/{run.robot.name}-{scenario}-{run.controller.name}")
+    result.save(out)
+    written = [out / "result.npz", out / "result.json"]
+    if not args.no_plot:
+        written.append(plot_result(result, out / "result.png"))
+    if args.html:
+        from .visualization import write_html
+
+        written.append(write_html(result, out / "playback.html"))
+    print(f"{run.robot.name} / {scenario} / {run.controller.name} ({run.robot.n} DOF, "
+          f"dt = {run.dt:g} s)")
+    print(_summary(result))
+    print("wrote " + ", ".join(str(p) for p in written))
+    return 0 if result.ok else 1
+
+
+def _build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog=PROG, description="Fixed-time terminal sliding-mode "
+                                "control (Su, Zheng, Mercorelli 2020) for any URDF arm.")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    s = sub.add_parser("robots", help="list the bundled robots")
+    s.set_defaults(func=cmd_robots)
+
+    s = sub.add_parser("info", help="joints, limits, masses, rotor inertia and c of a robot")
+    _robot_args(s)
+    s.add_argument("--samples", type=int, default=2048)
+    s.add_argument("--seed", type=int, default=0)
+    s.set_defaults(func=cmd_info)
+
+    s = sub.add_parser("bounds", help="estimate m1, m2, c, b0, b2 (and the baselines' b's)")
+    _robot_args(s)
+    g = s.add_mutually_exclusive_group()
+    g.add_argument("--mass-scale", type=float, default=0.8,
+                   help="known plant: nominal = this factor x the URDF's masses (default 0.8)")
+    g.add_argument("--mass-uncertainty", type=float, metavar="A",
+                   help="uncertainty set: the URDF is nominal, masses within [1-A, 1+A]")
+    s.add_argument("--disturbance-bound", type=float, default=0.0, metavar="DM",
+                   help="d_M >= ||d(t)|| [N m]")
+    s.add_argument("--samples", type=int, default=8192)
+    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--margin", type=float, default=0.05, help="safety margin on the b's")
+    s.add_argument("--holdout", type=int, default=100_000, help="fresh samples to check")
+    s.add_argument("--preconditioner", choices=("scalar", "diagonal"), default="scalar",
+                   help="scalar M0 (the paper's) or an optimised diagonal D")
+    s.add_argument("--gain", action="append", metavar="NAME=VALUE",
+                   help="gains for Theorem 1 (k, r, K0, K1, K2, alpha, beta)")
+    s.add_argument("--json", metavar="OUT", help="where to write the JSON")
+    s.set_defaults(func=cmd_bounds)
+
+    def run_args(s: argparse.ArgumentParser) -> None:
+        _robot_args(s)
+        s.add_argument("--scenario", help="paper-A..E, paper-X or generic (default: paper-A "
+                       "on su2020_2dof, generic elsewhere)")
+        s.add_argument("--bounds", help="paper, auto (estimate by sampling) or a bounds JSON")
+        s.add_argument("--gain", action="append", metavar="NAME=VALUE",
+                       help="override a gain, e.g. K0=5,4 or phi=auto (repeatable)")
+        s.add_argument("--phi", help="boundary layer: none, a width, or auto")
+        s.add_argument("--dt", type=float, default=1e-3, help="control period [s]")
+        s.add_argument("--substeps", type=int, default=1, help="RK4 steps per period")
+        s.add_argument("--duration", type=float, help="final time [s]")
+        g = s.add_mutually_exclusive_group()
+        g.add_argument("--mass-scale", type=float, help="nominal mass factor (default 0.8)")
+        g.add_argument("--mass-uncertainty", type=float, metavar="A",
+                       help="random nominal factors in [1-A, 1+A] (with --seed)")
+        s.add_argument("--seed", type=int, default=0)
+        s.add_argument("--q0", help="initial positions, comma list")
+        s.add_argument("--max-error", type=float, default=1e3,
+                       help="stop when ||e|| exceeds this [rad]")
+
+    s = sub.add_parser("simulate", help="run a scenario and save the result")
+    run_args(s)
+    s.add_argument("--controller", help="fixed-tsmc (default), tsmc, ftsmc, computed-torque")
+    s.add_argument("--out", help="result directory (default results/ROBOT-SCENARIO-CONTROLLER)")
+    s.add_argument("--no-plot", action="store_true", help="skip the PNG")
+    s.add_argument("--html", action="store_true", help="also write a meshcat playback HTML")
+    s.set_defaults(func=cmd_simulate)
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``fixedtime-robot``.
+
+    Args:
+        argv: arguments (default ``sys.argv[1:]``).
+
+    Returns:
+        The exit code: 0 success, 1 a run that did not complete, 2 bad input.
+    """
+    parser = _build_parser()
+    args = parser.parse_args(argv)
+    warnings.formatwarning = _one_line_warning  # type: ignore[assignment]
+    try:
+        return int(args.func(args))
+    except FixedTimeRobotError as exc:
+        print(f"{PROG}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"{PROG}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

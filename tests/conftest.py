@@ -1,0 +1,48 @@
+"""Shared fixtures: the paper's arm, its closed form (61)-(64), and a seeded generator."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from fixedtime_robot.dynamics import Dynamics
+from fixedtime_robot.robots import load_robot
+from fixedtime_robot.uncertainty import perturb_model
+
+P = dict(m1=0.5, m2=1.5, r1=1.0, r2=0.8, J1=5.0, J2=5.0, g=9.8)
+
+
+def closed_form(q, qd, m1=P["m1"], m2=P["m2"], r1=P["r1"], r2=P["r2"], J1=P["J1"],
+                J2=P["J2"], g=P["g"]):
+    """M(q), C(q, qd) and g(q) of the paper's arm, (61)-(64)."""
+    p1 = (m1 + m2) * r1**2 + m2 * r2**2 + J1
+    p2 = m2 * r1 * r2
+    p3 = m2 * r2**2
+    p4 = p3 + J2
+    p5 = (m1 + m2) * r1 * g
+    p6 = m2 * r2 * g
+    c2, s2 = np.cos(q[1]), np.sin(q[1])
+    M = np.array([[p1 + 2 * p2 * c2, p3 + p2 * c2], [p3 + p2 * c2, p4]])
+    C = np.array([[-p2 * s2 * qd[1], -p2 * s2 * (qd[0] + qd[1])], [p2 * s2 * qd[0], 0.0]])
+    G = np.array([p5 * np.cos(q[0]) + p6 * np.cos(q[0] + q[1]), p6 * np.cos(q[0] + q[1])])
+    return M, C, G
+
+
+@pytest.fixture(scope="session")
+def paper_robot():
+    return load_robot("su2020_2dof")
+
+
+@pytest.fixture(scope="session")
+def paper_nominal(paper_robot):
+    return perturb_model(paper_robot.model, mass_scale=0.8)
+
+
+@pytest.fixture(scope="session")
+def paper_nominal_dyn(paper_nominal):
+    return Dynamics(paper_nominal)
+
+
+@pytest.fixture
+def rng():
+    return np.random.default_rng(12345)
