@@ -245,6 +245,37 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     return 0 if result.ok else 1
 
 
+def cmd_compare(args: argparse.Namespace) -> int:
+    """Several laws on one scenario: metrics table (md, csv) and overlaid figures."""
+    from .comparison import compare
+
+    controllers = [c.strip() for c in args.controllers.split(",") if c.strip()]
+    gains = _parse_gains(args.gain)
+    if args.phi is not None:
+        gains["phi"] = _parse_value(args.phi)
+    out = Path(args.out or f"results/compare-{Path(args.robot).stem}-{args.scenario or 'default'}")
+    cmp_ = compare(args.robot, controllers, args.scenario, out=out, gains=gains,
+                   bounds=args.bounds, dt=args.dt, substeps=args.substeps,
+                   duration=args.duration, mass_scale=args.mass_scale,
+                   uncertainty=args.mass_uncertainty, seed=args.seed,
+                   armature=_armature(args.armature), lock_joints=args.lock)
+    print(f"{cmp_.robot} / {cmp_.scenario}")
+    print(cmp_.table())
+    print("wrote " + ", ".join(str(p) for p in cmp_.files))
+    return 0 if all(r.ok for r in cmp_.results.values()) else 1
+
+
+def cmd_reproduce(args: argparse.Namespace) -> int:
+    """Runs A-E and X with the paper's figures and a report of its claims."""
+    from .reproduction import reproduce
+
+    rep = reproduce(args.out, progress=lambda label: print(label, flush=True))
+    for c in rep.claims:
+        print(f"[{'holds' if c.holds else 'FAILS'}] {c.text}: {c.measured}")
+    print(f"wrote {len(rep.files)} files into {args.out} (report: {Path(args.out) / 'report.md'})")
+    return 0
+
+
 def _build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog=PROG, description="Fixed-time terminal sliding-mode "
                                 "control (Su, Zheng, Mercorelli 2020) for any URDF arm.")
@@ -306,6 +337,17 @@ def _build_parser() -> argparse.ArgumentParser:
     s.add_argument("--no-plot", action="store_true", help="skip the PNG")
     s.add_argument("--html", action="store_true", help="also write a meshcat playback HTML")
     s.set_defaults(func=cmd_simulate)
+
+    s = sub.add_parser("compare", help="several controllers on one scenario, same plant")
+    run_args(s)
+    s.add_argument("--controllers", default="fixed-tsmc,tsmc,ftsmc",
+                   help="comma list of controllers")
+    s.add_argument("--out", help="output directory")
+    s.set_defaults(func=cmd_compare)
+
+    s = sub.add_parser("reproduce", help="the paper's runs A-E and X, figures and report")
+    s.add_argument("--out", default="results/reproduction", help="output directory")
+    s.set_defaults(func=cmd_reproduce)
     return p
 
 

@@ -1,0 +1,148 @@
+"""Fair comparisons: several laws on one plant, one nominal model, one set of bounds.
+
+:func:`compare` runs each controller on the same scenario (the bounds are estimated once and
+shared), saves every result, and writes a metrics table (Markdown and CSV) and overlaid error and
+torque figures.
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .bounds import Bounds
+from .exceptions import InvalidArgumentError
+from .plotting import plot_comparison
+from .results import SimulationResult
+from .scenarios import build_run
+
+__all__ = ["Comparison", "compare", "metrics_rows", "markdown_table", "write_csv", "escape"]
+
+COLUMNS = ("controller", "status", "t(1e-1) [s]", "t(1e-2) [s]", "t(1e-3) [s]", "RMS after",
+           "max after", "final ‖e‖", "peak τ / limit", "chattering [N m/s]", "saturated")
+
+
+def _fmt_t(x: float) -> str:
+    return "never" if not np.isfinite(x) else f"{x:.3f}"
+
+
+def metrics_rows(results: Mapping[str, SimulationResult]) -> list[dict[str, str]]:
+    """One row of formatted metrics per run.
+
+    Args:
+        results: label -> run.
+
+    Returns:
+        Rows keyed by :data:`COLUMNS`.
+    """
+    rows = []
+    for label, r in results.items():
+        m = r.metrics
+        ratio = max(m.peak_torque_ratio) if m.peak_torque_ratio else 0.0
+        rows.append({
+            "controller": label, "status": r.status,
+            "t(1e-1) [s]": _fmt_t(m.settling[0.1]), "t(1e-2) [s]": _fmt_t(m.settling[0.01]),
+            "t(1e-3) [s]": _fmt_t(m.settling[0.001]),
+            "RMS after": f"{m.rms_after:.2e}", "max after": f"{m.max_after:.2e}",
+            "final ‖e‖": f"{m.final_error:.2e}",
+            "peak τ / limit": f"{ratio:.0%}" if ratio else
+            "[" + ", ".join(f"{p:.3g}" for p in m.peak_torque) + "]",
+            "chattering [N m/s]": f"{m.chattering:.4g}",
+            "saturated": f"{m.saturated_fraction:.1%}",
+        })
+    return rows
+
+
+def escape(cell: str) -> str:
+    """Escape the pipes of a Markdown table cell."""
+    return cell.replace("|", "\\|")
+
+
+def markdown_table(rows: Sequence[dict[str, str]], columns: Sequence[str] = COLUMNS) -> str:
+    """A Markdown table of ``rows``."""
+    head = "| " + " | ".join(columns) + " |"
+    sep = "|" + "|".join("---" for _ in columns) + "|"
+    body = ["| " + " | ".join(escape(str(r.get(c, ""))) for c in columns) + " |" for r in rows]
+    return "\n".join([head, sep, *body])
+
+
+def write_csv(rows: Sequence[dict[str, str]], path: str | os.PathLike[str]) -> Path:
+    """Write ``rows`` as CSV."""
+    p = Path(path)
+    with p.open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(COLUMNS))
+        w.writeheader()
+        w.writerows(rows)
+    return p
+
+
+@dataclass
+class Comparison:
+    """The runs of one comparison and what was written.
+
+    Attributes:
+        robot: robot name.
+        scenario: scenario name.
+        results: controller -> run.
+        files: paths written.
+    """
+
+    robot: str
+    scenario: str
+    results: dict[str, SimulationResult]
+    files: list[Path]
+
+    def table(self) -> str:
+        """The metrics as a Markdown table."""
+        return markdown_table(metrics_rows(self.results))
+
+
+def compare(robot: str, controllers: Sequence[str], scenario: str | None = None, *,
+            out: str | os.PathLike[str] | None = None, **overrides: Any) -> Comparison:
+    """Run several controllers on one scenario with shared plant, nominal model and bounds.
+
+    Args:
+        robot: robot name or URDF path.
+        controllers: registry names.
+        scenario: scenario name (default per robot).
+        out: directory for results, tables and figures (None writes nothing).
+        **overrides: :func:`~fixedtime_robot.scenarios.build_run` keywords (``dt``,
+            ``duration``, ``mass_scale``, ``bounds``, ...). ``gains`` apply to every law.
+
+    Returns:
+        The :class:`Comparison`.
+
+    Raises:
+        InvalidArgumentError: no controller given.
+    """
+    if not controllers:
+        raise InvalidArgumentError("give at least one controller, e.g. fixed-tsmc,tsmc")
+    results: dict[str, SimulationResult] = {}
+    bounds: Any = overrides.pop("bounds", None)
+    plant = None
+    for name in controllers:
+        run = build_run(plant or robot, scenario, name, bounds=bounds, **overrides)
+        plant = run.robot
+        if isinstance(run.bounds, Bounds):
+            bounds = run.bounds  # estimated once, shared by every law
+        results[name] = run.simulate()
+    sc = next(iter(results.values())).meta["scenario"]
+    files: list[Path] = []
+    if out is not None:
+        d = Path(out)
+        d.mkdir(parents=True, exist_ok=True)
+        for name, res in results.items():
+            res.save(d / name)
+        rows = metrics_rows(results)
+        title = f"{plant.name if plant else robot} - {sc}"
+        (d / "metrics.md").write_text(f"# {title}\n\n{markdown_table(rows)}\n")
+        files += [d / "metrics.md", write_csv(rows, d / "metrics.csv"),
+                  plot_comparison(results, d / "errors.png", quantity="error", title=title),
+                  plot_comparison(results, d / "torques.png", quantity="torque", title=title)]
+    return Comparison(plant.name if plant else str(robot), sc, results, files)
