@@ -74,7 +74,7 @@ from .exceptions import InvalidArgumentError, InvalidBoundError, ResultNotFoundE
 from .robots import Robot
 
 __all__ = ["Bounds", "estimate_bounds", "verify_bounds", "choose_preconditioner",
-           "sample_inverse_inertia"]
+           "sample_inverse_inertia", "InertiaSpread", "inertia_spread"]
 
 Array = NDArray[np.float64]
 _QUANTITIES = ("m1", "m2", "b2", "b0_gravity", "b0_disturbance", "baseline_b2",
@@ -340,6 +340,50 @@ def sample_inverse_inertia(model: pin.Model, q: Array, D: Array | None = None) -
     d = np.ones(dyn.n) if D is None else np.asarray(D, float)
     N = M / np.sqrt(d)[:, None] / np.sqrt(d)[None, :]
     return np.sort(1.0 / np.linalg.eigvalsh(N), axis=-1)
+
+
+@dataclass(frozen=True)
+class InertiaSpread:
+    """How far the eigenvalues of M^-1(q) spread, and what a diagonal D gains.
+
+    Attributes:
+        m1: min over samples of lambda(M^-1).
+        m2: max over samples of lambda(M^-1).
+        c_scalar: (m2 - m1)/(m1 + m2) with the paper's scalar M0.
+        D: the optimised diagonal preconditioner ``(n,)``.
+        c_diagonal: the sampled c with D.
+        samples: number of configurations.
+    """
+
+    m1: float
+    m2: float
+    c_scalar: float
+    D: tuple[float, ...]
+    c_diagonal: float
+    samples: int
+
+
+def inertia_spread(robot: Robot, *, samples: int = 2048, seed: int = 0) -> InertiaSpread:
+    """Sample M(q) over the joint box and compare the scalar and the diagonal c.
+
+    Args:
+        robot: the robot (its true model).
+        samples: Sobol configurations.
+        seed: scrambling seed.
+
+    Returns:
+        The :class:`InertiaSpread`.
+    """
+    lo, hi = robot.position_limits
+    q = lo + (hi - lo) * qmc.Sobol(robot.n, seed=seed).random(samples)
+    M = Dynamics(robot.model).mass_matrix(q)
+    lam = np.linalg.eigvalsh(M)
+    m1, m2 = float((1 / lam[:, -1]).min()), float((1 / lam[:, 0]).max())
+    c_scalar = (m2 - m1) / (m1 + m2)
+    D, c_diag = choose_preconditioner(M)
+    if c_diag > c_scalar:  # the optimiser starts from D = I among others; never worse
+        D, c_diag = np.ones(robot.n), c_scalar
+    return InertiaSpread(m1, m2, c_scalar, tuple(float(x) for x in D), c_diag, samples)
 
 
 def choose_preconditioner(M: Array, *, iterations: int = 1500) -> tuple[Array, float]:

@@ -97,10 +97,7 @@ def cmd_robots(args: argparse.Namespace) -> int:
 
 def cmd_info(args: argparse.Namespace) -> int:
     """Joints, limits, masses, rotor inertia and c (scalar and diagonal)."""
-    from scipy.stats import qmc
-
-    from .bounds import choose_preconditioner
-    from .dynamics import Dynamics
+    from .bounds import inertia_spread
 
     robot = _load(args)
     m = robot.model
@@ -119,15 +116,13 @@ def cmd_info(args: argparse.Namespace) -> int:
         print(f"{m.names[j]:<24} {jm.shortname():<22} {lo[i]:9.4g} {hi[i]:9.4g} "
               f"{'none' if not np.isfinite(eff) else f'{eff:g}':>8} {m.inertias[j].mass:10.4g} "
               f"{m.armature[i]:9.4g}")
-    q = lo + (hi - lo) * qmc.Sobol(robot.n, seed=args.seed).random(args.samples)
-    M = Dynamics(m).mass_matrix(q)
-    lam = np.linalg.eigvalsh(M)
-    m1, m2 = float((1 / lam[:, -1]).min()), float((1 / lam[:, 0]).max())
-    c_scalar = (m2 - m1) / (m1 + m2)
-    D, c_diag = choose_preconditioner(M[: min(len(M), 1024)])
-    print(f"lambda(M^-1) in [{m1:.6g}, {m2:.6g}] over {args.samples} samples")
-    print(f"c (scalar M0):   {c_scalar:.6g}   switching gain 1/(1-c) = {1 / (1 - c_scalar):.4g}")
-    print(f"c (diagonal D):  {c_diag:.6g}   switching gain 1/(1-c) = {1 / (1 - c_diag):.4g}")
+    sp = inertia_spread(robot, samples=args.samples, seed=args.seed)
+    print(f"lambda(M^-1) in [{sp.m1:.6g}, {sp.m2:.6g}] over {sp.samples} samples")
+    print(f"c (scalar M0):   {sp.c_scalar:.6g}   switching gain 1/(1-c) = "
+          f"{1 / (1 - sp.c_scalar):.4g}")
+    print(f"c (diagonal D):  {sp.c_diagonal:.6g}   switching gain 1/(1-c) = "
+          f"{1 / (1 - sp.c_diagonal):.4g}")
+    D = np.array(sp.D)
     print(f"D = {np.round(D, 5).tolist()}")
     return 0
 

@@ -63,6 +63,11 @@ class Scenario:
         offset: initial offset [rad] from the reference for ``q0 = None``.
         mass_scale: nominal masses and inertias = true times this factor.
         preconditioner: ``"auto"`` (diagonal D) or None (the paper's scalar M0).
+        k0_per_inertia: read the Fixed TSMC's default ``K0`` in acceleration units, i.e. use
+            ``K0 M0`` with the constant ``M0 = 2/(m1+m2) D``. A torque gain of 2 that suits the
+            paper's 5 kg m^2 rotors makes ``Sig^r(s)`` alone unstable under the 1 ms hold on
+            light links (dt K0 lambda(M^-1) > 2); scaled by M0 it is the same acceleration gain
+            on every arm. An explicit ``K0`` is always a torque gain.
     """
 
     name: str
@@ -79,6 +84,7 @@ class Scenario:
     offset: float = 0.1
     mass_scale: float = 0.8
     preconditioner: str | None = None
+    k0_per_inertia: bool = False
 
     def trajectory(self, robot: Robot) -> Trajectory:
         """The reference for ``robot``."""
@@ -137,7 +143,7 @@ SCENARIOS: dict[str, Scenario] = {
                  {"fixed-tsmc": {**_FIXED_SIM, "K1": 8.0, "K2": 8.0, "phi": "auto"},
                   "tsmc": {**_TSMC, "phi": 0.05}, "ftsmc": {**_FTSMC, "phi": 0.05},
                   "computed-torque": _CT},
-                 robot=None, preconditioner="auto"),
+                 robot=None, preconditioner="auto", k0_per_inertia=True),
     )
 }
 
@@ -296,6 +302,10 @@ def build_run(
             if "c" in b:
                 params["c"] = b["c"]
         params["dt"] = dt
+        if sc.k0_per_inertia and "K0" not in user:
+            D = np.ones(plant.n) if params.get("D") is None else np.asarray(params["D"], float)
+            params["K0"] = (np.asarray(params["K0"], float) * 2.0
+                            / (params["m1"] + params["m2"]) * D).tolist()
     elif controller in ("tsmc", "ftsmc"):
         params.update(b.baseline_kwargs() if isinstance(b, Bounds)
                       else {k: b[k] for k in ("b0", "b1", "b2")})
