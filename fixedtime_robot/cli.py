@@ -271,6 +271,25 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_play(args: argparse.Namespace) -> int:
+    """Play a saved result: live on 127.0.0.1, or as a self-contained HTML file."""
+    from .results import SimulationResult
+    from .visualization import serve, write_html
+
+    result = SimulationResult.load(args.result_dir)
+    if args.html:
+        path = write_html(result, args.html, fps=args.fps, meshes=args.meshes)
+        size = path.stat().st_size / 1e6
+        print(f"wrote {path} ({size:.2f} MB, {result.t[-1]:.3g} s at {args.fps:g} fps)")
+        return 0
+
+    def ready(url: str) -> None:
+        print(f"playing {args.result_dir} at {url} (Ctrl-C to stop)", flush=True)
+
+    serve(result, fps=args.fps, meshes=args.meshes, seconds=args.seconds, ready=ready)
+    return 0
+
+
 def _build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog=PROG, description="Fixed-time terminal sliding-mode "
                                 "control (Su, Zheng, Mercorelli 2020) for any URDF arm.")
@@ -339,6 +358,17 @@ def _build_parser() -> argparse.ArgumentParser:
                    help="comma list of controllers")
     s.add_argument("--out", help="output directory")
     s.set_defaults(func=cmd_compare)
+
+    s = sub.add_parser("play", help="3D playback of a result in the browser (meshcat)")
+    s.add_argument("result_dir", help="a directory written by simulate --out")
+    s.add_argument("--html", metavar="OUT.html", help="write a self-contained HTML file "
+                   "instead of serving live on 127.0.0.1")
+    s.add_argument("--fps", type=float, default=30.0, help="animation frames per second")
+    s.add_argument("--meshes", choices=("collision", "visual", "shapes"), default="collision",
+                   help="robot geometry: the URDF's collision meshes (small, default), its "
+                   "visual meshes, or simple shapes")
+    s.add_argument("--seconds", type=float, help="stop serving after this long")
+    s.set_defaults(func=cmd_play)
 
     s = sub.add_parser("reproduce", help="the paper's runs A-E and X, figures and report")
     s.add_argument("--out", default="results/reproduction", help="output directory")

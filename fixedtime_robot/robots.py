@@ -193,6 +193,7 @@ class Robot:
             "name": self.name,
             "source": self.source,
             "urdf": str(self.urdf_path),
+            "package_dirs": list(self.package_dirs),
             "n": self.n,
             "joints": self.joint_names,
             "locked_joints": list(self.locked_joints),

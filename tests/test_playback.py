@@ -1,0 +1,138 @@
+"""Browser playback: the static meshcat HTML, loaded in a real headless Chromium."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fixedtime_robot.cli import main
+from fixedtime_robot.results import SimulationResult
+from fixedtime_robot.scenarios import build_run
+from fixedtime_robot.visualization import _frames, load_scene, write_html
+
+BROWSERS = ("chromium", "chromium-browser", "google-chrome")
+
+
+def browser() -> str:
+    for name in BROWSERS:
+        path = shutil.which(name)
+        if path:
+            return path
+    if os.environ.get("CI") == "true":
+        pytest.fail("no headless Chromium under CI=true: .ci/run must install Debian's chromium")
+    pytest.skip("no Chromium found (apt-get install chromium); the browser test needs one")
+
+
+def screenshot(html: Path, png: Path, budget_ms: int) -> np.ndarray:
+    import matplotlib.image as mpimg
+
+    subprocess.run(
+        [browser(), "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
+         "--no-first-run", "--disable-background-networking", "--disable-component-update",
+         "--disable-sync", f"--user-data-dir={tempfile.mkdtemp()}", "--window-size=800,600",
+         f"--virtual-time-budget={budget_ms}", f"--screenshot={png}", html.as_uri()],
+        check=True, capture_output=True, timeout=120)
+    return (mpimg.imread(png)[..., :3] * 255).astype(int)
+
+
+def foreground(img: np.ndarray) -> int:
+    """Pixels that are not meshcat's blue background gradient (the robot is not blue-dominant)."""
+    r, g, b = img[..., 0], img[..., 1], img[..., 2]
+    mask = (b - np.maximum(r, g)) < 20
+    mask[:30] = False  # the controls banner
+    return int(mask.sum())
+
+
+@pytest.fixture(scope="module")
+def paper_result(tmp_path_factory):
+    out = tmp_path_factory.mktemp("run")
+    res = build_run("su2020_2dof", "paper-B", duration=3.0).simulate()
+    res.save(out)
+    return out
+
+
+@pytest.mark.browser
+def test_static_html_shows_the_robot_and_moves(paper_result, tmp_path):
+    html = write_html(SimulationResult.load(paper_result), tmp_path / "play.html")
+    empty = tmp_path / "empty.html"
+    import meshcat
+
+    vis = meshcat.Visualizer()
+    try:  # the same empty stage as the playback: grid hidden
+        vis["/Grid"].set_property("visible", False)
+        empty.write_text(vis.static_html())
+    finally:
+        vis.window.server_proc.kill()
+    base = foreground(screenshot(empty, tmp_path / "empty.png", 1500))
+    early = screenshot(html, tmp_path / "early.png", 300)
+    late = screenshot(html, tmp_path / "late.png", 2500)
+    assert foreground(early) > base + 2000, (foreground(early), base)
+    changed = int((np.abs(early - late).sum(axis=-1) > 30).sum())
+    assert changed > 2000, changed
+
+
+def test_the_html_is_self_contained(paper_result, tmp_path):
+    html = write_html(SimulationResult.load(paper_result), tmp_path / "p.html", fps=30)
+    text = html.read_text()
+    assert "<script" in text and "<script src=" not in text  # the viewer JS is embedded
+    assert 0.5e6 < html.stat().st_size < 5e6
+
+
+def test_animation_frames_sample_the_run_at_real_time(paper_result):
+    res = SimulationResult.load(paper_result)
+    idx = _frames(res, 30.0)
+    assert idx.size == 91  # 3 s at 30 fps, both ends
+    np.testing.assert_allclose(np.diff(res.t[idx]), 1 / 30, atol=1e-3)
+
+
+def test_links_without_visuals_are_drawn_as_shapes(paper_result):
+    scene = load_scene(SimulationResult.load(paper_result))
+    assert scene.source == "shapes"
+    names = [g.name for g in scene.visual.geometryObjects]
+    assert sum(n.startswith("link_") for n in names) == 2
+    assert sum(n.startswith("mass_") for n in names) == 2
+
+
+def test_panda_uses_its_meshes_with_the_fingers_locked(tmp_path):
+    res = build_run("panda", "generic", duration=0.05, bounds="auto").simulate()
+    scene = load_scene(res)
+    assert scene.source == "meshes" and scene.model.nv == 7
+    assert scene.visual.ngeoms >= 8
+
+
+def test_play_without_a_result_is_a_one_line_error(tmp_path, capsys):
+    assert main(["play", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "no result in" in err[0]
+
+
+def test_play_with_a_robot_that_cannot_be_found_is_a_one_line_error(paper_result, tmp_path,
+                                                                     capsys):
+    broken = tmp_path / "broken"
+    shutil.copytree(paper_result, broken)
+    doc = (broken / "result.json").read_text()
+    doc = doc.replace('"name": "su2020_2dof"', '"name": "gone"').replace(
+        '"source": "fixedtime-robot"', '"source": "path"')
+    doc = doc.replace(str(build_run("su2020_2dof").robot.urdf_path), "/nowhere/gone.urdf")
+    (broken / "result.json").write_text(doc)
+    assert main(["play", str(broken), "--html", str(tmp_path / "x.html")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "URDF file not found: /nowhere/gone.urdf" in err[0]
+
+
+def test_play_html_writes_the_file_and_reports_its_size(paper_result, tmp_path, capsys):
+    out = tmp_path / "p.html"
+    assert main(["play", str(paper_result), "--html", str(out)]) == 0
+    assert out.is_file() and "MB" in capsys.readouterr().out
+
+
+def test_live_playback_serves_on_localhost(paper_result, capsys):
+    assert main(["play", str(paper_result), "--seconds", "0.5"]) == 0
+    out = capsys.readouterr().out
+    assert "http://127.0.0.1:" in out
