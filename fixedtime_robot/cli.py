@@ -290,6 +290,30 @@ def cmd_play(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_campaign(args: argparse.Namespace) -> int:
+    """Settling time against initial error over many initial conditions, batched."""
+    from .campaign import run_campaign
+
+    def floats(text: str) -> list[float]:
+        try:
+            return [float(x) for x in text.split(",") if x.strip()]
+        except ValueError:
+            raise InvalidArgumentError(f"expected a comma list of numbers, got {text!r}") from None
+
+    res = run_campaign(
+        args.robot, controllers=[c.strip() for c in args.controllers.split(",") if c.strip()],
+        error_scales=floats(args.error_scales), samples=args.samples, scenario=args.scenario,
+        saturation={"both": (False, True), "off": (False,), "on": (True,)}[args.saturation],
+        duration=args.duration, hold=args.hold, dt=args.dt, chunk=args.chunk, seed=args.seed,
+        workers=args.workers, scheduler=args.scheduler, gains=_parse_gains(args.gain),
+        out=args.out, progress=not args.no_progress)
+    print((Path(args.out) / "campaign.md").read_text())
+    if res.T is not None:
+        print(f"Theorem 1: T = {res.T:.4g} s")
+    print("wrote " + ", ".join(str(p) for p in res.files))
+    return 0
+
+
 def _build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog=PROG, description="Fixed-time terminal sliding-mode "
                                 "control (Su, Zheng, Mercorelli 2020) for any URDF arm.")
@@ -369,6 +393,29 @@ def _build_parser() -> argparse.ArgumentParser:
                    "visual meshes, or simple shapes")
     s.add_argument("--seconds", type=float, help="stop serving after this long")
     s.set_defaults(func=cmd_play)
+
+    s = sub.add_parser("campaign", help="settling time against initial error (fixed time?)")
+    s.add_argument("robot", help="bundled name or URDF path")
+    s.add_argument("--controllers", default="fixed-tsmc,tsmc,ftsmc")
+    s.add_argument("--error-scales", default="0.01,0.1,1,10,100",
+                   help="||e(0)|| magnitudes [rad], comma list")
+    s.add_argument("--samples", type=int, default=200, help="initial conditions per scale")
+    s.add_argument("--scenario", help="reference, gains and bounds (default per robot)")
+    s.add_argument("--saturation", choices=("both", "off", "on"), default="both",
+                   help="off = no torque limits (Theorem 1's setting)")
+    s.add_argument("--duration", type=float, default=40.0, help="longest horizon [s]")
+    s.add_argument("--hold", type=float, default=2.0,
+                   help="end a batch once all have stayed settled this long [s]")
+    s.add_argument("--dt", type=float, default=1e-3)
+    s.add_argument("--chunk", type=int, default=2000, help="trajectories per batched task")
+    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--workers", type=int, help="local processes (default: CPU count)")
+    s.add_argument("--scheduler", metavar="ADDRESS",
+                   help="run on a Dask distributed scheduler, e.g. tcp://127.0.0.1:8786")
+    s.add_argument("--gain", action="append", metavar="NAME=VALUE")
+    s.add_argument("--out", default="results/campaign", help="output directory")
+    s.add_argument("--no-progress", action="store_true", help="no progress bar")
+    s.set_defaults(func=cmd_campaign)
 
     s = sub.add_parser("reproduce", help="the paper's runs A-E and X, figures and report")
     s.add_argument("--out", default="results/reproduction", help="output directory")

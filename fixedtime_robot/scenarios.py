@@ -206,7 +206,7 @@ def build_run(
     controller: str | None = None,
     *,
     gains: dict[str, Any] | None = None,
-    bounds: str | Bounds | os.PathLike[str] | None = None,
+    bounds: str | Bounds | dict[str, float] | os.PathLike[str] | None = None,
     dt: float = 1e-3,
     substeps: int = 1,
     duration: float | None = None,
@@ -226,7 +226,8 @@ def build_run(
         controller: controller name; default the scenario's first.
         gains: gain overrides for the controller.
         bounds: ``None`` (the paper's values on paper runs, estimated elsewhere), ``"paper"``,
-            ``"auto"`` (estimate now), a :class:`Bounds`, or a bounds JSON path.
+            ``"auto"`` (estimate now), a :class:`Bounds`, a dict of values (``m1, m2, b0, b1,
+            b2`` and optionally ``c``), or a bounds JSON path.
         dt: control period [s].
         substeps: RK4 steps per period.
         duration: final time [s]; default the scenario's.
@@ -279,7 +280,7 @@ def build_run(
 
     if bounds is None:
         bounds = "paper" if sc.bounds is not None else "auto"
-    if isinstance(bounds, Bounds):
+    if isinstance(bounds, (Bounds, dict)):
         b: Bounds | dict[str, float] = bounds
     elif bounds == "paper":
         if sc.bounds is None:

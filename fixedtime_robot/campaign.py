@@ -1,0 +1,374 @@
+r"""Check the fixed-time claim at scale: settling time against the size of the initial error.
+
+Theorem 1 bounds the convergence time of the Fixed TSMC by :math:`T = T_s + T_e` whatever the
+initial state; finite-time laws (the TSMC [17] and FTSMC [20]) settle later the larger the
+initial error. A campaign draws, at each magnitude ``scale`` of the initial error, random initial
+conditions :math:`q(0) = q_d(0) + \text{scale}\cdot u` (:math:`u` uniform on the unit sphere,
+:math:`\dot q(0) = \dot q_d(0)`), runs every controller on them in batches
+(:func:`~fixedtime_robot.batch.simulate_batch`), once without torque saturation (the theorem's
+setting) and once with it (practice), and measures the time to stay within
+:math:`\|e\| \le \delta`.
+
+A batch runs until every live trajectory has stayed within delta for ``hold`` seconds, or to
+``duration``; the settling time is the first time after which ||e|| <= delta holds to that end.
+A trajectory still outside at the end counts as *unsettled*; one that becomes non-finite, or
+whose error grows past ``10 (scale + 1)``, counts as *diverged*. Neither is ever counted as
+settled.
+
+Tasks run in local processes (``concurrent.futures``) or on a Dask cluster (``scheduler=``).
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import csv
+import json
+import os
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .batch import simulate_batch
+from .bounds import Bounds
+from .controllers.fixed_tsmc import FixedTSMC
+from .exceptions import InvalidArgumentError
+from .scenarios import build_run, default_scenario
+from .theory import convergence_time
+
+__all__ = ["CampaignResult", "run_campaign", "initial_conditions", "Cell"]
+
+
+@dataclass
+class Cell:
+    """The settling times of one controller at one scale, with or without saturation.
+
+    Attributes:
+        controller: registry name.
+        saturation: whether torque limits were applied.
+        scale: ||e(0)|| of every initial condition [rad].
+        settling: settling times [s] ``(N,)``, nan for unsettled or diverged.
+        diverged: ``(N,)`` mask.
+    """
+
+    controller: str
+    saturation: bool
+    scale: float
+    settling: np.ndarray
+    diverged: np.ndarray
+
+    @property
+    def samples(self) -> int:
+        return int(self.settling.size)
+
+    @property
+    def n_diverged(self) -> int:
+        return int(self.diverged.sum())
+
+    @property
+    def n_unsettled(self) -> int:
+        return int((np.isnan(self.settling) & ~self.diverged).sum())
+
+    @property
+    def settled(self) -> np.ndarray:
+        return self.settling[~np.isnan(self.settling)]
+
+    @property
+    def median(self) -> float:
+        s = self.settled
+        return float(np.median(s)) if s.size else float("nan")
+
+    @property
+    def max(self) -> float:
+        """Largest settling time; inf if any trajectory did not settle."""
+        if self.n_unsettled or self.n_diverged:
+            return float("inf")
+        return float(self.settling.max())
+
+
+@dataclass
+class CampaignResult:
+    """All cells of a campaign and what bounds them.
+
+    Attributes:
+        robot: robot name.
+        scenario: scenario name (the reference and the gains).
+        delta: the settling threshold [rad].
+        duration: horizon [s].
+        T: Theorem 1's bound for the Fixed TSMC [s] (None without one).
+        cells: the cells.
+        files: what was written.
+    """
+
+    robot: str
+    scenario: str
+    delta: float
+    duration: float
+    T: float | None
+    cells: list[Cell]
+    files: list[Path] = field(default_factory=list)
+
+    def cell(self, controller: str, scale: float, saturation: bool) -> Cell:
+        """The cell of one controller, scale and saturation setting."""
+        for c in self.cells:
+            if (c.controller, c.scale, c.saturation) == (controller, scale, saturation):
+                return c
+        raise KeyError((controller, scale, saturation))
+
+    def growth(self, controller: str, low: float, high: float, saturation: bool = False) -> float:
+        """Relative growth of the maximum settling time from scale ``low`` to ``high``."""
+        a, b = self.cell(controller, low, saturation).max, \
+            self.cell(controller, high, saturation).max
+        return float(b / a - 1.0)
+
+    def rows(self) -> list[dict[str, str]]:
+        """One formatted row per cell."""
+        out = []
+        for c in self.cells:
+            within = "-" if self.T is None or c.controller != "fixed-tsmc" else (
+                "yes" if c.max <= self.T else "NO")
+            out.append({
+                "controller": c.controller, "saturation": "on" if c.saturation else "off",
+                "||e(0)|| [rad]": f"{c.scale:g}", "samples": str(c.samples),
+                "median [s]": f"{c.median:.3f}",
+                "max [s]": "unsettled" if not np.isfinite(c.max) else f"{c.max:.3f}",
+                "unsettled": str(c.n_unsettled), "diverged": str(c.n_diverged),
+                "max <= T": within,
+            })
+        return out
+
+
+def initial_conditions(q_d0: np.ndarray, scale: float, samples: int,
+                       seed: int) -> np.ndarray:
+    """``q_d0 + scale * u`` with ``u`` uniform on the unit sphere, ``(samples, n)``."""
+    rng = np.random.default_rng(seed)
+    u = rng.normal(size=(samples, q_d0.size))
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    return q_d0 + scale * u
+
+
+def _task(spec: dict[str, Any]) -> dict[str, Any]:
+    """Run one chunk (picklable in, picklable out): used by processes and Dask workers."""
+    run = build_run(spec["robot"], spec["scenario"], spec["controller"], gains=spec["gains"],
+                    bounds=spec["bounds"], dt=spec["dt"], mass_scale=spec["mass_scale"])
+    q0 = np.asarray(spec["q0"])
+    ref0 = run.reference(0.0)
+    res = simulate_batch(run.robot, run.controller, run.reference, duration=spec["duration"],
+                         q0=q0, v0=np.broadcast_to(ref0.v, q0.shape), dt=spec["dt"],
+                         tau_max=None if spec["saturation"] else np.inf,
+                         disturbance=run.disturbance, error_bound=10.0 * (spec["scale"] + 1.0),
+                         eps=(spec["delta"],), threads=1, hold=spec["hold"])
+    return {"key": spec["key"], "settling": res.settling[:, 0], "diverged": res.diverged,
+            "t_end": res.t_end}
+
+
+def _executor_map(tasks: list[dict[str, Any]], workers: int, scheduler: str | None,
+                  progress: Callable[[int, int], None] | None) -> list[dict[str, Any]]:
+    done: list[dict[str, Any]] = []
+    if scheduler is not None:
+        from distributed import Client, as_completed
+
+        with Client(scheduler) as client:
+            futures = client.map(_task, tasks, pure=False)
+            for fut in as_completed(futures):
+                done.append(fut.result())
+                if progress:
+                    progress(len(done), len(tasks))
+        return done
+    if workers <= 1:
+        for t in tasks:
+            done.append(_task(t))
+            if progress:
+                progress(len(done), len(tasks))
+        return done
+    with cf.ProcessPoolExecutor(max_workers=workers) as pool:
+        futures = [pool.submit(_task, t) for t in tasks]
+        for fut in cf.as_completed(futures):
+            done.append(fut.result())
+            if progress:
+                progress(len(done), len(tasks))
+    return done
+
+
+def run_campaign(
+    robot: str = "su2020_2dof",
+    *,
+    controllers: Sequence[str] = ("fixed-tsmc", "tsmc", "ftsmc"),
+    error_scales: Sequence[float] = (0.01, 0.1, 1.0, 10.0, 100.0),
+    samples: int = 200,
+    scenario: str | None = None,
+    saturation: Sequence[bool] = (False, True),
+    duration: float = 40.0,
+    hold: float = 2.0,
+    dt: float = 1e-3,
+    chunk: int = 2000,
+    seed: int = 0,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    gains: dict[str, Any] | None = None,
+    out: str | os.PathLike[str] | None = None,
+    progress: bool | Callable[[int, int], None] = False,
+) -> CampaignResult:
+    """Settling time against initial error for several controllers.
+
+    Args:
+        robot: robot name or URDF path.
+        controllers: registry names.
+        error_scales: magnitudes ||e(0)|| [rad].
+        samples: initial conditions per scale (the same for every controller).
+        scenario: scenario (reference, gains, bounds); default ``paper-A`` on the paper's arm.
+        saturation: which settings to run: False = no torque limits (Theorem 1's setting).
+        duration: longest horizon [s].
+        hold: a batch ends early once all its live trajectories have stayed within delta for
+            this long [s]; settling is measured to that end.
+        dt: control period [s].
+        chunk: trajectories per batched task.
+        seed: seed of the initial conditions.
+        workers: local processes (default: CPU count); 1 runs in this process.
+        scheduler: a Dask scheduler address (``tcp://127.0.0.1:8786``); overrides ``workers``.
+        gains: gain overrides for every controller.
+        out: directory for the table, plot and raw times (None writes nothing).
+        progress: True for a tqdm bar, or a callback ``(done, total)``.
+
+    Returns:
+        The :class:`CampaignResult`.
+
+    Raises:
+        InvalidArgumentError: empty lists or bad sizes.
+    """
+    if not controllers or not error_scales:
+        raise InvalidArgumentError("give at least one controller and one error scale")
+    if samples < 1 or chunk < 1:
+        raise InvalidArgumentError(f"samples and chunk must be >= 1, got {samples}, {chunk}")
+    if any(s <= 0 for s in error_scales):
+        raise InvalidArgumentError(f"error scales must be > 0, got {list(error_scales)}")
+    name = str(robot)
+    scenario = scenario or default_scenario(name)
+    probe = build_run(robot, scenario, controllers[0], gains=gains, dt=dt)
+    bounds: Any = probe.bounds if isinstance(probe.bounds, Bounds) else "paper"
+    delta = 0.01
+    T = None
+    fixed = build_run(probe.robot, scenario, "fixed-tsmc", gains=gains, bounds=probe.bounds,
+                      dt=dt).controller if "fixed-tsmc" in controllers else None
+    if isinstance(fixed, FixedTSMC):
+        delta = fixed.delta
+        T = convergence_time(n=fixed.n, k=fixed.k, r=fixed.r, K0=fixed.K0, K1=fixed.K1,
+                             K2=fixed.K2, alpha=fixed.alpha, beta=fixed.beta, m1=fixed.m1,
+                             m2=fixed.m2, D=fixed.D).T
+    q_d0 = probe.reference(0.0).q
+    tasks = []
+    for si, scale in enumerate(error_scales):
+        q0 = initial_conditions(q_d0, float(scale), samples, seed + si)
+        for c in controllers:
+            for sat in saturation:
+                for start in range(0, samples, chunk):
+                    tasks.append({
+                        "key": (c, float(scale), bool(sat), start), "robot": probe.robot.name
+                        if probe.robot.source != "path" else str(probe.robot.urdf_path),
+                        "scenario": scenario, "controller": c, "gains": gains,
+                        "bounds": bounds, "dt": dt, "mass_scale": None,
+                        "q0": q0[start:start + chunk], "duration": duration,
+                        "saturation": bool(sat), "scale": float(scale), "delta": delta,
+                        "hold": hold})
+    bar = None
+    callback: Callable[[int, int], None] | None = None
+    if progress is True:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(tasks), desc=f"campaign {probe.robot.name}", unit="task")
+
+        def callback(done: int, total: int) -> None:
+            bar.update(1)
+    elif callable(progress):
+        callback = progress
+    try:
+        parts = _executor_map(tasks, workers or os.cpu_count() or 1, scheduler, callback)
+    finally:
+        if bar is not None:
+            bar.close()
+    grouped: dict[tuple[str, float, bool], list[tuple[int, dict[str, Any]]]] = {}
+    for p in parts:
+        c, scale, sat, start = p["key"]
+        grouped.setdefault((c, scale, sat), []).append((start, p))
+    cells = []
+    for c in controllers:
+        for sat in saturation:
+            for scale in error_scales:
+                chunks = [p for _, p in sorted(grouped[(c, float(scale), bool(sat))],
+                                               key=lambda x: x[0])]
+                cells.append(Cell(c, bool(sat), float(scale),
+                                  np.concatenate([p["settling"] for p in chunks]),
+                                  np.concatenate([p["diverged"] for p in chunks])))
+    result = CampaignResult(probe.robot.name, scenario, delta, duration, T, cells)
+    if out is not None:
+        result.files = write_campaign(result, Path(out))
+    return result
+
+
+COLUMNS = ("controller", "saturation", "||e(0)|| [rad]", "samples", "median [s]", "max [s]",
+           "unsettled", "diverged", "max <= T")
+
+
+def write_campaign(result: CampaignResult, out: Path) -> list[Path]:
+    """Write ``campaign.md``, ``campaign.csv``, ``settling.png`` and ``settling.npz``."""
+    from .comparison import escape
+
+    out.mkdir(parents=True, exist_ok=True)
+    rows = result.rows()
+    head = "| " + " | ".join(escape(c) for c in COLUMNS) + " |\n|" + "---|" * len(COLUMNS)
+    body = "\n".join("| " + " | ".join(escape(r[c]) for c in COLUMNS) + " |" for r in rows)
+    T = "none" if result.T is None else f"{result.T:.3f} s"
+    md = out / "campaign.md"
+    md.write_text(f"# Campaign: {result.robot} / {result.scenario}\n\nsettling to ||e|| <= "
+                  f"{result.delta:g} within {result.duration:g} s; Theorem 1: T = {T}\n\n"
+                  f"{head}\n{body}\n")
+    csv_path = out / "campaign.csv"
+    with csv_path.open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(COLUMNS))
+        w.writeheader()
+        w.writerows(rows)
+    npz = out / "settling.npz"
+    np.savez_compressed(npz, **{f"{c.controller}|{c.scale:g}|{int(c.saturation)}": c.settling
+                                for c in result.cells})
+    (out / "campaign.json").write_text(json.dumps(
+        {"robot": result.robot, "scenario": result.scenario, "delta": result.delta,
+         "duration": result.duration, "T": result.T}, indent=2) + "\n")
+    return [md, csv_path, plot_campaign(result, out / "settling.png"), npz,
+            out / "campaign.json"]
+
+
+def plot_campaign(result: CampaignResult, path: Path) -> Path:
+    """Median and maximum settling time against ||e(0)||, one panel per saturation setting."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    sats = sorted({c.saturation for c in result.cells})
+    fig, axes = plt.subplots(1, len(sats), figsize=(6 * len(sats), 4), squeeze=False,
+                             sharey=True)
+    for ax, sat in zip(axes[0], sats):
+        for ctrl in dict.fromkeys(c.controller for c in result.cells):
+            cells = [c for c in result.cells if c.controller == ctrl and c.saturation == sat]
+            x = [c.scale for c in cells]
+            line, = ax.semilogx(x, [c.max if np.isfinite(c.max) else np.nan for c in cells],
+                                "o-", label=f"{ctrl} max")
+            ax.semilogx(x, [c.median for c in cells], "s--", color=line.get_color(), alpha=0.6,
+                        label=f"{ctrl} median")
+            bad = [c for c in cells if not np.isfinite(c.max)]
+            for c in bad:
+                ax.annotate(f"{c.n_unsettled + c.n_diverged} not settled", (c.scale, 0),
+                            fontsize=7, color=line.get_color())
+        if result.T is not None:
+            ax.axhline(result.T, color="k", ls=":", label=f"Theorem 1 T = {result.T:.1f} s")
+        ax.set_xlabel("||e(0)|| [rad]")
+        ax.set_title("with torque saturation" if sat else "without saturation (Theorem 1)")
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0, 0].set_ylabel(f"time to ||e|| <= {result.delta:g} [s]")
+    axes[0, -1].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path

@@ -1,0 +1,123 @@
+"""The batched simulator and the fixed-time campaign."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from fixedtime_robot.batch import BatchResult, simulate_batch
+from fixedtime_robot.campaign import initial_conditions, run_campaign
+from fixedtime_robot.cli import main
+from fixedtime_robot.controllers import CONTROLLERS
+from fixedtime_robot.scenarios import build_run
+from fixedtime_robot.simulator import simulate
+
+
+@pytest.mark.parametrize("name", sorted(CONTROLLERS))
+def test_the_batch_equals_the_single_simulator_to_1e_9(name, rng):
+    run = build_run("su2020_2dof", "paper-C", name, duration=1.0)  # continuous, with d1
+    q0 = run.q0 + rng.normal(size=(4, 2)) * 0.5
+    batch = simulate_batch(run.robot, run.controller, run.reference, duration=1.0, q0=q0,
+                           disturbance=run.disturbance, record=True, substeps=2)
+    for i in range(4):
+        one = simulate(run.robot, run.controller, run.reference, duration=1.0, q0=q0[i],
+                       disturbance=run.disturbance, substeps=2)
+        np.testing.assert_allclose(batch.q[:, i], one.q, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(batch.tau[:, i], one.tau, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(batch.settling[i, 0], one.metrics.settling[1e-2], atol=1e-12)
+        assert batch.saturated[i] == int(np.any(np.abs(one.tau_cmd) > one.tau_max, 1).sum())
+
+
+def test_a_diverging_trajectory_is_frozen_and_never_counted_as_settled(rng):
+    run = build_run("su2020_2dof", "paper-A", "fixed-tsmc")
+    q0 = initial_conditions(run.reference(0.0).q, 1.0, 3, 0)
+    q0 = np.vstack([q0, run.reference(0.0).q + [400.0, -400.0]])  # past the hold's stability
+    res = simulate_batch(run.robot, run.controller, run.reference, duration=3.0, q0=q0,
+                         tau_max=np.inf, error_bound=5000.0)
+    assert res.diverged.tolist() == [False, False, False, True]
+    assert np.isnan(res.settling[3, 0]) and np.isfinite(res.diverged_at[3])
+    assert np.all(res.settling[:3, 0] < 1.5)
+
+
+def test_batch_results_save_and_load(tmp_path, rng):
+    run = build_run("su2020_2dof", "paper-B", duration=0.5)
+    res = simulate_batch(run.robot, run.controller, run.reference, duration=0.5,
+                         q0=run.q0 + rng.normal(size=(3, 2)) * 0.1)
+    back = BatchResult.load(res.save(tmp_path / "b.npz"))
+    np.testing.assert_array_equal(back.settling, res.settling)
+    assert back.t_end == res.t_end and back.q is None
+
+
+def test_hold_ends_the_batch_early_without_changing_the_settling_times(rng):
+    run = build_run("su2020_2dof", "paper-A")
+    q0 = initial_conditions(run.reference(0.0).q, 1.0, 8, 3)
+    full = simulate_batch(run.robot, run.controller, run.reference, duration=5.0, q0=q0)
+    early = simulate_batch(run.robot, run.controller, run.reference, duration=5.0, q0=q0,
+                           hold=1.0)
+    assert early.t_end < full.t_end
+    np.testing.assert_array_equal(early.settling, full.settling)
+
+
+@pytest.fixture(scope="module")
+def campaign():
+    return run_campaign("su2020_2dof", controllers=("fixed-tsmc", "tsmc", "ftsmc"),
+                        error_scales=(0.01, 0.1, 1.0, 10.0, 100.0), samples=24,
+                        saturation=(False,), workers=2, chunk=12, seed=7)
+
+
+def test_fixed_tsmc_never_exceeds_theorem_1_over_four_decades(campaign):
+    cells = [c for c in campaign.cells if c.controller == "fixed-tsmc"]
+    assert max(c.scale for c in cells) / min(c.scale for c in cells) >= 1e4
+    assert campaign.T == pytest.approx(28.32, abs=0.01)
+    for c in cells:
+        assert c.n_diverged == 0 and c.n_unsettled == 0
+        assert c.max <= campaign.T
+
+
+def test_fixed_tsmc_settling_levels_off_while_finite_time_laws_grow(campaign):
+    fixed = campaign.growth("fixed-tsmc", 10.0, 100.0)
+    assert fixed < 0.10
+    assert campaign.growth("tsmc", 10.0, 100.0) > 0.5  # measured +150%
+    assert campaign.growth("ftsmc", 10.0, 100.0) > 0.2  # measured +33%
+    # reference values of an independent implementation: 1.05 s, 1.77 s, 1.87 s
+    assert campaign.cell("fixed-tsmc", 1.0, False).max == pytest.approx(1.05, abs=0.05)
+    assert campaign.cell("fixed-tsmc", 100.0, False).max == pytest.approx(1.87, abs=0.1)
+
+
+def test_a_campaign_past_the_holds_stability_reports_divergence():
+    res = run_campaign("su2020_2dof", controllers=("fixed-tsmc",), error_scales=(1000.0,),
+                       samples=6, saturation=(False,), workers=1, duration=3.0)
+    cell = res.cell("fixed-tsmc", 1000.0, False)
+    assert cell.n_diverged + cell.n_unsettled == 6
+    assert not np.isfinite(cell.max) and np.all(np.isnan(cell.settling))
+    assert "NO" in res.rows()[0]["max <= T"]
+
+
+def test_a_small_campaign_runs_on_a_real_dask_local_cluster(tmp_path):
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  host="127.0.0.1", dashboard_address=None) as cluster:
+        res = run_campaign("su2020_2dof", controllers=("fixed-tsmc",), error_scales=(0.1, 1.0),
+                           samples=8, chunk=4, saturation=(False,),
+                           scheduler=cluster.scheduler_address, seed=1)
+    local = run_campaign("su2020_2dof", controllers=("fixed-tsmc",), error_scales=(0.1, 1.0),
+                         samples=8, chunk=4, saturation=(False,), workers=1, seed=1)
+    for a, b in zip(res.cells, local.cells):
+        np.testing.assert_array_equal(a.settling, b.settling)
+
+
+def test_campaign_cli_writes_table_plot_and_raw_times(tmp_path, capsys):
+    code = main(["campaign", "su2020_2dof", "--controllers", "fixed-tsmc", "--error-scales",
+                 "0.1,10", "--samples", "4", "--saturation", "off", "--workers", "1",
+                 "--no-progress", "--out", str(tmp_path)])
+    assert code == 0
+    for name in ("campaign.md", "campaign.csv", "settling.png", "settling.npz"):
+        assert (tmp_path / name).is_file()
+    assert "Theorem 1: T = 28.32 s" in capsys.readouterr().out
+
+
+def test_campaign_progress_is_reported():
+    seen = []
+    run_campaign("su2020_2dof", controllers=("fixed-tsmc",), error_scales=(0.1,), samples=4,
+                 chunk=2, saturation=(False,), workers=1, progress=lambda d, t: seen.append(d))
+    assert seen == [1, 2]
