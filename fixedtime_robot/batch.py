@@ -25,7 +25,7 @@ from .disturbances import Disturbance
 from .dynamics import Dynamics
 from .exceptions import InvalidArgumentError
 from .robots import Robot
-from .simulator import check_timing
+from .simulator import check_timing, rk4_hold, torque_limits
 from .trajectories import Trajectory
 
 __all__ = ["BatchResult", "simulate_batch"]
@@ -134,7 +134,7 @@ def simulate_batch(
     Raises:
         InvalidArgumentError: bad shapes or timing.
     """
-    dyn = Dynamics(plant.model if isinstance(plant, Robot) else plant.model, threads=threads)
+    dyn = Dynamics(plant.model, threads=threads)
     n = dyn.n
     N = check_timing(duration, dt, substeps)
     q = np.array(q0, dtype=float)
@@ -142,10 +142,7 @@ def simulate_batch(
         raise InvalidArgumentError(f"q0 must have shape (B, {n}), got {q.shape}")
     B = q.shape[0]
     v = np.zeros_like(q) if v0 is None else np.array(v0, dtype=float).reshape(B, n)
-    if tau_max is None:
-        lim = plant.effort_limit if isinstance(plant, Robot) else np.full(n, np.inf)
-    else:
-        lim = np.broadcast_to(np.asarray(tau_max, dtype=float), (n,)).copy()
+    lim = torque_limits(plant, tau_max, n)
     bound = np.broadcast_to(np.asarray(error_bound, dtype=float), (B,)).copy()
     eps_a = np.asarray(eps, dtype=float)
     t = np.arange(N) * dt
@@ -189,22 +186,8 @@ def simulate_batch(
                 np.all(last_out[idx] <= k - int(round(hold / dt))):
             N = k + 1  # every live trajectory has been inside for `hold`: stop here
             break
-        q_new, v_new = qa, va
-        for j in range(substeps):
-            if disturbance is None:
-                u0 = u1 = u2 = tau
-            else:
-                dk = d_all[k]
-                u0, u1, u2 = tau - dk[2 * j], tau - dk[2 * j + 1], tau - dk[2 * j + 2]
-            a1 = fwd(q_new, v_new, u0)
-            q2, v2 = q_new + 0.5 * h * v_new, v_new + 0.5 * h * a1
-            a2 = fwd(q2, v2, u1)
-            q3, v3 = q_new + 0.5 * h * v2, v_new + 0.5 * h * a2
-            a3 = fwd(q3, v3, u1)
-            q4, v4 = q_new + h * v3, v_new + h * a3
-            a4 = fwd(q4, v4, u2)
-            q_new = q_new + h / 6.0 * (v_new + 2 * v2 + 2 * v3 + v4)
-            v_new = v_new + h / 6.0 * (a1 + 2 * a2 + 2 * a3 + a4)
+        q_new, v_new = rk4_hold(fwd, qa, va, tau, h, substeps,
+                                None if disturbance is None else d_all[k])
         ok = np.all(np.isfinite(q_new), axis=1) & np.all(np.isfinite(v_new), axis=1)
         ok &= np.linalg.norm(q_new - ref_all.q[k + 1], axis=1) <= bound[idx]
         q[idx[ok]], v[idx[ok]] = q_new[ok], v_new[ok]

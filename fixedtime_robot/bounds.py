@@ -72,6 +72,7 @@ from scipy.stats import qmc
 from .dynamics import Dynamics
 from .exceptions import InvalidArgumentError, InvalidBoundError, ResultNotFoundError
 from .robots import Robot
+from .serialization import to_jsonable
 
 __all__ = ["Bounds", "estimate_bounds", "verify_bounds", "choose_preconditioner",
            "sample_inverse_inertia", "InertiaSpread", "inertia_spread"]
@@ -152,7 +153,7 @@ class Bounds:
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dictionary."""
-        return _plain(asdict(self))
+        return to_jsonable(asdict(self))
 
     def save(self, path: str | os.PathLike[str]) -> Path:
         """Write the bounds as JSON.
@@ -213,6 +214,13 @@ class Bounds:
         for name, val, raw, note in rows:
             raw_s = f"{raw:12.6g}" if raw is not None else f"{'':>12}"
             lines.append(f"{name:<12} {val:12.6g} {raw_s}  {note}")
+        for key in ("b0_gravity", "b2"):
+            series = self.diagnostics.get("running_max", {}).get(key, [])
+            if series:
+                picks = [series[0], series[len(series) // 2], series[-1]]
+                lines.append(f"running max of {key}: " + ", ".join(
+                    f"{v:.6g} at {c} samples" for c, v in picks)
+                    + f"; refinement x{self.diagnostics['refine_gain'].get(key, 1.0):.4f}")
         ho = self.diagnostics.get("holdout", {})
         lines.append(
             f"mode {self.mode}, {self.samples} samples, seed {self.seed}, margin "
@@ -220,20 +228,6 @@ class Bounds:
             f"{ho.get('violations_total', 'n/a')} violations"
         )
         return "\n".join(lines)
-
-
-def _plain(x: Any) -> Any:
-    if isinstance(x, dict):
-        return {str(k): _plain(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_plain(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return _plain(x.tolist())
-    if isinstance(x, (np.floating, float)):
-        return float(x) if np.isfinite(x) else None
-    if isinstance(x, np.integer):
-        return int(x)
-    return x
 
 
 # ---------------------------------------------------------------------------- the plant family

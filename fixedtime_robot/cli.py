@@ -235,6 +235,9 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         written.append(write_html(result, out / "playback.html"))
     print(f"{run.robot.name} / {scenario} / {run.controller.name} ({run.robot.n} DOF, "
           f"dt = {run.dt:g} s)")
+    arm = run.robot.armature
+    print(f"rotor inertia: {np.round(arm, 6).tolist()} kg m^2 ({run.robot.armature_source}); "
+          f"nominal model: {run.meta['nominal']}")
     print(_summary(result))
     print("wrote " + ", ".join(str(p) for p in written))
     return 0 if result.ok else 1
@@ -314,10 +317,17 @@ def cmd_campaign(args: argparse.Namespace) -> int:
     return 0
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse, with usage errors on one line (exit code 2)."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.exit(2, f"{PROG}: error: {message} (see `{self.prog} --help`)\n")
+
+
 def _build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog=PROG, description="Fixed-time terminal sliding-mode "
-                                "control (Su, Zheng, Mercorelli 2020) for any URDF arm.")
-    sub = p.add_subparsers(dest="command", required=True)
+    p = _Parser(prog=PROG, description="Fixed-time terminal sliding-mode "
+                "control (Su, Zheng, Mercorelli 2020) for any URDF arm.")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     s = sub.add_parser("robots", help="list the bundled robots")
     s.set_defaults(func=cmd_robots)
@@ -443,6 +453,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"{PROG}: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # e.g. piped into `head`: the reader left, nothing to report
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
 
 
 if __name__ == "__main__":

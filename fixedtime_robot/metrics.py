@@ -18,6 +18,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .serialization import to_jsonable
+
 __all__ = ["Metrics", "settling_time", "chattering_index", "compute_metrics", "DEFAULT_EPS"]
 
 DEFAULT_EPS: tuple[float, ...] = (1e-1, 1e-2, 1e-3)
@@ -94,7 +96,7 @@ class Metrics:
         """JSON-ready (nan becomes None, keys of ``settling`` become strings)."""
         d = asdict(self)
         d["settling"] = {f"{k:g}": (None if np.isnan(v) else v) for k, v in self.settling.items()}
-        return _clean(d)
+        return to_jsonable(d)
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> Metrics:
@@ -105,18 +107,6 @@ class Metrics:
         for key in ("rms_after", "max_after", "final_error"):
             d[key] = np.nan if d[key] is None else d[key]
         return cls(**d)
-
-
-def _clean(x: Any) -> Any:
-    if isinstance(x, dict):
-        return {k: _clean(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_clean(v) for v in x]
-    if isinstance(x, (float, np.floating)):
-        return None if not np.isfinite(x) else float(x)
-    if isinstance(x, np.integer):
-        return int(x)
-    return x
 
 
 def compute_metrics(

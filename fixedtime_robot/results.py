@@ -20,6 +20,7 @@ from numpy.typing import NDArray
 
 from .exceptions import ResultNotFoundError
 from .metrics import Metrics, compute_metrics
+from .serialization import to_jsonable
 
 __all__ = ["SimulationResult", "package_versions", "ARRAYS"]
 
@@ -105,7 +106,7 @@ class SimulationResult:
                             **{k: getattr(self, k) for k in ARRAYS})
         doc = {"status": self.status, "message": self.message, "samples": int(self.t.size),
                **self.meta, "metrics": self.metrics.to_dict(), "versions": package_versions()}
-        (out / JSON).write_text(json.dumps(_jsonable(doc), indent=2) + "\n")
+        (out / JSON).write_text(json.dumps(to_jsonable(doc), indent=2) + "\n")
         return out
 
     @classmethod
@@ -138,18 +139,3 @@ class SimulationResult:
             doc.pop(key, None)
         return cls(**arrays, status=status, message=message, meta=doc)
 
-
-def _jsonable(x: Any) -> Any:
-    if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return _jsonable(x.tolist())
-    if isinstance(x, (float, np.floating)):
-        return float(x) if np.isfinite(x) else None
-    if isinstance(x, np.integer):
-        return int(x)
-    if isinstance(x, np.bool_):
-        return bool(x)
-    return x

@@ -16,10 +16,11 @@ far are kept and the result says why it stopped.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 
 from .controllers.base import Controller
 from .disturbances import Disturbance
@@ -29,7 +30,9 @@ from .results import SimulationResult
 from .robots import Robot
 from .trajectories import Reference, Trajectory
 
-__all__ = ["simulate", "check_timing"]
+__all__ = ["simulate", "check_timing", "rk4_hold", "torque_limits"]
+
+Array = NDArray[np.float64]
 
 
 def check_timing(duration: float, dt: float, substeps: int) -> int:
@@ -45,6 +48,54 @@ def check_timing(duration: float, dt: float, substeps: int) -> int:
     if int(substeps) != substeps or substeps < 1:
         raise InvalidArgumentError(f"substeps must be an integer >= 1, got {substeps}")
     return int(round(duration / dt)) + 1
+
+
+def torque_limits(plant: Robot | Dynamics, tau_max: ArrayLike | None, n: int) -> Array:
+    """The saturation limits [N m], ``(n,)``: given, or the URDF's effort limits.
+
+    Raises:
+        InvalidArgumentError: a limit that is not > 0.
+    """
+    if tau_max is None:
+        lim = plant.effort_limit if isinstance(plant, Robot) else np.full(n, np.inf)
+    else:
+        lim = np.broadcast_to(np.asarray(tau_max, dtype=float), (n,)).copy()
+    if np.any(lim <= 0):
+        raise InvalidArgumentError(f"torque limits must be > 0, got {lim.tolist()}")
+    return lim
+
+
+def rk4_hold(fwd: Callable[[Array, Array, Array], Array], q: Array, v: Array, tau: Array,
+             h: float, substeps: int, d: Array | None = None) -> tuple[Array, Array]:
+    r"""Integrate :math:`\ddot q = f(q, \dot q, \tau - d(t))` over one held period by RK4.
+
+    Args:
+        fwd: forward dynamics ``(q, v, tau) -> a`` (single or batched shapes).
+        q: positions ``(n,)`` or ``(B, n)``.
+        v: velocities, same shape.
+        tau: the held torque, same shape (or broadcastable).
+        h: RK4 step [s] (the period over ``substeps``).
+        substeps: RK4 steps in the period.
+        d: disturbance at the stage times ``t_k + j h / 2``, ``(2 substeps + 1, n)``, or None.
+
+    Returns:
+        ``(q, v)`` at the end of the period.
+    """
+    for j in range(substeps):
+        if d is None:
+            u0 = u1 = u2 = tau
+        else:
+            u0, u1, u2 = tau - d[2 * j], tau - d[2 * j + 1], tau - d[2 * j + 2]
+        a1 = fwd(q, v, u0)
+        q2, v2 = q + 0.5 * h * v, v + 0.5 * h * a1
+        a2 = fwd(q2, v2, u1)
+        q3, v3 = q + 0.5 * h * v2, v + 0.5 * h * a2
+        a3 = fwd(q3, v3, u1)
+        q4, v4 = q + h * v3, v + h * a3
+        a4 = fwd(q4, v4, u2)
+        q = q + h / 6.0 * (v + 2 * v2 + 2 * v3 + v4)
+        v = v + h / 6.0 * (a1 + 2 * a2 + 2 * a3 + a4)
+    return q, v
 
 
 def simulate(
@@ -88,12 +139,7 @@ def simulate(
     dyn = plant if isinstance(plant, Dynamics) else Dynamics(plant.model)
     n = dyn.n
     N = check_timing(duration, dt, substeps)
-    if tau_max is None:
-        lim = plant.effort_limit if isinstance(plant, Robot) else np.full(n, np.inf)
-    else:
-        lim = np.broadcast_to(np.asarray(tau_max, dtype=float), (n,)).copy()
-    if np.any(lim <= 0):
-        raise InvalidArgumentError(f"torque limits must be > 0, got {lim.tolist()}")
+    lim = torque_limits(plant, tau_max, n)
     q = np.array(q0, dtype=float).reshape(-1)
     v = np.zeros(n) if v0 is None else np.array(v0, dtype=float).reshape(-1)
     if q.shape != (n,) or v.shape != (n,):
@@ -125,21 +171,7 @@ def simulate(
             break
         if k == N - 1:
             break
-        for j in range(substeps):
-            if disturbance is None:
-                u0 = u1 = u2 = tau
-            else:
-                dk = d_all[k]
-                u0, u1, u2 = tau - dk[2 * j], tau - dk[2 * j + 1], tau - dk[2 * j + 2]
-            a1 = fwd(q, v, u0)
-            q2, v2 = q + 0.5 * h * v, v + 0.5 * h * a1
-            a2 = fwd(q2, v2, u1)
-            q3, v3 = q + 0.5 * h * v2, v + 0.5 * h * a2
-            a3 = fwd(q3, v3, u1)
-            q4, v4 = q + h * v3, v + h * a3
-            a4 = fwd(q4, v4, u2)
-            q = q + h / 6.0 * (v + 2 * v2 + 2 * v3 + v4)
-            v = v + h / 6.0 * (a1 + 2 * a2 + 2 * a3 + a4)
+        q, v = rk4_hold(fwd, q, v, tau, h, substeps, None if disturbance is None else d_all[k])
         if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
             status, last = "diverged", k
             message = (f"the state became non-finite between t = {t[k]:.4g} and "

@@ -1,4 +1,4 @@
-"""Check the fixed-time claim on the paper's arm over 10^4 initial conditions; write docs/fixed_time.md."""
+"""Check the fixed-time claim on the paper's arm over 10^4 initial conditions."""
 
 from __future__ import annotations
 

@@ -110,3 +110,11 @@ def test_info_reports_rotor_inertia_source_and_both_cs(capsys):
     assert "rotor inertia (armature) source: urdf" in out
     assert "c (scalar M0):   0.3778" in out
     assert "c (diagonal D)" in out
+
+
+def test_a_usage_error_is_one_line_with_exit_code_2(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["simulate", "su2020_2dof", "--dt", "fast"])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "argument --dt: invalid float value: 'fast'" in err[0]

@@ -7,7 +7,7 @@ import pytest
 
 from fixedtime_robot.cli import main
 from fixedtime_robot.comparison import compare
-from fixedtime_robot.reproduction import check_claims, chattering_ratios, run_all
+from fixedtime_robot.reproduction import chattering_ratios, check_claims, run_all
 
 
 @pytest.fixture(scope="module")
@@ -27,7 +27,8 @@ def test_run_a_fixed_tsmc_reaches_1e_2_sooner_than_tsmc(runs):
 
 @pytest.mark.parametrize("run", ["C", "E"])
 def test_continuous_fixed_tsmc_settles_sooner_than_continuous_ftsmc(runs, run):
-    assert runs[run]["fixed-tsmc"].meta["gains"]["phi"] == runs[run]["ftsmc"].meta["gains"]["phi"] == 0.005
+    phis = [runs[run][c].meta["gains"]["phi"] for c in ("fixed-tsmc", "ftsmc")]
+    assert phis == [0.005, 0.005]
     assert t_settle(runs[run]["fixed-tsmc"]) < t_settle(runs[run]["ftsmc"])
 
 

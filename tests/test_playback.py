@@ -136,3 +136,10 @@ def test_live_playback_serves_on_localhost(paper_result, capsys):
     assert main(["play", str(paper_result), "--seconds", "0.5"]) == 0
     out = capsys.readouterr().out
     assert "http://127.0.0.1:" in out
+
+
+def test_simulate_html_writes_the_playback_beside_the_result(tmp_path):
+    assert main(["simulate", "su2020_2dof", "--scenario", "paper-B", "--duration", "1",
+                 "--no-plot", "--html", "--out", str(tmp_path)]) == 0
+    assert (tmp_path / "playback.html").stat().st_size > 0.5e6
+    assert (tmp_path / "result.npz").is_file()

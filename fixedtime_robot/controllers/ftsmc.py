@@ -4,7 +4,8 @@ r"""Nonsingular fast terminal sliding mode, the paper's [20], (70)-(71).
 
     s &= e + \operatorname{Sig}^{\Gamma_1}(e) + \operatorname{Sig}^{\Gamma_2}(\dot e)   && (71)\\
     \tau &= M_0(q)\ddot q_d + C_0\dot q + g_0 + u_0 + u_1\\
-    u_0 &= -M_0(q)\big[k_2 s + \Gamma_2^{-1}(I + \Gamma_1 \operatorname{diag}(|e_i|^{\Gamma_{1,i}-1}))
+    u_0 &= -M_0(q)\big[k_2 s + \Gamma_2^{-1}
+            (I + \Gamma_1 \operatorname{diag}(|e_i|^{\Gamma_{1,i}-1}))
             \operatorname{Sig}^{2-\Gamma_2}(\dot e)\big]                           && (70)
 
 and :math:`u_1` as (69) with this :math:`s`. :math:`\Gamma_1 > \Gamma_2`, :math:`1 < \Gamma_2 < 2`
