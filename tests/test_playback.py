@@ -143,3 +143,10 @@ def test_simulate_html_writes_the_playback_beside_the_result(tmp_path):
                  "--no-plot", "--html", "--out", str(tmp_path)]) == 0
     assert (tmp_path / "playback.html").stat().st_size > 0.5e6
     assert (tmp_path / "result.npz").is_file()
+
+
+def test_a_10_s_panda_playback_at_30_fps_is_at_most_20_mb(tmp_path):
+    res = build_run("panda", "generic", duration=10.0).simulate()
+    html = write_html(res, tmp_path / "panda.html", fps=30)
+    size = html.stat().st_size
+    assert 1e6 < size <= 20e6, size  # measured 2.85 MB with the collision meshes
