@@ -36,7 +36,6 @@ from .bounds import Bounds
 from .controllers.fixed_tsmc import FixedTSMC
 from .exceptions import InvalidArgumentError
 from .scenarios import build_run, default_scenario
-from .theory import convergence_time
 
 __all__ = ["CampaignResult", "run_campaign", "initial_conditions", "Cell"]
 
@@ -253,10 +252,7 @@ def run_campaign(
     fixed = build_run(probe.robot, scenario, "fixed-tsmc", gains=gains, bounds=probe.bounds,
                       dt=dt).controller if "fixed-tsmc" in controllers else None
     if isinstance(fixed, FixedTSMC):
-        delta = fixed.delta
-        T = convergence_time(n=fixed.n, k=fixed.k, r=fixed.r, K0=fixed.K0, K1=fixed.K1,
-                             K2=fixed.K2, alpha=fixed.alpha, beta=fixed.beta, m1=fixed.m1,
-                             m2=fixed.m2, D=fixed.D).T
+        delta, T = fixed.delta, fixed.convergence_time().T
     q_d0 = probe.reference(0.0).q
     tasks = []
     for si, scale in enumerate(error_scales):

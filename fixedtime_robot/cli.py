@@ -188,13 +188,9 @@ def _summary(result: Any) -> str:
 
 def _theorem1(run: Any) -> dict[str, float] | None:
     from .controllers.fixed_tsmc import FixedTSMC
-    from .theory import convergence_time
 
     c = run.controller
-    if not isinstance(c, FixedTSMC):
-        return None
-    return convergence_time(n=c.n, k=c.k, r=c.r, K0=c.K0, K1=c.K1, K2=c.K2, alpha=c.alpha,
-                            beta=c.beta, m1=c.m1, m2=c.m2, D=c.D)._asdict()
+    return c.convergence_time()._asdict() if isinstance(c, FixedTSMC) else None
 
 
 def _build(args: argparse.Namespace, controller: str | None) -> Any:

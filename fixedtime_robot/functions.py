@@ -21,7 +21,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["s_alpha", "f_alpha", "sig", "h_beta"]
+__all__ = ["s_alpha", "f_alpha", "s_and_f_alpha", "sig", "h_beta"]
 
 
 def s_alpha(x: ArrayLike, alpha: float | ArrayLike, delta: float) -> NDArray[np.float64]:
@@ -62,6 +62,29 @@ def f_alpha(x: ArrayLike, alpha: float | ArrayLike, delta: float) -> NDArray[np.
     outer = alpha * np.power(np.maximum(ax, delta), np.asarray(alpha) - 1.0)
     inner = np.broadcast_to(np.power(delta, np.asarray(alpha) - 1.0), x.shape)
     return np.where(ax >= delta, outer, inner)
+
+
+def s_and_f_alpha(x: ArrayLike, alpha: float, delta: float
+                  ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    r""":math:`s_\alpha(x)` and :math:`f_\alpha(x)` of (13)-(16) in one pass (the controller's
+    hot path).
+
+    Args:
+        x: input, any shape.
+        alpha: exponent, 0 < alpha < 1 (scalar).
+        delta: width of the linear zone, 0 < delta <= 1.
+
+    Returns:
+        ``(s_alpha(x), f_alpha(x))``, each of the shape of ``x``.
+    """
+    x = np.asarray(x, dtype=float)
+    ax = np.abs(x)
+    outer = ax >= delta
+    slope = delta ** (alpha - 1.0)
+    p = np.power(np.maximum(ax, delta), alpha - 1.0)  # |x|^(alpha-1) outside, delta^.. inside
+    s = np.where(outer, p * x, slope * x)  # |x|^alpha sgn x = |x|^(alpha-1) x
+    f = np.where(outer, alpha * p, slope)
+    return s, f
 
 
 def sig(x: ArrayLike, beta: float | ArrayLike) -> NDArray[np.float64]:

@@ -165,14 +165,14 @@ def simulate(
         tau = np.clip(tau_cmd, -lim, lim)
         rec["q"][k], rec["v"][k], rec["tau_cmd"][k], rec["tau"][k] = q, v, tau_cmd, tau
         rec["s"][k] = controller.s
-        if not np.all(np.isfinite(tau_cmd)):
+        if not np.isfinite(tau_cmd.sum()):
             status, last = "diverged", k
             message = f"the controller returned a non-finite torque at t = {t[k]:.4g} s"
             break
         if k == N - 1:
             break
         q, v = rk4_hold(fwd, q, v, tau, h, substeps, None if disturbance is None else d_all[k])
-        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
+        if not np.isfinite(q.sum() + v.sum()):  # a nan or inf anywhere propagates
             status, last = "diverged", k
             message = (f"the state became non-finite between t = {t[k]:.4g} and "
                        f"{t[k + 1]:.4g} s; kept the {k + 1} samples before")

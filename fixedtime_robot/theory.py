@@ -24,8 +24,8 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .controllers.base import in_range, positive_diagonal
 from .exceptions import InvalidBoundError
+from .validation import in_range, positive_diagonal
 
 __all__ = ["ConvergenceTime", "convergence_time"]
 

@@ -9,8 +9,8 @@ from pathlib import Path
 import numpy as np
 
 from fixedtime_robot.bounds import inertia_spread
-from fixedtime_robot.cli import _theorem1
 from fixedtime_robot.comparison import escape
+from fixedtime_robot.controllers.fixed_tsmc import FixedTSMC
 from fixedtime_robot.robots import list_robots, load_robot
 from fixedtime_robot.scenarios import PAPER_ROBOT, build_run
 
@@ -34,7 +34,8 @@ def row(name: str, armature: float | None, controller: str) -> dict[str, str]:
     res = run.simulate()
     m = res.metrics
     spread = inertia_spread(robot, samples=1024)
-    t1 = _theorem1(run)
+    t1 = run.controller.convergence_time()._asdict() \
+        if isinstance(run.controller, FixedTSMC) else None
     sat_after = int((np.any(np.abs(res.tau_cmd) > res.tau_max, axis=1) & (res.t >= 1.0)).sum())
     ratio = max(m.peak_torque_ratio) if np.isfinite(res.tau_max).any() else None
     return {

@@ -71,3 +71,13 @@ def test_functions_act_elementwise_without_mutating_input():
     assert out.shape == x.shape
     np.testing.assert_array_equal(x, before)
     assert out[0, 2] == 0.0 and sig(0.0, 1.5) == 0.0
+
+
+@settings(max_examples=100, deadline=None)
+@given(x=st.lists(st.floats(-50, 50), min_size=1, max_size=8), alpha=alphas, delta=deltas)
+def test_the_one_pass_form_equals_s_alpha_and_f_alpha(x, alpha, delta):
+    from fixedtime_robot.functions import s_and_f_alpha
+
+    s, f = s_and_f_alpha(np.array(x), alpha, delta)
+    np.testing.assert_allclose(s, s_alpha(np.array(x), alpha, delta), rtol=1e-12, atol=1e-300)
+    np.testing.assert_allclose(f, f_alpha(np.array(x), alpha, delta), rtol=1e-12)

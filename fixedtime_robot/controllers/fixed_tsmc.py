@@ -38,7 +38,8 @@ from numpy.typing import ArrayLike
 
 from ..dynamics import Dynamics
 from ..exceptions import InvalidBoundError, InvalidGainError
-from ..functions import f_alpha, h_beta, s_alpha, sig
+from ..functions import s_alpha, s_and_f_alpha, sig
+from ..theory import ConvergenceTime, convergence_time
 from ..trajectories import Reference
 from . import register_controller
 from .base import Array, Controller, in_range, positive_diagonal, unit_direction
@@ -179,13 +180,15 @@ class FixedTSMC(Controller):
     def compute_torque(self, t: float, q: Array, v: Array, ref: Reference) -> Array:
         """The torque (21) = (22) + (23) + (24)/(60). See the class for arguments."""
         e, e_dot = self.errors(q, v, ref)
-        s = self.sliding_variable(e, e_dot)  # (..., n)
+        S, F = s_and_f_alpha(e, self.alpha, self.delta)  # S_alpha(e), diag of F_alpha(e)
+        abs_e_b1 = np.power(np.abs(e), self.beta - 1.0)  # diag of H_beta(e)
+        s = e_dot + self.K1 * S + self.K2 * abs_e_b1 * e  # (20)  # (..., n)
         tau0 = self.M0 * ref.a + self.nominal.nle(q, v)  # (22)  [N m]
-        gain = self.K1 * f_alpha(e, self.alpha, self.delta) \
-            + self.beta * self.K2 * h_beta(e, self.beta)
+        gain = self.K1 * F + self.beta * self.K2 * abs_e_b1
         tau1 = -self.K0 * sig(s, self.r) - self.M0 * gain * e_dot  # (23)
         v_sq = np.sum(v * v, axis=-1, keepdims=True)
-        tau01_W = np.linalg.norm((tau0 + tau1) / self._sqrtD, axis=-1, keepdims=True)
+        w = (tau0 + tau1) / self._sqrtD
+        tau01_W = np.sqrt(np.sum(w * w, axis=-1, keepdims=True))
         u = (self.k + self.b0 + self.b2 * v_sq + self.c * tau01_W) / (1.0 - self.c)  # (25)
         s_D = np.sqrt(np.sum(self.D * s * s, axis=-1, keepdims=True))
         if self.phi is None:
@@ -203,6 +206,12 @@ class FixedTSMC(Controller):
         self.s = s
         self.u = u
         return tau0 + tau1 + tau2
+
+    def convergence_time(self) -> ConvergenceTime:
+        """Theorem 1's bound T = Ts + Te (38)-(40) for these gains and bounds."""
+        return convergence_time(n=self.n, k=self.k, r=self.r, K0=self.K0, K1=self.K1,
+                                K2=self.K2, alpha=self.alpha, beta=self.beta, m1=self.m1,
+                                m2=self.m2, D=self.D)
 
     def diagnostics(self) -> dict[str, Any]:
         """The largest sampled-data layer gain dt (u/phi) m2 seen, and the auto layer's range."""
