@@ -157,12 +157,14 @@ def simulate(
     rec = {k: np.full((N, n), np.nan) for k in ("q", "v", "tau", "tau_cmd", "s")}
     controller.reset()
     fwd = dyn.forward_dynamics
+    neg_lim = -lim
+    check_error = bool(np.isfinite(error_bound))
     status, message, last = "completed", "", N - 1
     started = time.perf_counter()
     for k in range(N):
         rq, rv, ra = ref_all.q[k], ref_all.v[k], ref_all.a[k]
         tau_cmd = controller.compute_torque(t[k], q, v, Reference(rq, rv, ra))
-        tau = np.clip(tau_cmd, -lim, lim)
+        tau = np.minimum(np.maximum(tau_cmd, neg_lim), lim)  # saturation
         rec["q"][k], rec["v"][k], rec["tau_cmd"][k], rec["tau"][k] = q, v, tau_cmd, tau
         rec["s"][k] = controller.s
         if not np.isfinite(tau_cmd.sum()):
@@ -177,7 +179,7 @@ def simulate(
             message = (f"the state became non-finite between t = {t[k]:.4g} and "
                        f"{t[k + 1]:.4g} s; kept the {k + 1} samples before")
             break
-        err = float(np.linalg.norm(q - ref_all.q[k + 1]))
+        err = float(np.linalg.norm(q - ref_all.q[k + 1])) if check_error else 0.0
         if err > error_bound:
             status, last = "error-bound", k
             message = (f"||e|| = {err:.3g} exceeded the error bound {error_bound:g} at "
