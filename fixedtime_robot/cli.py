@@ -178,7 +178,10 @@ def _summary(result: Any) -> str:
     if "max_layer_gain" in diag:
         lines.append(f"boundary layer: max dt (u/phi) m2 = {diag['max_layer_gain']:.3g}"
                      + (f", auto phi in [{diag['phi_min_used']:.3g}, {diag['phi_max_used']:.3g}]"
-                        if "phi_min_used" in diag else ""))
+                        if "phi_min_used" in diag else "")
+                     + ("" if diag.get("layer_gain_stable", True) else
+                        " (past 2 at times: the held layer loop was unstable then; "
+                        "phi=auto keeps it at 0.8)"))
     if "theorem1" in result.meta:
         t1 = result.meta["theorem1"]
         lines.append(f"Theorem 1: T <= Ts + Te = {t1['Ts']:.3g} + {t1['Te']:.3g} = "
