@@ -315,7 +315,10 @@ def build_run(
 
     ref = sc.trajectory(plant)
     if ref.n != plant.n:
-        raise InvalidArgumentError(f"the reference has {ref.n} joints, {plant.name} has {plant.n}")
+        locked = f" after locking {', '.join(plant.locked_joints)}" if plant.locked_joints else ""
+        raise InvalidArgumentError(
+            f"scenario {scenario!r} has a {ref.n}-joint reference, {plant.name} has {plant.n} "
+            f"movable joints{locked}; use --scenario generic")
     if q0 is not None:
         q_init = np.asarray(q0, dtype=float).reshape(-1)
     elif sc.q0 is not None:
