@@ -4,6 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import settings
+
+# Seed every generator: hypothesis draws the same examples on every run.
+settings.register_profile("seeded", derandomize=True)
+settings.load_profile("seeded")
 
 from fixedtime_robot.dynamics import Dynamics
 from fixedtime_robot.robots import load_robot
