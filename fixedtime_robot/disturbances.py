@@ -13,7 +13,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .exceptions import InvalidArgumentError
 
-__all__ = ["Disturbance", "PaperD1", "NoDisturbance", "disturbance_from_dict"]
+__all__ = ["Disturbance", "PaperD1", "disturbance_from_dict"]
 
 
 class Disturbance:
@@ -34,9 +34,6 @@ class Disturbance:
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready description."""
         return {"type": "none", "n": self.n}
-
-
-NoDisturbance = Disturbance
 
 
 class PaperD1(Disturbance):
