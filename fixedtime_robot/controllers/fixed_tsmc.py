@@ -38,7 +38,7 @@ from numpy.typing import ArrayLike
 
 from ..dynamics import Dynamics
 from ..exceptions import InvalidBoundError, InvalidGainError
-from ..functions import s_alpha, s_and_f_alpha, sig
+from ..functions import s_and_f_alpha, sig
 from ..theory import ConvergenceTime, convergence_time
 from ..trajectories import Reference
 from . import register_controller
@@ -173,16 +173,12 @@ class FixedTSMC(Controller):
                      b2=self.b2, c=self.c, D=self.D, phi=self.phi, dt=self.dt,
                      kappa=self.kappa, phi_min=self.phi_min)
 
-    def sliding_variable(self, e: Array, e_dot: Array) -> Array:
-        r""":math:`s = \dot e + K_1 S_\alpha(e) + K_2\operatorname{Sig}^\beta(e)` (20)."""
-        return e_dot + self.K1 * s_alpha(e, self.alpha, self.delta) + self.K2 * sig(e, self.beta)
-
     def compute_torque(self, t: float, q: Array, v: Array, ref: Reference) -> Array:
         """The torque (21) = (22) + (23) + (24)/(60). See the class for arguments."""
         e, e_dot = self.errors(q, v, ref)
         S, F = s_and_f_alpha(e, self.alpha, self.delta)  # S_alpha(e), diag of F_alpha(e)
         abs_e_b1 = np.power(np.abs(e), self.beta - 1.0)  # diag of H_beta(e)
-        s = e_dot + self.K1 * S + self.K2 * abs_e_b1 * e  # (20)  # (..., n)
+        s = e_dot + self.K1 * S + self.K2 * abs_e_b1 * e  # (20): K2 Sig^beta(e)  # (..., n)
         tau0 = self.M0 * ref.a + self.nominal.nle(q, v)  # (22)  [N m]
         gain = self.K1 * F + self.beta * self.K2 * abs_e_b1
         tau1 = -self.K0 * sig(s, self.r) - self.M0 * gain * e_dot  # (23)
