@@ -25,8 +25,8 @@ from .disturbances import Disturbance
 from .dynamics import Dynamics
 from .exceptions import InvalidArgumentError
 from .robots import Robot
-from .simulator import check_timing, rk4_hold, torque_limits
-from .trajectories import Trajectory
+from .simulator import check_timing, rk4_hold, stage_disturbances, torque_limits
+from .trajectories import Reference, Trajectory
 
 __all__ = ["BatchResult", "simulate_batch"]
 
@@ -148,8 +148,7 @@ def simulate_batch(
     t = np.arange(N) * dt
     h = dt / substeps
     ref_all = reference(t)
-    if disturbance is not None:
-        d_all = disturbance(np.arange(N - 1)[:, None] * dt + np.arange(2 * substeps + 1) * h / 2)
+    d_all = stage_disturbances(disturbance, N, dt, substeps)
 
     active = np.ones(B, dtype=bool)
     last_out = np.full((B, eps_a.size), -1, dtype=np.int64)
@@ -168,7 +167,7 @@ def simulate_batch(
             break
         qa, va = q[idx], v[idx]
         rq = ref_all.q[k]
-        ref = type(ref_all)(rq, ref_all.v[k], ref_all.a[k])
+        ref = Reference(rq, ref_all.v[k], ref_all.a[k])
         tau_cmd = controller.compute_torque(t[k], qa, va, ref)
         tau = np.clip(tau_cmd, -lim, lim)
         saturated[idx] += np.any(np.abs(tau_cmd) > lim, axis=1)
@@ -187,7 +186,7 @@ def simulate_batch(
             N = k + 1  # every live trajectory has been inside for `hold`: stop here
             break
         q_new, v_new = rk4_hold(fwd, qa, va, tau, h, substeps,
-                                None if disturbance is None else d_all[k])
+                                None if d_all is None else d_all[k])
         ok = np.all(np.isfinite(q_new), axis=1) & np.all(np.isfinite(v_new), axis=1)
         ok &= np.linalg.norm(q_new - ref_all.q[k + 1], axis=1) <= bound[idx]
         q[idx[ok]], v[idx[ok]] = q_new[ok], v_new[ok]

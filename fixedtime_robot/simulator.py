@@ -30,7 +30,7 @@ from .results import SimulationResult
 from .robots import Robot
 from .trajectories import Reference, Trajectory
 
-__all__ = ["simulate", "check_timing", "rk4_hold", "torque_limits"]
+__all__ = ["simulate", "check_timing", "rk4_hold", "stage_disturbances", "torque_limits"]
 
 Array = NDArray[np.float64]
 
@@ -65,6 +65,25 @@ def torque_limits(plant: Robot | Dynamics, tau_max: ArrayLike | None, n: int) ->
     return lim
 
 
+def stage_disturbances(disturbance: Disturbance | None, N: int, dt: float,
+                       substeps: int) -> Array | None:
+    """d(t) at every RK4 stage time ``t_k + j h / 2`` (``h = dt / substeps``), for ``rk4_hold``.
+
+    Args:
+        disturbance: d(t), or None.
+        N: number of control samples.
+        dt: control period [s].
+        substeps: RK4 steps per period.
+
+    Returns:
+        ``(N - 1, 2 substeps + 1, n)``, row k for the period after sample k; None without d.
+    """
+    if disturbance is None:
+        return None
+    h = dt / substeps
+    return disturbance(np.arange(N - 1)[:, None] * dt + np.arange(2 * substeps + 1) * h / 2)
+
+
 def rk4_hold(fwd: Callable[[Array, Array, Array], Array], q: Array, v: Array, tau: Array,
              h: float, substeps: int, d: Array | None = None) -> tuple[Array, Array]:
     r"""Integrate :math:`\ddot q = f(q, \dot q, \tau - d(t))` over one held period by RK4.
@@ -76,7 +95,8 @@ def rk4_hold(fwd: Callable[[Array, Array, Array], Array], q: Array, v: Array, ta
         tau: the held torque, same shape (or broadcastable).
         h: RK4 step [s] (the period over ``substeps``).
         substeps: RK4 steps in the period.
-        d: disturbance at the stage times ``t_k + j h / 2``, ``(2 substeps + 1, n)``, or None.
+        d: disturbance at the stage times ``t_k + j h / 2``, ``(2 substeps + 1, n)`` (a row of
+            :func:`stage_disturbances`), or None.
 
     Returns:
         ``(q, v)`` at the end of the period.
@@ -150,10 +170,7 @@ def simulate(
     t = np.arange(N) * dt
     ref_all = reference(t)
     h = dt / substeps
-    if disturbance is not None:
-        # d at every RK4 stage time t_k + j h / 2, j = 0 .. 2 substeps
-        t_stage = (np.arange(N - 1)[:, None] * dt + np.arange(2 * substeps + 1) * h / 2)
-        d_all = disturbance(t_stage)  # (N-1, 2 substeps + 1, n)
+    d_all = stage_disturbances(disturbance, N, dt, substeps)
     rec = {k: np.full((N, n), np.nan) for k in ("q", "v", "tau", "tau_cmd", "s")}
     controller.reset()
     fwd = dyn.forward_dynamics
@@ -173,7 +190,7 @@ def simulate(
             break
         if k == N - 1:
             break
-        q, v = rk4_hold(fwd, q, v, tau, h, substeps, None if disturbance is None else d_all[k])
+        q, v = rk4_hold(fwd, q, v, tau, h, substeps, None if d_all is None else d_all[k])
         if not np.isfinite(q.sum() + v.sum()):  # a nan or inf anywhere propagates
             status, last = "diverged", k
             message = (f"the state became non-finite between t = {t[k]:.4g} and "
