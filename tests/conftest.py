@@ -6,13 +6,13 @@ import numpy as np
 import pytest
 from hypothesis import settings
 
-# Seed every generator: hypothesis draws the same examples on every run.
-settings.register_profile("seeded", derandomize=True)
-settings.load_profile("seeded")
-
 from fixedtime_robot.dynamics import Dynamics
 from fixedtime_robot.robots import load_robot
 from fixedtime_robot.uncertainty import perturb_model
+
+# Seed every generator: hypothesis draws the same examples on every run.
+settings.register_profile("seeded", derandomize=True)
+settings.load_profile("seeded")
 
 P = dict(m1=0.5, m2=1.5, r1=1.0, r2=0.8, J1=5.0, J2=5.0, g=9.8)
 

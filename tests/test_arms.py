@@ -60,9 +60,10 @@ def test_the_auto_layer_keeps_the_held_loop_gain_below_one(rotor_run):
 
 @pytest.mark.parametrize("name", sorted(BUNDLED_ROBOTS))
 def test_every_bundled_arm_runs_to_completion_on_its_default_scenario(name):
-    res = build_run(name, duration=2.0).simulate()
+    run = build_run(name)  # the scenario's full duration, as the gallery runs it
+    res = run.simulate()
     assert res.ok, res.message
-    assert np.all(np.isfinite(res.q)) and res.t[-1] == pytest.approx(2.0)
+    assert np.all(np.isfinite(res.q)) and res.t[-1] == pytest.approx(run.duration)
     assert res.metrics.final_error < 0.5
 
 

@@ -74,6 +74,18 @@ def test_fixed_tsmc_never_exceeds_theorem_1_over_four_decades(campaign):
         assert c.max <= campaign.T
 
 
+@pytest.mark.slow
+def test_fixed_tsmc_never_exceeds_theorem_1_on_ten_thousand_initial_conditions():
+    """Issue 7's acceptance as stated: 10^4 initial conditions over four decades, no saturation."""
+    res = run_campaign("su2020_2dof", controllers=("fixed-tsmc",),
+                       error_scales=(0.01, 0.1, 1.0, 10.0, 100.0), samples=2000,
+                       saturation=(False,), workers=2, chunk=1000, seed=11)
+    assert sum(c.samples for c in res.cells) == 10_000
+    assert all(c.n_diverged == 0 and c.n_unsettled == 0 for c in res.cells)
+    assert max(c.max for c in res.cells) <= res.T
+    assert res.growth("fixed-tsmc", 10.0, 100.0) < 0.10
+
+
 def test_fixed_tsmc_settling_levels_off_while_finite_time_laws_grow(campaign):
     fixed = campaign.growth("fixed-tsmc", 10.0, 100.0)
     assert fixed < 0.10
