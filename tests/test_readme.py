@@ -26,3 +26,11 @@ def test_the_readme_two_setup_commands_are_the_ones_ci_runs():
     ci = (README.parent / ".ci" / "run").read_text()
     assert '.venv/bin/pip install -e ".[test]"' in text and 'pip install -q -e ".[test]"' in ci
     assert ".venv/bin/python -m pytest -q" in text and ".venv/bin/python -m pytest -q" in ci
+
+
+def test_every_file_the_readme_links_exists():
+    links = re.findall(r"\]\(((?:docs|urdf)/[^)#]+)\)", README.read_text())
+    assert "docs/figures/playback_su2020_2dof.png" in links
+    assert "docs/figures/playback_panda.png" in links
+    missing = [p for p in links if not (README.parent / p).is_file()]
+    assert not missing, missing
