@@ -3,16 +3,24 @@
 Run: ``python benchmarks/bench_sim.py``. A Fixed TSMC step makes one RNEA (the nominal
 C0 q_dot + g0) and, with one RK4 substep, four ABA calls on the true plant. Both are timed in
 this run, so the printed ratio is the Python overhead of the loop.
+
+A second table gives the per-call latency of ``compute_torque`` on Panda, for every registered
+law, as one would call it from one's own control loop: the median and the 99th percentile of
+single calls timed one by one (``perf_counter_ns``, whose own cost, ~0.1 µs, is included), at
+the states of a closed-loop run.
 """
 
 from __future__ import annotations
 
 import time
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
 
+from fixedtime_robot.controllers import CONTROLLERS
 from fixedtime_robot.scenarios import build_run
+from fixedtime_robot.trajectories import Reference
 
 
 def bare_calls_us(model: pin.Model, repeats: int = 20000) -> float:
@@ -35,6 +43,37 @@ def step_us(robot: str, scenario: str, duration: float = 2.0) -> tuple[float, in
     return res.meta["wall_time"] / res.t.size * 1e6, run.robot.n
 
 
+def latency_us(law: str, robot: str = "panda", calls: int = 5000,
+               bounds: Any = None) -> tuple[float, float]:
+    """Median and 99th percentile [µs] of one ``compute_torque`` call, over ``calls`` calls."""
+    run = build_run(robot, "generic", law, duration=0.5, bounds=bounds)
+    res = run.simulate()
+    ctrl = run.controller
+    ctrl.reset()
+    refs = [Reference(res.q_des[k], res.v_des[k], res.a_des[k]) for k in range(res.t.size)]
+    for k in range(200):  # warm-up
+        ctrl.compute_torque(res.t[k], res.q[k], res.v[k], refs[k])
+    out = np.empty(calls)
+    clock = time.perf_counter_ns
+    for i in range(calls):
+        k = i % res.t.size
+        t, q, v, ref = res.t[k], res.q[k], res.v[k], refs[k]
+        t0 = clock()
+        ctrl.compute_torque(t, q, v, ref)
+        out[i] = clock() - t0
+    return float(np.median(out)) / 1e3, float(np.percentile(out, 99)) / 1e3
+
+
+def print_latency(robot: str = "panda") -> None:
+    """The per-call latency table of every registered law on ``robot``."""
+    bounds = build_run(robot, "generic", "fixed-tsmc", duration=0.01).bounds
+    print(f"\ncompute_torque latency on {robot}, one call at a time")
+    print(f"{'law':<22} {'median us':>10} {'p99 us':>8}")
+    for law in CONTROLLERS:
+        med, p99 = latency_us(law, robot, bounds=bounds)
+        print(f"{law:<22} {med:10.2f} {p99:8.2f}")
+
+
 def main() -> None:
     print(f"{'robot':<14} {'DOF':>3} {'us/step':>9} {'bare pin us':>12} {'ratio':>7} "
           f"{'x real time':>12}")
@@ -44,6 +83,7 @@ def main() -> None:
         bare = bare_calls_us(run.robot.model)
         print(f"{robot:<14} {n:>3} {us:9.1f} {bare:12.2f} {us / bare:7.1f} "
               f"{1e3 / us:12.1f}")
+    print_latency("panda")
 
 
 if __name__ == "__main__":
