@@ -1,19 +1,70 @@
-"""Per-trajectory-step cost of the batched simulator against the single one, on Panda.
+"""Per-trajectory-step cost of the batched simulator against the single one, and its floor.
 
-Run: ``python benchmarks/bench_batch.py [--B 1000] [--threads 2]``. Both run the same law
-(Fixed TSMC, generic scenario, fingers locked) in this process; the ratio is single / batched.
-Target: the batch at least 5x cheaper per trajectory-step.
+Run: ``python benchmarks/bench_batch.py [--B 1000] [--threads 2] [--rounds 5]``. Both run the
+same law (Fixed TSMC, generic scenario, fingers locked) in this process; the ratio is single /
+batched. Target: the batch at least 5x cheaper per trajectory-step.
+
+Then, on 1 thread and on ``--threads`` threads, interleaved rounds (medians) of the batch
+against its floor, 4 x ``abaInParallel`` per step on the same (n, B) arrays (issue 14's targets:
+<= 1.15x on 1 thread, <= 1.25x on 2), with 1 x ``rneaInParallel`` (the nominal C0 q_dot + g0
+every step needs) printed beside it.
 """
 
 from __future__ import annotations
 
 import argparse
+import statistics
 import time
 
 import numpy as np
+import pinocchio as pin
 
 from fixedtime_robot.batch import simulate_batch
-from fixedtime_robot.scenarios import build_run
+from fixedtime_robot.scenarios import Run, build_run
+
+
+def floor_us(run: Run, q0: np.ndarray, steps: int, threads: int) -> tuple[float, float]:
+    """µs per trajectory-step of 4 abaInParallel, and of 1 rneaInParallel, over ``steps``."""
+    B, n = q0.shape
+    pool = pin.ModelPool(run.robot.model, threads)
+    npool = pin.ModelPool(run.nominal, threads)
+    q, v, tau, out = q0.copy(), np.zeros((B, n)), np.zeros((B, n)), np.empty((B, n))
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        for _ in range(4):
+            pin.abaInParallel(threads, pool, q.T, v.T, tau.T, out.T)
+    t1 = time.perf_counter()
+    for _ in range(steps):
+        pin.rneaInParallel(threads, npool, q.T, v.T, tau.T, out.T)
+    t2 = time.perf_counter()
+    return (t1 - t0) / (steps * B) * 1e6, (t2 - t1) / (steps * B) * 1e6
+
+
+def batched_us(run: Run, q0: np.ndarray, duration: float, steps: int, threads: int) -> float:
+    """µs per trajectory-step of one ``simulate_batch``."""
+    t0 = time.perf_counter()
+    simulate_batch(run.robot, run.controller, run.reference, duration=duration, q0=q0,
+                   threads=threads)
+    return (time.perf_counter() - t0) / (steps * q0.shape[0]) * 1e6
+
+
+def against_floor(run: Run, q0: np.ndarray, duration: float, threads: int,
+                  rounds: int) -> None:
+    """Print the batch against its floor, interleaved, medians of ``rounds``."""
+    steps = int(round(duration / run.dt)) + 1
+    batch, aba, rnea = [], [], []
+    for i in range(rounds + 1):  # round 0 warms up
+        b = batched_us(run, q0, duration, steps, threads)
+        a, r = floor_us(run, q0, steps, threads)
+        if i:
+            batch.append(b)
+            aba.append(a)
+            rnea.append(r)
+    b, a, r = (statistics.median(x) for x in (batch, aba, rnea))
+    target = 1.15 if threads == 1 else 1.25
+    print(f"{threads} thread(s): batch {b:6.2f}, floor 4 x abaInParallel {a:6.2f}, "
+          f"1 x rneaInParallel {r:5.2f} us per trajectory-step; batch / floor "
+          f"{b / a:5.3f} (target <= {target}), batch / (floor + rnea) {b / (a + r):5.3f}")
 
 
 def main() -> None:
@@ -21,6 +72,7 @@ def main() -> None:
     p.add_argument("--B", type=int, default=1000)
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--duration", type=float, default=0.5)
+    p.add_argument("--rounds", type=int, default=5, help="interleaved rounds against the floor")
     args = p.parse_args()
     run = build_run("panda", "generic", armature=0.1, duration=args.duration)
     steps = int(round(args.duration / run.dt)) + 1
@@ -36,6 +88,11 @@ def main() -> None:
     print(f"single simulator:           {single:8.2f} us per trajectory-step")
     print(f"batched, B = {args.B}, {args.threads} threads: {batched:8.2f} us per trajectory-step")
     print(f"ratio single / batched:     {single / batched:8.1f}x (target >= 5x)")
+    short = min(args.duration, 0.05)
+    print(f"\nagainst the floor, B = {args.B}, {short:g} s runs, median of {args.rounds} "
+          "interleaved rounds:")
+    for threads in sorted({1, args.threads}):
+        against_floor(run, q0, short, threads, args.rounds)
 
 
 if __name__ == "__main__":
