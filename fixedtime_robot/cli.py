@@ -91,7 +91,9 @@ def cmd_robots(args: argparse.Namespace) -> int:
             dof = str(r.n)
         except FixedTimeRobotError as exc:
             lim, dof = f"unavailable: {exc}", "?"
-        print(f"{entry.name:<28} {dof:>3}  {entry.source:<18} [{lim}]  {entry.description}")
+        locked = f" (locked: {', '.join(entry.lock_joints)})" if entry.lock_joints else ""
+        print(f"{entry.name:<28} {dof:>3}  {entry.source:<18} [{lim}]  {entry.description}"
+              f"{locked}")
     return 0
 
 

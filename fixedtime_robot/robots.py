@@ -97,12 +97,12 @@ BUNDLED_ROBOTS: dict[str, BundledRobot] = {
                      "Universal Robots UR5, 6 DOF"),
         BundledRobot("ur10", "example-robot-data", "ur_description/urdf/ur10_robot.urdf", (),
                      "Universal Robots UR10, 6 DOF"),
-        BundledRobot("z1", "example-robot-data", "z1_description/urdf/z1.urdf", (),
-                     "Unitree Z1, 6 DOF + gripper joint"),
+        BundledRobot("z1", "example-robot-data", "z1_description/urdf/z1.urdf",
+                     ("jointGripper",), "Unitree Z1, 6 DOF, gripper locked"),
         BundledRobot("xarm7", "example-robot-data", "xarm_description/urdf/xarm7.urdf", (),
                      "UFactory xArm7, 7 DOF"),
-        BundledRobot("so100", "example-robot-data", "so_arm_description/urdf/so100.urdf", (),
-                     "SO-100 low-cost arm, 5 DOF + gripper joint"),
+        BundledRobot("so100", "example-robot-data", "so_arm_description/urdf/so100.urdf",
+                     ("gripper",), "SO-100 low-cost arm, 5 DOF, gripper locked"),
         BundledRobot("double_pendulum", "example-robot-data",
                      "double_pendulum_description/urdf/double_pendulum.urdf", (),
                      "double pendulum, 2 DOF, no effort limits"),
@@ -241,6 +241,27 @@ def _bundled_urdf(entry: BundledRobot) -> tuple[Path, tuple[str, ...]]:
         return path, ()
     share = example_robot_data_share()
     return share / "example-robot-data" / "robots" / entry.urdf, (str(share),)
+
+
+def _reduce(model: pin.Model, lock: tuple[str, ...]) -> pin.Model:
+    """Lock joints at the neutral position.
+
+    Pinocchio's ``buildReducedModel`` refuses a joint whose name is also a link's (SO-100's
+    ``gripper``): the link's frame is renamed for the call and named back afterwards.
+    """
+    model = pin.Model(model)
+    tag = "@fixedtime-robot-body"
+    for i, f in enumerate(model.frames):
+        if f.name in lock and f.type != pin.FrameType.JOINT:
+            f.name += tag
+            model.frames[i] = f
+    reduced = pin.buildReducedModel(model, [model.getJointId(j) for j in lock],
+                                    pin.neutral(model))
+    for i, f in enumerate(reduced.frames):
+        if f.name.endswith(tag):
+            f.name = f.name[: -len(tag)]
+            reduced.frames[i] = f
+    return reduced
 
 
 def list_robots() -> list[BundledRobot]:
@@ -485,8 +506,7 @@ def load_robot(
             f"{[str(n) for n in model.names[1:]]}"
         )
     if lock:
-        ids = [model.getJointId(j) for j in lock]
-        model = pin.buildReducedModel(model, ids, pin.neutral(model))
+        model = _reduce(model, lock)
 
     g_el = root.find(_GRAVITY_TAG)
     if gravity is not None:
