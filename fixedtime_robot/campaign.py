@@ -32,10 +32,8 @@ from typing import Any
 import numpy as np
 
 from .batch import simulate_batch
-from .bounds import Bounds
-from .controllers.fixed_tsmc import FixedTSMC
 from .exceptions import InvalidArgumentError
-from .scenarios import build_run, default_scenario
+from .scenarios import build_run, default_controllers, default_scenario
 
 __all__ = ["CampaignResult", "run_campaign", "initial_conditions", "Cell"]
 
@@ -96,9 +94,10 @@ class CampaignResult:
         scenario: scenario name (the reference and the gains).
         delta: the settling threshold [rad].
         duration: horizon [s].
-        T: Theorem 1's bound for the Fixed TSMC [s] (None without one).
+        T: Theorem 1's bound of the first law that has one [s] (None without one).
         cells: the cells.
         files: what was written.
+        T_by_controller: Theorem 1's bound of every law that has one [s].
     """
 
     robot: str
@@ -108,6 +107,7 @@ class CampaignResult:
     T: float | None
     cells: list[Cell]
     files: list[Path] = field(default_factory=list)
+    T_by_controller: dict[str, float] = field(default_factory=dict)
 
     def cell(self, controller: str, scale: float, saturation: bool) -> Cell:
         """The cell of one controller, scale and saturation setting."""
@@ -126,8 +126,8 @@ class CampaignResult:
         """One formatted row per cell."""
         out = []
         for c in self.cells:
-            within = "-" if self.T is None or c.controller != "fixed-tsmc" else (
-                "yes" if c.max <= self.T else "NO")
+            T = self.T_by_controller.get(c.controller)
+            within = "-" if T is None else ("yes" if c.max <= T else "NO")
             out.append({
                 "controller": c.controller, "saturation": "on" if c.saturation else "off",
                 "||e(0)|| [rad]": f"{c.scale:g}", "samples": str(c.samples),
@@ -194,7 +194,7 @@ def _executor_map(tasks: list[dict[str, Any]], workers: int, scheduler: str | No
 def run_campaign(
     robot: str = "su2020_2dof",
     *,
-    controllers: Sequence[str] = ("fixed-tsmc", "tsmc", "ftsmc"),
+    controllers: Sequence[str] | None = None,
     error_scales: Sequence[float] = (0.01, 0.1, 1.0, 10.0, 100.0),
     samples: int = 200,
     scenario: str | None = None,
@@ -214,7 +214,8 @@ def run_campaign(
 
     Args:
         robot: robot name or URDF path.
-        controllers: registry names.
+        controllers: registry names; default the paper's law and the baselines on the paper's
+            arm, the passivity form and the baselines elsewhere.
         error_scales: magnitudes ||e(0)|| [rad].
         samples: initial conditions per scale (the same for every controller).
         scenario: scenario (reference, gains, bounds); default ``paper-A`` on the paper's arm.
@@ -237,22 +238,30 @@ def run_campaign(
     Raises:
         InvalidArgumentError: empty lists or bad sizes.
     """
+    name = str(robot)
+    if controllers is None:
+        controllers = default_controllers(Path(name).stem if name.endswith(".urdf") else name,
+                                          campaign=True)
     if not controllers or not error_scales:
         raise InvalidArgumentError("give at least one controller and one error scale")
     if samples < 1 or chunk < 1:
         raise InvalidArgumentError(f"samples and chunk must be >= 1, got {samples}, {chunk}")
     if any(s <= 0 for s in error_scales):
         raise InvalidArgumentError(f"error scales must be > 0, got {list(error_scales)}")
-    name = str(robot)
     scenario = scenario or default_scenario(name)
-    probe = build_run(robot, scenario, controllers[0], gains=gains, dt=dt)
-    bounds: Any = probe.bounds if isinstance(probe.bounds, Bounds) else "paper"
+    probe = build_run(robot, scenario, controllers[0], gains=gains, dt=dt,
+                      bound_laws=controllers)
+    bounds: Any = probe.bounds  # estimated once, for every law
     delta = 0.01
-    T = None
-    fixed = build_run(probe.robot, scenario, "fixed-tsmc", gains=gains, bounds=probe.bounds,
-                      dt=dt).controller if "fixed-tsmc" in controllers else None
-    if isinstance(fixed, FixedTSMC):
-        delta, T = fixed.delta, fixed.convergence_time().T
+    T_by: dict[str, float] = {}
+    for c in controllers:
+        law = probe.controller if c == controllers[0] else build_run(
+            probe.robot, scenario, c, gains=gains, bounds=bounds, dt=dt).controller
+        if hasattr(law, "convergence_time"):
+            if not T_by:
+                delta = law.delta  # the threshold of the first law with a theorem
+            T_by[c] = law.convergence_time().T
+    T = next(iter(T_by.values()), None)
     q_d0 = probe.reference(0.0).q
     tasks = []
     for si, scale in enumerate(error_scales):
@@ -297,7 +306,8 @@ def run_campaign(
                 cells.append(Cell(c, bool(sat), float(scale),
                                   np.concatenate([p["settling"] for p in chunks]),
                                   np.concatenate([p["diverged"] for p in chunks])))
-    result = CampaignResult(probe.robot.name, scenario, delta, duration, T, cells)
+    result = CampaignResult(probe.robot.name, scenario, delta, duration, T, cells,
+                            T_by_controller=T_by)
     if out is not None:
         result.files = write_campaign(result, Path(out))
     return result
@@ -315,7 +325,8 @@ def write_campaign(result: CampaignResult, out: Path) -> list[Path]:
     rows = result.rows()
     head = "| " + " | ".join(escape(c) for c in COLUMNS) + " |\n|" + "---|" * len(COLUMNS)
     body = "\n".join("| " + " | ".join(escape(r[c]) for c in COLUMNS) + " |" for r in rows)
-    T = "none" if result.T is None else f"{result.T:.3f} s"
+    T = ", ".join(f"{v:.3f} s ({c})" for c, v in result.T_by_controller.items()) or (
+        "none" if result.T is None else f"{result.T:.3f} s")
     md = out / "campaign.md"
     md.write_text(f"# Campaign: {result.robot} / {result.scenario}\n\nsettling to ||e|| <= "
                   f"{result.delta:g} within {result.duration:g} s; Theorem 1: T = {T}\n\n"

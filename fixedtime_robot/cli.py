@@ -126,12 +126,34 @@ def cmd_info(args: argparse.Namespace) -> int:
           f"{1 / (1 - sp.c_diagonal):.4g}")
     D = np.array(sp.D)
     print(f"D = {np.round(D, 5).tolist()}")
+    _print_law_times(robot, args.samples, args.seed)
     return 0
+
+
+def _print_law_times(robot: Any, samples: int, seed: int) -> None:
+    """c of the paper's law beside Theorem 1's T of each law, on the default scenario."""
+    from .scenarios import build_run, default_scenario
+
+    scenario = default_scenario(robot.name)
+    laws = ("fixed-tsmc", "fixed-tsmc-passivity")
+    bounds = None
+    print(f"Theorem 1 on the default scenario ({scenario}, its gains and bounds, "
+          f"{samples} bound samples):")
+    for law in laws:
+        run = build_run(robot, scenario, law, bounds=bounds, bound_samples=samples, seed=seed,
+                        bound_laws=laws)
+        bounds = run.bounds
+        T = run.controller.convergence_time()
+        extra = (f"c = {run.controller.c:.6g} (1/(1-c) = {1 / (1 - run.controller.c):.4g}), "
+                 if law == "fixed-tsmc" else "")
+        print(f"  {law:<22} {extra}T = Ts + Te = {T.Ts:.4g} + {T.Te:.4g} = {T.T:.4g} s")
 
 
 def cmd_bounds(args: argparse.Namespace) -> int:
     """Estimate the bounds, print them with Theorem 1's T, and write JSON."""
     from .bounds import estimate_bounds
+    from .controllers import make_controller_from_bounds
+    from .dynamics import Dynamics
     from .theory import convergence_time
     from .uncertainty import perturb_model
 
@@ -143,20 +165,29 @@ def cmd_bounds(args: argparse.Namespace) -> int:
     D = "auto" if args.preconditioner == "diagonal" else None
     b = estimate_bounds(robot, nominal, uncertainty=args.mass_uncertainty, D=D,
                         disturbance_bound=args.disturbance_bound, samples=args.samples,
-                        seed=args.seed, margin=args.margin, holdout=args.holdout)
+                        seed=args.seed, margin=args.margin, holdout=args.holdout,
+                        laws=(args.law,))
     print(f"bounds for {robot.name} ({b.mode}"
           + (f", nominal = {args.mass_scale:g} x masses" if nominal is not None else
              f", masses within +-{args.mass_uncertainty:g}") + ")")
     print(b.table())
-    gains = dict(n=robot.n, k=1.0, r=1.2, K0=2.0, K1=2.0, K2=2.0, alpha=0.5, beta=1.2)
-    gains.update({k: v for k, v in _parse_gains(args.gain).items()})
-    T = convergence_time(m1=b.m1, m2=b.m2, D=b.D, **gains)
-    print(f"Theorem 1 (k={gains['k']:g}, r={gains['r']:g}, K0={gains['K0']}, K1={gains['K1']}, "
-          f"K2={gains['K2']}, alpha={gains['alpha']:g}, beta={gains['beta']:g}): "
+    if args.law == "fixed-tsmc":
+        gains = dict(n=robot.n, k=1.0, r=1.2, K0=2.0, K1=2.0, K2=2.0, alpha=0.5, beta=1.2)
+        gains.update({k: v for k, v in _parse_gains(args.gain).items()})
+        T = convergence_time(m1=b.m1, m2=b.m2, D=b.D, **gains)
+    else:
+        law = make_controller_from_bounds(args.law, Dynamics(robot.model), b,
+                                          **_parse_gains(args.gain))
+        T = law.convergence_time()
+        gains = {k: law.params[k] for k in ("kappa0", "k", "r", "K1", "K2", "alpha", "beta",
+                                            "mu1", "M_d", "nu")}
+    shown = ", ".join(f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}"
+                      for k, v in gains.items() if k != "n")
+    print(f"Theorem 1 for {args.law} ({shown}): "
           f"Ts = {T.Ts:.4g} s, Te = {T.Te:.4g} s, T = {T.T:.4g} s")
     out = Path(args.json or f"results/bounds-{robot.name}.json")
     doc = b.to_dict()
-    doc["theorem1"] = {"gains": gains, **T._asdict()}
+    doc["theorem1"] = {"law": args.law, "gains": gains, **T._asdict()}
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(doc, indent=2) + "\n")
     print(f"wrote {out}")
@@ -192,10 +223,8 @@ def _summary(result: Any) -> str:
 
 
 def _theorem1(run: Any) -> dict[str, float] | None:
-    from .controllers.fixed_tsmc import FixedTSMC
-
     c = run.controller
-    return c.convergence_time()._asdict() if isinstance(c, FixedTSMC) else None
+    return c.convergence_time()._asdict() if hasattr(c, "convergence_time") else None
 
 
 def _build(args: argparse.Namespace, controller: str | None) -> Any:
@@ -248,7 +277,8 @@ def cmd_compare(args: argparse.Namespace) -> int:
     """Several laws on one scenario: metrics table (md, csv) and overlaid figures."""
     from .comparison import compare
 
-    controllers = [c.strip() for c in args.controllers.split(",") if c.strip()]
+    controllers = None if args.controllers is None else [
+        c.strip() for c in args.controllers.split(",") if c.strip()]
     gains = _parse_gains(args.gain)
     if args.phi is not None:
         gains["phi"] = _parse_value(args.phi)
@@ -305,7 +335,8 @@ def cmd_campaign(args: argparse.Namespace) -> int:
             raise InvalidArgumentError(f"expected a comma list of numbers, got {text!r}") from None
 
     res = run_campaign(
-        args.robot, controllers=[c.strip() for c in args.controllers.split(",") if c.strip()],
+        args.robot, controllers=None if args.controllers is None else [
+            c.strip() for c in args.controllers.split(",") if c.strip()],
         error_scales=floats(args.error_scales), samples=args.samples, scenario=args.scenario,
         saturation={"both": (False, True), "off": (False,), "on": (True,)}[args.saturation],
         duration=args.duration, hold=args.hold, dt=args.dt, chunk=args.chunk, seed=args.seed,
@@ -354,8 +385,11 @@ def _build_parser() -> argparse.ArgumentParser:
     s.add_argument("--holdout", type=int, default=100_000, help="fresh samples to check")
     s.add_argument("--preconditioner", choices=("scalar", "diagonal"), default="scalar",
                    help="scalar M0 (the paper's) or an optimised diagonal D")
+    s.add_argument("--law", choices=("fixed-tsmc", "fixed-tsmc-passivity"), default="fixed-tsmc",
+                   help="whose bounds: the paper's law (and the baselines), or also the "
+                   "passivity form's beta_M, beta_C, beta_g, beta_d, mu1, mu2, M_bar, M_d, nu")
     s.add_argument("--gain", action="append", metavar="NAME=VALUE",
-                   help="gains for Theorem 1 (k, r, K0, K1, K2, alpha, beta)")
+                   help="gains for Theorem 1 (k, r, K0 or kappa0, K1, K2, alpha, beta)")
     s.add_argument("--json", metavar="OUT", help="where to write the JSON")
     s.set_defaults(func=cmd_bounds)
 
@@ -381,7 +415,8 @@ def _build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("simulate", help="run a scenario and save the result")
     run_args(s)
-    s.add_argument("--controller", help="fixed-tsmc (default), tsmc, ftsmc, computed-torque")
+    s.add_argument("--controller", help="fixed-tsmc-passivity (default on arms), fixed-tsmc "
+                   "(default on the paper's arm), tsmc, ftsmc, computed-torque")
     s.add_argument("--out", help="result directory (default results/ROBOT-SCENARIO-CONTROLLER)")
     s.add_argument("--no-plot", action="store_true", help="skip the PNG")
     s.add_argument("--html", action="store_true", help="also write a meshcat playback HTML")
@@ -389,8 +424,8 @@ def _build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("compare", help="several controllers on one scenario, same plant")
     run_args(s)
-    s.add_argument("--controllers", default="fixed-tsmc,tsmc,ftsmc",
-                   help="comma list of controllers")
+    s.add_argument("--controllers", help="comma list of controllers (default: both Fixed TSMC "
+                   "laws, tsmc, ftsmc)")
     s.add_argument("--out", help="output directory")
     s.set_defaults(func=cmd_compare)
 
@@ -407,7 +442,8 @@ def _build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("campaign", help="settling time against initial error (fixed time?)")
     s.add_argument("robot", help="bundled name or URDF path")
-    s.add_argument("--controllers", default="fixed-tsmc,tsmc,ftsmc")
+    s.add_argument("--controllers", help="comma list (default: the arm's default law, tsmc, "
+                   "ftsmc)")
     s.add_argument("--error-scales", default="0.01,0.1,1,10,100",
                    help="||e(0)|| magnitudes [rad], comma list")
     s.add_argument("--samples", type=int, default=200, help="initial conditions per scale")

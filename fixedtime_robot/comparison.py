@@ -16,11 +16,10 @@ from typing import Any
 
 import numpy as np
 
-from .bounds import Bounds
 from .exceptions import InvalidArgumentError
 from .plotting import plot_comparison
 from .results import SimulationResult
-from .scenarios import build_run
+from .scenarios import build_run, default_controllers
 
 __all__ = ["Comparison", "compare", "metrics_rows", "markdown_table", "write_csv", "escape"]
 
@@ -103,13 +102,15 @@ class Comparison:
         return markdown_table(metrics_rows(self.results))
 
 
-def compare(robot: str, controllers: Sequence[str], scenario: str | None = None, *,
-            out: str | os.PathLike[str] | None = None, **overrides: Any) -> Comparison:
+def compare(robot: str, controllers: Sequence[str] | None = None, scenario: str | None = None,
+            *, out: str | os.PathLike[str] | None = None, **overrides: Any) -> Comparison:
     """Run several controllers on one scenario with shared plant, nominal model and bounds.
 
     Args:
         robot: robot name or URDF path.
-        controllers: registry names.
+        controllers: registry names; default
+            :func:`~fixedtime_robot.scenarios.default_controllers` (both Fixed TSMC laws and
+            the baselines).
         scenario: scenario name (default per robot).
         out: directory for results, tables and figures (None writes nothing).
         **overrides: :func:`~fixedtime_robot.scenarios.build_run` keywords (``dt``,
@@ -121,16 +122,19 @@ def compare(robot: str, controllers: Sequence[str], scenario: str | None = None,
     Raises:
         InvalidArgumentError: no controller given.
     """
+    if controllers is None:
+        controllers = default_controllers(Path(robot).stem if str(robot).endswith(".urdf")
+                                          else str(robot))
     if not controllers:
         raise InvalidArgumentError("give at least one controller, e.g. fixed-tsmc,tsmc")
     results: dict[str, SimulationResult] = {}
     bounds: Any = overrides.pop("bounds", None)
     plant = None
     for name in controllers:
-        run = build_run(plant or robot, scenario, name, bounds=bounds, **overrides)
+        run = build_run(plant or robot, scenario, name, bounds=bounds,
+                        bound_laws=controllers, **overrides)
         plant = run.robot
-        if isinstance(run.bounds, Bounds):
-            bounds = run.bounds  # estimated once, shared by every law
+        bounds = run.bounds  # estimated once (for every law), shared by all
         results[name] = run.simulate()
     sc = next(iter(results.values())).meta["scenario"]
     files: list[Path] = []

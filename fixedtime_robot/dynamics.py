@@ -138,6 +138,40 @@ class Dynamics:
         r""":math:`C(q, \dot q)` with :math:`\dot M - 2C` skew-symmetric, ``(n, n)``."""
         return pin.computeCoriolisMatrix(self.model, self.data, self.configuration(q), v).copy()
 
+    def coriolis_times(self, q: Array, v: Array, w: Array) -> Array:
+        r""":math:`C(q, v)\,w` for the Christoffel factorization, by polarization (two RNEA).
+
+        :math:`C(q, v)w` is symmetric bilinear in :math:`(v, w)` for that factorization and
+        :math:`C(q, x)x + g(q)` = ``rnea(q, x, 0)``, so
+        :math:`C(q, v)w = \tfrac14[\mathrm{rnea}(q, v + w, 0) - \mathrm{rnea}(q, v - w, 0)]`.
+        It equals ``pin.computeCoriolisMatrix(q, v) @ w`` (tested).
+
+        Args:
+            q: ``(n,)`` or ``(B, n)``.
+            v: velocities, same shape.
+            w: vectors, same shape.
+
+        Returns:
+            Same shape as ``w`` [N m].
+        """
+        return 0.25 * (self.nle(q, v + w) - self.nle(q, v - w))
+
+    def coriolis_gravity(self, q: Array, v: Array, w: Array) -> Array:
+        r""":math:`C(q, v)\,w + g(q)` in two RNEA calls.
+
+        With :math:`Q(x) = C(q, x)x`: :math:`\tfrac54\,\mathrm{rnea}(q, (v+w)/\sqrt5, 0)
+        - \tfrac14\,\mathrm{rnea}(q, v - w, 0) = \tfrac14[Q(v+w) - Q(v-w)] + g`.
+
+        Args:
+            q: ``(n,)`` or ``(B, n)``.
+            v: velocities, same shape.
+            w: vectors, same shape.
+
+        Returns:
+            Same shape as ``w`` [N m].
+        """
+        return 1.25 * self.nle(q, (v + w) / np.sqrt(5.0)) - 0.25 * self.nle(q, v - w)
+
     def forward_dynamics(self, q: Array, v: Array, tau: Array) -> Array:
         r""":math:`\ddot q = M^{-1}(\tau - C\dot q - g)` (ABA), shape of ``v``."""
         if np.ndim(q) == 1:

@@ -18,10 +18,13 @@ with :math:`0 < \alpha < 1`, :math:`0 < \delta \le 1` and :math:`\beta > 0`.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["s_alpha", "f_alpha", "s_and_f_alpha", "sig", "h_beta"]
+__all__ = ["s_alpha", "f_alpha", "s_and_f_alpha", "sig", "h_beta", "SlidingSurface",
+           "sliding_surface"]
 
 
 def s_alpha(x: ArrayLike, alpha: float | ArrayLike, delta: float) -> NDArray[np.float64]:
@@ -117,3 +120,46 @@ def h_beta(x: ArrayLike, beta: float | ArrayLike) -> NDArray[np.float64]:
     """
     x = np.asarray(x, dtype=float)
     return np.power(np.abs(x), np.asarray(beta) - 1.0)
+
+
+class SlidingSurface(NamedTuple):
+    r"""The sliding variable (20) and the diagonal gain of its rate term.
+
+    Attributes:
+        s: :math:`s = \dot e + K_1 S_\alpha(e) + K_2 \operatorname{Sig}^\beta(e)`, shape of e.
+        gain: the diagonal of :math:`K_1 F_\alpha(e) + \beta K_2 H_\beta(e)`, so that
+            :math:`\dot s = \ddot e + \text{gain}\,\dot e`; (23) cancels
+            :math:`\text{gain}\,\dot e` through :math:`M_0`, the passivity form through
+            :math:`\ddot q_r = \ddot q_d - \text{gain}\,\dot e`.
+    """
+
+    s: NDArray[np.float64]
+    gain: NDArray[np.float64]
+
+
+def sliding_surface(e: NDArray[np.float64], e_dot: NDArray[np.float64],
+                    K1: NDArray[np.float64], K2: NDArray[np.float64], alpha: float,
+                    beta: float, delta: float) -> SlidingSurface:
+    r"""The paper's sliding surface (20) and its rate gain (23): the one copy both laws use.
+
+    .. math::
+
+        s &= \dot e + K_1 S_\alpha(e) + K_2 \operatorname{Sig}^\beta(e)     && (20)\\
+        \dot s &= \ddot e + (K_1 F_\alpha(e) + \beta K_2 H_\beta(e))\,\dot e  && (23)
+
+    Args:
+        e: tracking error ``(..., n)`` [rad].
+        e_dot: its rate, same shape [rad/s].
+        K1: diagonal of :math:`K_1` ``(n,)`` > 0.
+        K2: diagonal of :math:`K_2` ``(n,)`` > 0.
+        alpha: exponent in (0, 1).
+        beta: exponent > 1.
+        delta: linear-zone width in (0, 1].
+
+    Returns:
+        The :class:`SlidingSurface` ``(s, gain)``.
+    """
+    S, F = s_and_f_alpha(e, alpha, delta)  # S_alpha(e), diag of F_alpha(e)
+    abs_e_b1 = np.power(np.abs(e), beta - 1.0)  # diag of H_beta(e)
+    s = e_dot + K1 * S + K2 * abs_e_b1 * e  # K2 Sig^beta(e) = K2 |e|^(beta-1) e
+    return SlidingSurface(s, K1 * F + beta * K2 * abs_e_b1)

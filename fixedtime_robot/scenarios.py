@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -22,8 +22,8 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike
 
-from .bounds import Bounds, estimate_bounds
-from .controllers import CONTROLLERS, Controller, make_controller
+from .bounds import PASSIVITY_LAWS, Bounds, estimate_bounds, with_passivity
+from .controllers import CONTROLLERS, Controller, make_controller_from_bounds
 from .disturbances import Disturbance, PaperD1
 from .dynamics import Dynamics
 from .exceptions import InvalidArgumentError, UnknownNameError
@@ -33,15 +33,24 @@ from .simulator import simulate
 from .trajectories import ExperimentX, PaperSine72, PaperStep65, Sinusoid, Trajectory
 from .uncertainty import perturb_model
 
-__all__ = ["Scenario", "Run", "SCENARIOS", "build_run", "default_scenario", "PAPER_ROBOT"]
+__all__ = ["Scenario", "Run", "SCENARIOS", "build_run", "default_scenario", "default_controllers",
+           "PAPER_ROBOT", "PAPER_BOUNDS"]
 
 PAPER_ROBOT = "su2020_2dof"
 
 _FIXED_SIM = dict(delta=0.01, alpha=0.5, beta=1.2, r=1.2, k=1.0, K0=2.0, K1=2.0, K2=2.0)
+# The paper's law on other arms: K0 in acceleration units, K0 = 2 M0 (FixedTSMC.from_bounds).
+_FIXED_ARMS = {**{k: v for k, v in _FIXED_SIM.items() if k != "K0"}, "K0_per_inertia": 2.0,
+               "K1": 8.0, "K2": 8.0}
 _TSMC = dict(m=5, n=3, k1=4.0)
 _FTSMC = dict(k1=1.0, k2=2.0, Gamma1=2.0, Gamma2=5.0 / 3.0)
-_PAPER_BOUNDS = dict(m1=0.09, m2=0.2, b0=12.0, b1=2.2, b2=2.8)
+#: the paper's rounded bounds (SPEC): m1 = 0.09, m2 = 0.2 (c = 0.3793), b0 = 12, b1 = 2.2, b2 = 2.8
+PAPER_BOUNDS = Bounds.from_values(m1=0.09, m2=0.2, b0=12.0, b1=2.2, b2=2.8, robot=PAPER_ROBOT)
 _CT = dict(Kp=100.0, Kd=20.0)
+# The passivity form beside the paper's runs (for `compare`; the paper's law stays the default):
+# discontinuous in run A, the sampling-aware layer in the continuous runs.
+_PASSIVITY_A: dict[str, Any] = {}
+_PASSIVITY_C: dict[str, Any] = {"phi": "auto"}
 
 
 @dataclass(frozen=True)
@@ -54,20 +63,18 @@ class Scenario:
         reference: the trajectory, or a factory ``robot -> Trajectory`` for any arm.
         q0: initial positions, or None for the reference's start plus ``offset``.
         duration: final time [s].
-        controllers: default gains per controller name; the first is the default law.
-        bounds: the paper's bound values (``m1, m2, c?, b0, b1, b2``), or None to estimate.
+        controllers: default gains per controller name; the first is the default law. Each
+            law builds itself from these and the bounds (``Controller.from_bounds``).
+        bounds: the paper's bound values (a :class:`Bounds` of mode ``"given"``), or None to
+            estimate.
         disturbance: d(t), or None.
         gravity: False lays the arm in a horizontal plane (run X).
         tau_max: torque limits [N m] replacing the URDF's, or None.
         robot: the robot the scenario is written for (None = any).
         offset: initial offset [rad] from the reference for ``q0 = None``.
         mass_scale: nominal masses and inertias = true times this factor.
-        preconditioner: ``"auto"`` (diagonal D) or None (the paper's scalar M0).
-        k0_per_inertia: read the Fixed TSMC's default ``K0`` in acceleration units, i.e. use
-            ``K0 M0`` with the constant ``M0 = 2/(m1+m2) D``. A torque gain of 2 that suits the
-            paper's 5 kg m^2 rotors makes ``Sig^r(s)`` alone unstable under the 1 ms hold on
-            light links (dt K0 lambda(M^-1) > 2); scaled by M0 it is the same acceleration gain
-            on every arm. An explicit ``K0`` is always a torque gain.
+        preconditioner: ``"auto"`` (diagonal D) or None (the paper's scalar M0), for the
+            paper's law's estimated bounds.
     """
 
     name: str
@@ -76,7 +83,7 @@ class Scenario:
     q0: tuple[float, ...] | None
     duration: float
     controllers: dict[str, dict[str, Any]]
-    bounds: dict[str, float] | None = None
+    bounds: Bounds | None = None
     disturbance: Disturbance | None = None
     gravity: bool = True
     tau_max: tuple[float, ...] | None = None
@@ -84,7 +91,6 @@ class Scenario:
     offset: float = 0.1
     mass_scale: float = 0.8
     preconditioner: str | None = None
-    k0_per_inertia: bool = False
 
     def trajectory(self, robot: Robot) -> Trajectory:
         """The reference for ``robot``."""
@@ -99,7 +105,7 @@ def _generic_reference(robot: Robot) -> Trajectory:
 def _paper(name: str, description: str, reference: Trajectory, q0: tuple[float, ...],
            controllers: dict[str, dict[str, Any]], duration: float = 5.0, **kw: Any) -> Scenario:
     return Scenario(name, description, reference, q0, duration, controllers,
-                    bounds=kw.pop("bounds", _PAPER_BOUNDS), **kw)
+                    bounds=kw.pop("bounds", PAPER_BOUNDS), **kw)
 
 
 _C = 0.005  # the paper's boundary layer phi
@@ -109,41 +115,49 @@ SCENARIOS: dict[str, Scenario] = {
         _paper("paper-A", "run A (figs 2-4): reference (65), discontinuous laws (24)",
                PaperStep65(), (1.0, 1.5),
                {"fixed-tsmc": _FIXED_SIM, "tsmc": _TSMC, "ftsmc": _FTSMC,
-                "computed-torque": _CT}),
+                "computed-torque": _CT,
+                "fixed-tsmc-passivity": _PASSIVITY_A}),
         _paper("paper-B", "run B (figs 5-6): reference (65), continuous Fixed TSMC (60)",
                PaperStep65(), (1.0, 1.5),
                {"fixed-tsmc": {**_FIXED_SIM, "phi": _C}, "tsmc": {**_TSMC, "phi": _C},
-                "ftsmc": {**_FTSMC, "phi": _C}, "computed-torque": _CT}),
+                "ftsmc": {**_FTSMC, "phi": _C}, "computed-torque": _CT,
+                "fixed-tsmc-passivity": _PASSIVITY_C}),
         _paper("paper-C", "run C (figs 7-8): reference (65) from [3, 2.5] with d1, continuous",
                PaperStep65(), (3.0, 2.5),
                {"fixed-tsmc": {**_FIXED_SIM, "phi": _C}, "ftsmc": {**_FTSMC, "phi": _C},
-                "tsmc": {**_TSMC, "phi": _C}, "computed-torque": _CT},
+                "tsmc": {**_TSMC, "phi": _C}, "computed-torque": _CT,
+                "fixed-tsmc-passivity": _PASSIVITY_C},
                disturbance=PaperD1()),
         _paper("paper-D", "run D (figs 9-10): as C with K0 = diag(5, 4)",
                PaperStep65(), (3.0, 2.5),
                {"fixed-tsmc": {**_FIXED_SIM, "K0": [5.0, 4.0], "phi": _C},
                 "ftsmc": {**_FTSMC, "phi": _C}, "tsmc": {**_TSMC, "phi": _C},
-                "computed-torque": _CT},
+                "computed-torque": _CT,
+                "fixed-tsmc-passivity": _PASSIVITY_C},
                disturbance=PaperD1()),
         _paper("paper-E", "run E (figs 11-13): reference (72) with d1, continuous",
                PaperSine72(), (1.0, 1.5),
                {"fixed-tsmc": {**_FIXED_SIM, "phi": _C}, "ftsmc": {**_FTSMC, "phi": _C},
-                "tsmc": {**_TSMC, "phi": _C}, "computed-torque": _CT},
+                "tsmc": {**_TSMC, "phi": _C}, "computed-torque": _CT,
+                "fixed-tsmc-passivity": _PASSIVITY_C},
                disturbance=PaperD1(), duration=10.0),
         _paper("paper-X", "experiment (figs 17-20) replayed: horizontal plane, tau_max = 30 N m",
                ExperimentX(), (0.0, 0.0),
                {"fixed-tsmc": dict(delta=0.01, alpha=0.5, beta=1.2, r=1.5, k=1.0,
                                    K0=[4.0, 3.0], K1=2.0, K2=2.0, phi=_C),
                 "tsmc": {**_TSMC, "phi": _C}, "ftsmc": {**_FTSMC, "k2": 3.0, "phi": _C},
-                "computed-torque": _CT},
+                "computed-torque": _CT,
+                "fixed-tsmc-passivity": _PASSIVITY_C},
                duration=10.0, gravity=False, tau_max=(30.0, 30.0),
-               bounds=dict(m1=0.09, m2=0.2, c=0.5, b0=15.0, b1=3.0, b2=4.0)),
+               bounds=Bounds.from_values(m1=0.09, m2=0.2, c=0.5, b0=15.0, b1=3.0, b2=4.0,
+                                         robot=PAPER_ROBOT)),
         Scenario("generic", "any arm: sinusoids inside the joint limits, 0.1 rad initial offset",
                  _generic_reference, None, 5.0,
-                 {"fixed-tsmc": {**_FIXED_SIM, "K1": 8.0, "K2": 8.0, "phi": "auto"},
+                 {"fixed-tsmc-passivity": {"phi": "auto"},
+                  "fixed-tsmc": {**_FIXED_ARMS, "phi": "auto"},
                   "tsmc": {**_TSMC, "phi": 0.05}, "ftsmc": {**_FTSMC, "phi": 0.05},
                   "computed-torque": _CT},
-                 robot=None, preconditioner="auto", k0_per_inertia=True),
+                 robot=None, preconditioner="auto"),
     )
 }
 
@@ -151,6 +165,25 @@ SCENARIOS: dict[str, Scenario] = {
 def default_scenario(robot: str) -> str:
     """``paper-A`` on the paper's arm, ``generic`` on any other."""
     return "paper-A" if robot == PAPER_ROBOT else "generic"
+
+
+def default_controllers(robot: str, *, campaign: bool = False) -> tuple[str, ...]:
+    """The laws ``compare`` (or ``campaign``) runs by default, the default law first.
+
+    The paper's arm keeps the paper's law first; every other arm leads with the passivity form
+    (``docs/passivity_form.md``). ``compare`` shows both laws beside the baselines everywhere;
+    a campaign runs the default law and the baselines.
+
+    Args:
+        robot: robot name (or URDF stem).
+        campaign: the campaign's list rather than the comparison's.
+
+    Returns:
+        Registry names.
+    """
+    first, second = (("fixed-tsmc", "fixed-tsmc-passivity") if robot == PAPER_ROBOT
+                     else ("fixed-tsmc-passivity", "fixed-tsmc"))
+    return (first, "tsmc", "ftsmc") if campaign else (first, second, "tsmc", "ftsmc")
 
 
 @dataclass
@@ -169,7 +202,7 @@ class Run:
         substeps: RK4 steps per period.
         tau_max: torque limits [N m] ``(n,)``.
         disturbance: d(t) or None.
-        bounds: the bounds the laws use (a :class:`Bounds`, or the paper's values as a dict).
+        bounds: the bounds the laws use.
         meta: what the result records (robot, scenario, mass scale, seed, ...).
     """
 
@@ -184,7 +217,7 @@ class Run:
     substeps: int
     tau_max: np.ndarray
     disturbance: Disturbance | None
-    bounds: Bounds | dict[str, float]
+    bounds: Bounds
     meta: dict[str, Any] = field(default_factory=dict)
 
     def simulate(self, **kw: Any) -> SimulationResult:
@@ -194,10 +227,6 @@ class Run:
                                     disturbance=self.disturbance, meta=self.meta)
         args.update(kw)
         return simulate(self.robot, self.controller, self.reference, **args)
-
-
-def _bounds_dict(b: Bounds | dict[str, float]) -> dict[str, Any]:
-    return b.to_dict() if isinstance(b, Bounds) else dict(b)
 
 
 def build_run(
@@ -217,6 +246,8 @@ def build_run(
     lock_joints: list[str] | None = None,
     bound_samples: int = 4096,
     q0: ArrayLike | None = None,
+    nominal: pin.Model | None = None,
+    bound_laws: Sequence[str] | None = None,
 ) -> Run:
     """Assemble a run from names and overrides.
 
@@ -227,7 +258,9 @@ def build_run(
         gains: gain overrides for the controller.
         bounds: ``None`` (the paper's values on paper runs, estimated elsewhere), ``"paper"``,
             ``"auto"`` (estimate now), a :class:`Bounds`, a dict of values (``m1, m2, b0, b1,
-            b2`` and optionally ``c``), or a bounds JSON path.
+            b2`` and optionally ``c``, see :meth:`Bounds.from_values`), or a bounds JSON path.
+            A law that needs quantities the bounds lack (the passivity form's) gets them
+            estimated and added.
         dt: control period [s].
         substeps: RK4 steps per period.
         duration: final time [s]; default the scenario's.
@@ -238,6 +271,10 @@ def build_run(
         lock_joints: joints to lock (default: the bundled robot's).
         bound_samples: samples for bound estimation.
         q0: initial positions, replacing the scenario's.
+        nominal: the nominal model the controller knows, replacing ``mass_scale`` and
+            ``uncertainty`` (e.g. the URDF itself, with the true plant drawn from a set).
+        bound_laws: the laws estimated bounds are for (default: this controller); give every
+            law of a comparison so that one set of bounds serves them all.
 
     Returns:
         The :class:`Run`.
@@ -269,49 +306,44 @@ def build_run(
         raise UnknownNameError(
             f"unknown controller {controller!r}; choose one of {', '.join(sorted(CONTROLLERS))}")
 
-    if uncertainty is not None:
+    if nominal is not None:
+        nominal_desc: dict[str, Any] = {"given": True}
+    elif uncertainty is not None:
         nominal = perturb_model(plant.model, uncertainty=uncertainty, seed=seed)
-        nominal_desc: dict[str, Any] = {"uncertainty": uncertainty, "seed": seed}
+        nominal_desc = {"uncertainty": uncertainty, "seed": seed}
     else:
         scale = sc.mass_scale if mass_scale is None else mass_scale
         nominal = perturb_model(plant.model, mass_scale=scale)
         nominal_desc = {"mass_scale": scale}
     d_M = sc.disturbance.bound if sc.disturbance is not None else 0.0
 
+    laws = tuple(bound_laws or (controller,))
     if bounds is None:
         bounds = "paper" if sc.bounds is not None else "auto"
-    if isinstance(bounds, (Bounds, dict)):
-        b: Bounds | dict[str, float] = bounds
+    if isinstance(bounds, Bounds):
+        b = bounds
+    elif isinstance(bounds, dict):
+        b = Bounds.from_values(**bounds)
     elif bounds == "paper":
         if sc.bounds is None:
             raise InvalidArgumentError(
                 f"scenario {scenario!r} has no paper bounds; use --bounds auto or a JSON file")
-        b = dict(sc.bounds)
+        b = sc.bounds
     elif bounds == "auto":
-        b = estimate_bounds(plant, nominal, D=sc.preconditioner, disturbance_bound=d_M,
-                            samples=bound_samples, seed=seed, holdout=0, refine=2)
+        b = estimate_bounds(plant, nominal,
+                            D=sc.preconditioner if "fixed-tsmc" in laws else None,
+                            disturbance_bound=d_M, samples=bound_samples, seed=seed, holdout=0,
+                            refine=2, laws=laws)
     else:
         b = Bounds.load(Path(bounds))
+    if PASSIVITY_LAWS.intersection(laws) and b.passivity is None:
+        b = with_passivity(b, plant, nominal if b.mode != "uncertainty-set" else None,
+                           uncertainty=b.uncertainty, disturbance_bound=d_M,
+                           samples=bound_samples, seed=seed, holdout_samples=0, refine=2)
 
-    user = dict(gains or {})
     params: dict[str, Any] = dict(sc.controllers.get(controller, {}))
-    if controller == "fixed-tsmc":
-        if isinstance(b, Bounds):
-            params.update(b.fixed_tsmc_kwargs())
-        else:
-            params.update({k: b[k] for k in ("m1", "m2", "b0", "b2")})
-            if "c" in b:
-                params["c"] = b["c"]
-        params["dt"] = dt
-        if sc.k0_per_inertia and "K0" not in user:
-            D = np.ones(plant.n) if params.get("D") is None else np.asarray(params["D"], float)
-            params["K0"] = (np.asarray(params["K0"], float) * 2.0
-                            / (params["m1"] + params["m2"]) * D).tolist()
-    elif controller in ("tsmc", "ftsmc"):
-        params.update(b.baseline_kwargs() if isinstance(b, Bounds)
-                      else {k: b[k] for k in ("b0", "b1", "b2")})
-    params.update(user)
-    ctrl = make_controller(controller, Dynamics(nominal), **params)
+    params.update(gains or {})
+    ctrl = make_controller_from_bounds(controller, Dynamics(nominal), b, dt=dt, **params)
 
     ref = sc.trajectory(plant)
     if ref.n != plant.n:
@@ -334,7 +366,7 @@ def build_run(
         "scenario": scenario,
         "scenario_description": sc.description,
         "nominal": nominal_desc,
-        "bounds": _bounds_dict(b),
+        "bounds": b.to_dict(),
         "gravity": plant.gravity.tolist(),
         "disturbance_bound": d_M,
     }

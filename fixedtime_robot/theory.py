@@ -27,7 +27,7 @@ from numpy.typing import ArrayLike
 from .exceptions import InvalidBoundError
 from .validation import in_range, positive_diagonal
 
-__all__ = ["ConvergenceTime", "convergence_time"]
+__all__ = ["ConvergenceTime", "convergence_time", "passivity_convergence_time", "sliding_time"]
 
 
 class ConvergenceTime(NamedTuple):
@@ -84,15 +84,102 @@ def convergence_time(
         raise InvalidBoundError(f"need 0 < m1 <= m2, got m1 = {m1}, m2 = {m2}")
     k = in_range("k", k, 0.0, np.inf)
     r = in_range("r", r, 1.0, np.inf)
-    alpha = in_range("alpha", alpha, 0.0, 1.0)
-    beta = in_range("beta", beta, 1.0, np.inf)
     k0 = positive_diagonal("K0", K0, n).min()
-    k1 = positive_diagonal("K1", K1, n).min()
-    k2 = positive_diagonal("K2", K2, n).min()
     d_max = 1.0 if D is None else float(positive_diagonal("D", D, n).max())
     msum = m1 + m2
     Ts = 2.0 / (k * np.sqrt(msum)) + 2.0 * n ** ((r - 1) / 2) * d_max ** ((r + 1) / 2) / (
         (r - 1) * k0 * msum ** ((r + 1) / 2))
-    Te = 2.0 ** ((1 - alpha) / 2) / ((1 - alpha) * k1) + 2.0 ** ((1 - beta) / 2) * n ** (
-        (beta - 1) / 2) / ((beta - 1) * k2)
+    Te = sliding_time(n=n, K1=K1, K2=K2, alpha=alpha, beta=beta)
+    return ConvergenceTime(float(Ts), float(Te), float(Ts + Te))
+
+
+def sliding_time(*, n: int, K1: ArrayLike, K2: ArrayLike, alpha: float, beta: float) -> float:
+    r"""Theorem 1's :math:`T_e`: from :math:`s = 0` to :math:`\|e\| \le \delta`, (56).
+
+    .. math:: T_e = \frac{2^{(1-\alpha)/2}}{(1-\alpha)\lambda(K_1)}
+              + \frac{2^{(1-\beta)/2} n^{(\beta-1)/2}}{(\beta-1)\lambda(K_2)}
+
+    The same for both laws: they share the surface (20).
+
+    Args:
+        n: number of joints.
+        K1: positive diagonal gain.
+        K2: positive diagonal gain.
+        alpha: exponent in (0, 1).
+        beta: exponent > 1.
+
+    Returns:
+        :math:`T_e` [s].
+
+    Raises:
+        InvalidGainError: a gain out of range.
+    """
+    alpha = in_range("alpha", alpha, 0.0, 1.0)
+    beta = in_range("beta", beta, 1.0, np.inf)
+    k1 = positive_diagonal("K1", K1, n).min()
+    k2 = positive_diagonal("K2", K2, n).min()
+    return float(2.0 ** ((1 - alpha) / 2) / ((1 - alpha) * k1) + 2.0 ** ((1 - beta) / 2) * n ** (
+        (beta - 1) / 2) / ((beta - 1) * k2))
+
+
+def passivity_convergence_time(
+    *,
+    n: int,
+    k: float,
+    r: float,
+    kappa0: float,
+    K1: ArrayLike,
+    K2: ArrayLike,
+    alpha: float,
+    beta: float,
+    mu1: float,
+    M_d: float,
+    nu: float | None = None,
+) -> ConvergenceTime:
+    r"""Theorem 1's bound for the passivity form (``docs/passivity_form.md``).
+
+    With :math:`V = \frac12 s^\top M(q) s` (true M),
+    :math:`\dot V \le -k\sqrt{2\mu_1 V} - b V^{(r+1)/2}` and Lemma 1 give
+
+    .. math::
+
+        T_s = \frac{\sqrt2}{k\sqrt{\mu_1}} + \frac{2}{(r-1)\,b}, \qquad
+        b = \kappa_0\,\mu_1\,(n M_d)^{(1-r)/2}\,(2/\nu)^{(r+1)/2},
+
+    and :math:`T_e` as Theorem 1 (:func:`sliding_time`). :math:`\nu \le n` bounds
+    :math:`\lambda_{\max}(\operatorname{diag}(M)^{-1/2} M \operatorname{diag}(M)^{-1/2})`;
+    SPEC's constant is :math:`\nu = n`, and a sampled :math:`\nu` shortens the second term of
+    :math:`T_s` by the factor :math:`(\nu/n)^{(r+1)/2}`.
+
+    Args:
+        n: number of joints.
+        k: reaching gain > 0.
+        r: exponent > 1.
+        kappa0: reaching gain of :math:`K_0(q) = \kappa_0\operatorname{diag}\hat M(q)`, > 0.
+        K1: positive diagonal gain.
+        K2: positive diagonal gain.
+        alpha: exponent in (0, 1).
+        beta: exponent > 1.
+        mu1: lower bound of :math:`\lambda(M^{-1}\hat M)`, > 0.
+        M_d: upper bound of :math:`\max_i M_{ii}(q)`, > 0.
+        nu: the constant :math:`\nu` in [1, n]; default n.
+
+    Returns:
+        The :class:`ConvergenceTime`.
+
+    Raises:
+        InvalidGainError: a gain out of range.
+        InvalidBoundError: mu1 <= 0, M_d <= 0 or nu outside [1, n].
+    """
+    if not (mu1 > 0 and M_d > 0):
+        raise InvalidBoundError(f"need mu1 > 0 and M_d > 0, got mu1 = {mu1}, M_d = {M_d}")
+    nu = float(n) if nu is None else float(nu)
+    if not 1.0 <= nu <= n * (1 + 1e-12):
+        raise InvalidBoundError(f"nu must be in [1, n = {n}], got {nu}")
+    k = in_range("k", k, 0.0, np.inf)
+    r = in_range("r", r, 1.0, np.inf)
+    kappa0 = in_range("kappa0", kappa0, 0.0, np.inf)
+    b = kappa0 * mu1 * (n * M_d) ** ((1 - r) / 2) * (2.0 / nu) ** ((r + 1) / 2)
+    Ts = np.sqrt(2.0) / (k * np.sqrt(mu1)) + 2.0 / ((r - 1) * b)
+    Te = sliding_time(n=n, K1=K1, K2=K2, alpha=alpha, beta=beta)
     return ConvergenceTime(float(Ts), float(Te), float(Ts + Te))

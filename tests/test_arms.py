@@ -1,4 +1,7 @@
-"""Arms beyond 2-DOF: rotor inertia, the diagonal preconditioner, the sampling-aware layer."""
+"""Arms beyond 2-DOF: rotor inertia, the diagonal preconditioner, the sampling-aware layer.
+
+The paper's law on arms (the passivity form, the default there, is tested in test_passivity).
+"""
 
 from __future__ import annotations
 
@@ -10,17 +13,17 @@ from fixedtime_robot.cli import main
 from fixedtime_robot.controllers.fixed_tsmc import FixedTSMC
 from fixedtime_robot.exceptions import UnsupportedRobotError
 from fixedtime_robot.robots import BUNDLED_ROBOTS, load_robot
-from fixedtime_robot.scenarios import build_run
+from fixedtime_robot.scenarios import PAPER_ROBOT, build_run
 from fixedtime_robot.uncertainty import perturb_model
 
 
 @pytest.fixture(scope="module", params=["panda", "ur5"])
 def rotor_run(request):
-    run = build_run(request.param, armature=0.1)  # default scenario: generic, 0.8 x masses
+    run = build_run(request.param, "generic", "fixed-tsmc", armature=0.1)  # 0.8 x masses
     return run, run.simulate()
 
 
-def test_arms_default_to_the_diagonal_form_and_the_auto_layer(rotor_run):
+def test_the_papers_law_on_arms_uses_the_diagonal_form_and_the_auto_layer(rotor_run):
     run, _ = rotor_run
     assert isinstance(run.controller, FixedTSMC)
     assert run.controller.phi == "auto"
@@ -58,9 +61,9 @@ def test_the_auto_layer_keeps_the_held_loop_gain_below_one(rotor_run):
     assert diag["max_layer_gain"] <= 0.8 + 1e-9 and diag["layer_gain_stable"]
 
 
-@pytest.mark.parametrize("name", sorted(BUNDLED_ROBOTS))
-def test_every_bundled_arm_runs_to_completion_on_its_default_scenario(name):
-    run = build_run(name)  # the scenario's full duration, as the gallery runs it
+def test_the_paper_arm_runs_to_completion_on_its_default_scenario():
+    run = build_run(PAPER_ROBOT)  # paper-A, the scenario's full duration, as the gallery runs it
+    assert run.controller.name == "fixed-tsmc"
     res = run.simulate()
     assert res.ok, res.message
     assert np.all(np.isfinite(res.q)) and res.t[-1] == pytest.approx(run.duration)
@@ -142,7 +145,7 @@ def test_info_prints_joints_limits_masses_rotor_inertia_and_both_cs(capsys):
 def test_simulate_panda_works_with_no_other_argument(tmp_path, capsys):
     assert main(["simulate", "panda", "--out", str(tmp_path), "--no-plot",
                  "--duration", "1"]) == 0
-    assert "panda / generic / fixed-tsmc" in capsys.readouterr().out
+    assert "panda / generic / fixed-tsmc-passivity" in capsys.readouterr().out
 
 
 def test_ur5_on_a_floating_joint_is_rejected_with_the_fix(tmp_path):

@@ -14,15 +14,18 @@ from fixedtime_robot.trajectories import PaperStep65, Reference
 
 BOUNDS = dict(m1=0.09, m2=0.2, b0=12.0, b2=2.8)
 BASE = dict(b0=12.0, b1=2.2, b2=2.8)
-DEFAULTS = {"fixed-tsmc": BOUNDS, "tsmc": BASE, "ftsmc": BASE, "computed-torque": {}}
+PASSIVITY = dict(beta_M=0.3, beta_C=0.3, beta_g=3.0, mu1=0.8, mu2=0.8, M_d=8.0)
+DEFAULTS = {"fixed-tsmc": BOUNDS, "tsmc": BASE, "ftsmc": BASE, "computed-torque": {},
+            "fixed-tsmc-passivity": PASSIVITY}
 
 
 def make(name, nominal, **kw):
     return make_controller(name, nominal, **{**DEFAULTS[name], **kw})
 
 
-def test_the_registry_holds_the_four_laws():
-    assert set(CONTROLLERS) == {"fixed-tsmc", "tsmc", "ftsmc", "computed-torque"}
+def test_the_registry_holds_the_five_laws():
+    assert set(CONTROLLERS) == {"fixed-tsmc", "fixed-tsmc-passivity", "tsmc", "ftsmc",
+                                "computed-torque"}
 
 
 @pytest.mark.parametrize("name", sorted(CONTROLLERS))
@@ -56,6 +59,12 @@ BAD_GAINS = [
     ("ftsmc", {"Gamma1": 1.5}, r"Gamma1 must exceed Gamma2 entry-wise"),
     ("ftsmc", {"k2": 0.0}, r"k2 must be in \(0, inf\), got 0.0"),
     ("computed-torque", {"Kp": 0.0}, r"Kp must be positive diagonal"),
+    ("fixed-tsmc-passivity", {"kappa0": 0.0}, r"kappa0 must be in \(0, inf\), got 0.0"),
+    ("fixed-tsmc-passivity", {"r": 1.0}, r"r must be in \(1, inf\), got 1.0"),
+    ("fixed-tsmc-passivity", {"K1": [1.0, 0.0]}, r"K1 must be positive diagonal"),
+    ("fixed-tsmc-passivity", {"phi": "auto"}, r"phi='auto' needs the control period dt"),
+    ("fixed-tsmc-passivity", {"kappa": 2.0, "dt": 1e-3}, r"kappa must be in \(0, 2\)"),
+    ("fixed-tsmc-passivity", {"K0": 2.0}, r"fixed-tsmc-passivity: .*unexpected keyword.*'K0'"),
     ("computed-torque", {"Kd": [1.0, np.nan]}, r"Kd must be positive diagonal"),
 ]
 
@@ -69,7 +78,8 @@ def test_bad_gains_are_rejected_with_the_value_and_the_range(name, gains, messag
 
 @pytest.mark.parametrize("name", sorted(CONTROLLERS))
 def test_every_controller_rejects_a_negative_gain(name, paper_nominal_dyn):
-    key = {"fixed-tsmc": "K0", "tsmc": "k1", "ftsmc": "k2", "computed-torque": "Kp"}[name]
+    key = {"fixed-tsmc": "K0", "tsmc": "k1", "ftsmc": "k2", "computed-torque": "Kp",
+           "fixed-tsmc-passivity": "kappa0"}[name]
     with pytest.raises(InvalidGainError, match=key):
         make(name, paper_nominal_dyn, **{key: -1.0})
 
@@ -84,6 +94,18 @@ def test_every_controller_rejects_a_negative_gain(name, paper_nominal_dyn):
 def test_bounds_that_break_the_law_are_rejected(bounds, message, paper_nominal_dyn):
     with pytest.raises(InvalidBoundError, match=message):
         make("fixed-tsmc", paper_nominal_dyn, **bounds)
+
+
+@pytest.mark.parametrize(("bounds", "message"), [
+    (dict(beta_M=-0.1), r"beta_M must be >= 0, got -0.1"),
+    (dict(mu1=0.0), r"mu1 must be > 0"),
+    (dict(mu1=0.9, mu2=0.8), r"mu2 must be >= mu1 = 0.9, got 0.8"),
+    (dict(M_d=0.0), r"M_d must be > 0"),
+    (dict(nu=2.5), r"nu must be in \[1, n = 2\]"),
+])
+def test_passivity_bounds_that_break_the_law_are_rejected(bounds, message, paper_nominal_dyn):
+    with pytest.raises(InvalidBoundError, match=message):
+        make("fixed-tsmc-passivity", paper_nominal_dyn, **bounds)
 
 
 def test_unknown_controller_lists_the_registered_ones(paper_nominal_dyn):

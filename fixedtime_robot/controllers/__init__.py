@@ -10,13 +10,17 @@ To add a law, subclass :class:`Controller` in a new module and decorate it with
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from ..dynamics import Dynamics
 from ..exceptions import InvalidGainError, UnknownNameError
 from .base import Controller
 
-__all__ = ["Controller", "CONTROLLERS", "register_controller", "make_controller"]
+if TYPE_CHECKING:
+    from ..bounds import Bounds
+
+__all__ = ["Controller", "CONTROLLERS", "register_controller", "make_controller",
+           "make_controller_from_bounds"]
 
 #: name -> controller class
 CONTROLLERS: dict[str, type[Controller]] = {}
@@ -56,17 +60,47 @@ def make_controller(name: str, nominal: Dynamics, **gains: Any) -> Controller:
         UnknownNameError: unknown name.
         InvalidGainError: a gain out of range, or a gain the law does not take.
     """
-    try:
-        cls = CONTROLLERS[name]
-    except KeyError:
-        raise UnknownNameError(
-            f"unknown controller {name!r}; choose one of {', '.join(sorted(CONTROLLERS))}"
-        ) from None
+    cls = _lookup(name)
     try:
         return cls(nominal, **gains)
     except TypeError as exc:
         raise InvalidGainError(f"{name}: {exc}") from None
 
 
+def make_controller_from_bounds(name: str, nominal: Dynamics, bounds: Bounds, *,
+                                dt: float | None = None, **gains: Any) -> Controller:
+    """Build a registered controller from a Bounds object (``Controller.from_bounds``).
+
+    Args:
+        name: registry name.
+        nominal: the nominal model.
+        bounds: the model bounds; the law reads what it needs.
+        dt: control period [s].
+        **gains: the law's gains; they override what the bounds give.
+
+    Returns:
+        The controller.
+
+    Raises:
+        UnknownNameError: unknown name.
+        InvalidGainError: a gain out of range, or a gain the law does not take.
+        InvalidBoundError: bounds the law cannot use.
+    """
+    cls = _lookup(name)
+    try:
+        return cls.from_bounds(nominal, bounds, dt=dt, **gains)
+    except TypeError as exc:
+        raise InvalidGainError(f"{name}: {exc}") from None
+
+
+def _lookup(name: str) -> type[Controller]:
+    try:
+        return CONTROLLERS[name]
+    except KeyError:
+        raise UnknownNameError(
+            f"unknown controller {name!r}; choose one of {', '.join(sorted(CONTROLLERS))}"
+        ) from None
+
+
 # Register the bundled laws (import order = listing order).
-from . import computed_torque, fixed_tsmc, ftsmc, tsmc  # noqa: E402, F401
+from . import computed_torque, fixed_tsmc, fixed_tsmc_passivity, ftsmc, tsmc  # noqa: E402, F401

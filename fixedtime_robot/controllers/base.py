@@ -8,17 +8,23 @@ After each call, :attr:`Controller.s` holds the sliding variable it used, same s
 
 from __future__ import annotations
 
+import warnings
 from abc import ABC, abstractmethod
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
 
 from ..dynamics import Dynamics
+from ..exceptions import InvalidGainError
 from ..trajectories import Reference
 from ..validation import in_range, positive_diagonal
 
-__all__ = ["Controller", "positive_diagonal", "in_range", "unit_direction"]
+if TYPE_CHECKING:
+    from ..bounds import Bounds
+
+__all__ = ["Controller", "positive_diagonal", "in_range", "unit_direction", "BoundaryLayer",
+           "LayerGainWarning"]
 
 Array = NDArray[np.float64]
 
@@ -40,6 +46,90 @@ def unit_direction(s: Array, norm: Array, phi: float | Array) -> Array:
     """
     den = norm + phi
     return np.divide(s, den, out=np.zeros_like(s), where=den > 0)
+
+
+class LayerGainWarning(UserWarning):
+    """The boundary layer is too thin for the control period: dt (u/phi) m2 > 2."""
+
+
+class BoundaryLayer:
+    r"""The switching term's boundary layer: none, a fixed width, or sampling-aware.
+
+    Inside the layer the switching term acts as a linear gain :math:`u/\varphi` on s, which
+    speeds s up by at most :math:`(u/\varphi)\,m` (``m`` is the law's amplification bound:
+    :math:`m_2` for the paper's law, :math:`\mu_2` for the passivity form). Under a hold of
+    period dt that loop is well damped while :math:`dt\,(u/\varphi)\,m \le \kappa < 1` and
+    unstable past 2, so ``"auto"`` takes :math:`\varphi = \max(\varphi_{\min}, u\,m\,dt/\kappa)`
+    at every sample (``docs/boundary_layer.md``).
+
+    Args:
+        phi: ``None`` (discontinuous), a width > 0, or ``"auto"``.
+        dt: control period [s]; needed for ``"auto"`` and for the figure.
+        kappa: target figure of the auto layer, in (0, 2).
+        phi_min: floor of the auto layer, > 0.
+
+    Raises:
+        InvalidGainError: a bad ``phi``, ``"auto"`` without ``dt``, or kappa/phi_min out of range.
+    """
+
+    def __init__(self, phi: float | str | None, dt: float | None, kappa: float,
+                 phi_min: float) -> None:
+        self.dt = None if dt is None else in_range("dt (control period)", dt, 0.0, np.inf)
+        self.kappa = in_range("kappa", kappa, 0.0, 2.0)
+        self.phi_min = in_range("phi_min", phi_min, 0.0, np.inf)
+        if isinstance(phi, str):
+            if phi != "auto":
+                raise InvalidGainError(f"phi must be None, a width > 0 or 'auto', got {phi!r}")
+            if self.dt is None:
+                raise InvalidGainError("phi='auto' needs the control period dt")
+            self.phi: float | str | None = "auto"
+        elif phi is None or float(phi) == 0.0:
+            self.phi = None
+        else:
+            self.phi = in_range("phi", phi, 0.0, np.inf)
+        self.reset()
+
+    def width(self, u: Array, m: float) -> float | Array:
+        """The layer for switching gains ``u`` ``(..., 1)``; 0 for the discontinuous law."""
+        if self.phi is None:
+            return 0.0
+        if self.phi == "auto":
+            phi: float | Array = np.maximum(self.phi_min, u * m * self.dt / self.kappa)
+            self._phi_used = (min(self._phi_used[0], float(np.min(phi))),
+                              max(self._phi_used[1], float(np.max(phi))))
+        else:
+            phi = self.phi
+        if self.dt is not None:
+            self._max_gain = max(self._max_gain, float(np.max(self.dt * u / phi * m)))
+        return phi
+
+    def warn_if_thin(self, u_min: float, m: float) -> None:
+        """Warn when a fixed layer is past 2 even at the smallest switching gain ``u_min``."""
+        if isinstance(self.phi, float) and self.dt is not None:
+            figure = self.dt * u_min / self.phi * m
+            if figure > 2.0:
+                warnings.warn(
+                    f"boundary layer phi = {self.phi:g} is too thin for dt = {self.dt:g} s: "
+                    f"dt (u/phi) m2 >= {figure:.3g} > 2 even at the smallest u, so the sampled "
+                    "loop chatters; use phi='auto' or phi >= "
+                    f"{self.dt * u_min * m / self.kappa:.3g}",
+                    LayerGainWarning, stacklevel=3,
+                )
+
+    def diagnostics(self) -> dict[str, Any]:
+        """The largest figure dt (u/phi) m seen, and the auto layer's range."""
+        out: dict[str, Any] = {}
+        if self.phi is not None and self.dt is not None:
+            out["max_layer_gain"] = self._max_gain
+            out["layer_gain_stable"] = self._max_gain < 2.0
+        if self.phi == "auto" and np.isfinite(self._phi_used[0]):
+            out["phi_min_used"], out["phi_max_used"] = self._phi_used
+        return out
+
+    def reset(self) -> None:
+        """Forget the figures of a previous run."""
+        self._max_gain = 0.0
+        self._phi_used = (np.inf, 0.0)  # (min, max) of the auto layer
 
 
 class Controller(ABC):
@@ -80,6 +170,25 @@ class Controller(ABC):
         Returns:
             Torque [N m], same shape as ``q``; not saturated.
         """
+
+    @classmethod
+    def from_bounds(cls, nominal: Dynamics, bounds: Bounds, *, dt: float | None = None,
+                    **gains: Any) -> Controller:
+        """Build the law from a :class:`~fixedtime_robot.bounds.Bounds` object.
+
+        Each law reads the quantities it needs; this default (laws without model bounds, e.g.
+        computed torque) ignores the bounds and the control period.
+
+        Args:
+            nominal: the nominal model.
+            bounds: the model bounds.
+            dt: control period [s].
+            **gains: the law's gains; they override what the bounds give.
+
+        Returns:
+            The controller.
+        """
+        return cls(nominal, **gains)
 
     @staticmethod
     def errors(q: Array, v: Array, ref: Reference) -> tuple[Array, Array]:
@@ -137,6 +246,13 @@ class NominalInertiaSMC(Controller):
         self.b1 = in_range("b1", b1, 0.0, np.inf, lo_open=False)
         self.b2 = in_range("b2", b2, 0.0, np.inf, lo_open=False)
         self.phi = None if phi in (None, 0, 0.0) else in_range("phi", phi, 0.0, np.inf)
+
+    @classmethod
+    def from_bounds(cls, nominal: Dynamics, bounds: Bounds, *, dt: float | None = None,
+                    **gains: Any) -> Controller:
+        """The baselines take b0, b1, b2 of (69) from ``bounds``; ``gains`` override them."""
+        return cls(nominal, **{"b0": bounds.baseline_b0, "b1": bounds.baseline_b1,
+                               "b2": bounds.baseline_b2, **gains})
 
     def robust_term(self, q: Array, v: Array, s: Array) -> Array:
         """The switching torque :math:`u_1` of (69) [N m], shape of ``s``."""

@@ -30,25 +30,24 @@ layer therefore takes, at every sample,
 
 from __future__ import annotations
 
-import warnings
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from ..dynamics import Dynamics
-from ..exceptions import InvalidBoundError, InvalidGainError
-from ..functions import s_and_f_alpha, sig
+from ..exceptions import InvalidBoundError
+from ..functions import sig, sliding_surface
 from ..theory import ConvergenceTime, convergence_time
 from ..trajectories import Reference
 from . import register_controller
-from .base import Array, Controller, in_range, positive_diagonal, unit_direction
+from .base import (Array, BoundaryLayer, Controller, LayerGainWarning, in_range,
+                   positive_diagonal, unit_direction)
+
+if TYPE_CHECKING:
+    from ..bounds import Bounds
 
 __all__ = ["FixedTSMC", "LayerGainWarning"]
-
-
-class LayerGainWarning(UserWarning):
-    """The boundary layer is too thin for the control period: dt (u/phi) m2 > 2."""
 
 
 @register_controller
@@ -142,62 +141,57 @@ class FixedTSMC(Controller):
         self.M0 = self.m0 * self.D  # diagonal of the constant M0 of (30)  # (n,)
         self._sqrtD = np.sqrt(self.D)
 
-        self.dt = None if dt is None else in_range("dt (control period)", dt, 0.0, np.inf)
-        self.kappa = in_range("kappa", kappa, 0.0, 2.0)
-        self.phi_min = in_range("phi_min", phi_min, 0.0, np.inf)
-        if isinstance(phi, str):
-            if phi != "auto":
-                raise InvalidGainError(f"phi must be None, a width > 0 or 'auto', got {phi!r}")
-            if self.dt is None:
-                raise InvalidGainError("phi='auto' needs the control period dt")
-            self.phi: float | str | None = "auto"
-        elif phi is None or float(phi) == 0.0:
-            self.phi = None
-        else:
-            self.phi = in_range("phi", phi, 0.0, np.inf)
-        self._max_layer_gain = 0.0
-        self._phi_used = (np.inf, 0.0)  # (min, max) of the auto layer
-        if isinstance(self.phi, float) and self.dt is not None:
-            u_min = (self.k + self.b0) / (1.0 - self.c)
-            figure = self.dt * u_min / self.phi * self.m2
-            if figure > 2.0:
-                warnings.warn(
-                    f"boundary layer phi = {self.phi:g} is too thin for dt = {self.dt:g} s: "
-                    f"dt (u/phi) m2 >= {figure:.3g} > 2 even at the smallest u, so the sampled "
-                    "loop chatters; use phi='auto' or phi >= "
-                    f"{self.dt * u_min * self.m2 / self.kappa:.3g}",
-                    LayerGainWarning, stacklevel=2,
-                )
+        self.layer = BoundaryLayer(phi, dt, kappa, phi_min)
+        self.phi, self.dt = self.layer.phi, self.layer.dt
+        self.kappa, self.phi_min = self.layer.kappa, self.layer.phi_min
+        self.layer.warn_if_thin((self.k + self.b0) / (1.0 - self.c), self.m2)
         self._record(K0=self.K0, K1=self.K1, K2=self.K2, alpha=self.alpha, beta=self.beta,
                      r=self.r, delta=self.delta, k=self.k, m1=self.m1, m2=self.m2, b0=self.b0,
                      b2=self.b2, c=self.c, D=self.D, phi=self.phi, dt=self.dt,
                      kappa=self.kappa, phi_min=self.phi_min)
 
+    @classmethod
+    def from_bounds(cls, nominal: Dynamics, bounds: Bounds, *, dt: float | None = None,
+                    K0_per_inertia: float | None = None, **gains: Any) -> FixedTSMC:
+        r"""The law with m1, m2, c, b0, b2 and D from ``bounds``.
+
+        Args:
+            nominal: the nominal model.
+            bounds: the model bounds.
+            dt: control period [s] (for ``phi="auto"`` and the layer-gain warning).
+            K0_per_inertia: read the reaching gain in acceleration units: ``K0`` =
+                this times the constant :math:`M_0 = \frac{2}{m_1+m_2}D`. A torque gain of 2
+                that suits the paper's 5 kg m^2 rotors makes :math:`\operatorname{Sig}^r(s)`
+                alone unstable under a 1 ms hold on light links; scaled by :math:`M_0` it is the
+                same acceleration gain on every arm. Ignored when ``K0`` is given: an explicit
+                ``K0`` is always a torque gain.
+            **gains: the other gains; they override the bounds' values.
+
+        Returns:
+            The controller.
+        """
+        params: dict[str, Any] = {"m1": bounds.m1, "m2": bounds.m2, "c": bounds.c,
+                                  "b0": bounds.b0, "b2": bounds.b2, "D": bounds.D, "dt": dt}
+        params.update(gains)
+        if K0_per_inertia is not None and "K0" not in gains:
+            D = np.ones(nominal.n) if params["D"] is None else np.asarray(params["D"], float)
+            params["K0"] = (np.asarray(K0_per_inertia, float) * 2.0
+                            / (params["m1"] + params["m2"]) * D).tolist()
+        return cls(nominal, **params)
+
     def compute_torque(self, t: float, q: Array, v: Array, ref: Reference) -> Array:
         """The torque (21) = (22) + (23) + (24)/(60). See the class for arguments."""
         e, e_dot = self.errors(q, v, ref)
-        S, F = s_and_f_alpha(e, self.alpha, self.delta)  # S_alpha(e), diag of F_alpha(e)
-        abs_e_b1 = np.power(np.abs(e), self.beta - 1.0)  # diag of H_beta(e)
-        s = e_dot + self.K1 * S + self.K2 * abs_e_b1 * e  # (20): K2 Sig^beta(e)  # (..., n)
+        s, gain = sliding_surface(e, e_dot, self.K1, self.K2, self.alpha, self.beta,
+                                  self.delta)  # (20)  # (..., n)
         tau0 = self.M0 * ref.a + self.nominal.nle(q, v)  # (22)  [N m]
-        gain = self.K1 * F + self.beta * self.K2 * abs_e_b1
         tau1 = -self.K0 * sig(s, self.r) - self.M0 * gain * e_dot  # (23)
         v_sq = np.sum(v * v, axis=-1, keepdims=True)
         w = (tau0 + tau1) / self._sqrtD
         tau01_W = np.sqrt(np.sum(w * w, axis=-1, keepdims=True))
         u = (self.k + self.b0 + self.b2 * v_sq + self.c * tau01_W) / (1.0 - self.c)  # (25)
         s_D = np.sqrt(np.sum(self.D * s * s, axis=-1, keepdims=True))
-        if self.phi is None:
-            phi: float | Array = 0.0
-        elif self.phi == "auto":
-            phi = np.maximum(self.phi_min, u * self.m2 * self.dt / self.kappa)
-            self._phi_used = (min(self._phi_used[0], float(np.min(phi))),
-                              max(self._phi_used[1], float(np.max(phi))))
-        else:
-            phi = self.phi
-        if self.phi is not None and self.dt is not None:
-            figure = float(np.max(self.dt * u / phi * self.m2))
-            self._max_layer_gain = max(self._max_layer_gain, figure)
+        phi = self.layer.width(u, self.m2)
         tau2 = -u * self.D * unit_direction(s, s_D, phi)  # (24) / (60)
         self.s = s
         self.u = u
@@ -211,15 +205,8 @@ class FixedTSMC(Controller):
 
     def diagnostics(self) -> dict[str, Any]:
         """The largest sampled-data layer gain dt (u/phi) m2 seen, and the auto layer's range."""
-        out: dict[str, Any] = {}
-        if self.phi is not None and self.dt is not None:
-            out["max_layer_gain"] = self._max_layer_gain
-            out["layer_gain_stable"] = self._max_layer_gain < 2.0
-        if self.phi == "auto" and np.isfinite(self._phi_used[0]):
-            out["phi_min_used"], out["phi_max_used"] = self._phi_used
-        return out
+        return self.layer.diagnostics()
 
     def reset(self) -> None:
         super().reset()
-        self._max_layer_gain = 0.0
-        self._phi_used = (np.inf, 0.0)
+        self.layer.reset()

@@ -1,0 +1,258 @@
+r"""The passivity form's bounds, evaluated at a batch of samples and estimated.
+
+With :math:`\Delta X = \hat X - X` (nominal minus true), :math:`\hat M = LL^\top` and
+:math:`F = L^{-1}` (so :math:`F^\top F = \hat M^{-1}`), the lumped uncertainty of the passivity
+form is :math:`\rho = \Delta M\ddot q_r + \Delta C(q,\dot q)\dot q_r + \Delta g - d` and
+
+.. math::
+
+    \|\rho\|_{\hat M^{-1}} = \|F\rho\| \le \beta_M\|\ddot q_r\| + \beta_C\|\dot q\|\|\dot q_r\|
+                               + \beta_g + \beta_d
+
+with
+
+.. math::
+
+    \beta_M &\ge \sup_q \|F\,\Delta M(q)\|, &
+    \beta_C &\ge \sup_{q,\|x\|=\|y\|=1}\|F\,\Delta C(q,x)y\| = \sup_{q,\|u\|=1}\|F\,\Delta C(q,u)u\|, \\
+    \beta_g &\ge \sup_q \|F\,\Delta g(q)\|, &
+    \beta_d &\ge \sup_q \|F\|\,d_M = \sup_q d_M/\sqrt{\lambda_{\min}(\hat M)} .
+
+The equality for :math:`\beta_C` holds because both models use the Christoffel factorization:
+:math:`\Delta C(q,x)y` is symmetric bilinear, and for every unit :math:`z` the scalar form
+:math:`z^\top F\Delta C(q,x)y` is then a symmetric matrix in :math:`(x, y)`, whose largest value
+over unit :math:`x, y` is taken at :math:`x = \pm y` (``docs/passivity_form.md``). So one velocity
+direction per sample suffices, as for the paper's :math:`b_2`.
+
+The proof and the theorem also need
+
+.. math::
+
+    \mu_1 &\le \inf_q\lambda_{\min}(M^{-1}\hat M), & \mu_2 &\ge \sup_q\lambda_{\max}(M^{-1}\hat M),
+    & \bar M &\ge \sup_q\lambda_{\max}(M), \\
+    M_d &\ge \sup_q\max_i M_{ii}, &
+    \nu &\ge \sup_q\lambda_{\max}(\operatorname{diag}(M)^{-1/2} M\operatorname{diag}(M)^{-1/2})
+    \;(\le n).
+
+**Uncertainty set** (every body's mass and inertia in :math:`[1-a, 1+a]` times nominal):
+:math:`M(\sigma) = A + \sum_b\sigma_b M_b` lies between :math:`M_- = A + (1-a)\sum_b M_b` and
+:math:`M_+ = A + (1+a)\sum_b M_b`, both in the set, so :math:`\mu_1 = \lambda_{\min}(M_+^{-1}\hat M)`,
+:math:`\mu_2 = \lambda_{\max}(M_-^{-1}\hat M)`, :math:`\bar M = \lambda_{\max}(M_+)` and
+:math:`M_d = \max_i (M_+)_{ii}` are exact at each q. :math:`\beta_M, \beta_C, \beta_g` are norms of
+affine functions of :math:`\sigma` (convex), and :math:`\nu` is a supremum of ratios of linear
+functions of :math:`\sigma` (quasi-convex): their sup over the box is on a vertex, so the factors
+are sampled on vertices only.
+
+**Domain.** Revolute joints are sampled over whole revolutions :math:`[-\pi, \pi]` by default
+(M, C, g repeat with period :math:`2\pi`): a large initial error leaves the joint limits, and the
+bounds must hold wherever the arm goes.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import NDArray
+
+from ..dynamics import Dynamics
+from ..exceptions import InvalidArgumentError
+from ..robots import Robot
+from .container import PassivityBounds
+from .sampling import (Family, Sampler, body_models, evaluate_in_chunks, extremes, holdout,
+                       revolution_box, running_max)
+
+__all__ = ["PassivityEvaluator", "estimate_passivity", "PASSIVITY_SIGNS"]
+
+Array = NDArray[np.float64]
+
+#: quantity -> 1 for a sup, -1 for an inf
+PASSIVITY_SIGNS = {"beta_M": 1.0, "beta_C": 1.0, "beta_g": 1.0, "beta_d": 1.0, "mu1": -1.0,
+                   "mu2": 1.0, "M_bar": 1.0, "M_d": 1.0, "nu": 1.0}
+
+
+def _mv(A: Array, x: Array) -> Array:
+    return np.einsum("bij,bj->bi", A, x)
+
+
+class PassivityEvaluator:
+    """The passivity quantities at a batch (module docstring).
+
+    Args:
+        family: the true plant (known) or the factor family (uncertainty set).
+        nominal: the nominal model.
+        uncertainty: the ``a`` of the uncertainty set, None in known-plant mode.
+    """
+
+    def __init__(self, family: Family, nominal: Dynamics, uncertainty: float | None) -> None:
+        self.family, self.nominal, self.a = family, nominal, uncertainty
+
+    def __call__(self, s: dict[str, Array]) -> dict[str, Array]:
+        """Every quantity of :data:`PASSIVITY_SIGNS` (``beta_d`` per unit d_M), ``(B,)`` each."""
+        q, u = s["q"], s["u"]
+        parts = self.family.components(q, u)
+        sigma = s.get("sigma", np.ones((q.shape[0], self.family.size)))
+        M, Cu, g = self.family.combine(parts, sigma)
+        nom = self.nominal
+        Mh = nom.mass_matrix(q)
+        gh = nom.gravity(q)
+        Chu = nom.nle(q, u) - gh
+        L = np.linalg.cholesky(Mh)
+        F = np.linalg.inv(L)  # F^T F = M_hat^-1
+        if self.a is None:
+            M_lo = M_hi = M
+        else:
+            Mrb = parts[0].sum(axis=1)
+            A = np.diag(self.family.A)
+            M_lo, M_hi = A + (1 - self.a) * Mrb, A + (1 + self.a) * Mrb
+        Ft = np.swapaxes(F, -1, -2)
+        # eigenvalues of M_hat^-1 M are those of F M F^T; mu = 1 / them
+        mu1 = 1.0 / np.linalg.eigvalsh(F @ M_hi @ Ft)[:, -1]
+        mu2 = 1.0 / np.linalg.eigvalsh(F @ M_lo @ Ft)[:, 0]
+        d = 1.0 / np.sqrt(np.diagonal(M, axis1=1, axis2=2))
+        return {
+            "beta_M": np.linalg.norm(F @ (Mh - M), ord=2, axis=(1, 2)),
+            "beta_C": np.linalg.norm(_mv(F, Chu - Cu), axis=1),
+            "beta_g": np.linalg.norm(_mv(F, gh - g), axis=1),
+            "beta_d": 1.0 / np.sqrt(np.linalg.eigvalsh(Mh)[:, 0]),
+            "mu1": mu1, "mu2": mu2,
+            "M_bar": np.linalg.eigvalsh(M_hi)[:, -1],
+            "M_d": np.diagonal(M_hi, axis1=1, axis2=2).max(axis=1),
+            "nu": np.linalg.eigvalsh(M * d[:, :, None] * d[:, None, :])[:, -1],
+        }
+
+
+def _setup(plant: Robot, nominal: pin.Model | None, uncertainty: float | None, threads: int
+           ) -> tuple[Family, Dynamics]:
+    model = plant.model
+    if uncertainty is not None:
+        if not 0 <= uncertainty < 1:
+            raise InvalidArgumentError(f"mass uncertainty must be in [0, 1), got {uncertainty}")
+        return (Family(body_models(model), np.asarray(model.armature), threads),
+                Dynamics(model, threads=threads))
+    if nominal is None:
+        raise InvalidArgumentError(
+            "known-plant mode needs the nominal model; or give uncertainty=a for the "
+            "uncertainty-set mode")
+    return Family([model], np.zeros(model.nv), threads), Dynamics(nominal, threads=threads)
+
+
+def _sampler(plant: Robot, family: Family, uncertainty: float | None, domain: str,
+             seed: int) -> Sampler:
+    if domain == "revolutions":
+        lo, hi = revolution_box(plant)
+    elif domain == "limits":
+        lo, hi = plant.position_limits
+    else:
+        raise InvalidArgumentError(f"domain must be 'revolutions' or 'limits', got {domain!r}")
+    return Sampler(lo, hi, np.zeros(plant.n), family.size, uncertainty, seed, interior=False)
+
+
+def estimate_passivity(
+    plant: Robot,
+    nominal: pin.Model | None = None,
+    *,
+    uncertainty: float | None = None,
+    disturbance_bound: float = 0.0,
+    samples: int = 4096,
+    seed: int = 0,
+    margin: float = 0.05,
+    refine: int = 4,
+    holdout_samples: int = 20_000,
+    threads: int = 2,
+    domain: str = "revolutions",
+) -> PassivityBounds:
+    """Estimate beta_M, beta_C, beta_g, beta_d, mu1, mu2, M_bar, M_d and nu by sampling.
+
+    Args:
+        plant: the robot: the true plant (known-plant mode) or the nominal model (uncertainty
+            set).
+        nominal: the nominal model (known-plant mode).
+        uncertainty: the ``a`` of the uncertainty set; selects that mode.
+        disturbance_bound: d_M >= 0 [N m].
+        samples: Sobol samples (rounded up to a power of 2).
+        seed: seed of the sequences (the hold-out uses ``seed + 1``).
+        margin: relative margin, applied to every quantity in its conservative direction
+            (sups times ``1 + margin``, mu1 divided by it; nu capped at n).
+        refine: local searches per quantity from its worst samples (0 = none).
+        holdout_samples: fresh uniform samples for the violation check (0 = none).
+        threads: threads for the batched Pinocchio calls.
+        domain: ``"revolutions"`` (revolute joints over [-pi, pi]) or ``"limits"``.
+
+    Returns:
+        The :class:`~fixedtime_robot.bounds.container.PassivityBounds`.
+
+    Raises:
+        InvalidArgumentError: bad arguments.
+    """
+    if samples < 16:
+        raise InvalidArgumentError(f"samples must be >= 16, got {samples}")
+    if margin < 0:
+        raise InvalidArgumentError(f"margin must be >= 0, got {margin}")
+    if disturbance_bound < 0:
+        raise InvalidArgumentError(f"disturbance bound d_M must be >= 0, got {disturbance_bound}")
+    family, nominal_dyn = _setup(plant, nominal, uncertainty, threads)
+    sampler = _sampler(plant, family, uncertainty, domain, seed)
+    ev = PassivityEvaluator(family, nominal_dyn, uncertainty)
+    N = 1 << int(np.ceil(np.log2(samples)))
+    s = sampler.sobol(N, seed)
+    r = evaluate_in_chunks(ev, s)
+    raw, gain = extremes(ev, sampler, s, r, PASSIVITY_SIGNS, refine)
+    f = 1.0 + margin
+    n = plant.n
+    reported = {k: (v / f if PASSIVITY_SIGNS[k] < 0 else v * f) for k, v in raw.items()}
+    reported["nu"] = min(reported["nu"], float(n))
+    reported["beta_d"] = reported["beta_d"] * disturbance_bound
+    diagnostics: dict[str, Any] = {
+        "mode": "known-plant" if uncertainty is None else "uncertainty-set",
+        "uncertainty": uncertainty, "samples": N, "seed": seed, "margin": margin,
+        "disturbance_bound": disturbance_bound,
+        "q_lower": sampler.lo.tolist(), "q_upper": sampler.hi.tolist(),
+        "running_max": {k: running_max(r[k], sign) for k, sign in PASSIVITY_SIGNS.items()},
+        "refine_gain": gain,
+    }
+    raw_out = dict(raw)
+    raw_out["beta_d"] = raw["beta_d"] * disturbance_bound
+    bounds = PassivityBounds(**reported, domain=domain, raw=raw_out, diagnostics=diagnostics)
+    if holdout_samples:
+        bounds.diagnostics["holdout"] = verify_passivity(
+            bounds, plant, nominal, uncertainty=uncertainty, samples=holdout_samples,
+            seed=seed + 1, threads=threads, _prepared=(ev, sampler))
+    return bounds
+
+
+def verify_passivity(bounds: PassivityBounds, plant: Robot, nominal: pin.Model | None = None,
+                     *, uncertainty: float | None = None, samples: int = 100_000, seed: int = 1,
+                     threads: int = 2, _prepared: tuple[Any, Sampler] | None = None
+                     ) -> dict[str, Any]:
+    """Check passivity bounds on fresh uniform samples (independent of the estimation's).
+
+    Args:
+        bounds: the bounds to check.
+        plant: the robot (true plant, or nominal in uncertainty-set mode).
+        nominal: the nominal model (known-plant mode).
+        uncertainty: the uncertainty set's ``a`` (None: known plant).
+        samples: fresh samples.
+        seed: seed of the generator.
+        threads: threads for the batched calls.
+
+    Returns:
+        ``{"samples", "violations": {quantity: count}, "violations_total", "worst_ratio"}``;
+        ``beta_d`` is checked per unit d_M when d_M = 0.
+    """
+    if _prepared is None:
+        family, nominal_dyn = _setup(plant, nominal, uncertainty, threads)
+        ev: Any = PassivityEvaluator(family, nominal_dyn, uncertainty)
+        sampler = _sampler(plant, family, uncertainty, bounds.domain, seed)
+    else:
+        ev, sampler = _prepared
+    d_M = bounds.diagnostics.get("disturbance_bound", 0.0)
+    limits = {k: (getattr(bounds, k), sign) for k, sign in PASSIVITY_SIGNS.items()}
+    if d_M > 0:
+        limits["beta_d"] = (bounds.beta_d / d_M, 1.0)
+    else:
+        del limits["beta_d"]
+    if bounds.nu >= plant.n:  # capped at n, which always holds
+        del limits["nu"]
+    return holdout(ev, sampler, limits, samples, seed)
