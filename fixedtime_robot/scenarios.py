@@ -47,10 +47,11 @@ _FTSMC = dict(k1=1.0, k2=2.0, Gamma1=2.0, Gamma2=5.0 / 3.0)
 #: the paper's rounded bounds (SPEC): m1 = 0.09, m2 = 0.2 (c = 0.3793), b0 = 12, b1 = 2.2, b2 = 2.8
 PAPER_BOUNDS = Bounds.from_values(m1=0.09, m2=0.2, b0=12.0, b1=2.2, b2=2.8, robot=PAPER_ROBOT)
 _CT = dict(Kp=100.0, Kd=20.0)
-# The passivity form beside the paper's runs (for `compare`; the paper's law stays the default):
-# discontinuous in run A, the sampling-aware layer in the continuous runs.
-_PASSIVITY_A: dict[str, Any] = {}
-_PASSIVITY_C: dict[str, Any] = {"phi": "auto"}
+# The passivity form beside the paper's runs (for `compare`; the paper's law stays the default),
+# on the paper's surface (K1 = K2 = 2, delta = 0.01): discontinuous in run A, the
+# sampling-aware layer in the continuous runs.
+_PASSIVITY_A: dict[str, Any] = dict(K1=2.0, K2=2.0, delta=0.01)
+_PASSIVITY_C: dict[str, Any] = {**_PASSIVITY_A, "phi": "auto"}
 
 
 @dataclass(frozen=True)

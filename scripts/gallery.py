@@ -1,4 +1,4 @@
-"""Run every bundled arm on its default scenario and write docs/gallery.md."""
+"""Run every bundled arm with both Fixed TSMC laws and computed torque, and write docs/gallery.md."""
 
 from __future__ import annotations
 
@@ -10,13 +10,13 @@ import numpy as np
 
 from fixedtime_robot.bounds import inertia_spread
 from fixedtime_robot.comparison import escape
-from fixedtime_robot.controllers.fixed_tsmc import FixedTSMC
 from fixedtime_robot.robots import list_robots, load_robot
 from fixedtime_robot.scenarios import PAPER_ROBOT, build_run
 
-COLUMNS = ("arm", "DOF", "rotor inertia", "law", "c scalar", "c diagonal", "Theorem 1 T [s]",
-           "phi", "t(1e-2) [s]", "RMS after 2 s", "chattering [N m/s]", "peak / limit",
-           "saturated after 1 s", "status")
+LAWS = ("fixed-tsmc-passivity", "fixed-tsmc", "computed-torque")
+COLUMNS = ("arm", "DOF", "rotor inertia", "law", "c scalar", "c diagonal", "c of the law",
+           "Theorem 1 T [s]", "phi", "t(1e-2) [s]", "RMS after 2 s", "chattering [N m/s]",
+           "peak / limit", "saturated after 1 s", "status")
 
 
 def _phi(res) -> str:
@@ -27,29 +27,36 @@ def _phi(res) -> str:
     return "-" if phi is None else f"{phi:g}"
 
 
-def row(name: str, armature: float | None, controller: str) -> dict[str, str]:
+def rows_for(name: str, armature: float | None) -> list[dict[str, str]]:
+    """One row per law on one arm; the laws share the plant, nominal model and bounds."""
     robot = load_robot(name, armature=armature)
     scenario = "paper-B" if name == PAPER_ROBOT else "generic"
-    run = build_run(robot, scenario, controller)
-    res = run.simulate()
-    m = res.metrics
     spread = inertia_spread(robot, samples=1024)
-    t1 = run.controller.convergence_time()._asdict() \
-        if isinstance(run.controller, FixedTSMC) else None
-    sat_after = int((np.any(np.abs(res.tau_cmd) > res.tau_max, axis=1) & (res.t >= 1.0)).sum())
-    ratio = max(m.peak_torque_ratio) if np.isfinite(res.tau_max).any() else None
-    return {
-        "arm": name, "DOF": str(robot.n),
-        "rotor inertia": f"{robot.armature.max():g} ({robot.armature_source})",
-        "law": controller, "c scalar": f"{spread.c_scalar:.4f}",
-        "c diagonal": f"{spread.c_diagonal:.4f}",
-        "Theorem 1 T [s]": f"{t1['T']:.3g}" if t1 else "-",
-        "phi": _phi(res) if controller == "fixed-tsmc" else "-",
-        "t(1e-2) [s]": "never" if np.isnan(m.settling[0.01]) else f"{m.settling[0.01]:.3f}",
-        "RMS after 2 s": f"{m.rms_after:.1e}", "chattering [N m/s]": f"{m.chattering:.3g}",
-        "peak / limit": "no limits" if ratio is None else f"{ratio:.0%}",
-        "saturated after 1 s": str(sat_after), "status": res.status,
-    }
+    out, bounds = [], None
+    for law in LAWS:
+        run = build_run(robot, scenario, law, bounds=bounds, bound_laws=LAWS)
+        bounds = run.bounds
+        res = run.simulate()
+        m = res.metrics
+        ctrl = run.controller
+        t1 = ctrl.convergence_time().T if hasattr(ctrl, "convergence_time") else None
+        sat_after = int((np.any(np.abs(res.tau_cmd) > res.tau_max, axis=1)
+                         & (res.t >= 1.0)).sum())
+        ratio = max(m.peak_torque_ratio) if np.isfinite(res.tau_max).any() else None
+        out.append({
+            "arm": name, "DOF": str(robot.n),
+            "rotor inertia": f"{robot.armature.max():g} ({robot.armature_source})",
+            "law": law, "c scalar": f"{spread.c_scalar:.4f}",
+            "c diagonal": f"{spread.c_diagonal:.4f}",
+            "c of the law": f"{ctrl.c:.4f}" if law == "fixed-tsmc" else "-",
+            "Theorem 1 T [s]": f"{t1:.3g}" if t1 is not None else "-",
+            "phi": _phi(res) if law != "computed-torque" else "-",
+            "t(1e-2) [s]": "never" if np.isnan(m.settling[0.01]) else f"{m.settling[0.01]:.3f}",
+            "RMS after 2 s": f"{m.rms_after:.1e}", "chattering [N m/s]": f"{m.chattering:.3g}",
+            "peak / limit": "no limits" if ratio is None else f"{ratio:.0%}",
+            "saturated after 1 s": str(sat_after), "status": res.status,
+        })
+    return out
 
 
 def summarize(rows: list[dict[str, str]]) -> str:
@@ -57,33 +64,39 @@ def summarize(rows: list[dict[str, str]]) -> str:
     def rms(r: dict[str, str]) -> float:
         return float(r["RMS after 2 s"])
 
-    arms = [r for r in rows if r["arm"] != PAPER_ROBOT]
-    fixed_rotor = [r for r in arms if r["law"] == "fixed-tsmc" and "argument" in
-                   r["rotor inertia"]]
-    fixed_bare = [r for r in arms if r["law"] == "fixed-tsmc" and "none" in r["rotor inertia"]]
-    ct = [r for r in arms if r["law"] == "computed-torque"]
-    worst = max(fixed_bare, key=rms)
-    cb = [float(r["c diagonal"]) for r in fixed_bare]
+    def T(r: dict[str, str]) -> float:
+        return float(r["Theorem 1 T [s]"])
+
+    def pick(law: str, rotor: bool) -> list[dict[str, str]]:
+        return [r for r in rows if r["arm"] != PAPER_ROBOT and r["law"] == law
+                and (("argument" in r["rotor inertia"]) == rotor)]
+
+    pb, fb = pick("fixed-tsmc-passivity", False), pick("fixed-tsmc", False)
+    pr, fr = pick("fixed-tsmc-passivity", True), pick("fixed-tsmc", True)
+    ct = [r for r in rows if r["arm"] != PAPER_ROBOT and r["law"] == "computed-torque"]
+    big = [r for r in pb if int(r["DOF"]) >= 6]
+    wins = sum(rms(p) < rms(f) for p, f in zip(pb + pr, fb + fr))
+    cb = [float(r["c diagonal"]) for r in fb]
     sat_late = sum(int(r["saturated after 1 s"]) for r in rows)
-    wins = sum(rms(f) < rms(c) for f, c in zip(rows[::2], rows[1::2]))
     return "\n".join([
-        f"- **With rotor inertia 0.1 kg m^2** the Fixed TSMC's RMS error after 2 s is at most "
-        f"{max(map(rms, fixed_rotor)):.1e} rad on every arm, with a chattering index of at most "
-        f"{max(float(r['chattering [N m/s]']) for r in fixed_rotor):.3g} N m/s.",
-        f"- **Without rotor inertia** the light distal links spread the eigenvalues of "
-        f"M^-1(q) over decades: even with the diagonal D, c is {min(cb):.3f}-{max(cb):.4f}, so "
-        f"the switching gain 1/(1 - c) is {1 / (1 - min(cb)):.0f}-{1 / (1 - max(cb)):.0f}x, "
-        "the sampling-aware layer widens to keep the "
-        f"held loop stable, and the error floor rises: RMS {min(map(rms, fixed_bare)):.1e}-"
-        f"{rms(worst):.1e} rad, worst on {worst['arm']}. This is where the law is weak, and "
-        "Theorem 1's a-priori T (which grows with 1/(m1 + m2) and max D) reaches "
-        f"{max(float(r['Theorem 1 T [s]']) for r in fixed_bare):.3g} s.",
-        f"- **Computed torque** on the same 20% mass error has RMS {min(map(rms, ct)):.1e}-"
-        f"{max(map(rms, ct)):.1e} rad: its PD gains do not reject the gravity mismatch. The "
-        f"Fixed TSMC has the lower error in {wins} of {len(rows) // 2} pairs.",
-        "- Most arms reach their torque limits during the first second (the 0.1 rad initial "
-        f"offset is removed in about 0.1-0.3 s); {sat_late} samples saturate after 1 s "
-        "in the whole gallery.",
+        f"- **Without rotor inertia** (the URDFs users bring) the passivity form tracks to RMS "
+        f"{min(map(rms, pb)):.1e}-{max(map(rms, pb)):.1e} rad after 2 s, with a chattering index "
+        f"of at most {max(float(r['chattering [N m/s]']) for r in pb):.3g} N m/s, and its "
+        f"Theorem-1 T is {min(map(T, big)):.2g}-{max(map(T, big)):.2g} s on the 6-7-DOF arms. "
+        f"The paper's law on the same runs: RMS {min(map(rms, fb)):.1e}-{max(map(rms, fb)):.1e} "
+        f"rad and T = {min(map(T, fb)):.3g}-{max(map(T, fb)):.3g} s, because even with the "
+        f"diagonal D its c is {min(cb):.3f}-{max(cb):.4f} (switching gain 1/(1 - c) = "
+        f"{1 / (1 - min(cb)):.0f}-{1 / (1 - max(cb)):.0f}x).",
+        f"- **With rotor inertia 0.1 kg m^2** the paper's law improves (RMS at most "
+        f"{max(map(rms, fr)):.1e} rad, T {min(map(T, fr)):.3g}-{max(map(T, fr)):.3g} s) and the "
+        f"passivity form stays at {min(map(rms, pr)):.1e}-{max(map(rms, pr)):.1e} rad, T "
+        f"{min(map(T, pr)):.2g}-{max(map(T, pr)):.2g} s.",
+        f"- The passivity form has the lower error than the paper's law in {wins} of "
+        f"{len(pb + pr)} arm runs. **Computed torque** on the same 20% mass error has RMS "
+        f"{min(map(rms, ct)):.1e}-{max(map(rms, ct)):.1e} rad: its PD gains do not reject the "
+        "gravity mismatch.",
+        "- Most arms reach their torque limits during the first 0.2 s (the 0.1 rad initial "
+        f"offset is removed then); {sat_late} samples saturate after 1 s in the whole gallery.",
         f"- {sum(r['status'] == 'completed' for r in rows)} of {len(rows)} runs complete; "
         f"{sum(r['status'] != 'completed' for r in rows)} diverge.",
     ])
@@ -100,25 +113,29 @@ def main() -> None:
         for armature in (None, 0.1):
             if entry.name == PAPER_ROBOT and armature is not None:
                 continue  # its rotors (5 kg m^2) are part of the paper's model
-            for controller in ("fixed-tsmc", "computed-torque"):
-                rows.append(row(entry.name, armature, controller))
-                print(" | ".join(rows[-1].values()), flush=True)
+            for r in rows_for(entry.name, armature):
+                rows.append(r)
+                print(" | ".join(r.values()), flush=True)
     reading = summarize(rows)
     head = "| " + " | ".join(COLUMNS) + " |\n|" + "---|" * len(COLUMNS)
     body = "\n".join("| " + " | ".join(escape(r[c]) for c in COLUMNS) + " |" for r in rows)
     text = f"""# Gallery: every bundled arm
 
 Generated by `python scripts/gallery.py` ({time.perf_counter() - started:.0f} s). Each arm runs
-its default scenario: `paper-B` on the paper's arm (scalar M0, phi = 0.005, the paper's gains
-and bounds), `generic` elsewhere (sinusoids inside the joint limits, 0.1 rad initial offset,
-nominal masses 0.8x the URDF's, bounds estimated by sampling, diagonal preconditioner D,
-`phi="auto"`, K1 = K2 = 8, K0 = 2 M0). Each arm runs twice: with the URDF's rotor inertia (none
-in example-robot-data) and with 0.1 kg m^2 on every joint. Computed torque (Kp = 100, Kd = 20
-on the same nominal model) is the reference row.
+its default scenario: `paper-B` on the paper's arm (the paper's gains and bounds; its law is the
+default there), `generic` elsewhere (sinusoids inside the joint limits, 0.1 rad initial offset,
+nominal masses 0.8x the URDF's, bounds estimated by sampling, 1 ms hold, URDF effort limits).
+Three laws run on the same plant, nominal model and bounds: the passivity form
+`fixed-tsmc-passivity` (the default on arms, `docs/passivity_form.md`; its default gains,
+`phi="auto"`), the paper's law `fixed-tsmc` (diagonal preconditioner D, `phi="auto"`,
+K1 = K2 = 8, K0 = 2 M0) and computed torque (Kp = 100, Kd = 20). Each arm runs twice: with the
+URDF's rotor inertia (none in example-robot-data; grippers locked) and with 0.1 kg m^2 on
+every joint.
 
-"c scalar" and "c diagonal" are sampled over the joint box; 1/(1 - c) multiplies the switching
-gain (25). "phi" is the range the sampling-aware layer took. "peak / limit" is the largest
-ratio of peak applied torque to the effort limit over the joints.
+"c scalar" and "c diagonal" are sampled over the joint box; "c of the law" is the one the
+paper's law used (from its estimated bounds); 1/(1 - c) multiplies its switching gain (25).
+"Theorem 1 T" is each law's a-priori convergence time. "phi" is the range the sampling-aware
+layer took. "peak / limit" is the largest ratio of peak applied torque to the effort limit.
 
 {head}
 {body}

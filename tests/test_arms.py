@@ -5,6 +5,8 @@ The paper's law on arms (the passivity form, the default there, is tested in tes
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 
@@ -140,6 +142,10 @@ def test_info_prints_joints_limits_masses_rotor_inertia_and_both_cs(capsys):
     out = capsys.readouterr().out
     assert "panda_joint7" in out and "rotor inertia (armature) source: argument" in out
     assert "c (scalar M0)" in out and "c (diagonal D)" in out
+    paper = re.search(r"fixed-tsmc +c = ([\d.]+) .*T = Ts \+ Te = .* = ([\d.e+]+) s", out)
+    passive = re.search(r"fixed-tsmc-passivity +T = Ts \+ Te = .* = ([\d.e+]+) s", out)
+    assert paper and passive, out
+    assert 0.9 < float(paper.group(1)) < 1 and float(passive.group(1)) < 10 < float(paper.group(2))
 
 
 def test_simulate_panda_works_with_no_other_argument(tmp_path, capsys):

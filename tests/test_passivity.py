@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from fixedtime_robot.bounds import estimate_bounds, estimate_passivity, verify_passivity
+from fixedtime_robot.campaign import run_campaign
 from fixedtime_robot.cli import main
 from fixedtime_robot.controllers.fixed_tsmc import FixedTSMC
 from fixedtime_robot.controllers.fixed_tsmc_passivity import FixedTSMCPassivity
@@ -249,6 +250,23 @@ def test_twenty_unknown_true_plants_track_with_uncertainty_set_bounds(panda, pan
         assert not np.any(np.abs(res.tau_cmd[res.t >= 1.0]) > res.tau_max)
         rms.append(res.metrics.rms_after)
     assert max(rms) <= 3e-4, rms
+
+
+def test_the_passivity_form_settles_before_its_t_over_four_decades(panda):
+    """CI-sized twin of docs/fixed_time.md's 10^4-condition campaign: same decades and setting
+    (discontinuous law, no saturation, 0.1 ms hold), 200 initial conditions."""
+    res = run_campaign("panda", controllers=("fixed-tsmc-passivity",),
+                       error_scales=(0.003, 0.03, 0.3, 3.0, 30.0), samples=40,
+                       saturation=(False,), dt=1e-4, hold=0.2, duration=6.0, chunk=40,
+                       workers=2, seed=21, gains={"phi": None})
+    T = res.T_by_controller["fixed-tsmc-passivity"]
+    assert T <= 10.0 and res.delta == 0.005
+    assert sum(c.samples for c in res.cells) == 200
+    assert max(c.scale for c in res.cells) / min(c.scale for c in res.cells) >= 1e4
+    for c in res.cells:
+        assert c.n_diverged == 0 and c.n_unsettled == 0
+        assert c.max <= T
+    assert all(r["max <= T"] == "yes" for r in res.rows())
 
 
 # ------------------------------------------------------------------------- CLI
