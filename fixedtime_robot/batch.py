@@ -24,6 +24,7 @@ from .controllers.base import Controller
 from .disturbances import Disturbance
 from .dynamics import Dynamics
 from .exceptions import InvalidArgumentError
+from .realism import Realism, start_realism
 from .robots import Robot
 from .simulator import check_timing, rk4_hold, stage_disturbances, torque_limits
 from .trajectories import Reference, Trajectory
@@ -105,6 +106,7 @@ def simulate_batch(
     record: bool = False,
     threads: int = 1,
     hold: float | None = None,
+    realism: Realism | Sequence[Realism] | str | None = None,
 ) -> BatchResult:
     """Run B closed loops in lockstep.
 
@@ -127,6 +129,10 @@ def simulate_batch(
         hold: end the batch early once every live trajectory has stayed within every
             threshold for this long [s]; settling is then measured to that earlier end
             (``t_end``). None runs to ``duration``.
+        realism: sensing, timing, actuation and unmodelled plant effects
+            (:mod:`~fixedtime_robot.realism`): one :class:`~fixedtime_robot.realism.Realism`
+            for all, one per trajectory (the same payload), or a profile name; None or
+            ``"ideal"`` is the exact loop. ``tau`` then records the applied torque.
 
     Returns:
         The :class:`BatchResult`.
@@ -161,6 +167,12 @@ def simulate_batch(
     tau_rec = np.full((N, B, n), np.nan) if record else None
     controller.reset()
     fwd = dyn.forward_dynamics
+    # ---- realism hook (None: the ideal loop): true plant with payload and friction ----
+    rs = start_realism(realism, n, dt, model=dyn.model, tau_max=lim, substeps=substeps, q0=q,
+                       v0=v, batch=B)
+    if rs is not None:
+        dyn, fwd = rs.plant(dyn)
+    # ---- end realism hook ----
     idx = np.arange(B)
     for k in range(N):
         if not idx.size:
@@ -168,8 +180,11 @@ def simulate_batch(
         qa, va = q[idx], v[idx]
         rq = ref_all.q[k]
         ref = Reference(rq, ref_all.v[k], ref_all.a[k])
-        tau_cmd = controller.compute_torque(t[k], qa, va, ref)
+        qm, vm = (qa, va) if rs is None else rs.sense(k, qa, va, idx)  # realism: law's view
+        tau_cmd = controller.compute_torque(t[k], qm, vm, ref)
         tau = np.clip(tau_cmd, -lim, lim)
+        if rs is not None:  # realism: delay, DAC, actuator lag, torque noise
+            tau = rs.actuate(k, tau, idx)
         saturated[idx] += np.any(np.abs(tau_cmd) > lim, axis=1)
         err = np.linalg.norm(qa - rq, axis=1)
         final_err[idx] = err

@@ -1,7 +1,9 @@
 """The record of one closed-loop run, saved as ``result.npz`` + ``result.json``.
 
 ``result.npz`` holds ``t`` ``(N,)`` and ``q, v, q_des, v_des, a_des, tau, tau_cmd, e, s``
-(each ``(N, n)``) and ``tau_max`` ``(n,)``. ``result.json`` holds the status, the robot, the
+(each ``(N, n)``), ``tau_max`` ``(n,)``, and what the controller saw, ``q_meas, v_meas``
+``(N, n)`` (the true ``q, v`` without a realism layer; older files without them load so).
+``result.json`` holds the status, the robot, the
 controller and its gains, the bounds, the scenario, dt, the metrics and the package versions.
 """
 
@@ -25,6 +27,7 @@ from .serialization import to_jsonable
 __all__ = ["SimulationResult", "package_versions", "ARRAYS"]
 
 ARRAYS = ("t", "q", "v", "q_des", "v_des", "a_des", "tau", "tau_cmd", "e", "s")
+MEASURED = ("q_meas", "v_meas")  # what the controller saw (realism); optional in old files
 NPZ, JSON = "result.npz", "result.json"
 
 
@@ -58,6 +61,10 @@ class SimulationResult:
         status: ``"completed"``, ``"diverged"`` (non-finite state) or ``"error-bound"``.
         message: one line saying how the run ended.
         meta: robot, controller, gains, bounds, scenario, dt, diagnostics, versions.
+        q_meas: the positions the controller saw ``(N, n)`` (default: the true ``q``).
+        v_meas: the velocities the controller saw ``(N, n)`` (default: the true ``v``).
+
+    The metrics are always on the true error ``e = q - q_des``.
     """
 
     t: NDArray[np.float64]
@@ -74,6 +81,14 @@ class SimulationResult:
     status: str = "completed"
     message: str = ""
     meta: dict[str, Any] = field(default_factory=dict)
+    q_meas: NDArray[np.float64] | None = None
+    v_meas: NDArray[np.float64] | None = None
+
+    def __post_init__(self) -> None:
+        if self.q_meas is None:
+            self.q_meas = self.q
+        if self.v_meas is None:
+            self.v_meas = self.v
 
     @property
     def ok(self) -> bool:
@@ -103,7 +118,7 @@ class SimulationResult:
         out = Path(directory)
         out.mkdir(parents=True, exist_ok=True)
         np.savez_compressed(out / NPZ, tau_max=self.tau_max,
-                            **{k: getattr(self, k) for k in ARRAYS})
+                            **{k: getattr(self, k) for k in (*ARRAYS, *MEASURED)})
         doc = {"status": self.status, "message": self.message, "samples": int(self.t.size),
                **self.meta, "metrics": self.metrics.to_dict(), "versions": package_versions()}
         (out / JSON).write_text(json.dumps(to_jsonable(doc), indent=2) + "\n")
@@ -131,6 +146,7 @@ class SimulationResult:
         try:
             with np.load(d / NPZ) as z:
                 arrays = {k: z[k] for k in (*ARRAYS, "tau_max")}
+                arrays.update({k: z[k] for k in MEASURED if k in z.files})
             doc = json.loads((d / JSON).read_text())
         except (OSError, ValueError, KeyError) as exc:
             raise ResultNotFoundError(f"unreadable result in {d}: {exc}") from None

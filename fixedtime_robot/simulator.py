@@ -26,6 +26,7 @@ from .controllers.base import Controller
 from .disturbances import Disturbance
 from .dynamics import Dynamics
 from .exceptions import InvalidArgumentError
+from .realism import Realism, start_realism
 from .results import SimulationResult
 from .robots import Robot
 from .trajectories import Reference, Trajectory
@@ -132,6 +133,7 @@ def simulate(
     disturbance: Disturbance | None = None,
     error_bound: float = np.inf,
     meta: dict[str, Any] | None = None,
+    realism: Realism | str | None = None,
 ) -> SimulationResult:
     """Run the closed loop.
 
@@ -149,9 +151,13 @@ def simulate(
         disturbance: :math:`d(t)`, default none.
         error_bound: stop when ||e|| exceeds it [rad].
         meta: extra entries for the result's metadata.
+        realism: sensing, timing, actuation and unmodelled plant effects
+            (:mod:`~fixedtime_robot.realism`): a :class:`~fixedtime_robot.realism.Realism` or a
+            profile name; None or ``"ideal"`` is the exact loop above.
 
     Returns:
-        The :class:`SimulationResult`; ``status`` says whether it completed.
+        The :class:`SimulationResult`; ``status`` says whether it completed. With ``realism``
+        it also holds what the law saw (``q_meas``, ``v_meas``); ``tau`` is the applied torque.
 
     Raises:
         InvalidArgumentError: bad timing, shapes, or limits.
@@ -174,14 +180,25 @@ def simulate(
     rec = {k: np.full((N, n), np.nan) for k in ("q", "v", "tau", "tau_cmd", "s")}
     controller.reset()
     fwd = dyn.forward_dynamics
+    # ---- realism hook (None: the ideal loop): true plant with payload and friction ----
+    rs = start_realism(realism, n, dt, model=dyn.model, tau_max=lim, substeps=substeps, q0=q,
+                       v0=v)
+    if rs is not None:
+        dyn, fwd = rs.plant(dyn)
+        rec.update({key: np.full((N, n), np.nan) for key in ("q_meas", "v_meas")})
+    # ---- end realism hook ----
     neg_lim = -lim
     check_error = bool(np.isfinite(error_bound))
     status, message, last = "completed", "", N - 1
     started = time.perf_counter()
     for k in range(N):
         rq, rv, ra = ref_all.q[k], ref_all.v[k], ref_all.a[k]
-        tau_cmd = controller.compute_torque(t[k], q, v, Reference(rq, rv, ra))
+        qm, vm = (q, v) if rs is None else rs.sense(k, q, v)  # realism: what the law sees
+        tau_cmd = controller.compute_torque(t[k], qm, vm, Reference(rq, rv, ra))
         tau = np.minimum(np.maximum(tau_cmd, neg_lim), lim)  # saturation
+        if rs is not None:  # realism: delay, DAC, actuator lag, torque noise
+            tau = rs.actuate(k, tau)
+            rec["q_meas"][k], rec["v_meas"][k] = qm, vm
         rec["q"][k], rec["v"][k], rec["tau_cmd"][k], rec["tau"][k] = q, v, tau_cmd, tau
         rec["s"][k] = controller.s
         if not np.isfinite(tau_cmd.sum()):
@@ -220,10 +237,12 @@ def simulate(
         "disturbance": None if disturbance is None else disturbance.to_dict(),
         "diagnostics": controller.diagnostics(),
         "wall_time": wall,
+        **({} if rs is None else {"realism": rs.to_dict()}),
         **(meta or {}),
     }
     return SimulationResult(
         t=t[keep], q=rec["q"][keep], v=rec["v"][keep], q_des=q_des, v_des=v_des, a_des=a_des,
         tau=rec["tau"][keep], tau_cmd=rec["tau_cmd"][keep], e=rec["q"][keep] - q_des,
         s=rec["s"][keep], tau_max=lim, status=status, message=message, meta=info,
+        **({} if rs is None else {"q_meas": rec["q_meas"][keep], "v_meas": rec["v_meas"][keep]}),
     )
