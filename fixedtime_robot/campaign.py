@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import csv
+import dataclasses
 import json
 import os
 from collections.abc import Callable, Sequence
@@ -35,6 +36,7 @@ from .batch import simulate_batch
 from .bounds import Bounds
 from .controllers.fixed_tsmc import FixedTSMC
 from .exceptions import InvalidArgumentError
+from .realism import Realism, resolve_realism
 from .scenarios import build_run, default_scenario
 
 __all__ = ["CampaignResult", "run_campaign", "initial_conditions", "Cell"]
@@ -99,6 +101,9 @@ class CampaignResult:
         T: Theorem 1's bound for the Fixed TSMC [s] (None without one).
         cells: the cells.
         files: what was written.
+        realism: the realism's one-line description, or None (ideal). With a realism the
+            runs are outside Theorem 1's setting (exact state, no delay, known-bounded
+            uncertainty), and the table says so.
     """
 
     robot: str
@@ -108,6 +113,7 @@ class CampaignResult:
     T: float | None
     cells: list[Cell]
     files: list[Path] = field(default_factory=list)
+    realism: str | None = None
 
     def cell(self, controller: str, scale: float, saturation: bool) -> Cell:
         """The cell of one controller, scale and saturation setting."""
@@ -128,6 +134,8 @@ class CampaignResult:
         for c in self.cells:
             within = "-" if self.T is None or c.controller != "fixed-tsmc" else (
                 "yes" if c.max <= self.T else "NO")
+            if within != "-" and self.realism is not None:
+                within += " (outside Thm 1: realism)"
             out.append({
                 "controller": c.controller, "saturation": "on" if c.saturation else "off",
                 "||e(0)|| [rad]": f"{c.scale:g}", "samples": str(c.samples),
@@ -151,14 +159,16 @@ def initial_conditions(q_d0: np.ndarray, scale: float, samples: int,
 def _task(spec: dict[str, Any]) -> dict[str, Any]:
     """Run one chunk (picklable in, picklable out): used by processes and Dask workers."""
     run = build_run(spec["robot"], spec["scenario"], spec["controller"], gains=spec["gains"],
-                    bounds=spec["bounds"], dt=spec["dt"], mass_scale=spec["mass_scale"])
+                    bounds=spec["bounds"], dt=spec["dt"], mass_scale=spec["mass_scale"],
+                    realism=spec.get("realism"))
     q0 = np.asarray(spec["q0"])
     ref0 = run.reference(0.0)
     res = simulate_batch(run.robot, run.controller, run.reference, duration=spec["duration"],
                          q0=q0, v0=np.broadcast_to(ref0.v, q0.shape), dt=spec["dt"],
                          tau_max=None if spec["saturation"] else np.inf,
                          disturbance=run.disturbance, error_bound=10.0 * (spec["scale"] + 1.0),
-                         eps=(spec["delta"],), threads=1, hold=spec["hold"])
+                         eps=(spec["delta"],), threads=1, hold=spec["hold"],
+                         realism=run.realism)
     return {"key": spec["key"], "settling": res.settling[:, 0], "diverged": res.diverged,
             "t_end": res.t_end}
 
@@ -209,6 +219,7 @@ def run_campaign(
     gains: dict[str, Any] | None = None,
     out: str | os.PathLike[str] | None = None,
     progress: bool | Callable[[int, int], None] = False,
+    realism: Realism | str | os.PathLike[str] | None = None,
 ) -> CampaignResult:
     """Settling time against initial error for several controllers.
 
@@ -230,6 +241,9 @@ def run_campaign(
         gains: gain overrides for every controller.
         out: directory for the table, plot and raw times (None writes nothing).
         progress: True for a tqdm bar, or a callback ``(done, total)``.
+        realism: the same sensing, timing, actuation and friction for every law (see
+            :mod:`~fixedtime_robot.realism`); None or ``"ideal"`` for none. Runs without
+            saturation leave out the DAC (it has no range there).
 
     Returns:
         The :class:`CampaignResult`.
@@ -245,6 +259,7 @@ def run_campaign(
         raise InvalidArgumentError(f"error scales must be > 0, got {list(error_scales)}")
     name = str(robot)
     scenario = scenario or default_scenario(name)
+    sensing = resolve_realism(realism)
     probe = build_run(robot, scenario, controllers[0], gains=gains, dt=dt)
     bounds: Any = probe.bounds if isinstance(probe.bounds, Bounds) else "paper"
     delta = 0.01
@@ -267,7 +282,8 @@ def run_campaign(
                         "bounds": bounds, "dt": dt, "mass_scale": None,
                         "q0": q0[start:start + chunk], "duration": duration,
                         "saturation": bool(sat), "scale": float(scale), "delta": delta,
-                        "hold": hold})
+                        "hold": hold, "realism": sensing if sat or sensing is None
+                        else dataclasses.replace(sensing, dac_bits=None)})
     bar = None
     callback: Callable[[int, int], None] | None = None
     if progress is True:
@@ -297,7 +313,8 @@ def run_campaign(
                 cells.append(Cell(c, bool(sat), float(scale),
                                   np.concatenate([p["settling"] for p in chunks]),
                                   np.concatenate([p["diverged"] for p in chunks])))
-    result = CampaignResult(probe.robot.name, scenario, delta, duration, T, cells)
+    result = CampaignResult(probe.robot.name, scenario, delta, duration, T, cells,
+                            realism=None if sensing is None else sensing.describe())
     if out is not None:
         result.files = write_campaign(result, Path(out))
     return result
@@ -317,9 +334,15 @@ def write_campaign(result: CampaignResult, out: Path) -> list[Path]:
     body = "\n".join("| " + " | ".join(escape(r[c]) for c in COLUMNS) + " |" for r in rows)
     T = "none" if result.T is None else f"{result.T:.3f} s"
     md = out / "campaign.md"
+    note = "" if result.realism is None else (
+        f"Realism {result.realism}. The controllers saw measured positions and estimated "
+        "velocities, with delay and unmodelled friction: this is outside Theorem 1's setting "
+        "(exact state, no delay), so 'max <= T' compares with T, it does not check the "
+        "theorem. Settling is on the true error. Without saturation there is no torque range "
+        "for the DAC, so its rounding is left out of those runs.\n\n")
     md.write_text(f"# Campaign: {result.robot} / {result.scenario}\n\nsettling to ||e|| <= "
                   f"{result.delta:g} within {result.duration:g} s; Theorem 1: T = {T}\n\n"
-                  f"{head}\n{body}\n")
+                  f"{note}{head}\n{body}\n")
     csv_path = out / "campaign.csv"
     with csv_path.open("w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=list(COLUMNS))
@@ -330,7 +353,8 @@ def write_campaign(result: CampaignResult, out: Path) -> list[Path]:
                                 for c in result.cells})
     (out / "campaign.json").write_text(json.dumps(
         {"robot": result.robot, "scenario": result.scenario, "delta": result.delta,
-         "duration": result.duration, "T": result.T}, indent=2) + "\n")
+         "duration": result.duration, "T": result.T, "realism": result.realism},
+        indent=2) + "\n")
     return [md, csv_path, plot_campaign(result, out / "settling.png"), npz,
             out / "campaign.json"]
 
@@ -360,7 +384,10 @@ def plot_campaign(result: CampaignResult, path: Path) -> Path:
         if result.T is not None:
             ax.axhline(result.T, color="k", ls=":", label=f"Theorem 1 T = {result.T:.1f} s")
         ax.set_xlabel("||e(0)|| [rad]")
-        ax.set_title("with torque saturation" if sat else "without saturation (Theorem 1)")
+        ax.set_title(("with torque saturation" if sat else "without saturation (Theorem 1)")
+                     if result.realism is None else
+                     ("with saturation" if sat else "without saturation") + ", realism "
+                     "(outside Theorem 1)")
         ax.grid(True, which="both", alpha=0.3)
     axes[0, 0].set_ylabel(f"time to ||e|| <= {result.delta:g} [s]")
     axes[0, -1].legend(fontsize=7)

@@ -61,6 +61,28 @@ def _armature(text: str | None) -> float | list[float] | None:
     return value
 
 
+def _realism_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--realism", metavar="PROFILE|FILE",
+                   help="sensing, delay, actuators and friction between plant and law: ideal "
+                   "(default), lab, industrial, or a JSON/TOML file (docs/realism.md)")
+    p.add_argument("--realism-set", action="append", metavar="NAME=VALUE",
+                   help="set one realism parameter, e.g. encoder_counts=40000 or delay=2 "
+                   "(repeatable; on top of --realism)")
+
+
+def _realism(args: argparse.Namespace) -> Any:
+    from .realism import resolve_realism
+
+    sets = {}
+    for item in args.realism_set or ():
+        if "=" not in item:
+            raise InvalidArgumentError(
+                f"--realism-set expects NAME=VALUE (e.g. delay=1), got {item!r}")
+        key, value = item.split("=", 1)
+        sets[key.strip()] = _parse_value(value)
+    return resolve_realism(args.realism, sets)
+
+
 def _robot_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("robot", help="bundled name (see `robots`) or path to a URDF")
     p.add_argument("--armature", metavar="J", help="rotor inertia [kg m^2]: one value or a "
@@ -174,6 +196,12 @@ def _summary(result: Any) -> str:
     lines.append(f"peak |tau| = [{peak}] N m ([{ratio}] of the limits)")
     lines.append(f"chattering = {m.chattering:.4g} N m/s; saturated samples = "
                  f"{m.saturated_fraction:.2%} ({m.saturated_after} after {m.transient:g} s)")
+    if "realism" in result.meta:
+        from .realism import Realism
+
+        r = result.meta["realism"]
+        lines.append(f"realism {Realism.from_dict(r).describe()}; the law saw q_meas, v_meas, "
+                     "the metrics above are on the true error")
     diag = result.meta.get("diagnostics") or {}
     if "max_layer_gain" in diag:
         lines.append(f"boundary layer: max dt (u/phi) m2 = {diag['max_layer_gain']:.3g}"
@@ -207,6 +235,7 @@ def _build(args: argparse.Namespace, controller: str | None) -> Any:
         substeps=args.substeps, duration=args.duration, mass_scale=args.mass_scale,
         uncertainty=args.mass_uncertainty, seed=args.seed, armature=_armature(args.armature),
         lock_joints=args.lock, q0=None if args.q0 is None else _parse_value(args.q0),
+        realism=_realism(args),
     )
 
 
@@ -255,7 +284,8 @@ def cmd_compare(args: argparse.Namespace) -> int:
                    bounds=args.bounds, dt=args.dt, substeps=args.substeps,
                    duration=args.duration, mass_scale=args.mass_scale,
                    uncertainty=args.mass_uncertainty, seed=args.seed,
-                   armature=_armature(args.armature), lock_joints=args.lock)
+                   armature=_armature(args.armature), lock_joints=args.lock,
+                   realism=_realism(args))
     print(f"{cmp_.robot} / {cmp_.scenario}")
     print(cmp_.table())
     print("wrote " + ", ".join(str(p) for p in cmp_.files))
@@ -266,7 +296,8 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     """Runs A-E and X with the paper's figures and a report of its claims."""
     from .reproduction import reproduce
 
-    rep = reproduce(args.out, progress=lambda label: print(label, flush=True))
+    rep = reproduce(args.out, progress=lambda label: print(label, flush=True),
+                    realism=_realism(args))
     for c in rep.claims:
         print(f"[{'holds' if c.holds else 'FAILS'}] {c.text}: {c.measured}")
     print(f"wrote {len(rep.files)} files into {args.out} (report: {Path(args.out) / 'report.md'})")
@@ -308,7 +339,7 @@ def cmd_campaign(args: argparse.Namespace) -> int:
         saturation={"both": (False, True), "off": (False,), "on": (True,)}[args.saturation],
         duration=args.duration, hold=args.hold, dt=args.dt, chunk=args.chunk, seed=args.seed,
         workers=args.workers, scheduler=args.scheduler, gains=_parse_gains(args.gain),
-        out=args.out, progress=not args.no_progress)
+        out=args.out, progress=not args.no_progress, realism=_realism(args))
     print((Path(args.out) / "campaign.md").read_text())
     if res.T is not None:
         print(f"Theorem 1: T = {res.T:.4g} s")
@@ -376,6 +407,7 @@ def _build_parser() -> argparse.ArgumentParser:
         s.add_argument("--q0", help="initial positions, comma list")
         s.add_argument("--max-error", type=float, default=1e3,
                        help="stop when ||e|| exceeds this [rad]")
+        _realism_args(s)
 
     s = sub.add_parser("simulate", help="run a scenario and save the result")
     run_args(s)
@@ -424,10 +456,12 @@ def _build_parser() -> argparse.ArgumentParser:
     s.add_argument("--gain", action="append", metavar="NAME=VALUE")
     s.add_argument("--out", default="results/campaign", help="output directory")
     s.add_argument("--no-progress", action="store_true", help="no progress bar")
+    _realism_args(s)
     s.set_defaults(func=cmd_campaign)
 
     s = sub.add_parser("reproduce", help="the paper's runs A-E and X, figures and report")
     s.add_argument("--out", default="results/reproduction", help="output directory")
+    _realism_args(s)
     s.set_defaults(func=cmd_reproduce)
     return p
 

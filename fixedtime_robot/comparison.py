@@ -22,7 +22,8 @@ from .plotting import plot_comparison
 from .results import SimulationResult
 from .scenarios import build_run
 
-__all__ = ["Comparison", "compare", "metrics_rows", "markdown_table", "write_csv", "escape"]
+__all__ = ["Comparison", "compare", "metrics_rows", "markdown_table", "write_csv", "escape",
+           "realism_note"]
 
 COLUMNS = ("controller", "status", "t(1e-1) [s]", "t(1e-2) [s]", "t(1e-3) [s]", "RMS after",
            "max after", "final ‖e‖", "peak τ / limit", "chattering [N m/s]", "saturated")
@@ -57,6 +58,19 @@ def metrics_rows(results: Mapping[str, SimulationResult]) -> list[dict[str, str]
             "saturated": f"{m.saturated_fraction:.1%}",
         })
     return rows
+
+
+def realism_note(results: Mapping[str, SimulationResult]) -> str:
+    """A paragraph saying which realism the runs had (empty for the ideal simulator)."""
+    first = next(iter(results.values()), None)
+    if first is None or "realism" not in first.meta:
+        return ""
+    from .realism import Realism
+
+    r = first.meta["realism"]
+    text = Realism.from_dict(r).describe() if "rows" not in r else "one per trajectory"
+    return (f"Realism {text}. The controllers saw measured positions and estimated velocities "
+            "(result.npz: q_meas, v_meas); every metric is on the true error q - q_d.\n\n")
 
 
 def escape(cell: str) -> str:
@@ -141,7 +155,8 @@ def compare(robot: str, controllers: Sequence[str], scenario: str | None = None,
             res.save(d / name)
         rows = metrics_rows(results)
         title = f"{plant.name if plant else robot} - {sc}"
-        (d / "metrics.md").write_text(f"# {title}\n\n{markdown_table(rows)}\n")
+        (d / "metrics.md").write_text(f"# {title}\n\n{realism_note(results)}"
+                                      f"{markdown_table(rows)}\n")
         files += [d / "metrics.md", write_csv(rows, d / "metrics.csv"),
                   plot_comparison(results, d / "errors.png", quantity="error", title=title),
                   plot_comparison(results, d / "torques.png", quantity="torque", title=title)]

@@ -18,6 +18,7 @@ import os
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import matplotlib
 
@@ -25,7 +26,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from .comparison import escape, markdown_table, metrics_rows  # noqa: E402
+from .comparison import escape, markdown_table, metrics_rows, realism_note  # noqa: E402
 from .plotting import plot_comparison  # noqa: E402
 from .results import SimulationResult  # noqa: E402
 from .scenarios import SCENARIOS, build_run  # noqa: E402
@@ -71,12 +72,14 @@ class Reproduction:
 
 
 def run_all(runs: dict[str, tuple[str, tuple[str, ...]]] = RUNS,
-            progress: Callable[[str], None] | None = None) -> Runs:
+            progress: Callable[[str], None] | None = None, realism: Any = None) -> Runs:
     """Simulate every run of :data:`RUNS` on the paper's arm.
 
     Args:
         runs: which runs and controllers.
         progress: called with a label before each simulation.
+        realism: the same realism for every law and run (see
+            :func:`~fixedtime_robot.scenarios.build_run`), or None.
 
     Returns:
         ``{run: {controller: result}}``.
@@ -87,7 +90,8 @@ def run_all(runs: dict[str, tuple[str, tuple[str, ...]]] = RUNS,
         for name in controllers:
             if progress:
                 progress(f"run {key} ({scenario}) {name}")
-            out[key][name] = build_run("su2020_2dof", scenario, name).simulate()
+            out[key][name] = build_run("su2020_2dof", scenario, name,
+                                       realism=realism).simulate()
     return out
 
 
@@ -269,21 +273,28 @@ def report_markdown(runs: Runs, claims: list[Claim], figure_dir: str = ".") -> s
 
 
 def reproduce(out: str | os.PathLike[str],
-              progress: Callable[[str], None] | None = None) -> Reproduction:
+              progress: Callable[[str], None] | None = None,
+              realism: Any = None) -> Reproduction:
     """Run A-E and X, write the figures and ``report.md`` into ``out``.
 
     Args:
         out: the output directory.
         progress: called with a label before each simulation.
+        realism: the same realism for every law and run, or None (ideal).
 
     Returns:
         The :class:`Reproduction`.
     """
     d = Path(out)
     d.mkdir(parents=True, exist_ok=True)
-    runs = run_all(progress=progress)
+    runs = run_all(progress=progress, realism=realism)
     claims = check_claims(runs)
     files = write_figures(runs, d)
     report = d / "report.md"
-    report.write_text(report_markdown(runs, claims))
+    text = report_markdown(runs, claims)
+    note = realism_note(runs["A"]) if "A" in runs else ""
+    if note:  # realism: say so under the title
+        head, _, rest = text.partition("\n\n")
+        text = f"{head}\n\n{note}{rest}"
+    report.write_text(text)
     return Reproduction(runs, claims, [*files, report])

@@ -27,6 +27,7 @@ from .controllers import CONTROLLERS, Controller, make_controller
 from .disturbances import Disturbance, PaperD1
 from .dynamics import Dynamics
 from .exceptions import InvalidArgumentError, UnknownNameError
+from .realism import Realism, quantisation_layer, resolve_realism
 from .results import SimulationResult
 from .robots import Robot, load_robot
 from .simulator import simulate
@@ -171,6 +172,7 @@ class Run:
         disturbance: d(t) or None.
         bounds: the bounds the laws use (a :class:`Bounds`, or the paper's values as a dict).
         meta: what the result records (robot, scenario, mass scale, seed, ...).
+        realism: sensing, timing, actuation and unmodelled plant effects, or None (ideal).
     """
 
     robot: Robot
@@ -186,12 +188,14 @@ class Run:
     disturbance: Disturbance | None
     bounds: Bounds | dict[str, float]
     meta: dict[str, Any] = field(default_factory=dict)
+    realism: Realism | None = None
 
     def simulate(self, **kw: Any) -> SimulationResult:
         """Run it (keywords override :func:`~fixedtime_robot.simulator.simulate`'s)."""
         args: dict[str, Any] = dict(duration=self.duration, q0=self.q0, v0=self.v0, dt=self.dt,
                                     substeps=self.substeps, tau_max=self.tau_max,
-                                    disturbance=self.disturbance, meta=self.meta)
+                                    disturbance=self.disturbance, meta=self.meta,
+                                    realism=self.realism)
         args.update(kw)
         return simulate(self.robot, self.controller, self.reference, **args)
 
@@ -217,6 +221,7 @@ def build_run(
     lock_joints: list[str] | None = None,
     bound_samples: int = 4096,
     q0: ArrayLike | None = None,
+    realism: Realism | str | os.PathLike[str] | None = None,
 ) -> Run:
     """Assemble a run from names and overrides.
 
@@ -238,6 +243,10 @@ def build_run(
         lock_joints: joints to lock (default: the bundled robot's).
         bound_samples: samples for bound estimation.
         q0: initial positions, replacing the scenario's.
+        realism: ``None``/``"ideal"``, ``"lab"``, ``"industrial"``, a JSON/TOML path or a
+            :class:`~fixedtime_robot.realism.Realism` (see :mod:`~fixedtime_robot.realism`);
+            a Fixed TSMC with ``phi="auto"`` then widens its layer floor to the sensing noise
+            (:func:`~fixedtime_robot.realism.quantisation_layer`).
 
     Returns:
         The :class:`Run`.
@@ -312,6 +321,8 @@ def build_run(
                       else {k: b[k] for k in ("b0", "b1", "b2")})
     params.update(user)
     ctrl = make_controller(controller, Dynamics(nominal), **params)
+    sensing = resolve_realism(realism)
+    layer_floor = quantisation_layer(ctrl, sensing)  # realism: phi="auto" knows the sensing
 
     ref = sc.trajectory(plant)
     if ref.n != plant.n:
@@ -337,7 +348,8 @@ def build_run(
         "bounds": _bounds_dict(b),
         "gravity": plant.gravity.tolist(),
         "disturbance_bound": d_M,
+        **({"realism_layer_floor": layer_floor} if layer_floor else {}),
     }
     return Run(plant, nominal, ctrl, ref, q_init, np.zeros(plant.n),
                sc.duration if duration is None else float(duration), dt, substeps, tau_max,
-               sc.disturbance, b, meta)
+               sc.disturbance, b, meta, sensing)

@@ -308,3 +308,55 @@ def test_results_record_measured_and_true_states_and_old_files_still_load(tmp_pa
     np.savez_compressed(old / "result.npz", **arrays)
     legacy = SimulationResult.load(old)
     np.testing.assert_array_equal(legacy.q_meas, legacy.q)
+
+
+# ------------------------------------------------------------------ command line and campaign
+def test_simulate_cli_takes_a_profile_and_single_parameters(tmp_path, capsys):
+    from fixedtime_robot.cli import main
+
+    out = tmp_path / "x"
+    assert main(["simulate", "su2020_2dof", "--scenario", "paper-X", "--duration", "0.5",
+                 "--realism", "lab", "--realism-set", "delay=2", "--realism-set",
+                 "encoder_counts=40000", "--out", str(out), "--no-plot"]) == 0
+    assert "the metrics above are on the true error" in capsys.readouterr().out
+    res = SimulationResult.load(out)
+    assert res.meta["realism"]["delay"] == 2 and res.meta["realism"]["encoder_counts"] == 40000
+    assert res.meta["realism"]["velocity_cutoff"] == 100.0  # the rest is lab's
+    ratio = res.q_meas / (2 * np.pi / 40000)
+    np.testing.assert_allclose(ratio, np.round(ratio), atol=1e-6)
+
+
+@pytest.mark.parametrize(("argv", "message"), [
+    (["--realism", "bench"], "unknown realism profile 'bench'"),
+    (["--realism-set", "delay"], "--realism-set expects NAME=VALUE"),
+    (["--realism-set", "delay=-1"], "delay must be an integer >= 0"),
+])
+def test_bad_realism_on_the_command_line_is_one_line_and_exit_2(argv, message, capsys):
+    from fixedtime_robot.cli import main
+
+    assert main(["simulate", "su2020_2dof", "--no-plot", *argv]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and message in err
+
+
+def test_compare_under_realism_says_so_and_applies_it_to_every_law(tmp_path):
+    from fixedtime_robot.comparison import compare
+
+    cmp_ = compare("su2020_2dof", ["fixed-tsmc", "tsmc"], "paper-X", out=tmp_path,
+                   duration=0.3, realism="lab")
+    assert all(r.meta["realism"]["encoder_counts"] == 10_000 for r in cmp_.results.values())
+    assert "Realism lab" in (tmp_path / "metrics.md").read_text()
+
+
+def test_campaign_cli_under_lab_labels_theorem_1_as_outside_its_setting(tmp_path, capsys):
+    from fixedtime_robot.cli import main
+
+    assert main(["campaign", "su2020_2dof", "--controllers", "fixed-tsmc", "--error-scales",
+                 "0.1", "--samples", "2", "--saturation", "both", "--workers", "1",
+                 "--duration", "3", "--no-progress", "--realism", "lab",
+                 "--out", str(tmp_path)]) == 0
+    md = (tmp_path / "campaign.md").read_text()
+    assert "outside Theorem 1's setting" in md
+    rows = [line for line in md.splitlines() if line.startswith("| fixed-tsmc")]
+    assert len(rows) == 2 and all("(outside Thm 1: realism)" in r for r in rows)
+    assert all("| 0 | 0 |" in r for r in rows)  # settled, none diverged
