@@ -71,7 +71,7 @@ from .exceptions import InvalidArgumentError, UnknownNameError
 
 __all__ = ["Realism", "RealismState", "PROFILES", "VELOCITY_ESTIMATORS", "LEVANT_ACCURACY",
            "resolve_realism", "start_realism", "velocity_noise_bound", "sliding_noise_bound",
-           "quantisation_layer"]
+           "sensing_layer", "delayed_kappa"]
 
 Array = NDArray[np.float64]
 PerJoint = float | tuple[float, ...]
@@ -729,37 +729,64 @@ def sliding_noise_bound(realism: Realism, dt: float, *, K1: ArrayLike, alpha: fl
     return float(np.sqrt(np.sum(w * ds * ds)))
 
 
-def quantisation_layer(controller: Any, realism: Realism | None, eta: float = 1.0) -> float:
-    r"""Raise a Fixed TSMC's auto layer floor to the sensing noise: :math:`\varphi \ge
-    \|\delta s\|_D/\eta`.
+def delayed_kappa(kappa: float, delay: int) -> float:
+    r"""The auto layer's loop-gain target under a delay of ``delay`` samples.
 
-    Inside the layer (60) the switching term is the linear gain :math:`(u/\varphi) D` on the
-    *measured* :math:`s`; its sensing error :math:`\delta s` then enters the torque as
-    :math:`(u/\varphi) D\,\delta s`, whose size relative to the switching gain :math:`u` is
-    :math:`\|\delta s\|_D / \varphi`. Keeping that ratio below :math:`\eta` needs
-    :math:`\varphi \ge \|\delta s\|_D / \eta` (:func:`sliding_noise_bound`). ``phi="auto"``
-    becomes :math:`\varphi = \max(\varphi_{\min}, u m_2 dt/\kappa)` with
-    :math:`\varphi_{\min} \ge \|\delta s\|_D/\eta`.
+    Inside the layer the sampled :math:`s` obeys, to first order,
+    :math:`s_{k+1} = s_k - g\,s_{k-d}` with :math:`g = dt\,(u/\varphi)\,m_2`. Its
+    characteristic polynomial :math:`z^{d+1} - z^d + g` has every root inside the unit circle
+    iff :math:`g < 2\sin(\pi / (2(2d+1)))`: 2 without delay, 1 for one sample, 0.62 for two,
+    0.45 for three. Scaling the target by :math:`\sin(\pi/(2(2d+1)))` keeps the margin the
+    undelayed design has (:math:`\kappa = 0.8` is 40% of the limit 2; so is 0.4 of 1).
 
     Args:
-        controller: a :class:`~fixedtime_robot.controllers.fixed_tsmc.FixedTSMC` (others are
-            left alone).
+        kappa: the undelayed target, in (0, 2).
+        delay: samples, >= 0.
+
+    Returns:
+        The target for this delay.
+    """
+    return float(kappa * np.sin(np.pi / (2 * (2 * delay + 1))))
+
+
+def sensing_layer(controller: Any, realism: Realism | None, eta: float = 1.0) -> dict[str, float]:
+    r"""Make a Fixed TSMC's ``phi="auto"`` account for the sensing: noise floor and delay.
+
+    **Noise.** Inside the layer (60) the switching term is the linear gain
+    :math:`(u/\varphi) D` on the *measured* :math:`s`; its sensing error :math:`\delta s` then
+    enters the torque as :math:`(u/\varphi) D\,\delta s`, whose size relative to the switching
+    gain :math:`u` is :math:`\|\delta s\|_D / \varphi`. Keeping that ratio below :math:`\eta`
+    needs :math:`\varphi \ge \|\delta s\|_D / \eta` (:func:`sliding_noise_bound`), so the
+    floor becomes :math:`\varphi_{\min} = \max(\varphi_{\min}, \|\delta s\|_D/\eta)`.
+
+    **Delay.** With the command applied ``d`` samples late, the layer's loop is stable only for
+    a smaller gain; :math:`\kappa` becomes :func:`delayed_kappa` of it.
+
+    The auto layer is then :math:`\varphi = \max(\varphi_{\min}, u\,m_2\,dt/\kappa)` with
+    both. Other laws, and a fixed ``phi``, are left alone.
+
+    Args:
+        controller: the law (changed in place: called once by
+            :func:`~fixedtime_robot.scenarios.build_run` on the law it has just built).
         realism: the sensing, or None.
         eta: allowed noise-to-gain ratio, > 0.
 
     Returns:
-        The floor applied (0 when nothing was changed).
+        What was changed (``phi_min``, ``kappa``), empty when nothing was.
     """
     from .controllers.fixed_tsmc import FixedTSMC
 
     if realism is None or not isinstance(controller, FixedTSMC) or controller.phi != "auto":
-        return 0.0
+        return {}
     if not eta > 0:
         raise InvalidArgumentError(f"eta must be > 0, got {eta}")
+    changed: dict[str, float] = {}
     floor = sliding_noise_bound(realism, controller.dt, K1=controller.K1,
                                 alpha=controller.alpha, delta=controller.delta,
                                 D=controller.D, n=controller.n) / eta
     if floor > controller.phi_min:
-        controller.phi_min = floor
-        controller._params["phi_min"] = floor
-    return floor
+        controller.phi_min = changed["phi_min"] = floor
+    if realism.delay > 0:
+        controller.kappa = changed["kappa"] = delayed_kappa(controller.kappa, realism.delay)
+    controller._params.update(changed)
+    return changed

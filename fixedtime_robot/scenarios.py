@@ -27,7 +27,7 @@ from .controllers import CONTROLLERS, Controller, make_controller
 from .disturbances import Disturbance, PaperD1
 from .dynamics import Dynamics
 from .exceptions import InvalidArgumentError, UnknownNameError
-from .realism import Realism, quantisation_layer, resolve_realism
+from .realism import Realism, resolve_realism, sensing_layer
 from .results import SimulationResult
 from .robots import Robot, load_robot
 from .simulator import simulate
@@ -245,8 +245,8 @@ def build_run(
         q0: initial positions, replacing the scenario's.
         realism: ``None``/``"ideal"``, ``"lab"``, ``"industrial"``, a JSON/TOML path or a
             :class:`~fixedtime_robot.realism.Realism` (see :mod:`~fixedtime_robot.realism`);
-            a Fixed TSMC with ``phi="auto"`` then widens its layer floor to the sensing noise
-            (:func:`~fixedtime_robot.realism.quantisation_layer`).
+            a Fixed TSMC with ``phi="auto"`` then fits its layer to the sensing noise and delay
+            (:func:`~fixedtime_robot.realism.sensing_layer`).
 
     Returns:
         The :class:`Run`.
@@ -322,7 +322,7 @@ def build_run(
     params.update(user)
     ctrl = make_controller(controller, Dynamics(nominal), **params)
     sensing = resolve_realism(realism)
-    layer_floor = quantisation_layer(ctrl, sensing)  # realism: phi="auto" knows the sensing
+    layer = sensing_layer(ctrl, sensing)  # realism: phi="auto" knows the noise and the delay
 
     ref = sc.trajectory(plant)
     if ref.n != plant.n:
@@ -348,7 +348,7 @@ def build_run(
         "bounds": _bounds_dict(b),
         "gravity": plant.gravity.tolist(),
         "disturbance_bound": d_M,
-        **({"realism_layer_floor": layer_floor} if layer_floor else {}),
+        **({"realism_layer": layer} if layer else {}),
     }
     return Run(plant, nominal, ctrl, ref, q_init, np.zeros(plant.n),
                sc.duration if duration is None else float(duration), dt, substeps, tau_max,

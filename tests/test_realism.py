@@ -360,3 +360,39 @@ def test_campaign_cli_under_lab_labels_theorem_1_as_outside_its_setting(tmp_path
     rows = [line for line in md.splitlines() if line.startswith("| fixed-tsmc")]
     assert len(rows) == 2 and all("(outside Thm 1: realism)" in r for r in rows)
     assert all("| 0 | 0 |" in r for r in rows)  # settled, none diverged
+
+
+# ------------------------------------------------------------------ phi="auto" under sensing
+@pytest.mark.parametrize("d", [0, 1, 2, 3])
+def test_the_delayed_layer_limit_is_where_the_sampled_loop_loses_stability(d):
+    from fixedtime_robot.realism import delayed_kappa
+
+    limit = 2 * delayed_kappa(1.0, d)  # 2 sin(pi / (2 (2d + 1)))
+    for g, stable in ((0.98 * limit, True), (1.02 * limit, False)):
+        poly = np.zeros(d + 2)
+        poly[0], poly[1], poly[-1] = 1.0, -1.0, g  # z^(d+1) - z^d + g
+        if d == 0:
+            poly = np.array([1.0, g - 1.0])
+        assert (np.abs(np.roots(poly)).max() < 1.0) == stable
+    assert delayed_kappa(0.8, 0) == pytest.approx(0.8)
+    assert delayed_kappa(0.8, 1) == pytest.approx(0.4)
+
+
+def test_phi_auto_under_realism_widens_its_floor_to_the_sensing_noise_and_slows_for_delay():
+    from fixedtime_robot.realism import sliding_noise_bound
+
+    ideal = build_run("su2020_2dof", "generic", "fixed-tsmc", bound_samples=256)
+    lab = build_run("su2020_2dof", "generic", "fixed-tsmc", bound_samples=256, realism="lab")
+    c = lab.controller
+    floor = sliding_noise_bound(PROFILES["lab"], 1e-3, K1=c.K1, alpha=c.alpha, delta=c.delta,
+                                D=c.D, n=2)
+    # the filtered difference at 100 Hz: a Delta / dt = 0.47 * 2 pi / 1e4 / 1e-3 = 0.30 rad/s
+    a = 1 - np.exp(-2 * np.pi * 100 * 1e-3)
+    ds = a * 2 * np.pi / 1e4 / 1e-3 + c.K1 * c.delta ** (c.alpha - 1) * np.pi / 1e4
+    assert a * 2 * np.pi / 1e4 / 1e-3 == pytest.approx(0.2955, rel=1e-3)
+    assert floor == pytest.approx(np.sqrt(np.sum(c.D * ds**2)), rel=1e-9)
+    assert c.phi_min == pytest.approx(floor) and ideal.controller.phi_min == 1e-4
+    assert c.kappa == pytest.approx(0.4) and ideal.controller.kappa == 0.8
+    assert lab.meta["realism_layer"] == {"phi_min": c.phi_min, "kappa": c.kappa}
+    fixed = build_run("su2020_2dof", "paper-X", "fixed-tsmc", realism="lab").controller
+    assert fixed.phi == 0.005 and fixed.kappa == 0.8  # a fixed layer is left alone
