@@ -386,10 +386,10 @@ def test_phi_auto_under_realism_widens_its_floor_to_the_sensing_noise_and_slows_
     c = lab.controller
     floor = sliding_noise_bound(PROFILES["lab"], 1e-3, K1=c.K1, alpha=c.alpha, delta=c.delta,
                                 D=c.D, n=2)
-    # the filtered difference at 100 Hz: a Delta / dt = 0.47 * 2 pi / 1e4 / 1e-3 = 0.30 rad/s
+    # the filtered difference at 100 Hz: a Delta / dt = 0.467 * 2 pi / 1e4 / 1e-3 = 0.29 rad/s
     a = 1 - np.exp(-2 * np.pi * 100 * 1e-3)
     ds = a * 2 * np.pi / 1e4 / 1e-3 + c.K1 * c.delta ** (c.alpha - 1) * np.pi / 1e4
-    assert a * 2 * np.pi / 1e4 / 1e-3 == pytest.approx(0.2955, rel=1e-3)
+    assert a * 2 * np.pi / 1e4 / 1e-3 == pytest.approx(0.2931, rel=1e-3)
     assert floor == pytest.approx(np.sqrt(np.sum(c.D * ds**2)), rel=1e-9)
     assert c.phi_min == pytest.approx(floor) and ideal.controller.phi_min == 1e-4
     assert c.kappa == pytest.approx(0.4) and ideal.controller.kappa == 0.8
