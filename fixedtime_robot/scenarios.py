@@ -27,6 +27,7 @@ from .controllers import CONTROLLERS, Controller, make_controller_from_bounds
 from .disturbances import Disturbance, PaperD1
 from .dynamics import Dynamics
 from .exceptions import InvalidArgumentError, UnknownNameError
+from .realism import Realism, resolve_realism, sensing_layer
 from .results import SimulationResult
 from .robots import Robot, load_robot
 from .simulator import simulate
@@ -205,6 +206,7 @@ class Run:
         disturbance: d(t) or None.
         bounds: the bounds the laws use.
         meta: what the result records (robot, scenario, mass scale, seed, ...).
+        realism: sensing, timing, actuation and unmodelled plant effects, or None (ideal).
     """
 
     robot: Robot
@@ -220,12 +222,14 @@ class Run:
     disturbance: Disturbance | None
     bounds: Bounds
     meta: dict[str, Any] = field(default_factory=dict)
+    realism: Realism | None = None
 
     def simulate(self, **kw: Any) -> SimulationResult:
         """Run it (keywords override :func:`~fixedtime_robot.simulator.simulate`'s)."""
         args: dict[str, Any] = dict(duration=self.duration, q0=self.q0, v0=self.v0, dt=self.dt,
                                     substeps=self.substeps, tau_max=self.tau_max,
-                                    disturbance=self.disturbance, meta=self.meta)
+                                    disturbance=self.disturbance, meta=self.meta,
+                                    realism=self.realism)
         args.update(kw)
         return simulate(self.robot, self.controller, self.reference, **args)
 
@@ -249,6 +253,7 @@ def build_run(
     q0: ArrayLike | None = None,
     nominal: pin.Model | None = None,
     bound_laws: Sequence[str] | None = None,
+    realism: Realism | str | os.PathLike[str] | None = None,
 ) -> Run:
     """Assemble a run from names and overrides.
 
@@ -276,6 +281,10 @@ def build_run(
             ``uncertainty`` (e.g. the URDF itself, with the true plant drawn from a set).
         bound_laws: the laws estimated bounds are for (default: this controller); give every
             law of a comparison so that one set of bounds serves them all.
+        realism: ``None``/``"ideal"``, ``"lab"``, ``"industrial"``, a JSON/TOML path or a
+            :class:`~fixedtime_robot.realism.Realism` (see :mod:`~fixedtime_robot.realism`);
+            a Fixed TSMC with ``phi="auto"`` then fits its layer to the sensing noise and delay
+            (:func:`~fixedtime_robot.realism.sensing_layer`).
 
     Returns:
         The :class:`Run`.
@@ -345,6 +354,8 @@ def build_run(
     params: dict[str, Any] = dict(sc.controllers.get(controller, {}))
     params.update(gains or {})
     ctrl = make_controller_from_bounds(controller, Dynamics(nominal), b, dt=dt, **params)
+    sensing = resolve_realism(realism)
+    layer = sensing_layer(ctrl, sensing)  # realism: phi="auto" knows the noise and the delay
 
     ref = sc.trajectory(plant)
     if ref.n != plant.n:
@@ -370,7 +381,8 @@ def build_run(
         "bounds": b.to_dict(),
         "gravity": plant.gravity.tolist(),
         "disturbance_bound": d_M,
+        **({"realism_layer": layer} if layer else {}),
     }
     return Run(plant, nominal, ctrl, ref, q_init, np.zeros(plant.n),
                sc.duration if duration is None else float(duration), dt, substeps, tau_max,
-               sc.disturbance, b, meta)
+               sc.disturbance, b, meta, sensing)
