@@ -27,7 +27,7 @@ import os
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -37,7 +37,11 @@ from .controllers.fixed_tsmc import FixedTSMC
 from .exceptions import InvalidArgumentError
 from .scenarios import build_run, default_scenario
 
-__all__ = ["CampaignResult", "run_campaign", "initial_conditions", "Cell"]
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
+__all__ = ["CampaignResult", "run_campaign", "initial_conditions", "Cell", "campaign_figure",
+           "plot_campaign"]
 
 
 @dataclass
@@ -121,6 +125,10 @@ class CampaignResult:
         a, b = self.cell(controller, low, saturation).max, \
             self.cell(controller, high, saturation).max
         return float(b / a - 1.0)
+
+    def plot(self) -> Figure:
+        """Settling time against ||e(0)|| (:func:`campaign_figure`), a matplotlib Figure."""
+        return campaign_figure(self)
 
     def rows(self) -> list[dict[str, str]]:
         """One formatted row per cell."""
@@ -335,16 +343,20 @@ def write_campaign(result: CampaignResult, out: Path) -> list[Path]:
             out / "campaign.json"]
 
 
-def plot_campaign(result: CampaignResult, path: Path) -> Path:
-    """Median and maximum settling time against ||e(0)||, one panel per saturation setting."""
-    import matplotlib
+def campaign_figure(result: CampaignResult) -> Figure:
+    """Median and maximum settling time against ||e(0)||, one panel per saturation setting.
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    Args:
+        result: the campaign.
+
+    Returns:
+        A new :class:`~matplotlib.figure.Figure`.
+    """
+    from matplotlib.figure import Figure
 
     sats = sorted({c.saturation for c in result.cells})
-    fig, axes = plt.subplots(1, len(sats), figsize=(6 * len(sats), 4), squeeze=False,
-                             sharey=True)
+    fig = Figure(figsize=(6 * len(sats), 4), layout="constrained")
+    axes = fig.subplots(1, len(sats), squeeze=False, sharey=True)
     for ax, sat in zip(axes[0], sats):
         for ctrl in dict.fromkeys(c.controller for c in result.cells):
             cells = [c for c in result.cells if c.controller == ctrl and c.saturation == sat]
@@ -364,7 +376,11 @@ def plot_campaign(result: CampaignResult, path: Path) -> Path:
         ax.grid(True, which="both", alpha=0.3)
     axes[0, 0].set_ylabel(f"time to ||e|| <= {result.delta:g} [s]")
     axes[0, -1].legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return path
+    return fig
+
+
+def plot_campaign(result: CampaignResult, path: Path) -> Path:
+    """Write :func:`campaign_figure` as a PNG."""
+    from .plotting import save_figure
+
+    return save_figure(campaign_figure(result), path, dpi=100)

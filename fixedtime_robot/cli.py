@@ -326,6 +326,9 @@ class _Parser(argparse.ArgumentParser):
 def _build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog=PROG, description="Fixed-time terminal sliding-mode "
                 "control (Su, Zheng, Mercorelli 2020) for any URDF arm.")
+    from . import __version__
+
+    p.add_argument("--version", action="version", version=f"{PROG} {__version__}")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     s = sub.add_parser("robots", help="list the bundled robots")

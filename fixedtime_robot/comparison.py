@@ -12,7 +12,7 @@ import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -21,6 +21,11 @@ from .exceptions import InvalidArgumentError
 from .plotting import plot_comparison
 from .results import SimulationResult
 from .scenarios import build_run
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
+    from .notebook import Playback
 
 __all__ = ["Comparison", "compare", "metrics_rows", "markdown_table", "write_csv", "escape"]
 
@@ -101,6 +106,47 @@ class Comparison:
     def table(self) -> str:
         """The metrics as a Markdown table."""
         return markdown_table(metrics_rows(self.results))
+
+    def _repr_markdown_(self) -> str:
+        return f"**{self.robot} / {self.scenario}**\n\n{self.table()}"
+
+    def plot(self, quantity: str = "error", **kw: Any) -> Figure:
+        """The overlaid runs (:func:`~fixedtime_robot.plotting.comparison_figure`).
+
+        Args:
+            quantity: ``"error"`` or ``"torque"``.
+            **kw: ``title``, ``joints``.
+
+        Returns:
+            A matplotlib Figure.
+        """
+        from .plotting import comparison_figure
+
+        kw.setdefault("title", f"{self.robot} - {self.scenario}")
+        return comparison_figure(self.results, quantity=quantity, **kw)
+
+    def play(self, controllers: Sequence[str] | None = None, **kw: Any) -> Playback:
+        """Inline playback of the runs, one viewer per controller.
+
+        Args:
+            controllers: which runs (default all).
+            **kw: ``fps``, ``meshes``, ``ghost``, ``height``
+                (:func:`~fixedtime_robot.notebook.playback`).
+
+        Returns:
+            The :class:`~fixedtime_robot.notebook.Playback`.
+
+        Raises:
+            InvalidArgumentError: a controller that is not in the comparison.
+        """
+        from .notebook import playback
+
+        names = list(self.results) if controllers is None else list(controllers)
+        missing = [c for c in names if c not in self.results]
+        if missing:
+            raise InvalidArgumentError(
+                f"no run of {missing} in this comparison; it has {list(self.results)}")
+        return playback({c: self.results[c] for c in names}, **kw)
 
 
 def compare(robot: str, controllers: Sequence[str], scenario: str | None = None, *,

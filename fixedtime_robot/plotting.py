@@ -1,6 +1,11 @@
 """Matplotlib figures of results: tracking errors and torques, single or overlaid.
 
-Headless: the Agg backend is selected, nothing opens a window.
+Figures are built as :class:`matplotlib.figure.Figure` objects, never through ``pyplot``, so
+nothing here selects a backend or registers a figure with pyplot: in Jupyter a returned figure
+shows inline, and writing a PNG (:func:`save_figure`) needs no display. Legends name the URDF's
+joints (``result.meta["robot"]["joints"]``), limit lines are labelled, overlaid runs differ in
+line style and width so that none hides another, and log axes stop at the data's own floor
+(:func:`log_floor`) instead of 1e-12.
 """
 
 from __future__ import annotations
@@ -9,95 +14,220 @@ import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
-import matplotlib
+import numpy as np
+from matplotlib.axes import Axes
+from matplotlib.figure import Figure
+from numpy.typing import ArrayLike
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+from .results import SimulationResult
 
-from .results import SimulationResult  # noqa: E402
+__all__ = ["result_figure", "comparison_figure", "save_figure", "plot_result",
+           "plot_comparison", "joint_labels", "log_floor", "semilog_floored", "STYLES"]
 
-__all__ = ["plot_result", "plot_comparison"]
+#: line styles of overlaid runs, in order (drawn thick-under-thin so that equal lines show)
+STYLES = ("-", "--", "-.", ":")
+LIMIT_STYLE = dict(color="k", lw=0.8, ls=(0, (6, 3)), alpha=0.7)
 
 
-def _finish(fig: plt.Figure, path: str | os.PathLike[str]) -> Path:
+def joint_labels(result: SimulationResult) -> list[str]:
+    """The joint names of the run's robot (``joint 1`` ... where the result does not say).
+
+    Args:
+        result: the run.
+
+    Returns:
+        ``n`` labels, in the order of ``q``.
+    """
+    n = result.e.shape[1]
+    names = (result.meta.get("robot") or {}).get("joints") or []
+    return [str(x) for x in names] if len(names) == n else [f"joint {i + 1}" for i in range(n)]
+
+
+def log_floor(*series: ArrayLike) -> float:
+    """The lowest value worth showing on a log axis: half the 1st percentile of the positive
+    values (at least 1e-12), so a run that starts at zero error does not stretch the axis.
+
+    Args:
+        *series: the values to be plotted.
+
+    Returns:
+        The floor (1e-12 when nothing is positive).
+    """
+    values = np.concatenate([np.ravel(np.asarray(s, float)) for s in series])
+    pos = values[np.isfinite(values) & (values > 0)]
+    return float(max(1e-12, 0.5 * np.percentile(pos, 1))) if pos.size else 1e-12
+
+
+def semilog_floored(ax: Axes, t: ArrayLike, y: ArrayLike, floor: float, **kw: object) -> None:
+    """Plot ``y`` on a log axis with values below ``floor`` drawn at the floor."""
+    ax.semilogy(t, np.maximum(np.asarray(y, float), floor), **kw)  # type: ignore[arg-type]
+    ax.set_ylim(bottom=floor)
+
+
+def _run_style(k: int, runs: int) -> dict[str, object]:
+    """Run ``k`` of ``runs``: its own dash pattern, earlier runs wider and underneath."""
+    return dict(ls=STYLES[k % len(STYLES)], lw=1.0 + 1.2 * (runs - 1 - k) / max(runs - 1, 1),
+                zorder=2 + k, alpha=0.9)
+
+
+def _limit_lines(ax: Axes, limit: float, label: str | None) -> None:
+    if np.isfinite(limit):
+        ax.axhline(limit, label=label, **LIMIT_STYLE)  # type: ignore[arg-type]
+        ax.axhline(-limit, **LIMIT_STYLE)  # type: ignore[arg-type]
+
+
+def result_figure(result: SimulationResult, *, title: str | None = None) -> Figure:
+    """Errors per joint, ||e|| on a log scale, and applied torques with their limits.
+
+    Args:
+        result: the run.
+        title: figure title (default: robot, controller, scenario, status).
+
+    Returns:
+        A new :class:`~matplotlib.figure.Figure` (shown inline in Jupyter; save it with
+        :func:`save_figure`).
+    """
+    names = joint_labels(result)
+    n = len(names)
+    fig = Figure(figsize=(8, 8), layout="constrained")
+    ax = fig.subplots(3, 1, sharex=True)
+    t = result.t
+    colors = [f"C{i % 10}" for i in range(n)]
+    for i, name in enumerate(names):
+        style = STYLES[(i // 10) % len(STYLES)]  # beyond 10 joints the colours repeat
+        ax[0].plot(t, result.e[:, i], lw=1, ls=style, color=colors[i], label=name)
+        ax[2].plot(t, result.tau[:, i], lw=0.9, ls=style, color=colors[i], label=name)
+    ax[0].set_ylabel("e [rad]")
+    ax[0].legend(loc="upper right", ncol=min(4, n), fontsize=7)
+    norm = result.error_norm
+    semilog_floored(ax[1], t, norm, log_floor(norm), lw=1, color="k")
+    ax[1].set_ylabel("||e|| [rad]")
+    ax[1].grid(True, which="both", alpha=0.3)
+    finite = result.tau_max[np.isfinite(result.tau_max)]
+    if finite.size and np.allclose(finite, finite[0]) and finite.size == n:
+        _limit_lines(ax[2], float(finite[0]), f"limit ±{finite[0]:g} N m")
+    else:  # one dashed pair per joint, in the joint's colour
+        for i in range(n):
+            if np.isfinite(result.tau_max[i]):
+                ax[2].axhline(result.tau_max[i], color=colors[i], lw=0.7, ls=(0, (6, 3)))
+                ax[2].axhline(-result.tau_max[i], color=colors[i], lw=0.7, ls=(0, (6, 3)))
+        if finite.size:
+            ax[2].plot([], [], label="limits (dashed, joint colour)", **LIMIT_STYLE)
+            # frame the torques and the lowest limit; the others may lie outside
+            span = 1.15 * max(float(np.abs(result.tau).max(initial=0.0)), float(finite.min()))
+            ax[2].set_ylim(-span, span)
+    ax[2].set_ylabel("tau [N m]")
+    ax[2].set_xlabel("t [s]")
+    ax[2].legend(loc="upper right", ncol=min(4, n + 1), fontsize=7)
+    robot = result.meta.get("robot", {}).get("name", "")
+    ax[0].set_title(title or f"{robot} - {result.meta.get('controller', '')} - "
+                    f"{result.meta.get('scenario', '')} ({result.status})")
+    return fig
+
+
+def comparison_figure(results: Mapping[str, SimulationResult], *, quantity: str = "error",
+                      title: str = "", joints: Sequence[int] | None = None) -> Figure:
+    """Overlay several runs, one panel per joint.
+
+    Args:
+        results: label -> run (on the same robot).
+        quantity: ``"error"`` (||e|| log scale and e per joint) or ``"torque"`` (torque per
+            joint with its limits).
+        title: figure title.
+        joints: joint indices to show (default all, up to 4).
+
+    Returns:
+        A new :class:`~matplotlib.figure.Figure`.
+
+    Raises:
+        ValueError: an unknown ``quantity`` or no results.
+    """
+    if quantity not in ("error", "torque"):
+        raise ValueError(f"quantity must be 'error' or 'torque', got {quantity!r}")
+    if not results:
+        raise ValueError("no results to plot")
+    first = next(iter(results.values()))
+    names = joint_labels(first)
+    joints = list(joints) if joints is not None else list(range(min(len(names), 4)))
+    rows = len(joints) + (1 if quantity == "error" else 0)
+    fig = Figure(figsize=(8, 2.2 * rows + 0.6), layout="constrained")
+    ax = fig.subplots(rows, 1, sharex=True, squeeze=False)[:, 0]
+    runs = len(results)
+    if quantity == "error":
+        floor = log_floor(*(r.error_norm for r in results.values()))
+        for k, (label, res) in enumerate(results.items()):
+            semilog_floored(ax[0], res.t, res.error_norm, floor, label=label,
+                            **_run_style(k, runs))
+            for row, i in enumerate(joints, start=1):
+                ax[row].plot(res.t, res.e[:, i], label=label, **_run_style(k, runs))
+        ax[0].set_ylabel("||e|| [rad]")
+        ax[0].grid(True, which="both", alpha=0.3)
+        for row, i in enumerate(joints, start=1):
+            ax[row].set_ylabel(f"e {names[i]} [rad]")
+    else:
+        for k, (label, res) in enumerate(results.items()):
+            for row, i in enumerate(joints):
+                ax[row].plot(res.t, res.tau[:, i], label=label, **_run_style(k, runs))
+        for row, i in enumerate(joints):
+            limit = float(first.tau_max[i])
+            _limit_lines(ax[row], limit, f"limit ±{limit:g} N m" if np.isfinite(limit) else None)
+            ax[row].set_ylabel(f"tau {names[i]} [N m]")
+            if np.isfinite(limit):
+                ax[row].legend(loc="upper right", fontsize=7)
+    ax[0].legend(loc="upper right", fontsize=8)
+    ax[0].set_title(title)
+    ax[-1].set_xlabel("t [s]")
+    return fig
+
+
+def save_figure(fig: Figure, path: str | os.PathLike[str], *, dpi: int = 110) -> Path:
+    """Write ``fig`` to ``path`` (PNG, or any format matplotlib knows from the suffix).
+
+    Uses the figure's own canvas (Agg for PNG): no backend is selected, no window opens.
+
+    Args:
+        fig: the figure.
+        path: the file to write; its directory is created.
+        dpi: resolution.
+
+    Returns:
+        The path.
+    """
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
-    fig.tight_layout()
-    fig.savefig(p, dpi=110)
-    plt.close(fig)
+    fig.savefig(p, dpi=dpi)
     return p
 
 
 def plot_result(result: SimulationResult, path: str | os.PathLike[str], *,
                 title: str | None = None) -> Path:
-    """Errors per joint, ||e|| on a log scale, and applied torques with their limits.
+    """Write :func:`result_figure` as a PNG.
 
     Args:
         result: the run.
         path: the PNG to write.
-        title: figure title (default: robot, controller, scenario).
+        title: figure title.
 
     Returns:
         The PNG path.
     """
-    fig, ax = plt.subplots(3, 1, figsize=(8, 8), sharex=True)
-    t = result.t
-    for i in range(result.e.shape[1]):
-        ax[0].plot(t, result.e[:, i], lw=1, label=f"e{i + 1}")
-        ax[2].plot(t, result.tau[:, i], lw=0.8, label=f"tau{i + 1}")
-    ax[0].set_ylabel("e [rad]")
-    ax[0].legend(loc="upper right", ncol=min(4, result.e.shape[1]), fontsize=7)
-    ax[1].semilogy(t, np.maximum(result.error_norm, 1e-12), lw=1)
-    ax[1].set_ylabel("||e|| [rad]")
-    ax[1].grid(True, which="both", alpha=0.3)
-    for lim in result.tau_max[np.isfinite(result.tau_max)]:
-        ax[2].axhline(lim, color="k", lw=0.5, ls="--")
-        ax[2].axhline(-lim, color="k", lw=0.5, ls="--")
-    ax[2].set_ylabel("tau [N m]")
-    ax[2].set_xlabel("t [s]")
-    ax[2].legend(loc="upper right", ncol=min(4, result.e.shape[1]), fontsize=7)
-    robot = result.meta.get("robot", {}).get("name", "")
-    ax[0].set_title(title or f"{robot} - {result.meta.get('controller', '')} - "
-                    f"{result.meta.get('scenario', '')} ({result.status})")
-    return _finish(fig, path)
+    return save_figure(result_figure(result, title=title), path)
 
 
 def plot_comparison(results: Mapping[str, SimulationResult], path: str | os.PathLike[str], *,
                     quantity: str = "error", title: str = "",
                     joints: Sequence[int] | None = None) -> Path:
-    """Overlay several runs.
+    """Write :func:`comparison_figure` as a PNG.
 
     Args:
         results: label -> run.
         path: the PNG to write.
-        quantity: ``"error"`` (||e|| log scale and e per joint) or ``"torque"``.
+        quantity: ``"error"`` or ``"torque"``.
         title: figure title.
         joints: joints to show (default all, up to 4).
 
     Returns:
         The PNG path.
     """
-    first = next(iter(results.values()))
-    n = first.e.shape[1]
-    joints = list(joints) if joints is not None else list(range(min(n, 4)))
-    rows = len(joints) + (1 if quantity == "error" else 0)
-    fig, ax = plt.subplots(rows, 1, figsize=(8, 2.2 * rows + 0.6), sharex=True, squeeze=False)
-    ax = ax[:, 0]
-    for label, res in results.items():
-        if quantity == "error":
-            ax[0].semilogy(res.t, np.maximum(res.error_norm, 1e-12), lw=1, label=label)
-            for k, i in enumerate(joints):
-                ax[k + 1].plot(res.t, res.e[:, i], lw=1, label=label)
-                ax[k + 1].set_ylabel(f"e{i + 1} [rad]")
-        else:
-            for k, i in enumerate(joints):
-                ax[k].plot(res.t, res.tau[:, i], lw=0.7, label=label)
-                ax[k].set_ylabel(f"tau{i + 1} [N m]")
-    if quantity == "error":
-        ax[0].set_ylabel("||e|| [rad]")
-        ax[0].grid(True, which="both", alpha=0.3)
-    ax[0].legend(loc="upper right", fontsize=8)
-    ax[0].set_title(title)
-    ax[-1].set_xlabel("t [s]")
-    return _finish(fig, path)
+    return save_figure(comparison_figure(results, quantity=quantity, title=title,
+                                         joints=joints), path)

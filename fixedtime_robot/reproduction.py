@@ -19,16 +19,13 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import matplotlib
+import numpy as np
+from matplotlib.figure import Figure
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from .comparison import escape, markdown_table, metrics_rows  # noqa: E402
-from .plotting import plot_comparison  # noqa: E402
-from .results import SimulationResult  # noqa: E402
-from .scenarios import SCENARIOS, build_run  # noqa: E402
+from .comparison import escape, markdown_table, metrics_rows
+from .plotting import STYLES, joint_labels, log_floor, plot_comparison, save_figure, semilog_floored
+from .results import SimulationResult
+from .scenarios import SCENARIOS, build_run
 
 __all__ = ["RUNS", "Claim", "Reproduction", "run_all", "check_claims", "chattering_ratios",
            "reproduce"]
@@ -172,34 +169,33 @@ def check_claims(runs: Runs) -> list[Claim]:
 
 def _positions(results: dict[str, SimulationResult], path: Path, title: str) -> Path:
     first = next(iter(results.values()))
-    n = first.q.shape[1]
-    fig, ax = plt.subplots(n, 1, figsize=(8, 2.4 * n + 0.5), sharex=True, squeeze=False)
-    for i in range(n):
-        ax[i, 0].plot(first.t, first.q_des[:, i], "k--", lw=1, label="q_d")
-        for label, r in results.items():
-            ax[i, 0].plot(r.t, r.q[:, i], lw=1, label=label)
-        ax[i, 0].set_ylabel(f"q{i + 1} [rad]")
+    names = joint_labels(first)
+    fig = Figure(figsize=(8, 2.4 * len(names) + 0.5), layout="constrained")
+    ax = fig.subplots(len(names), 1, sharex=True, squeeze=False)
+    for i, name in enumerate(names):
+        ax[i, 0].plot(first.t, first.q_des[:, i], color="k", lw=2.5, alpha=0.35, label="q_d")
+        for k, (label, r) in enumerate(results.items()):
+            ax[i, 0].plot(r.t, r.q[:, i], lw=1, ls=STYLES[k % len(STYLES)], label=label)
+        ax[i, 0].set_ylabel(f"q {name} [rad]")
     ax[0, 0].legend(fontsize=8)
     ax[0, 0].set_title(title)
     ax[-1, 0].set_xlabel("t [s]")
-    fig.tight_layout()
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, dpi=90)
 
 
 def _sliding(results: dict[str, SimulationResult], path: Path, title: str) -> Path:
-    fig, ax = plt.subplots(1, 1, figsize=(8, 3))
-    for label, r in results.items():
-        ax.semilogy(r.t, np.maximum(np.linalg.norm(r.s, axis=1), 1e-12), lw=1, label=label)
+    fig = Figure(figsize=(8, 3), layout="constrained")
+    ax = fig.subplots()
+    norms = {label: np.linalg.norm(r.s, axis=1) for label, r in results.items()}
+    floor = log_floor(*norms.values())
+    for k, (label, s) in enumerate(norms.items()):
+        semilog_floored(ax, results[label].t, s, floor, lw=1,
+                        ls=STYLES[k % len(STYLES)], label=label)
     ax.set_ylabel("||s||")
     ax.set_xlabel("t [s]")
     ax.legend(fontsize=8)
     ax.set_title(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, dpi=90)
 
 
 def write_figures(runs: Runs, out: Path) -> list[Path]:

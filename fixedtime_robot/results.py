@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 from functools import cached_property
 from importlib import metadata
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -21,6 +21,11 @@ from numpy.typing import NDArray
 from .exceptions import ResultNotFoundError
 from .metrics import Metrics, compute_metrics
 from .serialization import to_jsonable
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
+    from .notebook import Playback
 
 __all__ = ["SimulationResult", "package_versions", "ARRAYS"]
 
@@ -90,6 +95,36 @@ class SimulationResult:
         """The run's :class:`~fixedtime_robot.metrics.Metrics` (transient from ``meta``)."""
         return compute_metrics(self.t, self.e, self.tau, self.tau_cmd, self.tau_max,
                                transient=self.meta.get("transient"))
+
+    def plot(self, *, title: str | None = None) -> Figure:
+        """Errors, ||e|| and torques (:func:`~fixedtime_robot.plotting.result_figure`).
+
+        Args:
+            title: figure title (default: robot, controller, scenario, status).
+
+        Returns:
+            A matplotlib Figure: shown inline in Jupyter, ``fig.savefig(path)`` to write it.
+        """
+        from .plotting import result_figure
+
+        return result_figure(self, title=title)
+
+    def play(self, *, fps: float = 30.0, meshes: str | None = None, ghost: bool = True,
+             height: int = 480) -> Playback:
+        """The 3D playback, shown inline in Jupyter (the page ``play --html`` writes).
+
+        Args:
+            fps: frames per second.
+            meshes: ``"visual"``, ``"collision"`` or ``"shapes"`` (default: the playback's).
+            ghost: draw the desired motion too.
+            height: viewer height [px].
+
+        Returns:
+            A :class:`~fixedtime_robot.notebook.Playback` (``.save(path)`` writes the HTML).
+        """
+        from .notebook import playback
+
+        return playback(self, fps=fps, meshes=meshes, ghost=ghost, height=height)
 
     def save(self, directory: str | os.PathLike[str]) -> Path:
         """Write ``result.npz`` and ``result.json`` into ``directory`` (created if needed).

@@ -25,7 +25,8 @@ from .exceptions import InvalidArgumentError
 from .results import SimulationResult
 from .robots import load_robot
 
-__all__ = ["Scene", "load_scene", "animate", "write_html", "serve", "shape_model"]
+__all__ = ["Scene", "load_scene", "animate", "playback_html", "write_html", "serve",
+           "shape_model"]
 
 GHOST_COLOR = np.array([0.25, 0.6, 1.0, 0.35])
 PATH_COLOR = 0x2E86DE
@@ -235,6 +236,28 @@ def _visualizer() -> Any:
     return meshcat.Visualizer()  # starts meshcat-server, bound to 127.0.0.1
 
 
+def playback_html(result: SimulationResult, *, fps: float = 30.0, meshes: str = "collision",
+                  ghost: bool = True) -> str:
+    """The self-contained HTML page of a playback (what :func:`write_html` writes).
+
+    Args:
+        result: the run.
+        fps: frames per second (the animation plays at real time).
+        meshes: see :func:`load_scene`.
+        ghost: draw the desired motion too.
+
+    Returns:
+        The page: meshcat's viewer, the scene and the animation, with no external resource.
+    """
+    scene = load_scene(result, meshes=meshes)
+    vis = _visualizer()
+    try:
+        animate(scene, vis, fps=fps, ghost=ghost)
+        return str(vis.static_html())
+    finally:
+        _close(vis)
+
+
 def write_html(result: SimulationResult, path: str | os.PathLike[str], *, fps: float = 30.0,
                meshes: str = "collision", ghost: bool = True) -> Path:
     """Write a self-contained HTML playback (viewer, scene and animation embedded).
@@ -249,13 +272,7 @@ def write_html(result: SimulationResult, path: str | os.PathLike[str], *, fps: f
     Returns:
         The path.
     """
-    scene = load_scene(result, meshes=meshes)
-    vis = _visualizer()
-    try:
-        animate(scene, vis, fps=fps, ghost=ghost)
-        html = vis.static_html()
-    finally:
-        _close(vis)
+    html = playback_html(result, fps=fps, meshes=meshes, ghost=ghost)
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
     p.write_text(html)

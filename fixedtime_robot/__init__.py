@@ -1,0 +1,68 @@
+"""Robust approximate fixed-time terminal sliding-mode control (Su, Zheng, Mercorelli 2020) for
+any URDF arm.
+
+The names a user needs are here; each is imported on first use, so ``import fixedtime_robot``
+stays cheap and changes no global state (matplotlib backend, warnings, logging).
+
+>>> import fixedtime_robot as ftr
+>>> run = ftr.build_run("su2020_2dof", "paper-A", duration=1.0)   # doctest: +SKIP
+>>> result = run.simulate()                                       # doctest: +SKIP
+>>> fig = result.plot()                                           # doctest: +SKIP
+>>> result.play()                                                 # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+from importlib import import_module, metadata
+from typing import TYPE_CHECKING, Any
+
+try:
+    __version__: str = metadata.version("fixedtime-robot")
+except metadata.PackageNotFoundError:  # run from a source tree that was never installed
+    __version__ = "0+unknown"
+
+#: public name -> module that defines it
+_LAZY: dict[str, str] = {
+    "load_robot": "robots",
+    "list_robots": "robots",
+    "Robot": "robots",
+    "build_run": "scenarios",
+    "SCENARIOS": "scenarios",
+    "simulate": "simulator",
+    "SimulationResult": "results",
+    "compare": "comparison",
+    "estimate_bounds": "bounds",
+    "Bounds": "bounds",
+    "make_controller": "controllers",
+    "CONTROLLERS": "controllers",
+    "Waypoints": "trajectories",
+}
+_SUBMODULES = ("trajectories", "disturbances")
+
+__all__ = ["__version__", *_LAZY, *_SUBMODULES]
+
+if TYPE_CHECKING:  # for type checkers and IDEs; at run time the names load lazily
+    from . import disturbances, trajectories
+    from .bounds import Bounds, estimate_bounds
+    from .comparison import compare
+    from .controllers import CONTROLLERS, make_controller
+    from .results import SimulationResult
+    from .robots import Robot, list_robots, load_robot
+    from .scenarios import SCENARIOS, build_run
+    from .simulator import simulate
+    from .trajectories import Waypoints
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        value = getattr(import_module(f".{_LAZY[name]}", __name__), name)
+    elif name in _SUBMODULES:
+        value = import_module(f".{name}", __name__)
+    else:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))
