@@ -207,6 +207,7 @@ def _build(args: argparse.Namespace, controller: str | None) -> Any:
         substeps=args.substeps, duration=args.duration, mass_scale=args.mass_scale,
         uncertainty=args.mass_uncertainty, seed=args.seed, armature=_armature(args.armature),
         lock_joints=args.lock, q0=None if args.q0 is None else _parse_value(args.q0),
+        reference=args.reference, disturbance=args.disturbance,
     )
 
 
@@ -255,7 +256,8 @@ def cmd_compare(args: argparse.Namespace) -> int:
                    bounds=args.bounds, dt=args.dt, substeps=args.substeps,
                    duration=args.duration, mass_scale=args.mass_scale,
                    uncertainty=args.mass_uncertainty, seed=args.seed,
-                   armature=_armature(args.armature), lock_joints=args.lock)
+                   armature=_armature(args.armature), lock_joints=args.lock,
+                   reference=args.reference, disturbance=args.disturbance)
     print(f"{cmp_.robot} / {cmp_.scenario}")
     print(cmp_.table())
     print("wrote " + ", ".join(str(p) for p in cmp_.files))
@@ -379,6 +381,13 @@ def _build_parser() -> argparse.ArgumentParser:
         s.add_argument("--q0", help="initial positions, comma list")
         s.add_argument("--max-error", type=float, default=1e3,
                        help="stop when ||e|| exceeds this [rad]")
+        s.add_argument("--reference", metavar="FILE.csv",
+                       help="reference from a CSV: a header row (t, one column per joint, "
+                       "optionally v_<joint>, a_<joint>), then times and positions; sparse "
+                       "waypoints are joined by a quintic spline at rest at both ends")
+        s.add_argument("--disturbance", metavar="SPEC",
+                       help="d(t) replacing the scenario's: none, paper (d1), constant:V, "
+                       "sine:A,W [N m, rad/s], or a CSV of t, d_1..d_n")
 
     s = sub.add_parser("simulate", help="run a scenario and save the result")
     run_args(s)

@@ -24,13 +24,20 @@ from numpy.typing import ArrayLike
 
 from .bounds import Bounds, estimate_bounds
 from .controllers import CONTROLLERS, Controller, make_controller
-from .disturbances import Disturbance, PaperD1
+from .disturbances import Disturbance, PaperD1, parse_disturbance
 from .dynamics import Dynamics
 from .exceptions import InvalidArgumentError, UnknownNameError
 from .results import SimulationResult
 from .robots import Robot, load_robot
 from .simulator import simulate
-from .trajectories import ExperimentX, PaperSine72, PaperStep65, Sinusoid, Trajectory
+from .trajectories import (
+    ExperimentX,
+    PaperSine72,
+    PaperStep65,
+    Sinusoid,
+    Trajectory,
+    Waypoints,
+)
 from .uncertainty import perturb_model
 
 __all__ = ["Scenario", "Run", "SCENARIOS", "build_run", "default_scenario", "PAPER_ROBOT"]
@@ -217,6 +224,8 @@ def build_run(
     lock_joints: list[str] | None = None,
     bound_samples: int = 4096,
     q0: ArrayLike | None = None,
+    reference: Trajectory | str | os.PathLike[str] | None = None,
+    disturbance: Disturbance | str | None = None,
 ) -> Run:
     """Assemble a run from names and overrides.
 
@@ -238,6 +247,15 @@ def build_run(
         lock_joints: joints to lock (default: the bundled robot's).
         bound_samples: samples for bound estimation.
         q0: initial positions, replacing the scenario's.
+        reference: a trajectory replacing the scenario's, or the path of a CSV of times and
+            joint positions (:meth:`~fixedtime_robot.trajectories.Waypoints.from_csv`). Columns
+            named after the robot's joints are matched by name. It must stay inside the joint
+            limits. The run starts at its start plus the scenario's offset and lasts to its
+            last waypoint unless ``duration`` or ``q0`` say otherwise.
+        disturbance: :math:`d(t)` replacing the scenario's: a
+            :class:`~fixedtime_robot.disturbances.Disturbance` or its command-line form
+            (:func:`~fixedtime_robot.disturbances.parse_disturbance`: ``none``, ``paper``,
+            ``constant:V``, ``sine:A,W``, a CSV path). Its bound enters the estimated bounds.
 
     Returns:
         The :class:`Run`.
@@ -276,7 +294,10 @@ def build_run(
         scale = sc.mass_scale if mass_scale is None else mass_scale
         nominal = perturb_model(plant.model, mass_scale=scale)
         nominal_desc = {"mass_scale": scale}
-    d_M = sc.disturbance.bound if sc.disturbance is not None else 0.0
+    dist = sc.disturbance if disturbance is None else (
+        disturbance if isinstance(disturbance, Disturbance)
+        else parse_disturbance(str(disturbance), plant.n))
+    d_M = dist.bound if dist is not None else 0.0
 
     if bounds is None:
         bounds = "paper" if sc.bounds is not None else "auto"
@@ -313,7 +334,7 @@ def build_run(
     params.update(user)
     ctrl = make_controller(controller, Dynamics(nominal), **params)
 
-    ref = sc.trajectory(plant)
+    ref = sc.trajectory(plant) if reference is None else _user_reference(reference, plant)
     if ref.n != plant.n:
         locked = f" after locking {', '.join(plant.locked_joints)}" if plant.locked_joints else ""
         raise InvalidArgumentError(
@@ -321,7 +342,7 @@ def build_run(
             f"movable joints{locked}; use --scenario generic")
     if q0 is not None:
         q_init = np.asarray(q0, dtype=float).reshape(-1)
-    elif sc.q0 is not None:
+    elif sc.q0 is not None and reference is None:
         q_init = np.asarray(sc.q0, dtype=float)
     else:
         lo, hi = plant.position_limits
@@ -332,12 +353,62 @@ def build_run(
     meta = {
         "robot": plant.describe(),
         "scenario": scenario,
-        "scenario_description": sc.description,
+        "scenario_description": sc.description if reference is None and disturbance is None
+        else _custom_description(sc, ref if reference is not None else None, dist),
         "nominal": nominal_desc,
         "bounds": _bounds_dict(b),
         "gravity": plant.gravity.tolist(),
         "disturbance_bound": d_M,
     }
+    if duration is None and reference is not None and hasattr(ref, "t_end"):
+        duration = float(ref.t_end)
+    if reference is not None:
+        _check_inside_limits(ref, plant, sc.duration if duration is None else float(duration))
     return Run(plant, nominal, ctrl, ref, q_init, np.zeros(plant.n),
                sc.duration if duration is None else float(duration), dt, substeps, tau_max,
-               sc.disturbance, b, meta)
+               dist, b, meta)
+
+
+def _user_reference(reference: Trajectory | str | os.PathLike[str], plant: Robot) -> Trajectory:
+    """A given trajectory, or waypoints read from a CSV, with columns in the robot's order."""
+    ref = reference if isinstance(reference, Trajectory) else Waypoints.from_csv(reference)
+    names = getattr(ref, "names", None)
+    if isinstance(ref, Waypoints) and names and names != plant.joint_names \
+            and sorted(names) == sorted(plant.joint_names):
+        ref = ref.reordered(plant.joint_names)
+    if ref.n != plant.n:
+        raise InvalidArgumentError(
+            f"the reference has {ref.n} joint columns, {plant.name} has {plant.n} movable "
+            f"joints ({', '.join(plant.joint_names)})")
+    return ref
+
+
+def _check_inside_limits(ref: Trajectory, plant: Robot, duration: float) -> None:
+    """Refuse a reference that leaves the URDF's joint position limits."""
+    m = plant.model
+    bounded = np.zeros(plant.n, bool)
+    for j in range(1, m.njoints):
+        jm = m.joints[j]
+        if jm.nq == jm.nv:
+            lo_j, hi_j = m.lowerPositionLimit[jm.idx_q], m.upperPositionLimit[jm.idx_q]
+            bounded[jm.idx_v] = bool(np.isfinite(lo_j) and np.isfinite(hi_j) and hi_j > lo_j)
+    lo, hi = plant.position_limits
+    t = np.linspace(0.0, duration, 2001)
+    q = ref(t).q
+    bad = bounded & ((q < lo - 1e-9) | (q > hi + 1e-9)).any(axis=0)
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        k = int(np.argmax(np.maximum(lo[i] - q[:, i], q[:, i] - hi[i])))
+        raise InvalidArgumentError(
+            f"the reference leaves the joint limits: {plant.joint_names[i]} reaches "
+            f"{q[k, i]:.4g} at t = {t[k]:.3g} s, outside [{lo[i]:.4g}, {hi[i]:.4g}]; move "
+            "the waypoints inside the limits or space them further apart")
+
+
+def _custom_description(sc: Scenario, ref: Trajectory | None, dist: Disturbance | None) -> str:
+    """What a run with a user's reference or disturbance actually used, in one line."""
+    ref_text = "the scenario's" if ref is None else (
+        ref.describe() if hasattr(ref, "describe") else str(ref.to_dict().get("type")))
+    dist_text = "none" if dist is None else \
+        f"{dist.to_dict()['type']} (||d|| <= {dist.bound:.3g} N m)"
+    return f"{sc.name}'s gains and bounds; reference: {ref_text}; disturbance: {dist_text}"

@@ -7,7 +7,9 @@ A trajectory is a callable ``ref(t) -> Reference`` where ``Reference`` holds
 
 from __future__ import annotations
 
+import os
 from abc import ABC, abstractmethod
+from pathlib import Path
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -23,6 +25,7 @@ __all__ = [
     "ExperimentX",
     "Sinusoid",
     "Constant",
+    "Waypoints",
     "trajectory_from_dict",
 ]
 
@@ -222,6 +225,203 @@ class Constant(Trajectory):
         return {"type": "constant", "q": self.q.tolist()}
 
 
+class Waypoints(Trajectory):
+    r"""A smooth reference through waypoints :math:`q_k` at times :math:`t_k`, C² at the knots.
+
+    Three forms, by what is given:
+
+    - ``kind="spline"`` (default): the quintic interpolating spline through the waypoints, at
+      rest at both ends (:math:`\dot q_d = \ddot q_d = 0` at :math:`t_0` and :math:`t_K`). It
+      passes every inner waypoint without stopping and is C⁴.
+    - ``kind="min-jerk"``: minimum-jerk rest-to-rest segments,
+      :math:`q_k + (q_{k+1} - q_k)(10\sigma^3 - 15\sigma^4 + 6\sigma^5)` with
+      :math:`\sigma = (t - t_k)/(t_{k+1} - t_k)`; it stops at every waypoint.
+    - ``velocities`` and ``accelerations`` given (e.g. read from a CSV): the quintic Hermite
+      segments that match :math:`q, \dot q, \ddot q` at every knot.
+
+    Outside :math:`[t_0, t_K]` the reference holds the end positions at rest.
+
+    Args:
+        times: knot times [s], ``(K+1,)``, strictly increasing, K >= 1.
+        positions: waypoints ``(K+1, n)`` [rad or m].
+        velocities: optional :math:`\dot q_d` at the knots ``(K+1, n)``.
+        accelerations: optional :math:`\ddot q_d` at the knots ``(K+1, n)`` (needs
+            ``velocities``; zero when only velocities are given).
+        kind: ``"spline"`` or ``"min-jerk"`` (ignored when velocities are given).
+        names: optional joint names of the columns.
+        source: where the waypoints came from (recorded in :meth:`to_dict`).
+
+    Raises:
+        InvalidArgumentError: fewer than 2 knots, times not increasing, shapes that disagree,
+            non-finite values or an unknown ``kind``.
+    """
+
+    KINDS = ("spline", "min-jerk")
+
+    def __init__(self, times: ArrayLike, positions: ArrayLike, *,
+                 velocities: ArrayLike | None = None, accelerations: ArrayLike | None = None,
+                 kind: str = "spline", names: list[str] | None = None,
+                 source: str | None = None) -> None:
+        from scipy.interpolate import BPoly, make_interp_spline
+
+        self.times = np.array(times, dtype=float).reshape(-1)
+        P = np.array(positions, dtype=float)
+        self.positions = P.reshape(self.times.size, -1) if P.ndim == 1 else P
+        if self.times.size < 2 or self.positions.shape[0] != self.times.size:
+            raise InvalidArgumentError(
+                f"waypoints need at least 2 times and one row of positions per time, got "
+                f"{self.times.size} times and positions of shape {P.shape}")
+        if not np.all(np.diff(self.times) > 0):
+            raise InvalidArgumentError(
+                f"waypoint times must be strictly increasing, got {self.times.tolist()}")
+        if kind not in self.KINDS:
+            raise InvalidArgumentError(f"kind must be one of {self.KINDS}, got {kind!r}")
+        self.n = self.positions.shape[1]
+        shape = self.positions.shape
+        self.velocities = None if velocities is None else np.array(velocities, float)
+        self.accelerations = None if accelerations is None else np.array(accelerations, float)
+        for label, arr in (("velocities", self.velocities),
+                           ("accelerations", self.accelerations)):
+            if arr is not None and arr.shape != shape:
+                raise InvalidArgumentError(f"{label} must have shape {shape}, got {arr.shape}")
+        if self.accelerations is not None and self.velocities is None:
+            raise InvalidArgumentError("accelerations need velocities too")
+        if not all(np.all(np.isfinite(a)) for a in (self.times, self.positions,
+                                                     self.velocities, self.accelerations)
+                   if a is not None):
+            raise InvalidArgumentError("waypoints must be finite numbers")
+        if names is not None and len(names) != self.n:
+            raise InvalidArgumentError(f"{len(names)} names for {self.n} joints")
+        self.kind = kind
+        self.names = None if names is None else [str(x) for x in names]
+        self.source = source
+        if self.velocities is not None or kind == "min-jerk":
+            v = np.zeros(shape) if self.velocities is None else self.velocities
+            a = np.zeros(shape) if self.accelerations is None else self.accelerations
+            self._q: Any = BPoly.from_derivatives(self.times, np.stack([self.positions, v, a], 1))
+        else:
+            rest = [(1, np.zeros(self.n)), (2, np.zeros(self.n))]
+            self._q = make_interp_spline(self.times, self.positions, k=5, bc_type=(rest, rest))
+        self._v, self._a = self._q.derivative(1), self._q.derivative(2)
+
+    @property
+    def t_end(self) -> float:
+        """The last knot time [s]."""
+        return float(self.times[-1])
+
+    @classmethod
+    def from_csv(cls, path: str | os.PathLike[str], *, kind: str = "spline") -> Waypoints:
+        """Read a reference from a CSV file.
+
+        The first row names the columns: the time [s] first (``t`` or ``time``), then one
+        column per joint (its name), optionally followed by ``v_<joint>`` and ``a_<joint>``
+        columns with the velocities and accelerations. Lines starting with ``#`` are comments.
+
+        Args:
+            path: the CSV file.
+            kind: interpolation when only positions are given (see :class:`Waypoints`).
+
+        Returns:
+            The :class:`Waypoints` (``source`` is the path).
+
+        Raises:
+            InvalidArgumentError: a missing or malformed file, with what is wrong and where.
+        """
+        import csv
+
+        p = Path(path)
+        if not p.is_file():
+            raise InvalidArgumentError(f"reference file not found: {p}")
+        with p.open(newline="") as fh:
+            rows = [r for r in csv.reader(fh) if r and not r[0].lstrip().startswith("#")]
+        if len(rows) < 3:
+            raise InvalidArgumentError(
+                f"{p}: expected a header row (t, joint names...) and at least 2 rows of numbers")
+        header = [h.strip() for h in rows[0]]
+        if header[0].lower() not in ("t", "time", "t [s]", "time [s]"):
+            raise InvalidArgumentError(
+                f"{p}: the first column must be the time (header 't'), got {header[0]!r}")
+        data = np.empty((len(rows) - 1, len(header)))
+        for i, row in enumerate(rows[1:], start=2):
+            if len(row) != len(header):
+                raise InvalidArgumentError(
+                    f"{p}: row {i} has {len(row)} values, the header has {len(header)}")
+            try:
+                data[i - 2] = [float(x) for x in row]
+            except ValueError:
+                raise InvalidArgumentError(f"{p}: row {i} is not all numbers: {row}") from None
+        cols = header[1:]
+        joints = [c for c in cols if not c.startswith(("v_", "a_"))]
+        col = {c: k + 1 for k, c in enumerate(cols)}
+        stray = [c for c in cols if c.startswith(("v_", "a_")) and c[2:] not in joints]
+        if stray:
+            raise InvalidArgumentError(
+                f"{p}: columns {stray} name no joint column (joints: {joints})")
+        pos = data[:, [col[j] for j in joints]]
+        vel = acc = None
+        if any(f"v_{j}" in col for j in joints):
+            missing = [f"v_{j}" for j in joints if f"v_{j}" not in col]
+            if missing:
+                raise InvalidArgumentError(f"{p}: velocity columns missing: {missing}")
+            vel = data[:, [col[f"v_{j}"] for j in joints]]
+            if any(f"a_{j}" in col for j in joints):
+                missing = [f"a_{j}" for j in joints if f"a_{j}" not in col]
+                if missing:
+                    raise InvalidArgumentError(f"{p}: acceleration columns missing: {missing}")
+                acc = data[:, [col[f"a_{j}"] for j in joints]]
+        try:
+            return cls(data[:, 0], pos, velocities=vel, accelerations=acc, kind=kind,
+                       names=joints, source=str(p))
+        except InvalidArgumentError as exc:
+            raise InvalidArgumentError(f"{p}: {exc}") from None
+
+    def reordered(self, names: list[str]) -> Waypoints:
+        """The same reference with its columns in the order of ``names``.
+
+        Args:
+            names: every column name, in the wanted order (e.g. the robot's joints).
+
+        Returns:
+            A new :class:`Waypoints`.
+
+        Raises:
+            InvalidArgumentError: the names are not a permutation of the columns'.
+        """
+        if self.names is None or sorted(names) != sorted(self.names):
+            raise InvalidArgumentError(f"cannot reorder columns {self.names} as {names}")
+        idx = [self.names.index(x) for x in names]
+        pick = (lambda a: None if a is None else a[:, idx])  # noqa: E731
+        return Waypoints(self.times, self.positions[:, idx], velocities=pick(self.velocities),
+                         accelerations=pick(self.accelerations), kind=self.kind,
+                         names=list(names), source=self.source)
+
+    def describe(self) -> str:
+        """One line: how many waypoints, over which span, interpolated how, from where."""
+        how = ("quintic Hermite through given q, v, a" if self.velocities is not None else
+               "minimum-jerk segments (rest at each)" if self.kind == "min-jerk" else
+               "quintic spline, rest at both ends")
+        src = f" from {self.source}" if self.source else ""
+        return (f"{self.times.size} waypoints{src} over [{self.times[0]:g}, {self.t_end:g}] s, "
+                f"{how}")
+
+    def __call__(self, t: float | ArrayLike) -> Reference:
+        t = np.asarray(t, dtype=float)
+        tc = np.clip(t, self.times[0], self.times[-1])
+        inside = ((t >= self.times[0]) & (t <= self.times[-1]))[..., None]
+        q = np.asarray(self._q(tc), float)
+        v = np.where(inside, self._v(tc), 0.0)
+        a = np.where(inside, self._a(tc), 0.0)
+        return Reference(q, v, a)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"type": "waypoints", "kind": self.kind, "times": self.times.tolist(),
+                "positions": self.positions.tolist(),
+                "velocities": None if self.velocities is None else self.velocities.tolist(),
+                "accelerations": None if self.accelerations is None
+                else self.accelerations.tolist(),
+                "names": self.names, "source": self.source}
+
+
 def trajectory_from_dict(d: dict[str, Any]) -> Trajectory:
     """Rebuild a trajectory from :meth:`Trajectory.to_dict`.
 
@@ -245,4 +445,8 @@ def trajectory_from_dict(d: dict[str, Any]) -> Trajectory:
         return Sinusoid(d["home"], d["amplitude"], d["frequency"], d["phase"])
     if kind == "constant":
         return Constant(d["q"])
+    if kind == "waypoints":
+        return Waypoints(d["times"], d["positions"], velocities=d.get("velocities"),
+                         accelerations=d.get("accelerations"), kind=d.get("kind", "spline"),
+                         names=d.get("names"), source=d.get("source"))
     raise InvalidArgumentError(f"unknown trajectory type {kind!r}")
