@@ -352,10 +352,10 @@ def campaign_figure(result: CampaignResult) -> Figure:
     Returns:
         A new :class:`~matplotlib.figure.Figure`.
     """
-    from matplotlib.figure import Figure
+    from .plotting import InlineFigure
 
     sats = sorted({c.saturation for c in result.cells})
-    fig = Figure(figsize=(6 * len(sats), 4), layout="constrained")
+    fig = InlineFigure(figsize=(6 * len(sats), 4), layout="constrained")
     axes = fig.subplots(1, len(sats), squeeze=False, sharey=True)
     for ax, sat in zip(axes[0], sats):
         for ctrl in dict.fromkeys(c.controller for c in result.cells):

@@ -21,12 +21,24 @@ from numpy.typing import ArrayLike
 
 from .results import SimulationResult
 
-__all__ = ["result_figure", "comparison_figure", "save_figure", "plot_result",
+__all__ = ["InlineFigure", "result_figure", "comparison_figure", "save_figure", "plot_result",
            "plot_comparison", "joint_labels", "log_floor", "semilog_floored", "STYLES"]
 
 #: line styles of overlaid runs, in order (drawn thick-under-thin so that equal lines show)
 STYLES = ("-", "--", "-.", ":")
 LIMIT_STYLE = dict(color="k", lw=0.8, ls=(0, (6, 3)), alpha=0.7)
+
+
+class InlineFigure(Figure):
+    """A :class:`~matplotlib.figure.Figure` that Jupyter shows as a PNG even when ``pyplot``
+    (and so matplotlib's inline backend) was never imported."""
+
+    def _repr_png_(self) -> bytes:
+        import io
+
+        buf = io.BytesIO()
+        self.savefig(buf, format="png", dpi=90)
+        return buf.getvalue()
 
 
 def joint_labels(result: SimulationResult) -> list[str]:
@@ -89,7 +101,7 @@ def result_figure(result: SimulationResult, *, title: str | None = None) -> Figu
     """
     names = joint_labels(result)
     n = len(names)
-    fig = Figure(figsize=(8, 8), layout="constrained")
+    fig = InlineFigure(figsize=(8, 8), layout="constrained")
     ax = fig.subplots(3, 1, sharex=True)
     t = result.t
     colors = [f"C{i % 10}" for i in range(n)]
@@ -150,7 +162,7 @@ def comparison_figure(results: Mapping[str, SimulationResult], *, quantity: str 
     names = joint_labels(first)
     joints = list(joints) if joints is not None else list(range(min(len(names), 4)))
     rows = len(joints) + (1 if quantity == "error" else 0)
-    fig = Figure(figsize=(8, 2.2 * rows + 0.6), layout="constrained")
+    fig = InlineFigure(figsize=(8, 2.2 * rows + 0.6), layout="constrained")
     ax = fig.subplots(rows, 1, sharex=True, squeeze=False)[:, 0]
     runs = len(results)
     if quantity == "error":

@@ -11,6 +11,8 @@ camera object's position property survives into the static HTML).
 
 from __future__ import annotations
 
+import contextlib
+import io
 import os
 import time
 from dataclasses import dataclass
@@ -250,7 +252,8 @@ def playback_html(result: SimulationResult, *, fps: float = 30.0, meshes: str = 
         The page: meshcat's viewer, the scene and the animation, with no external resource.
     """
     scene = load_scene(result, meshes=meshes)
-    vis = _visualizer()
+    with contextlib.redirect_stdout(io.StringIO()):  # meshcat prints a URL nobody needs here
+        vis = _visualizer()
     try:
         animate(scene, vis, fps=fps, ghost=ghost)
         return str(vis.static_html())
