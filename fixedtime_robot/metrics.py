@@ -71,7 +71,7 @@ class Metrics:
         rms_after: RMS of ||e|| after ``transient`` [rad].
         max_after: max of ||e|| after ``transient`` [rad].
         final_error: ||e|| at the last sample [rad].
-        peak_torque: max |tau_i| per joint [N m], applied torque.
+        peak_torque: max ``|tau_i|`` per joint [N m], applied torque.
         peak_torque_ratio: peak over the limit per joint (0 where there is no limit).
         chattering: total variation of tau per second [N m/s].
         chattering_after: the same after ``transient``.
