@@ -409,9 +409,9 @@ def _build_parser() -> argparse.ArgumentParser:
     s.add_argument("--html", metavar="OUT.html", help="write a self-contained HTML file "
                    "instead of serving live on 127.0.0.1")
     s.add_argument("--fps", type=float, default=30.0, help="animation frames per second")
-    s.add_argument("--meshes", choices=("collision", "visual", "shapes"), default="collision",
-                   help="robot geometry: the URDF's collision meshes (small, default), its "
-                   "visual meshes, or simple shapes")
+    s.add_argument("--meshes", choices=("visual", "collision", "shapes"), default="visual",
+                   help="robot geometry: the URDF's visual meshes with their colours, "
+                   "simplified and cached (default), its collision meshes, or simple shapes")
     s.add_argument("--seconds", type=float, help="stop serving after this long")
     s.set_defaults(func=cmd_play)
 

@@ -1,8 +1,9 @@
 """Play results back in 3D in the browser with meshcat: live on 127.0.0.1, or as one HTML file.
 
-The robot is drawn from its URDF's meshes (the collision meshes by default: the same shapes at a
-tenth of the size of Panda's DAE visuals) or, where links have no visual (the paper's arm), from
-simple shapes: a cylinder from each joint to the next and a sphere at each body's centre of mass.
+The robot is drawn from its URDF's visual meshes with their colours (simplified once and cached
+by :mod:`~fixedtime_robot.meshes`, so a 10 s Panda playback is about 11 MB), from its collision
+meshes, or, where links have no visual (the paper's arm), from simple shapes: a cylinder from
+each joint to the next and a sphere at each body's centre of mass.
 The desired motion is shown as a translucent ghost robot and the path of the last link.
 The scene is shifted so that the robot's workspace is centred on the origin, where the camera
 looks, and the camera is set back to frame it (meshcat 0.3.2 has no camera-target helper; the
@@ -24,6 +25,7 @@ import pinocchio as pin
 
 from .dynamics import Dynamics
 from .exceptions import InvalidArgumentError
+from .meshes import visual_geometry
 from .results import SimulationResult
 from .robots import load_robot
 
@@ -101,13 +103,14 @@ def shape_model(model: pin.Model, radius: float | None = None) -> pin.GeometryMo
     return gm
 
 
-def load_scene(result: SimulationResult, *, meshes: str = "collision") -> Scene:
+def load_scene(result: SimulationResult, *, meshes: str = "visual") -> Scene:
     """Rebuild the robot of a result with its geometry.
 
     Args:
         result: a saved or fresh run (its ``meta["robot"]`` names the URDF).
-        meshes: ``"collision"`` (small), ``"visual"`` (the URDF's visual meshes) or
-            ``"shapes"`` (cylinders and spheres).
+        meshes: ``"visual"`` (the URDF's visuals with their colours, simplified and cached by
+            :mod:`~fixedtime_robot.meshes`), ``"collision"`` (the collision meshes, one
+            colour) or ``"shapes"`` (cylinders and spheres).
 
     Returns:
         The :class:`Scene`.
@@ -127,8 +130,10 @@ def load_scene(result: SimulationResult, *, meshes: str = "collision") -> Scene:
                        lock_joints=desc.get("locked_joints", []))
     model = robot.model
     geom = pin.GeometryModel()
-    if meshes != "shapes":
-        kind = pin.GeometryType.VISUAL if meshes == "visual" else pin.GeometryType.COLLISION
+    if meshes == "visual":  # the URDF's visuals with their colours, simplified and cached
+        geom = visual_geometry(robot, model)
+    elif meshes == "collision":
+        kind = pin.GeometryType.COLLISION
         full, geom = pin.buildModelsFromUrdf(str(robot.urdf_path), list(robot.package_dirs),
                                               geometry_types=kind)
         if robot.locked_joints:
@@ -238,7 +243,7 @@ def _visualizer() -> Any:
     return meshcat.Visualizer()  # starts meshcat-server, bound to 127.0.0.1
 
 
-def playback_html(result: SimulationResult, *, fps: float = 30.0, meshes: str = "collision",
+def playback_html(result: SimulationResult, *, fps: float = 30.0, meshes: str = "visual",
                   ghost: bool = True) -> str:
     """The self-contained HTML page of a playback (what :func:`write_html` writes).
 
@@ -262,7 +267,7 @@ def playback_html(result: SimulationResult, *, fps: float = 30.0, meshes: str = 
 
 
 def write_html(result: SimulationResult, path: str | os.PathLike[str], *, fps: float = 30.0,
-               meshes: str = "collision", ghost: bool = True) -> Path:
+               meshes: str = "visual", ghost: bool = True) -> Path:
     """Write a self-contained HTML playback (viewer, scene and animation embedded).
 
     Args:
@@ -282,7 +287,7 @@ def write_html(result: SimulationResult, path: str | os.PathLike[str], *, fps: f
     return p
 
 
-def serve(result: SimulationResult, *, fps: float = 30.0, meshes: str = "collision",
+def serve(result: SimulationResult, *, fps: float = 30.0, meshes: str = "visual",
           seconds: float | None = None, ready: Any = None) -> str:
     """Play a result live in a meshcat server on 127.0.0.1.
 

@@ -149,4 +149,4 @@ def test_a_10_s_panda_playback_at_30_fps_is_at_most_20_mb(tmp_path):
     res = build_run("panda", "generic", duration=10.0).simulate()
     html = write_html(res, tmp_path / "panda.html", fps=30)
     size = html.stat().st_size
-    assert 1e6 < size <= 20e6, size  # measured 2.85 MB with the collision meshes
+    assert 1e6 < size <= 20e6, size  # measured 10.6 MB with the coloured visual meshes
