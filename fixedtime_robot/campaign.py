@@ -40,6 +40,9 @@ from .scenarios import build_run, default_scenario
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
+    from .notebook import Playback
+    from .results import SimulationResult
+
 __all__ = ["CampaignResult", "run_campaign", "initial_conditions", "Cell", "campaign_figure",
            "plot_campaign"]
 
@@ -54,6 +57,7 @@ class Cell:
         scale: ||e(0)|| of every initial condition [rad].
         settling: settling times [s] ``(N,)``, nan for unsettled or diverged.
         diverged: ``(N,)`` mask.
+        q0: the initial positions ``(N, n)`` (None when not kept).
     """
 
     controller: str
@@ -61,6 +65,7 @@ class Cell:
     scale: float
     settling: np.ndarray
     diverged: np.ndarray
+    q0: np.ndarray | None = None
 
     @property
     def samples(self) -> int:
@@ -103,6 +108,11 @@ class CampaignResult:
         T: Theorem 1's bound for the Fixed TSMC [s] (None without one).
         cells: the cells.
         files: what was written.
+        source: the robot as :func:`~fixedtime_robot.scenarios.build_run` takes it (bundled
+            name or URDF path), to replay a cell.
+        gains: the gain overrides used.
+        dt: control period [s].
+        hold: the settled time that ended a batch [s].
     """
 
     robot: str
@@ -112,6 +122,10 @@ class CampaignResult:
     T: float | None
     cells: list[Cell]
     files: list[Path] = field(default_factory=list)
+    source: str | None = None
+    gains: dict[str, Any] | None = None
+    dt: float = 1e-3
+    hold: float = 2.0
 
     def cell(self, controller: str, scale: float, saturation: bool) -> Cell:
         """The cell of one controller, scale and saturation setting."""
@@ -129,6 +143,51 @@ class CampaignResult:
     def plot(self) -> Figure:
         """Settling time against ||e(0)|| (:func:`campaign_figure`), a matplotlib Figure."""
         return campaign_figure(self)
+
+    def slowest(self, controller: str = "fixed-tsmc", scale: float | None = None,
+                saturation: bool = False) -> SimulationResult:
+        """Re-simulate the initial condition of one cell that settled last (or never).
+
+        Args:
+            controller: the law.
+            scale: the ||e(0)|| of the cell (default the largest).
+            saturation: the cell with or without torque limits.
+
+        Returns:
+            The full run, to plot or play.
+
+        Raises:
+            InvalidArgumentError: a campaign that did not keep its initial conditions.
+        """
+        scale = max(c.scale for c in self.cells) if scale is None else float(scale)
+        cell = self.cell(controller, scale, saturation)
+        if cell.q0 is None or self.source is None:
+            raise InvalidArgumentError("this campaign did not keep its initial conditions")
+        late = np.where(np.isnan(cell.settling), np.inf, cell.settling)
+        k = int(np.argmax(late))
+        horizon = self.duration if not np.isfinite(late[k]) else \
+            min(self.duration, float(late[k]) + self.hold)
+        run = build_run(self.source, self.scenario, controller, gains=self.gains, dt=self.dt,
+                        q0=cell.q0[k], duration=horizon)
+        kw: dict[str, Any] = {"v0": run.reference(0.0).v}
+        if not saturation:
+            kw["tau_max"] = np.full(run.robot.n, np.inf)
+        return run.simulate(**kw)
+
+    def play(self, controller: str = "fixed-tsmc", scale: float | None = None,
+             saturation: bool = False, **kw: Any) -> Playback:
+        """Inline playback of :meth:`slowest` (the cell's worst initial condition).
+
+        Args:
+            controller: the law.
+            scale: the ||e(0)|| of the cell (default the largest).
+            saturation: the cell with or without torque limits.
+            **kw: ``fps``, ``meshes``, ``ghost``, ``height``.
+
+        Returns:
+            The :class:`~fixedtime_robot.notebook.Playback`.
+        """
+        return self.slowest(controller, scale, saturation).play(**kw)
 
     def rows(self) -> list[dict[str, str]]:
         """One formatted row per cell."""
@@ -263,8 +322,10 @@ def run_campaign(
         delta, T = fixed.delta, fixed.convergence_time().T
     q_d0 = probe.reference(0.0).q
     tasks = []
+    initial: dict[float, np.ndarray] = {}
     for si, scale in enumerate(error_scales):
         q0 = initial_conditions(q_d0, float(scale), samples, seed + si)
+        initial[float(scale)] = q0
         for c in controllers:
             for sat in saturation:
                 for start in range(0, samples, chunk):
@@ -304,8 +365,11 @@ def run_campaign(
                                                key=lambda x: x[0])]
                 cells.append(Cell(c, bool(sat), float(scale),
                                   np.concatenate([p["settling"] for p in chunks]),
-                                  np.concatenate([p["diverged"] for p in chunks])))
-    result = CampaignResult(probe.robot.name, scenario, delta, duration, T, cells)
+                                  np.concatenate([p["diverged"] for p in chunks]),
+                                  initial[float(scale)]))
+    result = CampaignResult(probe.robot.name, scenario, delta, duration, T, cells,
+                            source=tasks[0]["robot"] if tasks else name, gains=gains, dt=dt,
+                            hold=hold)
     if out is not None:
         result.files = write_campaign(result, Path(out))
     return result

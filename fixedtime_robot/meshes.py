@@ -237,9 +237,9 @@ def visual_geometry(robot: Robot, model: pin.Model, *, max_faces: int = MAX_FACE
     named = _material_colors(urdf)
     gm = pin.GeometryModel()
     for link in urdf.robot.links:
-        if not link.visuals or not model.existFrame(link.name):
+        if not link.visuals or not model.existFrame(link.name, pin.FrameType.BODY):
             continue
-        frame = model.frames[model.getFrameId(link.name)]
+        frame = model.frames[model.getFrameId(link.name, pin.FrameType.BODY)]
         for k, vis in enumerate(link.visuals):
             origin = np.eye(4) if vis.origin is None else np.asarray(vis.origin, float)
             placement = frame.placement * pin.SE3(origin[:3, :3], origin[:3, 3])

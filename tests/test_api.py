@@ -152,3 +152,31 @@ def test_result_play_embeds_the_same_page_as_play_html(paper_run, tmp_path):
     written = write_html(paper_run, tmp_path / "p.html", fps=10, meshes="shapes").read_text()
     assert len(page) > 0.5e6 and abs(len(page) - len(written)) < 0.01 * len(written)
     assert page[:2000] == written[:2000]
+
+
+def test_a_campaign_plots_and_replays_its_slowest_initial_condition():
+    from fixedtime_robot.campaign import run_campaign
+
+    camp = run_campaign("su2020_2dof", controllers=["fixed-tsmc", "tsmc"], error_scales=[1.0],
+                        samples=3, saturation=(False,), duration=6.0, workers=1)
+    assert isinstance(camp.plot(), Figure)
+    worst = camp.slowest("tsmc", 1.0)
+    cell = camp.cell("tsmc", 1.0, False)
+    np.testing.assert_allclose(np.linalg.norm(worst.e[0]), 1.0, atol=1e-9)
+    # the single run settles when the batched one did, to a control period
+    assert abs(worst.metrics.settling[camp.delta] - cell.max) <= 2e-3
+    assert np.all(np.isinf(worst.tau_max))  # the cell without saturation
+    assert camp.play("fixed-tsmc", fps=5)._repr_html_().startswith("<iframe srcdoc=")
+
+
+def test_a_comparison_plays_one_viewer_per_controller(paper_run):
+    from fixedtime_robot.comparison import Comparison
+    from fixedtime_robot.exceptions import InvalidArgumentError
+
+    cmp_ = Comparison("su2020_2dof", "paper-A", {"a": paper_run, "b": paper_run}, [])
+    shown = cmp_.play(fps=5)._repr_html_()
+    assert shown.count("<iframe srcdoc=") == 2 and "<b>a</b>" in shown
+    assert "| a |" in cmp_._repr_markdown_()
+    assert isinstance(cmp_.plot("torque"), Figure)
+    with pytest.raises(InvalidArgumentError, match=r"no run of \['c'\]"):
+        cmp_.play(["c"])
