@@ -27,6 +27,7 @@ extensions = [
 source_suffix = {".rst": "restructuredtext", ".md": "markdown"}
 root_doc = "index"
 exclude_patterns = ["_build", "figures/README*"]
+templates_path = ["_templates"]
 
 autosummary_generate = True
 autosummary_imported_members = False
