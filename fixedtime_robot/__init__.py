@@ -39,7 +39,11 @@ _LAZY: dict[str, str] = {
 }
 _SUBMODULES = ("trajectories", "disturbances")
 
-__all__ = ["__version__", *_LAZY, *_SUBMODULES]
+__all__ = [
+    "__version__", "load_robot", "list_robots", "Robot", "build_run", "SCENARIOS", "simulate",
+    "SimulationResult", "compare", "estimate_bounds", "Bounds", "make_controller",
+    "CONTROLLERS", "Waypoints", "trajectories", "disturbances",
+]
 
 if TYPE_CHECKING:  # for type checkers and IDEs; at run time the names load lazily
     from . import disturbances, trajectories

@@ -180,3 +180,9 @@ def test_a_comparison_plays_one_viewer_per_controller(paper_run):
     assert isinstance(cmp_.plot("torque"), Figure)
     with pytest.raises(InvalidArgumentError, match=r"no run of \['c'\]"):
         cmp_.play(["c"])
+
+
+def test_all_lists_exactly_the_lazy_names():
+    from fixedtime_robot import _LAZY, _SUBMODULES
+
+    assert sorted(ftr.__all__) == sorted(["__version__", *_LAZY, *_SUBMODULES])

@@ -17,7 +17,8 @@ pytest.importorskip("myst_parser")
 DOCS = Path(__file__).resolve().parents[1] / "docs"
 
 
-def sphinx(src: Path, out: Path, env: dict[str, str] | None = None) -> subprocess.CompletedProcess:
+def sphinx(src: Path, out: Path, env: dict[str, str] | None = None
+           ) -> subprocess.CompletedProcess[str]:
     return subprocess.run([sys.executable, "-m", "sphinx", "-W", "--keep-going", "-E", "-q",
                            "-b", "html", str(src), str(out)], capture_output=True, text=True,
                           timeout=300, env={**os.environ, **(env or {})})
@@ -60,8 +61,8 @@ def test_a_broken_docstring_fails_the_build(tmp_path):
     src.mkdir()
     shutil.copy(DOCS / "conf.py", src / "conf.py")
     (tmp_path / "broken_mod.py").write_text(
-        'def f(x):\n    """One line.\n\n    Args:\n        x: a value\n          *unclosed emphasis\n'
-        '    """\n')
+        'def f(x):\n    """One line.\n\n    Args:\n        x: a value\n'
+        '          *unclosed emphasis\n    """\n')
     (src / "index.rst").write_text("Broken\n======\n\n.. autofunction:: broken_mod.f\n")
     proc = sphinx(src, tmp_path / "html", env={"PYTHONPATH": str(tmp_path)})
     assert proc.returncode != 0 and "broken_mod" in proc.stderr

@@ -148,7 +148,8 @@ def test_columns_named_after_the_joints_are_matched_by_name(tmp_path):
                                                   "b1": 1.0, "b2": 1.0})
     np.testing.assert_allclose(run.reference(PANDA_TIMES).q, PANDA_WAYPOINTS, atol=1e-12)
     assert run.duration == 2.0  # to the last waypoint
-    np.testing.assert_allclose(run.q0, np.clip(PANDA_WAYPOINTS[0] + 0.1, *run.robot.position_limits))
+    lo, hi = run.robot.position_limits
+    np.testing.assert_allclose(run.q0, np.clip(PANDA_WAYPOINTS[0] + 0.1, lo, hi))
     desc = run.meta["scenario_description"]
     assert "sinusoids" not in desc and "5 waypoints from" in desc and "disturbance: none" in desc
 
