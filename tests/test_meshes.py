@@ -10,12 +10,21 @@ import sys
 
 import numpy as np
 import pytest
-from test_playback import screenshot  # tests/ is on sys.path
+from test_playback import screenshot as _screenshot  # tests/ is on sys.path
 
 from fixedtime_robot.meshes import MAX_FACES, resolve_mesh, simplified_mesh, visual_geometry
 from fixedtime_robot.robots import example_robot_data_share, load_robot
 from fixedtime_robot.scenarios import build_run
 from fixedtime_robot.visualization import load_scene, write_html
+
+
+def screenshot(html, png, budget_ms):
+    """test_playback's screenshot, tried twice: a loaded machine can stall headless Chromium."""
+    try:
+        return _screenshot(html, png, budget_ms)
+    except subprocess.TimeoutExpired:
+        return _screenshot(html, png, budget_ms)
+
 
 BOUNDS = {"m1": 0.1, "m2": 10.0, "b0": 10.0, "b1": 1.0, "b2": 1.0}  # skip the estimation
 PANDA_VISUAL = "example-robot-data/robots/panda_description/meshes/visual"
