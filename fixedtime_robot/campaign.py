@@ -28,7 +28,7 @@ import os
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -37,7 +37,14 @@ from .exceptions import InvalidArgumentError
 from .realism import Realism, resolve_realism
 from .scenarios import build_run, default_controllers, default_scenario
 
-__all__ = ["CampaignResult", "run_campaign", "initial_conditions", "Cell"]
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
+    from .notebook import Playback
+    from .results import SimulationResult
+
+__all__ = ["CampaignResult", "run_campaign", "initial_conditions", "Cell", "campaign_figure",
+           "plot_campaign"]
 
 
 @dataclass
@@ -50,6 +57,7 @@ class Cell:
         scale: ||e(0)|| of every initial condition [rad].
         settling: settling times [s] ``(N,)``, nan for unsettled or diverged.
         diverged: ``(N,)`` mask.
+        q0: the initial positions ``(N, n)`` (None when not kept).
     """
 
     controller: str
@@ -57,6 +65,7 @@ class Cell:
     scale: float
     settling: np.ndarray
     diverged: np.ndarray
+    q0: np.ndarray | None = None
 
     @property
     def samples(self) -> int:
@@ -103,6 +112,11 @@ class CampaignResult:
         realism: the realism's one-line description, or None (ideal). With a realism the
             runs are outside Theorem 1's setting (exact state, no delay, known-bounded
             uncertainty), and the table says so.
+        source: the robot as :func:`~fixedtime_robot.scenarios.build_run` takes it (bundled
+            name or URDF path), to replay a cell.
+        gains: the gain overrides used.
+        dt: control period [s].
+        hold: the settled time that ended a batch [s].
     """
 
     robot: str
@@ -114,6 +128,10 @@ class CampaignResult:
     files: list[Path] = field(default_factory=list)
     T_by_controller: dict[str, float] = field(default_factory=dict)
     realism: str | None = None
+    source: str | None = None
+    gains: dict[str, Any] | None = None
+    dt: float = 1e-3
+    hold: float = 2.0
 
     def cell(self, controller: str, scale: float, saturation: bool) -> Cell:
         """The cell of one controller, scale and saturation setting."""
@@ -127,6 +145,55 @@ class CampaignResult:
         a, b = self.cell(controller, low, saturation).max, \
             self.cell(controller, high, saturation).max
         return float(b / a - 1.0)
+
+    def plot(self) -> Figure:
+        """Settling time against ||e(0)|| (:func:`campaign_figure`), a matplotlib Figure."""
+        return campaign_figure(self)
+
+    def slowest(self, controller: str = "fixed-tsmc", scale: float | None = None,
+                saturation: bool = False) -> SimulationResult:
+        """Re-simulate the initial condition of one cell that settled last (or never).
+
+        Args:
+            controller: the law.
+            scale: the ||e(0)|| of the cell (default the largest).
+            saturation: the cell with or without torque limits.
+
+        Returns:
+            The full run, to plot or play.
+
+        Raises:
+            InvalidArgumentError: a campaign that did not keep its initial conditions.
+        """
+        scale = max(c.scale for c in self.cells) if scale is None else float(scale)
+        cell = self.cell(controller, scale, saturation)
+        if cell.q0 is None or self.source is None:
+            raise InvalidArgumentError("this campaign did not keep its initial conditions")
+        late = np.where(np.isnan(cell.settling), np.inf, cell.settling)
+        k = int(np.argmax(late))
+        horizon = self.duration if not np.isfinite(late[k]) else \
+            min(self.duration, float(late[k]) + self.hold)
+        run = build_run(self.source, self.scenario, controller, gains=self.gains, dt=self.dt,
+                        q0=cell.q0[k], duration=horizon)
+        kw: dict[str, Any] = {"v0": run.reference(0.0).v}
+        if not saturation:
+            kw["tau_max"] = np.full(run.robot.n, np.inf)
+        return run.simulate(**kw)
+
+    def play(self, controller: str = "fixed-tsmc", scale: float | None = None,
+             saturation: bool = False, **kw: Any) -> Playback:
+        """Inline playback of :meth:`slowest` (the cell's worst initial condition).
+
+        Args:
+            controller: the law.
+            scale: the ||e(0)|| of the cell (default the largest).
+            saturation: the cell with or without torque limits.
+            **kw: ``fps``, ``meshes``, ``ghost``, ``height``.
+
+        Returns:
+            The :class:`~fixedtime_robot.notebook.Playback`.
+        """
+        return self.slowest(controller, scale, saturation).play(**kw)
 
     def rows(self) -> list[dict[str, str]]:
         """One formatted row per cell."""
@@ -279,8 +346,10 @@ def run_campaign(
     T = next(iter(T_by.values()), None)
     q_d0 = probe.reference(0.0).q
     tasks = []
+    initial: dict[float, np.ndarray] = {}
     for si, scale in enumerate(error_scales):
         q0 = initial_conditions(q_d0, float(scale), samples, seed + si)
+        initial[float(scale)] = q0
         for c in controllers:
             for sat in saturation:
                 for start in range(0, samples, chunk):
@@ -321,10 +390,13 @@ def run_campaign(
                                                key=lambda x: x[0])]
                 cells.append(Cell(c, bool(sat), float(scale),
                                   np.concatenate([p["settling"] for p in chunks]),
-                                  np.concatenate([p["diverged"] for p in chunks])))
+                                  np.concatenate([p["diverged"] for p in chunks]),
+                                  initial[float(scale)]))
     result = CampaignResult(probe.robot.name, scenario, delta, duration, T, cells,
                             T_by_controller=T_by,
-                            realism=None if sensing is None else sensing.describe())
+                            realism=None if sensing is None else sensing.describe(),
+                            source=tasks[0]["robot"] if tasks else name, gains=gains, dt=dt,
+                            hold=hold)
     if out is not None:
         result.files = write_campaign(result, Path(out))
     return result
@@ -370,16 +442,20 @@ def write_campaign(result: CampaignResult, out: Path) -> list[Path]:
             out / "campaign.json"]
 
 
-def plot_campaign(result: CampaignResult, path: Path) -> Path:
-    """Median and maximum settling time against ||e(0)||, one panel per saturation setting."""
-    import matplotlib
+def campaign_figure(result: CampaignResult) -> Figure:
+    """Median and maximum settling time against ||e(0)||, one panel per saturation setting.
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    Args:
+        result: the campaign.
+
+    Returns:
+        A new :class:`~matplotlib.figure.Figure`.
+    """
+    from .plotting import InlineFigure
 
     sats = sorted({c.saturation for c in result.cells})
-    fig, axes = plt.subplots(1, len(sats), figsize=(6 * len(sats), 4), squeeze=False,
-                             sharey=True)
+    fig = InlineFigure(figsize=(6 * len(sats), 4), layout="constrained")
+    axes = fig.subplots(1, len(sats), squeeze=False, sharey=True)
     for ax, sat in zip(axes[0], sats):
         for ctrl in dict.fromkeys(c.controller for c in result.cells):
             cells = [c for c in result.cells if c.controller == ctrl and c.saturation == sat]
@@ -402,7 +478,11 @@ def plot_campaign(result: CampaignResult, path: Path) -> Path:
         ax.grid(True, which="both", alpha=0.3)
     axes[0, 0].set_ylabel(f"time to ||e|| <= {result.delta:g} [s]")
     axes[0, -1].legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return path
+    return fig
+
+
+def plot_campaign(result: CampaignResult, path: Path) -> Path:
+    """Write :func:`campaign_figure` as a PNG."""
+    from .plotting import save_figure
+
+    return save_figure(campaign_figure(result), path, dpi=100)

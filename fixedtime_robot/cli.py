@@ -267,6 +267,7 @@ def _build(args: argparse.Namespace, controller: str | None) -> Any:
         uncertainty=args.mass_uncertainty, seed=args.seed, armature=_armature(args.armature),
         lock_joints=args.lock, q0=None if args.q0 is None else _parse_value(args.q0),
         realism=_realism(args),
+        reference=args.reference, disturbance=args.disturbance,
     )
 
 
@@ -317,7 +318,8 @@ def cmd_compare(args: argparse.Namespace) -> int:
                    duration=args.duration, mass_scale=args.mass_scale,
                    uncertainty=args.mass_uncertainty, seed=args.seed,
                    armature=_armature(args.armature), lock_joints=args.lock,
-                   realism=_realism(args))
+                   realism=_realism(args),
+                   reference=args.reference, disturbance=args.disturbance)
     print(f"{cmp_.robot} / {cmp_.scenario}")
     print(cmp_.table())
     print("wrote " + ", ".join(str(p) for p in cmp_.files))
@@ -390,6 +392,9 @@ class _Parser(argparse.ArgumentParser):
 def _build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog=PROG, description="Fixed-time terminal sliding-mode "
                 "control (Su, Zheng, Mercorelli 2020) for any URDF arm.")
+    from . import __version__
+
+    p.add_argument("--version", action="version", version=f"{PROG} {__version__}")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     s = sub.add_parser("robots", help="list the bundled robots")
@@ -444,6 +449,13 @@ def _build_parser() -> argparse.ArgumentParser:
         s.add_argument("--max-error", type=float, default=1e3,
                        help="stop when ||e|| exceeds this [rad]")
         _realism_args(s)
+        s.add_argument("--reference", metavar="FILE.csv",
+                       help="reference from a CSV: a header row (t, one column per joint, "
+                       "optionally v_<joint>, a_<joint>), then times and positions; sparse "
+                       "waypoints are joined by a quintic spline at rest at both ends")
+        s.add_argument("--disturbance", metavar="SPEC",
+                       help="d(t) replacing the scenario's: none, paper (d1), constant:V, "
+                       "sine:A,W [N m, rad/s], or a CSV of t, d_1..d_n")
 
     s = sub.add_parser("simulate", help="run a scenario and save the result")
     run_args(s)
@@ -466,9 +478,9 @@ def _build_parser() -> argparse.ArgumentParser:
     s.add_argument("--html", metavar="OUT.html", help="write a self-contained HTML file "
                    "instead of serving live on 127.0.0.1")
     s.add_argument("--fps", type=float, default=30.0, help="animation frames per second")
-    s.add_argument("--meshes", choices=("collision", "visual", "shapes"), default="collision",
-                   help="robot geometry: the URDF's collision meshes (small, default), its "
-                   "visual meshes, or simple shapes")
+    s.add_argument("--meshes", choices=("visual", "collision", "shapes"), default="visual",
+                   help="robot geometry: the URDF's visual meshes with their colours, "
+                   "simplified and cached (default), its collision meshes, or simple shapes")
     s.add_argument("--seconds", type=float, help="stop serving after this long")
     s.set_defaults(func=cmd_play)
 

@@ -1,8 +1,9 @@
 """Play results back in 3D in the browser with meshcat: live on 127.0.0.1, or as one HTML file.
 
-The robot is drawn from its URDF's meshes (the collision meshes by default: the same shapes at a
-tenth of the size of Panda's DAE visuals) or, where links have no visual (the paper's arm), from
-simple shapes: a cylinder from each joint to the next and a sphere at each body's centre of mass.
+The robot is drawn from its URDF's visual meshes with their colours (simplified once and cached
+by :mod:`~fixedtime_robot.meshes`, so a 10 s Panda playback is about 11 MB), from its collision
+meshes, or, where links have no visual (the paper's arm), from simple shapes: a cylinder from
+each joint to the next and a sphere at each body's centre of mass.
 The desired motion is shown as a translucent ghost robot and the path of the last link.
 The scene is shifted so that the robot's workspace is centred on the origin, where the camera
 looks, and the camera is set back to frame it (meshcat 0.3.2 has no camera-target helper; the
@@ -11,6 +12,8 @@ camera object's position property survives into the static HTML).
 
 from __future__ import annotations
 
+import contextlib
+import io
 import os
 import time
 from dataclasses import dataclass
@@ -22,10 +25,12 @@ import pinocchio as pin
 
 from .dynamics import Dynamics
 from .exceptions import InvalidArgumentError
+from .meshes import visual_geometry
 from .results import SimulationResult
 from .robots import load_robot
 
-__all__ = ["Scene", "load_scene", "animate", "write_html", "serve", "shape_model"]
+__all__ = ["Scene", "load_scene", "animate", "playback_html", "write_html", "serve",
+           "shape_model"]
 
 GHOST_COLOR = np.array([0.25, 0.6, 1.0, 0.35])
 PATH_COLOR = 0x2E86DE
@@ -98,13 +103,14 @@ def shape_model(model: pin.Model, radius: float | None = None) -> pin.GeometryMo
     return gm
 
 
-def load_scene(result: SimulationResult, *, meshes: str = "collision") -> Scene:
+def load_scene(result: SimulationResult, *, meshes: str = "visual") -> Scene:
     """Rebuild the robot of a result with its geometry.
 
     Args:
         result: a saved or fresh run (its ``meta["robot"]`` names the URDF).
-        meshes: ``"collision"`` (small), ``"visual"`` (the URDF's visual meshes) or
-            ``"shapes"`` (cylinders and spheres).
+        meshes: ``"visual"`` (the URDF's visuals with their colours, simplified and cached by
+            :mod:`~fixedtime_robot.meshes`), ``"collision"`` (the collision meshes, one
+            colour) or ``"shapes"`` (cylinders and spheres).
 
     Returns:
         The :class:`Scene`.
@@ -124,8 +130,10 @@ def load_scene(result: SimulationResult, *, meshes: str = "collision") -> Scene:
                        lock_joints=desc.get("locked_joints", []))
     model = robot.model
     geom = pin.GeometryModel()
-    if meshes != "shapes":
-        kind = pin.GeometryType.VISUAL if meshes == "visual" else pin.GeometryType.COLLISION
+    if meshes == "visual":  # the URDF's visuals with their colours, simplified and cached
+        geom = visual_geometry(robot, model)
+    elif meshes == "collision":
+        kind = pin.GeometryType.COLLISION
         full, geom = pin.buildModelsFromUrdf(str(robot.urdf_path), list(robot.package_dirs),
                                               geometry_types=kind)
         if robot.locked_joints:
@@ -235,8 +243,31 @@ def _visualizer() -> Any:
     return meshcat.Visualizer()  # starts meshcat-server, bound to 127.0.0.1
 
 
+def playback_html(result: SimulationResult, *, fps: float = 30.0, meshes: str = "visual",
+                  ghost: bool = True) -> str:
+    """The self-contained HTML page of a playback (what :func:`write_html` writes).
+
+    Args:
+        result: the run.
+        fps: frames per second (the animation plays at real time).
+        meshes: see :func:`load_scene`.
+        ghost: draw the desired motion too.
+
+    Returns:
+        The page: meshcat's viewer, the scene and the animation, with no external resource.
+    """
+    scene = load_scene(result, meshes=meshes)
+    with contextlib.redirect_stdout(io.StringIO()):  # meshcat prints a URL nobody needs here
+        vis = _visualizer()
+    try:
+        animate(scene, vis, fps=fps, ghost=ghost)
+        return str(vis.static_html())
+    finally:
+        _close(vis)
+
+
 def write_html(result: SimulationResult, path: str | os.PathLike[str], *, fps: float = 30.0,
-               meshes: str = "collision", ghost: bool = True) -> Path:
+               meshes: str = "visual", ghost: bool = True) -> Path:
     """Write a self-contained HTML playback (viewer, scene and animation embedded).
 
     Args:
@@ -249,20 +280,14 @@ def write_html(result: SimulationResult, path: str | os.PathLike[str], *, fps: f
     Returns:
         The path.
     """
-    scene = load_scene(result, meshes=meshes)
-    vis = _visualizer()
-    try:
-        animate(scene, vis, fps=fps, ghost=ghost)
-        html = vis.static_html()
-    finally:
-        _close(vis)
+    html = playback_html(result, fps=fps, meshes=meshes, ghost=ghost)
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
     p.write_text(html)
     return p
 
 
-def serve(result: SimulationResult, *, fps: float = 30.0, meshes: str = "collision",
+def serve(result: SimulationResult, *, fps: float = 30.0, meshes: str = "visual",
           seconds: float | None = None, ready: Any = None) -> str:
     """Play a result live in a meshcat server on 127.0.0.1.
 
