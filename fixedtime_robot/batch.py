@@ -25,7 +25,7 @@ from .disturbances import Disturbance
 from .dynamics import Dynamics
 from .exceptions import InvalidArgumentError
 from .robots import Robot
-from .simulator import check_timing, rk4_hold, stage_disturbances, torque_limits
+from .simulator import check_memory, check_timing, rk4_hold, stage_disturbances, torque_limits
 from .trajectories import Reference, Trajectory
 
 __all__ = ["BatchResult", "simulate_batch"]
@@ -141,6 +141,7 @@ def simulate_batch(
     if q.ndim != 2 or q.shape[1] != n:
         raise InvalidArgumentError(f"q0 must have shape (B, {n}), got {q.shape}")
     B = q.shape[0]
+    check_memory(N, n, 3 + (2 * B if record else 0), "the batch")
     v = np.zeros_like(q) if v0 is None else np.array(v0, dtype=float).reshape(B, n)
     lim = torque_limits(plant, tau_max, n)
     bound = np.broadcast_to(np.asarray(error_bound, dtype=float), (B,)).copy()

@@ -22,8 +22,11 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import csv
+import io
 import json
 import os
+import signal
+import socket
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -35,9 +38,10 @@ from .batch import simulate_batch
 from .bounds import Bounds
 from .controllers.fixed_tsmc import FixedTSMC
 from .exceptions import InvalidArgumentError
+from .outputs import atomic_write, atomic_write_text
 from .scenarios import build_run, default_scenario
 
-__all__ = ["CampaignResult", "run_campaign", "initial_conditions", "Cell"]
+__all__ = ["CampaignResult", "run_campaign", "initial_conditions", "Cell", "check_scheduler"]
 
 
 @dataclass
@@ -99,6 +103,8 @@ class CampaignResult:
         T: Theorem 1's bound for the Fixed TSMC [s] (None without one).
         cells: the cells.
         files: what was written.
+        tasks_done: tasks finished (all of them unless interrupted).
+        tasks_total: tasks planned.
     """
 
     robot: str
@@ -108,6 +114,13 @@ class CampaignResult:
     T: float | None
     cells: list[Cell]
     files: list[Path] = field(default_factory=list)
+    tasks_done: int = 0
+    tasks_total: int = 0
+
+    @property
+    def interrupted(self) -> bool:
+        """True when Ctrl-C stopped the campaign: the cells hold the finished chunks only."""
+        return self.tasks_done < self.tasks_total
 
     def cell(self, controller: str, scale: float, saturation: bool) -> Cell:
         """The cell of one controller, scale and saturation setting."""
@@ -127,7 +140,8 @@ class CampaignResult:
         out = []
         for c in self.cells:
             within = "-" if self.T is None or c.controller != "fixed-tsmc" else (
-                "yes" if c.max <= self.T else "NO")
+                "yes" if c.max <= self.T else
+                "horizon < T" if self.duration < self.T else "NO")
             out.append({
                 "controller": c.controller, "saturation": "on" if c.saturation else "off",
                 "||e(0)|| [rad]": f"{c.scale:g}", "samples": str(c.samples),
@@ -163,32 +177,87 @@ def _task(spec: dict[str, Any]) -> dict[str, Any]:
             "t_end": res.t_end}
 
 
+def check_scheduler(address: str, timeout: float = 3.0) -> None:
+    """Fail fast, in one line, when Dask is missing or nothing listens at ``address``.
+
+    Raises:
+        InvalidArgumentError: no ``distributed`` module, a malformed address, or a closed port.
+    """
+    try:
+        import distributed  # noqa: F401
+    except ImportError:
+        raise InvalidArgumentError(
+            "--scheduler needs Dask: pip install 'fixedtime-robot[dask]'") from None
+    rest = address.split("://", 1)[-1]
+    host, _, port = rest.rpartition(":")
+    if not host or not port.isdigit():
+        raise InvalidArgumentError(f"--scheduler expects tcp://HOST:PORT, got {address!r}")
+    try:
+        socket.create_connection((host.strip("[]"), int(port)), timeout=timeout).close()
+    except OSError as exc:
+        raise InvalidArgumentError(f"no Dask scheduler at {address}: {exc.strerror or exc}; "
+                                   "start one with `dask scheduler` or drop --scheduler") \
+            from None
+
+
+class _Interrupted(Exception):
+    """Ctrl-C during the tasks: carries the ones already finished."""
+
+    def __init__(self, done: list[dict[str, Any]]) -> None:
+        super().__init__("interrupted")
+        self.done = done
+
+
+def _ignore_sigint() -> None:  # workers: the parent handles Ctrl-C and stops them
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 def _executor_map(tasks: list[dict[str, Any]], workers: int, scheduler: str | None,
                   progress: Callable[[int, int], None] | None) -> list[dict[str, Any]]:
     done: list[dict[str, Any]] = []
+    try:
+        _run_tasks(tasks, workers, scheduler, progress, done)
+    except KeyboardInterrupt:
+        raise _Interrupted(done) from None
+    return done
+
+
+def _run_tasks(tasks: list[dict[str, Any]], workers: int, scheduler: str | None,
+               progress: Callable[[int, int], None] | None, done: list[dict[str, Any]]) -> None:
     if scheduler is not None:
+        check_scheduler(scheduler)
         from distributed import Client, as_completed
 
-        with Client(scheduler) as client:
+        with Client(scheduler, timeout=10) as client:
             futures = client.map(_task, tasks, pure=False)
             for fut in as_completed(futures):
                 done.append(fut.result())
                 if progress:
                     progress(len(done), len(tasks))
-        return done
+        return
     if workers <= 1:
         for t in tasks:
             done.append(_task(t))
             if progress:
                 progress(len(done), len(tasks))
-        return done
-    with cf.ProcessPoolExecutor(max_workers=workers) as pool:
+        return
+    pool = cf.ProcessPoolExecutor(max_workers=workers, initializer=_ignore_sigint)
+    try:
         futures = [pool.submit(_task, t) for t in tasks]
         for fut in cf.as_completed(futures):
             done.append(fut.result())
             if progress:
                 progress(len(done), len(tasks))
-    return done
+    except BaseException:
+        # Ctrl-C (or a failed task): do not wait for the running chunks; stop the workers
+        procs = list((getattr(pool, "_processes", None) or {}).values())
+        pool.shutdown(wait=False, cancel_futures=True)
+        for p in procs:
+            p.terminate()
+        for p in procs:
+            p.join(timeout=2)
+        raise
+    pool.shutdown(wait=True)
 
 
 def run_campaign(
@@ -241,8 +310,15 @@ def run_campaign(
         raise InvalidArgumentError("give at least one controller and one error scale")
     if samples < 1 or chunk < 1:
         raise InvalidArgumentError(f"samples and chunk must be >= 1, got {samples}, {chunk}")
-    if any(s <= 0 for s in error_scales):
-        raise InvalidArgumentError(f"error scales must be > 0, got {list(error_scales)}")
+    if not all(np.isfinite(s) and s > 0 for s in error_scales):
+        raise InvalidArgumentError(f"error scales must be finite and > 0, got "
+                                   f"{list(error_scales)}")
+    if not (np.isfinite(duration) and duration > 0):
+        raise InvalidArgumentError(f"duration must be a finite number > 0 s, got {duration}")
+    if not (np.isfinite(hold) and hold >= 0):
+        raise InvalidArgumentError(f"hold must be a finite number >= 0 s, got {hold}")
+    if workers is not None and workers < 1:
+        raise InvalidArgumentError(f"workers must be >= 1, got {workers}")
     name = str(robot)
     scenario = scenario or default_scenario(name)
     probe = build_run(robot, scenario, controllers[0], gains=gains, dt=dt)
@@ -281,6 +357,8 @@ def run_campaign(
         callback = progress
     try:
         parts = _executor_map(tasks, workers or os.cpu_count() or 1, scheduler, callback)
+    except _Interrupted as stop:  # keep and write the chunks that finished
+        parts = stop.done
     finally:
         if bar is not None:
             bar.close()
@@ -292,12 +370,15 @@ def run_campaign(
     for c in controllers:
         for sat in saturation:
             for scale in error_scales:
-                chunks = [p for _, p in sorted(grouped[(c, float(scale), bool(sat))],
+                chunks = [p for _, p in sorted(grouped.get((c, float(scale), bool(sat)), []),
                                                key=lambda x: x[0])]
+                if not chunks:  # interrupted before any chunk of this cell finished
+                    continue
                 cells.append(Cell(c, bool(sat), float(scale),
                                   np.concatenate([p["settling"] for p in chunks]),
                                   np.concatenate([p["diverged"] for p in chunks])))
-    result = CampaignResult(probe.robot.name, scenario, delta, duration, T, cells)
+    result = CampaignResult(probe.robot.name, scenario, delta, duration, T, cells,
+                            tasks_done=len(parts), tasks_total=len(tasks))
     if out is not None:
         result.files = write_campaign(result, Path(out))
     return result
@@ -317,22 +398,27 @@ def write_campaign(result: CampaignResult, out: Path) -> list[Path]:
     body = "\n".join("| " + " | ".join(escape(r[c]) for c in COLUMNS) + " |" for r in rows)
     T = "none" if result.T is None else f"{result.T:.3f} s"
     md = out / "campaign.md"
-    md.write_text(f"# Campaign: {result.robot} / {result.scenario}\n\nsettling to ||e|| <= "
-                  f"{result.delta:g} within {result.duration:g} s; Theorem 1: T = {T}\n\n"
-                  f"{head}\n{body}\n")
+    note = (f"\n\n**Interrupted**: {result.tasks_done} of {result.tasks_total} tasks finished; "
+            "the table holds those only." if result.interrupted else "")
+    atomic_write_text(md, f"# Campaign: {result.robot} / {result.scenario}\n\nsettling to "
+                      f"||e|| <= {result.delta:g} within {result.duration:g} s; Theorem 1: "
+                      f"T = {T}{note}\n\n{head}\n{body}\n")
     csv_path = out / "campaign.csv"
-    with csv_path.open("w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=list(COLUMNS))
-        w.writeheader()
-        w.writerows(rows)
+    buf = io.StringIO(newline="")
+    w = csv.DictWriter(buf, fieldnames=list(COLUMNS))
+    w.writeheader()
+    w.writerows(rows)
+    atomic_write_text(csv_path, buf.getvalue())
     npz = out / "settling.npz"
-    np.savez_compressed(npz, **{f"{c.controller}|{c.scale:g}|{int(c.saturation)}": c.settling
-                                for c in result.cells})
-    (out / "campaign.json").write_text(json.dumps(
+    atomic_write(npz, lambda fh: np.savez_compressed(
+        fh, **{f"{c.controller}|{c.scale:g}|{int(c.saturation)}": c.settling
+               for c in result.cells}))
+    atomic_write_text(out / "campaign.json", json.dumps(
         {"robot": result.robot, "scenario": result.scenario, "delta": result.delta,
-         "duration": result.duration, "T": result.T}, indent=2) + "\n")
-    return [md, csv_path, plot_campaign(result, out / "settling.png"), npz,
-            out / "campaign.json"]
+         "duration": result.duration, "T": result.T, "tasks_done": result.tasks_done,
+         "tasks_total": result.tasks_total}, indent=2) + "\n")
+    plots = [plot_campaign(result, out / "settling.png")] if result.cells else []
+    return [md, csv_path, *plots, npz, out / "campaign.json"]
 
 
 def plot_campaign(result: CampaignResult, path: Path) -> Path:

@@ -1,13 +1,17 @@
 """The ``fixedtime-robot`` command line.
 
-Every subcommand returns an exit code: 0 on success, 1 when a run did not complete (diverged),
-2 on bad input, with a one-line message and no traceback.
+Every subcommand returns an exit code (:data:`EXIT_CODES`): 0 on success, 1 when a run diverged
+or left its error bound, 2 on bad input (a one-line message and no traceback), 130 when
+interrupted (Ctrl-C or SIGTERM; what was computed is saved first). Output paths are checked
+before any computation starts.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
+import signal
 import sys
 import warnings
 from collections.abc import Sequence
@@ -16,11 +20,55 @@ from typing import Any
 
 import numpy as np
 
-from .exceptions import FixedTimeRobotError, InvalidArgumentError
+from .exceptions import FixedTimeRobotError, InvalidArgumentError, InvalidGainError
+from .outputs import atomic_write_text, check_output_dir, check_output_file
 
-__all__ = ["main"]
+__all__ = ["main", "EXIT_CODES"]
 
 PROG = "fixedtime-robot"
+
+#: What each exit code means; printed by ``--help``.
+EXIT_CODES = {0: "success", 1: "the run diverged or left its error bound",
+              2: "bad input (one-line message)", 130: "interrupted (Ctrl-C, SIGTERM); what was "
+              "computed is saved"}
+EPILOG = "exit codes: " + "; ".join(f"{k} {v}" for k, v in EXIT_CODES.items())
+#: Theorem 1's gain names, for ``bounds --gain``.
+THEOREM1_GAINS = ("k", "r", "K0", "K1", "K2", "alpha", "beta")
+
+
+def _number(kind: type, test: Any, what: str) -> Any:
+    """An argparse type: ``kind(text)`` that passes ``test``, else a one-line usage error."""
+    def parse(text: str) -> Any:
+        try:
+            x = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}") from None
+        if not test(x):
+            raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}")
+        return x
+
+    parse.__name__ = what
+    return parse
+
+
+POS_INT = _number(int, lambda x: x >= 1, "an integer >= 1")
+NONNEG_INT = _number(int, lambda x: x >= 0, "an integer >= 0")
+POS_FLOAT = _number(float, lambda x: math.isfinite(x) and x > 0, "a finite number > 0")
+NONNEG_FLOAT = _number(float, lambda x: math.isfinite(x) and x >= 0, "a finite number >= 0")
+BOUND = _number(float, lambda x: x > 0 and not math.isnan(x), "a number > 0 (inf for none)")
+FPS = _number(float, lambda x: math.isfinite(x) and 0 < x <= 240, "frames/s in (0, 240]")
+
+
+def _floats(text: str, what: str) -> list[float]:
+    """A comma list of finite numbers, or InvalidArgumentError naming ``what``."""
+    try:
+        values = [float(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        raise InvalidArgumentError(f"{what} expects a comma list of numbers, got {text!r}") \
+            from None
+    if not values or not all(math.isfinite(x) for x in values):
+        raise InvalidArgumentError(f"{what} expects finite numbers, got {text!r}")
+    return values
 
 
 def _one_line_warning(message: Warning | str, category: type[Warning], filename: str,
@@ -48,17 +96,19 @@ def _parse_gains(items: Sequence[str] | None) -> dict[str, Any]:
         if "=" not in item:
             raise InvalidArgumentError(f"--gain expects NAME=VALUE (e.g. K0=5,4), got {item!r}")
         key, value = item.split("=", 1)
-        out[key.strip()] = _parse_value(value)
+        parsed = _parse_value(value)
+        if isinstance(parsed, str) and parsed != "auto":
+            raise InvalidGainError(f"--gain {key.strip()}: expected a number, a comma list "
+                                   f"(e.g. 5,4), auto or none, got {value!r}")
+        out[key.strip()] = parsed
     return out
 
 
 def _armature(text: str | None) -> float | list[float] | None:
     if text is None:
         return None
-    value = _parse_value(text)
-    if isinstance(value, str) or value is None:
-        raise InvalidArgumentError(f"--armature expects a number or a comma list, got {text!r}")
-    return value
+    values = _floats(text, "--armature")
+    return values[0] if len(values) == 1 and "," not in text else values
 
 
 def _robot_args(p: argparse.ArgumentParser) -> None:
@@ -133,7 +183,18 @@ def cmd_bounds(args: argparse.Namespace) -> int:
     from .theory import convergence_time
     from .uncertainty import perturb_model
 
+    gains = dict(n=0, k=1.0, r=1.2, K0=2.0, K1=2.0, K2=2.0, alpha=0.5, beta=1.2)
+    user = _parse_gains(args.gain)
+    unknown = sorted(set(user) - set(THEOREM1_GAINS))
+    if unknown:
+        raise InvalidGainError(f"bounds --gain: unknown gain(s) {unknown}; Theorem 1 takes "
+                               f"{', '.join(THEOREM1_GAINS)}")
+    if any(v is None or v == "auto" for v in user.values()):
+        raise InvalidGainError(f"bounds --gain: Theorem 1's gains must be numbers, got {user}")
+    if args.json:
+        check_output_file(args.json, "--json")
     robot = _load(args)
+    out = check_output_file(args.json or f"results/bounds-{robot.name}.json", "--json")
     if args.mass_uncertainty is not None:
         nominal = None
     else:
@@ -146,17 +207,14 @@ def cmd_bounds(args: argparse.Namespace) -> int:
           + (f", nominal = {args.mass_scale:g} x masses" if nominal is not None else
              f", masses within +-{args.mass_uncertainty:g}") + ")")
     print(b.table())
-    gains = dict(n=robot.n, k=1.0, r=1.2, K0=2.0, K1=2.0, K2=2.0, alpha=0.5, beta=1.2)
-    gains.update({k: v for k, v in _parse_gains(args.gain).items()})
+    gains.update(n=robot.n, **user)
     T = convergence_time(m1=b.m1, m2=b.m2, D=b.D, **gains)
     print(f"Theorem 1 (k={gains['k']:g}, r={gains['r']:g}, K0={gains['K0']}, K1={gains['K1']}, "
           f"K2={gains['K2']}, alpha={gains['alpha']:g}, beta={gains['beta']:g}): "
           f"Ts = {T.Ts:.4g} s, Te = {T.Te:.4g} s, T = {T.T:.4g} s")
-    out = Path(args.json or f"results/bounds-{robot.name}.json")
     doc = b.to_dict()
     doc["theorem1"] = {"gains": gains, **T._asdict()}
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(doc, indent=2) + "\n")
+    atomic_write_text(out, json.dumps(doc, indent=2) + "\n")
     print(f"wrote {out}")
     return 0
 
@@ -201,12 +259,12 @@ def _build(args: argparse.Namespace, controller: str | None) -> Any:
 
     gains = _parse_gains(args.gain)
     if args.phi is not None:
-        gains["phi"] = _parse_value(args.phi)
+        gains.update(_parse_gains([f"phi={args.phi}"]))
     return build_run(
         args.robot, args.scenario, controller, gains=gains, bounds=args.bounds, dt=args.dt,
         substeps=args.substeps, duration=args.duration, mass_scale=args.mass_scale,
         uncertainty=args.mass_uncertainty, seed=args.seed, armature=_armature(args.armature),
-        lock_joints=args.lock, q0=None if args.q0 is None else _parse_value(args.q0),
+        lock_joints=args.lock, q0=None if args.q0 is None else _floats(args.q0, "--q0"),
     )
 
 
@@ -218,14 +276,22 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     scenario = args.scenario or default_scenario(Path(args.robot).stem
                                                  if args.robot.endswith(".urdf") else args.robot)
     args.scenario = scenario
+    files = ("result.npz", "result.json", "result.png", "playback.html")
+    if args.out:
+        check_output_dir(args.out, "--out", files)
     run = _build(args, args.controller)
+    out = Path(args.out or f"results/{run.robot.name}-{scenario}-{run.controller.name}")
+    check_output_dir(out, "--out", files)
     t1 = _theorem1(run)
     if t1 is not None:
         run.meta["theorem1"] = t1
     result = run.simulate(error_bound=args.max_error)
-    out = Path(args.out or f"results/{run.robot.name}-{scenario}-{run.controller.name}")
     result.save(out)
     written = [out / "result.npz", out / "result.json"]
+    if result.status == "interrupted":
+        print(f"{PROG}: interrupted: {result.message}; saved the partial result in {out}",
+              file=sys.stderr)
+        return 130
     if not args.no_plot:
         written.append(plot_result(result, out / "result.png"))
     if args.html:
@@ -249,8 +315,9 @@ def cmd_compare(args: argparse.Namespace) -> int:
     controllers = [c.strip() for c in args.controllers.split(",") if c.strip()]
     gains = _parse_gains(args.gain)
     if args.phi is not None:
-        gains["phi"] = _parse_value(args.phi)
-    out = Path(args.out or f"results/compare-{Path(args.robot).stem}-{args.scenario or 'default'}")
+        gains.update(_parse_gains([f"phi={args.phi}"]))
+    out = check_output_dir(args.out or f"results/compare-{Path(args.robot).stem}-"
+                           f"{args.scenario or 'default'}", "--out")
     cmp_ = compare(args.robot, controllers, args.scenario, out=out, gains=gains,
                    bounds=args.bounds, dt=args.dt, substeps=args.substeps,
                    duration=args.duration, mass_scale=args.mass_scale,
@@ -266,6 +333,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     """Runs A-E and X with the paper's figures and a report of its claims."""
     from .reproduction import reproduce
 
+    check_output_dir(args.out, "--out")
     rep = reproduce(args.out, progress=lambda label: print(label, flush=True))
     for c in rep.claims:
         print(f"[{'holds' if c.holds else 'FAILS'}] {c.text}: {c.measured}")
@@ -278,6 +346,8 @@ def cmd_play(args: argparse.Namespace) -> int:
     from .results import SimulationResult
     from .visualization import serve, write_html
 
+    if args.html:
+        check_output_file(args.html, "--html")
     result = SimulationResult.load(args.result_dir)
     if args.html:
         path = write_html(result, args.html, fps=args.fps, meshes=args.meshes)
@@ -294,17 +364,17 @@ def cmd_play(args: argparse.Namespace) -> int:
 
 def cmd_campaign(args: argparse.Namespace) -> int:
     """Settling time against initial error over many initial conditions, batched."""
-    from .campaign import run_campaign
+    from .campaign import check_scheduler, run_campaign
 
-    def floats(text: str) -> list[float]:
-        try:
-            return [float(x) for x in text.split(",") if x.strip()]
-        except ValueError:
-            raise InvalidArgumentError(f"expected a comma list of numbers, got {text!r}") from None
-
+    scales = _floats(args.error_scales, "--error-scales")
+    if any(x <= 0 for x in scales):
+        raise InvalidArgumentError(f"--error-scales must be > 0 [rad], got {args.error_scales!r}")
+    check_output_dir(args.out, "--out")
+    if args.scheduler is not None:
+        check_scheduler(args.scheduler)
     res = run_campaign(
         args.robot, controllers=[c.strip() for c in args.controllers.split(",") if c.strip()],
-        error_scales=floats(args.error_scales), samples=args.samples, scenario=args.scenario,
+        error_scales=scales, samples=args.samples, scenario=args.scenario,
         saturation={"both": (False, True), "off": (False,), "on": (True,)}[args.saturation],
         duration=args.duration, hold=args.hold, dt=args.dt, chunk=args.chunk, seed=args.seed,
         workers=args.workers, scheduler=args.scheduler, gains=_parse_gains(args.gain),
@@ -313,6 +383,10 @@ def cmd_campaign(args: argparse.Namespace) -> int:
     if res.T is not None:
         print(f"Theorem 1: T = {res.T:.4g} s")
     print("wrote " + ", ".join(str(p) for p in res.files))
+    if res.interrupted:
+        print(f"{PROG}: interrupted: saved the {res.tasks_done} of {res.tasks_total} tasks "
+              f"finished in {args.out}", file=sys.stderr)
+        return 130
     return 0
 
 
@@ -325,7 +399,7 @@ class _Parser(argparse.ArgumentParser):
 
 def _build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog=PROG, description="Fixed-time terminal sliding-mode "
-                "control (Su, Zheng, Mercorelli 2020) for any URDF arm.")
+                "control (Su, Zheng, Mercorelli 2020) for any URDF arm.", epilog=EPILOG)
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     s = sub.add_parser("robots", help="list the bundled robots")
@@ -333,23 +407,23 @@ def _build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("info", help="joints, limits, masses, rotor inertia and c of a robot")
     _robot_args(s)
-    s.add_argument("--samples", type=int, default=2048)
+    s.add_argument("--samples", type=POS_INT, default=2048)
     s.add_argument("--seed", type=int, default=0)
     s.set_defaults(func=cmd_info)
 
     s = sub.add_parser("bounds", help="estimate m1, m2, c, b0, b2 (and the baselines' b's)")
     _robot_args(s)
     g = s.add_mutually_exclusive_group()
-    g.add_argument("--mass-scale", type=float, default=0.8,
+    g.add_argument("--mass-scale", type=POS_FLOAT, default=0.8,
                    help="known plant: nominal = this factor x the URDF's masses (default 0.8)")
     g.add_argument("--mass-uncertainty", type=float, metavar="A",
                    help="uncertainty set: the URDF is nominal, masses within [1-A, 1+A]")
-    s.add_argument("--disturbance-bound", type=float, default=0.0, metavar="DM",
+    s.add_argument("--disturbance-bound", type=NONNEG_FLOAT, default=0.0, metavar="DM",
                    help="d_M >= ||d(t)|| [N m]")
-    s.add_argument("--samples", type=int, default=8192)
+    s.add_argument("--samples", type=POS_INT, default=8192)
     s.add_argument("--seed", type=int, default=0)
-    s.add_argument("--margin", type=float, default=0.05, help="safety margin on the b's")
-    s.add_argument("--holdout", type=int, default=100_000, help="fresh samples to check")
+    s.add_argument("--margin", type=NONNEG_FLOAT, default=0.05, help="safety margin on the b's")
+    s.add_argument("--holdout", type=NONNEG_INT, default=100_000, help="fresh samples to check")
     s.add_argument("--preconditioner", choices=("scalar", "diagonal"), default="scalar",
                    help="scalar M0 (the paper's) or an optimised diagonal D")
     s.add_argument("--gain", action="append", metavar="NAME=VALUE",
@@ -365,17 +439,17 @@ def _build_parser() -> argparse.ArgumentParser:
         s.add_argument("--gain", action="append", metavar="NAME=VALUE",
                        help="override a gain, e.g. K0=5,4 or phi=auto (repeatable)")
         s.add_argument("--phi", help="boundary layer: none, a width, or auto")
-        s.add_argument("--dt", type=float, default=1e-3, help="control period [s]")
-        s.add_argument("--substeps", type=int, default=1, help="RK4 steps per period")
-        s.add_argument("--duration", type=float, help="final time [s]")
+        s.add_argument("--dt", type=POS_FLOAT, default=1e-3, help="control period [s]")
+        s.add_argument("--substeps", type=POS_INT, default=1, help="RK4 steps per period")
+        s.add_argument("--duration", type=POS_FLOAT, help="final time [s]")
         g = s.add_mutually_exclusive_group()
-        g.add_argument("--mass-scale", type=float, help="nominal mass factor (default 0.8)")
+        g.add_argument("--mass-scale", type=POS_FLOAT, help="nominal mass factor (default 0.8)")
         g.add_argument("--mass-uncertainty", type=float, metavar="A",
                        help="random nominal factors in [1-A, 1+A] (with --seed)")
         s.add_argument("--seed", type=int, default=0)
         s.add_argument("--q0", help="initial positions, comma list")
-        s.add_argument("--max-error", type=float, default=1e3,
-                       help="stop when ||e|| exceeds this [rad]")
+        s.add_argument("--max-error", type=BOUND, default=1e3,
+                       help="stop when ||e|| exceeds this [rad] (inf: never)")
 
     s = sub.add_parser("simulate", help="run a scenario and save the result")
     run_args(s)
@@ -396,11 +470,11 @@ def _build_parser() -> argparse.ArgumentParser:
     s.add_argument("result_dir", help="a directory written by simulate --out")
     s.add_argument("--html", metavar="OUT.html", help="write a self-contained HTML file "
                    "instead of serving live on 127.0.0.1")
-    s.add_argument("--fps", type=float, default=30.0, help="animation frames per second")
+    s.add_argument("--fps", type=FPS, default=30.0, help="animation frames per second")
     s.add_argument("--meshes", choices=("collision", "visual", "shapes"), default="collision",
                    help="robot geometry: the URDF's collision meshes (small, default), its "
                    "visual meshes, or simple shapes")
-    s.add_argument("--seconds", type=float, help="stop serving after this long")
+    s.add_argument("--seconds", type=POS_FLOAT, help="stop serving after this long")
     s.set_defaults(func=cmd_play)
 
     s = sub.add_parser("campaign", help="settling time against initial error (fixed time?)")
@@ -408,17 +482,17 @@ def _build_parser() -> argparse.ArgumentParser:
     s.add_argument("--controllers", default="fixed-tsmc,tsmc,ftsmc")
     s.add_argument("--error-scales", default="0.01,0.1,1,10,100",
                    help="||e(0)|| magnitudes [rad], comma list")
-    s.add_argument("--samples", type=int, default=200, help="initial conditions per scale")
+    s.add_argument("--samples", type=POS_INT, default=200, help="initial conditions per scale")
     s.add_argument("--scenario", help="reference, gains and bounds (default per robot)")
     s.add_argument("--saturation", choices=("both", "off", "on"), default="both",
                    help="off = no torque limits (Theorem 1's setting)")
-    s.add_argument("--duration", type=float, default=40.0, help="longest horizon [s]")
-    s.add_argument("--hold", type=float, default=2.0,
+    s.add_argument("--duration", type=POS_FLOAT, default=40.0, help="longest horizon [s]")
+    s.add_argument("--hold", type=NONNEG_FLOAT, default=2.0,
                    help="end a batch once all have stayed settled this long [s]")
-    s.add_argument("--dt", type=float, default=1e-3)
-    s.add_argument("--chunk", type=int, default=2000, help="trajectories per batched task")
+    s.add_argument("--dt", type=POS_FLOAT, default=1e-3)
+    s.add_argument("--chunk", type=POS_INT, default=2000, help="trajectories per batched task")
     s.add_argument("--seed", type=int, default=0)
-    s.add_argument("--workers", type=int, help="local processes (default: CPU count)")
+    s.add_argument("--workers", type=POS_INT, help="local processes (default: CPU count)")
     s.add_argument("--scheduler", metavar="ADDRESS",
                    help="run on a Dask distributed scheduler, e.g. tcp://127.0.0.1:8786")
     s.add_argument("--gain", action="append", metavar="NAME=VALUE")
@@ -439,15 +513,22 @@ def main(argv: Sequence[str] | None = None) -> int:
         argv: arguments (default ``sys.argv[1:]``).
 
     Returns:
-        The exit code: 0 success, 1 a run that did not complete, 2 bad input.
+        The exit code (:data:`EXIT_CODES`): 0 success, 1 a run that diverged or left its error
+        bound, 2 bad input, 130 interrupted (SIGINT or SIGTERM).
     """
     parser = _build_parser()
     args = parser.parse_args(argv)
+    saved_format = warnings.formatwarning
     warnings.formatwarning = _one_line_warning  # type: ignore[assignment]
+    saved_term = _terminate_as_interrupt()
     try:
         return int(args.func(args))
     except FixedTimeRobotError as exc:
-        print(f"{PROG}: error: {exc}", file=sys.stderr)
+        print(f"{PROG}: error: {_one_line(exc)}", file=sys.stderr)
+        return 2
+    except MemoryError:
+        print(f"{PROG}: error: out of memory; use a shorter duration, a larger dt or fewer "
+              "samples", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"{PROG}: interrupted", file=sys.stderr)
@@ -457,6 +538,26 @@ def main(argv: Sequence[str] | None = None) -> int:
 
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
+    finally:
+        warnings.formatwarning = saved_format  # type: ignore[assignment]
+        if saved_term is not None:
+            signal.signal(signal.SIGTERM, saved_term)
+
+
+def _one_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split())
+
+
+def _raise_interrupt(signum: int, frame: Any) -> None:
+    raise KeyboardInterrupt
+
+
+def _terminate_as_interrupt() -> Any:
+    """SIGTERM raises KeyboardInterrupt, so that it saves and stops like Ctrl-C (main thread)."""
+    try:
+        return signal.signal(signal.SIGTERM, _raise_interrupt)
+    except ValueError:  # not the main thread
+        return None
 
 
 if __name__ == "__main__":

@@ -17,6 +17,8 @@ __all__ = [
     "InvalidArgumentError",
     "UnknownNameError",
     "ResultNotFoundError",
+    "CorruptResultError",
+    "OutputPathError",
 ]
 
 
@@ -61,3 +63,14 @@ class UnknownNameError(FixedTimeRobotError, LookupError):
 
 class ResultNotFoundError(FixedTimeRobotError, FileNotFoundError):
     """A result directory without a saved result."""
+
+
+class CorruptResultError(ResultNotFoundError):
+    """A result whose files are damaged, truncated, mismatched or of the wrong shape."""
+
+
+class OutputPathError(FixedTimeRobotError, OSError):
+    """An output path that cannot be written (a file where a directory must go, read-only...)."""
+
+    def __str__(self) -> str:  # OSError would format (errno, strerror) pairs
+        return str(self.args[0]) if self.args else ""

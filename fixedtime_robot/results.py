@@ -3,12 +3,20 @@
 ``result.npz`` holds ``t`` ``(N,)`` and ``q, v, q_des, v_des, a_des, tau, tau_cmd, e, s``
 (each ``(N, n)``) and ``tau_max`` ``(n,)``. ``result.json`` holds the status, the robot, the
 controller and its gains, the bounds, the scenario, dt, the metrics and the package versions.
+
+Saving is atomic: both files are written to temporary files in the directory first, then
+renamed over the old ones, so a full disk leaves the previous result whole. Both carry the same
+``save_id``; :meth:`SimulationResult.load` refuses a pair whose ids differ (a reader between the
+two renames, or files copied from different runs).
 """
 
 from __future__ import annotations
 
 import json
 import os
+import uuid
+import zipfile
+import zlib
 from dataclasses import dataclass, field
 from functools import cached_property
 from importlib import metadata
@@ -18,8 +26,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .exceptions import ResultNotFoundError
+from .exceptions import CorruptResultError, ResultNotFoundError
 from .metrics import Metrics, compute_metrics
+from .outputs import commit_temps, write_temp
 from .serialization import to_jsonable
 
 __all__ = ["SimulationResult", "package_versions", "ARRAYS"]
@@ -55,7 +64,8 @@ class SimulationResult:
         e: tracking errors ``q - q_des`` ``(N, n)``.
         s: the controller's sliding variable ``(N, n)``.
         tau_max: torque limits [N m] ``(n,)``, inf for none.
-        status: ``"completed"``, ``"diverged"`` (non-finite state) or ``"error-bound"``.
+        status: ``"completed"``, ``"diverged"`` (non-finite state), ``"error-bound"`` or
+            ``"interrupted"`` (Ctrl-C: the samples up to then).
         message: one line saying how the run ended.
         meta: robot, controller, gains, bounds, scenario, dt, diagnostics, versions.
     """
@@ -102,11 +112,20 @@ class SimulationResult:
         """
         out = Path(directory)
         out.mkdir(parents=True, exist_ok=True)
-        np.savez_compressed(out / NPZ, tau_max=self.tau_max,
-                            **{k: getattr(self, k) for k in ARRAYS})
+        save_id = uuid.uuid4().hex
+        arrays = {"tau_max": self.tau_max, **{k: getattr(self, k) for k in ARRAYS},
+                  "save_id": np.array(save_id)}
         doc = {"status": self.status, "message": self.message, "samples": int(self.t.size),
-               **self.meta, "metrics": self.metrics.to_dict(), "versions": package_versions()}
-        (out / JSON).write_text(json.dumps(to_jsonable(doc), indent=2) + "\n")
+               **self.meta, "metrics": self.metrics.to_dict(), "versions": package_versions(),
+               "save_id": save_id}
+        text = json.dumps(to_jsonable(doc), indent=2) + "\n"
+        npz_tmp = write_temp(out / NPZ, lambda fh: np.savez_compressed(fh, **arrays))
+        try:
+            json_tmp = write_temp(out / JSON, lambda fh: fh.write(text.encode("utf-8")))
+        except BaseException:
+            npz_tmp.unlink(missing_ok=True)
+            raise
+        commit_temps([(npz_tmp, out / NPZ), (json_tmp, out / JSON)])
         return out
 
     @classmethod
@@ -129,13 +148,43 @@ class SimulationResult:
                 "`fixedtime-robot simulate --out DIR`)"
             )
         try:
-            with np.load(d / NPZ) as z:
+            with np.load(d / NPZ, allow_pickle=False) as z:
+                missing = [k for k in (*ARRAYS, "tau_max") if k not in z.files]
+                if missing:
+                    raise CorruptResultError(f"damaged result in {d}: {NPZ} lacks {missing}")
                 arrays = {k: z[k] for k in (*ARRAYS, "tau_max")}
+                npz_id = str(z["save_id"]) if "save_id" in z.files else None
             doc = json.loads((d / JSON).read_text())
-        except (OSError, ValueError, KeyError) as exc:
-            raise ResultNotFoundError(f"unreadable result in {d}: {exc}") from None
+        except CorruptResultError:
+            raise
+        except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile, zlib.error) as exc:
+            raise CorruptResultError(f"damaged result in {d}: {type(exc).__name__}: {exc}; "
+                                     "re-run the simulation") from None
+        if not isinstance(doc, dict):
+            raise CorruptResultError(f"damaged result in {d}: {JSON} holds a "
+                                     f"{type(doc).__name__}, not an object")
+        if doc.pop("save_id", None) != npz_id:
+            raise CorruptResultError(f"mismatched result in {d}: {NPZ} and {JSON} come from "
+                                     "different saves; re-run the simulation")
+        _check_shapes(arrays, d)
         status, message = doc.pop("status", "completed"), doc.pop("message", "")
         for key in ("metrics", "versions", "samples"):
             doc.pop(key, None)
-        return cls(**arrays, status=status, message=message, meta=doc)
+        return cls(**arrays, status=str(status), message=str(message), meta=doc)
 
+
+def _check_shapes(arrays: dict[str, np.ndarray], d: Path) -> None:
+    """``t`` (N,), every other record (N, n), ``tau_max`` (n,), all real numbers."""
+    t, q = arrays["t"], arrays["q"]
+    bad = [k for k, a in arrays.items() if not np.issubdtype(a.dtype, np.number)]
+    if bad or t.ndim != 1 or t.size < 1 or q.ndim != 2:
+        raise CorruptResultError(f"damaged result in {d}: t must be (N,) and q (N, n) numbers, "
+                                 f"got {t.shape} and {q.shape}" + (f"; not numeric: {bad}"
+                                                                   if bad else ""))
+    N, n = t.size, q.shape[1]
+    wrong = [f"{k} {arrays[k].shape}" for k in ARRAYS[1:] if arrays[k].shape != (N, n)]
+    if arrays["tau_max"].shape != (n,):
+        wrong.append(f"tau_max {arrays['tau_max'].shape}")
+    if wrong:
+        raise CorruptResultError(f"damaged result in {d}: expected ({N}, {n}) arrays and "
+                                 f"tau_max ({n},), got {', '.join(wrong)}")

@@ -16,6 +16,7 @@ far are kept and the result says why it stopped.
 from __future__ import annotations
 
 import time
+import warnings
 from collections.abc import Callable
 from typing import Any
 
@@ -30,9 +31,58 @@ from .results import SimulationResult
 from .robots import Robot
 from .trajectories import Reference, Trajectory
 
-__all__ = ["simulate", "check_timing", "rk4_hold", "stage_disturbances", "torque_limits"]
+__all__ = ["simulate", "check_timing", "check_memory", "rk4_hold", "stage_disturbances",
+           "torque_limits", "warn_outside_limits"]
 
 Array = NDArray[np.float64]
+
+#: The most memory [bytes] a run may allocate for its records; above it the run is refused.
+MAX_RECORD_BYTES = 4 * 2**30
+
+
+def check_memory(N: int, n: int, arrays: int, what: str = "the run") -> None:
+    """Refuse a run whose ``arrays`` float64 records of ``(N, n)`` would pass MAX_RECORD_BYTES.
+
+    Raises:
+        InvalidArgumentError: with the size it would need and how to shrink it.
+    """
+    need = float(N) * n * 8 * arrays
+    if need > MAX_RECORD_BYTES:
+        raise InvalidArgumentError(
+            f"{what} would record {N} samples x {n} joints ({need / 2**30:.3g} GiB, more than "
+            f"{MAX_RECORD_BYTES / 2**30:g} GiB); shorten the duration or lengthen dt")
+
+
+def warn_outside_limits(plant: Robot | Dynamics, q0: Array) -> None:
+    """One warning if ``q0`` lies outside the URDF's joint limits (the run goes on)."""
+    if not isinstance(plant, Robot):
+        return
+    lo, hi = plant.position_limits
+    out = np.flatnonzero((q0 < lo - 1e-12) | (q0 > hi + 1e-12))
+    if out.size:
+        names = plant.joint_names
+        i = int(out[0])
+        warnings.warn(f"q0 is outside the joint limits at {len(out)} joint(s), e.g. "
+                      f"{names[i] if i < len(names) else i}: {q0[i]:.4g} not in "
+                      f"[{lo[i]:.4g}, {hi[i]:.4g}]; running anyway", stacklevel=3)
+
+
+def _warn_velocity_limits(plant: Robot | Dynamics, t: Array, v: Array) -> None:
+    """One warning if the run's velocities passed the URDF's velocity limits."""
+    if not isinstance(plant, Robot):
+        return
+    vlim = np.asarray(plant.model.velocityLimit, dtype=float)
+    if vlim.shape != (v.shape[1],):
+        return
+    vlim = np.where(vlim > 0, vlim, np.inf)
+    over = np.abs(v) > vlim
+    if over.any():
+        k, i = np.argwhere(over)[0]
+        name = plant.joint_names[i] if i < len(plant.joint_names) else str(i)
+        warnings.warn(f"joint {name} moved at {abs(v[k, i]):.3g} past its URDF velocity limit "
+                      f"{vlim[i]:.3g} at t = {t[k]:.4g} s ({int(over.any(1).sum())} samples "
+                      "over a limit); the simulation does not enforce velocity limits",
+                      stacklevel=3)
 
 
 def check_timing(duration: float, dt: float, substeps: int) -> int:
@@ -59,9 +109,14 @@ def torque_limits(plant: Robot | Dynamics, tau_max: ArrayLike | None, n: int) ->
     if tau_max is None:
         lim = plant.effort_limit if isinstance(plant, Robot) else np.full(n, np.inf)
     else:
-        lim = np.broadcast_to(np.asarray(tau_max, dtype=float), (n,)).copy()
-    if np.any(lim <= 0):
-        raise InvalidArgumentError(f"torque limits must be > 0, got {lim.tolist()}")
+        try:
+            lim = np.broadcast_to(np.asarray(tau_max, dtype=float), (n,)).copy()
+        except (TypeError, ValueError):
+            raise InvalidArgumentError(f"tau_max must be a number or {n} numbers [N m], got "
+                                       f"{np.asarray(tau_max, dtype=object).tolist()}") from None
+    if np.any(np.isnan(lim)) or np.any(lim <= 0):
+        raise InvalidArgumentError(f"torque limits must be > 0 (inf for none), got "
+                                   f"{lim.tolist()}")
     return lim
 
 
@@ -159,11 +214,22 @@ def simulate(
     dyn = plant if isinstance(plant, Dynamics) else Dynamics(plant.model)
     n = dyn.n
     N = check_timing(duration, dt, substeps)
+    check_memory(N, n, 8)
     lim = torque_limits(plant, tau_max, n)
-    q = np.array(q0, dtype=float).reshape(-1)
-    v = np.zeros(n) if v0 is None else np.array(v0, dtype=float).reshape(-1)
+    try:
+        q = np.array(q0, dtype=float).reshape(-1)
+        v = np.zeros(n) if v0 is None else np.array(v0, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        raise InvalidArgumentError(f"q0 and v0 must be {n} numbers, got {q0!r} and {v0!r}") \
+            from None
     if q.shape != (n,) or v.shape != (n,):
         raise InvalidArgumentError(f"q0 and v0 must have {n} entries, got {q.size} and {v.size}")
+    if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
+        raise InvalidArgumentError(f"q0 and v0 must be finite, got {q.tolist()} and {v.tolist()}")
+    if np.isnan(error_bound) or error_bound <= 0:
+        raise InvalidArgumentError(f"error_bound must be > 0 [rad] (inf for none), got "
+                                   f"{error_bound}")
+    warn_outside_limits(plant, q)
     if reference.n != n:
         raise InvalidArgumentError(f"the reference has {reference.n} joints, the plant has {n}")
 
@@ -176,37 +242,42 @@ def simulate(
     fwd = dyn.forward_dynamics
     neg_lim = -lim
     check_error = bool(np.isfinite(error_bound))
-    status, message, last = "completed", "", N - 1
+    status, message, last, k = "completed", "", N - 1, 0
     started = time.perf_counter()
-    for k in range(N):
-        rq, rv, ra = ref_all.q[k], ref_all.v[k], ref_all.a[k]
-        tau_cmd = controller.compute_torque(t[k], q, v, Reference(rq, rv, ra))
-        tau = np.minimum(np.maximum(tau_cmd, neg_lim), lim)  # saturation
-        rec["q"][k], rec["v"][k], rec["tau_cmd"][k], rec["tau"][k] = q, v, tau_cmd, tau
-        rec["s"][k] = controller.s
-        if not np.isfinite(tau_cmd.sum()):
-            status, last = "diverged", k
-            message = f"the controller returned a non-finite torque at t = {t[k]:.4g} s"
-            break
-        if k == N - 1:
-            break
-        q, v = rk4_hold(fwd, q, v, tau, h, substeps, None if d_all is None else d_all[k])
-        if not np.isfinite(q.sum() + v.sum()):  # a nan or inf anywhere propagates
-            status, last = "diverged", k
-            message = (f"the state became non-finite between t = {t[k]:.4g} and "
-                       f"{t[k + 1]:.4g} s; kept the {k + 1} samples before")
-            break
-        err = float(np.linalg.norm(q - ref_all.q[k + 1])) if check_error else 0.0
-        if err > error_bound:
-            status, last = "error-bound", k
-            message = (f"||e|| = {err:.3g} exceeded the error bound {error_bound:g} at "
-                       f"t = {t[k + 1]:.4g} s; kept the {k + 1} samples before")
-            break
+    try:
+        for k in range(N):
+            rq, rv, ra = ref_all.q[k], ref_all.v[k], ref_all.a[k]
+            tau_cmd = controller.compute_torque(t[k], q, v, Reference(rq, rv, ra))
+            tau = np.minimum(np.maximum(tau_cmd, neg_lim), lim)  # saturation
+            rec["q"][k], rec["v"][k], rec["tau_cmd"][k], rec["tau"][k] = q, v, tau_cmd, tau
+            rec["s"][k] = controller.s
+            if not np.isfinite(tau_cmd.sum()):
+                status, last = "diverged", k
+                message = f"the controller returned a non-finite torque at t = {t[k]:.4g} s"
+                break
+            if k == N - 1:
+                break
+            q, v = rk4_hold(fwd, q, v, tau, h, substeps, None if d_all is None else d_all[k])
+            if not np.isfinite(q.sum() + v.sum()):  # a nan or inf anywhere propagates
+                status, last = "diverged", k
+                message = (f"the state became non-finite between t = {t[k]:.4g} and "
+                           f"{t[k + 1]:.4g} s; kept the {k + 1} samples before")
+                break
+            err = float(np.linalg.norm(q - ref_all.q[k + 1])) if check_error else 0.0
+            if err > error_bound:
+                status, last = "error-bound", k
+                message = (f"||e|| = {err:.3g} exceeded the error bound {error_bound:g} at "
+                           f"t = {t[k + 1]:.4g} s; kept the {k + 1} samples before")
+                break
+    except KeyboardInterrupt:  # keep what was computed; the caller saves it
+        status, last = "interrupted", max(k - 1, 0)
+        message = (f"interrupted at t = {t[last]:.4g} s; kept the {last + 1} samples before")
     wall = time.perf_counter() - started
     keep = slice(0, last + 1)
     if status == "completed":
         message = f"completed {N} samples to t = {t[-1]:.4g} s"
     q_des, v_des, a_des = (x[keep] for x in ref_all)
+    _warn_velocity_limits(plant, t[keep], rec["v"][keep])
     info = {
         "controller": controller.name,
         "gains": controller.params,

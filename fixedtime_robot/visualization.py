@@ -12,7 +12,6 @@ camera object's position property survives into the static HTML).
 from __future__ import annotations
 
 import os
-import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -22,6 +21,7 @@ import pinocchio as pin
 
 from .dynamics import Dynamics
 from .exceptions import InvalidArgumentError
+from .meshcat_local import recording_visualizer, serve_scene
 from .results import SimulationResult
 from .robots import load_robot
 
@@ -229,12 +229,6 @@ def animate(scene: Scene, vis: Any, *, fps: float = 30.0, ghost: bool = True) ->
     return len(idx)
 
 
-def _visualizer() -> Any:
-    import meshcat
-
-    return meshcat.Visualizer()  # starts meshcat-server, bound to 127.0.0.1
-
-
 def write_html(result: SimulationResult, path: str | os.PathLike[str], *, fps: float = 30.0,
                meshes: str = "collision", ghost: bool = True) -> Path:
     """Write a self-contained HTML playback (viewer, scene and animation embedded).
@@ -250,12 +244,9 @@ def write_html(result: SimulationResult, path: str | os.PathLike[str], *, fps: f
         The path.
     """
     scene = load_scene(result, meshes=meshes)
-    vis = _visualizer()
-    try:
-        animate(scene, vis, fps=fps, ghost=ghost)
-        html = vis.static_html()
-    finally:
-        _close(vis)
+    vis, recorder = recording_visualizer()  # in memory: no server, no port
+    animate(scene, vis, fps=fps, ghost=ghost)
+    html = recorder.static_html()
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
     p.write_text(html)
@@ -264,7 +255,7 @@ def write_html(result: SimulationResult, path: str | os.PathLike[str], *, fps: f
 
 def serve(result: SimulationResult, *, fps: float = 30.0, meshes: str = "collision",
           seconds: float | None = None, ready: Any = None) -> str:
-    """Play a result live in a meshcat server on 127.0.0.1.
+    """Play a result live from this process, on 127.0.0.1 only (see :mod:`.meshcat_local`).
 
     Args:
         result: the run.
@@ -275,26 +266,11 @@ def serve(result: SimulationResult, *, fps: float = 30.0, meshes: str = "collisi
 
     Returns:
         The URL that was served.
+
+    Raises:
+        KeyboardInterrupt: on Ctrl-C, after the server has stopped.
     """
     scene = load_scene(result, meshes=meshes)
-    vis = _visualizer()
-    try:
-        animate(scene, vis, fps=fps)
-        url = vis.url()
-        if ready is not None:
-            ready(url)
-        deadline = None if seconds is None else time.monotonic() + seconds
-        while deadline is None or time.monotonic() < deadline:
-            time.sleep(0.2)
-    except KeyboardInterrupt:
-        pass
-    finally:
-        _close(vis)
-    return url
-
-
-def _close(vis: Any) -> None:
-    server = getattr(getattr(vis, "window", None), "server_proc", None)
-    if server is not None:
-        server.kill()
-        server.wait()
+    vis, recorder = recording_visualizer()
+    animate(scene, vis, fps=fps)
+    return serve_scene(recorder, seconds=seconds, ready=ready)

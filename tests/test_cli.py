@@ -13,6 +13,14 @@ from fixedtime_robot.cli import main
 from fixedtime_robot.results import SimulationResult
 
 
+def run_main(argv):
+    """main's exit code, whether it returns it or argparse exits with it."""
+    try:
+        return main(argv)
+    except SystemExit as exc:
+        return exc.code
+
+
 def test_simulate_runs_paper_a_by_default_and_writes_the_result(tmp_path, capsys):
     out = tmp_path / "runA"
     assert main(["simulate", "su2020_2dof", "--out", str(out)]) == 0
@@ -49,13 +57,13 @@ def test_simulate_accepts_gain_and_timing_overrides(tmp_path):
     (["simulate", "su2020_2dof", "--scenario", "paper-Z"], "unknown scenario 'paper-Z'"),
     (["simulate", "su2020_2dof", "--gain", "c=1.2"], r"c must be in \[0, 1\)"),
     (["simulate", "su2020_2dof", "--gain", "K0"], "--gain expects NAME=VALUE"),
-    (["simulate", "su2020_2dof", "--dt", "-1"], r"dt \(control period\) must be .*-1"),
+    (["simulate", "su2020_2dof", "--dt", "-1"], r"--dt: expected a finite number > 0, got '-1'"),
     (["simulate", "panda", "--scenario", "paper-A"], "is written for su2020_2dof"),
     (["bounds", "su2020_2dof", "--mass-uncertainty", "1.5"], r"must be in \[0, 1\)"),
     (["info", "nobot"], "unknown robot"),
 ])
 def test_bad_input_prints_one_line_and_exits_with_code_2(argv, message, capsys):
-    assert main(argv) == 2
+    assert run_main(argv) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1
     assert err.startswith("fixedtime-robot: error: ")
@@ -117,4 +125,4 @@ def test_a_usage_error_is_one_line_with_exit_code_2(capsys):
         main(["simulate", "su2020_2dof", "--dt", "fast"])
     assert exc.value.code == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "argument --dt: invalid float value: 'fast'" in err[0]
+    assert len(err) == 1 and "argument --dt: expected a finite number > 0, got 'fast'" in err[0]
