@@ -141,7 +141,8 @@ class CampaignResult:
         for c in self.cells:
             within = "-" if self.T is None or c.controller != "fixed-tsmc" else (
                 "yes" if c.max <= self.T else
-                "horizon < T" if self.duration < self.T else "NO")
+                # unsettled only, at a horizon shorter than T: nothing could be measured
+                "horizon < T" if self.duration < self.T and not c.n_diverged else "NO")
             out.append({
                 "controller": c.controller, "saturation": "on" if c.saturation else "off",
                 "||e(0)|| [rad]": f"{c.scale:g}", "samples": str(c.samples),

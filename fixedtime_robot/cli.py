@@ -228,7 +228,8 @@ def _summary(result: Any) -> str:
     lines.append(f"after {m.transient:g} s: RMS ||e|| = {m.rms_after:.3g} rad, max = "
                  f"{m.max_after:.3g} rad; final ||e|| = {m.final_error:.3g} rad")
     peak = ", ".join(f"{p:.3g}" for p in m.peak_torque)
-    ratio = ", ".join(f"{r:.0%}" for r in m.peak_torque_ratio)
+    ratio = ", ".join(f"{r:.0%}" if np.isfinite(lim) else "no limit"
+                      for r, lim in zip(m.peak_torque_ratio, result.tau_max))
     lines.append(f"peak |tau| = [{peak}] N m ([{ratio}] of the limits)")
     lines.append(f"chattering = {m.chattering:.4g} N m/s; saturated samples = "
                  f"{m.saturated_fraction:.2%} ({m.saturated_after} after {m.transient:g} s)")

@@ -4,9 +4,17 @@ A :class:`Robot` is the *true plant*: the Pinocchio model with its rotor inertia
 (``model.armature``) and gravity set, fixed base only, locked joints removed. Loading checks what
 would otherwise surface later as a NaN or a wrong answer, and says so in one line:
 
-- a missing file or an unknown bundled name (:class:`RobotNotFoundError`);
+- a missing file, a directory, or an unknown bundled name (:class:`RobotNotFoundError`);
 - malformed XML, quoting urdfdom's own reason, which Pinocchio prints to file descriptor 2 and
   leaves out of its exception (:class:`URDFParseError`);
+- a kinematic loop (a link that is the child of two joints, or a joint cycle), found in the XML
+  before Pinocchio sees it: Pinocchio's parser crashes the process on one
+  (:class:`UnsupportedRobotError`);
+- a value urdfdom would silently drop or misread, checked in the XML itself: a non-numeric,
+  NaN or infinite mass, inertia or origin (urdfdom drops such an ``<inertial>`` and the link
+  runs with mass 0), a zero-length axis, a lower limit above the upper one, a negative or zero
+  effort limit (:class:`URDFParseError`). A ``<limit>`` whose values are all 0 is the common
+  "unspecified" convention and means no limit;
 - a floating base, no movable joint, an unlocked mimic joint (:class:`UnsupportedRobotError`);
 - negative mass, an inertia tensor that is not positive semi-definite or breaks the triangle
   inequality, a moving body with neither mass nor inertia (:class:`NonPhysicalInertiaError`).
@@ -287,6 +295,107 @@ def _urdfdom_reason(text: str) -> str:
     return "; ".join(useful[:3]) if useful else "no reason given by the parser"
 
 
+def _floats_attr(el: ET.Element, attr: str, count: int, where: str, path: Path,
+                 default: str | None = None) -> list[float] | None:
+    """``count`` finite numbers from ``el.get(attr)``; None when absent and no default."""
+    text = el.get(attr, default)
+    if text is None:
+        return None
+    try:
+        values = [float(x) for x in text.split()]
+    except ValueError:
+        values = []
+    if len(values) != count:
+        raise URDFParseError(f"{path.name}: {where}: {attr}={text!r} must be {count} "
+                             f"number{'s' if count > 1 else ''}")
+    if not all(np.isfinite(values)):
+        raise URDFParseError(f"{path.name}: {where}: {attr}={text!r} is not finite; urdfdom "
+                             "would drop or misread it: give a finite value")
+    return values
+
+
+def _check_origin(el: ET.Element | None, where: str, path: Path) -> None:
+    if el is not None:
+        _floats_attr(el, "xyz", 3, f"{where} <origin>", path, "0 0 0")
+        _floats_attr(el, "rpy", 3, f"{where} <origin>", path, "0 0 0")
+
+
+def _check_values(root: ET.Element, path: Path) -> None:
+    """Numbers urdfdom would drop or misread: check them in the XML, naming link and joint."""
+    for link in root.findall("link"):
+        inertial = link.find("inertial")
+        if inertial is None:
+            continue
+        where = f"link '{link.get('name', '?')}'"
+        _check_origin(inertial.find("origin"), where, path)
+        mass_el = inertial.find("mass")
+        if mass_el is None:
+            raise URDFParseError(f"{path.name}: {where}: <inertial> has no <mass>; add "
+                                 '<mass value="..."/> [kg]')
+        _floats_attr(mass_el, "value", 1, f"{where} <mass>", path, "")
+        el = inertial.find("inertia")
+        if el is not None:
+            for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz"):
+                _floats_attr(el, k, 1, f"{where} <inertia>", path, "0")
+    for joint in root.findall("joint"):
+        name = joint.get("name", "?")
+        where = f"joint '{name}'"
+        _check_origin(joint.find("origin"), where, path)
+        moving = joint.get("type") in ("revolute", "continuous", "prismatic")
+        axis_el = joint.find("axis")
+        if axis_el is not None and moving:
+            axis = _floats_attr(axis_el, "xyz", 3, f"{where} <axis>", path, "1 0 0")
+            if float(np.linalg.norm(axis)) < 1e-9:
+                raise URDFParseError(f"{path.name}: {where}: <axis xyz={axis_el.get('xyz')!r}> "
+                                     "has zero length; give the joint's axis direction")
+        lim = joint.find("limit")
+        if lim is None or not moving:
+            continue
+        vals = {k: _floats_attr(lim, k, 1, f"{where} <limit>", path) for k in
+                ("lower", "upper", "effort", "velocity")}
+        v = {k: (x[0] if x else None) for k, x in vals.items()}
+        if all(x in (None, 0.0) for x in v.values()):
+            continue  # all zero: the "unspecified" convention, no limits
+        if v["lower"] is not None and v["upper"] is not None and v["lower"] > v["upper"]:
+            raise URDFParseError(f"{path.name}: {where}: lower limit {v['lower']:g} is above "
+                                 f"the upper limit {v['upper']:g}; swap them")
+        for k in ("effort", "velocity"):
+            if v[k] is not None and v[k] < 0:
+                raise URDFParseError(f"{path.name}: {where}: negative {k} limit {v[k]:g}; a "
+                                     f"limit is a magnitude >= 0")
+        if v["effort"] == 0.0:
+            raise URDFParseError(f"{path.name}: {where}: effort=\"0\" is a zero torque limit, "
+                                 "which cannot drive the joint; give the actuator's limit "
+                                 "[N m] (or all-zero limits for none)")
+
+
+def _check_tree(root: ET.Element, path: Path) -> None:
+    """The joints must form a tree: Pinocchio's parser crashes the process on a loop."""
+    parent_of: dict[str, tuple[str, str]] = {}
+    for joint in root.findall("joint"):
+        p_el, c_el = joint.find("parent"), joint.find("child")
+        if p_el is None or c_el is None:
+            continue  # urdfdom says which is missing
+        parent, child = p_el.get("link", ""), c_el.get("link", "")
+        name = joint.get("name", "?")
+        if child in parent_of:
+            raise UnsupportedRobotError(
+                f"{path.name}: kinematic loop: link '{child}' is the child of joints "
+                f"'{parent_of[child][1]}' and '{name}'; only trees (serial or branched arms) "
+                "are supported: remove one of the joints")
+        parent_of[child] = (parent, name)
+    for start in parent_of:
+        seen, link = [start], start
+        while link in parent_of:
+            link = parent_of[link][0]
+            if link in seen:
+                joints = [parent_of[x][1] for x in seen[seen.index(link):]]
+                raise UnsupportedRobotError(
+                    f"{path.name}: kinematic loop through joints {joints}; only trees are "
+                    "supported: remove one of the joints")
+            seen.append(link)
+
+
 def _parse_xml(path: Path) -> ET.Element:
     try:
         return ET.parse(path).getroot()
@@ -400,12 +509,23 @@ def _check_mass_matrix(model: pin.Model, path: Path) -> None:
             q = pin.normalize(model, q)
         M = pin.crba(model, data, q)
         M = np.triu(M) + np.triu(M, 1).T
+        if not np.all(np.isfinite(M)):
+            raise NonPhysicalInertiaError(f"{path.name}: the mass matrix is not finite at q = "
+                                          f"{np.round(q, 3).tolist()}; check the link inertias")
         lam = np.linalg.eigvalsh(M)
-        if lam[0] <= 1e-12 * max(1.0, lam[-1]):
+        if lam[-1] <= 0 or lam[0] <= 1e-12 * lam[-1]:  # relative: any unit system, any scale
+            masses = [(model.inertias[j].mass, model.names[j]) for j in range(1, model.njoints)]
+            heavy, light = max(masses), min(masses)
+            if lam[0] > 0 and heavy[0] > 1e6 * max(light[0], 1e-300):
+                raise NonPhysicalInertiaError(
+                    f"{path.name}: the mass matrix is too ill-conditioned to simulate "
+                    f"(eigenvalues {lam[0]:.3g} to {lam[-1]:.3g}): the body of joint "
+                    f"'{heavy[1]}' weighs {heavy[0]:.3g} kg against {light[0]:.3g} kg at "
+                    f"'{light[1]}'; check the masses and their units")
             raise NonPhysicalInertiaError(
-                f"{path.name}: the mass matrix is singular (smallest eigenvalue {lam[0]:.3g}) at "
-                f"q = {np.round(q, 3).tolist()}; a moving body has too little inertia about its "
-                "joint axis"
+                f"{path.name}: the mass matrix is singular (eigenvalues {lam[0]:.3g} to "
+                f"{lam[-1]:.3g}) at q = {np.round(q, 3).tolist()}; a moving body has too little "
+                "inertia about its joint axis"
             )
 
 
@@ -464,12 +584,16 @@ def load_robot(
             dirs = dirs + (str(example_robot_data_share()),)
         name = path.stem
         lock = tuple(lock_joints or ())
+    if path.is_dir():
+        raise RobotNotFoundError(f"{path} is a directory, not a URDF file; give the .urdf file")
     if not path.is_file():
         raise RobotNotFoundError(f"URDF file not found: {path}; check the path")
 
     root = _parse_xml(path)
     if root.tag != "robot":
         raise URDFParseError(f"{path}: the root element is <{root.tag}>, not <robot>; not a URDF")
+    _check_tree(root, path)
+    _check_values(root, path)
     model, error, printed = _call_capturing_fd2(lambda: pin.buildModelFromUrdf(str(path)))
     if error is not None or model is None:
         raise URDFParseError(f"{path.name}: not a valid URDF: {_urdfdom_reason(printed)}")
