@@ -59,6 +59,7 @@ __all__ = [
     "BundledRobot",
     "BUNDLED_ROBOTS",
     "load_robot",
+    "robot_from_model",
     "list_robots",
     "example_robot_data_share",
 ]
@@ -423,18 +424,38 @@ def _check_link_inertias(root: ET.Element, path: Path, tol: float = 1e-9) -> Non
         inertia = np.array([[g["ixx"], g["ixy"], g["ixz"]],
                             [g["ixy"], g["iyy"], g["iyz"]],
                             [g["ixz"], g["iyz"], g["izz"]]])
-        lam = np.linalg.eigvalsh(inertia)
-        scale = tol * max(1.0, float(np.abs(lam).max()))
-        if lam[0] < -scale:
-            raise NonPhysicalInertiaError(
-                f"{path.name}: link '{name}' has an inertia tensor with a negative principal "
-                f"moment {lam[0]:.4g} kg m^2; all principal moments must be >= 0"
-            )
-        if lam[0] + lam[1] < lam[2] - scale:
-            raise NonPhysicalInertiaError(
-                f"{path.name}: link '{name}' has principal moments {lam.round(6).tolist()} that "
-                "violate the triangle inequality (I1 + I2 >= I3); no rigid body has them"
-            )
+        _check_tensor(inertia, f"{path.name}: link '{name}'", tol)
+
+
+def _check_tensor(inertia: np.ndarray, where: str, tol: float = 1e-9) -> None:
+    """A rotational inertia [kg m^2] must be finite, PSD and satisfy the triangle inequality."""
+    if not np.all(np.isfinite(inertia)):
+        raise NonPhysicalInertiaError(f"{where} has a non-finite inertia tensor")
+    lam = np.linalg.eigvalsh(inertia)
+    scale = tol * max(1.0, float(np.abs(lam).max()))
+    if lam[0] < -scale:
+        raise NonPhysicalInertiaError(
+            f"{where} has an inertia tensor with a negative principal moment {lam[0]:.4g} "
+            "kg m^2; all principal moments must be >= 0"
+        )
+    if lam[0] + lam[1] < lam[2] - scale:
+        raise NonPhysicalInertiaError(
+            f"{where} has principal moments {lam.round(6).tolist()} that violate the triangle "
+            "inequality (I1 + I2 >= I3); no rigid body has them"
+        )
+
+
+def _check_model_inertias(model: pin.Model, label: str) -> None:
+    """Every body of a built model: finite mass >= 0, finite centre of mass, valid tensor."""
+    for j in range(1, model.njoints):
+        I = model.inertias[j]
+        where = f"{label}: the body of joint '{model.names[j]}'"
+        if not (np.isfinite(I.mass) and I.mass >= 0):
+            raise NonPhysicalInertiaError(f"{where} has mass {I.mass:g} kg; a mass must be a "
+                                          "finite number >= 0")
+        if not np.all(np.isfinite(I.lever)):
+            raise NonPhysicalInertiaError(f"{where} has a non-finite centre of mass")
+        _check_tensor(np.asarray(I.inertia), where)
 
 
 def _rotor_inertia(root: ET.Element) -> dict[str, float]:
@@ -454,7 +475,7 @@ def _rotor_inertia(root: ET.Element) -> dict[str, float]:
     return out
 
 
-def _check_structure(model: pin.Model, root: ET.Element, path: Path,
+def _check_structure(model: pin.Model, root: ET.Element | None, path: Path,
                      lock: Sequence[str]) -> None:
     for j in range(1, model.njoints):
         short = model.joints[j].shortname()
@@ -468,7 +489,7 @@ def _check_structure(model: pin.Model, root: ET.Element, path: Path,
                 f"{path.name}: joint '{model.names[j]}' has unsupported type {short}; use "
                 "revolute, continuous, prismatic or fixed joints, or lock it"
             )
-    for joint in root.findall("joint"):
+    for joint in root.findall("joint") if root is not None else ():
         mimic = joint.find("mimic")
         name = joint.get("name", "?")
         if mimic is not None and name not in lock:
@@ -601,6 +622,7 @@ def load_robot(
         log.debug("urdfdom on %s: %s", path, printed.strip())
 
     _check_link_inertias(root, path)
+    _check_model_inertias(model, path.name)
     _check_structure(model, root, path, lock)
     unknown = [j for j in lock if not model.existJointName(j)]
     if unknown:
@@ -647,3 +669,59 @@ def load_robot(
         locked_joints=lock,
         armature_source=armature_source,
     )
+
+
+def robot_from_model(
+    model: Any,
+    *,
+    name: str | None = None,
+    lock_joints: Sequence[str] | None = None,
+    armature: float | Sequence[float] | None = None,
+) -> Robot:
+    """A :class:`Robot` from a ``pinocchio.Model`` or ``RobotWrapper``, with the URDF loader's checks.
+
+    Args:
+        model: a ``pinocchio.Model`` or anything with a ``.model`` (``RobotWrapper``). It is
+            copied, never changed.
+        name: the robot's name (default the model's name).
+        lock_joints: joints locked at their neutral position.
+        armature: rotor inertia [kg m^2], scalar or ``(n,)``, replacing the model's.
+
+    Returns:
+        The checked :class:`Robot` (``source="model"``; playback needs a URDF and is not
+        available for it).
+
+    Raises:
+        InvalidArgumentError: not a Pinocchio model, an unknown lock name or a bad armature.
+        UnsupportedRobotError: floating base, mimic or other unsupported joints, nothing to move.
+        NonPhysicalInertiaError: a body inertia no rigid body has, or a singular M(q).
+    """
+    m = getattr(model, "model", model)
+    if not isinstance(m, pin.Model):
+        raise InvalidArgumentError(f"expected a pinocchio.Model or RobotWrapper, got "
+                                   f"{type(model).__name__}")
+    m = pin.Model(m)
+    label = name or str(m.name) or "model"
+    lock = tuple(lock_joints or ())
+    _check_model_inertias(m, label)
+    _check_structure(m, None, Path(label), lock)
+    unknown = [j for j in lock if not m.existJointName(j)]
+    if unknown:
+        raise InvalidArgumentError(f"{label}: cannot lock {unknown}: no such joint; joints are "
+                                   f"{[str(n) for n in m.names[1:]]}")
+    if lock:
+        m = pin.buildReducedModel(m, [m.getJointId(j) for j in lock], pin.neutral(m))
+    source = "model"
+    if armature is not None:
+        arm = np.asarray(armature, dtype=float)
+        arm = np.full(m.nv, float(arm)) if arm.ndim == 0 else arm
+        if arm.shape != (m.nv,) or np.any(arm < 0) or not np.all(np.isfinite(arm)):
+            raise InvalidArgumentError(f"armature must be a scalar or {m.nv} values >= 0 "
+                                       f"[kg m^2], got {np.asarray(armature).tolist()}")
+        m.armature = arm.copy()
+        source = "argument"
+    _check_mass_matrix(m, Path(label))
+    return Robot(name=label, model=m, urdf_path=Path(f"<pinocchio model {label}>"),
+                 source="model", locked_joints=lock,
+                 armature_source=source if np.any(m.armature > 0) or source == "argument"
+                 else "none")

@@ -12,6 +12,7 @@ the sampling-aware boundary layer).
 from __future__ import annotations
 
 import dataclasses
+import json
 import os
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -26,9 +27,9 @@ from .bounds import Bounds, estimate_bounds
 from .controllers import CONTROLLERS, Controller, make_controller
 from .disturbances import Disturbance, PaperD1
 from .dynamics import Dynamics
-from .exceptions import InvalidArgumentError, UnknownNameError
+from .exceptions import InvalidArgumentError, InvalidBoundError, UnknownNameError
 from .results import SimulationResult
-from .robots import Robot, load_robot
+from .robots import Robot, load_robot, robot_from_model
 from .simulator import simulate
 from .trajectories import ExperimentX, PaperSine72, PaperStep65, Sinusoid, Trajectory
 from .uncertainty import perturb_model
@@ -200,6 +201,33 @@ def _bounds_dict(b: Bounds | dict[str, float]) -> dict[str, Any]:
     return b.to_dict() if isinstance(b, Bounds) else dict(b)
 
 
+BOUND_KEYS = ("m1", "m2", "b0", "b1", "b2")
+
+
+def _checked_bounds(bounds: Any) -> Any:
+    """A bounds dict must hold numbers for BOUND_KEYS; a bounds JSON must hold an object."""
+    doc = bounds
+    if isinstance(bounds, (str, os.PathLike)) and str(bounds) not in ("paper", "auto"):
+        try:
+            doc = json.loads(Path(bounds).read_text())
+        except (OSError, ValueError):
+            return bounds  # Bounds.load says what is wrong with the file
+        if not isinstance(doc, dict):
+            raise InvalidBoundError(f"{bounds}: a bounds JSON must be an object (written by "
+                                    f"`fixedtime-robot bounds`), got {json.dumps(doc)[:40]}")
+    if isinstance(bounds, dict):
+        missing = [k for k in BOUND_KEYS if k not in doc]
+        if missing:
+            raise InvalidBoundError(f"bounds lack {', '.join(missing)}; give "
+                                    f"{', '.join(BOUND_KEYS)} (and optionally c)")
+        bad = {k: doc[k] for k in (*BOUND_KEYS, "c") if k in doc and not (
+            isinstance(doc[k], (int, float)) and not isinstance(doc[k], bool)
+            and np.isfinite(doc[k]))}
+        if bad:
+            raise InvalidBoundError(f"bounds must be finite numbers, got {bad}")
+    return bounds
+
+
 def build_run(
     robot: str | os.PathLike[str] | Robot,
     scenario: str | None = None,
@@ -245,8 +273,12 @@ def build_run(
     Raises:
         UnknownNameError: unknown scenario or controller.
         InvalidArgumentError: a paper scenario on another robot, or bad values.
+        InvalidBoundError: a bounds dict or JSON without m1, m2, b0, b1, b2, or not numbers.
         FixedTimeRobotError: anything the loaders and constructors reject.
     """
+    if isinstance(robot, pin.Model) or isinstance(getattr(robot, "model", None), pin.Model):
+        robot = robot_from_model(robot, lock_joints=lock_joints, armature=armature)
+    bounds = _checked_bounds(bounds)
     name = robot.name if isinstance(robot, Robot) else str(robot)
     if scenario is None:
         scenario = default_scenario(name)

@@ -12,6 +12,7 @@ camera object's position property survives into the static HTML).
 from __future__ import annotations
 
 import os
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -20,7 +21,7 @@ import numpy as np
 import pinocchio as pin
 
 from .dynamics import Dynamics
-from .exceptions import InvalidArgumentError
+from .exceptions import CorruptResultError, InvalidArgumentError
 from .meshcat_local import recording_visualizer, serve_scene
 from .results import SimulationResult
 from .robots import load_robot
@@ -116,8 +117,13 @@ def load_scene(result: SimulationResult, *, meshes: str = "collision") -> Scene:
     if meshes not in ("collision", "visual", "shapes"):
         raise InvalidArgumentError(f"meshes must be collision, visual or shapes, got {meshes!r}")
     desc = result.meta.get("robot")
-    if not desc:
-        raise InvalidArgumentError("the result does not say which robot it ran on")
+    if not isinstance(desc, dict) or not isinstance(desc.get("name"), str) or \
+            (desc.get("source") == "path" and not isinstance(desc.get("urdf"), str)):
+        raise CorruptResultError("the result does not say which robot it ran on (its "
+                                 "result.json has no robot name and URDF)")
+    if desc.get("source") == "model":
+        raise InvalidArgumentError("the result ran on a pinocchio.Model without a URDF; "
+                                   "playback needs the robot's URDF")
     bundled = desc.get("source") != "path"  # by name: the loader knows its package dirs
     robot = load_robot(desc["name"] if bundled else desc["urdf"],
                        package_dirs=[] if bundled else desc.get("package_dirs", []),
@@ -126,8 +132,14 @@ def load_scene(result: SimulationResult, *, meshes: str = "collision") -> Scene:
     geom = pin.GeometryModel()
     if meshes != "shapes":
         kind = pin.GeometryType.VISUAL if meshes == "visual" else pin.GeometryType.COLLISION
-        full, geom = pin.buildModelsFromUrdf(str(robot.urdf_path), list(robot.package_dirs),
-                                              geometry_types=kind)
+        try:
+            full, geom = pin.buildModelsFromUrdf(str(robot.urdf_path), list(robot.package_dirs),
+                                                  geometry_types=kind)
+        except (ValueError, RuntimeError, OSError) as exc:
+            warnings.warn(f"cannot load the {meshes} meshes of {robot.name} "
+                          f"({' '.join(str(exc).split())[:120]}); drawing simple shapes "
+                          "instead (give --package-dir, or --meshes shapes)", stacklevel=2)
+            return Scene(model, shape_model(model), "shapes", result)
         if robot.locked_joints:
             ids = [full.getJointId(j) for j in robot.locked_joints]
             _, (geom,) = pin.buildReducedModel(full, [geom], ids, pin.neutral(full))
