@@ -12,13 +12,48 @@ Pinocchio's parallel calls (``rneaInParallel`` / ``abaInParallel`` on a ``ModelP
 
 from __future__ import annotations
 
+import functools
+from collections.abc import Callable
+from typing import Any, TypeVar
+
 import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
-__all__ = ["Dynamics"]
+from .exceptions import FixedTimeRobotError, InvalidArgumentError
+
+__all__ = ["Dynamics", "shape_errors"]
 
 Array = NDArray[np.float64]
+F = TypeVar("F", bound=Callable[..., Any])
+
+
+def shape_errors(what: str, count: int) -> Callable[[F], F]:
+    """Turn the numpy or Pinocchio error of a wrong-shaped call into InvalidArgumentError.
+
+    The check runs only once the call has failed, so the hot path pays nothing for it. The
+    first ``count`` array arguments after ``self`` (and any ``t``, skipped when ``what``
+    names a controller) must share one shape ``(n,)`` or ``(B, n)``.
+    """
+    def wrap(method: F) -> F:
+        @functools.wraps(method)
+        def checked(self: Any, *args: Any) -> Any:
+            try:
+                return method(self, *args)
+            except FixedTimeRobotError:
+                raise
+            except Exception as exc:
+                arrays = args[1:1 + count] if what.endswith("compute_torque") else args[:count]
+                shapes = [np.shape(a) for a in arrays]
+                n = self.n
+                if any(len(sh) not in (1, 2) or sh[-1] != n for sh in shapes) or \
+                        len(set(shapes)) > 1:
+                    raise InvalidArgumentError(
+                        f"{what}: expected arrays of one shape (n,) or (B, n) with n = {n}, got "
+                        f"shapes {shapes}") from exc
+                raise
+        return checked  # type: ignore[return-value]
+    return wrap
 
 
 class Dynamics:
@@ -34,6 +69,9 @@ class Dynamics:
     """
 
     def __init__(self, model: pin.Model, threads: int = 1) -> None:
+        if not isinstance(model, pin.Model):
+            raise InvalidArgumentError(f"Dynamics needs a pinocchio.Model, got "
+                                       f"{type(model).__name__}")
         self.model = pin.Model(model)
         self.data = self.model.createData()
         self.n = int(self.model.nv)
@@ -55,6 +93,7 @@ class Dynamics:
                 self._plain_v += list(range(jm.idx_v, jm.idx_v + jm.nv))
 
     # ------------------------------------------------------------------ coordinates
+    @shape_errors("Dynamics.configuration", 1)
     def configuration(self, q: Array) -> Array:
         """Pinocchio configuration from generalized coordinates.
 
@@ -96,6 +135,7 @@ class Dynamics:
         return out.T
 
     # ------------------------------------------------------------------ terms
+    @shape_errors("Dynamics.nle", 2)
     def nle(self, q: Array, v: Array) -> Array:
         r"""Nonlinear effects :math:`C(q, \dot q)\dot q + g(q)` [N m].
 
@@ -108,20 +148,24 @@ class Dynamics:
         """
         return self._rnea(q, v, np.zeros_like(v))
 
+    @shape_errors("Dynamics.gravity", 1)
     def gravity(self, q: Array) -> Array:
         """Gravity torque :math:`g(q)` [N m], shape of ``q``."""
         z = np.zeros_like(q)
         return self._rnea(q, z, z)
 
+    @shape_errors("Dynamics.inverse_dynamics", 3)
     def inverse_dynamics(self, q: Array, v: Array, a: Array) -> Array:
         r""":math:`M(q)\ddot q + C(q,\dot q)\dot q + g(q)` [N m] (RNEA), shape of ``v``."""
         return self._rnea(q, v, a)
 
+    @shape_errors("Dynamics.mass_times", 2)
     def mass_times(self, q: Array, x: Array) -> Array:
         """:math:`M(q) x` without forming :math:`M`, shape of ``x``."""
         z = np.zeros_like(x)
         return self._rnea(q, z, x) - self._rnea(q, z, z)
 
+    @shape_errors("Dynamics.mass_matrix", 1)
     def mass_matrix(self, q: Array) -> Array:
         """:math:`M(q)`, ``(n, n)`` or ``(B, n, n)``, symmetric, armature included."""
         if np.ndim(q) == 1:
@@ -134,10 +178,12 @@ class Dynamics:
         upper = np.triu(out)
         return upper + np.swapaxes(np.triu(out, 1), -1, -2)
 
+    @shape_errors("Dynamics.coriolis_matrix", 2)
     def coriolis_matrix(self, q: Array, v: Array) -> Array:
         r""":math:`C(q, \dot q)` with :math:`\dot M - 2C` skew-symmetric, ``(n, n)``."""
         return pin.computeCoriolisMatrix(self.model, self.data, self.configuration(q), v).copy()
 
+    @shape_errors("Dynamics.forward_dynamics", 3)
     def forward_dynamics(self, q: Array, v: Array, tau: Array) -> Array:
         r""":math:`\ddot q = M^{-1}(\tau - C\dot q - g)` (ABA), shape of ``v``."""
         if np.ndim(q) == 1:

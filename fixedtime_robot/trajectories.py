@@ -150,7 +150,11 @@ class Sinusoid(Trajectory):
 
     def __init__(self, home: ArrayLike, amplitude: ArrayLike, frequency: ArrayLike,
                  phase: ArrayLike = 0.0) -> None:
-        self.home = np.array(home, dtype=float).reshape(-1)
+        self.home = np.array(home, dtype=float)
+        if self.home.ndim > 1 or not np.all(np.isfinite(self.home)):
+            raise InvalidArgumentError(f"home must be a finite pose (n,), got shape "
+                                       f"{self.home.shape}")
+        self.home = self.home.reshape(-1)
         self.n = self.home.size
         try:
             self.amplitude = np.broadcast_to(np.asarray(amplitude, float), (self.n,)).copy()

@@ -14,7 +14,7 @@ from typing import Any, ClassVar
 import numpy as np
 from numpy.typing import NDArray
 
-from ..dynamics import Dynamics
+from ..dynamics import Dynamics, shape_errors
 from ..trajectories import Reference
 from ..validation import in_range, positive_diagonal
 
@@ -60,6 +60,13 @@ class Controller(ABC):
     """
 
     name: ClassVar[str] = "controller"
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        impl = cls.__dict__.get("compute_torque")
+        if impl is not None and not getattr(impl, "__isabstractmethod__", False):
+            # wrong shapes: InvalidArgumentError instead of numpy's or Pinocchio's error
+            cls.compute_torque = shape_errors(f"{cls.__name__}.compute_torque", 2)(impl)
 
     def __init__(self, nominal: Dynamics) -> None:
         self.nominal = nominal
