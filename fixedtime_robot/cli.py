@@ -71,9 +71,10 @@ def _floats(text: str, what: str) -> list[float]:
     return values
 
 
-def _one_line_warning(message: Warning | str, category: type[Warning], filename: str,
-                      lineno: int, line: str | None = None) -> str:
-    return f"{PROG}: warning: {message}\n"
+def _show_warning(message: Warning | str, category: type[Warning], filename: str,
+                  lineno: int, file: Any = None, line: str | None = None) -> None:
+    """Warnings on one line of stderr, without the source line."""
+    print(f"{PROG}: warning: {' '.join(str(message).split())}", file=sys.stderr)
 
 
 def _parse_value(text: str) -> Any:
@@ -519,8 +520,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     """
     parser = _build_parser()
     args = parser.parse_args(argv)
-    saved_format = warnings.formatwarning
-    warnings.formatwarning = _one_line_warning  # type: ignore[assignment]
+    with warnings.catch_warnings():  # restored on return: the caller's warning state is kept
+        warnings.showwarning = _show_warning
+        warnings.filterwarnings("default", category=UserWarning, module="fixedtime_robot")
+        return _run(args)
+
+
+def _run(args: argparse.Namespace) -> int:
     saved_term = _terminate_as_interrupt()
     try:
         return int(args.func(args))
@@ -540,7 +546,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
     finally:
-        warnings.formatwarning = saved_format  # type: ignore[assignment]
         if saved_term is not None:
             signal.signal(signal.SIGTERM, saved_term)
 

@@ -23,6 +23,7 @@ import pinocchio as pin
 from .dynamics import Dynamics
 from .exceptions import CorruptResultError, InvalidArgumentError
 from .meshcat_local import recording_visualizer, serve_scene
+from .outputs import atomic_write_text
 from .results import SimulationResult
 from .robots import load_robot
 
@@ -259,10 +260,7 @@ def write_html(result: SimulationResult, path: str | os.PathLike[str], *, fps: f
     vis, recorder = recording_visualizer()  # in memory: no server, no port
     animate(scene, vis, fps=fps, ghost=ghost)
     html = recorder.static_html()
-    p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    p.write_text(html)
-    return p
+    return atomic_write_text(path, html)
 
 
 def serve(result: SimulationResult, *, fps: float = 30.0, meshes: str = "collision",

@@ -1,0 +1,305 @@
+"""Bad input ends in one line and exit code 2, before any computation; results survive faults.
+
+Also: Ctrl-C keeps and saves what was computed (exit 130), suspicious but legal input warns in
+one line and runs, and the exit codes are documented in --help.
+"""
+
+from __future__ import annotations
+
+import errno
+import json
+import os
+import re
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from test_robots import urdf
+from test_server_binding import descendants
+
+import fixedtime_robot.campaign as campaign_mod
+import fixedtime_robot.scenarios as scenarios_mod
+from fixedtime_robot.cli import main
+from fixedtime_robot.exceptions import CorruptResultError, ResultNotFoundError
+from fixedtime_robot.results import SimulationResult
+from fixedtime_robot.scenarios import build_run
+
+CLI = [sys.executable, "-m", "fixedtime_robot.cli"]
+
+
+def run_main(argv):
+    try:
+        return main(argv)
+    except SystemExit as exc:
+        return exc.code
+
+
+def one_line_error(capsys) -> str:
+    err = capsys.readouterr().err.strip().splitlines()
+    errors = [ln for ln in err if ln.startswith("fixedtime-robot: error: ")]
+    assert len(errors) == 1 and len(err) == 1, err
+    return errors[0]
+
+
+@pytest.fixture(scope="module")
+def good(tmp_path_factory):
+    out = tmp_path_factory.mktemp("good")
+    build_run("su2020_2dof", "paper-B", duration=0.3).simulate().save(out)
+    return out
+
+
+@pytest.fixture
+def no_compute(monkeypatch):
+    """Fail the test if a command gets as far as building a run or a campaign."""
+    def boom(*a, **k):
+        raise AssertionError("computation started before the bad input was caught")
+    monkeypatch.setattr(scenarios_mod, "build_run", boom)
+    monkeypatch.setattr(campaign_mod, "run_campaign", boom)
+
+
+@pytest.mark.parametrize(("argv", "message"), [
+    (["simulate", "su2020_2dof", "--gain", "K0=abc"], r"--gain K0: expected a number.*'abc'"),
+    (["simulate", "su2020_2dof", "--gain", "K0=5 4"], r"--gain K0: expected a number.*'5 4'"),
+    (["simulate", "su2020_2dof", "--phi", "wide"], r"--gain phi: expected a number.*'wide'"),
+    (["simulate", "su2020_2dof", "--q0", "a,b"], r"--q0 expects a comma list of numbers"),
+    (["simulate", "su2020_2dof", "--q0", "nan,nan"], r"--q0 expects finite numbers"),
+    (["simulate", "su2020_2dof", "--max-error", "-1"], r"--max-error: expected a number > 0"),
+    (["simulate", "su2020_2dof", "--max-error", "nan"], r"--max-error: expected a number > 0"),
+    (["simulate", "su2020_2dof", "--duration", "inf"], r"--duration: expected a finite number"),
+    (["bounds", "su2020_2dof", "--gain", "foo=2"], r"unknown gain\(s\) \['foo'\]"),
+    (["bounds", "su2020_2dof", "--holdout", "-1"], r"--holdout: expected an integer >= 0"),
+    (["info", "su2020_2dof", "--samples", "0"], r"--samples: expected an integer >= 1"),
+    (["play", "x", "--fps", "0"], r"--fps: expected frames/s in \(0, 240\]"),
+    (["campaign", "su2020_2dof", "--error-scales", "nan,1"], r"--error-scales expects finite"),
+    (["campaign", "su2020_2dof", "--error-scales", "inf"], r"--error-scales expects finite"),
+    (["campaign", "su2020_2dof", "--hold", "-1"], r"--hold: expected a finite number >= 0"),
+    (["campaign", "su2020_2dof", "--workers", "-1"], r"--workers: expected an integer >= 1"),
+    (["campaign", "su2020_2dof", "--scheduler", "tcp://127.0.0.1:9"],
+     r"no Dask scheduler at tcp://127.0.0.1:9"),
+])
+def test_bad_values_are_one_line_errors_before_any_computation(argv, message, capsys,
+                                                               no_compute, tmp_path):
+    if argv[0] in ("simulate", "campaign"):
+        argv = [*argv, "--out", str(tmp_path / "o")]
+    assert run_main(argv) == 2
+    assert re.search(message, one_line_error(capsys))
+
+
+def test_campaign_scheduler_without_dask_says_how_to_install_it(monkeypatch, capsys, tmp_path,
+                                                               no_compute):
+    monkeypatch.setitem(sys.modules, "distributed", None)  # import distributed -> ImportError
+    assert main(["campaign", "su2020_2dof", "--scheduler", "tcp://127.0.0.1:8786",
+                 "--out", str(tmp_path / "c")]) == 2
+    assert "pip install 'fixedtime-robot[dask]'" in one_line_error(capsys)
+
+
+@pytest.mark.parametrize(("doc", "message"), [
+    ("[1, 2]", r"a bounds JSON must be an object .* got \[1, 2\]"),
+    ("null", r"a bounds JSON must be an object .* got null"),
+])
+def test_a_bounds_json_that_is_not_an_object_is_a_one_line_error(tmp_path, capsys, doc, message):
+    (tmp_path / "b.json").write_text(doc)
+    assert main(["simulate", "su2020_2dof", "--bounds", str(tmp_path / "b.json"), "--out",
+                 str(tmp_path / "o"), "--no-plot"]) == 2
+    assert re.search(message, one_line_error(capsys))
+
+
+def test_a_huge_duration_is_refused_before_allocating(tmp_path, capsys):
+    assert main(["simulate", "su2020_2dof", "--duration", "1e9", "--out", str(tmp_path)]) == 2
+    assert re.search(r"would record 1000000000001 samples x 2 joints .* GiB",
+                     one_line_error(capsys))
+
+
+def test_a_non_numeric_mass_in_a_urdf_is_a_one_line_error(tmp_path, capsys):
+    body = ('<link name="base"/><link name="l1"><inertial><mass value="heavy"/>'
+            '<inertia ixx="1" ixy="0" ixz="0" iyy="1" iyz="0" izz="1"/></inertial></link>'
+            '<joint name="j1" type="continuous"><parent link="base"/><child link="l1"/></joint>')
+    assert main(["info", str(urdf(tmp_path, body))]) == 2
+    assert "link 'l1' <mass>: value='heavy' must be 1 number" in one_line_error(capsys)
+
+
+# ----------------------------------------------------------------------------- output paths
+@pytest.mark.parametrize("command", [
+    ["simulate", "su2020_2dof", "--out"], ["compare", "su2020_2dof", "--out"],
+    ["reproduce", "--out"], ["campaign", "su2020_2dof", "--out"],
+])
+def test_an_out_that_is_a_regular_file_is_refused_before_computing(tmp_path, capsys, command,
+                                                                   no_compute, monkeypatch):
+    import fixedtime_robot.comparison as comparison
+    import fixedtime_robot.reproduction as reproduction
+    monkeypatch.setattr(comparison, "compare", scenarios_mod.build_run)  # the boom
+    monkeypatch.setattr(reproduction, "reproduce", scenarios_mod.build_run)
+    f = tmp_path / "file"
+    f.write_text("keep me")
+    assert main([*command, str(f)]) == 2
+    assert "is a regular file, not a directory" in one_line_error(capsys)
+    assert f.read_text() == "keep me"
+
+
+def test_an_out_under_a_regular_file_is_refused(tmp_path, capsys, no_compute):
+    (tmp_path / "file").write_text("x")
+    assert main(["simulate", "su2020_2dof", "--out", str(tmp_path / "file" / "sub")]) == 2
+    assert "is a regular file, not a directory" in one_line_error(capsys)
+
+
+def test_a_result_file_name_taken_by_a_directory_is_refused(tmp_path, capsys, no_compute):
+    (tmp_path / "result.json").mkdir()
+    assert main(["simulate", "su2020_2dof", "--out", str(tmp_path)]) == 2
+    assert "result.json is a directory" in one_line_error(capsys)
+
+
+@pytest.mark.parametrize("argv", [["bounds", "su2020_2dof", "--json"], ["play", "R", "--html"]])
+def test_a_file_option_that_names_a_directory_is_refused(tmp_path, capsys, argv, good):
+    argv = [str(good) if a == "R" else a for a in argv]
+    assert main([*argv, str(tmp_path)]) == 2
+    assert "is a directory, not a file" in one_line_error(capsys)
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root can write into a read-only directory")
+def test_a_read_only_out_directory_is_refused(tmp_path, capsys, no_compute):
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    ro.chmod(0o500)
+    try:
+        assert main(["simulate", "su2020_2dof", "--out", str(ro / "r")]) == 2
+        assert "cannot write in" in one_line_error(capsys)
+    finally:
+        ro.chmod(0o700)
+
+
+# ----------------------------------------------------------------------------- atomic results
+def test_a_full_disk_during_save_leaves_the_previous_result_whole(good, tmp_path, monkeypatch):
+    d = tmp_path / "r"
+    shutil.copytree(good, d)
+    before = {p.name: p.read_bytes() for p in d.iterdir()}
+    new = build_run("su2020_2dof", "paper-B", duration=0.2).simulate()
+
+    def full_disk(fh, **arrays):
+        fh.write(b"PK\x03\x04 half a zip")
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(np, "savez_compressed", full_disk)
+    with pytest.raises(OSError, match="No space left"):
+        new.save(d)
+    assert {p.name: p.read_bytes() for p in d.iterdir()} == before  # no temp file left either
+    assert SimulationResult.load(d).t.size == SimulationResult.load(good).t.size
+
+
+def test_a_json_from_another_save_is_refused_as_mismatched(good, tmp_path):
+    a, b = tmp_path / "a", tmp_path / "b"
+    shutil.copytree(good, a)
+    build_run("su2020_2dof", "paper-B", duration=0.2).simulate().save(b)
+    shutil.copy(b / "result.json", a / "result.json")
+    with pytest.raises(CorruptResultError, match="come from different saves"):
+        SimulationResult.load(a)
+
+
+def damage(d: Path, how: str) -> None:
+    npz = d / "result.npz"
+    raw = npz.read_bytes()
+    if how == "truncated":
+        npz.write_bytes(raw[: len(raw) // 2])
+    elif how == "crc":
+        mid = len(raw) // 2
+        npz.write_bytes(raw[:mid] + bytes([raw[mid] ^ 0xFF]) + raw[mid + 1:])
+    elif how == "list-json":
+        (d / "result.json").write_text("[1, 2, 3]")
+    elif how == "shape":
+        with np.load(npz) as z:
+            arrays = {k: z[k] for k in z.files}
+        arrays["q"] = arrays["q"][:, :1]
+        np.savez_compressed(npz, **arrays)
+
+
+@pytest.mark.parametrize("how", ["truncated", "crc", "list-json", "shape"])
+def test_play_on_a_damaged_result_is_a_one_line_error(good, tmp_path, capsys, how):
+    d = tmp_path / "r"
+    shutil.copytree(good, d)
+    damage(d, how)
+    with pytest.raises(ResultNotFoundError):  # CorruptResultError is one
+        SimulationResult.load(d)
+    assert main(["play", str(d), "--html", str(tmp_path / "p.html")]) == 2
+    assert "damaged result" in one_line_error(capsys)
+
+
+# ----------------------------------------------------------------------------- warnings
+def test_q0_outside_the_joint_limits_warns_in_one_line_and_runs(tmp_path, capsys):
+    assert main(["simulate", "su2020_2dof", "--q0", "4,1.5", "--duration", "0.05",
+                 "--no-plot", "--out", str(tmp_path)]) == 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and re.match(
+        r"fixedtime-robot: warning: q0 is outside the joint limits .* joint1: 4 not in", err[0])
+
+
+def test_velocities_past_the_urdf_limits_warn_once_and_run(tmp_path, capsys):
+    body = ('<link name="base"/><link name="l1"><inertial><origin xyz="0 0 0.1"/>'
+            '<mass value="1"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" '
+            'izz="0.01"/></inertial></link><joint name="j1" type="revolute"><parent '
+            'link="base"/><child link="l1"/><axis xyz="1 0 0"/><limit lower="-2" upper="2" '
+            'effort="50" velocity="0.01"/></joint>')
+    assert main(["simulate", str(urdf(tmp_path, body)), "--duration", "0.5", "--no-plot",
+                 "--out", str(tmp_path / "o")]) == 0
+    err = capsys.readouterr().err.strip().splitlines()
+    hits = [ln for ln in err if "past its URDF velocity limit 0.01" in ln]
+    assert len(hits) == 1 and hits[0].startswith("fixedtime-robot: warning: joint j1 moved")
+
+
+def test_help_documents_the_exit_codes(capsys):
+    with pytest.raises(SystemExit):
+        main(["--help"])
+    out = " ".join(capsys.readouterr().out.split())
+    for code in ("0 success", "1 the run diverged or left its error bound", "2 bad input",
+                 "130 interrupted"):
+        assert code in out
+
+
+# ----------------------------------------------------------------------------- Ctrl-C
+def wait_for(path: Path, timeout: float) -> None:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline and not path.exists():
+        time.sleep(0.05)
+
+
+def test_ctrl_c_during_simulate_saves_the_partial_result_and_exits_130(tmp_path):
+    out = tmp_path / "r"
+    proc = subprocess.Popen([*CLI, "simulate", "su2020_2dof", "--duration", "3000",
+                             "--no-plot", "--out", str(out)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    time.sleep(4.0)  # import, build, then well into the 3 000 000-step loop
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert "interrupted" in err and "saved the partial result" in err and "Traceback" not in err
+    res = SimulationResult.load(out)
+    assert res.status == "interrupted"
+    assert 0 < res.t[-1] < 3000 and np.all(np.isfinite(res.q))
+
+
+def test_ctrl_c_during_a_two_worker_campaign_returns_fast_and_saves_what_finished(tmp_path):
+    out = tmp_path / "c"
+    proc = subprocess.Popen([*CLI, "campaign", "su2020_2dof", "--controllers", "fixed-tsmc",
+                             "--error-scales", "0.1,1,10", "--samples", "60", "--chunk", "2",
+                             "--saturation", "off", "--duration", "4", "--workers", "2",
+                             "--no-progress", "--out", str(out)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(6.0)
+    tree = descendants(proc.pid)
+    assert len(tree) >= 3  # the parent and its two workers
+    proc.send_signal(signal.SIGINT)
+    sent = time.monotonic()
+    _, err = proc.communicate(timeout=30)
+    took = time.monotonic() - sent
+    assert proc.returncode == 130, err
+    assert took < 5.0, took
+    assert "Traceback" not in err and "interrupted: saved the" in err
+    md = (out / "campaign.md").read_text()
+    assert "**Interrupted**" in md
+    doc = json.loads((out / "campaign.json").read_text())
+    assert 0 < doc["tasks_done"] < doc["tasks_total"] == 90
+    time.sleep(0.5)
+    assert not [p for p in tree if Path(f"/proc/{p}").exists()]
