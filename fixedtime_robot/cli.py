@@ -56,6 +56,7 @@ NONNEG_INT = _number(int, lambda x: x >= 0, "an integer >= 0")
 POS_FLOAT = _number(float, lambda x: math.isfinite(x) and x > 0, "a finite number > 0")
 NONNEG_FLOAT = _number(float, lambda x: math.isfinite(x) and x >= 0, "a finite number >= 0")
 BOUND = _number(float, lambda x: x > 0 and not math.isnan(x), "a number > 0 (inf for none)")
+NAME = _number(str, lambda x: bool(x.strip()), "a name")
 FPS = _number(float, lambda x: math.isfinite(x) and 0 < x <= 240, "frames/s in (0, 240]")
 
 
@@ -324,7 +325,8 @@ def cmd_compare(args: argparse.Namespace) -> int:
                    bounds=args.bounds, dt=args.dt, substeps=args.substeps,
                    duration=args.duration, mass_scale=args.mass_scale,
                    uncertainty=args.mass_uncertainty, seed=args.seed,
-                   armature=_armature(args.armature), lock_joints=args.lock)
+                   armature=_armature(args.armature), lock_joints=args.lock,
+                   q0=None if args.q0 is None else _floats(args.q0, "--q0"))
     print(f"{cmp_.robot} / {cmp_.scenario}")
     print(cmp_.table())
     print("wrote " + ", ".join(str(p) for p in cmp_.files))
@@ -435,8 +437,8 @@ def _build_parser() -> argparse.ArgumentParser:
 
     def run_args(s: argparse.ArgumentParser) -> None:
         _robot_args(s)
-        s.add_argument("--scenario", help="paper-A..E, paper-X or generic (default: paper-A "
-                       "on su2020_2dof, generic elsewhere)")
+        s.add_argument("--scenario", type=NAME, help="paper-A..E, paper-X or generic "
+                       "(default: paper-A on su2020_2dof, generic elsewhere)")
         s.add_argument("--bounds", help="paper, auto (estimate by sampling) or a bounds JSON")
         s.add_argument("--gain", action="append", metavar="NAME=VALUE",
                        help="override a gain, e.g. K0=5,4 or phi=auto (repeatable)")
@@ -455,7 +457,8 @@ def _build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("simulate", help="run a scenario and save the result")
     run_args(s)
-    s.add_argument("--controller", help="fixed-tsmc (default), tsmc, ftsmc, computed-torque")
+    s.add_argument("--controller", type=NAME,
+                   help="fixed-tsmc (default), tsmc, ftsmc, computed-torque")
     s.add_argument("--out", help="result directory (default results/ROBOT-SCENARIO-CONTROLLER)")
     s.add_argument("--no-plot", action="store_true", help="skip the PNG")
     s.add_argument("--html", action="store_true", help="also write a meshcat playback HTML")
@@ -485,7 +488,8 @@ def _build_parser() -> argparse.ArgumentParser:
     s.add_argument("--error-scales", default="0.01,0.1,1,10,100",
                    help="||e(0)|| magnitudes [rad], comma list")
     s.add_argument("--samples", type=POS_INT, default=200, help="initial conditions per scale")
-    s.add_argument("--scenario", help="reference, gains and bounds (default per robot)")
+    s.add_argument("--scenario", type=NAME,
+                   help="reference, gains and bounds (default per robot)")
     s.add_argument("--saturation", choices=("both", "off", "on"), default="both",
                    help="off = no torque limits (Theorem 1's setting)")
     s.add_argument("--duration", type=POS_FLOAT, default=40.0, help="longest horizon [s]")

@@ -373,6 +373,11 @@ def _check_values(root: ET.Element, path: Path) -> None:
 def _check_tree(root: ET.Element, path: Path) -> None:
     """The joints must form a tree: Pinocchio's parser crashes the process on a loop."""
     parent_of: dict[str, tuple[str, str]] = {}
+    names = [j.get("name", "") for j in root.findall("joint")]
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if twice:
+        raise URDFParseError(f"{path.name}: joint '{twice[0]}' is defined more than once; "
+                             "joint names must be unique")
     for joint in root.findall("joint"):
         p_el, c_el = joint.find("parent"), joint.find("child")
         if p_el is None or c_el is None:
@@ -678,7 +683,7 @@ def robot_from_model(
     lock_joints: Sequence[str] | None = None,
     armature: float | Sequence[float] | None = None,
 ) -> Robot:
-    """A :class:`Robot` from a ``pinocchio.Model`` or ``RobotWrapper``, with the URDF loader's checks.
+    """A :class:`Robot` from a ``pinocchio.Model`` or ``RobotWrapper``, checked like a URDF.
 
     Args:
         model: a ``pinocchio.Model`` or anything with a ``.model`` (``RobotWrapper``). It is

@@ -1,0 +1,104 @@
+"""Fuzz worker: runs many cases in one interpreter, one JSON line in and one out per case.
+
+Started by tests/test_fuzz.py. A case is ``{"kind": "urdf", "text": ...}`` (load it with
+load_robot) or ``{"kind": "cli", "argv": [...]}`` (run the command line in-process). The reply
+says how it ended: ``error`` (a package error, with its message), ``model`` (loaded, with
+``valid`` and ``why``), ``exit`` (the CLI's code and stderr) or ``crash`` (another exception,
+with its traceback). A segfault or a hang ends the process; the test restarts it.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import os
+import signal
+import sys
+import tempfile
+import traceback
+
+import numpy as np
+
+
+def model_problems(model) -> str:
+    """Why a loaded model is not physical ("" if it is)."""
+    import pinocchio as pin
+
+    for j in range(1, model.njoints):
+        I = model.inertias[j]
+        if not (np.isfinite(I.mass) and I.mass >= 0):
+            return f"body {j}: mass {I.mass}"
+        if not np.all(np.isfinite(I.lever)):
+            return f"body {j}: centre of mass {I.lever}"
+        J = np.asarray(I.inertia)
+        if not np.all(np.isfinite(J)):
+            return f"body {j}: inertia {J.tolist()}"
+        lam = np.linalg.eigvalsh(J)
+        tol = 1e-8 * max(1.0, float(np.abs(lam).max()))
+        if lam[0] < -tol or lam[0] + lam[1] < lam[2] - tol:
+            return f"body {j}: principal moments {lam.tolist()}"
+    M = pin.crba(model, model.createData(), pin.neutral(model))
+    M = np.triu(M) + np.triu(M, 1).T
+    if not np.all(np.isfinite(M)):
+        return "M(q0) not finite"
+    lam = np.linalg.eigvalsh(M)
+    if lam[0] <= 0:
+        return f"M(q0) not positive definite: {lam.tolist()}"
+    return ""
+
+
+def run_urdf(text: str, tmp: str) -> dict:
+    from fixedtime_robot.exceptions import FixedTimeRobotError
+    from fixedtime_robot.robots import load_robot
+
+    path = os.path.join(tmp, "case.urdf")
+    with open(path, "w", encoding="utf-8", errors="surrogateescape") as fh:
+        fh.write(text)
+    try:
+        robot = load_robot(path)
+    except FixedTimeRobotError as exc:
+        return {"outcome": "error", "message": str(exc), "type": type(exc).__name__}
+    except Exception:  # noqa: BLE001 - a crash is what the fuzz test looks for
+        return {"outcome": "crash", "traceback": traceback.format_exc()}
+    why = model_problems(robot.model)
+    return {"outcome": "model", "valid": not why, "why": why, "n": robot.n}
+
+
+def run_cli(argv: list[str]) -> dict:
+    from fixedtime_robot.cli import main
+
+    out, err = io.StringIO(), io.StringIO()
+    try:
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            try:
+                code = main(argv)
+            except SystemExit as exc:
+                code = exc.code
+    except Exception:  # noqa: BLE001
+        return {"outcome": "crash", "traceback": traceback.format_exc(), "stderr": err.getvalue()}
+    return {"outcome": "exit", "code": code, "stderr": err.getvalue()}
+
+
+def main() -> None:
+    proto = os.fdopen(os.dup(1), "w", buffering=1)  # replies; fd 1 itself goes nowhere
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, 1)
+    import fixedtime_robot.cli  # noqa: F401 - warm up before the first case
+    import fixedtime_robot.robots  # noqa: F401
+
+    proto.write(json.dumps({"ready": True}) + "\n")
+    with tempfile.TemporaryDirectory() as tmp:
+        for line in sys.stdin:
+            case = json.loads(line)
+            if case["kind"] == "urdf":
+                reply = run_urdf(case["text"], tmp)
+            elif case["kind"] == "segfault":  # for the test of crash isolation itself
+                os.kill(os.getpid(), signal.SIGSEGV)
+            else:
+                reply = run_cli(case["argv"])
+            proto.write(json.dumps(reply) + "\n")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,355 @@
+"""Fuzzing: mutated URDFs and bad argument lists end in one line and exit 2, or a physical model.
+
+Hypothesis (derandomized, see conftest) mutates a valid arm's URDF (values, missing elements,
+structure, raw XML damage) and builds bad command lines. Every case must end in one of:
+
+- a one-line error: a package error for a URDF; exit code 2 and a single
+  ``fixedtime-robot: error:`` line, no traceback, for a command line;
+- a model whose every mass, centre of mass and inertia is finite and physical, with a positive
+  definite M(q).
+
+A crash (any other exception, or a dead interpreter such as a segfault) or a hang fails. The
+cases run in one worker subprocess (tests/fuzz_worker.py), restarted after a crash or a hang.
+"""
+
+from __future__ import annotations
+
+import json
+import selectors
+import subprocess
+import sys
+import tempfile
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+WORKER = Path(__file__).with_name("fuzz_worker.py")
+CASE_TIMEOUT = 30.0  # [s] a case slower than this is a hang
+
+
+class Worker:
+    """One interpreter that runs cases until it dies; restarted on demand."""
+
+    def __init__(self) -> None:
+        self.proc: subprocess.Popen | None = None
+        self.log = tempfile.TemporaryFile()
+        self.restarts = 0  # crashes and hangs: the next case starts a new worker
+        self.cases = 0
+
+    def _start(self) -> None:
+        self.proc = subprocess.Popen([sys.executable, str(WORKER)], stdin=subprocess.PIPE,
+                                     stdout=subprocess.PIPE, stderr=self.log, text=True,
+                                     bufsize=1)
+        assert json.loads(self._read(60.0) or "{}").get("ready"), "fuzz worker did not start"
+
+    def _read(self, timeout: float) -> str | None:
+        sel = selectors.DefaultSelector()
+        sel.register(self.proc.stdout, selectors.EVENT_READ)
+        ready = sel.select(timeout)
+        sel.close()
+        return self.proc.stdout.readline() if ready else None
+
+    def stop(self) -> None:
+        if self.proc is not None:
+            self.proc.kill()
+            self.proc.wait()
+            self.proc = None
+
+    def run(self, case: dict) -> dict:
+        if self.proc is not None and self.proc.poll() is not None:
+            self.proc = None
+        if self.proc is None:
+            self._start()
+        self.cases += 1
+        self.proc.stdin.write(json.dumps(case) + "\n")
+        self.proc.stdin.flush()
+        line = self._read(CASE_TIMEOUT)
+        if line is None:
+            self.stop()
+            self.restarts += 1
+            return {"outcome": "hang"}
+        if not line:
+            code = self.proc.wait()
+            self.proc = None
+            self.restarts += 1
+            return {"outcome": "crash", "traceback": f"worker died with exit code {code}"}
+        return json.loads(line)
+
+
+@pytest.fixture(scope="module")
+def worker():
+    w = Worker()
+    yield w
+    w.stop()
+
+
+# ----------------------------------------------------------------------------- URDFs
+BASE = """<?xml version="1.0"?>
+<robot name="fuzz">
+  <link name="base"/>
+  <link name="l1"><inertial><origin xyz="0 0 0.1" rpy="0 0 0"/><mass value="2"/>
+    <inertia ixx="0.02" ixy="0" ixz="0" iyy="0.02" iyz="0" izz="0.01"/></inertial></link>
+  <link name="l2"><inertial><origin xyz="0.1 0 0" rpy="0 0 0"/><mass value="1"/>
+    <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial></link>
+  <link name="l3"><inertial><origin xyz="0 0 0.05" rpy="0 0 0"/><mass value="0.5"/>
+    <inertia ixx="0.005" ixy="0" ixz="0" iyy="0.005" iyz="0" izz="0.002"/></inertial></link>
+  <link name="tool"><inertial><origin xyz="0 0 0.02" rpy="0 0 0"/><mass value="0.2"/>
+    <inertia ixx="0.001" ixy="0" ixz="0" iyy="0.001" iyz="0" izz="0.001"/></inertial></link>
+  <joint name="j1" type="revolute"><parent link="base"/><child link="l1"/>
+    <origin xyz="0 0 0.1" rpy="0 0 0"/><axis xyz="0 0 1"/>
+    <limit lower="-2" upper="2" effort="50" velocity="3"/></joint>
+  <joint name="j2" type="continuous"><parent link="l1"/><child link="l2"/>
+    <origin xyz="0 0 0.2" rpy="0 0 0"/><axis xyz="0 1 0"/>
+    <limit effort="30" velocity="3"/></joint>
+  <joint name="j3" type="prismatic"><parent link="l2"/><child link="l3"/>
+    <origin xyz="0.2 0 0" rpy="0 0 0"/><axis xyz="1 0 0"/>
+    <limit lower="0" upper="0.3" effort="100" velocity="1"/></joint>
+  <joint name="tool_joint" type="fixed"><parent link="l3"/><child link="tool"/>
+    <origin xyz="0 0 0.1" rpy="0 0 0"/></joint>
+</robot>
+"""
+LINKS = ["base", "l1", "l2", "l3", "tool"]
+JOINTS = ["j1", "j2", "j3", "tool_joint"]
+
+# (element path below a link or joint, attribute)
+VALUE_SITES = [
+    ("link", "inertial/mass", "value"), ("link", "inertial/origin", "xyz"),
+    ("link", "inertial/origin", "rpy"),
+    *[("link", "inertial/inertia", k) for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")],
+    ("joint", "origin", "xyz"), ("joint", "origin", "rpy"), ("joint", "axis", "xyz"),
+    *[("joint", "limit", k) for k in ("lower", "upper", "effort", "velocity")],
+]
+NUMBERS = ["nan", "-nan", "inf", "-inf", "-1", "0", "-0", "1e12", "1e-12", "1e309", "-1e12",
+           "heavy", "", " ", "1 2", "1 2 3 4", "0 0 0", "1,2,3", "0x10", "1e", "+5", "3.5"]
+value = st.one_of(st.sampled_from(NUMBERS),
+                  st.floats(allow_nan=True, allow_infinity=True).map(repr),
+                  st.lists(st.floats(-1e3, 1e3), min_size=3, max_size=3)
+                  .map(lambda v: " ".join(map(repr, v))))
+
+LINK_PARTS = ["whole", "inertial", "inertial/mass", "inertial/inertia", "inertial/origin"]
+JOINT_PARTS = ["whole", "origin", "axis", "limit", "parent", "child"]
+JOINT_TYPES = ["floating", "planar", "fixed", "bogus", "continuous", "prismatic", "revolute", ""]
+
+
+def find(root: ET.Element, kind: str, name: str) -> ET.Element | None:
+    return next((e for e in root.findall(kind) if e.get("name") == name), None)
+
+
+@st.composite
+def mutation(draw) -> tuple:
+    kind = draw(st.sampled_from(["value", "value", "value", "remove", "structure", "raw"]))
+    if kind == "value":
+        site = draw(st.sampled_from(VALUE_SITES))
+        owner = draw(st.sampled_from(LINKS[1:] if site[0] == "link" else JOINTS))
+        return ("value", site, owner, draw(value))
+    if kind == "remove":
+        owner = draw(st.sampled_from(LINKS + JOINTS))
+        return ("remove", owner, draw(st.sampled_from(
+            LINK_PARTS if owner in LINKS else JOINT_PARTS)))
+    if kind == "structure":
+        what = draw(st.sampled_from(["loop", "type", "mimic", "dup-link", "dup-joint",
+                                     "dangling", "second-root", "self", "root-tag"]))
+        return ("structure", what, draw(st.sampled_from(LINKS)), draw(st.sampled_from(JOINTS)),
+                draw(st.sampled_from(JOINT_TYPES)))
+    return ("raw", draw(st.integers(0, len(BASE))), draw(st.sampled_from(["cut", "junk"])))
+
+
+def apply(mutations: list[tuple]) -> str:
+    root = ET.fromstring(BASE.split("?>", 1)[1])
+    raw = None
+    for m in mutations:
+        if m[0] == "value":
+            (owner_kind, sub, attr), owner, v = m[1], m[2], m[3]
+            el = find(root, owner_kind, owner)
+            target = el.find(sub) if el is not None else None
+            if target is None and el is not None:
+                target = ET.SubElement(el, sub.split("/")[-1]) if "/" not in sub else None
+            if target is not None:
+                target.set(attr, v)
+        elif m[0] == "remove":
+            el = find(root, "link", m[1]) or find(root, "joint", m[1])
+            if el is None:
+                continue
+            if m[2] == "whole":
+                root.remove(el)
+                continue
+            parent_path, _, leaf = m[2].rpartition("/")
+            holder = el.find(parent_path) if parent_path else el
+            child = holder.find(leaf) if holder is not None else None
+            if child is not None:
+                holder.remove(child)
+        elif m[0] == "structure":
+            what, link, joint, jtype = m[1:]
+            j = find(root, "joint", joint)
+            if what == "loop":
+                ET.SubElement(root, "joint", name="loop", type="revolute").extend([
+                    ET.Element("parent", link="tool"), ET.Element("child", link=link),
+                    ET.Element("axis", xyz="1 0 0"),
+                    ET.Element("limit", lower="-1", upper="1", effort="1", velocity="1")])
+            elif what == "type" and j is not None:
+                j.set("type", jtype)
+            elif what == "mimic" and j is not None:
+                ET.SubElement(j, "mimic", joint="j1", multiplier="1")
+            elif what == "dup-link":
+                root.append(ET.fromstring(f'<link name="{link}"/>'))
+            elif what == "dup-joint" and j is not None:
+                root.append(ET.fromstring(ET.tostring(j)))
+            elif what == "dangling" and j is not None:
+                j.find("child").set("link", "nowhere") if j.find("child") is not None else None
+            elif what == "second-root":
+                root.append(ET.fromstring('<link name="orphan"><inertial><mass value="1"/>'
+                                          '<inertia ixx="1" ixy="0" ixz="0" iyy="1" iyz="0" '
+                                          'izz="1"/></inertial></link>'))
+            elif what == "self" and j is not None and j.find("child") is not None:
+                j.find("child").set("link", j.find("parent").get("link"))
+            elif what == "root-tag":
+                root.tag = "robots"
+        else:
+            raw = m
+    text = '<?xml version="1.0"?>\n' + ET.tostring(root, encoding="unicode")
+    if raw is not None:
+        pos = raw[1] % max(len(text), 1)
+        text = text[:pos] if raw[2] == "cut" else text[:pos] + "<<&junk>" + text[pos:]
+    return text
+
+
+def check_urdf_reply(reply: dict, text: str) -> None:
+    assert reply["outcome"] in ("error", "model"), (reply, text)
+    if reply["outcome"] == "error":
+        assert reply["message"].strip() and "\n" not in reply["message"].strip(), reply
+    else:
+        assert reply["valid"], (reply["why"], text)
+
+
+URDF_CASES = 520
+ARGV_CASES = 220
+
+
+@settings(max_examples=URDF_CASES, deadline=None,
+          suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+@given(st.lists(mutation(), min_size=1, max_size=3))
+def test_mutated_urdfs_end_in_a_one_line_error_or_a_physical_model(worker, mutations):
+    text = apply(mutations)
+    check_urdf_reply(worker.run({"kind": "urdf", "text": text}), text)
+
+
+def test_the_unmutated_fuzz_arm_loads_and_the_worker_survives_a_segfault(worker):
+    reply = worker.run({"kind": "urdf", "text": BASE})
+    assert reply == {"outcome": "model", "valid": True, "why": "", "n": 3}
+    before = worker.restarts
+    crash = worker.run({"kind": "segfault"})
+    assert crash["outcome"] == "crash" and "exit code -11" in crash["traceback"]
+    assert worker.run({"kind": "urdf", "text": BASE})["outcome"] == "model"
+    assert worker.restarts == before + 1
+
+
+# ----------------------------------------------------------------------------- command lines
+@pytest.fixture(scope="module")
+def fixtures(tmp_path_factory):
+    d = tmp_path_factory.mktemp("fuzzcli")
+    (d / "file").write_text("x")
+    (d / "list.json").write_text("[1]")
+    (d / "null.json").write_text("null")
+    (d / "bad.urdf").write_text("<robot name='x'><link></robot>")
+    (d / "res").mkdir()
+    return d
+
+
+RUN_BAD = [
+    ("--gain", ["K0=abc", "K0=nan", "K0=inf", "K0=-1", "K0=5 4", "alpha=2", "alpha=nan",
+                "beta=0", "k=-1", "K1=1e400", "phi=-1", "phi=wide", "delta=-1", "K0=1,,x",
+                "K0", "=5"]),
+    ("--q0", ["a,b", "nan,nan", "inf,0", "1", "1,2,3", "", ",", "1e400,0"]),
+    ("--dt", ["0", "-1", "nan", "inf", "x", ""]),
+    ("--substeps", ["0", "-1", "1.5", "x"]),
+    ("--duration", ["0", "-1", "nan", "inf", "1e9", "x"]),
+    ("--max-error", ["-1", "0", "nan", "-inf", "x"]),
+    ("--mass-scale", ["0", "-1", "nan", "inf"]),
+    ("--mass-uncertainty", ["1.5", "-0.1", "nan", "inf", "x"]),
+    ("--scenario", ["paper-Z", "x", ""]),
+    ("--bounds", ["/no/such.json", "@list.json", "@null.json", "@file"]),
+    ("--armature", ["x", "-1", "nan", "1,2,3", "inf"]),
+    ("--lock", ["nojoint", ""]),
+    ("--phi", ["wide", "-1", "nan", "inf"]),
+    ("--seed", ["x", "1.5"]),
+    ("--bogus", ["1"]),
+]
+BAD = {
+    "simulate": [*RUN_BAD, ("--controller", ["pid", "x", ""]), ("--out", ["@file"])],
+    "compare": [*RUN_BAD, ("--controllers", ["pid", "fixed-tsmc,x"]), ("--out", ["@file"])],
+    "bounds": [("--samples", ["0", "-1", "x"]), ("--holdout", ["-1", "x"]),
+               ("--margin", ["-1", "nan", "inf"]), ("--disturbance-bound", ["-1", "nan"]),
+               ("--gain", ["foo=2", "K0=abc", "n=3", "K0=5 4", "auto=1"]),
+               ("--json", ["@res"]), ("--mass-uncertainty", ["1.5", "nan"]),
+               ("--preconditioner", ["x"])],
+    "info": [("--samples", ["0", "-5", "x"]), ("--armature", ["x", "-1"]), ("--lock", ["no"])],
+    "play": [("--fps", ["0", "-1", "nan", "1000", "x"]), ("--seconds", ["0", "-1", "nan"]),
+             ("--meshes", ["x"]), ("--html", ["@res"])],
+    "campaign": [("--error-scales", ["nan", "inf", "-1", "0", "x", "", "1,,nan"]),
+                 ("--samples", ["0"]), ("--hold", ["-1", "nan"]), ("--workers", ["0", "-1"]),
+                 ("--chunk", ["0"]), ("--duration", ["0", "nan"]), ("--dt", ["0", "inf"]),
+                 ("--saturation", ["x"]), ("--scheduler", ["tcp://127.0.0.1:9", "nonsense"]),
+                 ("--controllers", ["pid", ""]), ("--out", ["@file"]), ("--scenario", ["x"])],
+}
+BASE_ARGS = {
+    "simulate": ["--duration", "0.01", "--no-plot"],
+    "compare": ["--duration", "0.01"],
+    "bounds": ["--samples", "64", "--holdout", "0"],
+    "info": ["--samples", "16"],
+    "play": [],
+    "campaign": ["--samples", "2", "--duration", "0.05", "--error-scales", "1",
+                 "--controllers", "fixed-tsmc", "--saturation", "off", "--workers", "1",
+                 "--no-progress"],
+}
+robot_names = st.one_of(st.sampled_from(["/no/such.urdf", "@bad.urdf", "@res", "@file"]),
+                        st.text(st.characters(blacklist_categories=("Cs",),
+                                              blacklist_characters="\x00/"), max_size=12)
+                        .map(lambda t: f"nobot-{t}"))
+
+
+@st.composite
+def bad_argv(draw, d: Path) -> list[str]:
+    cmd = draw(st.sampled_from(sorted(BAD)))
+    base = list(BASE_ARGS[cmd])
+    if cmd == "play":
+        head = [str(d / "nothing-here") if draw(st.booleans()) else str(d / "res")]
+    else:
+        head = ["su2020_2dof"]
+    if cmd not in ("play",) and draw(st.integers(0, 5)) == 0:
+        head = [draw(robot_names)]  # a bad robot, with otherwise good options
+        bad = []
+    else:
+        flag, values = draw(st.sampled_from(BAD[cmd]))
+        bad = [flag, draw(st.sampled_from(values))]
+        if flag in base:  # argparse keeps the last value: drop the good one
+            i = base.index(flag)
+            del base[i:i + 2]
+    if cmd in ("simulate", "compare", "campaign") and "--out" not in bad:
+        base += ["--out", str(d / "out")]
+    if cmd == "bounds" and "--json" not in bad:
+        base += ["--json", str(d / "b.json")]
+    if cmd == "play" and "--html" not in bad and head[0].endswith("res"):
+        bad = bad or ["--fps", "0"]
+    argv = [cmd, *head, *base, *bad]
+    return [str(d / a[1:]) if a.startswith("@") else a for a in argv]
+
+
+def check_cli_reply(reply: dict, argv: list[str]) -> None:
+    assert reply["outcome"] == "exit", (reply, argv)
+    err = reply["stderr"].strip().splitlines()
+    assert reply["code"] == 2, (reply, argv)
+    assert "Traceback" not in reply["stderr"], (reply, argv)
+    errors = [ln for ln in err if ln.startswith("fixedtime-robot: error: ")]
+    assert len(errors) == 1 and all(ln.startswith("fixedtime-robot: ") for ln in err), \
+        (reply, argv)
+
+
+@settings(max_examples=ARGV_CASES, deadline=None,
+          suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+@given(data=st.data())
+def test_bad_argument_lists_end_in_one_line_and_exit_code_2(worker, fixtures, data):
+    argv = data.draw(bad_argv(fixtures))
+    check_cli_reply(worker.run({"kind": "cli", "argv": argv}), argv)
