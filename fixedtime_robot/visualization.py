@@ -3,7 +3,8 @@
 The robot is drawn from its URDF's meshes (the collision meshes by default: the same shapes at a
 tenth of the size of Panda's DAE visuals) or, where links have no visual (the paper's arm), from
 simple shapes: a cylinder from each joint to the next and a sphere at each body's centre of mass.
-The desired motion is shown as a translucent ghost robot and the path of the last link.
+The desired motion is shown as a translucent ghost robot and the path of the tool frame
+(:func:`tool_frame`).
 The scene is shifted so that the robot's workspace is centred on the origin, where the camera
 looks, and the camera is set back to frame it (meshcat 0.3.2 has no camera-target helper; the
 camera object's position property survives into the static HTML).
@@ -27,7 +28,7 @@ from .outputs import atomic_write_text
 from .results import SimulationResult
 from .robots import load_robot
 
-__all__ = ["Scene", "load_scene", "animate", "write_html", "serve", "shape_model"]
+__all__ = ["Scene", "load_scene", "animate", "write_html", "serve", "shape_model", "tool_frame"]
 
 GHOST_COLOR = np.array([0.25, 0.6, 1.0, 0.35])
 PATH_COLOR = 0x2E86DE
@@ -149,6 +150,37 @@ def load_scene(result: SimulationResult, *, meshes: str = "collision") -> Scene:
     return Scene(model, geom, "meshes", result)
 
 
+def tool_frame(model: pin.Model) -> int:
+    """The tool frame: the deepest BODY or OP frame carried by the last joint.
+
+    That is the end of the kinematic chain (Panda's ``panda_hand_tcp``, UR5's ``tool0``, the
+    paper's arm's ``tool``), not the last link's centre of mass. Ties go to the frame farthest
+    from the joint, then to the later one.
+
+    Args:
+        model: the Pinocchio model.
+
+    Returns:
+        The frame index.
+    """
+    last = model.njoints - 1
+
+    def depth(i: int) -> int:
+        d, seen = 0, {i}
+        while model.frames[i].parentFrame not in seen:
+            i = model.frames[i].parentFrame
+            seen.add(i)
+            d += 1
+        return d
+
+    kinds = (pin.FrameType.BODY, pin.FrameType.OP_FRAME)
+    best = [(depth(i), float(np.linalg.norm(f.placement.translation)), i)
+            for i, f in enumerate(model.frames) if f.parentJoint == last and f.type in kinds]
+    if not best:  # a joint without bodies: its own frame
+        return next(i for i, f in enumerate(model.frames) if f.parentJoint == last)
+    return max(best)[2]
+
+
 def _frames(result: SimulationResult, fps: float) -> np.ndarray:
     t_end = float(result.t[-1])
     times = np.arange(0.0, t_end + 1e-9, 1.0 / fps)
@@ -177,13 +209,13 @@ def animate(scene: Scene, vis: Any, *, fps: float = 30.0, ghost: bool = True) ->
     idx = _frames(res, fps)
     # workspace: joint positions over the run, for centring and framing
     data = scene.model.createData()
+    tool = tool_frame(scene.model)
     pts = []
     for k in idx[:: max(1, len(idx) // 60)]:
         for qq in (res.q[k], res.q_des[k]):
-            pin.forwardKinematics(scene.model, data, dyn.configuration(qq))
+            pin.framesForwardKinematics(scene.model, data, dyn.configuration(qq))
             pts += [data.oMi[j].translation.copy() for j in range(scene.model.njoints)]
-            pts.append((data.oMi[-1] * pin.SE3(np.eye(3), scene.model.inertias[-1].lever))
-                       .translation.copy())
+            pts.append(data.oMf[tool].translation.copy())
     pts = np.array(pts)
     center = 0.5 * (pts.min(0) + pts.max(0))
     extent = float(np.linalg.norm(pts.max(0) - pts.min(0))) or 1.0
@@ -205,12 +237,11 @@ def animate(scene: Scene, vis: Any, *, fps: float = 30.0, ghost: bool = True) ->
         gviz.initViewer(viewer=vis)
         gviz.loadViewerModel(rootNodeName=f"{root}/desired", visual_color=GHOST_COLOR)
         gviz.displayCollisions(False)
-        # the desired end-effector path
+        # the desired path of the tool frame
         tip = []
         for k in range(0, res.t.size, max(1, res.t.size // 400)):
-            pin.forwardKinematics(scene.model, data, dyn.configuration(res.q_des[k]))
-            tip.append((data.oMi[-1] * pin.SE3(np.eye(3), scene.model.inertias[-1].lever))
-                       .translation)
+            pin.framesForwardKinematics(scene.model, data, dyn.configuration(res.q_des[k]))
+            tip.append(data.oMf[tool].translation.copy())
         vis[f"{root}/path"].set_object(
             mg.Line(mg.PointsGeometry(np.array(tip).T),
                     mg.LineBasicMaterial(color=PATH_COLOR, linewidth=2)))
@@ -237,7 +268,11 @@ def animate(scene: Scene, vis: Any, *, fps: float = 30.0, ghost: bool = True) ->
     viz.viewer = saved
     if gviz is not None:
         gviz.viewer = saved
+    # the scene's own (non-animated) placements: without them the ghost's bodies sit at the
+    # origin, e.g. Panda's link1 below its base, wherever the animation leaves them alone
     viz.display(dyn.configuration(res.q[0]))
+    if gviz is not None:
+        gviz.display(dyn.configuration(res.q_des[0]))
     vis.set_animation(anim, play=True, repetitions=1)
     return len(idx)
 

@@ -61,14 +61,11 @@ def paper_result(tmp_path_factory):
 def test_static_html_shows_the_robot_and_moves(paper_result, tmp_path):
     html = write_html(SimulationResult.load(paper_result), tmp_path / "play.html")
     empty = tmp_path / "empty.html"
-    import meshcat
+    from fixedtime_robot.meshcat_local import recording_visualizer
 
-    vis = meshcat.Visualizer()
-    try:  # the same empty stage as the playback: grid hidden
-        vis["/Grid"].set_property("visible", False)
-        empty.write_text(vis.static_html())
-    finally:
-        vis.window.server_proc.kill()
+    vis, rec = recording_visualizer()  # the same empty stage as the playback: grid hidden
+    vis["/Grid"].set_property("visible", False)
+    empty.write_text(rec.static_html())
     base = foreground(screenshot(empty, tmp_path / "empty.png", 1500))
     early = screenshot(html, tmp_path / "early.png", 300)
     late = screenshot(html, tmp_path / "late.png", 2500)
