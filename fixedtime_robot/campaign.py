@@ -37,7 +37,7 @@ import numpy as np
 from .batch import simulate_batch
 from .bounds import Bounds
 from .controllers.fixed_tsmc import FixedTSMC
-from .exceptions import InvalidArgumentError
+from .exceptions import InvalidArgumentError, UnknownNameError
 from .outputs import atomic_write, atomic_write_text
 from .scenarios import build_run, default_scenario
 
@@ -127,7 +127,8 @@ class CampaignResult:
         for c in self.cells:
             if (c.controller, c.scale, c.saturation) == (controller, scale, saturation):
                 return c
-        raise KeyError((controller, scale, saturation))
+        raise UnknownNameError(f"no cell for controller {controller!r} at scale {scale:g} with "
+                               f"saturation {'on' if saturation else 'off'}")
 
     def growth(self, controller: str, low: float, high: float, saturation: bool = False) -> float:
         """Relative growth of the maximum settling time from scale ``low`` to ``high``."""
