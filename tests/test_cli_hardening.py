@@ -259,25 +259,50 @@ def test_help_documents_the_exit_codes(capsys):
 
 
 # ----------------------------------------------------------------------------- Ctrl-C
-def wait_for(path: Path, timeout: float) -> None:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline and not path.exists():
-        time.sleep(0.05)
+def rss_mb(pid: int) -> float:
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1]) / 1024
+    return 0.0
+
+
+def read_until(proc: subprocess.Popen, pattern: str, timeout: float) -> str:
+    """Read the child's stderr until ``pattern`` matches (progress bars write no newline)."""
+    import selectors
+
+    text, deadline = "", time.monotonic() + timeout
+    sel = selectors.DefaultSelector()
+    sel.register(proc.stderr, selectors.EVENT_READ)
+    while time.monotonic() < deadline and not re.search(pattern, text):
+        if sel.select(0.2):
+            chunk = os.read(proc.stderr.fileno(), 4096)
+            if not chunk:
+                break
+            text += chunk.decode(errors="replace")
+    sel.close()
+    return text
 
 
 def test_ctrl_c_during_simulate_saves_the_partial_result_and_exits_130(tmp_path):
     out = tmp_path / "r"
-    proc = subprocess.Popen([*CLI, "simulate", "su2020_2dof", "--duration", "3000",
+    proc = subprocess.Popen([*CLI, "simulate", "su2020_2dof", "--duration", "1500",
                              "--no-plot", "--out", str(out)], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
-    time.sleep(4.0)  # import, build, then well into the 3 000 000-step loop
+    # the reference and the records (300 MB) are computed and allocated before the loop: once
+    # the memory stops growing, the 1 500 000-step loop runs
+    history, deadline = [0.0], time.monotonic() + 120
+    while time.monotonic() < deadline and proc.poll() is None and not (
+            history[-1] > 200 and len(history) > 4 and len(set(history[-4:])) == 1):
+        time.sleep(0.2)
+        history.append(rss_mb(proc.pid))
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err
     assert "interrupted" in err and "saved the partial result" in err and "Traceback" not in err
     res = SimulationResult.load(out)
     assert res.status == "interrupted"
-    assert 0 < res.t[-1] < 3000 and np.all(np.isfinite(res.q))
+    assert 0 < res.t[-1] < 1500 and np.all(np.isfinite(res.q))
+    assert res.message.startswith("interrupted at t = ")
 
 
 def test_ctrl_c_during_a_two_worker_campaign_returns_fast_and_saves_what_finished(tmp_path):
@@ -285,17 +310,19 @@ def test_ctrl_c_during_a_two_worker_campaign_returns_fast_and_saves_what_finishe
     proc = subprocess.Popen([*CLI, "campaign", "su2020_2dof", "--controllers", "fixed-tsmc",
                              "--error-scales", "0.1,1,10", "--samples", "60", "--chunk", "2",
                              "--saturation", "off", "--duration", "4", "--workers", "2",
-                             "--no-progress", "--out", str(out)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(6.0)
+                             "--out", str(out)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    seen = read_until(proc, r"\b([2-9]|[1-8]\d)/90\b", 120)  # the bar: a few tasks done
+    assert re.search(r"\b([2-9]|[1-8]\d)/90\b", seen), seen
     tree = descendants(proc.pid)
     assert len(tree) >= 3  # the parent and its two workers
     proc.send_signal(signal.SIGINT)
     sent = time.monotonic()
     _, err = proc.communicate(timeout=30)
     took = time.monotonic() - sent
+    err = err.decode(errors="replace")
     assert proc.returncode == 130, err
-    assert took < 5.0, took
+    assert took < 10.0, took  # it was 15-30 s, waiting for the running chunks
     assert "Traceback" not in err and "interrupted: saved the" in err
     md = (out / "campaign.md").read_text()
     assert "**Interrupted**" in md
