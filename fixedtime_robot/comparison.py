@@ -132,6 +132,8 @@ def compare(robot: str, controllers: Sequence[str], scenario: str | None = None,
         if isinstance(run.bounds, Bounds):
             bounds = run.bounds  # estimated once, shared by every law
         results[name] = run.simulate()
+        if results[name].status == "interrupted":  # Ctrl-C: stop here, not at the next law
+            raise KeyboardInterrupt
     sc = next(iter(results.values())).meta["scenario"]
     files: list[Path] = []
     if out is not None:

@@ -88,6 +88,8 @@ def run_all(runs: dict[str, tuple[str, tuple[str, ...]]] = RUNS,
             if progress:
                 progress(f"run {key} ({scenario}) {name}")
             out[key][name] = build_run("su2020_2dof", scenario, name).simulate()
+            if out[key][name].status == "interrupted":  # Ctrl-C: stop, not at the next run
+                raise KeyboardInterrupt
     return out
 
 
