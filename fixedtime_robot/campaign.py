@@ -23,8 +23,11 @@ from __future__ import annotations
 import concurrent.futures as cf
 import csv
 import dataclasses
+import io
 import json
 import os
+import signal
+import socket
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -33,7 +36,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from .batch import simulate_batch
-from .exceptions import InvalidArgumentError
+from .exceptions import InvalidArgumentError, UnknownNameError
+from .outputs import atomic_write, atomic_write_text
 from .realism import Realism, resolve_realism
 from .scenarios import build_run, default_controllers, default_scenario
 
@@ -44,7 +48,7 @@ if TYPE_CHECKING:
     from .results import SimulationResult
 
 __all__ = ["CampaignResult", "run_campaign", "initial_conditions", "Cell", "campaign_figure",
-           "plot_campaign"]
+           "plot_campaign", "check_scheduler"]
 
 
 @dataclass
@@ -117,6 +121,8 @@ class CampaignResult:
         gains: the gain overrides used.
         dt: control period [s].
         hold: the settled time that ended a batch [s].
+        tasks_done: tasks finished (all of them unless interrupted).
+        tasks_total: tasks planned.
     """
 
     robot: str
@@ -132,13 +138,21 @@ class CampaignResult:
     gains: dict[str, Any] | None = None
     dt: float = 1e-3
     hold: float = 2.0
+    tasks_done: int = 0
+    tasks_total: int = 0
+
+    @property
+    def interrupted(self) -> bool:
+        """True when Ctrl-C stopped the campaign: the cells hold the finished chunks only."""
+        return self.tasks_done < self.tasks_total
 
     def cell(self, controller: str, scale: float, saturation: bool) -> Cell:
         """The cell of one controller, scale and saturation setting."""
         for c in self.cells:
             if (c.controller, c.scale, c.saturation) == (controller, scale, saturation):
                 return c
-        raise KeyError((controller, scale, saturation))
+        raise UnknownNameError(f"no cell for controller {controller!r} at scale {scale:g} with "
+                               f"saturation {'on' if saturation else 'off'}")
 
     def growth(self, controller: str, low: float, high: float, saturation: bool = False) -> float:
         """Relative growth of the maximum settling time from scale ``low`` to ``high``."""
@@ -200,7 +214,10 @@ class CampaignResult:
         out = []
         for c in self.cells:
             T = self.T_by_controller.get(c.controller)
-            within = "-" if T is None else ("yes" if c.max <= T else "NO")
+            within = "-" if T is None else (
+                "yes" if c.max <= T else
+                # unsettled only, at a horizon shorter than T: nothing could be measured
+                "horizon < T" if self.duration < T and not c.n_diverged else "NO")
             if within != "-" and self.realism is not None:
                 within += " (outside Thm 1: realism)"
             out.append({
@@ -240,32 +257,87 @@ def _task(spec: dict[str, Any]) -> dict[str, Any]:
             "t_end": res.t_end}
 
 
+def check_scheduler(address: str, timeout: float = 3.0) -> None:
+    """Fail fast, in one line, when Dask is missing or nothing listens at ``address``.
+
+    Raises:
+        InvalidArgumentError: no ``distributed`` module, a malformed address, or a closed port.
+    """
+    try:
+        import distributed  # noqa: F401
+    except ImportError:
+        raise InvalidArgumentError(
+            "--scheduler needs Dask: pip install 'fixedtime-robot[dask]'") from None
+    rest = address.split("://", 1)[-1]
+    host, _, port = rest.rpartition(":")
+    if not host or not port.isdigit():
+        raise InvalidArgumentError(f"--scheduler expects tcp://HOST:PORT, got {address!r}")
+    try:
+        socket.create_connection((host.strip("[]"), int(port)), timeout=timeout).close()
+    except OSError as exc:
+        raise InvalidArgumentError(f"no Dask scheduler at {address}: {exc.strerror or exc}; "
+                                   "start one with `dask scheduler` or drop --scheduler") \
+            from None
+
+
+class _Interrupted(Exception):
+    """Ctrl-C during the tasks: carries the ones already finished."""
+
+    def __init__(self, done: list[dict[str, Any]]) -> None:
+        super().__init__("interrupted")
+        self.done = done
+
+
+def _ignore_sigint() -> None:  # workers: the parent handles Ctrl-C and stops them
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 def _executor_map(tasks: list[dict[str, Any]], workers: int, scheduler: str | None,
                   progress: Callable[[int, int], None] | None) -> list[dict[str, Any]]:
     done: list[dict[str, Any]] = []
+    try:
+        _run_tasks(tasks, workers, scheduler, progress, done)
+    except KeyboardInterrupt:
+        raise _Interrupted(done) from None
+    return done
+
+
+def _run_tasks(tasks: list[dict[str, Any]], workers: int, scheduler: str | None,
+               progress: Callable[[int, int], None] | None, done: list[dict[str, Any]]) -> None:
     if scheduler is not None:
+        check_scheduler(scheduler)
         from distributed import Client, as_completed
 
-        with Client(scheduler) as client:
+        with Client(scheduler, timeout=10) as client:
             futures = client.map(_task, tasks, pure=False)
             for fut in as_completed(futures):
                 done.append(fut.result())
                 if progress:
                     progress(len(done), len(tasks))
-        return done
+        return
     if workers <= 1:
         for t in tasks:
             done.append(_task(t))
             if progress:
                 progress(len(done), len(tasks))
-        return done
-    with cf.ProcessPoolExecutor(max_workers=workers) as pool:
+        return
+    pool = cf.ProcessPoolExecutor(max_workers=workers, initializer=_ignore_sigint)
+    try:
         futures = [pool.submit(_task, t) for t in tasks]
         for fut in cf.as_completed(futures):
             done.append(fut.result())
             if progress:
                 progress(len(done), len(tasks))
-    return done
+    except BaseException:
+        # Ctrl-C (or a failed task): do not wait for the running chunks; stop the workers
+        procs = list((getattr(pool, "_processes", None) or {}).values())
+        pool.shutdown(wait=False, cancel_futures=True)
+        for p in procs:
+            p.terminate()
+        for p in procs:
+            p.join(timeout=2)
+        raise
+    pool.shutdown(wait=True)
 
 
 def run_campaign(
@@ -327,8 +399,15 @@ def run_campaign(
         raise InvalidArgumentError("give at least one controller and one error scale")
     if samples < 1 or chunk < 1:
         raise InvalidArgumentError(f"samples and chunk must be >= 1, got {samples}, {chunk}")
-    if any(s <= 0 for s in error_scales):
-        raise InvalidArgumentError(f"error scales must be > 0, got {list(error_scales)}")
+    if not all(np.isfinite(s) and s > 0 for s in error_scales):
+        raise InvalidArgumentError(f"error scales must be finite and > 0, got "
+                                   f"{list(error_scales)}")
+    if not (np.isfinite(duration) and duration > 0):
+        raise InvalidArgumentError(f"duration must be a finite number > 0 s, got {duration}")
+    if not (np.isfinite(hold) and hold >= 0):
+        raise InvalidArgumentError(f"hold must be a finite number >= 0 s, got {hold}")
+    if workers is not None and workers < 1:
+        raise InvalidArgumentError(f"workers must be >= 1, got {workers}")
     scenario = scenario or default_scenario(name)
     sensing = resolve_realism(realism)
     probe = build_run(robot, scenario, controllers[0], gains=gains, dt=dt,
@@ -375,6 +454,8 @@ def run_campaign(
         callback = progress
     try:
         parts = _executor_map(tasks, workers or os.cpu_count() or 1, scheduler, callback)
+    except _Interrupted as stop:  # keep and write the chunks that finished
+        parts = stop.done
     finally:
         if bar is not None:
             bar.close()
@@ -386,8 +467,10 @@ def run_campaign(
     for c in controllers:
         for sat in saturation:
             for scale in error_scales:
-                chunks = [p for _, p in sorted(grouped[(c, float(scale), bool(sat))],
+                chunks = [p for _, p in sorted(grouped.get((c, float(scale), bool(sat)), []),
                                                key=lambda x: x[0])]
+                if not chunks:  # interrupted before any chunk of this cell finished
+                    continue
                 cells.append(Cell(c, bool(sat), float(scale),
                                   np.concatenate([p["settling"] for p in chunks]),
                                   np.concatenate([p["diverged"] for p in chunks]),
@@ -396,7 +479,7 @@ def run_campaign(
                             T_by_controller=T_by,
                             realism=None if sensing is None else sensing.describe(),
                             source=tasks[0]["robot"] if tasks else name, gains=gains, dt=dt,
-                            hold=hold)
+                            hold=hold, tasks_done=len(parts), tasks_total=len(tasks))
     if out is not None:
         result.files = write_campaign(result, Path(out))
     return result
@@ -423,23 +506,27 @@ def write_campaign(result: CampaignResult, out: Path) -> list[Path]:
         "(exact state, no delay), so 'max <= T' compares with T, it does not check the "
         "theorem. Settling is on the true error. Without saturation there is no torque range "
         "for the DAC, so its rounding is left out of those runs.\n\n")
-    md.write_text(f"# Campaign: {result.robot} / {result.scenario}\n\nsettling to ||e|| <= "
-                  f"{result.delta:g} within {result.duration:g} s; Theorem 1: T = {T}\n\n"
-                  f"{note}{head}\n{body}\n")
+    stopped = (f"\n\n**Interrupted**: {result.tasks_done} of {result.tasks_total} tasks "
+               "finished; the table holds those only." if result.interrupted else "")
+    atomic_write_text(md, f"# Campaign: {result.robot} / {result.scenario}\n\nsettling to "
+                      f"||e|| <= {result.delta:g} within {result.duration:g} s; Theorem 1: "
+                      f"T = {T}{stopped}\n\n{note}{head}\n{body}\n")
     csv_path = out / "campaign.csv"
-    with csv_path.open("w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=list(COLUMNS))
-        w.writeheader()
-        w.writerows(rows)
+    buf = io.StringIO(newline="")
+    w = csv.DictWriter(buf, fieldnames=list(COLUMNS))
+    w.writeheader()
+    w.writerows(rows)
+    atomic_write_text(csv_path, buf.getvalue())
     npz = out / "settling.npz"
-    np.savez_compressed(npz, **{f"{c.controller}|{c.scale:g}|{int(c.saturation)}": c.settling
-                                for c in result.cells})
-    (out / "campaign.json").write_text(json.dumps(
+    atomic_write(npz, lambda fh: np.savez_compressed(
+        fh, **{f"{c.controller}|{c.scale:g}|{int(c.saturation)}": c.settling
+               for c in result.cells}))
+    atomic_write_text(out / "campaign.json", json.dumps(
         {"robot": result.robot, "scenario": result.scenario, "delta": result.delta,
-         "duration": result.duration, "T": result.T, "realism": result.realism},
-        indent=2) + "\n")
-    return [md, csv_path, plot_campaign(result, out / "settling.png"), npz,
-            out / "campaign.json"]
+         "duration": result.duration, "T": result.T, "realism": result.realism,
+         "tasks_done": result.tasks_done, "tasks_total": result.tasks_total}, indent=2) + "\n")
+    plots = [plot_campaign(result, out / "settling.png")] if result.cells else []
+    return [md, csv_path, *plots, npz, out / "campaign.json"]
 
 
 def campaign_figure(result: CampaignResult) -> Figure:

@@ -196,6 +196,8 @@ def compare(robot: str, controllers: Sequence[str] | None = None, scenario: str 
         plant = run.robot
         bounds = run.bounds  # estimated once (for every law), shared by all
         results[name] = run.simulate()
+        if results[name].status == "interrupted":  # Ctrl-C: stop here, not at the next law
+            raise KeyboardInterrupt
     sc = next(iter(results.values())).meta["scenario"]
     files: list[Path] = []
     if out is not None:

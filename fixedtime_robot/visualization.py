@@ -4,7 +4,8 @@ The robot is drawn from its URDF's visual meshes with their colours (simplified 
 by :mod:`~fixedtime_robot.meshes`, so a 10 s Panda playback is about 11 MB), from its collision
 meshes, or, where links have no visual (the paper's arm), from simple shapes: a cylinder from
 each joint to the next and a sphere at each body's centre of mass.
-The desired motion is shown as a translucent ghost robot and the path of the last link.
+The desired motion is shown as a translucent ghost robot and the path of the tool frame
+(:func:`tool_frame`).
 The scene is shifted so that the robot's workspace is centred on the origin, where the camera
 looks, and the camera is set back to frame it (meshcat 0.3.2 has no camera-target helper; the
 camera object's position property survives into the static HTML).
@@ -12,10 +13,8 @@ camera object's position property survives into the static HTML).
 
 from __future__ import annotations
 
-import contextlib
-import io
 import os
-import time
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -24,13 +23,15 @@ import numpy as np
 import pinocchio as pin
 
 from .dynamics import Dynamics
-from .exceptions import InvalidArgumentError
+from .exceptions import CorruptResultError, InvalidArgumentError
+from .meshcat_local import recording_visualizer, serve_scene
 from .meshes import visual_geometry
+from .outputs import atomic_write_text
 from .results import SimulationResult
 from .robots import load_robot
 
 __all__ = ["Scene", "load_scene", "animate", "playback_html", "write_html", "serve",
-           "shape_model"]
+           "shape_model", "tool_frame"]
 
 GHOST_COLOR = np.array([0.25, 0.6, 1.0, 0.35])
 PATH_COLOR = 0x2E86DE
@@ -122,8 +123,13 @@ def load_scene(result: SimulationResult, *, meshes: str = "visual") -> Scene:
     if meshes not in ("collision", "visual", "shapes"):
         raise InvalidArgumentError(f"meshes must be collision, visual or shapes, got {meshes!r}")
     desc = result.meta.get("robot")
-    if not desc:
-        raise InvalidArgumentError("the result does not say which robot it ran on")
+    if not isinstance(desc, dict) or not isinstance(desc.get("name"), str) or \
+            (desc.get("source") == "path" and not isinstance(desc.get("urdf"), str)):
+        raise CorruptResultError("the result does not say which robot it ran on (its "
+                                 "result.json has no robot name and URDF)")
+    if desc.get("source") == "model":
+        raise InvalidArgumentError("the result ran on a pinocchio.Model without a URDF; "
+                                   "playback needs the robot's URDF")
     bundled = desc.get("source") != "path"  # by name: the loader knows its package dirs
     robot = load_robot(desc["name"] if bundled else desc["urdf"],
                        package_dirs=[] if bundled else desc.get("package_dirs", []),
@@ -134,14 +140,51 @@ def load_scene(result: SimulationResult, *, meshes: str = "visual") -> Scene:
         geom = visual_geometry(robot, model)
     elif meshes == "collision":
         kind = pin.GeometryType.COLLISION
-        full, geom = pin.buildModelsFromUrdf(str(robot.urdf_path), list(robot.package_dirs),
-                                              geometry_types=kind)
+        try:
+            full, geom = pin.buildModelsFromUrdf(str(robot.urdf_path), list(robot.package_dirs),
+                                                  geometry_types=kind)
+        except (ValueError, RuntimeError, OSError) as exc:
+            warnings.warn(f"cannot load the {meshes} meshes of {robot.name} "
+                          f"({' '.join(str(exc).split())[:120]}); drawing simple shapes "
+                          "instead (give --package-dir, or --meshes shapes)", stacklevel=2)
+            return Scene(model, shape_model(model), "shapes", result)
         if robot.locked_joints:
             ids = [full.getJointId(j) for j in robot.locked_joints]
             _, (geom,) = pin.buildReducedModel(full, [geom], ids, pin.neutral(full))
     if geom.ngeoms == 0:
         return Scene(model, shape_model(model), "shapes", result)
     return Scene(model, geom, "meshes", result)
+
+
+def tool_frame(model: pin.Model) -> int:
+    """The tool frame: the deepest BODY or OP frame carried by the last joint.
+
+    That is the end of the kinematic chain (Panda's ``panda_hand_tcp``, UR5's ``tool0``, the
+    paper's arm's ``tool``), not the last link's centre of mass. Ties go to the frame farthest
+    from the joint, then to the later one.
+
+    Args:
+        model: the Pinocchio model.
+
+    Returns:
+        The frame index.
+    """
+    last = model.njoints - 1
+
+    def depth(i: int) -> int:
+        d, seen = 0, {i}
+        while model.frames[i].parentFrame not in seen:
+            i = model.frames[i].parentFrame
+            seen.add(i)
+            d += 1
+        return d
+
+    kinds = (pin.FrameType.BODY, pin.FrameType.OP_FRAME)
+    best = [(depth(i), float(np.linalg.norm(f.placement.translation)), i)
+            for i, f in enumerate(model.frames) if f.parentJoint == last and f.type in kinds]
+    if not best:  # a joint without bodies: its own frame
+        return next(i for i, f in enumerate(model.frames) if f.parentJoint == last)
+    return max(best)[2]
 
 
 def _frames(result: SimulationResult, fps: float) -> np.ndarray:
@@ -172,13 +215,13 @@ def animate(scene: Scene, vis: Any, *, fps: float = 30.0, ghost: bool = True) ->
     idx = _frames(res, fps)
     # workspace: joint positions over the run, for centring and framing
     data = scene.model.createData()
+    tool = tool_frame(scene.model)
     pts = []
     for k in idx[:: max(1, len(idx) // 60)]:
         for qq in (res.q[k], res.q_des[k]):
-            pin.forwardKinematics(scene.model, data, dyn.configuration(qq))
+            pin.framesForwardKinematics(scene.model, data, dyn.configuration(qq))
             pts += [data.oMi[j].translation.copy() for j in range(scene.model.njoints)]
-            pts.append((data.oMi[-1] * pin.SE3(np.eye(3), scene.model.inertias[-1].lever))
-                       .translation.copy())
+            pts.append(data.oMf[tool].translation.copy())
     pts = np.array(pts)
     center = 0.5 * (pts.min(0) + pts.max(0))
     extent = float(np.linalg.norm(pts.max(0) - pts.min(0))) or 1.0
@@ -200,12 +243,11 @@ def animate(scene: Scene, vis: Any, *, fps: float = 30.0, ghost: bool = True) ->
         gviz.initViewer(viewer=vis)
         gviz.loadViewerModel(rootNodeName=f"{root}/desired", visual_color=GHOST_COLOR)
         gviz.displayCollisions(False)
-        # the desired end-effector path
+        # the desired path of the tool frame
         tip = []
         for k in range(0, res.t.size, max(1, res.t.size // 400)):
-            pin.forwardKinematics(scene.model, data, dyn.configuration(res.q_des[k]))
-            tip.append((data.oMi[-1] * pin.SE3(np.eye(3), scene.model.inertias[-1].lever))
-                       .translation)
+            pin.framesForwardKinematics(scene.model, data, dyn.configuration(res.q_des[k]))
+            tip.append(data.oMf[tool].translation.copy())
         vis[f"{root}/path"].set_object(
             mg.Line(mg.PointsGeometry(np.array(tip).T),
                     mg.LineBasicMaterial(color=PATH_COLOR, linewidth=2)))
@@ -232,20 +274,20 @@ def animate(scene: Scene, vis: Any, *, fps: float = 30.0, ghost: bool = True) ->
     viz.viewer = saved
     if gviz is not None:
         gviz.viewer = saved
+    # the scene's own (non-animated) placements: without them the ghost's bodies sit at the
+    # origin, e.g. Panda's link1 below its base, wherever the animation leaves them alone
     viz.display(dyn.configuration(res.q[0]))
+    if gviz is not None:
+        gviz.display(dyn.configuration(res.q_des[0]))
     vis.set_animation(anim, play=True, repetitions=1)
     return len(idx)
-
-
-def _visualizer() -> Any:
-    import meshcat
-
-    return meshcat.Visualizer()  # starts meshcat-server, bound to 127.0.0.1
 
 
 def playback_html(result: SimulationResult, *, fps: float = 30.0, meshes: str = "visual",
                   ghost: bool = True) -> str:
     """The self-contained HTML page of a playback (what :func:`write_html` writes).
+
+    The scene is recorded in memory: no server is started and no port is opened.
 
     Args:
         result: the run.
@@ -257,13 +299,9 @@ def playback_html(result: SimulationResult, *, fps: float = 30.0, meshes: str = 
         The page: meshcat's viewer, the scene and the animation, with no external resource.
     """
     scene = load_scene(result, meshes=meshes)
-    with contextlib.redirect_stdout(io.StringIO()):  # meshcat prints a URL nobody needs here
-        vis = _visualizer()
-    try:
-        animate(scene, vis, fps=fps, ghost=ghost)
-        return str(vis.static_html())
-    finally:
-        _close(vis)
+    vis, recorder = recording_visualizer()  # in memory: no server, no port
+    animate(scene, vis, fps=fps, ghost=ghost)
+    return str(recorder.static_html())
 
 
 def write_html(result: SimulationResult, path: str | os.PathLike[str], *, fps: float = 30.0,
@@ -281,15 +319,12 @@ def write_html(result: SimulationResult, path: str | os.PathLike[str], *, fps: f
         The path.
     """
     html = playback_html(result, fps=fps, meshes=meshes, ghost=ghost)
-    p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    p.write_text(html)
-    return p
+    return atomic_write_text(path, html)
 
 
 def serve(result: SimulationResult, *, fps: float = 30.0, meshes: str = "visual",
           seconds: float | None = None, ready: Any = None) -> str:
-    """Play a result live in a meshcat server on 127.0.0.1.
+    """Play a result live from this process, on 127.0.0.1 only (see :mod:`.meshcat_local`).
 
     Args:
         result: the run.
@@ -300,26 +335,11 @@ def serve(result: SimulationResult, *, fps: float = 30.0, meshes: str = "visual"
 
     Returns:
         The URL that was served.
+
+    Raises:
+        KeyboardInterrupt: on Ctrl-C, after the server has stopped.
     """
     scene = load_scene(result, meshes=meshes)
-    vis = _visualizer()
-    try:
-        animate(scene, vis, fps=fps)
-        url = vis.url()
-        if ready is not None:
-            ready(url)
-        deadline = None if seconds is None else time.monotonic() + seconds
-        while deadline is None or time.monotonic() < deadline:
-            time.sleep(0.2)
-    except KeyboardInterrupt:
-        pass
-    finally:
-        _close(vis)
-    return url
-
-
-def _close(vis: Any) -> None:
-    server = getattr(getattr(vis, "window", None), "server_proc", None)
-    if server is not None:
-        server.kill()
-        server.wait()
+    vis, recorder = recording_visualizer()
+    animate(scene, vis, fps=fps)
+    return serve_scene(recorder, seconds=seconds, ready=ready)

@@ -18,8 +18,12 @@ from __future__ import annotations
 from .container import Bounds, PassivityBounds
 from .estimate import PASSIVITY_LAWS, estimate_bounds, verify_bounds, with_passivity
 from .passivity import estimate_passivity, verify_passivity
-from .preconditioner import (InertiaSpread, choose_preconditioner, inertia_spread,
-                             sample_inverse_inertia)
+from .preconditioner import (
+                             InertiaSpread,
+                             choose_preconditioner,
+                             inertia_spread,
+                             sample_inverse_inertia,
+)
 
 __all__ = ["Bounds", "PassivityBounds", "estimate_bounds", "verify_bounds", "with_passivity",
            "estimate_passivity", "verify_passivity", "PASSIVITY_LAWS", "choose_preconditioner",

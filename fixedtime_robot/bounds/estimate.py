@@ -21,8 +21,15 @@ from .container import Bounds
 from .paper import PAPER_QUANTITIES, PaperEvaluator
 from .passivity import estimate_passivity, verify_passivity
 from .preconditioner import choose_preconditioner
-from .sampling import (Family, Sampler, body_models, evaluate_in_chunks, extremes, holdout,
-                       running_max)
+from .sampling import (
+    Family,
+    Sampler,
+    body_models,
+    evaluate_in_chunks,
+    extremes,
+    holdout,
+    running_max,
+)
 
 __all__ = ["estimate_bounds", "verify_bounds", "with_passivity", "PASSIVITY_LAWS"]
 

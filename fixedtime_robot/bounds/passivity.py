@@ -60,8 +60,16 @@ from ..dynamics import Dynamics
 from ..exceptions import InvalidArgumentError
 from ..robots import Robot
 from .container import PassivityBounds
-from .sampling import (Family, Sampler, body_models, evaluate_in_chunks, extremes, holdout,
-                       revolution_box, running_max)
+from .sampling import (
+    Family,
+    Sampler,
+    body_models,
+    evaluate_in_chunks,
+    extremes,
+    holdout,
+    revolution_box,
+    running_max,
+)
 
 __all__ = ["PassivityEvaluator", "estimate_passivity", "PASSIVITY_SIGNS"]
 

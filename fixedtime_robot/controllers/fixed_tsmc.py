@@ -41,8 +41,15 @@ from ..functions import sig, sliding_surface
 from ..theory import ConvergenceTime, convergence_time
 from ..trajectories import Reference
 from . import register_controller
-from .base import (Array, BoundaryLayer, Controller, LayerGainWarning, in_range,
-                   positive_diagonal, unit_direction)
+from .base import (
+    Array,
+    BoundaryLayer,
+    Controller,
+    LayerGainWarning,
+    in_range,
+    positive_diagonal,
+    unit_direction,
+)
 
 if TYPE_CHECKING:
     from ..bounds import Bounds
