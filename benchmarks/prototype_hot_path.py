@@ -288,6 +288,12 @@ def fixed_tsmc_batch(q, v, rq, rv, ra, nle, G, S, tau_cmd, tau, s_out, u_out):
 def empty(q, v, rq, rv, ra, nle, G, S, tau_cmd, tau, s_out):
     """The same arguments, no work: the call overhead."""
     return 0.0
+
+
+@njit(cache=True)
+def empty3(k, rec, ws):
+    """Three arguments (a step index, a record array, a workspace), no work."""
+    return 0.0
 '''
 
 
@@ -302,7 +308,8 @@ def load_numba_kernels(cache_dir: str) -> SimpleNamespace:
     import hot_path_kernels  # noqa: PLC0415
 
     return SimpleNamespace(**{k: getattr(hot_path_kernels, k) for k in
-                              ("fixed_tsmc", "rk4_stage", "fixed_tsmc_batch", "empty")})
+                              ("fixed_tsmc", "rk4_stage", "fixed_tsmc_batch", "empty",
+                                                "empty3")})
 
 
 class NumbaSingle(LeanSingle):
@@ -609,6 +616,16 @@ def main() -> None:
             return (time.perf_counter() - t0) / N * 1e6
 
         loops["numba: empty 11-argument call"] = overhead
+        rec3, ws3 = np.zeros((N, 5, 7)), np.zeros((8, 14))
+
+        def overhead3() -> float:
+            f = kernels.empty3
+            t0 = time.perf_counter()
+            for k in range(N):
+                f(k, rec3, ws3)
+            return (time.perf_counter() - t0) / N * 1e6
+
+        loops["numba: empty 3-argument call"] = overhead3
     med = interleave(loops, args.rounds)
     mj = med.get("MuJoCo RK4 + numpy PD", float("nan"))
     bare = med["bare Pinocchio 4 aba + rnea"]
