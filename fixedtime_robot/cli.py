@@ -61,6 +61,28 @@ def _armature(text: str | None) -> float | list[float] | None:
     return value
 
 
+def _realism_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--realism", metavar="PROFILE|FILE",
+                   help="sensing, delay, actuators and friction between plant and law: ideal "
+                   "(default), lab, industrial, or a JSON/TOML file (docs/realism.md)")
+    p.add_argument("--realism-set", action="append", metavar="NAME=VALUE",
+                   help="set one realism parameter, e.g. encoder_counts=40000 or delay=2 "
+                   "(repeatable; on top of --realism)")
+
+
+def _realism(args: argparse.Namespace) -> Any:
+    from .realism import resolve_realism
+
+    sets = {}
+    for item in args.realism_set or ():
+        if "=" not in item:
+            raise InvalidArgumentError(
+                f"--realism-set expects NAME=VALUE (e.g. delay=1), got {item!r}")
+        key, value = item.split("=", 1)
+        sets[key.strip()] = _parse_value(value)
+    return resolve_realism(args.realism, sets)
+
+
 def _robot_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("robot", help="bundled name (see `robots`) or path to a URDF")
     p.add_argument("--armature", metavar="J", help="rotor inertia [kg m^2]: one value or a "
@@ -91,7 +113,9 @@ def cmd_robots(args: argparse.Namespace) -> int:
             dof = str(r.n)
         except FixedTimeRobotError as exc:
             lim, dof = f"unavailable: {exc}", "?"
-        print(f"{entry.name:<28} {dof:>3}  {entry.source:<18} [{lim}]  {entry.description}")
+        locked = f" (locked: {', '.join(entry.lock_joints)})" if entry.lock_joints else ""
+        print(f"{entry.name:<28} {dof:>3}  {entry.source:<18} [{lim}]  {entry.description}"
+              f"{locked}")
     return 0
 
 
@@ -124,12 +148,34 @@ def cmd_info(args: argparse.Namespace) -> int:
           f"{1 / (1 - sp.c_diagonal):.4g}")
     D = np.array(sp.D)
     print(f"D = {np.round(D, 5).tolist()}")
+    _print_law_times(robot, args.samples, args.seed)
     return 0
+
+
+def _print_law_times(robot: Any, samples: int, seed: int) -> None:
+    """c of the paper's law beside Theorem 1's T of each law, on the default scenario."""
+    from .scenarios import build_run, default_scenario
+
+    scenario = default_scenario(robot.name)
+    laws = ("fixed-tsmc", "fixed-tsmc-passivity")
+    bounds = None
+    print(f"Theorem 1 on the default scenario ({scenario}, its gains and bounds, "
+          f"{samples} bound samples):")
+    for law in laws:
+        run = build_run(robot, scenario, law, bounds=bounds, bound_samples=samples, seed=seed,
+                        bound_laws=laws)
+        bounds = run.bounds
+        T = run.controller.convergence_time()
+        extra = (f"c = {run.controller.c:.6g} (1/(1-c) = {1 / (1 - run.controller.c):.4g}), "
+                 if law == "fixed-tsmc" else "")
+        print(f"  {law:<22} {extra}T = Ts + Te = {T.Ts:.4g} + {T.Te:.4g} = {T.T:.4g} s")
 
 
 def cmd_bounds(args: argparse.Namespace) -> int:
     """Estimate the bounds, print them with Theorem 1's T, and write JSON."""
     from .bounds import estimate_bounds
+    from .controllers import make_controller_from_bounds
+    from .dynamics import Dynamics
     from .theory import convergence_time
     from .uncertainty import perturb_model
 
@@ -141,20 +187,29 @@ def cmd_bounds(args: argparse.Namespace) -> int:
     D = "auto" if args.preconditioner == "diagonal" else None
     b = estimate_bounds(robot, nominal, uncertainty=args.mass_uncertainty, D=D,
                         disturbance_bound=args.disturbance_bound, samples=args.samples,
-                        seed=args.seed, margin=args.margin, holdout=args.holdout)
+                        seed=args.seed, margin=args.margin, holdout=args.holdout,
+                        laws=(args.law,))
     print(f"bounds for {robot.name} ({b.mode}"
           + (f", nominal = {args.mass_scale:g} x masses" if nominal is not None else
              f", masses within +-{args.mass_uncertainty:g}") + ")")
     print(b.table())
-    gains = dict(n=robot.n, k=1.0, r=1.2, K0=2.0, K1=2.0, K2=2.0, alpha=0.5, beta=1.2)
-    gains.update({k: v for k, v in _parse_gains(args.gain).items()})
-    T = convergence_time(m1=b.m1, m2=b.m2, D=b.D, **gains)
-    print(f"Theorem 1 (k={gains['k']:g}, r={gains['r']:g}, K0={gains['K0']}, K1={gains['K1']}, "
-          f"K2={gains['K2']}, alpha={gains['alpha']:g}, beta={gains['beta']:g}): "
+    if args.law == "fixed-tsmc":
+        gains = dict(n=robot.n, k=1.0, r=1.2, K0=2.0, K1=2.0, K2=2.0, alpha=0.5, beta=1.2)
+        gains.update({k: v for k, v in _parse_gains(args.gain).items()})
+        T = convergence_time(m1=b.m1, m2=b.m2, D=b.D, **gains)
+    else:
+        law = make_controller_from_bounds(args.law, Dynamics(robot.model), b,
+                                          **_parse_gains(args.gain))
+        T = law.convergence_time()
+        gains = {k: law.params[k] for k in ("kappa0", "k", "r", "K1", "K2", "alpha", "beta",
+                                            "mu1", "M_d", "nu")}
+    shown = ", ".join(f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}"
+                      for k, v in gains.items() if k != "n")
+    print(f"Theorem 1 for {args.law} ({shown}): "
           f"Ts = {T.Ts:.4g} s, Te = {T.Te:.4g} s, T = {T.T:.4g} s")
     out = Path(args.json or f"results/bounds-{robot.name}.json")
     doc = b.to_dict()
-    doc["theorem1"] = {"gains": gains, **T._asdict()}
+    doc["theorem1"] = {"law": args.law, "gains": gains, **T._asdict()}
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(doc, indent=2) + "\n")
     print(f"wrote {out}")
@@ -174,6 +229,12 @@ def _summary(result: Any) -> str:
     lines.append(f"peak |tau| = [{peak}] N m ([{ratio}] of the limits)")
     lines.append(f"chattering = {m.chattering:.4g} N m/s; saturated samples = "
                  f"{m.saturated_fraction:.2%} ({m.saturated_after} after {m.transient:g} s)")
+    if "realism" in result.meta:
+        from .realism import Realism
+
+        r = result.meta["realism"]
+        lines.append(f"realism {Realism.from_dict(r).describe()}; the law saw q_meas, v_meas, "
+                     "the metrics above are on the true error")
     diag = result.meta.get("diagnostics") or {}
     if "max_layer_gain" in diag:
         lines.append(f"boundary layer: max dt (u/phi) m2 = {diag['max_layer_gain']:.3g}"
@@ -190,10 +251,8 @@ def _summary(result: Any) -> str:
 
 
 def _theorem1(run: Any) -> dict[str, float] | None:
-    from .controllers.fixed_tsmc import FixedTSMC
-
     c = run.controller
-    return c.convergence_time()._asdict() if isinstance(c, FixedTSMC) else None
+    return c.convergence_time()._asdict() if hasattr(c, "convergence_time") else None
 
 
 def _build(args: argparse.Namespace, controller: str | None) -> Any:
@@ -207,6 +266,7 @@ def _build(args: argparse.Namespace, controller: str | None) -> Any:
         substeps=args.substeps, duration=args.duration, mass_scale=args.mass_scale,
         uncertainty=args.mass_uncertainty, seed=args.seed, armature=_armature(args.armature),
         lock_joints=args.lock, q0=None if args.q0 is None else _parse_value(args.q0),
+        realism=_realism(args),
     )
 
 
@@ -246,7 +306,8 @@ def cmd_compare(args: argparse.Namespace) -> int:
     """Several laws on one scenario: metrics table (md, csv) and overlaid figures."""
     from .comparison import compare
 
-    controllers = [c.strip() for c in args.controllers.split(",") if c.strip()]
+    controllers = None if args.controllers is None else [
+        c.strip() for c in args.controllers.split(",") if c.strip()]
     gains = _parse_gains(args.gain)
     if args.phi is not None:
         gains["phi"] = _parse_value(args.phi)
@@ -255,7 +316,8 @@ def cmd_compare(args: argparse.Namespace) -> int:
                    bounds=args.bounds, dt=args.dt, substeps=args.substeps,
                    duration=args.duration, mass_scale=args.mass_scale,
                    uncertainty=args.mass_uncertainty, seed=args.seed,
-                   armature=_armature(args.armature), lock_joints=args.lock)
+                   armature=_armature(args.armature), lock_joints=args.lock,
+                   realism=_realism(args))
     print(f"{cmp_.robot} / {cmp_.scenario}")
     print(cmp_.table())
     print("wrote " + ", ".join(str(p) for p in cmp_.files))
@@ -266,7 +328,8 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     """Runs A-E and X with the paper's figures and a report of its claims."""
     from .reproduction import reproduce
 
-    rep = reproduce(args.out, progress=lambda label: print(label, flush=True))
+    rep = reproduce(args.out, progress=lambda label: print(label, flush=True),
+                    realism=_realism(args))
     for c in rep.claims:
         print(f"[{'holds' if c.holds else 'FAILS'}] {c.text}: {c.measured}")
     print(f"wrote {len(rep.files)} files into {args.out} (report: {Path(args.out) / 'report.md'})")
@@ -303,12 +366,13 @@ def cmd_campaign(args: argparse.Namespace) -> int:
             raise InvalidArgumentError(f"expected a comma list of numbers, got {text!r}") from None
 
     res = run_campaign(
-        args.robot, controllers=[c.strip() for c in args.controllers.split(",") if c.strip()],
+        args.robot, controllers=None if args.controllers is None else [
+            c.strip() for c in args.controllers.split(",") if c.strip()],
         error_scales=floats(args.error_scales), samples=args.samples, scenario=args.scenario,
         saturation={"both": (False, True), "off": (False,), "on": (True,)}[args.saturation],
         duration=args.duration, hold=args.hold, dt=args.dt, chunk=args.chunk, seed=args.seed,
         workers=args.workers, scheduler=args.scheduler, gains=_parse_gains(args.gain),
-        out=args.out, progress=not args.no_progress)
+        out=args.out, progress=not args.no_progress, realism=_realism(args))
     print((Path(args.out) / "campaign.md").read_text())
     if res.T is not None:
         print(f"Theorem 1: T = {res.T:.4g} s")
@@ -352,8 +416,11 @@ def _build_parser() -> argparse.ArgumentParser:
     s.add_argument("--holdout", type=int, default=100_000, help="fresh samples to check")
     s.add_argument("--preconditioner", choices=("scalar", "diagonal"), default="scalar",
                    help="scalar M0 (the paper's) or an optimised diagonal D")
+    s.add_argument("--law", choices=("fixed-tsmc", "fixed-tsmc-passivity"), default="fixed-tsmc",
+                   help="whose bounds: the paper's law (and the baselines), or also the "
+                   "passivity form's beta_M, beta_C, beta_g, beta_d, mu1, mu2, M_bar, M_d, nu")
     s.add_argument("--gain", action="append", metavar="NAME=VALUE",
-                   help="gains for Theorem 1 (k, r, K0, K1, K2, alpha, beta)")
+                   help="gains for Theorem 1 (k, r, K0 or kappa0, K1, K2, alpha, beta)")
     s.add_argument("--json", metavar="OUT", help="where to write the JSON")
     s.set_defaults(func=cmd_bounds)
 
@@ -376,10 +443,12 @@ def _build_parser() -> argparse.ArgumentParser:
         s.add_argument("--q0", help="initial positions, comma list")
         s.add_argument("--max-error", type=float, default=1e3,
                        help="stop when ||e|| exceeds this [rad]")
+        _realism_args(s)
 
     s = sub.add_parser("simulate", help="run a scenario and save the result")
     run_args(s)
-    s.add_argument("--controller", help="fixed-tsmc (default), tsmc, ftsmc, computed-torque")
+    s.add_argument("--controller", help="fixed-tsmc-passivity (default on arms), fixed-tsmc "
+                   "(default on the paper's arm), tsmc, ftsmc, computed-torque")
     s.add_argument("--out", help="result directory (default results/ROBOT-SCENARIO-CONTROLLER)")
     s.add_argument("--no-plot", action="store_true", help="skip the PNG")
     s.add_argument("--html", action="store_true", help="also write a meshcat playback HTML")
@@ -387,8 +456,8 @@ def _build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("compare", help="several controllers on one scenario, same plant")
     run_args(s)
-    s.add_argument("--controllers", default="fixed-tsmc,tsmc,ftsmc",
-                   help="comma list of controllers")
+    s.add_argument("--controllers", help="comma list of controllers (default: both Fixed TSMC "
+                   "laws, tsmc, ftsmc)")
     s.add_argument("--out", help="output directory")
     s.set_defaults(func=cmd_compare)
 
@@ -405,7 +474,8 @@ def _build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("campaign", help="settling time against initial error (fixed time?)")
     s.add_argument("robot", help="bundled name or URDF path")
-    s.add_argument("--controllers", default="fixed-tsmc,tsmc,ftsmc")
+    s.add_argument("--controllers", help="comma list (default: the arm's default law, tsmc, "
+                   "ftsmc)")
     s.add_argument("--error-scales", default="0.01,0.1,1,10,100",
                    help="||e(0)|| magnitudes [rad], comma list")
     s.add_argument("--samples", type=int, default=200, help="initial conditions per scale")
@@ -424,10 +494,12 @@ def _build_parser() -> argparse.ArgumentParser:
     s.add_argument("--gain", action="append", metavar="NAME=VALUE")
     s.add_argument("--out", default="results/campaign", help="output directory")
     s.add_argument("--no-progress", action="store_true", help="no progress bar")
+    _realism_args(s)
     s.set_defaults(func=cmd_campaign)
 
     s = sub.add_parser("reproduce", help="the paper's runs A-E and X, figures and report")
     s.add_argument("--out", default="results/reproduction", help="output directory")
+    _realism_args(s)
     s.set_defaults(func=cmd_reproduce)
     return p
 

@@ -16,13 +16,13 @@ from typing import Any
 
 import numpy as np
 
-from .bounds import Bounds
 from .exceptions import InvalidArgumentError
 from .plotting import plot_comparison
 from .results import SimulationResult
-from .scenarios import build_run
+from .scenarios import build_run, default_controllers
 
-__all__ = ["Comparison", "compare", "metrics_rows", "markdown_table", "write_csv", "escape"]
+__all__ = ["Comparison", "compare", "metrics_rows", "markdown_table", "write_csv", "escape",
+           "realism_note"]
 
 COLUMNS = ("controller", "status", "t(1e-1) [s]", "t(1e-2) [s]", "t(1e-3) [s]", "RMS after",
            "max after", "final ‖e‖", "peak τ / limit", "chattering [N m/s]", "saturated")
@@ -57,6 +57,19 @@ def metrics_rows(results: Mapping[str, SimulationResult]) -> list[dict[str, str]
             "saturated": f"{m.saturated_fraction:.1%}",
         })
     return rows
+
+
+def realism_note(results: Mapping[str, SimulationResult]) -> str:
+    """A paragraph saying which realism the runs had (empty for the ideal simulator)."""
+    first = next(iter(results.values()), None)
+    if first is None or "realism" not in first.meta:
+        return ""
+    from .realism import Realism
+
+    r = first.meta["realism"]
+    text = Realism.from_dict(r).describe() if "rows" not in r else "one per trajectory"
+    return (f"Realism {text}. The controllers saw measured positions and estimated velocities "
+            "(result.npz: q_meas, v_meas); every metric is on the true error q - q_d.\n\n")
 
 
 def escape(cell: str) -> str:
@@ -103,13 +116,15 @@ class Comparison:
         return markdown_table(metrics_rows(self.results))
 
 
-def compare(robot: str, controllers: Sequence[str], scenario: str | None = None, *,
-            out: str | os.PathLike[str] | None = None, **overrides: Any) -> Comparison:
+def compare(robot: str, controllers: Sequence[str] | None = None, scenario: str | None = None,
+            *, out: str | os.PathLike[str] | None = None, **overrides: Any) -> Comparison:
     """Run several controllers on one scenario with shared plant, nominal model and bounds.
 
     Args:
         robot: robot name or URDF path.
-        controllers: registry names.
+        controllers: registry names; default
+            :func:`~fixedtime_robot.scenarios.default_controllers` (both Fixed TSMC laws and
+            the baselines).
         scenario: scenario name (default per robot).
         out: directory for results, tables and figures (None writes nothing).
         **overrides: :func:`~fixedtime_robot.scenarios.build_run` keywords (``dt``,
@@ -121,16 +136,19 @@ def compare(robot: str, controllers: Sequence[str], scenario: str | None = None,
     Raises:
         InvalidArgumentError: no controller given.
     """
+    if controllers is None:
+        controllers = default_controllers(Path(robot).stem if str(robot).endswith(".urdf")
+                                          else str(robot))
     if not controllers:
         raise InvalidArgumentError("give at least one controller, e.g. fixed-tsmc,tsmc")
     results: dict[str, SimulationResult] = {}
     bounds: Any = overrides.pop("bounds", None)
     plant = None
     for name in controllers:
-        run = build_run(plant or robot, scenario, name, bounds=bounds, **overrides)
+        run = build_run(plant or robot, scenario, name, bounds=bounds,
+                        bound_laws=controllers, **overrides)
         plant = run.robot
-        if isinstance(run.bounds, Bounds):
-            bounds = run.bounds  # estimated once, shared by every law
+        bounds = run.bounds  # estimated once (for every law), shared by all
         results[name] = run.simulate()
     sc = next(iter(results.values())).meta["scenario"]
     files: list[Path] = []
@@ -141,7 +159,8 @@ def compare(robot: str, controllers: Sequence[str], scenario: str | None = None,
             res.save(d / name)
         rows = metrics_rows(results)
         title = f"{plant.name if plant else robot} - {sc}"
-        (d / "metrics.md").write_text(f"# {title}\n\n{markdown_table(rows)}\n")
+        (d / "metrics.md").write_text(f"# {title}\n\n{realism_note(results)}"
+                                      f"{markdown_table(rows)}\n")
         files += [d / "metrics.md", write_csv(rows, d / "metrics.csv"),
                   plot_comparison(results, d / "errors.png", quantity="error", title=title),
                   plot_comparison(results, d / "torques.png", quantity="torque", title=title)]
