@@ -330,3 +330,24 @@ def test_ctrl_c_during_a_two_worker_campaign_returns_fast_and_saves_what_finishe
     assert 0 < doc["tasks_done"] < doc["tasks_total"] == 90
     time.sleep(0.5)
     assert not [p for p in tree if Path(f"/proc/{p}").exists()]
+
+
+# ----------------------------------------------------------------------------- reports
+def test_a_joint_without_a_torque_limit_is_reported_as_no_limit_not_0_percent():
+    from fixedtime_robot.cli import _summary
+
+    res = build_run("su2020_2dof", "paper-B", duration=0.2).simulate(tau_max=np.inf)
+    line = next(ln for ln in _summary(res).splitlines() if ln.startswith("peak |tau|"))
+    assert line.endswith("([no limit, no limit] of the limits)"), line
+
+
+def test_the_campaign_table_says_horizon_below_t_when_nothing_could_be_measured():
+    from fixedtime_robot.campaign import CampaignResult, Cell
+
+    unsettled = Cell("fixed-tsmc", False, 1.0, np.full(3, np.nan), np.zeros(3, bool))
+    diverged = Cell("fixed-tsmc", False, 10.0, np.full(3, np.nan), np.array([True, 0, 0]))
+    settled = Cell("fixed-tsmc", False, 0.1, np.array([0.5, 0.7, 0.6]), np.zeros(3, bool))
+    short = CampaignResult("r", "s", 0.01, 2.0, 5.0, [unsettled, diverged, settled])
+    assert [r["max <= T"] for r in short.rows()] == ["horizon < T", "NO", "yes"]
+    long = CampaignResult("r", "s", 0.01, 9.0, 5.0, [unsettled])
+    assert long.rows()[0]["max <= T"] == "NO"

@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pinocchio as pin
 import pytest
 import umsgpack
+from test_server_binding import descendants, listening, socket_inodes
 
 from fixedtime_robot.cli import main
 from fixedtime_robot.dynamics import Dynamics
@@ -71,7 +74,10 @@ def test_every_ghost_body_is_placed_at_the_desired_pose_not_left_at_the_origin(p
 def test_play_html_starts_no_server_and_does_not_advertise_one(tmp_path, capsys):
     res = build_run("su2020_2dof", "paper-B", duration=0.2).simulate()
     res.save(tmp_path / "r")
+    me = os.getpid()
+    procs, socks = descendants(me), listening(socket_inodes({me}))
     assert main(["play", str(tmp_path / "r"), "--html", str(tmp_path / "p.html")]) == 0
+    assert descendants(me) == procs and listening(socket_inodes({me})) == socks
     out = capsys.readouterr().out
     assert "You can open the visualizer" not in out and "127.0.0.1:7000" not in out
     assert "wrote" in out

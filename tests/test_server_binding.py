@@ -11,6 +11,7 @@ import signal
 import subprocess
 import sys
 import time
+import urllib.request
 from pathlib import Path
 
 import pytest
@@ -107,6 +108,8 @@ def test_play_listens_only_on_loopback_per_the_os_socket_table(result_dir):
         assert all(loopback(a) for a in addrs), addrs
         port = int(line.split("127.0.0.1:")[1].split("/")[0])
         assert f"127.0.0.1:{port}" in addrs
+        with urllib.request.urlopen(f"http://127.0.0.1:{port}/static/", timeout=10) as page:
+            assert page.status == 200 and b"meshcat" in page.read().lower()
     finally:
         proc.kill()
         proc.wait()
