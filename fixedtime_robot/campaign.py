@@ -40,6 +40,7 @@ from .controllers.fixed_tsmc import FixedTSMC
 from .exceptions import InvalidArgumentError, UnknownNameError
 from .outputs import atomic_write, atomic_write_text
 from .scenarios import build_run, default_scenario
+from .simulator import check_memory, check_timing
 
 __all__ = ["CampaignResult", "run_campaign", "initial_conditions", "Cell", "check_scheduler"]
 
@@ -324,6 +325,7 @@ def run_campaign(
     name = str(robot)
     scenario = scenario or default_scenario(name)
     probe = build_run(robot, scenario, controllers[0], gains=gains, dt=dt)
+    check_memory(check_timing(duration, dt, 1), probe.robot.n, 3, "each batch")
     bounds: Any = probe.bounds if isinstance(probe.bounds, Bounds) else "paper"
     delta = 0.01
     T = None
