@@ -211,8 +211,11 @@ class _Interrupted(Exception):
         self.done = done
 
 
-def _ignore_sigint() -> None:  # workers: the parent handles Ctrl-C and stops them
+def _worker_signals() -> None:
+    """Workers leave Ctrl-C to the parent, and die at once when it terminates them (a forked
+    worker would otherwise inherit the CLI's SIGTERM-as-Ctrl-C handler)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
 
 def _executor_map(tasks: list[dict[str, Any]], workers: int, scheduler: str | None,
@@ -244,13 +247,17 @@ def _run_tasks(tasks: list[dict[str, Any]], workers: int, scheduler: str | None,
             if progress:
                 progress(len(done), len(tasks))
         return
-    pool = cf.ProcessPoolExecutor(max_workers=workers, initializer=_ignore_sigint)
+    pool = cf.ProcessPoolExecutor(max_workers=workers, initializer=_worker_signals)
     try:
-        futures = [pool.submit(_task, t) for t in tasks]
-        for fut in cf.as_completed(futures):
-            done.append(fut.result())
-            if progress:
-                progress(len(done), len(tasks))
+        pending = {pool.submit(_task, t) for t in tasks}
+        while pending:
+            # wake up often: Ctrl-C may land on another thread, and the main thread only sees
+            # it once it runs again (as_completed would sleep until the next chunk is done)
+            finished, pending = cf.wait(pending, timeout=0.1, return_when=cf.FIRST_COMPLETED)
+            for fut in finished:
+                done.append(fut.result())
+                if progress:
+                    progress(len(done), len(tasks))
     except BaseException:
         # Ctrl-C (or a failed task): do not wait for the running chunks; stop the workers
         procs = list((getattr(pool, "_processes", None) or {}).values())
@@ -259,6 +266,8 @@ def _run_tasks(tasks: list[dict[str, Any]], workers: int, scheduler: str | None,
             p.terminate()
         for p in procs:
             p.join(timeout=2)
+            if p.is_alive():
+                p.kill()
         raise
     pool.shutdown(wait=True)
 
