@@ -282,9 +282,10 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     files = ("result.npz", "result.json", "result.png", "playback.html")
     if args.out:
         check_output_dir(args.out, "--out", files)
-    run = _build(args, args.controller)
+    run = _build(args, args.controller)  # may estimate bounds: the path was checked before
     out = Path(args.out or f"results/{run.robot.name}-{scenario}-{run.controller.name}")
-    check_output_dir(out, "--out", files)
+    if not args.out:
+        check_output_dir(out, "--out", files)
     t1 = _theorem1(run)
     if t1 is not None:
         run.meta["theorem1"] = t1
@@ -371,8 +372,6 @@ def cmd_campaign(args: argparse.Namespace) -> int:
     from .campaign import check_scheduler, run_campaign
 
     scales = _floats(args.error_scales, "--error-scales")
-    if any(x <= 0 for x in scales):
-        raise InvalidArgumentError(f"--error-scales must be > 0 [rad], got {args.error_scales!r}")
     check_output_dir(args.out, "--out")
     if args.scheduler is not None:
         check_scheduler(args.scheduler)
