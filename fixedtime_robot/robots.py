@@ -14,7 +14,8 @@ would otherwise surface later as a NaN or a wrong answer, and says so in one lin
   NaN or infinite mass, inertia or origin (urdfdom drops such an ``<inertial>`` and the link
   runs with mass 0), a zero-length axis, a lower limit above the upper one, a negative or zero
   effort limit (:class:`URDFParseError`). A ``<limit>`` whose values are all 0 is the common
-  "unspecified" convention and means no limit;
+  "unspecified" convention and means no limit; ``effort="0" velocity="0"`` beside real position
+  limits (what CAD exporters write) means no torque limit too, with a warning;
 - a floating base, no movable joint, an unlocked mimic joint (:class:`UnsupportedRobotError`);
 - negative mass, an inertia tensor that is not positive semi-definite or breaks the triangle
   inequality, a moving body with neither mass nor inertia (:class:`NonPhysicalInertiaError`).
@@ -35,6 +36,7 @@ import logging
 import os
 import sys
 import tempfile
+import warnings
 import xml.etree.ElementTree as ET
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -364,7 +366,10 @@ def _check_values(root: ET.Element, path: Path) -> None:
             if v[k] is not None and v[k] < 0:
                 raise URDFParseError(f"{path.name}: {where}: negative {k} limit {v[k]:g}; a "
                                      f"limit is a magnitude >= 0")
-        if v["effort"] == 0.0:
+        if v["effort"] == 0.0 and not v["velocity"]:  # CAD exporters' "unspecified" pair
+            warnings.warn(f"{path.name}: {where} has effort=\"0\" velocity=\"0\": read as no "
+                          "torque limit", stacklevel=3)
+        elif v["effort"] == 0.0:
             raise URDFParseError(f"{path.name}: {where}: effort=\"0\" is a zero torque limit, "
                                  "which cannot drive the joint; give the actuator's limit "
                                  "[N m] (or all-zero limits for none)")

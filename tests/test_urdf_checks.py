@@ -85,6 +85,13 @@ def test_limits_and_axes_that_would_be_misread_are_refused_naming_the_joint(tmp_
         load_robot(urdf(tmp_path, limited(limit, axis)))
 
 
+def test_a_cad_exporters_zero_effort_and_velocity_mean_no_torque_limit_with_a_warning(tmp_path):
+    body = limited('<limit lower="-1" upper="1" effort="0" velocity="0"/>')
+    with pytest.warns(UserWarning, match=r"joint 'j2' has effort=\"0\" velocity=\"0\""):
+        r = load_robot(urdf(tmp_path, body))
+    assert r.effort_limit[1] == float("inf") and r.position_limits[1][1] == 1.0
+
+
 def test_all_zero_limits_mean_no_limits(tmp_path):
     r = load_robot(urdf(tmp_path, limited('<limit lower="0" upper="0" effort="0" velocity="0"/>')))
     assert r.effort_limit[1] == float("inf")
