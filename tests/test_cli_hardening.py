@@ -351,3 +351,20 @@ def test_the_campaign_table_says_horizon_below_t_when_nothing_could_be_measured(
     assert [r["max <= T"] for r in short.rows()] == ["horizon < T", "NO", "yes"]
     long = CampaignResult("r", "s", 0.01, 9.0, 5.0, [unsettled])
     assert long.rows()[0]["max <= T"] == "NO"
+
+
+def test_play_with_missing_package_meshes_warns_once_and_draws_shapes(tmp_path, capsys):
+    body = ('<link name="base"/><link name="l1"><inertial><origin xyz="0 0 0.1"/>'
+            '<mass value="1"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" '
+            'izz="0.01"/></inertial><collision><geometry><mesh '
+            'filename="package://nowhere/meshes/l1.stl"/></geometry></collision></link>'
+            '<joint name="j1" type="revolute"><parent link="base"/><child link="l1"/>'
+            '<axis xyz="1 0 0"/><limit lower="-2" upper="2" effort="50" velocity="5"/></joint>')
+    fixed = dict(m1=0.1, m2=10.0, b0=1.0, b1=1.0, b2=1.0)
+    build_run(urdf(tmp_path, body), "generic", "computed-torque", bounds=fixed,
+              duration=0.1).simulate().save(tmp_path / "r")
+    assert main(["play", str(tmp_path / "r"), "--html", str(tmp_path / "p.html")]) == 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "cannot load the collision meshes" in err[0] and \
+        "drawing simple shapes instead" in err[0]
+    assert (tmp_path / "p.html").stat().st_size > 0.5e6
