@@ -38,6 +38,7 @@ class Worker:
         self.log = tempfile.TemporaryFile()
         self.restarts = 0  # crashes and hangs: the next case starts a new worker
         self.cases = 0
+        self.kinds: dict[str, int] = {}
 
     def _start(self) -> None:
         self.proc = subprocess.Popen([sys.executable, str(WORKER)], stdin=subprocess.PIPE,
@@ -64,6 +65,7 @@ class Worker:
         if self.proc is None:
             self._start()
         self.cases += 1
+        self.kinds[case["kind"]] = self.kinds.get(case["kind"], 0) + 1
         self.proc.stdin.write(json.dumps(case) + "\n")
         self.proc.stdin.flush()
         line = self._read(CASE_TIMEOUT)
@@ -353,3 +355,11 @@ def check_cli_reply(reply: dict, argv: list[str]) -> None:
 def test_bad_argument_lists_end_in_one_line_and_exit_code_2(worker, fixtures, data):
     argv = data.draw(bad_argv(fixtures))
     check_cli_reply(worker.run({"kind": "cli", "argv": argv}), argv)
+
+
+def test_the_fuzz_ran_at_least_500_urdfs_and_200_argument_lists(worker):
+    # runs last in this module (pytest keeps file order): counts what the worker received
+    if worker.kinds.get("urdf", 0) + worker.kinds.get("cli", 0) < 10:
+        pytest.skip("selected without the fuzz tests above")
+    assert worker.kinds.get("urdf", 0) >= 500 and worker.kinds.get("cli", 0) >= 200, \
+        worker.kinds
