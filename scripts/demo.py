@@ -25,7 +25,10 @@ def main() -> None:
     if args.meshcat:
         from fixedtime_robot.visualization import serve
 
-        serve(results["paper-B"], ready=lambda url: print(f"open {url}"))
+        try:
+            serve(results["paper-B"], ready=lambda url: print(f"open {url} (Ctrl-C to stop)"))
+        except KeyboardInterrupt:  # the way to stop it; the server is already closed
+            print("stopped")
 
 
 if __name__ == "__main__":
