@@ -31,7 +31,9 @@ templates_path = ["_templates"]
 
 autosummary_generate = True
 autosummary_imported_members = False
-autodoc_default_options = {"members": True, "show-inheritance": True}
+# Each name once, in the module that defines it: packages that re-export (fixedtime_robot,
+# fixedtime_robot.bounds) would otherwise document a second target for the same object.
+autodoc_default_options = {"members": True, "show-inheritance": True, "ignore-module-all": True}
 autodoc_member_order = "bysource"
 autodoc_typehints = "description"
 autodoc_typehints_description_target = "documented"

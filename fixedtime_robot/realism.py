@@ -79,7 +79,7 @@ PerJoint = float | tuple[float, ...]
 VELOCITY_ESTIMATORS = ("true", "difference", "levant")
 #: Levant's first-order gains (lambda_1, lambda_0) of Levant (2003).
 LEVANT_GAINS = (1.5, 1.1)
-#: Accuracy of the discretised differentiator, |z1 - v| <= a ((eps L)^(1/2) + L tau), eps the
+#: Accuracy of the discretised differentiator, ``|z1 - v| <= a ((eps L)^(1/2) + L tau)``, eps the
 #: bound of the position error, tau the step: the form of Levant (1998, 2003); a = 2 covers
 #: every case measured (ratios 1.0-1.45 for 2^10-2^16 counts, tau = 0.1 and 1 ms; the test
 #: ``test_levant_recovers_a_sinusoid_from_quantised_positions_within_its_accuracy``).

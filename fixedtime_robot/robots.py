@@ -733,8 +733,8 @@ def robot_from_model(
     m = pin.Model(m)
     label = name or str(m.name) or "model"
     lock = tuple(lock_joints or ())
-    _check_model_inertias(m, label)
     _check_structure(m, None, Path(label), lock)
+    _check_model_inertias(m, label)
     unknown = [j for j in lock if not m.existJointName(j)]
     if unknown:
         raise InvalidArgumentError(f"{label}: cannot lock {unknown}: no such joint; joints are "

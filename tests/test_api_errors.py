@@ -118,7 +118,7 @@ def test_build_run_takes_a_pinocchio_model_and_a_robot_wrapper():
 def free_flyer_model() -> pin.Model:
     m = pin.Model()
     j = m.addJoint(0, pin.JointModelFreeFlyer(), pin.SE3.Identity(), "root")
-    m.appendBodyToJoint(j, pin.Inertia.Random(), pin.SE3.Identity())
+    m.appendBodyToJoint(j, pin.Inertia.FromBox(1.0, 0.1, 0.2, 0.3), pin.SE3.Identity())
     return m
 
 

@@ -40,7 +40,8 @@ def test_the_api_docs_build_with_zero_warnings(built):
 def test_every_public_module_has_a_page_with_its_docstrings(built):
     _, out = built
     pages = out / "api" / "generated"
-    for mod in ("robots", "scenarios", "trajectories", "disturbances", "bounds", "plotting",
+    for mod in ("robots", "scenarios", "trajectories", "disturbances", "bounds.container",
+                "bounds.estimate", "plotting", "controllers.fixed_tsmc_passivity",
                 "notebook", "controllers.fixed_tsmc", "visualization"):
         page = (pages / f"fixedtime_robot.{mod}.html").read_text()
         assert "Parameters" in page or "Variables" in page, mod  # napoleon rendered Args:

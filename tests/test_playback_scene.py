@@ -67,7 +67,8 @@ def test_every_ghost_body_is_placed_at_the_desired_pose_not_left_at_the_origin(p
         got = transform(node(rec.bridge.tree, f"fixedtime/desired/visuals/{g.name}"))
         np.testing.assert_allclose(got[:3, 3], gd.oMg[scene.visual.getGeometryId(g.name)]
                                    .translation, atol=1e-9, err_msg=g.name)
-    link1 = transform(node(rec.bridge.tree, "fixedtime/desired/visuals/panda_link1_0"))
+    first = next(g.name for g in scene.visual.geometryObjects if g.name.startswith("panda_link1_"))
+    link1 = transform(node(rec.bridge.tree, f"fixedtime/desired/visuals/{first}"))
     assert link1[2, 3] == pytest.approx(0.333, abs=1e-3)  # was 0: below the base
 
 
