@@ -347,9 +347,11 @@ def test_the_campaign_table_says_horizon_below_t_when_nothing_could_be_measured(
     unsettled = Cell("fixed-tsmc", False, 1.0, np.full(3, np.nan), np.zeros(3, bool))
     diverged = Cell("fixed-tsmc", False, 10.0, np.full(3, np.nan), np.array([True, 0, 0]))
     settled = Cell("fixed-tsmc", False, 0.1, np.array([0.5, 0.7, 0.6]), np.zeros(3, bool))
-    short = CampaignResult("r", "s", 0.01, 2.0, 5.0, [unsettled, diverged, settled])
+    T = {"fixed-tsmc": 5.0}
+    short = CampaignResult("r", "s", 0.01, 2.0, 5.0, [unsettled, diverged, settled],
+                           T_by_controller=T)
     assert [r["max <= T"] for r in short.rows()] == ["horizon < T", "NO", "yes"]
-    long = CampaignResult("r", "s", 0.01, 9.0, 5.0, [unsettled])
+    long = CampaignResult("r", "s", 0.01, 9.0, 5.0, [unsettled], T_by_controller=T)
     assert long.rows()[0]["max <= T"] == "NO"
 
 
@@ -363,7 +365,8 @@ def test_play_with_missing_package_meshes_warns_once_and_draws_shapes(tmp_path, 
     fixed = dict(m1=0.1, m2=10.0, b0=1.0, b1=1.0, b2=1.0)
     build_run(urdf(tmp_path, body), "generic", "computed-torque", bounds=fixed,
               duration=0.1).simulate().save(tmp_path / "r")
-    assert main(["play", str(tmp_path / "r"), "--html", str(tmp_path / "p.html")]) == 0
+    assert main(["play", str(tmp_path / "r"), "--html", str(tmp_path / "p.html"),
+                 "--meshes", "collision"]) == 0
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "cannot load the collision meshes" in err[0] and \
         "drawing simple shapes instead" in err[0]
