@@ -444,7 +444,6 @@ class RealismState:
         if self.B > 1 and not batched:
             raise InvalidArgumentError("realism: one Realism per trajectory needs a batch")
         self.batched = batched
-        r0 = rows[0]
         P = {name: _stack(rows, name, n) for name in _PER_JOINT}
         # position quantum per joint: 0 where exact
         prismatic = np.zeros(n, bool)
@@ -489,7 +488,6 @@ class RealismState:
         self.payload_frame = _uniform(rows, "payload_frame")
         seeds = [r.seed for r in rows]
         self.rng = np.random.default_rng(seeds[0] if len(set(seeds)) == 1 else seeds)
-        self.model = model
         self.substeps = int(substeps)
         if self.friction and model is not None:
             self._check_friction(model, q0)
@@ -497,7 +495,7 @@ class RealismState:
             raise InvalidArgumentError("realism: a payload needs the plant's model")
         self._rows: Any = slice(None)
         self._init_memories(q0, v0)
-        self.name = r0.name
+        self.name = rows[0].name
 
     # ------------------------------------------------------------------ setup
     def _init_memories(self, q0: ArrayLike | None, v0: ArrayLike | None) -> None:

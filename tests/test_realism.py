@@ -396,3 +396,12 @@ def test_phi_auto_under_realism_widens_its_floor_to_the_sensing_noise_and_slows_
     assert lab.meta["realism_layer"] == {"phi_min": c.phi_min, "kappa": c.kappa}
     fixed = build_run("su2020_2dof", "paper-X", "fixed-tsmc", realism="lab").controller
     assert fixed.phi == 0.005 and fixed.kappa == 0.8  # a fixed layer is left alone
+
+
+def test_reproduce_runs_take_the_same_realism_for_every_law():
+    from fixedtime_robot.reproduction import run_all
+
+    runs = run_all({"X": ("paper-X", ("tsmc",))}, realism="lab")
+    for res in runs["X"].values():
+        assert res.meta["realism"] == PROFILES["lab"].to_dict()
+        assert not np.array_equal(res.q_meas, res.q)
