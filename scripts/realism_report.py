@@ -106,6 +106,12 @@ def panda_rows(progress: Any) -> tuple[dict[str, Any], list[str]]:
             # the same law built without the sensing-aware layer, under the same realism
             plain = build_run("panda", "generic", law).simulate(realism=ind)
             out[(law, "industrial, layer not adapted")] = (plain, None)
+            c = run.controller  # the bounds raised by the friction: |B v| <= B (1 + v^2) / 2
+            w = 1.0 / np.sqrt(c.D)
+            raised = {"b0": c.b0 + float(np.linalg.norm(w * (ind.coulomb + ind.viscous / 2))),
+                      "b2": c.b2 + float(np.linalg.norm(w * ind.viscous / 2))}
+            out[(law, "industrial, b0 and b2 raised by the friction")] = (build_run(
+                "panda", "generic", law, realism=realism, gains=raised).simulate(), None)
             no_fric = dataclasses.replace(ind, viscous=0.0, coulomb=0.0)
             out[(law, "industrial without friction")] = (
                 build_run("panda", "generic", law, realism=no_fric).simulate(), None)
@@ -228,6 +234,10 @@ def main(argv: list[str] | None = None) -> int:
 
     progress("panda under industrial")
     panda, panda_notes = panda_rows(progress)
+    adapted = panda.get(("fixed-tsmc", "industrial"))
+    plain = panda.get(("fixed-tsmc", "industrial, layer not adapted"))
+    chat_ratio = (plain[0].metrics.chattering / adapted[0].metrics.chattering
+                  if adapted and plain else float("nan"))
 
     # ---- numbers used in the prose
     ok = {law: p for law, p in choice.items() if p is not None}
@@ -431,14 +441,14 @@ def main(argv: list[str] | None = None) -> int:
         "Under `industrial` the sensing is nearly harmless (20-bit encoders: Δ = 6e-6 rad); two "
         "things matter. (1) The one-sample delay: the auto layer's κ = 0.8 assumes an "
         "undelayed loop; with one sample of delay the layer loop s_{k+1} = s_k − g s_{k−1} is "
-        "only stable for g < 1, and at 0.8 it rings: the 'layer not adapted' row, with 50x the "
-        "chattering and saturated samples. With the delay-aware κ (below) the chattering falls "
+        "only stable for g < 1, and at 0.8 it rings: the 'layer not adapted' row, with "
+        f"{chat_ratio:.0f}x the chattering and saturated samples. With the delay-aware κ (below) the chattering falls "
         "back to the ideal level, at the price of a thicker layer and so a larger error on the "
         "joint that friction drags. (2) Unmodelled "
         "Coulomb friction on the light wrist: the worst joint is the last one, whose inertia is "
         "a few 1e-3 kg m²; the auto layer turns the switching term into the linear gain "
         "κ D_i/(m2 dt) on s_i, independent of the bounds b0, b2, so raising b0 by the friction "
-        "level does not help (measured: no change). Friction has to be compensated (identified "
+        "level does not help (the 'raised' row). Friction has to be compensated (identified "
         "and added to the feedforward) or met with a thinner layer on that joint.",
         "",
         "## Sensitivity sweeps",
