@@ -748,20 +748,23 @@ def delayed_kappa(kappa: float, delay: int) -> float:
 
 
 def sensing_layer(controller: Any, realism: Realism | None, eta: float = 1.0) -> dict[str, float]:
-    r"""Make a Fixed TSMC's ``phi="auto"`` account for the sensing: noise floor and delay.
+    r"""Make a sliding-mode law's ``phi="auto"`` account for the sensing: noise floor and delay.
 
     **Noise.** Inside the layer (60) the switching term is the linear gain
     :math:`(u/\varphi) D` on the *measured* :math:`s`; its sensing error :math:`\delta s` then
     enters the torque as :math:`(u/\varphi) D\,\delta s`, whose size relative to the switching
     gain :math:`u` is :math:`\|\delta s\|_D / \varphi`. Keeping that ratio below :math:`\eta`
     needs :math:`\varphi \ge \|\delta s\|_D / \eta` (:func:`sliding_noise_bound`), so the
-    floor becomes :math:`\varphi_{\min} = \max(\varphi_{\min}, \|\delta s\|_D/\eta)`.
+    floor becomes :math:`\varphi_{\min} = \max(\varphi_{\min}, \|\delta s\|_D/\eta)`. A law
+    without a diagonal ``D`` (the passivity form, whose layer is in the :math:`\hat M` norm)
+    is weighted by :math:`\operatorname{diag}\hat M` at the neutral pose.
 
     **Delay.** With the command applied ``d`` samples late, the layer's loop is stable only for
     a smaller gain; :math:`\kappa` becomes :func:`delayed_kappa` of it.
 
     The auto layer is then :math:`\varphi = \max(\varphi_{\min}, u\,m_2\,dt/\kappa)` with
-    both. Other laws, and a fixed ``phi``, are left alone.
+    both. Laws on the surface (20) with ``phi="auto"`` are changed (their ``layer`` object when
+    they have one); other laws, and a fixed ``phi``, are left alone.
 
     Args:
         controller: the law (changed in place: called once by
@@ -772,19 +775,28 @@ def sensing_layer(controller: Any, realism: Realism | None, eta: float = 1.0) ->
     Returns:
         What was changed (``phi_min``, ``kappa``), empty when nothing was.
     """
-    from .controllers.fixed_tsmc import FixedTSMC
-
-    if realism is None or not isinstance(controller, FixedTSMC) or controller.phi != "auto":
+    layer = getattr(controller, "layer", None)
+    target = layer if hasattr(layer, "phi_min") else controller
+    surface = all(hasattr(controller, a) for a in ("K1", "alpha", "delta", "dt", "n"))
+    if realism is None or not surface or getattr(target, "phi", None) != "auto":
         return {}
     if not eta > 0:
         raise InvalidArgumentError(f"eta must be > 0, got {eta}")
+    D = getattr(controller, "D", None)
+    if D is None and hasattr(controller, "nominal"):
+        D = np.diagonal(controller.nominal.mass_matrix(np.zeros(controller.n))).copy()
     changed: dict[str, float] = {}
     floor = sliding_noise_bound(realism, controller.dt, K1=controller.K1,
-                                alpha=controller.alpha, delta=controller.delta,
-                                D=controller.D, n=controller.n) / eta
-    if floor > controller.phi_min:
-        controller.phi_min = changed["phi_min"] = floor
+                                alpha=controller.alpha, delta=controller.delta, D=D,
+                                n=controller.n) / eta
+    if floor > target.phi_min:
+        changed["phi_min"] = floor
     if realism.delay > 0:
-        controller.kappa = changed["kappa"] = delayed_kappa(controller.kappa, realism.delay)
-    controller._params.update(changed)
+        changed["kappa"] = delayed_kappa(target.kappa, realism.delay)
+    for obj in {id(controller): controller, id(target): target}.values():
+        for key, value in changed.items():
+            if hasattr(obj, key):
+                setattr(obj, key, value)
+    if hasattr(controller, "_params"):
+        controller._params.update(changed)
     return changed
