@@ -2,9 +2,9 @@
 
 ``result.npz`` holds ``t`` ``(N,)`` and ``q, v, q_des, v_des, a_des, tau, tau_cmd, e, s``
 (each ``(N, n)``), ``tau_max`` ``(n,)``, and what the controller saw, ``q_meas, v_meas``
-``(N, n)`` (the true ``q, v`` without a realism layer; older files without them load so).
-``result.json`` holds the status, the robot, the
-controller and its gains, the bounds, the scenario, dt, the metrics and the package versions.
+``(N, n)`` (the true ``q, v`` without a realism layer; older files without them load with
+``q_meas = q``, ``v_meas = v``). ``result.json`` holds the status, the robot, the controller
+and its gains, the bounds, the scenario, dt, the metrics and the package versions.
 """
 
 from __future__ import annotations

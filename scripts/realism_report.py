@@ -158,6 +158,25 @@ def sweeps_section(path: Path) -> str:
     return "\n".join(lines)
 
 
+def other_law_lines(panda: dict[Any, Any]) -> list[str]:
+    """A sentence per fixed-time law other than the paper's, against it, under industrial."""
+    ref = panda.get(("fixed-tsmc", "industrial"))
+    out = []
+    for (law, label), (res, _) in panda.items():
+        if law in ("fixed-tsmc", "computed-torque") or label != "industrial" or ref is None:
+            continue
+        ideal = panda.get((law, "ideal"))
+        m, r = res.metrics, ref[0].metrics
+        out += ["", f"`{law}` under `industrial`: RMS {fmt(m.rms_after)} rad, "
+                f"{r.rms_after / m.rms_after:.0f}x below the paper's law there"
+                + (f" ({m.rms_after / ideal[0].metrics.rms_after:.0f}x its own ideal RMS)"
+                   if ideal else "")
+                + f"; chattering {m.chattering:.3g} N m/s"
+                + (f" against {ideal[0].metrics.chattering:.3g} ideal" if ideal else "")
+                + "; its worst joint is the same friction-dragged one."]
+    return out
+
+
 def margin_range(winners: dict[float, dict[str, Any]]) -> str:
     """The Fixed TSMC's RMS margin over the best other law, at the budgets where it wins."""
     m = []
@@ -450,6 +469,7 @@ def main(argv: list[str] | None = None) -> int:
         "κ D_i/(m2 dt) on s_i, independent of the bounds b0, b2, so raising b0 by the friction "
         "level does not help (the 'raised' row). Friction has to be compensated (identified "
         "and added to the feedforward) or met with a thinner layer on that joint.",
+        *other_law_lines(panda),
         "",
         "## Sensitivity sweeps",
         "",
