@@ -158,6 +158,11 @@ def sweeps_section(path: Path) -> str:
     return "\n".join(lines)
 
 
+def worst(res: Any) -> int:
+    """The joint with the largest |e_i| after the transient."""
+    return int(np.argmax(np.abs(res.e[res.t >= res.metrics.transient]).max(axis=0)))
+
+
 def other_law_lines(panda: dict[Any, Any]) -> list[str]:
     """A sentence per fixed-time law other than the paper's, against it, under industrial."""
     ref = panda.get(("fixed-tsmc", "industrial"))
@@ -173,7 +178,8 @@ def other_law_lines(panda: dict[Any, Any]) -> list[str]:
                    if ideal else "")
                 + f"; chattering {m.chattering:.3g} N m/s"
                 + (f" against {ideal[0].metrics.chattering:.3g} ideal" if ideal else "")
-                + "; its worst joint is the same friction-dragged one."]
+                + f"; its worst joint is joint {worst(res) + 1}"
+                + (" too." if worst(res) == worst(ref[0]) else ".")]
     return out
 
 
@@ -393,7 +399,8 @@ def main(argv: list[str] | None = None) -> int:
         f"most ({f_lab['fixed-tsmc'].chattering:.3g} N m/s against "
         f"{f_lab['ftsmc'].chattering:.3g} for the FTSMC). The reason is the velocity noise: the "
         f"filtered difference at 100 Hz of 10⁴-count positions errs by up to "
-        f"a Δ/dt = {ev_lab:.2f} rad/s, so ‖δs‖ reaches {floor_lab:.2f}, {floor_lab / 0.005:.0f} times the layer "
+        f"a Δ/dt = {ev_lab:.2f} rad/s, so ‖δs‖ reaches {floor_lab:.2f}, "
+        f"{floor_lab / 0.005:.0f} times the layer "
         "width; inside the layer the switching term is a gain u/φ on s, and the noise alone "
         "drives it to the limit.",
         "",
@@ -461,7 +468,8 @@ def main(argv: list[str] | None = None) -> int:
         "things matter. (1) The one-sample delay: the auto layer's κ = 0.8 assumes an "
         "undelayed loop; with one sample of delay the layer loop s_{k+1} = s_k − g s_{k−1} is "
         "only stable for g < 1, and at 0.8 it rings: the 'layer not adapted' row, with "
-        f"{chat_ratio:.0f}x the chattering and saturated samples. With the delay-aware κ (below) the chattering falls "
+        f"{chat_ratio:.0f}x the chattering and saturated samples. With the delay-aware κ "
+        "(below) the chattering falls "
         "back to the ideal level, at the price of a thicker layer and so a larger error on the "
         "joint that friction drags. (2) Unmodelled "
         "Coulomb friction on the light wrist: the worst joint is the last one, whose inertia is "
@@ -490,7 +498,8 @@ def main(argv: list[str] | None = None) -> int:
         "ε_q ≤ Δ/2 (+3σ) and velocity error ε_v, near the surface |δs_i| ≤ ε_v,i + "
         "K1_i δ^(α−1) ε_q,i (`sliding_noise_bound`); inside the layer the noise torque is "
         "(u/φ)‖δs‖, so φ ≥ ‖δs‖_D/η keeps it below η u. For lab sensing and Table 1 gains "
-        f"‖δs‖ = {floor_lab:.2f}: the paper's φ = 0.005 is {floor_lab / 0.005:.0f}x too thin, which is the "
+        f"‖δs‖ = {floor_lab:.2f}: the paper's φ = 0.005 is {floor_lab / 0.005:.0f}x too thin, "
+        "which is the "
         "saturation above. On the grid, with the 100 Hz filter, the Fixed TSMC's best φ is "
         f"{best_phi('fixed-tsmc', 'difference 100 Hz'):g}, next to that floor. "
         "`phi=\"auto\"` now does this: under a realism, `build_run` raises its floor φ_min to "
@@ -503,10 +512,12 @@ def main(argv: list[str] | None = None) -> int:
         "the two fixed-tsmc rows above.",
         f"4. **Gains:** the Fixed TSMC's (23) multiplies the velocity noise by "
         f"M0 K1 δ^(α−1) = {noise_gain:.0f} N m per rad/s on the paper's arm; widening δ "
-        f"(0.01 → 0.3) does not reduce its chattering (measured {f_lab['fixed-tsmc'].chattering:.2g}"
+        "(0.01 → 0.3) does not reduce its chattering (measured "
+        f"{f_lab['fixed-tsmc'].chattering:.2g}"
         f" → {wide.chattering:.2g} N m/s, RMS {fmt(f_lab['fixed-tsmc'].rms_after_2)} → "
         f"{fmt(wide.rms_after_2)}): the switching term dominates, so the layer and the "
-        "estimator are the levers. Keep c small (the diagonal preconditioner, or the passivity form): u carries "
+        "estimator are the levers. Keep c small (the diagonal preconditioner, or the passivity "
+        "form): u carries "
         "1/(1 − c), and the noise torque is proportional to u.",
         "5. **Encoder:** at 1 kHz, 2^16 counts or more keep the Fixed TSMC's accuracy advantage "
         "at Table 1 gains (sweeps above); near 2^14 the three laws are equal, limited by the "
