@@ -257,6 +257,11 @@ def main(argv: list[str] | None = None) -> int:
     f_tuned = {k: bench.figures(r) for k, r in tuned.items()}
     claims_tuned = bench.check_hardware_claims(tuned) if len(tuned) == 3 else []
 
+    progress("the simulation runs A-E and X under lab")
+    from fixedtime_robot.reproduction import check_claims, run_all
+
+    sim_claims = check_claims(run_all(realism="lab"))
+
     progress("panda under industrial")
     panda, panda_notes = panda_rows(progress)
     adapted = panda.get(("fixed-tsmc", "industrial"))
@@ -403,6 +408,11 @@ def main(argv: list[str] | None = None) -> int:
         f"{floor_lab / 0.005:.0f} times the layer "
         "width; inside the layer the switching term is a gain u/φ on s, and the noise alone "
         "drives it to the limit.",
+        "",
+        "The paper's simulation claims (runs A-E and X, `fixedtime-robot reproduce --realism "
+        "lab`), checked as in `docs/paper_reproduction.md` but under `lab`:",
+        "",
+        claims_table(sim_claims),
         "",
         "## The same tuning effort for every law",
         "",
