@@ -99,15 +99,17 @@ runs until all its trajectories have stayed within ||e|| <= {res.delta:g} (this 
 {args.hold:g} s, at most {res.duration:g} s. Divergence is counted apart, never as settled.
 
 **The theorem, checked:** {verdict}. Largest settling time per initial error: {per}. Theorem 1
-for this law (``docs/passivity_form.md``) gives T = {T:.2f} s, against 127-10,600 s for the
+for this law (`docs/passivity_form.md`) gives T = {T:.2f} s, against 127-10,600 s for the
 paper's law on the same arms.
 
 **Why 0.1 ms.** The theorem is a continuous-time statement about the discontinuous law. Under
 a 1 ms hold the discontinuous law on Panda diverges from about 2 rad of initial error (the
 switching gain u grows with the speeds the reaching phase produces, and the held switching
 term chatters with amplitude u h mu2); at 0.1 ms it handles 30 rad, and from about 100 rad a
-few trajectories diverge. With the sampling-aware layer (`phi="auto"`, the default) the
-1 ms hold is stable, but the theorem does not cover the layer.
+few trajectories diverge. The sampling-aware layer (`phi="auto"`, the default) is what makes
+the 1 ms runs of `docs/gallery.md` smooth, but the theorem does not cover the layer. The
+smallest initial error, 0.003 rad, is below delta: that row checks that the law keeps
+||e|| <= delta from the start.
 
 {_table(res)}
 """
