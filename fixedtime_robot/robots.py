@@ -51,6 +51,7 @@ __all__ = [
     "BundledRobot",
     "BUNDLED_ROBOTS",
     "load_robot",
+    "reduce_model",
     "list_robots",
     "example_robot_data_share",
 ]
@@ -243,11 +244,21 @@ def _bundled_urdf(entry: BundledRobot) -> tuple[Path, tuple[str, ...]]:
     return share / "example-robot-data" / "robots" / entry.urdf, (str(share),)
 
 
-def _reduce(model: pin.Model, lock: tuple[str, ...]) -> pin.Model:
-    """Lock joints at the neutral position.
+def reduce_model(model: pin.Model, lock: Sequence[str],
+                 geometries: Sequence[pin.GeometryModel] = ()
+                 ) -> tuple[pin.Model, list[pin.GeometryModel]]:
+    """Lock joints at the neutral position (``pin.buildReducedModel``), geometries alongside.
 
-    Pinocchio's ``buildReducedModel`` refuses a joint whose name is also a link's (SO-100's
-    ``gripper``): the link's frame is renamed for the call and named back afterwards.
+    Pinocchio refuses a joint whose name is also a link's (SO-100's ``gripper``): the link's
+    frame is renamed for the call and named back afterwards.
+
+    Args:
+        model: the full model (not modified).
+        lock: names of the joints to lock.
+        geometries: geometry models of ``model`` to reduce with it.
+
+    Returns:
+        The reduced model and the reduced geometry models.
     """
     model = pin.Model(model)
     tag = "@fixedtime-robot-body"
@@ -255,13 +266,16 @@ def _reduce(model: pin.Model, lock: tuple[str, ...]) -> pin.Model:
         if f.name in lock and f.type != pin.FrameType.JOINT:
             f.name += tag
             model.frames[i] = f
-    reduced = pin.buildReducedModel(model, [model.getJointId(j) for j in lock],
-                                    pin.neutral(model))
+    ids = [model.getJointId(j) for j in lock]
+    if geometries:
+        reduced, geoms = pin.buildReducedModel(model, list(geometries), ids, pin.neutral(model))
+    else:
+        reduced, geoms = pin.buildReducedModel(model, ids, pin.neutral(model)), []
     for i, f in enumerate(reduced.frames):
         if f.name.endswith(tag):
             f.name = f.name[: -len(tag)]
             reduced.frames[i] = f
-    return reduced
+    return reduced, list(geoms)
 
 
 def list_robots() -> list[BundledRobot]:
@@ -506,7 +520,7 @@ def load_robot(
             f"{[str(n) for n in model.names[1:]]}"
         )
     if lock:
-        model = _reduce(model, lock)
+        model, _ = reduce_model(model, lock)
 
     g_el = root.find(_GRAVITY_TAG)
     if gravity is not None:

@@ -23,7 +23,7 @@ import pinocchio as pin
 from .dynamics import Dynamics
 from .exceptions import InvalidArgumentError
 from .results import SimulationResult
-from .robots import load_robot
+from .robots import load_robot, reduce_model
 
 __all__ = ["Scene", "load_scene", "animate", "write_html", "serve", "shape_model"]
 
@@ -129,8 +129,7 @@ def load_scene(result: SimulationResult, *, meshes: str = "collision") -> Scene:
         full, geom = pin.buildModelsFromUrdf(str(robot.urdf_path), list(robot.package_dirs),
                                               geometry_types=kind)
         if robot.locked_joints:
-            ids = [full.getJointId(j) for j in robot.locked_joints]
-            _, (geom,) = pin.buildReducedModel(full, [geom], ids, pin.neutral(full))
+            _, (geom,) = reduce_model(full, robot.locked_joints, [geom])
     if geom.ngeoms == 0:
         return Scene(model, shape_model(model), "shapes", result)
     return Scene(model, geom, "meshes", result)

@@ -11,12 +11,13 @@ import pytest
 from fixedtime_robot.bounds import estimate_bounds, estimate_passivity, verify_passivity
 from fixedtime_robot.campaign import run_campaign
 from fixedtime_robot.cli import main
+from fixedtime_robot.comparison import compare
 from fixedtime_robot.controllers.fixed_tsmc import FixedTSMC
 from fixedtime_robot.controllers.fixed_tsmc_passivity import FixedTSMCPassivity
 from fixedtime_robot.dynamics import Dynamics
 from fixedtime_robot.functions import sliding_surface
 from fixedtime_robot.robots import BUNDLED_ROBOTS, load_robot
-from fixedtime_robot.scenarios import build_run
+from fixedtime_robot.scenarios import build_run, default_controllers
 from fixedtime_robot.simulator import simulate
 from fixedtime_robot.theory import passivity_convergence_time
 from fixedtime_robot.trajectories import Reference
@@ -267,6 +268,18 @@ def test_the_passivity_form_settles_before_its_t_over_four_decades(panda):
         assert c.n_diverged == 0 and c.n_unsettled == 0
         assert c.max <= T
     assert all(r["max <= T"] == "yes" for r in res.rows())
+
+
+def test_compare_shows_both_laws_and_the_baselines_with_one_set_of_bounds():
+    cmp_ = compare("su2020_2dof", duration=0.5)  # paper-A, the paper's bounds
+    assert list(cmp_.results) == ["fixed-tsmc", "fixed-tsmc-passivity", "tsmc", "ftsmc"]
+    metas = [r.meta["bounds"] for r in cmp_.results.values()]
+    assert all(m == metas[0] for m in metas) and metas[0]["passivity"]["mu1"] > 0
+    assert metas[0]["m1"] == 0.09  # the paper's values, with the passivity quantities added
+    assert default_controllers("panda")[:2] == ("fixed-tsmc-passivity", "fixed-tsmc")
+    assert default_controllers("panda", campaign=True) == ("fixed-tsmc-passivity", "tsmc",
+                                                           "ftsmc")
+    assert default_controllers("su2020_2dof", campaign=True)[0] == "fixed-tsmc"
 
 
 # ------------------------------------------------------------------------- CLI

@@ -259,3 +259,16 @@ def test_pinocchio_model_is_unchanged_by_dynamics_copy(paper_robot):
     dyn.model.armature = np.zeros(2)
     assert paper_robot.model.armature[0] == 5.0
     assert isinstance(dyn.model, pin.Model)
+
+
+def test_bundled_grippers_are_locked_and_a_joint_named_like_its_link_can_be_locked():
+    from fixedtime_robot.robots import reduce_model
+
+    z1, so100 = load_robot("z1"), load_robot("so100")
+    assert (z1.n, z1.locked_joints) == (6, ("jointGripper",))
+    assert (so100.n, so100.locked_joints) == (5, ("gripper",))  # a joint and a link: "gripper"
+    assert [f.name for f in so100.model.frames].count("gripper") == 2  # names kept
+    full, geom = pin.buildModelsFromUrdf(str(so100.urdf_path), list(so100.package_dirs),
+                                         geometry_types=pin.GeometryType.COLLISION)
+    reduced, (g,) = reduce_model(full, ["gripper"], [geom])
+    assert reduced.nv == 5 and g.ngeoms == geom.ngeoms
