@@ -22,7 +22,7 @@ def main() -> None:
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--duration", type=float, default=0.5)
     args = p.parse_args()
-    run = build_run("panda", "generic", armature=0.1, duration=args.duration)
+    run = build_run("panda", "generic", "fixed-tsmc", armature=0.1, duration=args.duration)
     steps = int(round(args.duration / run.dt)) + 1
     res = run.simulate()
     single = res.meta["wall_time"] / steps * 1e6
