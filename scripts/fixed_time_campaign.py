@@ -1,4 +1,4 @@
-"""Check the fixed-time claim over 10^4 initial conditions: the paper's arm, or Panda's passivity form."""
+"""Check the fixed-time claim on 10^4 initial conditions: the paper's arm, or an arm's passivity law."""
 
 from __future__ import annotations
 

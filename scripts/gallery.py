@@ -1,4 +1,4 @@
-"""Run every bundled arm with both Fixed TSMC laws and computed torque, and write docs/gallery.md."""
+"""Run every bundled arm with both Fixed TSMC laws and computed torque; write docs/gallery.md."""
 
 from __future__ import annotations
 

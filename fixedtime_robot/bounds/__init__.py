@@ -10,7 +10,8 @@ r"""Model bounds the controllers need, estimated by sampling.
   print themselves.
 - :mod:`.estimate`: :func:`estimate_bounds` and :func:`verify_bounds` over all of them.
 
->>> b = estimate_bounds(robot, nominal, laws=("fixed-tsmc", "fixed-tsmc-passivity"))  # doctest: +SKIP
+>>> laws = ("fixed-tsmc", "fixed-tsmc-passivity")
+>>> b = estimate_bounds(robot, nominal, laws=laws)  # doctest: +SKIP
 """
 
 from __future__ import annotations

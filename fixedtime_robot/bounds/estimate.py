@@ -14,37 +14,18 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from ..dynamics import Dynamics
 from ..exceptions import InvalidArgumentError, InvalidBoundError
 from ..robots import Robot
 from .container import Bounds
 from .paper import PAPER_QUANTITIES, PaperEvaluator
 from .passivity import estimate_passivity, verify_passivity
 from .preconditioner import choose_preconditioner
-from .sampling import (Family, Sampler, body_models, evaluate_in_chunks, extremes, holdout,
-                       running_max)
+from .sampling import Sampler, evaluate_in_chunks, extremes, holdout, plant_family, running_max
 
 __all__ = ["estimate_bounds", "verify_bounds", "with_passivity", "PASSIVITY_LAWS"]
 
 #: laws that need the passivity quantities
 PASSIVITY_LAWS = frozenset({"fixed-tsmc-passivity"})
-
-
-def _family(plant: Robot, nominal: pin.Model | None, uncertainty: float | None,
-            threads: int) -> tuple[Family, Dynamics, str]:
-    model = plant.model
-    if uncertainty is not None:
-        if not 0 <= uncertainty < 1:
-            raise InvalidArgumentError(f"mass uncertainty must be in [0, 1), got {uncertainty}")
-        return (Family(body_models(model), np.asarray(model.armature), threads),
-                Dynamics(model, threads=threads), "uncertainty-set")
-    if nominal is None:
-        raise InvalidArgumentError(
-            "known-plant mode needs the nominal model; or give uncertainty=a for the "
-            "uncertainty-set mode"
-        )
-    return Family([model], np.zeros(model.nv), threads), Dynamics(nominal, threads=threads), \
-        "known-plant"
 
 
 def estimate_bounds(
@@ -96,7 +77,7 @@ def estimate_bounds(
         raise InvalidArgumentError(f"margin must be >= 0, got {margin}")
     if disturbance_bound < 0:
         raise InvalidArgumentError(f"disturbance bound d_M must be >= 0, got {disturbance_bound}")
-    family, nominal_dyn, mode = _family(plant, nominal, uncertainty, threads)
+    family, nominal_dyn, mode = plant_family(plant, nominal, uncertainty, threads)
     n = plant.model.nv
     lo, hi = plant.position_limits
     N = 1 << int(np.ceil(np.log2(samples)))
@@ -211,7 +192,7 @@ def verify_bounds(bounds: Bounds, plant: Robot, nominal: pin.Model | None = None
     a = bounds.uncertainty
     if a is None and nominal is None:
         raise InvalidArgumentError("known-plant bounds need the nominal model to be verified")
-    family, nominal_dyn, _ = _family(plant, nominal, a, threads)
+    family, nominal_dyn, _ = plant_family(plant, nominal, a, threads)
     ev = PaperEvaluator(family, nominal_dyn, np.asarray(bounds.D, dtype=float), a)
     ev.m0 = bounds.m0
     lo, hi = plant.position_limits

@@ -14,7 +14,8 @@ with
 .. math::
 
     \beta_M &\ge \sup_q \|F\,\Delta M(q)\|, &
-    \beta_C &\ge \sup_{q,\|x\|=\|y\|=1}\|F\,\Delta C(q,x)y\| = \sup_{q,\|u\|=1}\|F\,\Delta C(q,u)u\|, \\
+    \beta_C &\ge \sup_{q,\|x\|=\|y\|=1}\|F\,\Delta C(q,x)y\|
+             = \sup_{q,\|u\|=1}\|F\,\Delta C(q,u)u\|, \\
     \beta_g &\ge \sup_q \|F\,\Delta g(q)\|, &
     \beta_d &\ge \sup_q \|F\|\,d_M = \sup_q d_M/\sqrt{\lambda_{\min}(\hat M)} .
 
@@ -36,7 +37,8 @@ The proof and the theorem also need
 
 **Uncertainty set** (every body's mass and inertia in :math:`[1-a, 1+a]` times nominal):
 :math:`M(\sigma) = A + \sum_b\sigma_b M_b` lies between :math:`M_- = A + (1-a)\sum_b M_b` and
-:math:`M_+ = A + (1+a)\sum_b M_b`, both in the set, so :math:`\mu_1 = \lambda_{\min}(M_+^{-1}\hat M)`,
+:math:`M_+ = A + (1+a)\sum_b M_b`, both in the set, so
+:math:`\mu_1 = \lambda_{\min}(M_+^{-1}\hat M)`,
 :math:`\mu_2 = \lambda_{\max}(M_-^{-1}\hat M)`, :math:`\bar M = \lambda_{\max}(M_+)` and
 :math:`M_d = \max_i (M_+)_{ii}` are exact at each q. :math:`\beta_M, \beta_C, \beta_g` are norms of
 affine functions of :math:`\sigma` (convex), and :math:`\nu` is a supremum of ratios of linear
@@ -60,7 +62,7 @@ from ..dynamics import Dynamics
 from ..exceptions import InvalidArgumentError
 from ..robots import Robot
 from .container import PassivityBounds
-from .sampling import (Family, Sampler, body_models, evaluate_in_chunks, extremes, holdout,
+from .sampling import (Family, Sampler, evaluate_in_chunks, extremes, holdout, plant_family,
                        revolution_box, running_max)
 
 __all__ = ["PassivityEvaluator", "estimate_passivity", "PASSIVITY_SIGNS"]
@@ -123,21 +125,6 @@ class PassivityEvaluator:
         }
 
 
-def _setup(plant: Robot, nominal: pin.Model | None, uncertainty: float | None, threads: int
-           ) -> tuple[Family, Dynamics]:
-    model = plant.model
-    if uncertainty is not None:
-        if not 0 <= uncertainty < 1:
-            raise InvalidArgumentError(f"mass uncertainty must be in [0, 1), got {uncertainty}")
-        return (Family(body_models(model), np.asarray(model.armature), threads),
-                Dynamics(model, threads=threads))
-    if nominal is None:
-        raise InvalidArgumentError(
-            "known-plant mode needs the nominal model; or give uncertainty=a for the "
-            "uncertainty-set mode")
-    return Family([model], np.zeros(model.nv), threads), Dynamics(nominal, threads=threads)
-
-
 def _sampler(plant: Robot, family: Family, uncertainty: float | None, domain: str,
              seed: int) -> Sampler:
     if domain == "revolutions":
@@ -192,7 +179,7 @@ def estimate_passivity(
         raise InvalidArgumentError(f"margin must be >= 0, got {margin}")
     if disturbance_bound < 0:
         raise InvalidArgumentError(f"disturbance bound d_M must be >= 0, got {disturbance_bound}")
-    family, nominal_dyn = _setup(plant, nominal, uncertainty, threads)
+    family, nominal_dyn, _ = plant_family(plant, nominal, uncertainty, threads)
     sampler = _sampler(plant, family, uncertainty, domain, seed)
     ev = PassivityEvaluator(family, nominal_dyn, uncertainty)
     N = 1 << int(np.ceil(np.log2(samples)))
@@ -242,7 +229,7 @@ def verify_passivity(bounds: PassivityBounds, plant: Robot, nominal: pin.Model |
         ``beta_d`` is checked per unit d_M when d_M = 0.
     """
     if _prepared is None:
-        family, nominal_dyn = _setup(plant, nominal, uncertainty, threads)
+        family, nominal_dyn, _ = plant_family(plant, nominal, uncertainty, threads)
         ev: Any = PassivityEvaluator(family, nominal_dyn, uncertainty)
         sampler = _sampler(plant, family, uncertainty, bounds.domain, seed)
     else:

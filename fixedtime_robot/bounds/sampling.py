@@ -47,10 +47,11 @@ from scipy.stats import qmc
 from threadpoolctl import threadpool_limits
 
 from ..dynamics import Dynamics
+from ..exceptions import InvalidArgumentError
 from ..robots import Robot
 
-__all__ = ["Family", "body_models", "Sampler", "running_max", "refine", "extremes", "holdout",
-           "revolution_box", "evaluate_in_chunks"]
+__all__ = ["Family", "body_models", "plant_family", "Sampler", "running_max", "refine",
+           "extremes", "holdout", "revolution_box", "evaluate_in_chunks"]
 
 Array = NDArray[np.float64]
 
@@ -103,6 +104,37 @@ def body_models(model: pin.Model) -> list[pin.Model]:
 
 
 # ---------------------------------------------------------------------------- sampling
+def plant_family(plant: Robot, nominal: pin.Model | None, uncertainty: float | None,
+                 threads: int) -> tuple[Family, Dynamics, str]:
+    """The true plant's family, the nominal model and the mode's name.
+
+    Args:
+        plant: the true plant (known-plant mode) or the nominal model (uncertainty set).
+        nominal: the nominal model (known-plant mode).
+        uncertainty: the ``a`` of the uncertainty set, or None.
+        threads: threads for the batched Pinocchio calls.
+
+    Returns:
+        ``(family, nominal dynamics, "known-plant" or "uncertainty-set")``.
+
+    Raises:
+        InvalidArgumentError: ``a`` outside [0, 1), or known-plant mode without a nominal model.
+    """
+    model = plant.model
+    if uncertainty is not None:
+        if not 0 <= uncertainty < 1:
+            raise InvalidArgumentError(f"mass uncertainty must be in [0, 1), got {uncertainty}")
+        return (Family(body_models(model), np.asarray(model.armature), threads),
+                Dynamics(model, threads=threads), "uncertainty-set")
+    if nominal is None:
+        raise InvalidArgumentError(
+            "known-plant mode needs the nominal model; or give uncertainty=a for the "
+            "uncertainty-set mode"
+        )
+    return Family([model], np.zeros(model.nv), threads), Dynamics(nominal, threads=threads), \
+        "known-plant"
+
+
 class Sampler:
     """Configurations in a box, unit velocity directions, torque vertices, factor vectors.
 

@@ -78,8 +78,8 @@ class FixedTSMCPassivity(Controller):
         mu1: :math:`\inf_q\lambda_{\min}(M^{-1}\hat M)` > 0 (Theorem 1 only).
         mu2: :math:`\sup_q\lambda_{\max}(M^{-1}\hat M)` >= mu1 (the auto layer).
         M_d: :math:`\sup_q\max_i M_{ii}` > 0 (Theorem 1 only).
-        nu: :math:`\sup_q\lambda_{\max}(\operatorname{diag}(M)^{-1/2}M\operatorname{diag}(M)^{-1/2})`
-            in [1, n]; default n (SPEC's constant).
+        nu: :math:`\sup_q\lambda_{\max}(D_M^{-1/2} M D_M^{-1/2})` with
+            :math:`D_M = \operatorname{diag}(M)`, in [1, n]; default n (SPEC's constant).
         phi: boundary layer: ``None`` (discontinuous), a width > 0 (in the units of
             :math:`\|s\|_{\hat M}`), or ``"auto"``.
         dt: control period [s]; needed for ``phi="auto"``.
