@@ -1,4 +1,4 @@
-"""Check the fixed-time claim on 10^4 initial conditions: the paper's arm, or an arm's passivity law."""
+"""Check the fixed-time claim on 10^4 initial conditions (the paper's arm, or any arm)."""
 
 from __future__ import annotations
 
