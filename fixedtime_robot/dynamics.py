@@ -39,6 +39,7 @@ class Dynamics:
         self.n = int(self.model.nv)
         self.threads = max(1, int(threads))
         self._pool: pin.ModelPool | None = None
+        self._lower = np.tril_indices(self.n, -1)
         # Continuous joints: nq = 2 (cos, sin) for nv = 1 (the angle).
         self._identity = self.model.nq == self.model.nv
         self._cont_q: list[int] = []
@@ -124,15 +125,17 @@ class Dynamics:
 
     def mass_matrix(self, q: Array) -> Array:
         """:math:`M(q)`, ``(n, n)`` or ``(B, n, n)``, symmetric, armature included."""
+        lo, up = self._lower  # CRBA fills the upper triangle: mirror it
         if np.ndim(q) == 1:
-            M = pin.crba(self.model, self.data, self.configuration(q))
-            return np.triu(M) + np.triu(M, 1).T
+            M = pin.crba(self.model, self.data, self.configuration(q)).copy()
+            M[lo, up] = M[up, lo]
+            return M
         out = np.empty((q.shape[0], self.n, self.n))
         qp = self.configuration(q)
         for i in range(q.shape[0]):
             out[i] = pin.crba(self.model, self.data, qp[i])
-        upper = np.triu(out)
-        return upper + np.swapaxes(np.triu(out, 1), -1, -2)
+        out[:, lo, up] = out[:, up, lo]
+        return out
 
     def coriolis_matrix(self, q: Array, v: Array) -> Array:
         r""":math:`C(q, \dot q)` with :math:`\dot M - 2C` skew-symmetric, ``(n, n)``."""

@@ -93,14 +93,18 @@ class BoundaryLayer:
         """The layer for switching gains ``u`` ``(..., 1)``; 0 for the discontinuous law."""
         if self.phi is None:
             return 0.0
+        u_min, u_max = float(u.min()), float(u.max())
         if self.phi == "auto":
             phi: float | Array = np.maximum(self.phi_min, u * m * self.dt / self.kappa)
-            self._phi_used = (min(self._phi_used[0], float(np.min(phi))),
-                              max(self._phi_used[1], float(np.max(phi))))
+            # phi grows with u: its extremes are at u's
+            lo, hi = (max(self.phi_min, x * m * self.dt / self.kappa) for x in (u_min, u_max))
+            self._phi_used = (min(self._phi_used[0], lo), max(self._phi_used[1], hi))
+            # dt (u/phi) m grows with u (u m dt / phi_min, then kappa): largest at u_max
+            self._max_gain = max(self._max_gain, self.dt * u_max / hi * m)
         else:
             phi = self.phi
-        if self.dt is not None:
-            self._max_gain = max(self._max_gain, float(np.max(self.dt * u / phi * m)))
+            if self.dt is not None:
+                self._max_gain = max(self._max_gain, self.dt * u_max / phi * m)
         return phi
 
     def warn_if_thin(self, u_min: float, m: float) -> None:

@@ -53,7 +53,7 @@ __all__ = ["FixedTSMCPassivity"]
 
 
 def _norm(x: Array) -> Array:
-    return np.sqrt(np.sum(x * x, axis=-1, keepdims=True))
+    return np.sqrt((x * x).sum(-1, keepdims=True))
 
 
 @register_controller
@@ -190,13 +190,14 @@ class FixedTSMCPassivity(Controller):
         tau0 = np.matmul(M, qr_ddot[..., None])[..., 0] \
             + self.nominal.coriolis_gravity(q, v, qr_dot)  # M q_r_dd + C(q, q_dot) q_r_d + g
         K0 = self.kappa0 * np.diagonal(M, axis1=-2, axis2=-1)  # K0(q) = kappa0 diag M_hat
-        s_M = np.sqrt(np.maximum(np.sum(s * Ms, axis=-1, keepdims=True), 0.0))
+        s_M = np.sqrt(np.abs((s * Ms).sum(-1, keepdims=True)))  # M_hat > 0: abs of rounding
         u = (self.k + self.beta_M * _norm(qr_ddot) + self.beta_C * _norm(v) * _norm(qr_dot)
              + self.beta_g + self.beta_d)  # (..., 1)
         phi = self.layer.width(u, self.mu2)
         self.s = s
         self.u = u
-        return tau0 - K0 * sig(s, self.r) - u * unit_direction(Ms, s_M, phi)
+        direction = unit_direction(Ms, s_M, 0.0) if self.phi is None else Ms / (s_M + phi)
+        return tau0 - K0 * sig(s, self.r) - u * direction
 
     def convergence_time(self) -> ConvergenceTime:
         """Theorem 1's bound for this law, T = Ts + Te (``docs/passivity_form.md``)."""
