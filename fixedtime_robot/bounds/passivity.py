@@ -43,7 +43,8 @@ The proof and the theorem also need
 :math:`M_d = \max_i (M_+)_{ii}` are exact at each q. :math:`\beta_M, \beta_C, \beta_g` are norms of
 affine functions of :math:`\sigma` (convex), and :math:`\nu` is a supremum of ratios of linear
 functions of :math:`\sigma` (quasi-convex): their sup over the box is on a vertex, so the factors
-are sampled on vertices only.
+are sampled on vertices only; for up to 7 bodies :math:`\beta_C` and :math:`\beta_g` take the
+max over all :math:`2^K` vertices at each sample.
 
 **Domain.** Revolute joints are sampled over whole revolutions :math:`[-\pi, \pi]` by default
 (M, C, g repeat with period :math:`2\pi`): a large initial error leaves the joint limits, and the
@@ -69,6 +70,9 @@ __all__ = ["PassivityEvaluator", "estimate_passivity", "PASSIVITY_SIGNS"]
 
 Array = NDArray[np.float64]
 
+#: largest number of bodies whose factor-box vertices are enumerated for beta_C and beta_g
+_MAX_ENUMERATED = 7
+
 #: quantity -> 1 for a sup, -1 for an inf
 PASSIVITY_SIGNS = {"beta_M": 1.0, "beta_C": 1.0, "beta_g": 1.0, "beta_d": 1.0, "mu1": -1.0,
                    "mu2": 1.0, "M_bar": 1.0, "M_d": 1.0, "nu": 1.0}
@@ -89,6 +93,13 @@ class PassivityEvaluator:
 
     def __init__(self, family: Family, nominal: Dynamics, uncertainty: float | None) -> None:
         self.family, self.nominal, self.a = family, nominal, uncertainty
+        K = family.size
+        # With up to 2^7 vertices, beta_C and beta_g take their max over every vertex at each q
+        # (exact in sigma); otherwise over the sampled vertex.
+        self.vertices = None
+        if uncertainty is not None and K <= _MAX_ENUMERATED:
+            bits = (np.arange(2**K)[:, None] >> np.arange(K)) & 1
+            self.vertices = 1.0 + uncertainty * (1.0 - 2.0 * bits)  # (V, K): 1 +- a
 
     def __call__(self, s: dict[str, Array]) -> dict[str, Array]:
         """Every quantity of :data:`PASSIVITY_SIGNS` (``beta_d`` per unit d_M), ``(B,)`` each."""
@@ -113,10 +124,18 @@ class PassivityEvaluator:
         mu1 = 1.0 / np.linalg.eigvalsh(F @ M_hi @ Ft)[:, -1]
         mu2 = 1.0 / np.linalg.eigvalsh(F @ M_lo @ Ft)[:, 0]
         d = 1.0 / np.sqrt(np.diagonal(M, axis1=1, axis2=2))
+        if self.vertices is None:
+            beta_C = np.linalg.norm(_mv(F, Chu - Cu), axis=1)
+            beta_g = np.linalg.norm(_mv(F, gh - g), axis=1)
+        else:  # every vertex: (B, V, n)
+            _, Cub, gb = parts
+            beta_C, beta_g = (np.linalg.norm(np.einsum(
+                "bij,bvj->bvi", F, hat[:, None, :] - np.einsum("vk,bki->bvi", self.vertices, X)),
+                axis=2).max(axis=1) for hat, X in ((Chu, Cub), (gh, gb)))
         return {
             "beta_M": np.linalg.norm(F @ (Mh - M), ord=2, axis=(1, 2)),
-            "beta_C": np.linalg.norm(_mv(F, Chu - Cu), axis=1),
-            "beta_g": np.linalg.norm(_mv(F, gh - g), axis=1),
+            "beta_C": beta_C,
+            "beta_g": beta_g,
             "beta_d": 1.0 / np.sqrt(np.linalg.eigvalsh(Mh)[:, 0]),
             "mu1": mu1, "mu2": mu2,
             "M_bar": np.linalg.eigvalsh(M_hi)[:, -1],
