@@ -298,6 +298,12 @@ def build_run(
         disturbance if isinstance(disturbance, Disturbance)
         else parse_disturbance(str(disturbance), plant.n))
     d_M = dist.bound if dist is not None else 0.0
+    user_ref = None  # checked before any bound is estimated
+    if reference is not None:
+        user_ref = _user_reference(reference, plant)
+        if duration is None and hasattr(user_ref, "t_end"):
+            duration = float(user_ref.t_end)
+        _check_inside_limits(user_ref, plant, sc.duration if duration is None else duration)
 
     if bounds is None:
         bounds = "paper" if sc.bounds is not None else "auto"
@@ -334,7 +340,7 @@ def build_run(
     params.update(user)
     ctrl = make_controller(controller, Dynamics(nominal), **params)
 
-    ref = sc.trajectory(plant) if reference is None else _user_reference(reference, plant)
+    ref = sc.trajectory(plant) if user_ref is None else user_ref
     if ref.n != plant.n:
         locked = f" after locking {', '.join(plant.locked_joints)}" if plant.locked_joints else ""
         raise InvalidArgumentError(
@@ -354,16 +360,12 @@ def build_run(
         "robot": plant.describe(),
         "scenario": scenario,
         "scenario_description": sc.description if reference is None and disturbance is None
-        else _custom_description(sc, ref if reference is not None else None, dist),
+        else _custom_description(sc, user_ref, dist),
         "nominal": nominal_desc,
         "bounds": _bounds_dict(b),
         "gravity": plant.gravity.tolist(),
         "disturbance_bound": d_M,
     }
-    if duration is None and reference is not None and hasattr(ref, "t_end"):
-        duration = float(ref.t_end)
-    if reference is not None:
-        _check_inside_limits(ref, plant, sc.duration if duration is None else float(duration))
     return Run(plant, nominal, ctrl, ref, q_init, np.zeros(plant.n),
                sc.duration if duration is None else float(duration), dt, substeps, tau_max,
                dist, b, meta)

@@ -250,3 +250,15 @@ def test_compare_takes_the_reference_and_the_disturbance_too(tmp_path):
     for c in ("fixed-tsmc", "tsmc"):
         doc = json.loads((out / c / "result.json").read_text())
         assert doc["reference"]["type"] == "waypoints" and doc["disturbance"]["type"] == "sine"
+
+
+def test_a_bad_reference_file_on_the_command_line_is_one_line_and_exit_2(tmp_path, capsys):
+    bad = tmp_path / "bad.csv"
+    bad.write_text("time,j1\n0,1\n1,x\n")
+    for path, says in ((tmp_path / "none.csv", "reference file not found"),
+                       (bad, "row 3 is not all numbers")):
+        assert main(["simulate", "panda", "--reference", str(path), "--out",
+                     str(tmp_path / "r")]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and says in err[0], err
+    assert not (tmp_path / "r").exists()  # refused before anything ran
