@@ -98,10 +98,17 @@ def test_version_is_the_installed_distributions(capsys):
     assert capsys.readouterr().out.strip() == f"fixedtime-robot {ftr.__version__}"
 
 
-def test_py_typed_is_shipped_as_package_data():
+def test_a_non_editable_install_ships_py_typed_and_the_version(tmp_path):
     assert resources.files("fixedtime_robot").joinpath("py.typed").is_file()
-    text = (ROOT / "pyproject.toml").read_text()
-    assert '"fixedtime_robot" = ["py.typed"]' in text
+    subprocess.run([sys.executable, "-m", "pip", "install", "--no-deps", "--no-build-isolation",
+                    "--quiet", "--target", str(tmp_path / "site"), str(ROOT)], check=True)
+    pkg = tmp_path / "site" / "fixedtime_robot"
+    assert (pkg / "py.typed").is_file() and (pkg / "meshes.py").is_file()
+    code = "import sys; sys.path.insert(0, sys.argv[1]); import fixedtime_robot as f; " \
+           "print(f.__file__, f.__version__)"
+    out = subprocess.run([sys.executable, "-c", code, str(tmp_path / "site")], check=True,
+                         capture_output=True, text=True, cwd=tmp_path).stdout.split()
+    assert out == [str(pkg / "__init__.py"), ftr.__version__]
 
 
 @pytest.fixture(scope="module")
