@@ -66,7 +66,12 @@ def cache_dir() -> Path:
     env = os.environ.get("FIXEDTIME_ROBOT_CACHE")
     if env:
         return Path(env).expanduser() / "meshes"
-    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    base = os.environ.get("XDG_CACHE_HOME")
+    if not base:
+        try:
+            base = str(Path.home() / ".cache")
+        except RuntimeError:  # no home directory
+            base = tempfile.gettempdir()
     return Path(base) / "fixedtime-robot" / "meshes"
 
 
@@ -139,7 +144,8 @@ def simplified_mesh(path: Path, *, scale: NDArray[np.float64] | None = None,
         scale: the URDF's ``scale`` (3,), baked into the vertices.
         max_faces: triangles kept for the whole file, shared by the colours by size (the
             decimation reaches its target to within a few percent).
-        cache: cache directory (default :func:`cache_dir`).
+        cache: cache directory (default :func:`cache_dir`; the temporary directory if it
+            cannot be written).
 
     Returns:
         The parts, one per colour.
@@ -153,7 +159,13 @@ def simplified_mesh(path: Path, *, scale: NDArray[np.float64] | None = None,
     digest = hashlib.sha256(path.read_bytes())
     digest.update(json.dumps([_FORMAT, max_faces, scale.round(9).tolist()]).encode())
     key = digest.hexdigest()[:24]
-    root = (cache or cache_dir()) / key
+    top = cache or cache_dir()
+    try:
+        top.mkdir(parents=True, exist_ok=True)
+    except OSError:  # an unwritable cache: work in the temporary directory instead
+        top = Path(tempfile.gettempdir()) / "fixedtime-robot-meshes"
+        top.mkdir(parents=True, exist_ok=True)
+    root = top / key
     index = root / "parts.json"
     if index.is_file():
         try:
@@ -180,8 +192,7 @@ def simplified_mesh(path: Path, *, scale: NDArray[np.float64] | None = None,
         raise ValueError(f"{path.name} holds no triangles")
     merged = {c: trimesh.util.concatenate(ms) for c, ms in groups.items()}
     total = sum(len(m.faces) for m in merged.values())
-    root.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{key}-", dir=root.parent))
+    tmp = Path(tempfile.mkdtemp(prefix=f".{key}-", dir=top))
     doc = []
     for k, (color, mesh) in enumerate(merged.items()):
         mesh.apply_transform(np.diag([*scale, 1.0]))

@@ -9,6 +9,7 @@ import signal
 import subprocess
 import sys
 import tempfile
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -81,6 +82,13 @@ def test_simplified_meshes_are_cached_by_content_and_settings(tmp_path):
     (first[0].path.parent / "parts.json").write_text("{broken")
     rebuilt = simplified_mesh(dae, cache=tmp_path)
     assert [p.faces for p in rebuilt] == [p.faces for p in first]
+
+
+def test_an_unwritable_cache_falls_back_to_the_temporary_directory():
+    dae = example_robot_data_share() / PANDA_VISUAL / "finger.dae"
+    parts = simplified_mesh(dae, cache=Path("/proc/no-cache-here"))
+    assert parts and all(p.path.is_file() for p in parts)
+    assert Path(tempfile.gettempdir()) in parts[0].path.parents
 
 
 def test_mesh_names_resolve_by_package_relative_or_absolute_path(tmp_path):
