@@ -175,7 +175,9 @@ def simplified_mesh(path: Path, *, scale: NDArray[np.float64] | None = None,
             if all(p.path.is_file() for p in parts):
                 return parts
         except (ValueError, KeyError, TypeError):
-            pass  # a damaged cache entry is rebuilt
+            pass
+    if root.exists():  # a damaged entry is rebuilt
+        shutil.rmtree(root, ignore_errors=True)
 
     scene = trimesh.load(str(path), force="scene")
     groups: dict[Any, list[Any]] = {}
@@ -208,11 +210,9 @@ def simplified_mesh(path: Path, *, scale: NDArray[np.float64] | None = None,
         doc.append({"file": name, "color": None if color is None else list(color),
                     "faces": int(len(mesh.faces))})
     (tmp / "parts.json").write_text(json.dumps(doc))
-    if root.exists():
-        shutil.rmtree(root, ignore_errors=True)
     try:
-        tmp.rename(root)
-    except OSError:  # another process cached it meanwhile
+        tmp.rename(root)  # atomic: readers see a whole entry or none
+    except OSError:  # another process cached the same content meanwhile
         shutil.rmtree(tmp, ignore_errors=True)
     return [MeshPart(root / p["file"], None if p["color"] is None else tuple(p["color"]),
                      p["faces"]) for p in doc]
