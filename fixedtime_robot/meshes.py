@@ -169,9 +169,7 @@ def simplified_mesh(path: Path, *, scale: NDArray[np.float64] | None = None,
     index = root / "parts.json"
     if index.is_file():
         try:
-            doc = json.loads(index.read_text())
-            parts = [MeshPart(root / p["file"], None if p["color"] is None else
-                              tuple(p["color"]), p["faces"]) for p in doc]
+            parts = _parts(root, json.loads(index.read_text()))
             if all(p.path.is_file() for p in parts):
                 return parts
         except (ValueError, KeyError, TypeError):
@@ -214,8 +212,12 @@ def simplified_mesh(path: Path, *, scale: NDArray[np.float64] | None = None,
         tmp.rename(root)  # atomic: readers see a whole entry or none
     except OSError:  # another process cached the same content meanwhile
         shutil.rmtree(tmp, ignore_errors=True)
+    return _parts(root, doc)
+
+
+def _parts(root: Path, doc: list[dict[str, Any]]) -> list[MeshPart]:
     return [MeshPart(root / p["file"], None if p["color"] is None else tuple(p["color"]),
-                     p["faces"]) for p in doc]
+                     int(p["faces"])) for p in doc]
 
 
 def _material_colors(urdf: Any) -> dict[str, tuple[float, ...]]:
