@@ -22,8 +22,12 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import csv
+import dataclasses
+import io
 import json
 import os
+import signal
+import socket
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -32,10 +36,11 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from .batch import simulate_batch
-from .bounds import Bounds
-from .controllers.fixed_tsmc import FixedTSMC
-from .exceptions import InvalidArgumentError
-from .scenarios import build_run, default_scenario
+from .exceptions import InvalidArgumentError, UnknownNameError
+from .outputs import atomic_write, atomic_write_text
+from .realism import Realism, resolve_realism
+from .scenarios import build_run, default_controllers, default_scenario
+from .simulator import check_memory, check_timing
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -44,7 +49,7 @@ if TYPE_CHECKING:
     from .results import SimulationResult
 
 __all__ = ["CampaignResult", "run_campaign", "initial_conditions", "Cell", "campaign_figure",
-           "plot_campaign"]
+           "plot_campaign", "check_scheduler"]
 
 
 @dataclass
@@ -105,14 +110,20 @@ class CampaignResult:
         scenario: scenario name (the reference and the gains).
         delta: the settling threshold [rad].
         duration: horizon [s].
-        T: Theorem 1's bound for the Fixed TSMC [s] (None without one).
+        T: Theorem 1's bound of the first law that has one [s] (None without one).
         cells: the cells.
         files: what was written.
+        T_by_controller: Theorem 1's bound of every law that has one [s].
+        realism: the realism's one-line description, or None (ideal). With a realism the
+            runs are outside Theorem 1's setting (exact state, no delay, known-bounded
+            uncertainty), and the table says so.
         source: the robot as :func:`~fixedtime_robot.scenarios.build_run` takes it (bundled
             name or URDF path), to replay a cell.
         gains: the gain overrides used.
         dt: control period [s].
         hold: the settled time that ended a batch [s].
+        tasks_done: tasks finished (all of them unless interrupted).
+        tasks_total: tasks planned.
     """
 
     robot: str
@@ -122,17 +133,27 @@ class CampaignResult:
     T: float | None
     cells: list[Cell]
     files: list[Path] = field(default_factory=list)
+    T_by_controller: dict[str, float] = field(default_factory=dict)
+    realism: str | None = None
     source: str | None = None
     gains: dict[str, Any] | None = None
     dt: float = 1e-3
     hold: float = 2.0
+    tasks_done: int = 0
+    tasks_total: int = 0
+
+    @property
+    def interrupted(self) -> bool:
+        """True when Ctrl-C stopped the campaign: the cells hold the finished chunks only."""
+        return self.tasks_done < self.tasks_total
 
     def cell(self, controller: str, scale: float, saturation: bool) -> Cell:
         """The cell of one controller, scale and saturation setting."""
         for c in self.cells:
             if (c.controller, c.scale, c.saturation) == (controller, scale, saturation):
                 return c
-        raise KeyError((controller, scale, saturation))
+        raise UnknownNameError(f"no cell for controller {controller!r} at scale {scale:g} with "
+                               f"saturation {'on' if saturation else 'off'}")
 
     def growth(self, controller: str, low: float, high: float, saturation: bool = False) -> float:
         """Relative growth of the maximum settling time from scale ``low`` to ``high``."""
@@ -193,8 +214,13 @@ class CampaignResult:
         """One formatted row per cell."""
         out = []
         for c in self.cells:
-            within = "-" if self.T is None or c.controller != "fixed-tsmc" else (
-                "yes" if c.max <= self.T else "NO")
+            T = self.T_by_controller.get(c.controller)
+            within = "-" if T is None else (
+                "yes" if c.max <= T else
+                # unsettled only, at a horizon shorter than T: nothing could be measured
+                "horizon < T" if self.duration < T and not c.n_diverged else "NO")
+            if within != "-" and self.realism is not None:
+                within += " (outside Thm 1: realism)"
             out.append({
                 "controller": c.controller, "saturation": "on" if c.saturation else "off",
                 "||e(0)|| [rad]": f"{c.scale:g}", "samples": str(c.samples),
@@ -218,50 +244,116 @@ def initial_conditions(q_d0: np.ndarray, scale: float, samples: int,
 def _task(spec: dict[str, Any]) -> dict[str, Any]:
     """Run one chunk (picklable in, picklable out): used by processes and Dask workers."""
     run = build_run(spec["robot"], spec["scenario"], spec["controller"], gains=spec["gains"],
-                    bounds=spec["bounds"], dt=spec["dt"], mass_scale=spec["mass_scale"])
+                    bounds=spec["bounds"], dt=spec["dt"], mass_scale=spec["mass_scale"],
+                    realism=spec.get("realism"))
     q0 = np.asarray(spec["q0"])
     ref0 = run.reference(0.0)
     res = simulate_batch(run.robot, run.controller, run.reference, duration=spec["duration"],
                          q0=q0, v0=np.broadcast_to(ref0.v, q0.shape), dt=spec["dt"],
                          tau_max=None if spec["saturation"] else np.inf,
                          disturbance=run.disturbance, error_bound=10.0 * (spec["scale"] + 1.0),
-                         eps=(spec["delta"],), threads=1, hold=spec["hold"])
+                         eps=(spec["delta"],), threads=1, hold=spec["hold"],
+                         realism=run.realism)
     return {"key": spec["key"], "settling": res.settling[:, 0], "diverged": res.diverged,
             "t_end": res.t_end}
+
+
+def check_scheduler(address: str, timeout: float = 3.0) -> None:
+    """Fail fast, in one line, when Dask is missing or nothing listens at ``address``.
+
+    Raises:
+        InvalidArgumentError: no ``distributed`` module, a malformed address, or a closed port.
+    """
+    try:
+        import distributed  # noqa: F401
+    except ImportError:
+        raise InvalidArgumentError(
+            "--scheduler needs Dask: pip install 'fixedtime-robot[dask]'") from None
+    rest = address.split("://", 1)[-1]
+    host, _, port = rest.rpartition(":")
+    if not host or not port.isdigit():
+        raise InvalidArgumentError(f"--scheduler expects tcp://HOST:PORT, got {address!r}")
+    try:
+        socket.create_connection((host.strip("[]"), int(port)), timeout=timeout).close()
+    except OSError as exc:
+        raise InvalidArgumentError(f"no Dask scheduler at {address}: {exc.strerror or exc}; "
+                                   "start one with `dask scheduler` or drop --scheduler") \
+            from None
+
+
+class _Interrupted(Exception):
+    """Ctrl-C during the tasks: carries the ones already finished."""
+
+    def __init__(self, done: list[dict[str, Any]]) -> None:
+        super().__init__("interrupted")
+        self.done = done
+
+
+def _worker_signals() -> None:
+    """Workers leave Ctrl-C to the parent, and die at once when it terminates them (a forked
+    worker would otherwise inherit the CLI's SIGTERM-as-Ctrl-C handler)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
 
 def _executor_map(tasks: list[dict[str, Any]], workers: int, scheduler: str | None,
                   progress: Callable[[int, int], None] | None) -> list[dict[str, Any]]:
     done: list[dict[str, Any]] = []
+    try:
+        _run_tasks(tasks, workers, scheduler, progress, done)
+    except KeyboardInterrupt:
+        raise _Interrupted(done) from None
+    return done
+
+
+def _run_tasks(tasks: list[dict[str, Any]], workers: int, scheduler: str | None,
+               progress: Callable[[int, int], None] | None, done: list[dict[str, Any]]) -> None:
     if scheduler is not None:
+        check_scheduler(scheduler)
         from distributed import Client, as_completed
 
-        with Client(scheduler) as client:
+        with Client(scheduler, timeout=10) as client:
             futures = client.map(_task, tasks, pure=False)
             for fut in as_completed(futures):
                 done.append(fut.result())
                 if progress:
                     progress(len(done), len(tasks))
-        return done
+        return
     if workers <= 1:
         for t in tasks:
             done.append(_task(t))
             if progress:
                 progress(len(done), len(tasks))
-        return done
-    with cf.ProcessPoolExecutor(max_workers=workers) as pool:
-        futures = [pool.submit(_task, t) for t in tasks]
-        for fut in cf.as_completed(futures):
-            done.append(fut.result())
-            if progress:
-                progress(len(done), len(tasks))
-    return done
+        return
+    pool = cf.ProcessPoolExecutor(max_workers=workers, initializer=_worker_signals)
+    try:
+        pending = {pool.submit(_task, t) for t in tasks}
+        while pending:
+            # wake up often: Ctrl-C may land on another thread, and the main thread only sees
+            # it once it runs again (as_completed would sleep until the next chunk is done)
+            finished, pending = cf.wait(pending, timeout=0.1, return_when=cf.FIRST_COMPLETED)
+            for fut in finished:
+                done.append(fut.result())
+                if progress:
+                    progress(len(done), len(tasks))
+    except BaseException:
+        # Ctrl-C (or a failed task): do not wait for the running chunks; stop the workers
+        procs = list((getattr(pool, "_processes", None) or {}).values())
+        pool.shutdown(wait=False, cancel_futures=True)
+        for p in procs:
+            p.terminate()
+        for p in procs:
+            p.join(timeout=2)
+            if p.is_alive():
+                p.kill()
+        raise
+    pool.shutdown(wait=True)
 
 
 def run_campaign(
     robot: str = "su2020_2dof",
     *,
-    controllers: Sequence[str] = ("fixed-tsmc", "tsmc", "ftsmc"),
+    controllers: Sequence[str] | None = None,
     error_scales: Sequence[float] = (0.01, 0.1, 1.0, 10.0, 100.0),
     samples: int = 200,
     scenario: str | None = None,
@@ -276,12 +368,14 @@ def run_campaign(
     gains: dict[str, Any] | None = None,
     out: str | os.PathLike[str] | None = None,
     progress: bool | Callable[[int, int], None] = False,
+    realism: Realism | str | os.PathLike[str] | None = None,
 ) -> CampaignResult:
     """Settling time against initial error for several controllers.
 
     Args:
         robot: robot name or URDF path.
-        controllers: registry names.
+        controllers: registry names; default the paper's law and the baselines on the paper's
+            arm, the passivity form and the baselines elsewhere.
         error_scales: magnitudes ||e(0)|| [rad].
         samples: initial conditions per scale (the same for every controller).
         scenario: scenario (reference, gains, bounds); default ``paper-A`` on the paper's arm.
@@ -297,6 +391,9 @@ def run_campaign(
         gains: gain overrides for every controller.
         out: directory for the table, plot and raw times (None writes nothing).
         progress: True for a tqdm bar, or a callback ``(done, total)``.
+        realism: the same sensing, timing, actuation and friction for every law (see
+            :mod:`~fixedtime_robot.realism`); None or ``"ideal"`` for none. Runs without
+            saturation leave out the DAC (it has no range there).
 
     Returns:
         The :class:`CampaignResult`.
@@ -304,22 +401,39 @@ def run_campaign(
     Raises:
         InvalidArgumentError: empty lists or bad sizes.
     """
+    name = str(robot)
+    if controllers is None:
+        controllers = default_controllers(Path(name).stem if name.endswith(".urdf") else name,
+                                          campaign=True)
     if not controllers or not error_scales:
         raise InvalidArgumentError("give at least one controller and one error scale")
     if samples < 1 or chunk < 1:
         raise InvalidArgumentError(f"samples and chunk must be >= 1, got {samples}, {chunk}")
-    if any(s <= 0 for s in error_scales):
-        raise InvalidArgumentError(f"error scales must be > 0, got {list(error_scales)}")
-    name = str(robot)
+    if not all(np.isfinite(s) and s > 0 for s in error_scales):
+        raise InvalidArgumentError(f"error scales must be finite and > 0, got "
+                                   f"{list(error_scales)}")
+    if not (np.isfinite(duration) and duration > 0):
+        raise InvalidArgumentError(f"duration must be a finite number > 0 s, got {duration}")
+    if not (np.isfinite(hold) and hold >= 0):
+        raise InvalidArgumentError(f"hold must be a finite number >= 0 s, got {hold}")
+    if workers is not None and workers < 1:
+        raise InvalidArgumentError(f"workers must be >= 1, got {workers}")
     scenario = scenario or default_scenario(name)
-    probe = build_run(robot, scenario, controllers[0], gains=gains, dt=dt)
-    bounds: Any = probe.bounds if isinstance(probe.bounds, Bounds) else "paper"
+    sensing = resolve_realism(realism)
+    probe = build_run(robot, scenario, controllers[0], gains=gains, dt=dt,
+                      bound_laws=controllers)
+    check_memory(check_timing(duration, dt, 1), probe.robot.n, 3, "each batch")
+    bounds: Any = probe.bounds  # estimated once, for every law
     delta = 0.01
-    T = None
-    fixed = build_run(probe.robot, scenario, "fixed-tsmc", gains=gains, bounds=probe.bounds,
-                      dt=dt).controller if "fixed-tsmc" in controllers else None
-    if isinstance(fixed, FixedTSMC):
-        delta, T = fixed.delta, fixed.convergence_time().T
+    T_by: dict[str, float] = {}
+    for c in controllers:
+        law = probe.controller if c == controllers[0] else build_run(
+            probe.robot, scenario, c, gains=gains, bounds=bounds, dt=dt).controller
+        if hasattr(law, "convergence_time"):
+            if not T_by:
+                delta = law.delta  # the threshold of the first law with a theorem
+            T_by[c] = law.convergence_time().T
+    T = next(iter(T_by.values()), None)
     q_d0 = probe.reference(0.0).q
     tasks = []
     initial: dict[float, np.ndarray] = {}
@@ -336,7 +450,8 @@ def run_campaign(
                         "bounds": bounds, "dt": dt, "mass_scale": None,
                         "q0": q0[start:start + chunk], "duration": duration,
                         "saturation": bool(sat), "scale": float(scale), "delta": delta,
-                        "hold": hold})
+                        "hold": hold, "realism": sensing if sat or sensing is None
+                        else dataclasses.replace(sensing, dac_bits=None)})
     bar = None
     callback: Callable[[int, int], None] | None = None
     if progress is True:
@@ -350,6 +465,8 @@ def run_campaign(
         callback = progress
     try:
         parts = _executor_map(tasks, workers or os.cpu_count() or 1, scheduler, callback)
+    except _Interrupted as stop:  # keep and write the chunks that finished
+        parts = stop.done
     finally:
         if bar is not None:
             bar.close()
@@ -361,15 +478,19 @@ def run_campaign(
     for c in controllers:
         for sat in saturation:
             for scale in error_scales:
-                chunks = [p for _, p in sorted(grouped[(c, float(scale), bool(sat))],
+                chunks = [p for _, p in sorted(grouped.get((c, float(scale), bool(sat)), []),
                                                key=lambda x: x[0])]
+                if not chunks:  # interrupted before any chunk of this cell finished
+                    continue
                 cells.append(Cell(c, bool(sat), float(scale),
                                   np.concatenate([p["settling"] for p in chunks]),
                                   np.concatenate([p["diverged"] for p in chunks]),
                                   initial[float(scale)]))
     result = CampaignResult(probe.robot.name, scenario, delta, duration, T, cells,
+                            T_by_controller=T_by,
+                            realism=None if sensing is None else sensing.describe(),
                             source=tasks[0]["robot"] if tasks else name, gains=gains, dt=dt,
-                            hold=hold)
+                            hold=hold, tasks_done=len(parts), tasks_total=len(tasks))
     if out is not None:
         result.files = write_campaign(result, Path(out))
     return result
@@ -387,24 +508,36 @@ def write_campaign(result: CampaignResult, out: Path) -> list[Path]:
     rows = result.rows()
     head = "| " + " | ".join(escape(c) for c in COLUMNS) + " |\n|" + "---|" * len(COLUMNS)
     body = "\n".join("| " + " | ".join(escape(r[c]) for c in COLUMNS) + " |" for r in rows)
-    T = "none" if result.T is None else f"{result.T:.3f} s"
+    T = ", ".join(f"{v:.3f} s ({c})" for c, v in result.T_by_controller.items()) or (
+        "none" if result.T is None else f"{result.T:.3f} s")
     md = out / "campaign.md"
-    md.write_text(f"# Campaign: {result.robot} / {result.scenario}\n\nsettling to ||e|| <= "
-                  f"{result.delta:g} within {result.duration:g} s; Theorem 1: T = {T}\n\n"
-                  f"{head}\n{body}\n")
+    note = "" if result.realism is None else (
+        f"Realism {result.realism}. The controllers saw measured positions and estimated "
+        "velocities, with delay and unmodelled friction: this is outside Theorem 1's setting "
+        "(exact state, no delay), so 'max <= T' compares with T, it does not check the "
+        "theorem. Settling is on the true error. Without saturation there is no torque range "
+        "for the DAC, so its rounding is left out of those runs.\n\n")
+    stopped = (f"\n\n**Interrupted**: {result.tasks_done} of {result.tasks_total} tasks "
+               "finished; the table holds those only." if result.interrupted else "")
+    atomic_write_text(md, f"# Campaign: {result.robot} / {result.scenario}\n\nsettling to "
+                      f"||e|| <= {result.delta:g} within {result.duration:g} s; Theorem 1: "
+                      f"T = {T}{stopped}\n\n{note}{head}\n{body}\n")
     csv_path = out / "campaign.csv"
-    with csv_path.open("w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=list(COLUMNS))
-        w.writeheader()
-        w.writerows(rows)
+    buf = io.StringIO(newline="")
+    w = csv.DictWriter(buf, fieldnames=list(COLUMNS))
+    w.writeheader()
+    w.writerows(rows)
+    atomic_write_text(csv_path, buf.getvalue())
     npz = out / "settling.npz"
-    np.savez_compressed(npz, **{f"{c.controller}|{c.scale:g}|{int(c.saturation)}": c.settling
-                                for c in result.cells})
-    (out / "campaign.json").write_text(json.dumps(
+    atomic_write(npz, lambda fh: np.savez_compressed(
+        fh, **{f"{c.controller}|{c.scale:g}|{int(c.saturation)}": c.settling
+               for c in result.cells}))
+    atomic_write_text(out / "campaign.json", json.dumps(
         {"robot": result.robot, "scenario": result.scenario, "delta": result.delta,
-         "duration": result.duration, "T": result.T}, indent=2) + "\n")
-    return [md, csv_path, plot_campaign(result, out / "settling.png"), npz,
-            out / "campaign.json"]
+         "duration": result.duration, "T": result.T, "realism": result.realism,
+         "tasks_done": result.tasks_done, "tasks_total": result.tasks_total}, indent=2) + "\n")
+    plots = [plot_campaign(result, out / "settling.png")] if result.cells else []
+    return [md, csv_path, *plots, npz, out / "campaign.json"]
 
 
 def campaign_figure(result: CampaignResult) -> Figure:
@@ -436,7 +569,10 @@ def campaign_figure(result: CampaignResult) -> Figure:
         if result.T is not None:
             ax.axhline(result.T, color="k", ls=":", label=f"Theorem 1 T = {result.T:.1f} s")
         ax.set_xlabel("||e(0)|| [rad]")
-        ax.set_title("with torque saturation" if sat else "without saturation (Theorem 1)")
+        ax.set_title(("with torque saturation" if sat else "without saturation (Theorem 1)")
+                     if result.realism is None else
+                     ("with saturation" if sat else "without saturation") + ", realism "
+                     "(outside Theorem 1)")
         ax.grid(True, which="both", alpha=0.3)
     axes[0, 0].set_ylabel(f"time to ||e|| <= {result.delta:g} [s]")
     axes[0, -1].legend(fontsize=7)
