@@ -142,6 +142,10 @@ class CampaignResult:
     tasks_done: int = 0
     tasks_total: int = 0
 
+    def __post_init__(self) -> None:
+        if not self.T_by_controller and self.T is not None:  # built with T alone: the paper's
+            self.T_by_controller = {"fixed-tsmc": self.T}    # law's bound, as before
+
     @property
     def interrupted(self) -> bool:
         """True when Ctrl-C stopped the campaign: the cells hold the finished chunks only."""
