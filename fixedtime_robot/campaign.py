@@ -285,7 +285,7 @@ def check_scheduler(address: str, timeout: float = 3.0) -> None:
             from None
 
 
-class _Interrupted(Exception):
+class _InterruptedError(Exception):
     """Ctrl-C during the tasks: carries the ones already finished."""
 
     def __init__(self, done: list[dict[str, Any]]) -> None:
@@ -306,7 +306,7 @@ def _executor_map(tasks: list[dict[str, Any]], workers: int, scheduler: str | No
     try:
         _run_tasks(tasks, workers, scheduler, progress, done)
     except KeyboardInterrupt:
-        raise _Interrupted(done) from None
+        raise _InterruptedError(done) from None
     return done
 
 
@@ -469,7 +469,7 @@ def run_campaign(
         callback = progress
     try:
         parts = _executor_map(tasks, workers or os.cpu_count() or 1, scheduler, callback)
-    except _Interrupted as stop:  # keep and write the chunks that finished
+    except _InterruptedError as stop:  # keep and write the chunks that finished
         parts = stop.done
     finally:
         if bar is not None:

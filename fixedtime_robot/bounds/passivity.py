@@ -63,8 +63,16 @@ from ..dynamics import Dynamics
 from ..exceptions import InvalidArgumentError
 from ..robots import Robot
 from .container import PassivityBounds
-from .sampling import (Family, Sampler, evaluate_in_chunks, extremes, holdout, plant_family,
-                       revolution_box, running_max)
+from .sampling import (
+    Family,
+    Sampler,
+    evaluate_in_chunks,
+    extremes,
+    holdout,
+    plant_family,
+    revolution_box,
+    running_max,
+)
 
 __all__ = ["PassivityEvaluator", "estimate_passivity", "PASSIVITY_SIGNS"]
 
