@@ -13,6 +13,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
+from .outputs import atomic_write_text
 from .results import SimulationResult
 
 __all__ = ["Playback", "playback"]
@@ -55,8 +56,7 @@ class Playback:
         """
         p = Path(path)
         p.parent.mkdir(parents=True, exist_ok=True)
-        p.write_text(self.html)
-        return p
+        return atomic_write_text(p, self.html)
 
 
 def playback(results: SimulationResult | Mapping[str, SimulationResult], *, fps: float = 30.0,

@@ -134,3 +134,13 @@ def test_a_model_gets_the_loaders_checks(tmp_path):
     zero.inertias[1] = pin.Inertia(0.0, np.zeros(3), np.zeros((3, 3)))
     with pytest.raises(NonPhysicalInertiaError, match="no mass and no inertia"):
         build_run(zero, "generic")
+
+
+def test_bounds_load_refuses_a_json_that_is_not_an_object(tmp_path):
+    from fixedtime_robot.bounds import Bounds
+    from fixedtime_robot.exceptions import InvalidBoundError
+
+    for text in ("[1, 2]", "null", "3"):
+        (tmp_path / "b.json").write_text(text)
+        with pytest.raises(InvalidBoundError, match="not a bounds file"):
+            Bounds.load(tmp_path / "b.json")

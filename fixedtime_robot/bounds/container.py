@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from ..exceptions import InvalidBoundError, ResultNotFoundError
+from ..outputs import atomic_write_text
 from ..serialization import to_jsonable
 
 __all__ = ["Bounds", "PassivityBounds"]
@@ -210,8 +211,7 @@ class Bounds:
         """
         p = Path(path)
         p.parent.mkdir(parents=True, exist_ok=True)
-        p.write_text(json.dumps(self.to_dict(), indent=2) + "\n")
-        return p
+        return atomic_write_text(p, json.dumps(self.to_dict(), indent=2) + "\n")
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> Bounds:
@@ -234,6 +234,9 @@ class Bounds:
             raise ResultNotFoundError(f"bounds file not found: {p}") from None
         except (OSError, ValueError) as exc:
             raise ResultNotFoundError(f"unreadable bounds file {p}: {exc}") from None
+        if not isinstance(doc, dict):
+            raise InvalidBoundError(f"{p}: not a bounds file (a JSON object written by "
+                                    f"`fixedtime-robot bounds`), got a {type(doc).__name__}")
         known = {f for f in cls.__dataclass_fields__}
         try:
             return cls(**{k: v for k, v in doc.items() if k in known})
