@@ -1,0 +1,63 @@
+"""The hot path (issue 14) computes what the pre-rewrite code computed.
+
+``tests/data/reference_runs.npz`` holds q, tau and s of runs recorded with the code before the
+rewrite (``tests/data/make_reference_runs.py``), with each law's gains. Each case is rebuilt
+with those gains and must agree to 1e-12 (relative to the signal's scale): the rewrite only
+changed the order of a few sums (roundoff).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fixedtime_robot.controllers import make_controller
+from fixedtime_robot.dynamics import Dynamics
+from fixedtime_robot.scenarios import build_run
+
+DATA = np.load(Path(__file__).parent / "data" / "reference_runs.npz")
+CASES = sorted({k.split("_")[0] for k in DATA.files}, key=lambda k: int(k[1:]))
+STRIDE = 5
+#: The baselines (69) take lambda_min(M0(q)) from LAPACK's eigvalsh, whose last bits depend on
+#: memory alignment: the pre-rewrite code itself, rebuilt in a new process, reproduces its own
+#: discontinuous tsmc/ftsmc runs only to ~1e-10 N m (measured 6.5e-11 on run A, 2.7e-10 on
+#: Panda). Every other law must agree to 1e-12.
+TOLERANCE = {"tsmc": 1e-9, "ftsmc": 1e-9}
+
+
+@lru_cache(maxsize=None)
+def _run(robot: str, scenario: str, law: str):
+    # the paper's scenarios give each law its own nominal model; the arms share one
+    return build_run(robot, scenario, law if robot == "su2020_2dof" else "fixed-tsmc",
+                     bound_samples=256)  # the gains come from the file, not these bounds
+
+
+def _case(key: str):
+    robot, scenario, law, duration, params = json.loads(str(DATA[key + "_case"]))
+    run = _run(robot, scenario, law)
+    controller = make_controller(law, Dynamics(run.nominal), **params)
+    return (robot, scenario, law), dataclasses.replace(run, controller=controller), duration
+
+
+@pytest.mark.parametrize("key", CASES)
+def test_a_run_equals_the_pre_rewrite_run_to_1e_12(key):
+    label, run, duration = _case(key)
+    res = run.simulate(duration=duration)
+    assert res.status == "completed", label
+    for name in ("q", "tau", "s"):
+        ref = DATA[f"{key}_{name}"]
+        got = getattr(res, name)[::STRIDE]
+        assert got.shape == ref.shape, (label, name)
+        scale = max(1.0, float(np.max(np.abs(ref))))
+        err = float(np.max(np.abs(got - ref)))
+        assert err <= TOLERANCE.get(label[2], 1e-12) * scale, (label, name, err)
+    want = json.loads(str(DATA[key + "_diag"]))
+    got = res.meta["diagnostics"]
+    assert set(got) == set(want), label
+    for k, v in want.items():
+        assert got[k] == pytest.approx(v, rel=1e-12), (label, k)
