@@ -15,22 +15,25 @@ far are kept and the result says why it stopped.
 
 from __future__ import annotations
 
+import math
 import time
 import warnings
 from collections.abc import Callable
 from typing import Any
 
 import numpy as np
+import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
 from .controllers.base import Controller
 from .disturbances import Disturbance
 from .dynamics import Dynamics
 from .exceptions import InvalidArgumentError
+from .jit import kernel
 from .realism import Realism, start_realism
 from .results import SimulationResult
 from .robots import Robot
-from .trajectories import Reference, Trajectory
+from .trajectories import Trajectory
 
 __all__ = ["simulate", "check_timing", "check_memory", "rk4_hold", "stage_disturbances",
            "torque_limits", "warn_outside_limits"]
@@ -174,6 +177,46 @@ def rk4_hold(fwd: Callable[[Array, Array, Array], Array], q: Array, v: Array, ta
     return q, v
 
 
+@kernel
+def saturate(tau_cmd: Array, lim: Array, tau: Array) -> bool:
+    r"""The saturation :math:`\tau = \operatorname{clip}(\tau^{cmd}, -\tau_{max}, \tau_{max})`
+    into ``tau``; False when ``tau_cmd`` is not finite."""
+    total = 0.0
+    for i in range(tau_cmd.shape[0]):
+        x = tau_cmd[i]
+        tau[i] = min(max(x, -lim[i]), lim[i])
+        total += x
+    return math.isfinite(total)
+
+
+@kernel
+def rk4_stage(j: int, q: Array, v: Array, a: Array, A: Array, Xs: Array, h: float,
+              q_out: Array, v_out: Array) -> bool:
+    r"""One stage of :func:`rk4_hold` (one substep, no disturbance), after its ABA gave ``a``.
+
+    Stages 0-2 write the next stage's point :math:`(q + c\,\dot q_j, \dot q + c\,a_j)`
+    (:math:`c = h/2, h/2, h`) into ``Xs[j + 1]`` (``[q | v]``); stage 3 writes the step's end
+    :math:`q + \frac h6(\dot q_1 + 2\dot q_2 + 2\dot q_3 + \dot q_4)` (and the same for
+    :math:`\dot q`) into ``q_out, v_out`` and returns whether it is finite.
+    """
+    n = q.shape[0]
+    A[j, :] = a
+    if j < 3:
+        c = 0.5 * h if j < 2 else h
+        for i in range(n):
+            vj = v[i] if j == 0 else Xs[j, n + i]
+            Xs[j + 1, i] = q[i] + c * vj
+            Xs[j + 1, n + i] = v[i] + c * a[i]
+        return True
+    h6 = h / 6.0
+    total = 0.0
+    for i in range(n):
+        q_out[i] = q[i] + h6 * (v[i] + 2 * Xs[1, n + i] + 2 * Xs[2, n + i] + Xs[3, n + i])
+        v_out[i] = v[i] + h6 * (A[0, i] + 2 * A[1, i] + 2 * A[2, i] + A[3, i])
+        total += q_out[i] + v_out[i]
+    return math.isfinite(total)
+
+
 def simulate(
     plant: Robot | Dynamics,
     controller: Controller,
@@ -253,34 +296,52 @@ def simulate(
         dyn, fwd = rs.plant(dyn)
         rec.update({key: np.full((N, n), np.nan) for key in ("q_meas", "v_meas")})
     # ---- end realism hook ----
-    neg_lim = -lim
+    Q, V, TAU, TC, SS = (rec[key] for key in ("q", "v", "tau", "tau_cmd", "s"))
+    RQ, RV, RA = (np.ascontiguousarray(x, dtype=float) for x in ref_all)
+    Q[0], V[0] = q, v
+    # the lean RK4: Pinocchio's ABA on its own data, the stage sums in one kernel
+    lean = rs is None and d_all is None and substeps == 1 and dyn._identity
+    if lean:
+        model, data, aba = dyn.model, dyn.data, pin.aba
+        A, Xs = np.empty((4, n)), np.empty((4, 2 * n))
+        stage_q, stage_v = [Xs[j, :n] for j in range(4)], [Xs[j, n:] for j in range(4)]
     check_error = bool(np.isfinite(error_bound))
     status, message, last, k = "completed", "", N - 1, 0
     started = time.perf_counter()
     try:
         for k in range(N):
-            rq, rv, ra = ref_all.q[k], ref_all.v[k], ref_all.a[k]
+            q, v, tau = Q[k], V[k], TAU[k]
             qm, vm = (q, v) if rs is None else rs.sense(k, q, v)  # realism: what the law sees
-            tau_cmd = controller.compute_torque(t[k], qm, vm, Reference(rq, rv, ra))
-            tau = np.minimum(np.maximum(tau_cmd, neg_lim), lim)  # saturation
+            controller.torque_into(t[k], qm, vm, RQ[k], RV[k], RA[k], TC[k], SS[k])
+            finite = saturate(TC[k], lim, tau)
             if rs is not None:  # realism: delay, DAC, actuator lag, torque noise
-                tau = rs.actuate(k, tau)
+                tau[:] = rs.actuate(k, tau.copy())
                 rec["q_meas"][k], rec["v_meas"][k] = qm, vm
-            rec["q"][k], rec["v"][k], rec["tau_cmd"][k], rec["tau"][k] = q, v, tau_cmd, tau
-            rec["s"][k] = controller.s
-            if not np.isfinite(tau_cmd.sum()):
+            if not finite:
                 status, last = "diverged", k
                 message = f"the controller returned a non-finite torque at t = {t[k]:.4g} s"
                 break
             if k == N - 1:
                 break
-            q, v = rk4_hold(fwd, q, v, tau, h, substeps, None if d_all is None else d_all[k])
-            if not np.isfinite(q.sum() + v.sum()):  # a nan or inf anywhere propagates
+            if lean:
+                q1, v1 = Q[k + 1], V[k + 1]
+                rk4_stage(0, q, v, aba(model, data, q, v, tau), A, Xs, h, q1, v1)
+                rk4_stage(1, q, v, aba(model, data, stage_q[1], stage_v[1], tau), A, Xs, h, q1,
+                          v1)
+                rk4_stage(2, q, v, aba(model, data, stage_q[2], stage_v[2], tau), A, Xs, h, q1,
+                          v1)
+                finite = rk4_stage(3, q, v, aba(model, data, stage_q[3], stage_v[3], tau), A,
+                                   Xs, h, q1, v1)
+            else:
+                Q[k + 1], V[k + 1] = rk4_hold(fwd, q, v, tau, h, substeps,
+                                              None if d_all is None else d_all[k])
+                finite = bool(np.isfinite(np.add.reduce(Q[k + 1]) + np.add.reduce(V[k + 1])))
+            if not finite:  # a nan or inf anywhere propagates
                 status, last = "diverged", k
                 message = (f"the state became non-finite between t = {t[k]:.4g} and "
                            f"{t[k + 1]:.4g} s; kept the {k + 1} samples before")
                 break
-            err = float(np.linalg.norm(q - ref_all.q[k + 1])) if check_error else 0.0
+            err = float(np.linalg.norm(Q[k + 1] - RQ[k + 1])) if check_error else 0.0
             if err > error_bound:
                 status, last = "error-bound", k
                 message = (f"||e|| = {err:.3g} exceeded the error bound {error_bound:g} at "

@@ -13,10 +13,12 @@ from abc import ABC, abstractmethod
 from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
+import pinocchio as pin
 from numpy.typing import NDArray
 
 from ..dynamics import Dynamics, shape_errors
 from ..exceptions import InvalidGainError
+from ..jit import kernel
 from ..trajectories import Reference
 from ..validation import in_range, positive_diagonal
 
@@ -46,6 +48,37 @@ def unit_direction(s: Array, norm: Array, phi: float | Array) -> Array:
     """
     den = norm + phi
     return np.divide(s, den, out=np.zeros_like(s), where=den > 0)
+
+
+@kernel
+def layer_width(P: Array, u: float, m: float, state: Array) -> float:
+    r"""The layer :math:`\varphi` for the switching gain ``u``; 0 for the discontinuous law.
+
+    ``"auto"`` gives :math:`\varphi = \max(\varphi_{\min}, u\,m\,dt/\kappa)`. It also keeps
+    the figures of :meth:`BoundaryLayer.diagnostics` in ``state``: the auto layer's range and
+    the largest :math:`dt\,(u/\varphi)\,m`.
+
+    Args:
+        P: :meth:`BoundaryLayer.packed`, ``[mode, phi, phi_min, kappa, dt]``.
+        u: the switching gain (>= 0).
+        m: the law's amplification bound (:math:`m_2` or :math:`\mu_2`).
+        state: ``[phi_min_used, phi_max_used, max_layer_gain]``, updated in place.
+
+    Returns:
+        :math:`\varphi` >= 0.
+    """
+    mode, dt = P[0], P[4]
+    if mode == 0.0:
+        return 0.0
+    if mode == 2.0:
+        phi = max(P[2], u * m * dt / P[3])
+        state[0] = min(state[0], phi)
+        state[1] = max(state[1], phi)
+    else:
+        phi = P[1]
+    if dt == dt:  # dt given
+        state[2] = max(state[2], dt * u / phi * m)
+    return phi
 
 
 class LayerGainWarning(UserWarning):
@@ -89,19 +122,15 @@ class BoundaryLayer:
             self.phi = in_range("phi", phi, 0.0, np.inf)
         self.reset()
 
-    def width(self, u: Array, m: float) -> float | Array:
-        """The layer for switching gains ``u`` ``(..., 1)``; 0 for the discontinuous law."""
-        if self.phi is None:
-            return 0.0
-        if self.phi == "auto":
-            phi: float | Array = np.maximum(self.phi_min, u * m * self.dt / self.kappa)
-            self._phi_used = (min(self._phi_used[0], float(np.min(phi))),
-                              max(self._phi_used[1], float(np.max(phi))))
-        else:
-            phi = self.phi
-        if self.dt is not None:
-            self._max_gain = max(self._max_gain, float(np.max(self.dt * u / phi * m)))
-        return phi
+    @property
+    def mode(self) -> int:
+        """0 discontinuous, 1 fixed width, 2 auto: the ``mode`` of :func:`layer_width`."""
+        return 0 if self.phi is None else (2 if self.phi == "auto" else 1)
+
+    def packed(self) -> Array:
+        """``[mode, phi, phi_min, kappa, dt]`` for :func:`layer_width` (nan: no phi or dt)."""
+        return np.array([self.mode, self.phi if isinstance(self.phi, float) else np.nan,
+                         self.phi_min, self.kappa, np.nan if self.dt is None else self.dt])
 
     def warn_if_thin(self, u_min: float, m: float) -> None:
         """Warn when a fixed layer is past 2 even at the smallest switching gain ``u_min``."""
@@ -119,17 +148,19 @@ class BoundaryLayer:
     def diagnostics(self) -> dict[str, Any]:
         """The largest figure dt (u/phi) m seen, and the auto layer's range."""
         out: dict[str, Any] = {}
+        phi_lo, phi_hi, max_gain = (float(x) for x in self.state)
         if self.phi is not None and self.dt is not None:
-            out["max_layer_gain"] = self._max_gain
-            out["layer_gain_stable"] = self._max_gain < 2.0
-        if self.phi == "auto" and np.isfinite(self._phi_used[0]):
-            out["phi_min_used"], out["phi_max_used"] = self._phi_used
+            out["max_layer_gain"] = max_gain
+            out["layer_gain_stable"] = max_gain < 2.0
+        if self.phi == "auto" and np.isfinite(phi_lo):
+            out["phi_min_used"], out["phi_max_used"] = phi_lo, phi_hi
         return out
 
     def reset(self) -> None:
         """Forget the figures of a previous run."""
-        self._max_gain = 0.0
-        self._phi_used = (np.inf, 0.0)  # (min, max) of the auto layer
+        #: [min, max] of the auto layer's phi and the largest dt (u/phi) m, which the kernels
+        #: update in place at every sample (:func:`layer_width`)
+        self.state = np.array([np.inf, 0.0, 0.0])
 
 
 class Controller(ABC):
@@ -196,6 +227,39 @@ class Controller(ABC):
             The controller.
         """
         return cls(nominal, **gains)
+
+    def torque_into(self, t: float, q: Array, v: Array, rq: Array, rv: Array, ra: Array,
+                    tau_cmd: Array, s: Array) -> None:
+        """The hot path of :func:`~fixedtime_robot.simulator.simulate`: :meth:`compute_torque`
+        for one arm, written into ``tau_cmd`` and ``s`` ``(n,)``.
+
+        The laws with a kernel override it to call the kernel straight on these rows (no
+        :class:`Reference`, no validation: the simulator passes well-formed float rows).
+        """
+        tau_cmd[:] = self.compute_torque(t, q, v, Reference(rq, rv, ra))
+        s[:] = self.s
+
+    def rows(self, q: Array, v: Array, ref: Reference) -> tuple[Array, ...]:
+        """``q, v`` and the reference as C-contiguous float arrays of ``q``'s shape (a kernel's
+        arguments), checked: a kernel does not check its bounds.
+
+        Raises:
+            ValueError: shapes that are not one ``(n,)`` or ``(B, n)``.
+        """
+        q = np.ascontiguousarray(q, dtype=float)
+        v = np.ascontiguousarray(v, dtype=float)
+        if q.ndim not in (1, 2) or q.shape[-1] != self.n or v.shape != q.shape:
+            raise ValueError(f"q {q.shape} and v {v.shape} must be (n,) or (B, n), n = {self.n}")
+        return (q, v) + tuple(np.ascontiguousarray(np.broadcast_to(np.asarray(x, dtype=float),
+                                                                   q.shape))
+                              for x in (ref.q, ref.v, ref.a))
+
+    def rnea(self, q: Array, v: Array, a: Array) -> Array:
+        """The nominal RNEA on one arm ``(n,)`` on its own Pinocchio data, or the batched one."""
+        nom = self.nominal
+        if q.ndim == 1 and nom._identity:
+            return pin.rnea(nom.model, nom.data, q, v, a)
+        return nom.inverse_dynamics(q, v, a)
 
     @staticmethod
     def errors(q: Array, v: Array, ref: Reference) -> tuple[Array, Array]:

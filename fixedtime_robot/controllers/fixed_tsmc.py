@@ -30,6 +30,7 @@ layer therefore takes, at every sample,
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -37,7 +38,8 @@ from numpy.typing import ArrayLike
 
 from ..dynamics import Dynamics
 from ..exceptions import InvalidBoundError
-from ..functions import sig, sliding_surface
+from ..functions import sig_scalar, sliding_surface_scalar
+from ..jit import kernel
 from ..theory import ConvergenceTime, convergence_time
 from ..trajectories import Reference
 from . import register_controller
@@ -47,14 +49,69 @@ from .base import (
     Controller,
     LayerGainWarning,
     in_range,
+    layer_width,
     positive_diagonal,
-    unit_direction,
 )
 
 if TYPE_CHECKING:
     from ..bounds import Bounds
 
-__all__ = ["FixedTSMC", "LayerGainWarning"]
+__all__ = ["FixedTSMC", "LayerGainWarning", "fixed_tsmc_row", "fixed_tsmc_rows"]
+
+
+@kernel
+def fixed_tsmc_row(q: Array, v: Array, rq: Array, rv: Array, ra: Array, nle: Array, G: Array,
+                   S: Array, L: Array, state: Array, tau_cmd: Array, s_out: Array) -> float:
+    r"""The law (20)-(25)/(60) on one arm: the one implementation (numba kernel).
+
+    Args:
+        q, v: measured positions and velocities ``(n,)``.
+        rq, rv, ra: the reference at this sample ``(n,)``.
+        nle: :math:`C_0(q,\dot q)\dot q + g_0(q)` ``(n,)`` (one RNEA).
+        G: the diagonals ``[K0, K1, K2, M0, D, sqrt(D)]`` ``(6, n)``.
+        S: ``[alpha, beta, r, delta, k + b0, b2, c, m2]``.
+        L: the boundary layer (:meth:`~.base.BoundaryLayer.packed`).
+        state: the layer's diagnostics, updated in place.
+        tau_cmd: out, the torque (21) ``(n,)`` [N m].
+        s_out: out, the sliding variable (20) ``(n,)``.
+
+    Returns:
+        The switching gain u of (25).
+    """
+    n = q.shape[0]
+    K0, K1, K2, M0, D, sqrtD = G[0], G[1], G[2], G[3], G[4], G[5]
+    alpha, beta, r, delta, kb0, b2, c, m2 = S[0], S[1], S[2], S[3], S[4], S[5], S[6], S[7]
+    v_sq = 0.0
+    w_sq = 0.0
+    sD_sq = 0.0
+    for i in range(n):
+        e = q[i] - rq[i]
+        e_dot = v[i] - rv[i]
+        s, gain = sliding_surface_scalar(e, e_dot, K1[i], K2[i], alpha, beta, delta)  # (20)
+        tau0 = M0[i] * ra[i] + nle[i]  # (22)
+        tau1 = -K0[i] * sig_scalar(s, r) - M0[i] * gain * e_dot  # (23)
+        s_out[i] = s
+        tau_cmd[i] = tau0 + tau1
+        v_sq += v[i] * v[i]
+        w = (tau0 + tau1) / sqrtD[i]
+        w_sq += w * w
+        sD_sq += D[i] * s * s
+    u = (kb0 + b2 * v_sq + c * math.sqrt(w_sq)) / (1.0 - c)  # (25)
+    den = math.sqrt(sD_sq) + layer_width(L, u, m2, state)
+    if den > 0.0:  # (24)/(60); 0 at s = 0 exactly in the discontinuous law
+        for i in range(n):
+            tau_cmd[i] += -u * D[i] * (s_out[i] / den)
+    return u
+
+
+@kernel
+def fixed_tsmc_rows(q: Array, v: Array, rq: Array, rv: Array, ra: Array, nle: Array,
+                    G: Array, S: Array, L: Array, state: Array, tau_cmd: Array, s_out: Array,
+                    u_out: Array) -> None:
+    """:func:`fixed_tsmc_row` on each row of ``(B, n)`` arrays; ``u_out`` ``(B,)``."""
+    for b in range(q.shape[0]):
+        u_out[b] = fixed_tsmc_row(q[b], v[b], rq[b], rv[b], ra[b], nle[b], G, S, L, state,
+                                  tau_cmd[b], s_out[b])
 
 
 @register_controller
@@ -152,6 +209,13 @@ class FixedTSMC(Controller):
         self.phi, self.dt = self.layer.phi, self.layer.dt
         self.kappa, self.phi_min = self.layer.kappa, self.layer.phi_min
         self.layer.warn_if_thin((self.k + self.b0) / (1.0 - self.c), self.m2)
+        # the kernel's arguments (fixed_tsmc_row)
+        self._G = np.ascontiguousarray(np.stack([self.K0, self.K1, self.K2, self.M0, self.D,
+                                                 self._sqrtD]))
+        self._S = np.array([self.alpha, self.beta, self.r, self.delta, self.k + self.b0,
+                            self.b2, self.c, self.m2])
+        self._L = self.layer.packed()
+        self._zero = np.zeros(n)
         self._record(K0=self.K0, K1=self.K1, K2=self.K2, alpha=self.alpha, beta=self.beta,
                      r=self.r, delta=self.delta, k=self.k, m1=self.m1, m2=self.m2, b0=self.b0,
                      b2=self.b2, c=self.c, D=self.D, phi=self.phi, dt=self.dt,
@@ -187,22 +251,27 @@ class FixedTSMC(Controller):
         return cls(nominal, **params)
 
     def compute_torque(self, t: float, q: Array, v: Array, ref: Reference) -> Array:
-        """The torque (21) = (22) + (23) + (24)/(60). See the class for arguments."""
-        e, e_dot = self.errors(q, v, ref)
-        s, gain = sliding_surface(e, e_dot, self.K1, self.K2, self.alpha, self.beta,
-                                  self.delta)  # (20)  # (..., n)
-        tau0 = self.M0 * ref.a + self.nominal.nle(q, v)  # (22)  [N m]
-        tau1 = -self.K0 * sig(s, self.r) - self.M0 * gain * e_dot  # (23)
-        v_sq = np.sum(v * v, axis=-1, keepdims=True)
-        w = (tau0 + tau1) / self._sqrtD
-        tau01_W = np.sqrt(np.sum(w * w, axis=-1, keepdims=True))
-        u = (self.k + self.b0 + self.b2 * v_sq + self.c * tau01_W) / (1.0 - self.c)  # (25)
-        s_D = np.sqrt(np.sum(self.D * s * s, axis=-1, keepdims=True))
-        phi = self.layer.width(u, self.m2)
-        tau2 = -u * self.D * unit_direction(s, s_D, phi)  # (24) / (60)
+        """The torque (21) = (22) + (23) + (24)/(60) (:func:`fixed_tsmc_row`). See the class
+        for arguments."""
+        q, v, rq, rv, ra = self.rows(q, v, ref)
+        nle = self.rnea(q, v, np.zeros_like(v))
+        tau, s = np.empty_like(q), np.empty_like(q)
+        if q.ndim == 1:
+            self.u = np.array([fixed_tsmc_row(q, v, rq, rv, ra, nle, self._G, self._S,
+                                              self._L, self.layer.state, tau, s)])
+        else:
+            u = np.empty(q.shape[0])
+            fixed_tsmc_rows(q, v, rq, rv, ra, np.ascontiguousarray(nle), self._G, self._S,
+                            self._L, self.layer.state, tau, s, u)
+            self.u = u[:, None]
         self.s = s
-        self.u = u
-        return tau0 + tau1 + tau2
+        return tau
+
+    def torque_into(self, t: float, q: Array, v: Array, rq: Array, rv: Array, ra: Array,
+                    tau_cmd: Array, s: Array) -> None:
+        fixed_tsmc_row(q, v, rq, rv, ra, self.rnea(q, v, self._zero), self._G, self._S,
+                       self._L, self.layer.state, tau_cmd, s)
+        self.s = s
 
     def convergence_time(self) -> ConvergenceTime:
         """Theorem 1's bound T = Ts + Te (38)-(40) for these gains and bounds."""

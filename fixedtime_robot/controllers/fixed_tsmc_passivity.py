@@ -33,27 +33,119 @@ so s speeds up by at most :math:`(u/\varphi)\mu_2` with
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import pinocchio as pin
 from numpy.typing import ArrayLike
 
 from ..dynamics import Dynamics
 from ..exceptions import InvalidBoundError
-from ..functions import sig, sliding_surface
+from ..functions import sig_scalar, sliding_surface_scalar
+from ..jit import kernel
 from ..theory import ConvergenceTime, passivity_convergence_time
 from ..trajectories import Reference
 from . import register_controller
-from .base import Array, BoundaryLayer, Controller, in_range, positive_diagonal, unit_direction
+from .base import Array, BoundaryLayer, Controller, in_range, layer_width, positive_diagonal
 
 if TYPE_CHECKING:
     from ..bounds import Bounds
 
-__all__ = ["FixedTSMCPassivity"]
+__all__ = ["FixedTSMCPassivity", "passivity_phase1", "passivity_phase2"]
+
+SQRT5 = math.sqrt(5.0)
 
 
-def _norm(x: Array) -> Array:
-    return np.sqrt(np.sum(x * x, axis=-1, keepdims=True))
+@kernel
+def passivity_phase1(q: Array, v: Array, rq: Array, rv: Array, ra: Array, G: Array, S: Array,
+                     s_out: Array, qr_dot: Array, qr_ddot: Array, x1: Array, x2: Array) -> None:
+    r"""The law's first phase on one arm (rows ``(n,)``): what the nominal model is asked for.
+
+    Writes :math:`s` (20), :math:`\dot q_r = \dot q - s`,
+    :math:`\ddot q_r = \ddot q_d - (K_1F_\alpha(e) + \beta K_2H_\beta(e))\dot e`, and the
+    two RNEA velocities :math:`x_1 = (\dot q + \dot q_r)/\sqrt5`, :math:`x_2 = \dot q -
+    \dot q_r` of :meth:`~fixedtime_robot.dynamics.Dynamics.coriolis_gravity`.
+    ``G = [K1, K2]``, ``S = [alpha, beta, delta, ...]``.
+    """
+    K1, K2 = G[0], G[1]
+    alpha, beta, delta = S[0], S[1], S[2]
+    for i in range(q.shape[0]):
+        e_dot = v[i] - rv[i]
+        s, gain = sliding_surface_scalar(q[i] - rq[i], e_dot, K1[i], K2[i], alpha, beta, delta)
+        s_out[i] = s
+        qr_dot[i] = v[i] - s
+        qr_ddot[i] = ra[i] - gain * e_dot
+        x1[i] = (v[i] + qr_dot[i]) / SQRT5
+        x2[i] = v[i] - qr_dot[i]
+
+
+@kernel
+def passivity_phase2(M: Array, nle1: Array, nle2: Array, v: Array, s: Array, qr_dot: Array,
+                     qr_ddot: Array, S: Array, L: Array, state: Array, tau: Array) -> float:
+    r"""The law's second phase on one arm: the torque of the module docstring into ``tau``.
+
+    Args:
+        M: :math:`\hat M(q)` ``(n, n)``; only its upper triangle is read (CRBA's).
+        nle1, nle2: ``rnea(q, x1, 0)``, ``rnea(q, x2, 0)`` of :func:`passivity_phase1`, so
+            that :math:`\hat C(q,\dot q)\dot q_r + \hat g = \tfrac54 nle_1 - \tfrac14 nle_2`.
+        v, s, qr_dot, qr_ddot: as in :func:`passivity_phase1`.
+        S: ``[alpha, beta, delta, kappa0, r, k, beta_M, beta_C, beta_g, beta_d, mu2]``.
+        L, state: the boundary layer (:func:`~.base.layer_width`).
+        tau: out, the torque ``(n,)`` [N m].
+
+    Returns:
+        The switching gain u.
+    """
+    n = s.shape[0]
+    kappa0, r, k, beta_M, beta_C, beta_g, beta_d, mu2 = (S[3], S[4], S[5], S[6], S[7], S[8],
+                                                         S[9], S[10])
+    Ms = np.empty(n)
+    sMs = 0.0
+    qrdd_sq = 0.0
+    v_sq = 0.0
+    qrd_sq = 0.0
+    for i in range(n):
+        ms = 0.0
+        mq = 0.0
+        for j in range(n):
+            m_ij = M[i, j] if i <= j else M[j, i]
+            ms += m_ij * s[j]
+            mq += m_ij * qr_ddot[j]
+        Ms[i] = ms
+        # M q_r_dd + C(q, q_dot) q_r_dot + g - K0(q) Sig^r(s),  K0(q) = kappa0 diag M_hat
+        tau[i] = mq + (1.25 * nle1[i] - 0.25 * nle2[i]) - kappa0 * M[i, i] * sig_scalar(s[i], r)
+        sMs += s[i] * ms
+        qrdd_sq += qr_ddot[i] * qr_ddot[i]
+        v_sq += v[i] * v[i]
+        qrd_sq += qr_dot[i] * qr_dot[i]
+    u = (k + beta_M * math.sqrt(qrdd_sq) + beta_C * math.sqrt(v_sq) * math.sqrt(qrd_sq)
+         + beta_g + beta_d)
+    den = math.sqrt(max(sMs, 0.0)) + layer_width(L, u, mu2, state)
+    if den > 0.0:  # - u M_hat s / (||s||_M (+ phi)); 0 at s = 0 in the discontinuous law
+        for i in range(n):
+            tau[i] -= u * (Ms[i] / den)
+    return u
+
+
+@kernel
+def passivity_phase1_rows(q: Array, v: Array, rq: Array, rv: Array, ra: Array, G: Array,
+                          S: Array, s_out: Array, qr_dot: Array, qr_ddot: Array, x1: Array,
+                          x2: Array) -> None:
+    """:func:`passivity_phase1` on each row of ``(B, n)`` arrays."""
+    for b in range(q.shape[0]):
+        passivity_phase1(q[b], v[b], rq[b], rv[b], ra[b], G, S, s_out[b], qr_dot[b],
+                         qr_ddot[b], x1[b], x2[b])
+
+
+@kernel
+def passivity_phase2_rows(M: Array, nle1: Array, nle2: Array, v: Array, s: Array,
+                          qr_dot: Array, qr_ddot: Array, S: Array, L: Array, state: Array,
+                          tau: Array, u_out: Array) -> None:
+    """:func:`passivity_phase2` on each row of ``(B, n)`` arrays; ``M`` ``(B, n, n)``."""
+    for b in range(s.shape[0]):
+        u_out[b] = passivity_phase2(M[b], nle1[b], nle2[b], v[b], s[b], qr_dot[b],
+                                    qr_ddot[b], S, L, state, tau[b])
 
 
 @register_controller
@@ -152,6 +244,13 @@ class FixedTSMCPassivity(Controller):
         self.kappa, self.phi_min = self.layer.kappa, self.layer.phi_min
         self.layer.warn_if_thin(self.k + self.beta_g + self.beta_d, self.mu2)
         self.u: Array = np.zeros(1)
+        # the kernels' arguments and a one-arm workspace
+        self._G = np.ascontiguousarray(np.stack([self.K1, self.K2]))
+        self._S = np.array([self.alpha, self.beta, self.delta, self.kappa0, self.r, self.k,
+                            self.beta_M, self.beta_C, self.beta_g, self.beta_d, self.mu2])
+        self._L = self.layer.packed()
+        self._zero = np.zeros(n)
+        self._work = np.empty((4, n))
         self._record(kappa0=self.kappa0, K1=self.K1, K2=self.K2, alpha=self.alpha,
                      beta=self.beta, r=self.r, delta=self.delta, k=self.k, beta_M=self.beta_M,
                      beta_C=self.beta_C, beta_g=self.beta_g, beta_d=self.beta_d, mu1=self.mu1,
@@ -179,24 +278,34 @@ class FixedTSMCPassivity(Controller):
         return cls(nominal, **params)
 
     def compute_torque(self, t: float, q: Array, v: Array, ref: Reference) -> Array:
-        """The torque of the module docstring. See the class for arguments."""
-        e, e_dot = self.errors(q, v, ref)
-        s, gain = sliding_surface(e, e_dot, self.K1, self.K2, self.alpha, self.beta,
-                                  self.delta)  # (20)  # (..., n)
-        qr_dot = v - s  # q_dot_d - K1 S_alpha(e) - K2 Sig^beta(e)
-        qr_ddot = ref.a - gain * e_dot  # q_dd_d - (K1 F_alpha(e) + beta K2 H_beta(e)) e_dot
-        M = self.nominal.mass_matrix(q)  # (..., n, n)
-        Ms = np.matmul(M, s[..., None])[..., 0]
-        tau0 = np.matmul(M, qr_ddot[..., None])[..., 0] \
-            + self.nominal.coriolis_gravity(q, v, qr_dot)  # M q_r_dd + C(q, q_dot) q_r_d + g
-        K0 = self.kappa0 * np.diagonal(M, axis1=-2, axis2=-1)  # K0(q) = kappa0 diag M_hat
-        s_M = np.sqrt(np.maximum(np.sum(s * Ms, axis=-1, keepdims=True), 0.0))
-        u = (self.k + self.beta_M * _norm(qr_ddot) + self.beta_C * _norm(v) * _norm(qr_dot)
-             + self.beta_g + self.beta_d)  # (..., 1)
-        phi = self.layer.width(u, self.mu2)
-        self.s = s
-        self.u = u
-        return tau0 - K0 * sig(s, self.r) - u * unit_direction(Ms, s_M, phi)
+        """The torque of the module docstring (:func:`passivity_phase1`, one CRBA and two RNEA,
+        :func:`passivity_phase2`). See the class for arguments."""
+        q, v, rq, rv, ra = self.rows(q, v, ref)
+        tau, s = np.empty_like(q), np.empty_like(q)
+        if q.ndim == 1:
+            self.torque_into(t, q, v, rq, rv, ra, tau, s)
+            return tau
+        qr_dot, qr_ddot, x1, x2 = (np.empty_like(q) for _ in range(4))
+        passivity_phase1_rows(q, v, rq, rv, ra, self._G, self._S, s, qr_dot, qr_ddot, x1, x2)
+        M = self.nominal.mass_matrix(q)  # (B, n, n)
+        z = np.zeros_like(q)
+        nle1 = np.ascontiguousarray(self.nominal.inverse_dynamics(q, x1, z))
+        nle2 = np.ascontiguousarray(self.nominal.inverse_dynamics(q, x2, z))
+        u = np.empty(q.shape[0])
+        passivity_phase2_rows(M, nle1, nle2, v, s, qr_dot, qr_ddot, self._S, self._L,
+                              self.layer.state, tau, u)
+        self.s, self.u = s, u[:, None]
+        return tau
+
+    def torque_into(self, t: float, q: Array, v: Array, rq: Array, rv: Array, ra: Array,
+                    tau_cmd: Array, s: Array) -> None:
+        qr_dot, qr_ddot, x1, x2 = self._work
+        passivity_phase1(q, v, rq, rv, ra, self._G, self._S, s, qr_dot, qr_ddot, x1, x2)
+        nom = self.nominal
+        M = pin.crba(nom.model, nom.data, q) if nom._identity else nom.mass_matrix(q)
+        u = passivity_phase2(M, self.rnea(q, x1, self._zero), self.rnea(q, x2, self._zero), v,
+                             s, qr_dot, qr_ddot, self._S, self._L, self.layer.state, tau_cmd)
+        self.s, self.u = s, np.array([u])
 
     def convergence_time(self) -> ConvergenceTime:
         """Theorem 1's bound for this law, T = Ts + Te (``docs/passivity_form.md``)."""

@@ -1,0 +1,87 @@
+r"""Numba kernels, compiled on first use: the one implementation of every law's arithmetic.
+
+Each law is written once, as plain scalar-loop Python, and decorated with :func:`kernel`. The
+decorated object calls the compiled kernel (``numba.njit(cache=True)``); numba is imported only
+then, so ``import fixedtime_robot`` stays light. The kernel's source is the Python function
+itself (:attr:`Kernel.py_func`): there is no second copy of a law to keep in sync.
+
+A kernel may call other kernels (e.g. the scalar :func:`~fixedtime_robot.functions.s_alpha_scalar`):
+on compilation, every :class:`Kernel` the function names among its globals is compiled first
+and passed in its place. The compiled code is cached beside the module in ``__pycache__`` (or
+in numba's user cache directory when that is read-only), so the ~1 s compilation is paid once
+per machine.
+"""
+
+from __future__ import annotations
+
+import functools
+import types
+from collections.abc import Callable
+from typing import Any
+
+__all__ = ["Kernel", "kernel", "ElementWise"]
+
+
+class Kernel:
+    """A scalar-loop function, compiled by numba on its first call.
+
+    Args:
+        fn: the plain-Python function (numba's nopython subset).
+
+    Attributes:
+        py_func: ``fn`` itself, runnable without numba (slowly).
+    """
+
+    def __init__(self, fn: Callable[..., Any]) -> None:
+        self.py_func = fn
+        self._compiled: Callable[..., Any] | None = None
+        functools.update_wrapper(self, fn)
+
+    def compiled(self) -> Callable[..., Any]:
+        """The numba dispatcher (compiling, or loading it from the cache, on first use)."""
+        if self._compiled is None:
+            from numba import njit  # noqa: PLC0415  (lazy: numba costs ~0.25 s to import)
+
+            fn = self.py_func
+            env = dict(fn.__globals__)
+            for name in fn.__code__.co_names:
+                dep = env.get(name)
+                if isinstance(dep, Kernel):
+                    env[name] = dep.compiled()
+            rebound = types.FunctionType(fn.__code__, env, fn.__name__, fn.__defaults__,
+                                         fn.__closure__)
+            rebound.__qualname__, rebound.__module__ = fn.__qualname__, fn.__module__
+            self._compiled = njit(cache=True)(rebound)
+        return self._compiled
+
+    def __call__(self, *args: Any) -> Any:
+        return (self._compiled or self.compiled())(*args)
+
+
+def kernel(fn: Callable[..., Any]) -> Kernel:
+    """Decorator: ``fn`` becomes a :class:`Kernel` (compiled with numba on its first call)."""
+    return Kernel(fn)
+
+
+class ElementWise:
+    """The array form of a scalar :class:`Kernel`: a numpy ufunc compiled by ``numba.vectorize``.
+
+    It broadcasts its arguments as any ufunc does and returns float64. The formula stays the
+    scalar kernel's (one copy); the ufunc is built on its first call.
+
+    Args:
+        scalar: the scalar kernel, all of whose ``nargs`` arguments are floats.
+        nargs: its number of arguments.
+    """
+
+    def __init__(self, scalar: Kernel, nargs: int) -> None:
+        self.scalar, self.nargs = scalar, nargs
+        self._ufunc: Any = None
+
+    def __call__(self, *args: Any) -> Any:
+        if self._ufunc is None:
+            from numba import vectorize  # noqa: PLC0415
+
+            sig = "float64(" + ", ".join(["float64"] * self.nargs) + ")"
+            self._ufunc = vectorize([sig], cache=True)(self.scalar.py_func)
+        return self._ufunc(*args)
