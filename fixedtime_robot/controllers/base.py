@@ -8,6 +8,7 @@ After each call, :attr:`Controller.s` holds the sliding variable it used, same s
 
 from __future__ import annotations
 
+import math
 import warnings
 from abc import ABC, abstractmethod
 from typing import TYPE_CHECKING, Any, ClassVar
@@ -18,7 +19,7 @@ from numpy.typing import NDArray
 
 from ..dynamics import Dynamics, shape_errors
 from ..exceptions import InvalidGainError
-from ..jit import kernel
+from ..jit import Kernel, kernel
 from ..trajectories import Reference
 from ..validation import in_range, positive_diagonal
 
@@ -188,6 +189,8 @@ class Controller(ABC):
         if impl is not None and not getattr(impl, "__isabstractmethod__", False):
             # wrong shapes: InvalidArgumentError instead of numpy's or Pinocchio's error
             cls.compute_torque = shape_errors(f"{cls.__name__}.compute_torque", 2)(impl)
+            if "torque_into" not in cls.__dict__:  # a redefined law: the generic hot path
+                cls.torque_into = Controller.torque_into
 
     def __init__(self, nominal: Dynamics) -> None:
         self.nominal = nominal
@@ -325,10 +328,89 @@ class NominalInertiaSMC(Controller):
         return cls(nominal, **{"b0": bounds.baseline_b0, "b1": bounds.baseline_b1,
                                "b2": bounds.baseline_b2, **gains})
 
+    #: the law's surface kernel on one arm: ``(q, v, rq, rv, ra, G, s_out, a_out)`` writes s
+    #: and the acceleration a of :math:`\tau_0 + u_0 = \mathrm{rnea}(q, \dot q, a)`
+    surface_row: ClassVar[Kernel]
+    #: the same on ``(B, n)`` rows
+    surface_rows: ClassVar[Kernel]
+
+    def _gains(self) -> Array:
+        """The ``G`` argument of :attr:`surface_row` (the law's diagonals, ``(k, n)``)."""
+        raise NotImplementedError
+
+    def _packed(self) -> tuple[Array, Array]:
+        if not hasattr(self, "_G"):
+            self._G = np.ascontiguousarray(self._gains())
+            self._P = np.array([self.b0, self.b1, self.b2, self.k1, self.phi or 0.0])
+        return self._G, self._P
+
+    def compute_torque(self, t: float, q: Array, v: Array, ref: Reference) -> Array:
+        """The torque :math:`\mathrm{rnea}(q, \dot q, a) + u_1` (69). See
+        :class:`Controller`."""
+        q, v, rq, rv, ra = self.rows(q, v, ref)
+        s, a = np.empty_like(q), np.empty_like(q)
+        G, P = self._packed()
+        if q.ndim == 1:
+            self.torque_into(t, q, v, rq, rv, ra, a, s)
+            return a
+        self.surface_rows(q, v, rq, rv, ra, G, s, a)
+        tau = np.ascontiguousarray(self.nominal.inverse_dynamics(q, v, a))
+        robust_rows(q, v, s, self.nominal.mass_matrix(q), P, tau)
+        self.s = s
+        return tau
+
+    def torque_into(self, t: float, q: Array, v: Array, rq: Array, rv: Array, ra: Array,
+                    tau_cmd: Array, s: Array) -> None:
+        G, P = self._packed()
+        self.surface_row(q, v, rq, rv, ra, G, s, tau_cmd)  # tau_cmd holds a for now
+        tau_cmd[:] = self.rnea(q, v, tau_cmd)
+        nom = self.nominal
+        M = pin.crba(nom.model, nom.data, q) if nom._identity else nom.mass_matrix(q)
+        robust_row(q, v, s, M, P, tau_cmd)
+        self.s = s
+
     def robust_term(self, q: Array, v: Array, s: Array) -> Array:
         """The switching torque :math:`u_1` of (69) [N m], shape of ``s``."""
-        lam_min = np.linalg.eigvalsh(self.nominal.mass_matrix(q))[..., :1]  # (..., 1)
-        gain = (self.b0 + self.b1 * np.linalg.norm(q, axis=-1, keepdims=True)
-                + self.b2 * np.sum(v * v, axis=-1, keepdims=True) + self.k1 * lam_min)
-        norm = np.linalg.norm(s, axis=-1, keepdims=True)
-        return -gain * unit_direction(s, norm, self.phi or 0.0)
+        q, v, s = (np.ascontiguousarray(x, dtype=float) for x in (q, v, s))
+        out = np.zeros(s.shape)
+        P = self._packed()[1]
+        if q.ndim == 1:
+            robust_row(q, v, s, self.nominal.mass_matrix(q), P, out)
+        else:
+            robust_rows(q, v, s, self.nominal.mass_matrix(q), P, out)
+        return out
+
+
+@kernel
+def robust_row(q: Array, v: Array, s: Array, M: Array, P: Array, tau: Array) -> None:
+    r"""Adds the switching torque :math:`u_1` of (69) to ``tau`` (one arm, ``(n,)``).
+
+    :math:`\lambda_{\min}(M_0(q))` comes from ``M``'s upper triangle (CRBA's).
+    ``P = [b0, b1, b2, k1, phi]`` (phi 0: the discontinuous law, 0 at s = 0).
+    """
+    n = q.shape[0]
+    A = np.empty((n, n))
+    for i in range(n):
+        for j in range(i, n):
+            A[i, j] = M[i, j]
+            A[j, i] = M[i, j]
+    lam_min = np.linalg.eigvalsh(A)[0]
+    q_sq = 0.0
+    v_sq = 0.0
+    s_sq = 0.0
+    for i in range(n):
+        q_sq += q[i] * q[i]
+        v_sq += v[i] * v[i]
+        s_sq += s[i] * s[i]
+    gain = P[0] + P[1] * math.sqrt(q_sq) + P[2] * v_sq + P[3] * lam_min
+    den = math.sqrt(s_sq) + P[4]
+    if den > 0.0:
+        for i in range(n):
+            tau[i] += -gain * (s[i] / den)
+
+
+@kernel
+def robust_rows(q: Array, v: Array, s: Array, M: Array, P: Array, tau: Array) -> None:
+    """:func:`robust_row` on each row of ``(B, n)`` arrays; ``M`` ``(B, n, n)``."""
+    for b in range(q.shape[0]):
+        robust_row(q[b], v[b], s[b], M[b], P, tau[b])

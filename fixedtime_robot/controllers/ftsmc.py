@@ -20,12 +20,35 @@ from numpy.typing import ArrayLike
 
 from ..dynamics import Dynamics
 from ..exceptions import InvalidGainError
-from ..functions import h_beta, sig
-from ..trajectories import Reference
+from ..functions import h_beta_scalar, sig_scalar
+from ..jit import kernel
 from . import register_controller
 from .base import Array, NominalInertiaSMC, in_range, positive_diagonal
 
-__all__ = ["FTSMC"]
+__all__ = ["FTSMC", "ftsmc_surface_row", "ftsmc_surface_rows"]
+
+
+@kernel
+def ftsmc_surface_row(q: Array, v: Array, rq: Array, rv: Array, ra: Array, G: Array,
+                      s_out: Array, a_out: Array) -> None:
+    r"""One arm: s of (71) and :math:`a = \ddot q_d - u_0\text{'s bracket}` of (70), so that
+    :math:`M_0\ddot q_d + C_0\dot q + g_0 + u_0` is one RNEA. ``G = [Gamma1, Gamma2, k2]``."""
+    for i in range(q.shape[0]):
+        G1, G2, k2 = G[0, i], G[1, i], G[2, i]
+        e = q[i] - rq[i]
+        e_dot = v[i] - rv[i]
+        s = e + sig_scalar(e, G1) + sig_scalar(e_dot, G2)  # (71)
+        s_out[i] = s
+        a_out[i] = ra[i] - (k2 * s + (1.0 + G1 * h_beta_scalar(e, G1))
+                            * sig_scalar(e_dot, 2.0 - G2) / G2)  # (70)
+
+
+@kernel
+def ftsmc_surface_rows(q: Array, v: Array, rq: Array, rv: Array, ra: Array, G: Array,
+                       s_out: Array, a_out: Array) -> None:
+    """:func:`ftsmc_surface_row` on each row of ``(B, n)`` arrays."""
+    for b in range(q.shape[0]):
+        ftsmc_surface_row(q[b], v[b], rq[b], rv[b], ra[b], G, s_out[b], a_out[b])
 
 
 @register_controller
@@ -48,6 +71,7 @@ class FTSMC(NominalInertiaSMC):
     """
 
     name = "ftsmc"
+    surface_row, surface_rows = ftsmc_surface_row, ftsmc_surface_rows
 
     def __init__(self, nominal: Dynamics, *, Gamma1: ArrayLike = 2.0,
                  Gamma2: ArrayLike = 5.0 / 3.0, k1: float = 1.0, k2: float = 2.0,
@@ -67,11 +91,6 @@ class FTSMC(NominalInertiaSMC):
         self._record(Gamma1=self.Gamma1, Gamma2=self.Gamma2, k1=self.k1, k2=self.k2,
                      b0=self.b0, b1=self.b1, b2=self.b2, phi=self.phi)
 
-    def compute_torque(self, t: float, q: Array, v: Array, ref: Reference) -> Array:
-        """The torque (70). See :class:`~fixedtime_robot.controllers.base.Controller`."""
-        e, e_dot = self.errors(q, v, ref)
-        s = e + sig(e, self.Gamma1) + sig(e_dot, self.Gamma2)  # (71)
-        inner = self.k2 * s + (1.0 + self.Gamma1 * h_beta(e, self.Gamma1)) \
-            * sig(e_dot, 2.0 - self.Gamma2) / self.Gamma2
-        self.s = s
-        return self.nominal.inverse_dynamics(q, v, ref.a - inner) + self.robust_term(q, v, s)
+    def _gains(self) -> Array:
+        return np.stack([self.Gamma1, self.Gamma2, np.full(self.n, self.k2)])
+

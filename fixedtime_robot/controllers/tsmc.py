@@ -15,14 +15,37 @@ the switching direction is taken as 0.
 
 from __future__ import annotations
 
+import numpy as np
+
 from ..dynamics import Dynamics
 from ..exceptions import InvalidGainError
-from ..functions import sig
-from ..trajectories import Reference
+from ..functions import sig_scalar
+from ..jit import kernel
 from . import register_controller
 from .base import Array, NominalInertiaSMC
 
-__all__ = ["TSMC"]
+__all__ = ["TSMC", "tsmc_surface_row", "tsmc_surface_rows"]
+
+
+@kernel
+def tsmc_surface_row(q: Array, v: Array, rq: Array, rv: Array, ra: Array, G: Array,
+                     s_out: Array, a_out: Array) -> None:
+    r"""One arm: :math:`s = e + \operatorname{Sig}^{m/n}(\dot e)` (66) and
+    :math:`a = \ddot q_d - \frac nm \operatorname{Sig}^{2-m/n}(\dot e)` (67)-(68), so that
+    :math:`\tau_0 + u_0 = M_0\,a + C_0\dot q + g_0` is one RNEA. ``G = [gamma]`` ``(1, n)``."""
+    for i in range(q.shape[0]):
+        gamma = G[0, i]
+        e_dot = v[i] - rv[i]
+        s_out[i] = q[i] - rq[i] + sig_scalar(e_dot, gamma)
+        a_out[i] = ra[i] - sig_scalar(e_dot, 2.0 - gamma) / gamma
+
+
+@kernel
+def tsmc_surface_rows(q: Array, v: Array, rq: Array, rv: Array, ra: Array, G: Array,
+                      s_out: Array, a_out: Array) -> None:
+    """:func:`tsmc_surface_row` on each row of ``(B, n)`` arrays."""
+    for b in range(q.shape[0]):
+        tsmc_surface_row(q[b], v[b], rq[b], rv[b], ra[b], G, s_out[b], a_out[b])
 
 
 @register_controller
@@ -45,6 +68,7 @@ class TSMC(NominalInertiaSMC):
     """
 
     name = "tsmc"
+    surface_row, surface_rows = tsmc_surface_row, tsmc_surface_rows
 
     def __init__(self, nominal: Dynamics, *, m: int = 5, n: int = 3, k1: float = 4.0,
                  b0: float = 12.0, b1: float = 2.2, b2: float = 2.8,
@@ -59,11 +83,6 @@ class TSMC(NominalInertiaSMC):
         self._record(m=self.m, n=self.n_exp, k1=self.k1, b0=self.b0, b1=self.b1, b2=self.b2,
                      phi=self.phi)
 
-    def compute_torque(self, t: float, q: Array, v: Array, ref: Reference) -> Array:
-        """The torque (67). See :class:`~fixedtime_robot.controllers.base.Controller`."""
-        e, e_dot = self.errors(q, v, ref)
-        s = e + sig(e_dot, self.gamma)  # (66)
-        # tau0 + u0 = M0(q) (q_dd_d - (n/m) Sig^(2-m/n)(e_dot)) + C0 q_dot + g0, one RNEA call
-        a = ref.a - sig(e_dot, 2.0 - self.gamma) / self.gamma  # (67)-(68)
-        self.s = s
-        return self.nominal.inverse_dynamics(q, v, a) + self.robust_term(q, v, s)
+    def _gains(self) -> Array:
+        return np.full((1, self.n), self.gamma)
+
