@@ -44,6 +44,7 @@ def bare_calls_us(model: pin.Model, repeats: int = 20000) -> float:
 def step_us(robot: str, scenario: str, duration: float = 2.0,
             controller: str = "fixed-tsmc") -> tuple[float, int]:
     run = build_run(robot, scenario, controller, duration=duration)
+    run.simulate(duration=0.01)  # warm-up: the first call loads (or compiles) the kernels
     res = run.simulate()
     return res.meta["wall_time"] / res.t.size * 1e6, run.robot.n
 
@@ -89,9 +90,14 @@ def main() -> None:
         print(f"{robot:<14} {n:>3} {us:9.1f} {bare:12.2f} {us / bare:7.1f} "
               f"{1e3 / us:12.1f}")
     print_latency("panda")
-    paper = min(step_us("panda", "generic", controller="fixed-tsmc")[0] for _ in range(3))
-    passive = min(step_us("panda", "generic", controller="fixed-tsmc-passivity")[0]
-                  for _ in range(3))
+    runs = {law: build_run("panda", "generic", law, duration=2.0)
+            for law in ("fixed-tsmc", "fixed-tsmc-passivity")}
+    best = {law: np.inf for law in runs}
+    for _ in range(5):  # interleaved, the best of 5 each
+        for law, run in runs.items():
+            res = run.simulate()
+            best[law] = min(best[law], res.meta["wall_time"] / res.t.size * 1e6)
+    paper, passive = best["fixed-tsmc"], best["fixed-tsmc-passivity"]
     print(f"panda step: fixed-tsmc {paper:.1f} us, fixed-tsmc-passivity {passive:.1f} us, "
           f"ratio {passive / paper:.2f} (target <= 1.5)")
 

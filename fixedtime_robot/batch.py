@@ -178,7 +178,8 @@ def simulate_batch(
     for k in range(N):
         if not idx.size:
             break
-        qa, va = q[idx], v[idx]
+        full = idx.size == B  # no trajectory has stopped: whole arrays, no fancy indexing
+        qa, va = (q, v) if full else (q[idx], v[idx])
         rq = ref_all.q[k]
         ref = Reference(rq, ref_all.v[k], ref_all.a[k])
         qm, vm = (qa, va) if rs is None else rs.sense(k, qa, va, idx)  # realism: law's view
@@ -205,7 +206,10 @@ def simulate_batch(
                                 None if d_all is None else d_all[k])
         ok = np.all(np.isfinite(q_new), axis=1) & np.all(np.isfinite(v_new), axis=1)
         ok &= np.linalg.norm(q_new - ref_all.q[k + 1], axis=1) <= bound[idx]
-        q[idx[ok]], v[idx[ok]] = q_new[ok], v_new[ok]
+        if full and ok.all():
+            q, v = q_new, v_new  # fresh arrays from rk4_hold
+        else:
+            q[idx[ok]], v[idx[ok]] = q_new[ok], v_new[ok]
         bad = idx[~ok]
         if bad.size:
             active[bad] = False

@@ -305,7 +305,10 @@ class FixedTSMCPassivity(Controller):
         M = pin.crba(nom.model, nom.data, q) if nom._identity else nom.mass_matrix(q)
         u = passivity_phase2(M, self.rnea(q, x1, self._zero), self.rnea(q, x2, self._zero), v,
                              s, qr_dot, qr_ddot, self._S, self._L, self.layer.state, tau_cmd)
-        self.s, self.u = s, np.array([u])
+        self.s = s
+        if self.u.shape != (1,):  # after a batched call
+            self.u = np.zeros(1)
+        self.u[0] = u
 
     def convergence_time(self) -> ConvergenceTime:
         """Theorem 1's bound for this law, T = Ts + Te (``docs/passivity_form.md``)."""
