@@ -76,6 +76,7 @@ def main() -> None:
     args = p.parse_args()
     run = build_run("panda", "generic", armature=0.1, duration=args.duration)
     steps = int(round(args.duration / run.dt)) + 1
+    run.simulate(duration=0.01)  # warm-up: the first call loads (or compiles) the kernels
     res = run.simulate()
     single = res.meta["wall_time"] / steps * 1e6
     rng = np.random.default_rng(0)
