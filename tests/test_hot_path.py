@@ -61,3 +61,33 @@ def test_a_run_equals_the_pre_rewrite_run_to_1e_12(key):
     assert set(got) == set(want), label
     for k, v in want.items():
         assert got[k] == pytest.approx(v, rel=1e-12), (label, k)
+
+
+def test_numba_is_imported_only_when_a_law_first_runs():
+    import subprocess
+    import sys
+
+    code = ("import sys; import fixedtime_robot.simulator, fixedtime_robot.controllers.fixed_tsmc; "
+            "print('numba' in sys.modules); from fixedtime_robot.functions import sig; "
+            "sig(-2.0, 2.0); print('numba' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout.split()
+    assert out == ["False", "True"]
+
+
+def test_a_kernel_compiled_equals_its_own_python_source():
+    from fixedtime_robot.controllers.fixed_tsmc import fixed_tsmc_row
+
+    rng = np.random.default_rng(7)
+    n = 4
+    q, v, rq, rv, ra, nle = rng.normal(size=(6, n))
+    G = np.abs(rng.normal(size=(6, n))) + 0.5
+    S = np.array([0.5, 1.2, 1.3, 0.01, 3.0, 0.5, 0.3, 2.0])
+    L = np.array([2.0, np.nan, 1e-4, 0.8, 1e-3])  # auto layer
+    out = [(np.empty(n), np.empty(n), np.array([np.inf, 0.0, 0.0])) for _ in range(2)]
+    u = [f(q, v, rq, rv, ra, nle, G, S, L, st, tau, s)
+         for f, (tau, s, st) in zip((fixed_tsmc_row, fixed_tsmc_row.py_func), out)]
+    assert u[0] == pytest.approx(u[1], rel=1e-14) and u[0] > 0
+    for a, b in zip(out[0], out[1]):
+        np.testing.assert_allclose(a, b, rtol=1e-14)
+    assert out[0][2][0] <= out[0][2][1] and out[0][2][2] > 0  # the layer's figures were kept
