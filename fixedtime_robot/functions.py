@@ -213,7 +213,10 @@ def sliding_surface(e: NDArray[np.float64], e_dot: NDArray[np.float64],
 
 
 @kernel
-def _sliding_surface_rows(E, Ed, K1, K2, alpha, beta, delta, s, gain):  # type: ignore[no-untyped-def]
+def _sliding_surface_rows(E: NDArray[np.float64], Ed: NDArray[np.float64],
+                          K1: NDArray[np.float64], K2: NDArray[np.float64], alpha: float,
+                          beta: float, delta: float, s: NDArray[np.float64],
+                          gain: NDArray[np.float64]) -> None:
     """:func:`sliding_surface_scalar` over rows ``(B, n)`` into ``s`` and ``gain``."""
     for b in range(E.shape[0]):
         for i in range(E.shape[1]):
