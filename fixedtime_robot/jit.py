@@ -10,6 +10,11 @@ on compilation, every :class:`Kernel` the function names among its globals is co
 and passed in its place. The compiled code is cached beside the module in ``__pycache__`` (or
 in numba's user cache directory when that is read-only), so the ~1 s compilation is paid once
 per machine.
+
+Caveat (numba's cache): a cached kernel is invalidated when its own source file changes, not
+when a kernel it calls changes in another file. After editing ``functions.py`` or
+``controllers/base.py``, clear the caches (``find fixedtime_robot -name '*.nb[ci]' -delete``)
+or the callers keep the old callee.
 """
 
 from __future__ import annotations
