@@ -8,15 +8,18 @@ After each call, :attr:`Controller.s` holds the sliding variable it used, same s
 
 from __future__ import annotations
 
+import math
 import warnings
 from abc import ABC, abstractmethod
 from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
+import pinocchio as pin
 from numpy.typing import NDArray
 
 from ..dynamics import Dynamics, shape_errors
 from ..exceptions import InvalidGainError
+from ..jit import Kernel, kernel
 from ..trajectories import Reference
 from ..validation import in_range, positive_diagonal
 
@@ -46,6 +49,37 @@ def unit_direction(s: Array, norm: Array, phi: float | Array) -> Array:
     """
     den = norm + phi
     return np.divide(s, den, out=np.zeros_like(s), where=den > 0)
+
+
+@kernel
+def layer_width(P: Array, u: float, m: float, state: Array) -> float:
+    r"""The layer :math:`\varphi` for the switching gain ``u``; 0 for the discontinuous law.
+
+    ``"auto"`` gives :math:`\varphi = \max(\varphi_{\min}, u\,m\,dt/\kappa)`. It also keeps
+    the figures of :meth:`BoundaryLayer.diagnostics` in ``state``: the auto layer's range and
+    the largest :math:`dt\,(u/\varphi)\,m`.
+
+    Args:
+        P: :meth:`BoundaryLayer.packed`, ``[mode, phi, phi_min, kappa, dt]``.
+        u: the switching gain (>= 0).
+        m: the law's amplification bound (:math:`m_2` or :math:`\mu_2`).
+        state: ``[phi_min_used, phi_max_used, max_layer_gain]``, updated in place.
+
+    Returns:
+        :math:`\varphi` >= 0.
+    """
+    mode, dt = P[0], P[4]
+    if mode == 0.0:
+        return 0.0
+    if mode == 2.0:
+        phi = max(P[2], u * m * dt / P[3])
+        state[0] = min(state[0], phi)
+        state[1] = max(state[1], phi)
+    else:
+        phi = P[1]
+    if dt == dt:  # dt given
+        state[2] = max(state[2], dt * u / phi * m)
+    return phi
 
 
 class LayerGainWarning(UserWarning):
@@ -89,23 +123,15 @@ class BoundaryLayer:
             self.phi = in_range("phi", phi, 0.0, np.inf)
         self.reset()
 
-    def width(self, u: Array, m: float) -> float | Array:
-        """The layer for switching gains ``u`` ``(..., 1)``; 0 for the discontinuous law."""
-        if self.phi is None:
-            return 0.0
-        u_min, u_max = float(u.min()), float(u.max())
-        if self.phi == "auto":
-            phi: float | Array = np.maximum(self.phi_min, u * m * self.dt / self.kappa)
-            # phi grows with u: its extremes are at u's
-            lo, hi = (max(self.phi_min, x * m * self.dt / self.kappa) for x in (u_min, u_max))
-            self._phi_used = (min(self._phi_used[0], lo), max(self._phi_used[1], hi))
-            # dt (u/phi) m grows with u (u m dt / phi_min, then kappa): largest at u_max
-            self._max_gain = max(self._max_gain, self.dt * u_max / hi * m)
-        else:
-            phi = self.phi
-            if self.dt is not None:
-                self._max_gain = max(self._max_gain, self.dt * u_max / phi * m)
-        return phi
+    @property
+    def mode(self) -> int:
+        """0 discontinuous, 1 fixed width, 2 auto: the ``mode`` of :func:`layer_width`."""
+        return 0 if self.phi is None else (2 if self.phi == "auto" else 1)
+
+    def packed(self) -> Array:
+        """``[mode, phi, phi_min, kappa, dt]`` for :func:`layer_width` (nan: no phi or dt)."""
+        return np.array([self.mode, self.phi if isinstance(self.phi, float) else np.nan,
+                         self.phi_min, self.kappa, np.nan if self.dt is None else self.dt])
 
     def warn_if_thin(self, u_min: float, m: float) -> None:
         """Warn when a fixed layer is past 2 even at the smallest switching gain ``u_min``."""
@@ -123,17 +149,19 @@ class BoundaryLayer:
     def diagnostics(self) -> dict[str, Any]:
         """The largest figure dt (u/phi) m seen, and the auto layer's range."""
         out: dict[str, Any] = {}
+        phi_lo, phi_hi, max_gain = (float(x) for x in self.state)
         if self.phi is not None and self.dt is not None:
-            out["max_layer_gain"] = self._max_gain
-            out["layer_gain_stable"] = self._max_gain < 2.0
-        if self.phi == "auto" and np.isfinite(self._phi_used[0]):
-            out["phi_min_used"], out["phi_max_used"] = self._phi_used
+            out["max_layer_gain"] = max_gain
+            out["layer_gain_stable"] = max_gain < 2.0
+        if self.phi == "auto" and np.isfinite(phi_lo):
+            out["phi_min_used"], out["phi_max_used"] = phi_lo, phi_hi
         return out
 
     def reset(self) -> None:
         """Forget the figures of a previous run."""
-        self._max_gain = 0.0
-        self._phi_used = (np.inf, 0.0)  # (min, max) of the auto layer
+        #: [min, max] of the auto layer's phi and the largest dt (u/phi) m, which the kernels
+        #: update in place at every sample (:func:`layer_width`)
+        self.state = np.array([np.inf, 0.0, 0.0])
 
 
 class Controller(ABC):
@@ -161,6 +189,8 @@ class Controller(ABC):
         if impl is not None and not getattr(impl, "__isabstractmethod__", False):
             # wrong shapes: InvalidArgumentError instead of numpy's or Pinocchio's error
             cls.compute_torque = shape_errors(f"{cls.__name__}.compute_torque", 2)(impl)
+            if "torque_into" not in cls.__dict__:  # a redefined law: the generic hot path
+                cls.torque_into = Controller.torque_into
 
     def __init__(self, nominal: Dynamics) -> None:
         self.nominal = nominal
@@ -200,6 +230,39 @@ class Controller(ABC):
             The controller.
         """
         return cls(nominal, **gains)
+
+    def torque_into(self, t: float, q: Array, v: Array, rq: Array, rv: Array, ra: Array,
+                    tau_cmd: Array, s: Array) -> None:
+        """The hot path of :func:`~fixedtime_robot.simulator.simulate`: :meth:`compute_torque`
+        for one arm, written into ``tau_cmd`` and ``s`` ``(n,)``.
+
+        The laws with a kernel override it to call the kernel straight on these rows (no
+        :class:`Reference`, no validation: the simulator passes well-formed float rows).
+        """
+        tau_cmd[:] = self.compute_torque(t, q, v, Reference(rq, rv, ra))
+        s[:] = self.s
+
+    def rows(self, q: Array, v: Array, ref: Reference) -> tuple[Array, ...]:
+        """``q, v`` and the reference as C-contiguous float arrays of ``q``'s shape (a kernel's
+        arguments), checked: a kernel does not check its bounds.
+
+        Raises:
+            ValueError: shapes that are not one ``(n,)`` or ``(B, n)``.
+        """
+        q = np.ascontiguousarray(q, dtype=float)
+        v = np.ascontiguousarray(v, dtype=float)
+        if q.ndim not in (1, 2) or q.shape[-1] != self.n or v.shape != q.shape:
+            raise ValueError(f"q {q.shape} and v {v.shape} must be (n,) or (B, n), n = {self.n}")
+        return (q, v) + tuple(np.ascontiguousarray(np.broadcast_to(np.asarray(x, dtype=float),
+                                                                   q.shape))
+                              for x in (ref.q, ref.v, ref.a))
+
+    def rnea(self, q: Array, v: Array, a: Array) -> Array:
+        """The nominal RNEA on one arm ``(n,)`` on its own Pinocchio data, or the batched one."""
+        nom = self.nominal
+        if q.ndim == 1 and nom._identity:
+            return pin.rnea(nom.model, nom.data, q, v, a)
+        return nom.inverse_dynamics(q, v, a)
 
     @staticmethod
     def errors(q: Array, v: Array, ref: Reference) -> tuple[Array, Array]:
@@ -265,10 +328,89 @@ class NominalInertiaSMC(Controller):
         return cls(nominal, **{"b0": bounds.baseline_b0, "b1": bounds.baseline_b1,
                                "b2": bounds.baseline_b2, **gains})
 
+    #: the law's surface kernel on one arm: ``(q, v, rq, rv, ra, G, s_out, a_out)`` writes s
+    #: and the acceleration a of :math:`\tau_0 + u_0 = \mathrm{rnea}(q, \dot q, a)`
+    surface_row: ClassVar[Kernel]
+    #: the same on ``(B, n)`` rows
+    surface_rows: ClassVar[Kernel]
+
+    def _gains(self) -> Array:
+        """The ``G`` argument of :attr:`surface_row` (the law's diagonals, ``(k, n)``)."""
+        raise NotImplementedError
+
+    def _packed(self) -> tuple[Array, Array]:
+        if not hasattr(self, "_G"):
+            self._G = np.ascontiguousarray(self._gains())
+            self._P = np.array([self.b0, self.b1, self.b2, self.k1, self.phi or 0.0])
+        return self._G, self._P
+
+    def compute_torque(self, t: float, q: Array, v: Array, ref: Reference) -> Array:
+        r"""The torque :math:`\mathrm{rnea}(q, \dot q, a) + u_1` (69). See
+        :class:`Controller`."""
+        q, v, rq, rv, ra = self.rows(q, v, ref)
+        s, a = np.empty_like(q), np.empty_like(q)
+        G, P = self._packed()
+        if q.ndim == 1:
+            self.torque_into(t, q, v, rq, rv, ra, a, s)
+            return a
+        self.surface_rows(q, v, rq, rv, ra, G, s, a)
+        tau = np.ascontiguousarray(self.nominal.inverse_dynamics(q, v, a))
+        robust_rows(q, v, s, self.nominal.mass_matrix(q), P, tau)
+        self.s = s
+        return tau
+
+    def torque_into(self, t: float, q: Array, v: Array, rq: Array, rv: Array, ra: Array,
+                    tau_cmd: Array, s: Array) -> None:
+        G, P = self._packed()
+        self.surface_row(q, v, rq, rv, ra, G, s, tau_cmd)  # tau_cmd holds a for now
+        tau_cmd[:] = self.rnea(q, v, tau_cmd)
+        nom = self.nominal
+        M = pin.crba(nom.model, nom.data, q) if nom._identity else nom.mass_matrix(q)
+        robust_row(q, v, s, M, P, tau_cmd)
+        self.s = s
+
     def robust_term(self, q: Array, v: Array, s: Array) -> Array:
         """The switching torque :math:`u_1` of (69) [N m], shape of ``s``."""
-        lam_min = np.linalg.eigvalsh(self.nominal.mass_matrix(q))[..., :1]  # (..., 1)
-        gain = (self.b0 + self.b1 * np.linalg.norm(q, axis=-1, keepdims=True)
-                + self.b2 * np.sum(v * v, axis=-1, keepdims=True) + self.k1 * lam_min)
-        norm = np.linalg.norm(s, axis=-1, keepdims=True)
-        return -gain * unit_direction(s, norm, self.phi or 0.0)
+        q, v, s = (np.ascontiguousarray(x, dtype=float) for x in (q, v, s))
+        out = np.zeros(s.shape)
+        P = self._packed()[1]
+        if q.ndim == 1:
+            robust_row(q, v, s, self.nominal.mass_matrix(q), P, out)
+        else:
+            robust_rows(q, v, s, self.nominal.mass_matrix(q), P, out)
+        return out
+
+
+@kernel
+def robust_row(q: Array, v: Array, s: Array, M: Array, P: Array, tau: Array) -> None:
+    r"""Adds the switching torque :math:`u_1` of (69) to ``tau`` (one arm, ``(n,)``).
+
+    :math:`\lambda_{\min}(M_0(q))` comes from ``M``'s upper triangle (CRBA's).
+    ``P = [b0, b1, b2, k1, phi]`` (phi 0: the discontinuous law, 0 at s = 0).
+    """
+    n = q.shape[0]
+    A = np.empty((n, n))
+    for i in range(n):
+        for j in range(i, n):
+            A[i, j] = M[i, j]
+            A[j, i] = M[i, j]
+    lam_min = np.linalg.eigvalsh(A)[0]
+    q_sq = 0.0
+    v_sq = 0.0
+    s_sq = 0.0
+    for i in range(n):
+        q_sq += q[i] * q[i]
+        v_sq += v[i] * v[i]
+        s_sq += s[i] * s[i]
+    gain = P[0] + P[1] * math.sqrt(q_sq) + P[2] * v_sq + P[3] * lam_min
+    den = math.sqrt(s_sq) + P[4]
+    if den > 0.0:
+        for i in range(n):
+            tau[i] += -gain * (s[i] / den)
+
+
+@kernel
+def robust_rows(q: Array, v: Array, s: Array, M: Array, P: Array, tau: Array) -> None:
+    """:func:`robust_row` on each row of ``(B, n)`` arrays; ``M`` ``(B, n, n)``."""
+    for b in range(q.shape[0]):
+        robust_row(q[b], v[b], s[b], M[b], P, tau[b])
