@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
-from functools import lru_cache
+from functools import cache
 from pathlib import Path
 
 import numpy as np
@@ -30,7 +30,7 @@ STRIDE = 5
 TOLERANCE = {"tsmc": 1e-9, "ftsmc": 1e-9}
 
 
-@lru_cache(maxsize=None)
+@cache
 def _run(robot: str, scenario: str, law: str):
     # the paper's scenarios give each law its own nominal model; the arms share one
     return build_run(robot, scenario, law if robot == "su2020_2dof" else "fixed-tsmc",
