@@ -245,7 +245,7 @@ def _task(spec: dict[str, Any]) -> dict[str, Any]:
     """Run one chunk (picklable in, picklable out): used by processes and Dask workers."""
     run = build_run(spec["robot"], spec["scenario"], spec["controller"], gains=spec["gains"],
                     bounds=spec["bounds"], dt=spec["dt"], mass_scale=spec["mass_scale"],
-                    realism=spec.get("realism"))
+                    realism=spec.get("realism"), controller_file=spec.get("controller_file"))
     q0 = np.asarray(spec["q0"])
     ref0 = run.reference(0.0)
     res = simulate_batch(run.robot, run.controller, run.reference, duration=spec["duration"],
@@ -369,6 +369,7 @@ def run_campaign(
     out: str | os.PathLike[str] | None = None,
     progress: bool | Callable[[int, int], None] = False,
     realism: Realism | str | os.PathLike[str] | None = None,
+    controller_file: str | os.PathLike[str] | None = None,
 ) -> CampaignResult:
     """Settling time against initial error for several controllers.
 
@@ -394,6 +395,9 @@ def run_campaign(
         realism: the same sensing, timing, actuation and friction for every law (see
             :mod:`~fixedtime_robot.realism`); None or ``"ideal"`` for none. Runs without
             saturation leave out the DAC (it has no range there).
+        controller_file: a controller file (``design``): its law runs with its gains, bounds
+            and nominal model, and leads the default list (:func:`build_run`'s
+            ``controller_file``).
 
     Returns:
         The :class:`CampaignResult`.
@@ -402,6 +406,15 @@ def run_campaign(
         InvalidArgumentError: empty lists or bad sizes.
     """
     name = str(robot)
+    cf_law = None
+    if controller_file is not None:
+        from .controller_file import ControllerFile
+
+        cf = ControllerFile.load(controller_file)
+        cf_law, scenario, controller_file = cf.law, scenario or cf.scenario, str(controller_file)
+        if controllers is None:
+            controllers = [cf.law, *[c for c in default_controllers(cf.robot, campaign=True)
+                                     if c not in ("fixed-tsmc", "fixed-tsmc-passivity")]]
     if controllers is None:
         controllers = default_controllers(Path(name).stem if name.endswith(".urdf") else name,
                                           campaign=True)
@@ -421,14 +434,15 @@ def run_campaign(
     scenario = scenario or default_scenario(name)
     sensing = resolve_realism(realism)
     probe = build_run(robot, scenario, controllers[0], gains=gains, dt=dt,
-                      bound_laws=controllers)
+                      bound_laws=controllers, controller_file=controller_file)
     check_memory(check_timing(duration, dt, 1), probe.robot.n, 3, "each batch")
     bounds: Any = probe.bounds  # estimated once, for every law
     delta = 0.01
     T_by: dict[str, float] = {}
     for c in controllers:
         law = probe.controller if c == controllers[0] else build_run(
-            probe.robot, scenario, c, gains=gains, bounds=bounds, dt=dt).controller
+            probe.robot, scenario, c, gains=gains, bounds=bounds, dt=dt,
+            controller_file=controller_file if c == cf_law else None).controller
         if hasattr(law, "convergence_time"):
             if not T_by:
                 delta = law.delta  # the threshold of the first law with a theorem
@@ -450,7 +464,9 @@ def run_campaign(
                         "bounds": bounds, "dt": dt, "mass_scale": None,
                         "q0": q0[start:start + chunk], "duration": duration,
                         "saturation": bool(sat), "scale": float(scale), "delta": delta,
-                        "hold": hold, "realism": sensing if sat or sensing is None
+                        "hold": hold,
+                        "controller_file": controller_file if c == cf_law else None,
+                        "realism": sensing if sat or sensing is None
                         else dataclasses.replace(sensing, dac_bits=None)})
     bar = None
     callback: Callable[[int, int], None] | None = None

@@ -235,6 +235,8 @@ def cmd_bounds(args: argparse.Namespace) -> int:
     from .theory import convergence_time
     from .uncertainty import perturb_model
 
+    if args.controller_file:
+        return _bounds_from_controller_file(args)
     user = _parse_gains(args.gain)
     known = THEOREM1_GAINS[args.law]
     unknown = sorted(set(user) - set(known))
@@ -277,6 +279,45 @@ def cmd_bounds(args: argparse.Namespace) -> int:
     doc = b.to_dict()
     doc["theorem1"] = {"law": args.law, "gains": gains, **T._asdict()}
     atomic_write_text(out, json.dumps(doc, indent=2) + "\n")
+    print(f"wrote {out}")
+    return 0
+
+
+def _bounds_from_controller_file(args: argparse.Namespace) -> int:
+    """``bounds --controller-file``: the file's bounds and T, through build_run's one path."""
+    from .scenarios import build_run
+
+    if args.json:
+        check_output_file(args.json, "--json")
+    run = build_run(_load(args), controller_file=args.controller_file)
+    out = check_output_file(args.json or f"results/bounds-{run.robot.name}.json", "--json")
+    b, law = run.bounds, run.controller
+    print(f"bounds for {run.robot.name} from {args.controller_file} ({b.mode}, nominal "
+          f"{run.meta['nominal']})")
+    print(b.table())
+    T = law.convergence_time()
+    print(f"Theorem 1 for {law.name} (the controller file's gains): "
+          f"Ts = {T.Ts:.4g} s, Te = {T.Te:.4g} s, T = {T.T:.4g} s")
+    doc = b.to_dict()
+    doc["theorem1"] = {"law": law.name, "gains": law.params, **T._asdict()}
+    atomic_write_text(out, json.dumps(doc, indent=2) + "\n")
+    print(f"wrote {out}")
+    return 0
+
+
+def cmd_design(args: argparse.Namespace) -> int:
+    """Gains from a target time: write a controller file (fixedtime_robot.design)."""
+    from .design import design
+
+    out = check_output_file(args.out, "--out")
+    d = design(_load(args), args.T, law=args.law, max_initial_error=args.max_initial_error,
+               dt=args.dt, kappa_h=args.margin_hold,
+               respect_torque_limits=args.respect_torque_limits, scenario=args.scenario,
+               mass_scale=args.mass_scale, uncertainty=args.mass_uncertainty, seed=args.seed,
+               armature=_armature(args.armature), lock_joints=args.lock,
+               bound_samples=args.samples)
+    print(d.summary())
+    d.controller_file.save(out)
     print(f"wrote {out}")
     return 0
 
@@ -334,6 +375,7 @@ def _build(args: argparse.Namespace, controller: str | None) -> Any:
         lock_joints=args.lock, q0=None if args.q0 is None else _floats(args.q0, "--q0"),
         realism=_realism(args),
         reference=args.reference, disturbance=args.disturbance,
+        controller_file=args.controller_file,
     )
 
 
@@ -342,6 +384,10 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     from .plotting import plot_result
     from .scenarios import default_scenario
 
+    if args.controller_file and not args.scenario:
+        from .controller_file import ControllerFile
+
+        args.scenario = ControllerFile.load(args.controller_file).scenario
     scenario = args.scenario or default_scenario(Path(args.robot).stem
                                                  if args.robot.endswith(".urdf") else args.robot)
     args.scenario = scenario
@@ -396,7 +442,9 @@ def cmd_compare(args: argparse.Namespace) -> int:
                    armature=_armature(args.armature), lock_joints=args.lock,
                    q0=None if args.q0 is None else _floats(args.q0, "--q0"),
                    realism=_realism(args),
-                   reference=args.reference, disturbance=args.disturbance)
+                   reference=args.reference, disturbance=args.disturbance,
+                   **({"controller_file": args.controller_file} if args.controller_file
+                      else {}))
     print(f"{cmp_.robot} / {cmp_.scenario}")
     print(cmp_.table())
     print("wrote " + ", ".join(str(p) for p in cmp_.files))
@@ -424,6 +472,8 @@ def cmd_play(args: argparse.Namespace) -> int:
     if args.html:
         check_output_file(args.html, "--html")
     result = SimulationResult.load(args.result_dir)
+    if args.controller_file:
+        _check_result_file(result, args.controller_file)
     if args.html:
         path = write_html(result, args.html, fps=args.fps, meshes=args.meshes)
         size = path.stat().st_size / 1e6
@@ -435,6 +485,20 @@ def cmd_play(args: argparse.Namespace) -> int:
 
     serve(result, fps=args.fps, meshes=args.meshes, seconds=args.seconds, ready=ready)
     return 0
+
+
+def _check_result_file(result: Any, path: str) -> None:
+    """``play --controller-file``: the result must come from that file's nominal model."""
+    from .controller_file import ControllerFile, FingerprintMismatchError
+
+    cf = ControllerFile.load(path)
+    got = (result.meta.get("nominal") or {}).get("controller_file")
+    if got != cf.nominal_sha256:
+        raise FingerprintMismatchError(
+            f"this result was not made with {path} (its nominal model's fingerprint is "
+            f"{(got or 'none')[:12]}..., the file's {cf.nominal_sha256[:12]}...)")
+    print(f"{path}: {cf.law} on {cf.robot}, Theorem 1 T = {cf.theorem1.get('T', float('nan')):.4g}"
+          " s")
 
 
 def cmd_campaign(args: argparse.Namespace) -> int:
@@ -452,7 +516,8 @@ def cmd_campaign(args: argparse.Namespace) -> int:
         saturation={"both": (False, True), "off": (False,), "on": (True,)}[args.saturation],
         duration=args.duration, hold=args.hold, dt=args.dt, chunk=args.chunk, seed=args.seed,
         workers=args.workers, scheduler=args.scheduler, gains=_parse_gains(args.gain),
-        out=args.out, progress=not args.no_progress, realism=_realism(args))
+        out=args.out, progress=not args.no_progress, realism=_realism(args),
+        controller_file=args.controller_file)
     print((Path(args.out) / "campaign.md").read_text())
     if res.T is not None:
         print(f"Theorem 1: T = {res.T:.4g} s")
@@ -509,7 +574,37 @@ def _build_parser() -> argparse.ArgumentParser:
     s.add_argument("--gain", action="append", metavar="NAME=VALUE",
                    help="gains for Theorem 1 (k, r, K0 or kappa0, K1, K2, alpha, beta)")
     s.add_argument("--json", metavar="OUT", help="where to write the JSON")
+    s.add_argument("--controller-file", metavar="FILE.json",
+                   help="a controller file written by `design`: law, gains, bounds and nominal "
+                   "model (checked against this arm's fingerprints)")
     s.set_defaults(func=cmd_bounds)
+
+    s = sub.add_parser("design", help="gains from a target time T: write a controller file")
+    _robot_args(s)
+    s.add_argument("--T", type=POS_FLOAT, required=True, metavar="SECONDS",
+                   help="target of Theorem 1's bound T = Ts + Te [s]")
+    s.add_argument("--out", required=True, metavar="FILE.json", help="the controller file")
+    s.add_argument("--law", choices=("fixed-tsmc", "fixed-tsmc-passivity"),
+                   help="the law to tune (default: the arm's default law)")
+    s.add_argument("--max-initial-error", type=POS_FLOAT, default=1.0, metavar="RAD",
+                   help="largest initial error per joint the held loop must stay stable for "
+                   "(default 1 rad)")
+    s.add_argument("--dt", type=POS_FLOAT, default=1e-3, help="control period [s]")
+    s.add_argument("--margin-hold", type=POS_FLOAT, default=0.5, metavar="KAPPA",
+                   help="stability margin: dt x slope <= KAPPA for the surface and the "
+                   "reaching term (< 2; default 0.5)")
+    s.add_argument("--respect-torque-limits", action="store_true",
+                   help="also keep the effort estimate within the smallest effort limit")
+    s.add_argument("--scenario", type=NAME, help="reference and bounds (default per robot)")
+    g = s.add_mutually_exclusive_group()
+    g.add_argument("--mass-scale", type=POS_FLOAT, help="known plant: nominal = this factor x "
+                   "the URDF's masses, the URDF is the truth (default 0.8)")
+    g.add_argument("--mass-uncertainty", type=float, metavar="A",
+                   help="nominal factors drawn in [1-A, 1+A] (with --seed), the URDF is the "
+                   "truth; the same meaning as in simulate")
+    s.add_argument("--samples", type=POS_INT, default=4096, help="bound samples")
+    s.add_argument("--seed", type=int, default=0)
+    s.set_defaults(func=cmd_design)
 
     def run_args(s: argparse.ArgumentParser) -> None:
         _robot_args(s)
@@ -538,6 +633,9 @@ def _build_parser() -> argparse.ArgumentParser:
         s.add_argument("--disturbance", metavar="SPEC",
                        help="d(t) replacing the scenario's: none, paper (d1), constant:V, "
                        "sine:A,W [N m, rad/s], or a CSV of t, d_1..d_n")
+        s.add_argument("--controller-file", metavar="FILE.json",
+                   help="a controller file written by `design`: law, gains, bounds and nominal "
+                   "model (checked against this arm's fingerprints)")
 
     s = sub.add_parser("simulate", help="run a scenario and save the result")
     run_args(s)
@@ -565,6 +663,9 @@ def _build_parser() -> argparse.ArgumentParser:
                    help="robot geometry: the URDF's visual meshes with their colours, "
                    "simplified and cached (default), its collision meshes, or simple shapes")
     s.add_argument("--seconds", type=POS_FLOAT, help="stop serving after this long")
+    s.add_argument("--controller-file", metavar="FILE.json",
+                   help="a controller file written by `design`: law, gains, bounds and nominal "
+                   "model (checked against this arm's fingerprints)")
     s.set_defaults(func=cmd_play)
 
     s = sub.add_parser("campaign", help="settling time against initial error (fixed time?)")
@@ -590,6 +691,9 @@ def _build_parser() -> argparse.ArgumentParser:
     s.add_argument("--gain", action="append", metavar="NAME=VALUE")
     s.add_argument("--out", default="results/campaign", help="output directory")
     s.add_argument("--no-progress", action="store_true", help="no progress bar")
+    s.add_argument("--controller-file", metavar="FILE.json",
+                   help="a controller file written by `design`: law, gains, bounds and nominal "
+                   "model (checked against this arm's fingerprints)")
     _realism_args(s)
     s.set_defaults(func=cmd_campaign)
 

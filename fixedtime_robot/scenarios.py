@@ -291,6 +291,7 @@ def build_run(
     realism: Realism | str | os.PathLike[str] | None = None,
     reference: Trajectory | str | os.PathLike[str] | None = None,
     disturbance: Disturbance | str | None = None,
+    controller_file: Any = None,
 ) -> Run:
     """Assemble a run from names and overrides.
 
@@ -331,6 +332,12 @@ def build_run(
             :class:`~fixedtime_robot.disturbances.Disturbance` or its command-line form
             (:func:`~fixedtime_robot.disturbances.parse_disturbance`: ``none``, ``paper``,
             ``constant:V``, ``sine:A,W``, a CSV path). Its bound enters the estimated bounds.
+        controller_file: a controller file (path or
+            :class:`~fixedtime_robot.controller_file.ControllerFile`, written by ``design``).
+            It fixes the nominal model (its ``mass_scale`` or ``uncertainty`` and seed), the
+            bounds, the scenario and the law with its gains (``controller``, ``scenario``,
+            ``bounds`` and ``gains`` given here still override). The URDF's and the rebuilt
+            nominal model's fingerprints must match the file's.
 
     Returns:
         The :class:`Run`.
@@ -339,8 +346,14 @@ def build_run(
         UnknownNameError: unknown scenario or controller.
         InvalidArgumentError: a paper scenario on another robot, or bad values.
         InvalidBoundError: a bounds dict or JSON without m1, m2, b0, b1, b2, or not numbers.
+        FingerprintMismatchError: a controller file made for another arm or nominal model.
         FixedTimeRobotError: anything the loaders and constructors reject.
     """
+    cf = None
+    if controller_file is not None:
+        cf, scenario, controller, gains, bounds, mass_scale, uncertainty, seed = \
+            _from_controller_file(controller_file, scenario, controller, gains, bounds,
+                                  mass_scale, uncertainty, nominal, seed)
     if not isinstance(robot, Robot) and (isinstance(robot, pin.Model) or isinstance(
             getattr(robot, "model", None), pin.Model)):
         robot = robot_from_model(robot, lock_joints=lock_joints, armature=armature)
@@ -354,6 +367,8 @@ def build_run(
     sc = SCENARIOS[scenario]
     plant = robot if isinstance(robot, Robot) else load_robot(
         robot, lock_joints=lock_joints, armature=armature)
+    if cf is not None:
+        cf.check_urdf(plant.urdf_path)
     if sc.robot is not None and plant.name != sc.robot:
         raise InvalidArgumentError(
             f"scenario {scenario!r} is written for {sc.robot}, not {plant.name}; use "
@@ -376,6 +391,9 @@ def build_run(
         scale = sc.mass_scale if mass_scale is None else mass_scale
         nominal = perturb_model(plant.model, mass_scale=scale)
         nominal_desc = {"mass_scale": scale}
+    if cf is not None:
+        cf.check(plant.urdf_path, nominal)
+        nominal_desc = {**nominal_desc, "controller_file": cf.nominal_sha256}
     dist = sc.disturbance if disturbance is None else (
         disturbance if isinstance(disturbance, Disturbance)
         else parse_disturbance(str(disturbance), plant.n))
@@ -445,6 +463,25 @@ def build_run(
     return Run(plant, nominal, ctrl, ref, q_init, np.zeros(plant.n),
                sc.duration if duration is None else float(duration), dt, substeps, tau_max,
                dist, b, meta, sensing)
+
+
+def _from_controller_file(path: Any, scenario: str | None, controller: str | None,
+                          gains: dict[str, Any] | None, bounds: Any, mass_scale: float | None,
+                          uncertainty: float | None, nominal: Any, seed: int) -> tuple[Any, ...]:
+    """build_run's arguments as a controller file fixes them (explicit ones still override)."""
+    from .controller_file import ControllerFile
+
+    cf = ControllerFile.load(path)
+    if mass_scale is not None or uncertainty is not None or nominal is not None:
+        raise InvalidArgumentError(
+            "the controller file fixes the nominal model "
+            f"({cf.nominal}); drop --mass-scale / --mass-uncertainty")
+    controller = controller or cf.law
+    if controller == cf.law:
+        gains = {**cf.gains, **(gains or {})}
+    return (cf, scenario or cf.scenario, controller, gains,
+            cf.bounds_object() if bounds is None else bounds, cf.nominal.get("mass_scale"),
+            cf.nominal.get("uncertainty"), int(cf.nominal.get("seed", seed)))
 
 
 def _user_reference(reference: Trajectory | str | os.PathLike[str], plant: Robot) -> Trajectory:

@@ -1,0 +1,118 @@
+"""design: gains from a target time; the controller file and its one code path."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from fixedtime_robot.cli import main
+from fixedtime_robot.controller_file import ControllerFile, FingerprintMismatchError
+from fixedtime_robot.design import InfeasibleTargetError, design
+from fixedtime_robot.scenarios import build_run
+
+SAMPLES = 128  # bounds with few samples: fast, and the same file serves every command
+
+
+@pytest.fixture(scope="module")
+def designs() -> dict[tuple[str, float], object]:
+    out = {}
+    for robot, law in (("su2020_2dof", None), ("panda", "fixed-tsmc-passivity")):
+        for T in (10.0, 5.0, 2.0):
+            out[robot, T] = design(robot, T, law=law, bound_samples=SAMPLES)
+    return out
+
+
+@pytest.mark.parametrize("robot, law", [("su2020_2dof", "fixed-tsmc"),
+                                        ("panda", "fixed-tsmc-passivity")])
+def test_design_meets_each_target_and_effort_rises_as_the_target_falls(designs, robot, law):
+    efforts = []
+    for T in (10.0, 5.0, 2.0):
+        d = designs[robot, T]
+        assert d.law == law
+        assert d.T <= T and d.T > 0.8 * T  # meets the target, not far below it
+        assert d.Ts + d.Te == pytest.approx(d.T)
+        assert d.usage["surface under the hold"] <= 1.0
+        assert d.usage["reaching term under the hold"] <= 1.0
+        assert "target T" in d.binding
+        efforts.append(d.effort)
+    assert efforts[0] < efforts[1] < efforts[2]
+
+
+def test_designed_gains_rebuild_the_same_theorem1_time_from_the_file(designs, tmp_path):
+    d = designs["panda", 5.0]
+    path = d.controller_file.save(tmp_path / "c.json")
+    run = build_run("panda", controller_file=path)
+    assert run.controller.name == "fixed-tsmc-passivity"
+    assert run.controller.convergence_time().T == pytest.approx(d.T, abs=1e-12)
+    assert run.controller.params["kappa0"] == d.gains["kappa0"]
+
+
+def test_an_infeasible_target_names_the_smallest_feasible_time():
+    with pytest.raises(InfeasibleTargetError, match=r"smallest feasible T is 0\.\d+ s"):
+        design("su2020_2dof", 0.01, bound_samples=SAMPLES)
+
+
+def test_design_cli_fails_on_one_line_with_exit_2_for_an_infeasible_target(tmp_path, capsys):
+    rc = main(["design", "su2020_2dof", "--T", "0.01", "--out", str(tmp_path / "c.json"),
+               "--samples", str(SAMPLES)])
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert len(err.strip().splitlines()) == 1 and "smallest feasible T" in err
+    assert not (tmp_path / "c.json").exists()
+
+
+@pytest.fixture(scope="module")
+def paper_file(tmp_path_factory) -> str:
+    path = tmp_path_factory.mktemp("cf") / "c.json"
+    assert main(["design", "su2020_2dof", "--T", "5", "--out", str(path),
+                 "--samples", str(SAMPLES)]) == 0
+    return str(path)
+
+
+def test_bounds_simulate_and_campaign_report_the_same_T_from_one_file(paper_file, tmp_path):
+    T_file = ControllerFile.load(paper_file).theorem1["T"]
+    assert main(["bounds", "su2020_2dof", "--controller-file", paper_file,
+                 "--json", str(tmp_path / "b.json")]) == 0
+    T_bounds = json.loads((tmp_path / "b.json").read_text())["theorem1"]["T"]
+    assert main(["simulate", "su2020_2dof", "--controller-file", paper_file, "--duration",
+                 "0.3", "--no-plot", "--out", str(tmp_path / "sim")]) in (0, 1)
+    T_sim = json.loads((tmp_path / "sim" / "result.json").read_text())["theorem1"]["T"]
+    assert main(["campaign", "su2020_2dof", "--controller-file", paper_file, "--samples", "2",
+                 "--error-scales", "0.1", "--duration", "1", "--saturation", "off",
+                 "--controllers", "fixed-tsmc", "--workers", "1", "--no-progress",
+                 "--out", str(tmp_path / "camp")]) == 0
+    T_camp = json.loads((tmp_path / "camp" / "campaign.json").read_text())["T"]
+    for T in (T_bounds, T_sim, T_camp):
+        assert abs(T - T_file) <= 1e-12
+    assert T_file <= 5.0
+
+
+@pytest.mark.parametrize("argv, what", [
+    (["simulate", "panda"], "another URDF"),
+    (["simulate", "su2020_2dof", "--armature", "1"], "another nominal model"),
+])
+def test_a_controller_file_for_another_arm_or_nominal_model_is_rejected(
+        paper_file, tmp_path, capsys, argv, what):
+    rc = main([*argv, "--controller-file", paper_file, "--no-plot", "--duration", "0.1",
+               "--out", str(tmp_path / "x")])
+    err = capsys.readouterr().err
+    assert rc == 2 and what in err and len(err.strip().splitlines()) == 1
+
+
+def test_a_controller_file_with_edited_inertias_is_rejected(paper_file, tmp_path):
+    doc = json.loads(open(paper_file).read())
+    doc["nominal"] = {"mass_scale": 0.9}
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps(doc))
+    with pytest.raises(FingerprintMismatchError, match="another nominal model"):
+        build_run("su2020_2dof", controller_file=bad)
+
+
+def test_the_controller_file_records_law_gains_bounds_nominal_and_fingerprints(paper_file):
+    cf = ControllerFile.load(paper_file)
+    assert cf.law == "fixed-tsmc" and cf.nominal == {"mass_scale": 0.8}
+    assert len(cf.urdf_sha256) == 64 and len(cf.nominal_sha256) == 64
+    assert cf.bounds["m1"] > 0 and cf.gains["phi"] == "auto"
+    assert np.allclose(cf.armature, [5.0, 5.0])
