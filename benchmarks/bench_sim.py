@@ -9,6 +9,9 @@ law, as one would call it from one's own control loop: the median and the 99th p
 single calls timed one by one (``perf_counter_ns``, whose own cost, ~0.1 µs, is included), at
 the states of a closed-loop run.
 
+Then the same for :class:`fixedtime_robot.loop.LoopController`, the controller-file API for
+one's own loop (law + Reference + saturation per call).
+
 The last lines time one closed-loop step of the passivity form (one CRBA and two RNEA in the
 law) beside one of the paper's law on Panda, same scenario, same run; issue 10 asks for a ratio
 of at most 1.5.
@@ -79,6 +82,36 @@ def print_latency(robot: str = "panda") -> None:
         print(f"{law:<22} {med:10.2f} {p99:8.2f}")
 
 
+def loop_latency_us(robot: str = "panda", calls: int = 5000) -> tuple[float, float]:
+    """Median and 99th percentile [µs] of one ``LoopController`` call (``fixedtime_robot.loop``).
+
+    The controller comes from a controller file designed for T = 5 s (the arm's default law),
+    and each call includes building the Reference and the saturation, as a user's loop pays.
+    """
+    import tempfile
+    from pathlib import Path
+
+    from fixedtime_robot.design import design
+    from fixedtime_robot.loop import load_controller
+
+    with tempfile.TemporaryDirectory() as tmp:
+        path = design(robot, 5.0, bound_samples=512).controller_file.save(Path(tmp) / "c.json")
+        ctrl = load_controller(path)
+    res = build_run(robot, "generic", ctrl.controller.name, duration=0.5).simulate()
+    states = [(res.t[k], res.q[k], res.v[k], res.q_des[k], res.v_des[k], res.a_des[k])
+              for k in range(res.t.size)]
+    for k in range(200):  # warm-up
+        ctrl(*states[k])
+    out = np.empty(calls)
+    clock = time.perf_counter_ns
+    for i in range(calls):
+        args = states[i % len(states)]
+        t0 = clock()
+        ctrl(*args)
+        out[i] = clock() - t0
+    return float(np.median(out)) / 1e3, float(np.percentile(out, 99)) / 1e3
+
+
 def main() -> None:
     print(f"{'robot':<14} {'DOF':>3} {'us/step':>9} {'bare pin us':>12} {'ratio':>7} "
           f"{'x real time':>12}")
@@ -89,6 +122,9 @@ def main() -> None:
         print(f"{robot:<14} {n:>3} {us:9.1f} {bare:12.2f} {us / bare:7.1f} "
               f"{1e3 / us:12.1f}")
     print_latency("panda")
+    med, p99 = loop_latency_us("panda")
+    print(f"LoopController (fixedtime_robot.loop) on panda: median {med:.2f} us, "
+          f"p99 {p99:.2f} us per call")
     paper = min(step_us("panda", "generic", controller="fixed-tsmc")[0] for _ in range(3))
     passive = min(step_us("panda", "generic", controller="fixed-tsmc-passivity")[0]
                   for _ in range(3))

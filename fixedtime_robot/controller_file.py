@@ -98,6 +98,7 @@ class ControllerFile:
         dt: control period the gains were designed for [s].
         theorem1: ``{"Ts", "Te", "T"}`` of the law with these gains and bounds [s].
         design: what ``design`` chose and why (target, binding constraints, effort).
+        source: how to load the arm again: the bundled name, or the URDF's path.
     """
 
     law: str
@@ -112,6 +113,7 @@ class ControllerFile:
     dt: float = 1e-3
     theorem1: dict[str, float] = field(default_factory=dict)
     design: dict[str, Any] = field(default_factory=dict)
+    source: str = ""
     format: str = FORMAT
 
     def bounds_object(self) -> Bounds:

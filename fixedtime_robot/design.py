@@ -257,5 +257,6 @@ def design(
                 "effort_estimate": eff_best, "effort_limit_min": tau_lim,
                 "binding": binding, "usage": usage, "smallest_T": smallest,
                 "respect_torque_limits": respect_torque_limits,
-                "bound_samples": bound_samples})
+                "bound_samples": bound_samples},
+        source=robot_obj.name if robot_obj.source != "path" else str(robot_obj.urdf_path))
     return Design(law, gains, t1.Ts, t1.Te, t1.T, T, eff_best, binding, usage, smallest, cf)

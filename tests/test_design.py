@@ -116,3 +116,36 @@ def test_the_controller_file_records_law_gains_bounds_nominal_and_fingerprints(p
     assert len(cf.urdf_sha256) == 64 and len(cf.nominal_sha256) == 64
     assert cf.bounds["m1"] > 0 and cf.gains["phi"] == "auto"
     assert np.allclose(cf.armature, [5.0, 5.0])
+
+
+# ------------------------------------------------------------------ the controller in a loop
+def test_the_loop_controller_from_a_file_tracks_the_arm_in_a_hand_written_loop(paper_file):
+    import pinocchio as pin
+
+    from fixedtime_robot.loop import load_controller, saturate
+    from fixedtime_robot.robots import load_robot
+
+    ctrl = load_controller(paper_file)
+    plant = load_robot("su2020_2dof")
+    data = plant.model.createData()
+    q, v, dt = np.array([0.3, -0.2]), np.zeros(2), ctrl.dt
+    q_d = np.zeros(2)
+    for k in range(2000):  # 2 s, semi-implicit Euler on the true plant, 1 ms hold
+        tau = ctrl(k * dt, q, v, q_d, np.zeros(2), np.zeros(2))
+        assert np.all(np.abs(tau) <= ctrl.tau_max)
+        a = pin.aba(plant.model, data, q, v, tau)
+        v = v + dt * a
+        q = q + dt * v
+    assert np.linalg.norm(q - q_d) < 1e-2
+    d = ctrl.diagnostics()
+    assert d["calls"] == 2000 and d["law"] == "fixed-tsmc"
+    assert d["theorem1"]["T"] == pytest.approx(ControllerFile.load(paper_file).theorem1["T"])
+    assert d["layer_gain_stable"]
+    assert saturate([5.0, -300.0], [10.0, 100.0]).tolist() == [5.0, -100.0]
+
+
+def test_the_loop_controller_rejects_a_file_for_another_arm(paper_file):
+    from fixedtime_robot.loop import load_controller
+
+    with pytest.raises(FingerprintMismatchError, match="another URDF"):
+        load_controller(paper_file, "panda")
