@@ -606,13 +606,16 @@ def _build_parser() -> argparse.ArgumentParser:
     s.add_argument("--seed", type=int, default=0)
     s.set_defaults(func=cmd_design)
 
+    from .gain_docs import gain_help
+
+    gains_help = gain_help()
+
     def run_args(s: argparse.ArgumentParser) -> None:
         _robot_args(s)
         s.add_argument("--scenario", type=NAME, help="paper-A..E, paper-X or generic "
                        "(default: paper-A on su2020_2dof, generic elsewhere)")
         s.add_argument("--bounds", help="paper, auto (estimate by sampling) or a bounds JSON")
-        s.add_argument("--gain", action="append", metavar="NAME=VALUE",
-                       help="override a gain, e.g. K0=5,4 or phi=auto (repeatable)")
+        s.add_argument("--gain", action="append", metavar="NAME=VALUE", help=gains_help)
         s.add_argument("--phi", help="boundary layer: none, a width, or auto")
         s.add_argument("--dt", type=POS_FLOAT, default=1e-3, help="control period [s]")
         s.add_argument("--substeps", type=POS_INT, default=1, help="RK4 steps per period")
@@ -688,7 +691,7 @@ def _build_parser() -> argparse.ArgumentParser:
     s.add_argument("--workers", type=POS_INT, help="local processes (default: CPU count)")
     s.add_argument("--scheduler", metavar="ADDRESS",
                    help="run on a Dask distributed scheduler, e.g. tcp://127.0.0.1:8786")
-    s.add_argument("--gain", action="append", metavar="NAME=VALUE")
+    s.add_argument("--gain", action="append", metavar="NAME=VALUE", help=gains_help)
     s.add_argument("--out", default="results/campaign", help="output directory")
     s.add_argument("--no-progress", action="store_true", help="no progress bar")
     s.add_argument("--controller-file", metavar="FILE.json",

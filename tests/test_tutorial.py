@@ -1,0 +1,51 @@
+"""docs/tutorial_own_arm.md runs end to end: its code blocks are extracted and executed."""
+
+from __future__ import annotations
+
+import json
+import re
+import shlex
+from pathlib import Path
+
+import pytest
+
+from fixedtime_robot.cli import main
+
+TUTORIAL = Path(__file__).resolve().parents[1] / "docs" / "tutorial_own_arm.md"
+
+
+def blocks(text: str) -> list[tuple[str, str]]:
+    """(language, code) of every fenced block, in order."""
+    return re.findall(r"^```(\w+)\n(.*?)^```", text, flags=re.S | re.M)
+
+
+def test_the_tutorial_runs_from_its_own_markdown(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    found = blocks(TUTORIAL.read_text())
+    langs = [lang for lang, _ in found]
+    assert langs.count("python") == 2 and langs.count("bash") >= 8
+    namespace: dict = {}
+    commands = []
+    for lang, code in found:
+        if lang == "python":
+            exec(compile(code, str(TUTORIAL), "exec"), namespace)
+            continue
+        for line in code.strip().splitlines():
+            argv = shlex.split(line)
+            assert argv[0] == "fixedtime-robot", line
+            commands.append(argv[1])
+            assert main(argv[1:]) == 0, line
+    assert commands[:4] == ["info", "bounds", "design", "bounds"]
+    assert {"simulate", "compare", "campaign", "play"} <= set(commands)
+    # the same T from the file everywhere
+    T = json.loads(Path("controller.json").read_text())["theorem1"]["T"]
+    assert T <= 3.0
+    assert json.loads(Path("bounds_cf.json").read_text())["theorem1"]["T"] == pytest.approx(
+        T, abs=1e-12)
+    assert json.loads(Path("run/result.json").read_text())["theorem1"]["T"] == pytest.approx(
+        T, abs=1e-12)
+    assert Path("run.html").stat().st_size > 10_000
+    # the hand-written loop tracked the arm
+    assert namespace["final_error"] < 1e-2
+    assert json.loads(Path("controller.json").read_text())["armature"] == pytest.approx(
+        [0.1, 0.1, 0.1])
