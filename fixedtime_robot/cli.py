@@ -276,8 +276,12 @@ def cmd_bounds(args: argparse.Namespace) -> int:
                       for k, v in gains.items() if k != "n")
     print(f"Theorem 1 for {args.law} ({shown}): "
           f"Ts = {T.Ts:.4g} s, Te = {T.Te:.4g} s, T = {T.T:.4g} s")
+    from .controller_file import model_fingerprint
+
     doc = b.to_dict()
     doc["theorem1"] = {"law": args.law, "gains": gains, **T._asdict()}
+    # the nominal model the bounds are for: build_run refuses them for another one
+    doc["nominal_sha256"] = model_fingerprint(robot.model if nominal is None else nominal)
     atomic_write_text(out, json.dumps(doc, indent=2) + "\n")
     print(f"wrote {out}")
     return 0
@@ -559,7 +563,9 @@ def _build_parser() -> argparse.ArgumentParser:
     g.add_argument("--mass-scale", type=POS_FLOAT, default=0.8,
                    help="known plant: nominal = this factor x the URDF's masses (default 0.8)")
     g.add_argument("--mass-uncertainty", type=float, metavar="A",
-                   help="uncertainty set: the URDF is nominal, masses within [1-A, 1+A]")
+                   help="uncertainty set: the URDF is the NOMINAL model and the bounds hold "
+                   "for any true plant with masses within [1-A, 1+A] of it (in simulate, "
+                   "compare and design the URDF is the truth instead)")
     s.add_argument("--disturbance-bound", type=NONNEG_FLOAT, default=0.0, metavar="DM",
                    help="d_M >= ||d(t)|| [N m]")
     s.add_argument("--samples", type=POS_INT, default=8192)
@@ -621,9 +627,12 @@ def _build_parser() -> argparse.ArgumentParser:
         s.add_argument("--substeps", type=POS_INT, default=1, help="RK4 steps per period")
         s.add_argument("--duration", type=POS_FLOAT, help="final time [s]")
         g = s.add_mutually_exclusive_group()
-        g.add_argument("--mass-scale", type=POS_FLOAT, help="nominal mass factor (default 0.8)")
+        g.add_argument("--mass-scale", type=POS_FLOAT, help="the URDF is the true plant; "
+                       "nominal = this factor x its masses (default 0.8, as in bounds)")
         g.add_argument("--mass-uncertainty", type=float, metavar="A",
-                       help="random nominal factors in [1-A, 1+A] (with --seed)")
+                       help="the URDF is the TRUE plant; the nominal model's masses are "
+                       "drawn in [1-A, 1+A] of it (with --seed); in `bounds` the same option "
+                       "means the URDF is nominal")
         s.add_argument("--seed", type=int, default=0)
         s.add_argument("--q0", help="initial positions, comma list")
         s.add_argument("--max-error", type=BOUND, default=1e3,

@@ -399,6 +399,7 @@ def build_run(
         else parse_disturbance(str(disturbance), plant.n))
     d_M = dist.bound if dist is not None else 0.0
 
+    _check_bounds_nominal(bounds, nominal)
     laws = tuple(bound_laws or (controller,))
     if bounds is None:
         bounds = "paper" if sc.bounds is not None else "auto"
@@ -463,6 +464,25 @@ def build_run(
     return Run(plant, nominal, ctrl, ref, q_init, np.zeros(plant.n),
                sc.duration if duration is None else float(duration), dt, substeps, tau_max,
                dist, b, meta, sensing)
+
+
+def _check_bounds_nominal(bounds: Any, nominal: pin.Model) -> None:
+    """A bounds JSON that records its nominal model's fingerprint must match this run's."""
+    if not isinstance(bounds, (str, os.PathLike)) or str(bounds) in ("paper", "auto"):
+        return
+    try:
+        recorded = json.loads(Path(bounds).read_text()).get("nominal_sha256")
+    except (OSError, ValueError, AttributeError):
+        return  # Bounds.load says what is wrong with the file
+    if recorded is None:
+        return
+    from .controller_file import model_fingerprint
+
+    if model_fingerprint(nominal) != recorded:
+        raise InvalidBoundError(
+            f"{bounds} was estimated for another nominal model (fingerprint "
+            f"{recorded[:12]}...); estimate it with the same --mass-scale, --armature and "
+            "--lock as this run, or drop --bounds")
 
 
 def _from_controller_file(path: Any, scenario: str | None, controller: str | None,

@@ -149,3 +149,17 @@ def test_the_loop_controller_rejects_a_file_for_another_arm(paper_file):
 
     with pytest.raises(FingerprintMismatchError, match="another URDF"):
         load_controller(paper_file, "panda")
+
+
+def test_a_bounds_json_for_another_nominal_model_is_rejected(tmp_path, capsys):
+    bjson = tmp_path / "b.json"
+    assert main(["bounds", "su2020_2dof", "--samples", "128", "--holdout", "0",
+                 "--json", str(bjson)]) == 0
+    assert len(json.loads(bjson.read_text())["nominal_sha256"]) == 64
+    capsys.readouterr()
+    rc = main(["simulate", "su2020_2dof", "--bounds", str(bjson), "--mass-scale", "0.9",
+               "--duration", "0.1", "--no-plot", "--out", str(tmp_path / "r")])
+    err = capsys.readouterr().err
+    assert rc == 2 and "another nominal model" in err and len(err.strip().splitlines()) == 1
+    assert main(["simulate", "su2020_2dof", "--bounds", str(bjson), "--duration", "0.1",
+                 "--no-plot", "--out", str(tmp_path / "ok")]) == 0
