@@ -16,16 +16,16 @@ BOUNDS = dict(m1=0.09, m2=0.2, b0=12.0, b2=2.8)
 BASE = dict(b0=12.0, b1=2.2, b2=2.8)
 PASSIVITY = dict(beta_M=0.3, beta_C=0.3, beta_g=3.0, mu1=0.8, mu2=0.8, M_d=8.0)
 DEFAULTS = {"fixed-tsmc": BOUNDS, "tsmc": BASE, "ftsmc": BASE, "computed-torque": {},
-            "fixed-tsmc-passivity": PASSIVITY}
+            "fixed-tsmc-passivity": PASSIVITY, "computed-torque-integral": {}}
 
 
 def make(name, nominal, **kw):
     return make_controller(name, nominal, **{**DEFAULTS[name], **kw})
 
 
-def test_the_registry_holds_the_five_laws():
+def test_the_registry_holds_the_six_laws():
     assert set(CONTROLLERS) == {"fixed-tsmc", "fixed-tsmc-passivity", "tsmc", "ftsmc",
-                                "computed-torque"}
+                                "computed-torque", "computed-torque-integral"}
 
 
 @pytest.mark.parametrize("name", sorted(CONTROLLERS))
@@ -79,7 +79,7 @@ def test_bad_gains_are_rejected_with_the_value_and_the_range(name, gains, messag
 @pytest.mark.parametrize("name", sorted(CONTROLLERS))
 def test_every_controller_rejects_a_negative_gain(name, paper_nominal_dyn):
     key = {"fixed-tsmc": "K0", "tsmc": "k1", "ftsmc": "k2", "computed-torque": "Kp",
-           "fixed-tsmc-passivity": "kappa0"}[name]
+           "fixed-tsmc-passivity": "kappa0", "computed-torque-integral": "Ki"}[name]
     with pytest.raises(InvalidGainError, match=key):
         make(name, paper_nominal_dyn, **{key: -1.0})
 
