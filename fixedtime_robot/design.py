@@ -32,9 +32,9 @@ error, from rest (:math:`\dot e = 0`, so the surface's feed-forward term is 0),
 [N m] (:math:`\tau_0`, the model feed-forward, does not depend on the gains and is left out).
 A target below the smallest T the constraints allow raises :class:`InfeasibleTargetError`,
 which names that T. The grid spans :math:`k, K_1, K_2 \in [10^{-2}, 10^3]` and
-:math:`g_0, \kappa_0 \in [10^{-3}, 10^4]`, 41-57 points a decade apart by 1/8; the smallest T
-is the smallest over that grid (at 1 ms the surface limit on :math:`K_1 \delta^{\alpha-1}`
-is what bounds it on the bundled arms, not the grid's edge).
+:math:`g_0, \kappa_0 \in [10^{-3}, 10^4]`, 8 points a decade; the smallest T is the smallest
+over that grid (at 1 ms the surface and reaching limits are what bound it on the paper's arm
+and Panda: :math:`k` at the grid's edge adds under 5 ms to :math:`T_s`).
 """
 
 from __future__ import annotations
