@@ -52,7 +52,7 @@ class ComputedTorqueIntegral(Controller):
         Kd: positive diagonal damping [1/s].
         Ki: positive diagonal integral gain [1/s^3].
         z_max: clamp of each integral state, > 0 [rad s].
-        e_on: the integrator runs on joints with |e_j| <= e_on, > 0 [rad].
+        e_on: the integrator runs on the joints whose error is within e_on, > 0 [rad].
 
     Raises:
         InvalidGainError: a gain that is not positive.
