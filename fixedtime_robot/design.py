@@ -31,7 +31,18 @@ error, from rest (:math:`\dot e = 0`, so the surface's feed-forward term is 0),
 
 [N m] (:math:`\tau_0`, the model feed-forward, does not depend on the gains and is left out).
 A target below the smallest T the constraints allow raises :class:`InfeasibleTargetError`,
-which names that T. The grid spans :math:`k, K_1, K_2 \in [10^{-2}, 10^3]` and
+which names that T.
+
+Known limit (measured, open): the hold limits are per-term linearisations. Campaigns of
+10^3 initial conditions over four decades up to 1 rad, without saturation, settled every
+trajectory before T for the paper's arm at T = 5 s (max 0.70 s) and for Panda at T = 10 s and
+5 s (max 1.03 s, 0.52 s). For Panda at T = 2 s (kappa0 = 31.6, k = 56, effort estimate 6 kN m)
+192 of 250 trajectories from 0.1 rad and 154 of 250 from 1 rad diverged, although a 2 s
+simulation of the generic scenario with saturation tracks to 1e-4 rad. The reaching estimate
+:math:`\mu_2\kappa_0` ignores the coupling of :math:`M^{-1}\operatorname{diag}\hat M`
+(sampled on Panda: up to 67, against :math:`\mu_2 = 0.84`), and the sampled worst case is
+far too conservative to use as it is (it rejects gains that work); a sharper held-loop bound is
+the next step. The grid spans :math:`k, K_1, K_2 \in [10^{-2}, 10^3]` and
 :math:`g_0, \kappa_0 \in [10^{-3}, 10^4]`, 8 points a decade; the smallest T is the smallest
 over that grid (at 1 ms the surface and reaching limits are what bound it on the paper's arm
 and Panda: :math:`k` at the grid's edge adds under 5 ms to :math:`T_s`).
