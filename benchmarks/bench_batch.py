@@ -74,7 +74,7 @@ def main() -> None:
     p.add_argument("--duration", type=float, default=0.5)
     p.add_argument("--rounds", type=int, default=5, help="interleaved rounds against the floor")
     args = p.parse_args()
-    run = build_run("panda", "generic", armature=0.1, duration=args.duration)
+    run = build_run("panda", "generic", "fixed-tsmc", armature=0.1, duration=args.duration)
     steps = int(round(args.duration / run.dt)) + 1
     res = run.simulate()
     single = res.meta["wall_time"] / steps * 1e6

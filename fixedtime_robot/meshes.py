@@ -66,7 +66,12 @@ def cache_dir() -> Path:
     env = os.environ.get("FIXEDTIME_ROBOT_CACHE")
     if env:
         return Path(env).expanduser() / "meshes"
-    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    base = os.environ.get("XDG_CACHE_HOME")
+    if not base:
+        try:
+            base = str(Path.home() / ".cache")
+        except RuntimeError:  # no home directory
+            base = tempfile.gettempdir()
     return Path(base) / "fixedtime-robot" / "meshes"
 
 
@@ -139,7 +144,8 @@ def simplified_mesh(path: Path, *, scale: NDArray[np.float64] | None = None,
         scale: the URDF's ``scale`` (3,), baked into the vertices.
         max_faces: triangles kept for the whole file, shared by the colours by size (the
             decimation reaches its target to within a few percent).
-        cache: cache directory (default :func:`cache_dir`).
+        cache: cache directory (default :func:`cache_dir`; the temporary directory if it
+            cannot be written).
 
     Returns:
         The parts, one per colour.
@@ -153,17 +159,23 @@ def simplified_mesh(path: Path, *, scale: NDArray[np.float64] | None = None,
     digest = hashlib.sha256(path.read_bytes())
     digest.update(json.dumps([_FORMAT, max_faces, scale.round(9).tolist()]).encode())
     key = digest.hexdigest()[:24]
-    root = (cache or cache_dir()) / key
+    top = cache or cache_dir()
+    try:
+        top.mkdir(parents=True, exist_ok=True)
+    except OSError:  # an unwritable cache: work in the temporary directory instead
+        top = Path(tempfile.gettempdir()) / "fixedtime-robot-meshes"
+        top.mkdir(parents=True, exist_ok=True)
+    root = top / key
     index = root / "parts.json"
     if index.is_file():
         try:
-            doc = json.loads(index.read_text())
-            parts = [MeshPart(root / p["file"], None if p["color"] is None else
-                              tuple(p["color"]), p["faces"]) for p in doc]
+            parts = _parts(root, json.loads(index.read_text()))
             if all(p.path.is_file() for p in parts):
                 return parts
         except (ValueError, KeyError, TypeError):
-            pass  # a damaged cache entry is rebuilt
+            pass
+    if root.exists():  # a damaged entry is rebuilt
+        shutil.rmtree(root, ignore_errors=True)
 
     scene = trimesh.load(str(path), force="scene")
     groups: dict[Any, list[Any]] = {}
@@ -180,8 +192,7 @@ def simplified_mesh(path: Path, *, scale: NDArray[np.float64] | None = None,
         raise ValueError(f"{path.name} holds no triangles")
     merged = {c: trimesh.util.concatenate(ms) for c, ms in groups.items()}
     total = sum(len(m.faces) for m in merged.values())
-    root.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{key}-", dir=root.parent))
+    tmp = Path(tempfile.mkdtemp(prefix=f".{key}-", dir=top))
     doc = []
     for k, (color, mesh) in enumerate(merged.items()):
         mesh.apply_transform(np.diag([*scale, 1.0]))
@@ -197,14 +208,16 @@ def simplified_mesh(path: Path, *, scale: NDArray[np.float64] | None = None,
         doc.append({"file": name, "color": None if color is None else list(color),
                     "faces": int(len(mesh.faces))})
     (tmp / "parts.json").write_text(json.dumps(doc))
-    if root.exists():
-        shutil.rmtree(root, ignore_errors=True)
     try:
-        tmp.rename(root)
-    except OSError:  # another process cached it meanwhile
+        tmp.rename(root)  # atomic: readers see a whole entry or none
+    except OSError:  # another process cached the same content meanwhile
         shutil.rmtree(tmp, ignore_errors=True)
+    return _parts(root, doc)
+
+
+def _parts(root: Path, doc: list[dict[str, Any]]) -> list[MeshPart]:
     return [MeshPart(root / p["file"], None if p["color"] is None else tuple(p["color"]),
-                     p["faces"]) for p in doc]
+                     int(p["faces"])) for p in doc]
 
 
 def _material_colors(urdf: Any) -> dict[str, tuple[float, ...]]:

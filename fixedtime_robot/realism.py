@@ -444,7 +444,6 @@ class RealismState:
         if self.B > 1 and not batched:
             raise InvalidArgumentError("realism: one Realism per trajectory needs a batch")
         self.batched = batched
-        r0 = rows[0]
         P = {name: _stack(rows, name, n) for name in _PER_JOINT}
         # position quantum per joint: 0 where exact
         prismatic = np.zeros(n, bool)
@@ -489,7 +488,6 @@ class RealismState:
         self.payload_frame = _uniform(rows, "payload_frame")
         seeds = [r.seed for r in rows]
         self.rng = np.random.default_rng(seeds[0] if len(set(seeds)) == 1 else seeds)
-        self.model = model
         self.substeps = int(substeps)
         if self.friction and model is not None:
             self._check_friction(model, q0)
@@ -497,7 +495,7 @@ class RealismState:
             raise InvalidArgumentError("realism: a payload needs the plant's model")
         self._rows: Any = slice(None)
         self._init_memories(q0, v0)
-        self.name = r0.name
+        self.name = rows[0].name
 
     # ------------------------------------------------------------------ setup
     def _init_memories(self, q0: ArrayLike | None, v0: ArrayLike | None) -> None:
@@ -750,23 +748,23 @@ def delayed_kappa(kappa: float, delay: int) -> float:
 
 
 def sensing_layer(controller: Any, realism: Realism | None, eta: float = 1.0) -> dict[str, float]:
-    r"""Make a fixed-time law's ``phi="auto"`` account for the sensing: noise floor and delay.
+    r"""Make a sliding-mode law's ``phi="auto"`` account for the sensing: noise floor and delay.
 
     **Noise.** Inside the layer (60) the switching term is the linear gain
     :math:`(u/\varphi) D` on the *measured* :math:`s`; its sensing error :math:`\delta s` then
     enters the torque as :math:`(u/\varphi) D\,\delta s`, whose size relative to the switching
     gain :math:`u` is :math:`\|\delta s\|_D / \varphi`. Keeping that ratio below :math:`\eta`
     needs :math:`\varphi \ge \|\delta s\|_D / \eta` (:func:`sliding_noise_bound`), so the
-    floor becomes :math:`\varphi_{\min} = \max(\varphi_{\min}, \|\delta s\|_D/\eta)`.
-    The passivity form measures :math:`s` in the :math:`\hat M` norm; there
-    :math:`\delta s^\top\hat M\delta s \le \nu\,\mu_2 M_d \|\delta s\|^2`, so it uses
-    :math:`D = \nu\mu_2 M_d\,I`.
+    floor becomes :math:`\varphi_{\min} = \max(\varphi_{\min}, \|\delta s\|_D/\eta)`. A law
+    without a diagonal ``D`` (the passivity form, whose layer is in the :math:`\hat M` norm)
+    is weighted by :math:`\operatorname{diag}\hat M` at the neutral pose.
 
     **Delay.** With the command applied ``d`` samples late, the layer's loop is stable only for
     a smaller gain; :math:`\kappa` becomes :func:`delayed_kappa` of it.
 
-    The auto layer is then :math:`\varphi = \max(\varphi_{\min}, u\,m\,dt/\kappa)` with
-    both. Other laws, and a fixed ``phi``, are left alone.
+    The auto layer is then :math:`\varphi = \max(\varphi_{\min}, u\,m_2\,dt/\kappa)` with
+    both. Laws on the surface (20) with ``phi="auto"`` are changed (their ``layer`` object when
+    they have one); other laws, and a fixed ``phi``, are left alone.
 
     Args:
         controller: the law (changed in place: called once by
@@ -777,26 +775,28 @@ def sensing_layer(controller: Any, realism: Realism | None, eta: float = 1.0) ->
     Returns:
         What was changed (``phi_min``, ``kappa``), empty when nothing was.
     """
-    from .controllers.fixed_tsmc import FixedTSMC
-    from .controllers.fixed_tsmc_passivity import FixedTSMCPassivity
-
-    if realism is None or not isinstance(controller, (FixedTSMC, FixedTSMCPassivity)) \
-            or controller.layer.phi != "auto":
+    layer = getattr(controller, "layer", None)
+    target = layer if hasattr(layer, "phi_min") else controller
+    surface = all(hasattr(controller, a) for a in ("K1", "alpha", "delta", "dt", "n"))
+    if realism is None or not surface or getattr(target, "phi", None) != "auto":
         return {}
     if not eta > 0:
         raise InvalidArgumentError(f"eta must be > 0, got {eta}")
-    layer = controller.layer
-    D = controller.D if isinstance(controller, FixedTSMC) else np.full(
-        controller.n, controller.nu * controller.mu2 * controller.M_d)
+    D = getattr(controller, "D", None)
+    if D is None and hasattr(controller, "nominal"):
+        D = np.diagonal(controller.nominal.mass_matrix(np.zeros(controller.n))).copy()
     changed: dict[str, float] = {}
-    floor = sliding_noise_bound(realism, layer.dt, K1=controller.K1,
-                                alpha=controller.alpha, delta=controller.delta,
-                                D=D, n=controller.n) / eta
-    if floor > layer.phi_min:
-        layer.phi_min = changed["phi_min"] = floor
+    floor = sliding_noise_bound(realism, controller.dt, K1=controller.K1,
+                                alpha=controller.alpha, delta=controller.delta, D=D,
+                                n=controller.n) / eta
+    if floor > target.phi_min:
+        changed["phi_min"] = floor
     if realism.delay > 0:
-        layer.kappa = changed["kappa"] = delayed_kappa(layer.kappa, realism.delay)
-    for key, value in changed.items():
-        setattr(controller, key, value)
-    controller._params.update(changed)
+        changed["kappa"] = delayed_kappa(target.kappa, realism.delay)
+    for obj in {id(controller): controller, id(target): target}.values():
+        for key, value in changed.items():
+            if hasattr(obj, key):
+                setattr(obj, key, value)
+    if hasattr(controller, "_params"):
+        controller._params.update(changed)
     return changed

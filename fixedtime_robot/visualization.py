@@ -28,7 +28,7 @@ from .meshcat_local import recording_visualizer, serve_scene
 from .meshes import visual_geometry
 from .outputs import atomic_write_text
 from .results import SimulationResult
-from .robots import load_robot
+from .robots import load_robot, reduce_model
 
 __all__ = ["Scene", "load_scene", "animate", "playback_html", "write_html", "serve",
            "shape_model", "tool_frame"]
@@ -149,8 +149,7 @@ def load_scene(result: SimulationResult, *, meshes: str = "visual") -> Scene:
                           "instead (give --package-dir, or --meshes shapes)", stacklevel=2)
             return Scene(model, shape_model(model), "shapes", result)
         if robot.locked_joints:
-            ids = [full.getJointId(j) for j in robot.locked_joints]
-            _, (geom,) = pin.buildReducedModel(full, [geom], ids, pin.neutral(full))
+            _, (geom,) = reduce_model(full, robot.locked_joints, [geom])
     if geom.ngeoms == 0:
         return Scene(model, shape_model(model), "shapes", result)
     return Scene(model, geom, "meshes", result)

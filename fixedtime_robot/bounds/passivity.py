@@ -14,7 +14,8 @@ with
 .. math::
 
     \beta_M &\ge \sup_q \|F\,\Delta M(q)\|, &
-    \beta_C &\ge \sup_{q,\|x\|=\|y\|=1}\|F\,\Delta C(q,x)y\| = \sup_{q,\|u\|=1}\|F\,\Delta C(q,u)u\|, \\
+    \beta_C &\ge \sup_{q,\|x\|=\|y\|=1}\|F\,\Delta C(q,x)y\|
+             = \sup_{q,\|u\|=1}\|F\,\Delta C(q,u)u\|, \\
     \beta_g &\ge \sup_q \|F\,\Delta g(q)\|, &
     \beta_d &\ge \sup_q \|F\|\,d_M = \sup_q d_M/\sqrt{\lambda_{\min}(\hat M)} .
 
@@ -36,12 +37,14 @@ The proof and the theorem also need
 
 **Uncertainty set** (every body's mass and inertia in :math:`[1-a, 1+a]` times nominal):
 :math:`M(\sigma) = A + \sum_b\sigma_b M_b` lies between :math:`M_- = A + (1-a)\sum_b M_b` and
-:math:`M_+ = A + (1+a)\sum_b M_b`, both in the set, so :math:`\mu_1 = \lambda_{\min}(M_+^{-1}\hat M)`,
+:math:`M_+ = A + (1+a)\sum_b M_b`, both in the set, so
+:math:`\mu_1 = \lambda_{\min}(M_+^{-1}\hat M)`,
 :math:`\mu_2 = \lambda_{\max}(M_-^{-1}\hat M)`, :math:`\bar M = \lambda_{\max}(M_+)` and
 :math:`M_d = \max_i (M_+)_{ii}` are exact at each q. :math:`\beta_M, \beta_C, \beta_g` are norms of
 affine functions of :math:`\sigma` (convex), and :math:`\nu` is a supremum of ratios of linear
 functions of :math:`\sigma` (quasi-convex): their sup over the box is on a vertex, so the factors
-are sampled on vertices only.
+are sampled on vertices only; for up to 7 bodies :math:`\beta_C` and :math:`\beta_g` take the
+max over all :math:`2^K` vertices at each sample.
 
 **Domain.** Revolute joints are sampled over whole revolutions :math:`[-\pi, \pi]` by default
 (M, C, g repeat with period :math:`2\pi`): a large initial error leaves the joint limits, and the
@@ -60,20 +63,15 @@ from ..dynamics import Dynamics
 from ..exceptions import InvalidArgumentError
 from ..robots import Robot
 from .container import PassivityBounds
-from .sampling import (
-    Family,
-    Sampler,
-    body_models,
-    evaluate_in_chunks,
-    extremes,
-    holdout,
-    revolution_box,
-    running_max,
-)
+from .sampling import (Family, Sampler, evaluate_in_chunks, extremes, holdout, plant_family,
+                       revolution_box, running_max)
 
 __all__ = ["PassivityEvaluator", "estimate_passivity", "PASSIVITY_SIGNS"]
 
 Array = NDArray[np.float64]
+
+#: largest number of bodies whose factor-box vertices are enumerated for beta_C and beta_g
+_MAX_ENUMERATED = 7
 
 #: quantity -> 1 for a sup, -1 for an inf
 PASSIVITY_SIGNS = {"beta_M": 1.0, "beta_C": 1.0, "beta_g": 1.0, "beta_d": 1.0, "mu1": -1.0,
@@ -95,6 +93,13 @@ class PassivityEvaluator:
 
     def __init__(self, family: Family, nominal: Dynamics, uncertainty: float | None) -> None:
         self.family, self.nominal, self.a = family, nominal, uncertainty
+        K = family.size
+        # With up to 2^7 vertices, beta_C and beta_g take their max over every vertex at each q
+        # (exact in sigma); otherwise over the sampled vertex.
+        self.vertices = None
+        if uncertainty is not None and K <= _MAX_ENUMERATED:
+            bits = (np.arange(2**K)[:, None] >> np.arange(K)) & 1
+            self.vertices = 1.0 + uncertainty * (1.0 - 2.0 * bits)  # (V, K): 1 +- a
 
     def __call__(self, s: dict[str, Array]) -> dict[str, Array]:
         """Every quantity of :data:`PASSIVITY_SIGNS` (``beta_d`` per unit d_M), ``(B,)`` each."""
@@ -119,31 +124,24 @@ class PassivityEvaluator:
         mu1 = 1.0 / np.linalg.eigvalsh(F @ M_hi @ Ft)[:, -1]
         mu2 = 1.0 / np.linalg.eigvalsh(F @ M_lo @ Ft)[:, 0]
         d = 1.0 / np.sqrt(np.diagonal(M, axis1=1, axis2=2))
+        if self.vertices is None:
+            beta_C = np.linalg.norm(_mv(F, Chu - Cu), axis=1)
+            beta_g = np.linalg.norm(_mv(F, gh - g), axis=1)
+        else:  # every vertex: (B, V, n)
+            _, Cub, gb = parts
+            beta_C, beta_g = (np.linalg.norm(np.einsum(
+                "bij,bvj->bvi", F, hat[:, None, :] - np.einsum("vk,bki->bvi", self.vertices, X)),
+                axis=2).max(axis=1) for hat, X in ((Chu, Cub), (gh, gb)))
         return {
             "beta_M": np.linalg.norm(F @ (Mh - M), ord=2, axis=(1, 2)),
-            "beta_C": np.linalg.norm(_mv(F, Chu - Cu), axis=1),
-            "beta_g": np.linalg.norm(_mv(F, gh - g), axis=1),
+            "beta_C": beta_C,
+            "beta_g": beta_g,
             "beta_d": 1.0 / np.sqrt(np.linalg.eigvalsh(Mh)[:, 0]),
             "mu1": mu1, "mu2": mu2,
             "M_bar": np.linalg.eigvalsh(M_hi)[:, -1],
             "M_d": np.diagonal(M_hi, axis1=1, axis2=2).max(axis=1),
             "nu": np.linalg.eigvalsh(M * d[:, :, None] * d[:, None, :])[:, -1],
         }
-
-
-def _setup(plant: Robot, nominal: pin.Model | None, uncertainty: float | None, threads: int
-           ) -> tuple[Family, Dynamics]:
-    model = plant.model
-    if uncertainty is not None:
-        if not 0 <= uncertainty < 1:
-            raise InvalidArgumentError(f"mass uncertainty must be in [0, 1), got {uncertainty}")
-        return (Family(body_models(model), np.asarray(model.armature), threads),
-                Dynamics(model, threads=threads))
-    if nominal is None:
-        raise InvalidArgumentError(
-            "known-plant mode needs the nominal model; or give uncertainty=a for the "
-            "uncertainty-set mode")
-    return Family([model], np.zeros(model.nv), threads), Dynamics(nominal, threads=threads)
 
 
 def _sampler(plant: Robot, family: Family, uncertainty: float | None, domain: str,
@@ -200,7 +198,7 @@ def estimate_passivity(
         raise InvalidArgumentError(f"margin must be >= 0, got {margin}")
     if disturbance_bound < 0:
         raise InvalidArgumentError(f"disturbance bound d_M must be >= 0, got {disturbance_bound}")
-    family, nominal_dyn = _setup(plant, nominal, uncertainty, threads)
+    family, nominal_dyn, _ = plant_family(plant, nominal, uncertainty, threads)
     sampler = _sampler(plant, family, uncertainty, domain, seed)
     ev = PassivityEvaluator(family, nominal_dyn, uncertainty)
     N = 1 << int(np.ceil(np.log2(samples)))
@@ -250,7 +248,7 @@ def verify_passivity(bounds: PassivityBounds, plant: Robot, nominal: pin.Model |
         ``beta_d`` is checked per unit d_M when d_M = 0.
     """
     if _prepared is None:
-        family, nominal_dyn = _setup(plant, nominal, uncertainty, threads)
+        family, nominal_dyn, _ = plant_family(plant, nominal, uncertainty, threads)
         ev: Any = PassivityEvaluator(family, nominal_dyn, uncertainty)
         sampler = _sampler(plant, family, uncertainty, bounds.domain, seed)
     else:
