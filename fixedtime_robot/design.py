@@ -36,7 +36,8 @@ which names that T.
 Known limit (measured, open): the hold limits are per-term linearisations. Campaigns of
 10^3 initial conditions over four decades up to 1 rad, without saturation, settled every
 trajectory before T for the paper's arm at T = 2, 5 and 10 s (max 0.26, 0.70, 1.06 s) and for
-Panda at T = 10 s and 5 s (max 1.03 s, 0.52 s). For Panda at T = 2 s (kappa0 = 31.6, k = 56, effort estimate 6 kN m)
+Panda at T = 10 s and 5 s (max 1.03 s, 0.52 s). For Panda at T = 2 s (kappa0 = 31.6, k = 56,
+effort estimate 6 kN m)
 192 of 250 trajectories from 0.1 rad and 154 of 250 from 1 rad diverged, although a 2 s
 simulation of the generic scenario with saturation tracks to 1e-4 rad. The reaching estimate
 :math:`\mu_2\kappa_0` ignores the coupling of :math:`M^{-1}\operatorname{diag}\hat M`

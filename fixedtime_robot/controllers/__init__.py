@@ -103,5 +103,11 @@ def _lookup(name: str) -> type[Controller]:
 
 
 # Register the bundled laws (import order = listing order).
-from . import computed_torque, fixed_tsmc, fixed_tsmc_passivity, ftsmc, tsmc  # noqa: E402, F401
-from . import computed_torque_integral  # noqa: E402, F401
+from . import (  # noqa: E402, F401
+    computed_torque,
+    computed_torque_integral,  # noqa: E402, F401
+    fixed_tsmc,
+    fixed_tsmc_passivity,
+    ftsmc,
+    tsmc,
+)
