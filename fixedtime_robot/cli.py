@@ -278,10 +278,10 @@ def cmd_bounds(args: argparse.Namespace) -> int:
           f"Ts = {T.Ts:.4g} s, Te = {T.Te:.4g} s, T = {T.T:.4g} s")
     from .controller_file import model_fingerprint
 
+    # the nominal model the bounds are for: build_run refuses them for another one
+    b.nominal_sha256 = model_fingerprint(robot.model if nominal is None else nominal)
     doc = b.to_dict()
     doc["theorem1"] = {"law": args.law, "gains": gains, **T._asdict()}
-    # the nominal model the bounds are for: build_run refuses them for another one
-    doc["nominal_sha256"] = model_fingerprint(robot.model if nominal is None else nominal)
     atomic_write_text(out, json.dumps(doc, indent=2) + "\n")
     print(f"wrote {out}")
     return 0

@@ -32,8 +32,8 @@ import numpy as np
 import pinocchio as pin
 
 from .bounds import Bounds
-from .exceptions import FixedTimeRobotError, InvalidArgumentError, ResultNotFoundError
-from .serialization import to_jsonable
+from .exceptions import FixedTimeRobotError, InvalidArgumentError
+from .serialization import read_json, to_jsonable
 
 __all__ = ["ControllerFile", "FingerprintMismatchError", "urdf_fingerprint",
            "model_fingerprint", "FORMAT"]
@@ -193,12 +193,7 @@ class ControllerFile:
         if isinstance(path, ControllerFile):
             return path
         p = Path(path)
-        try:
-            doc = json.loads(p.read_text())
-        except FileNotFoundError:
-            raise ResultNotFoundError(f"controller file not found: {p}") from None
-        except (OSError, ValueError) as exc:
-            raise ResultNotFoundError(f"unreadable controller file {p}: {exc}") from None
+        doc = read_json(p, "controller file")
         if not isinstance(doc, dict) or doc.get("format") != FORMAT:
             raise InvalidArgumentError(f"{p}: not a controller file (written by "
                                        "`fixedtime-robot design`)")

@@ -12,7 +12,6 @@ the sampling-aware boundary layer).
 from __future__ import annotations
 
 import dataclasses
-import json
 import os
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -246,17 +245,9 @@ BOUND_KEYS = ("m1", "m2", "b0", "b1", "b2")
 
 
 def _checked_bounds(bounds: Any) -> Any:
-    """A bounds dict must hold numbers for BOUND_KEYS; a bounds JSON must hold an object."""
-    doc = bounds
-    if isinstance(bounds, (str, os.PathLike)) and str(bounds) not in ("paper", "auto"):
-        try:
-            doc = json.loads(Path(bounds).read_text())
-        except (OSError, ValueError):
-            return bounds  # Bounds.load says what is wrong with the file
-        if not isinstance(doc, dict):
-            raise InvalidBoundError(f"{bounds}: a bounds JSON must be an object (written by "
-                                    f"`fixedtime-robot bounds`), got {json.dumps(doc)[:40]}")
+    """A bounds dict must hold numbers for BOUND_KEYS (a JSON file is checked by Bounds.load)."""
     if isinstance(bounds, dict):
+        doc = bounds
         missing = [k for k in BOUND_KEYS if k not in doc]
         if missing:
             raise InvalidBoundError(f"bounds lack {', '.join(missing)}; give "
@@ -405,7 +396,6 @@ def build_run(
             duration = float(user_ref.t_end)
         _check_inside_limits(user_ref, plant, sc.duration if duration is None else duration)
 
-    _check_bounds_nominal(bounds, nominal)
     laws = tuple(bound_laws or (controller,))
     if bounds is None:
         bounds = "paper" if sc.bounds is not None else "auto"
@@ -425,6 +415,7 @@ def build_run(
                             refine=2, laws=laws)
     else:
         b = Bounds.load(Path(bounds))
+        _check_bounds_nominal(b, nominal, str(bounds))
     if PASSIVITY_LAWS.intersection(laws) and b.passivity is None:
         b = with_passivity(b, plant, nominal if b.mode != "uncertainty-set" else None,
                            uncertainty=b.uncertainty, disturbance_bound=d_M,
@@ -468,21 +459,16 @@ def build_run(
                dist, b, meta, sensing)
 
 
-def _check_bounds_nominal(bounds: Any, nominal: pin.Model) -> None:
-    """A bounds JSON that records its nominal model's fingerprint must match this run's."""
-    if not isinstance(bounds, (str, os.PathLike)) or str(bounds) in ("paper", "auto"):
-        return
-    try:
-        recorded = json.loads(Path(bounds).read_text()).get("nominal_sha256")
-    except (OSError, ValueError, AttributeError):
-        return  # Bounds.load says what is wrong with the file
+def _check_bounds_nominal(bounds: Bounds, nominal: pin.Model, source: str) -> None:
+    """Bounds that record their nominal model's fingerprint must match this run's."""
+    recorded = bounds.nominal_sha256
     if recorded is None:
         return
     from .controller_file import model_fingerprint
 
     if model_fingerprint(nominal) != recorded:
         raise InvalidBoundError(
-            f"{bounds} was estimated for another nominal model (fingerprint "
+            f"{source} was estimated for another nominal model (fingerprint "
             f"{recorded[:12]}...); estimate it with the same --mass-scale, --armature and "
             "--lock as this run, or drop --bounds")
 

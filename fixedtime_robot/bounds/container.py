@@ -13,9 +13,9 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ..exceptions import InvalidBoundError, ResultNotFoundError
+from ..exceptions import InvalidBoundError
 from ..outputs import atomic_write_text
-from ..serialization import to_jsonable
+from ..serialization import read_json, to_jsonable
 
 __all__ = ["Bounds", "PassivityBounds"]
 
@@ -119,6 +119,10 @@ class Bounds:
         seed: seed of the sequences.
         robot: robot name.
         diagnostics: running maxima, refinement gains and the hold-out check.
+        nominal_sha256: fingerprint of the nominal model the bounds were estimated for
+            (:func:`~fixedtime_robot.controller_file.model_fingerprint`), or None when not
+            recorded; :func:`~fixedtime_robot.scenarios.build_run` refuses bounds made for
+            another nominal model.
         passivity: the passivity form's quantities, when estimated (``laws=`` of
             :func:`~fixedtime_robot.bounds.estimate_bounds`), else None.
     """
@@ -141,6 +145,7 @@ class Bounds:
     seed: int = 0
     robot: str = ""
     diagnostics: dict[str, Any] = field(default_factory=dict)
+    nominal_sha256: str | None = None
     passivity: PassivityBounds | None = None
 
     def __post_init__(self) -> None:
@@ -228,15 +233,11 @@ class Bounds:
             InvalidBoundError: values out of range.
         """
         p = Path(path)
-        try:
-            doc = json.loads(p.read_text())
-        except FileNotFoundError:
-            raise ResultNotFoundError(f"bounds file not found: {p}") from None
-        except (OSError, ValueError) as exc:
-            raise ResultNotFoundError(f"unreadable bounds file {p}: {exc}") from None
+        doc = read_json(p, "bounds file")
         if not isinstance(doc, dict):
-            raise InvalidBoundError(f"{p}: not a bounds file (a JSON object written by "
-                                    f"`fixedtime-robot bounds`), got a {type(doc).__name__}")
+            raise InvalidBoundError(f"{p}: not a bounds file: a bounds JSON must be an object "
+                                    f"(written by `fixedtime-robot bounds`), got "
+                                    f"{json.dumps(doc)[:40]}")
         known = {f for f in cls.__dataclass_fields__}
         try:
             return cls(**{k: v for k, v in doc.items() if k in known})
