@@ -20,7 +20,15 @@ from .container import Bounds
 from .paper import PAPER_QUANTITIES, PaperEvaluator
 from .passivity import estimate_passivity, verify_passivity
 from .preconditioner import choose_preconditioner
-from .sampling import Sampler, evaluate_in_chunks, extremes, holdout, plant_family, running_max
+from .sampling import (
+    Sampler,
+    check_estimation,
+    evaluate_in_chunks,
+    extremes,
+    holdout,
+    plant_family,
+    running_max,
+)
 
 __all__ = ["estimate_bounds", "verify_bounds", "with_passivity", "PASSIVITY_LAWS"]
 
@@ -71,12 +79,7 @@ def estimate_bounds(
         InvalidArgumentError: bad arguments (no nominal model in known-plant mode, ...).
         InvalidBoundError: c >= 1 for the chosen D.
     """
-    if samples < 16:
-        raise InvalidArgumentError(f"samples must be >= 16, got {samples}")
-    if margin < 0:
-        raise InvalidArgumentError(f"margin must be >= 0, got {margin}")
-    if disturbance_bound < 0:
-        raise InvalidArgumentError(f"disturbance bound d_M must be >= 0, got {disturbance_bound}")
+    check_estimation(samples, margin, disturbance_bound)
     family, nominal_dyn, mode = plant_family(plant, nominal, uncertainty, threads)
     n = plant.model.nv
     lo, hi = plant.position_limits

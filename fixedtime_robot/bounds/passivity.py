@@ -66,6 +66,7 @@ from .container import PassivityBounds
 from .sampling import (
     Family,
     Sampler,
+    check_estimation,
     evaluate_in_chunks,
     extremes,
     holdout,
@@ -200,12 +201,7 @@ def estimate_passivity(
     Raises:
         InvalidArgumentError: bad arguments.
     """
-    if samples < 16:
-        raise InvalidArgumentError(f"samples must be >= 16, got {samples}")
-    if margin < 0:
-        raise InvalidArgumentError(f"margin must be >= 0, got {margin}")
-    if disturbance_bound < 0:
-        raise InvalidArgumentError(f"disturbance bound d_M must be >= 0, got {disturbance_bound}")
+    check_estimation(samples, margin, disturbance_bound)
     family, nominal_dyn, _ = plant_family(plant, nominal, uncertainty, threads)
     sampler = _sampler(plant, family, uncertainty, domain, seed)
     ev = PassivityEvaluator(family, nominal_dyn, uncertainty)

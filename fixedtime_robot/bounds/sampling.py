@@ -50,8 +50,8 @@ from ..dynamics import Dynamics
 from ..exceptions import InvalidArgumentError
 from ..robots import Robot
 
-__all__ = ["Family", "body_models", "plant_family", "Sampler", "running_max", "refine",
-           "extremes", "holdout", "revolution_box", "evaluate_in_chunks"]
+__all__ = ["Family", "body_models", "check_estimation", "plant_family", "Sampler", "running_max",
+           "refine", "extremes", "holdout", "revolution_box", "evaluate_in_chunks"]
 
 Array = NDArray[np.float64]
 
@@ -104,6 +104,25 @@ def body_models(model: pin.Model) -> list[pin.Model]:
 
 
 # ---------------------------------------------------------------------------- sampling
+def check_estimation(samples: int, margin: float, disturbance_bound: float) -> None:
+    """Validate the arguments every bound estimator takes.
+
+    Args:
+        samples: number of Sobol samples, >= 16.
+        margin: relative safety margin, >= 0.
+        disturbance_bound: d_M [N m], >= 0.
+
+    Raises:
+        InvalidArgumentError: one of them out of range; the message names it.
+    """
+    if samples < 16:
+        raise InvalidArgumentError(f"samples must be >= 16, got {samples}")
+    if margin < 0:
+        raise InvalidArgumentError(f"margin must be >= 0, got {margin}")
+    if disturbance_bound < 0:
+        raise InvalidArgumentError(f"disturbance bound d_M must be >= 0, got {disturbance_bound}")
+
+
 def plant_family(plant: Robot, nominal: pin.Model | None, uncertainty: float | None,
                  threads: int) -> tuple[Family, Dynamics, str]:
     """The true plant's family, the nominal model and the mode's name.
