@@ -269,6 +269,34 @@ class Controller(ABC):
         r"""Tracking errors :math:`e = q - q_d` and :math:`\dot e = \dot q - \dot q_d`."""
         return q - ref.q, v - ref.v
 
+    def _set_surface(self, *, K1: Any, K2: Any, alpha: float, beta: float, r: float,
+                     delta: float, k: float) -> None:
+        r"""Validate and store the gains of the surface (20) and the reaching terms that both
+        fixed-time laws share: ``K1, K2`` positive diagonal, :math:`0 < \alpha < 1`,
+        :math:`\beta > 1`, :math:`r > 1`, :math:`0 < \delta \le 1`, :math:`k > 0`.
+
+        Raises:
+            InvalidGainError: a gain out of its range.
+        """
+        self.K1 = positive_diagonal("K1", K1, self.n)
+        self.K2 = positive_diagonal("K2", K2, self.n)
+        self.alpha = in_range("alpha", alpha, 0.0, 1.0)
+        self.beta = in_range("beta", beta, 1.0, np.inf)
+        self.r = in_range("r", r, 1.0, np.inf)
+        self.delta = in_range("delta", delta, 0.0, 1.0, hi_open=False)
+        self.k = in_range("k", k, 0.0, np.inf)
+
+    def _set_layer(self, phi: float | str | None, dt: float | None, kappa: float,
+                   phi_min: float) -> None:
+        """Build the :class:`BoundaryLayer` and mirror its settings as attributes.
+
+        Raises:
+            InvalidGainError: see :class:`BoundaryLayer`.
+        """
+        self.layer = BoundaryLayer(phi, dt, kappa, phi_min)
+        self.phi, self.dt = self.layer.phi, self.layer.dt
+        self.kappa, self.phi_min = self.layer.kappa, self.layer.phi_min
+
     def _record(self, **params: Any) -> None:
         self._params = {k: (v.tolist() if isinstance(v, np.ndarray) else v)
                         for k, v in params.items()}

@@ -45,10 +45,8 @@ from ..trajectories import Reference
 from . import register_controller
 from .base import (
     Array,
-    BoundaryLayer,
     Controller,
     LayerGainWarning,
-    in_range,
     layer_width,
     positive_diagonal,
 )
@@ -174,13 +172,7 @@ class FixedTSMC(Controller):
         super().__init__(nominal)
         n = self.n
         self.K0 = positive_diagonal("K0", K0, n)
-        self.K1 = positive_diagonal("K1", K1, n)
-        self.K2 = positive_diagonal("K2", K2, n)
-        self.alpha = in_range("alpha", alpha, 0.0, 1.0)
-        self.beta = in_range("beta", beta, 1.0, np.inf)
-        self.r = in_range("r", r, 1.0, np.inf)
-        self.delta = in_range("delta", delta, 0.0, 1.0, hi_open=False)
-        self.k = in_range("k", k, 0.0, np.inf)
+        self._set_surface(K1=K1, K2=K2, alpha=alpha, beta=beta, r=r, delta=delta, k=k)
         self.D = np.ones(n) if D is None else positive_diagonal("D", D, n)
         if not (np.isfinite(m1) and m1 > 0):
             raise InvalidBoundError(f"m1 must be > 0 (a lower bound of lambda(M^-1)), got {m1}")
@@ -205,9 +197,7 @@ class FixedTSMC(Controller):
         self.M0 = self.m0 * self.D  # diagonal of the constant M0 of (30)  # (n,)
         self._sqrtD = np.sqrt(self.D)
 
-        self.layer = BoundaryLayer(phi, dt, kappa, phi_min)
-        self.phi, self.dt = self.layer.phi, self.layer.dt
-        self.kappa, self.phi_min = self.layer.kappa, self.layer.phi_min
+        self._set_layer(phi, dt, kappa, phi_min)
         self.layer.warn_if_thin((self.k + self.b0) / (1.0 - self.c), self.m2)
         # the kernel's arguments (fixed_tsmc_row)
         self._G = np.ascontiguousarray(np.stack([self.K0, self.K1, self.K2, self.M0, self.D,

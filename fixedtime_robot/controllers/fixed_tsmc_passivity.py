@@ -47,7 +47,7 @@ from ..jit import kernel
 from ..theory import ConvergenceTime, passivity_convergence_time
 from ..trajectories import Reference
 from . import register_controller
-from .base import Array, BoundaryLayer, Controller, in_range, layer_width, positive_diagonal
+from .base import Array, Controller, in_range, layer_width
 
 if TYPE_CHECKING:
     from ..bounds import Bounds
@@ -213,13 +213,7 @@ class FixedTSMCPassivity(Controller):
         super().__init__(nominal)
         n = self.n
         self.kappa0 = in_range("kappa0", kappa0, 0.0, np.inf)
-        self.K1 = positive_diagonal("K1", K1, n)
-        self.K2 = positive_diagonal("K2", K2, n)
-        self.alpha = in_range("alpha", alpha, 0.0, 1.0)
-        self.beta = in_range("beta", beta, 1.0, np.inf)
-        self.r = in_range("r", r, 1.0, np.inf)
-        self.delta = in_range("delta", delta, 0.0, 1.0, hi_open=False)
-        self.k = in_range("k", k, 0.0, np.inf)
+        self._set_surface(K1=K1, K2=K2, alpha=alpha, beta=beta, r=r, delta=delta, k=k)
         for label, b in (("beta_M", beta_M), ("beta_C", beta_C), ("beta_g", beta_g),
                          ("beta_d", beta_d)):
             if not (np.isfinite(b) and b >= 0):
@@ -239,9 +233,7 @@ class FixedTSMCPassivity(Controller):
         self.beta_M, self.beta_C, self.beta_g, self.beta_d = (
             float(beta_M), float(beta_C), float(beta_g), float(beta_d))
         self.mu1, self.mu2, self.M_d, self.nu = float(mu1), float(mu2), float(M_d), min(nu, n)
-        self.layer = BoundaryLayer(phi, dt, kappa, phi_min)
-        self.phi, self.dt = self.layer.phi, self.layer.dt
-        self.kappa, self.phi_min = self.layer.kappa, self.layer.phi_min
+        self._set_layer(phi, dt, kappa, phi_min)
         self.layer.warn_if_thin(self.k + self.beta_g + self.beta_d, self.mu2)
         self.u: Array = np.zeros(1)
         # the kernels' arguments and a one-arm workspace
