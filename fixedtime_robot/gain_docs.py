@@ -17,14 +17,15 @@ __all__ = ["law_gains", "gain_help"]
 
 #: constructor keywords that are not gains: the model, the bounds and the period
 NOT_GAINS = frozenset({"nominal", "m1", "m2", "b0", "b1", "b2", "c", "D", "beta_M", "beta_C",
-                       "beta_g", "beta_d", "mu1", "mu2", "M_d", "nu", "dt"})
+                       "beta_g", "beta_d", "mu1", "mu2", "M_d", "nu", "dt", "lam_inv"})
 
 
 #: units for gains whose docstring does not give them (s is in rad/s, e in rad)
 UNITS = {"K0": "[N m (s/rad)^r]", "K1": "[rad^(1-alpha)/s]", "K2": "[rad^(1-beta)/s]",
          "alpha": "[-]", "beta": "[-]", "r": "[-]", "delta": "[rad]", "kappa": "[-]",
          "phi": "[units of s, rad/s]", "phi_min": "[units of s, rad/s]", "m": "[-]",
-         "n": "[-]", "Gamma1": "[-]", "Gamma2": "[-]", "k1": "[rad/s^2]", "k2": "[1/s]"}
+         "n": "[-]", "Gamma1": "[-]", "Gamma2": "[-]", "k1": "[rad/s^2]", "k2": "[1/s]",
+         "kappa_omega": "[-]", "scaled": "[-]", "tuning": "[-]"}
 
 
 def _args_section(doc: str) -> dict[str, str]:
@@ -39,7 +40,7 @@ def _args_section(doc: str) -> dict[str, str]:
     for ln in lines[start + 1:]:
         if ln and not ln.startswith(" "):
             break  # the next section
-        m = re.match(r"^ {4}(\w+): (.*)$", ln)
+        m = re.match(r"^ {4}\**(\w+): (.*)$", ln)
         if m:
             name = m.group(1)
             out[name] = m.group(2).strip()
@@ -82,6 +83,16 @@ def law_gains(name: str) -> list[tuple[str, object, str]]:
         if "[" not in doc and p.name in UNITS:
             doc = f"{doc.rstrip('.')} {UNITS[p.name]}"
         out.append((p.name, default, doc))
+    # keywords of from_bounds that place the gains (e.g. tuning, kappa_omega): --gain takes
+    # them too, since every command builds the law with from_bounds
+    fb = cls.from_bounds
+    fb_docs = _args_section(fb.__doc__ or "")
+    for p in inspect.signature(fb).parameters.values():
+        if p.kind is p.KEYWORD_ONLY and p.name not in NOT_GAINS and p.name in fb_docs:
+            doc = _plain(fb_docs[p.name])
+            if "[" not in doc and p.name in UNITS:
+                doc = f"{doc.rstrip('.')} {UNITS[p.name]}"
+            out.append((p.name, p.default, f"{doc.rstrip('.')} (placing the gains)"))
     return out
 
 

@@ -164,8 +164,8 @@ SCENARIOS: dict[str, Scenario] = {
                  _generic_reference, None, 5.0,
                  {"fixed-tsmc-passivity": {"phi": "auto"},
                   "fixed-tsmc": {**_FIXED_ARMS, "phi": "auto"},
-                  "tsmc": {**_TSMC, "phi": 0.05}, "ftsmc": {**_FTSMC, "phi": 0.05},
-                  "computed-torque": _CT},
+                  "tsmc": {**_TSMC, "tuning": "arm"}, "ftsmc": {**_FTSMC, "tuning": "arm"},
+                  "computed-torque": {}},
                  robot=None, preconditioner="auto"),
     )
 }
@@ -416,7 +416,8 @@ def build_run(
     else:
         b = Bounds.load(Path(bounds))
         _check_bounds_nominal(b, nominal, str(bounds))
-    if PASSIVITY_LAWS.intersection(laws) and b.passivity is None:
+    arm_tuned = {**sc.controllers.get(controller, {}), **(gains or {})}.get("tuning") == "arm"
+    if (PASSIVITY_LAWS.intersection(laws) or arm_tuned) and b.passivity is None:
         b = with_passivity(b, plant, nominal if b.mode != "uncertainty-set" else None,
                            uncertainty=b.uncertainty, disturbance_bound=d_M,
                            samples=bound_samples, seed=seed, holdout_samples=0, refine=2)

@@ -1,4 +1,5 @@
-"""Run every bundled arm with both Fixed TSMC laws and computed torque; write docs/gallery.md."""
+"""Run every bundled arm with every law (both Fixed TSMC laws and the four baselines); write
+docs/gallery.md."""
 
 from __future__ import annotations
 
@@ -13,10 +14,12 @@ from fixedtime_robot.comparison import escape
 from fixedtime_robot.robots import list_robots, load_robot
 from fixedtime_robot.scenarios import PAPER_ROBOT, build_run
 
-LAWS = ("fixed-tsmc-passivity", "fixed-tsmc", "computed-torque")
+LAWS = ("fixed-tsmc-passivity", "fixed-tsmc", "tsmc", "ftsmc", "computed-torque",
+        "computed-torque-integral")
+NO_LAYER = ("computed-torque", "computed-torque-integral")
 COLUMNS = ("arm", "DOF", "rotor inertia", "law", "c scalar", "c diagonal", "c of the law",
            "Theorem 1 T [s]", "phi", "t(1e-2) [s]", "RMS after 2 s", "chattering [N m/s]",
-           "peak / limit", "saturated after 1 s", "status")
+           "RMS torque [N m]", "peak / limit", "saturated after 1 s", "status")
 
 
 def _phi(res) -> str:
@@ -50,9 +53,10 @@ def rows_for(name: str, armature: float | None) -> list[dict[str, str]]:
             "c diagonal": f"{spread.c_diagonal:.4f}",
             "c of the law": f"{ctrl.c:.4f}" if law == "fixed-tsmc" else "-",
             "Theorem 1 T [s]": f"{t1:.3g}" if t1 is not None else "-",
-            "phi": _phi(res) if law != "computed-torque" else "-",
+            "phi": _phi(res) if law not in NO_LAYER else "-",
             "t(1e-2) [s]": "never" if np.isnan(m.settling[0.01]) else f"{m.settling[0.01]:.3f}",
             "RMS after 2 s": f"{m.rms_after:.1e}", "chattering [N m/s]": f"{m.chattering:.3g}",
+            "RMS torque [N m]": f"{float(np.sqrt(np.mean(np.sum(res.tau ** 2, axis=1)))):.3g}",
             "peak / limit": "no limits" if ratio is None else f"{ratio:.0%}",
             "saturated after 1 s": str(sat_after), "status": res.status,
         })
@@ -102,6 +106,60 @@ def summarize(rows: list[dict[str, str]]) -> str:
     ])
 
 
+def winners(rows: list[dict[str, str]]) -> str:
+    """Per arm and rotor setting: the law with the least error and the least effort.
+
+    Only runs that completed without saturation after 1 s compete; the effort is the RMS
+    torque (the chattering index beside it)."""
+    head = ("| arm | rotor inertia | least error (RMS after 2 s) | runner-up | least RMS torque "
+            "| least chattering |\n|---|---|---|---|---|---|")
+    lines = [head]
+    keys = dict.fromkeys((r["arm"], r["rotor inertia"]) for r in rows)
+    for arm, rotor in keys:
+        rs = [r for r in rows if r["arm"] == arm and r["rotor inertia"] == rotor
+              and r["status"] == "completed" and r["saturated after 1 s"] == "0"]
+        if not rs:
+            continue
+        by_err = sorted(rs, key=lambda r: float(r["RMS after 2 s"]))
+        eff = min(rs, key=lambda r: float(r["RMS torque [N m]"]))
+        chat = min(rs, key=lambda r: float(r["chattering [N m/s]"]))
+        lines.append(
+            f"| {arm} | {rotor} | {by_err[0]['law']} ({by_err[0]['RMS after 2 s']}) | "
+            f"{by_err[1]['law']} ({by_err[1]['RMS after 2 s']}) | {eff['law']} "
+            f"({eff['RMS torque [N m]']} N m) | {chat['law']} ({chat['chattering [N m/s]']} N m/s) |")
+    return "\n".join(lines)
+
+
+def baselines(rows: list[dict[str, str]]) -> str:
+    """The issue's acceptance figures for the baselines, from the rows."""
+    arms = [r for r in rows if r["arm"] != PAPER_ROBOT and "argument" not in r["rotor inertia"]]
+    cti = [r for r in arms if r["law"] == "computed-torque-integral"]
+    smc = [r for r in arms if r["law"] in ("tsmc", "ftsmc")]
+    ct = [r for r in arms if r["law"] == "computed-torque"]
+    worst = max(cti, key=lambda r: float(r["RMS after 2 s"]))
+    chat = max(smc, key=lambda r: float(r["chattering [N m/s]"]))
+    err_smc = [float(r["RMS after 2 s"]) for r in smc]
+    fixed = {r["arm"]: float(r["RMS after 2 s"]) for r in arms
+             if r["law"] == "fixed-tsmc-passivity"}
+    cti_wins = [r["arm"] for r in cti if float(r["RMS after 2 s"]) < fixed[r["arm"]]]
+    return "\n".join([
+        f"- **Computed torque with integral action** (three poles at -30 rad/s) reaches RMS "
+        f"after 2 s of at most {worst['RMS after 2 s']} rad on the arms without rotor inertia "
+        f"(worst: {worst['arm']}); it beats the passivity form on "
+        f"{', '.join(cti_wins) if cti_wins else 'none of them'}. Plain **computed torque** "
+        f"(critically damped, 30 rad/s) stays at {min(float(r['RMS after 2 s']) for r in ct):.1e}"
+        f"-{max(float(r['RMS after 2 s']) for r in ct):.1e} rad: the 20% gravity mismatch over "
+        "K_p.",
+        f"- **TSMC and FTSMC** (arm-scaled switching gain, sampling-aware layer) chatter at most "
+        f"{chat['chattering [N m/s]']} N m/s ({chat['law']} on {chat['arm']}), with "
+        f"{sum(int(r['saturated after 1 s']) for r in smc)} saturated samples after 1 s, and "
+        f"track to {min(err_smc):.1e}-{max(err_smc):.1e} rad: their surfaces are linear in e, so "
+        "inside the layer the error is the acceleration mismatch over the stiffness the hold "
+        "allows, as for computed torque; the fixed-time surface's S_alpha(e) is what the "
+        "Fixed TSMC gains over them.",
+    ])
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__)
     p.add_argument("--out", default=str(Path(__file__).resolve().parents[1] / "docs" /
@@ -125,10 +183,13 @@ Generated by `python scripts/gallery.py` ({time.perf_counter() - started:.0f} s)
 its default scenario: `paper-B` on the paper's arm (the paper's gains and bounds; its law is the
 default there), `generic` elsewhere (sinusoids inside the joint limits, 0.1 rad initial offset,
 nominal masses 0.8x the URDF's, bounds estimated by sampling, 1 ms hold, URDF effort limits).
-Three laws run on the same plant, nominal model and bounds: the passivity form
+Six laws run on the same plant, nominal model and bounds: the passivity form
 `fixed-tsmc-passivity` (the default on arms, `docs/passivity_form.md`; its default gains,
 `phi="auto"`), the paper's law `fixed-tsmc` (diagonal preconditioner D, `phi="auto"`,
-K1 = K2 = 8, K0 = 2 M0) and computed torque (Kp = 100, Kd = 20). Each arm runs twice: with the
+K1 = K2 = 8, K0 = 2 M0), and the baselines as `from_bounds` tunes them for the arm: `tsmc` and
+`ftsmc` with the arm-scaled switching gain and the sampling-aware layer (`tuning="arm"`),
+`computed-torque` (critically damped PD at 30 rad/s) and `computed-torque-integral` (three
+poles at -30 rad/s). On the paper's arm the baselines keep the paper's gains (run B). Each arm runs twice: with the
 URDF's rotor inertia (none in example-robot-data; grippers locked) and with 0.1 kg m^2 on
 every joint.
 
@@ -140,9 +201,16 @@ layer took. "peak / limit" is the largest ratio of peak applied torque to the ef
 {head}
 {body}
 
+## Who wins
+
+Among the runs that completed without saturation after 1 s:
+
+{winners(rows)}
+
 ## Reading it
 
 {reading}
+{baselines(rows)}
 """
     Path(args.out).write_text(text)
     print(f"wrote {args.out}")

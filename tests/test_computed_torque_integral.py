@@ -17,7 +17,7 @@ def panda_runs():
     return out
 
 
-def test_integral_action_tracks_panda_to_2e_3_rad_where_pd_stays_near_0_1(panda_runs):
+def test_integral_action_tracks_panda_to_2e_3_rad_ten_times_better_than_pd(panda_runs):
     ct, cti = panda_runs["computed-torque"], panda_runs["computed-torque-integral"]
     assert cti.ok and cti.metrics.rms_after <= 2e-3
     assert cti.metrics.saturated_after == 0
@@ -27,7 +27,7 @@ def test_integral_action_tracks_panda_to_2e_3_rad_where_pd_stays_near_0_1(panda_
 def test_its_gains_are_critically_damped_poles_at_omega_from_the_period():
     run = build_run("su2020_2dof", "paper-A", "computed-torque-integral", dt=2e-3)
     c = run.controller
-    omega = 0.02 / 2e-3
+    omega = 0.03 / 2e-3  # the torque cap binds; the 2 ms hold allows ~130 rad/s
     assert np.allclose(c.Kd, 3 * omega) and np.allclose(c.Kp, 3 * omega ** 2)
     assert np.allclose(c.Ki, omega ** 3)
     assert "computed-torque-integral" in CONTROLLERS

@@ -18,7 +18,7 @@ import pinocchio as pin
 from numpy.typing import NDArray
 
 from ..dynamics import Dynamics, shape_errors
-from ..exceptions import InvalidGainError
+from ..exceptions import InvalidBoundError, InvalidGainError
 from ..jit import Kernel, kernel
 from ..trajectories import Reference
 from ..validation import in_range, positive_diagonal
@@ -325,11 +325,26 @@ class NominalInertiaSMC(Controller):
 
     Their robust term (69) is
 
-    .. math:: u_1 = -\big(b_0 + b_1\|q\| + b_2\|\dot q\|^2 + k_1/\|M_0^{-1}(q)\|\big)
-              \frac{s}{\|s\| (+\varphi)},
+    .. math:: u_1 = -\underbrace{\big(b_0 + b_1\|q\| + b_2\|\dot q\|^2
+              + k_1/\|M_0^{-1}(q)\|\big)}_{u} \frac{s}{\|s\| (+\varphi)},
 
     with :math:`1/\|M_0^{-1}(q)\|_2 = \lambda_{\min}(M_0(q))`, and b0, b1, b2 bounding the
     classic lumped uncertainty :math:`\|\Delta M\ddot q + \Delta C\dot q + \Delta g + d\|`.
+
+    **Sampled-data layer** (``phi="auto"``, as the Fixed TSMC's, SPEC's sampled-data note).
+    Inside the layer :math:`u_1` is the torque gain :math:`u/\varphi` on s. It changes
+    :math:`\ddot q` by at most :math:`(u/\varphi)\lambda_{\max}(M^{-1})\|s\|`, and s by
+    :math:`\dot s = \dots + P\,\ddot e` with the law's :math:`P = \partial s/\partial\dot e`
+    (diagonal, :meth:`layer_slope` bounds it for :math:`|\dot e_i| \le \dot e_{\max}`). So
+    the law's amplification bound is
+
+    .. math:: m = \bar\lambda\,\bar P, \qquad \bar\lambda \ge \sup_q
+              \lambda_{\max}(M^{-1}(q)), \qquad \varphi = \max(\varphi_{\min},
+              u\,m\,dt/\kappa)
+
+    at every sample (:class:`BoundaryLayer`), which keeps :math:`dt\,(u/\varphi)\,m \le
+    \kappa`. :meth:`from_bounds` takes :math:`\bar\lambda = m_2/\min D` from the bounds
+    (:math:`m_2 \ge \lambda_{\max}(D^{1/2}M^{-1}D^{1/2})`).
 
     Args:
         nominal: nominal model.
@@ -337,24 +352,139 @@ class NominalInertiaSMC(Controller):
         b0: bound constant [N m], >= 0.
         b1: bound coefficient on :math:`\|q\|`, >= 0.
         b2: bound coefficient on :math:`\|\dot q\|^2`, >= 0.
-        phi: boundary layer > 0, or None for the discontinuous law.
+        phi: boundary layer: ``None`` (discontinuous), a width > 0 (in the units of s), or
+            ``"auto"``.
+        dt: control period [s]; needed for ``phi="auto"``.
+        kappa: target :math:`dt\,(u/\varphi)\,m` of the auto layer, in (0, 2).
+        phi_min: floor of the auto layer, > 0.
+        lam_inv: :math:`\bar\lambda \ge \sup_q\lambda_{\max}(M^{-1}(q))` [1/(kg m^2)];
+            needed for ``phi="auto"``.
+        edot_max: the velocity error [rad/s] up to which :meth:`layer_slope` bounds P, > 0.
+
+    Raises:
+        InvalidGainError: a gain out of range, or ``phi="auto"`` without ``dt`` or
+            ``lam_inv``.
     """
 
     def __init__(self, nominal: Dynamics, *, k1: float, b0: float, b1: float, b2: float,
-                 phi: float | None) -> None:
+                 phi: float | str | None, dt: float | None = None, kappa: float = 0.9,
+                 phi_min: float = 1e-3, lam_inv: float | None = None,
+                 edot_max: float = 1.0, scaled: bool = False, mu2: float | None = None) -> None:
         super().__init__(nominal)
         self.k1 = in_range("k1", k1, 0.0, np.inf)
         self.b0 = in_range("b0", b0, 0.0, np.inf, lo_open=False)
         self.b1 = in_range("b1", b1, 0.0, np.inf, lo_open=False)
         self.b2 = in_range("b2", b2, 0.0, np.inf, lo_open=False)
-        self.phi = None if phi in (None, 0, 0.0) else in_range("phi", phi, 0.0, np.inf)
+        self._set_layer(phi, dt, kappa, phi_min)
+        self.lam_inv = None if lam_inv is None else in_range("lam_inv", lam_inv, 0.0, np.inf)
+        self.mu2 = None if mu2 is None else in_range("mu2", mu2, 0.0, np.inf)
+        self.scaled = bool(scaled)
+        if self.phi == "auto" and self._amplification() is None:
+            need = "mu2 (a bound of lambda_max(M^-1 M0))" if self.scaled else \
+                "lam_inv (a bound of lambda_max(M^-1))"
+            raise InvalidGainError(f"phi='auto' needs {need}; build the law with from_bounds")
+        self.edot_max = in_range("edot_max", edot_max, 0.0, np.inf)
+
+    def _amplification(self) -> float | None:
+        """How much the layer's torque gain speeds the acceleration up per unit of s:
+        :math:`\\bar\\lambda` (paper's form, a torque), :math:`\\mu_2` (scaled form)."""
+        return self.mu2 if self.scaled else self.lam_inv
+
+    def _layer_params(self) -> dict[str, Any]:
+        """The layer's settings for :meth:`_record` (only those that differ from the
+        discontinuous/fixed-width law, so the paper's records stay as they were)."""
+        out: dict[str, Any] = {"phi": self.phi}
+        if self.scaled:
+            out["scaled"] = True
+        if self.phi == "auto":
+            out.update(dt=self.dt, kappa=self.kappa, phi_min=self.phi_min,
+                       lam_inv=self.lam_inv, mu2=self.mu2, edot_max=self.edot_max)
+        return out
+
+    def layer_slope(self) -> float:
+        r""":math:`\bar P \ge \max_i \partial s_i/\partial\dot e_i` for
+        :math:`|\dot e_i| \le \dot e_{\max}` (the law's)."""
+        raise NotImplementedError
+
+    @property
+    def layer_gain_bound(self) -> float:
+        r"""The amplification bound :math:`m = \bar\lambda\bar P` of the auto layer (0 when
+        :math:`\bar\lambda` is unknown)."""
+        amp = self._amplification()
+        return 0.0 if amp is None else amp * self.layer_slope()
 
     @classmethod
     def from_bounds(cls, nominal: Dynamics, bounds: Bounds, *, dt: float | None = None,
+                    tuning: str = "given", kappa_omega: float = 0.02,
                     **gains: Any) -> Controller:
-        """The baselines take b0, b1, b2 of (69) from ``bounds``; ``gains`` override them."""
-        return cls(nominal, **{"b0": bounds.baseline_b0, "b1": bounds.baseline_b1,
-                               "b2": bounds.baseline_b2, **gains})
+        r"""The law from ``bounds``: b0, b1, b2 of (69), :math:`\bar\lambda = m_2/\min D`,
+        :math:`\mu_2` (when estimated) and the period ``dt``; ``gains`` override them.
+
+        ``tuning="arm"`` is the treatment of a new arm (the generic scenario's default):
+
+        - **switching gain scaled by the arm**: the scaled form
+          :math:`u_1 = -u_a M_0(q)\,\mathrm{sat}(s/\varphi)` (element-wise) with
+          :math:`u_a = (b_0 + b_1\|q\| + b_2\|\dot q\|^2)\,\|M_0^{-1}(q)\| + k_1`
+          [rad/s^2], where :math:`b_0` is at least :math:`\sqrt{\mu_2\bar M}(\beta_g +
+          \beta_d) \ge \|\Delta g + d\|` (:math:`\hat M \preceq \mu_2 M \preceq \mu_2\bar M
+          I`; a floor for arms whose URDF gives no effort limits to sample). Since :math:`\ddot e = \ddot e_{eq} - u_a\,\mathrm{sat}(s/\varphi)
+          - M_0^{-1}\rho` and :math:`\|M_0^{-1}\rho\|_\infty \le \|M_0^{-1}\|\,
+          (b_0 + b_1\|q\| + b_2\|\dot q\|^2)`, outside the layer
+          :math:`\tfrac{d}{dt}\tfrac12 s^\top s = -\sum_i P_i s_i(u_a\operatorname{sgn}s_i
+          + (M_0^{-1}\rho)_i) \le -k_1\sum_i P_i|s_i|` (the reaching condition of (66)-(69),
+          :math:`P = \partial s/\partial\dot e \ge 0`). The paper's scalar (69) cannot be
+          used on these arms: its layer must satisfy :math:`\varphi \ge u\bar\lambda\bar P
+          dt/\kappa` with :math:`\bar\lambda = \sup\lambda_{\max}(M^{-1})` of 300-20000
+          1/(kg m^2) on the bundled arms, which leaves a stiffness :math:`u/\varphi` of a few
+          N m/rad (measured on Panda: RMS error 4 rad).
+        - **the layer sampling-aware** (``phi="auto"``) with the scaled form's amplification
+          bound :math:`m = \mu_2\bar P` (:math:`M^{-1}M_0 \preceq \mu_2 I`), and
+          :math:`\kappa = \min(0.9,\ \omega^2 m\,dt)`: inside the layer the law is a
+          stiffness :math:`u_a/\varphi \le \omega^2` on s, capped at the computed-torque
+          bandwidth :math:`\omega` the hold and the torque limits allow
+          (:meth:`~fixedtime_robot.controllers.computed_torque.ComputedTorque.from_bounds`),
+          so that the 0.1 rad start offset does not saturate the arm for long. The cap
+          :math:`\kappa_\omega = 0.02` (20 rad/s) is lower than computed torque's 0.03: the
+          surface (66) damps :math:`\dot e` only through
+          :math:`\operatorname{Sig}^{m/n}(\dot e)`, and at 0.03 the saturated start of Panda
+          threw its wrist 3.6 rad off (FTSMC chattering 5e4 N m/s, measured).
+
+        Args:
+            nominal: the nominal model.
+            bounds: the model bounds.
+            dt: control period [s].
+            tuning: ``"given"`` (the gains as given: the paper's runs) or ``"arm"``.
+            kappa_omega: the bandwidth cap :math:`\omega\,dt` of ``tuning="arm"``.
+            **gains: the law's gains; they override what the bounds give.
+
+        Returns:
+            The controller.
+
+        Raises:
+            InvalidGainError: an unknown ``tuning``.
+            InvalidBoundError: ``tuning="arm"`` with bounds that carry no :math:`\mu_2`.
+        """
+        base = {"b0": bounds.baseline_b0, "b1": bounds.baseline_b1, "b2": bounds.baseline_b2,
+                **_layer_bounds(bounds, dt)}
+        if tuning == "given":
+            return cls(nominal, **{**base, **gains})
+        if tuning != "arm":
+            raise InvalidGainError(f"tuning must be 'given' or 'arm', got {tuning!r}")
+        if bounds.passivity is None:
+            raise InvalidBoundError(
+                "tuning='arm' needs mu2 = sup lambda_max(M^-1 M0) from the bounds; estimate "
+                "them with `fixedtime-robot bounds ROBOT --law fixed-tsmc-passivity`")
+        from .computed_torque import bandwidth  # noqa: PLC0415 (the module imports this one)
+
+        omega = bandwidth(nominal, bounds, dt, kappa_omega, [1, 2])
+        p = bounds.passivity
+        base["b0"] = max(base["b0"], float(np.sqrt(p.mu2 * p.M_bar) * (p.beta_g + p.beta_d)))
+        params = {**base, "scaled": True, "phi": "auto", **gains}
+        law = cls(nominal, **params)
+        if "kappa" not in gains and law.dt is not None:
+            params["kappa"] = min(0.9, omega ** 2 * law.layer_gain_bound * law.dt)
+            law = cls(nominal, **params)
+        return law
 
     #: the law's surface kernel on one arm: ``(q, v, rq, rv, ra, G, s_out, a_out)`` writes s
     #: and the acceleration a of :math:`\tau_0 + u_0 = \mathrm{rnea}(q, \dot q, a)`
@@ -369,7 +499,9 @@ class NominalInertiaSMC(Controller):
     def _packed(self) -> tuple[Array, Array]:
         if not hasattr(self, "_G"):
             self._G = np.ascontiguousarray(self._gains())
-            self._P = np.array([self.b0, self.b1, self.b2, self.k1, self.phi or 0.0])
+            self._P = np.array([self.b0, self.b1, self.b2, self.k1, self.layer_gain_bound,
+                                float(self.scaled)])
+            self._L = self.layer.packed()
         return self._G, self._P
 
     def compute_torque(self, t: float, q: Array, v: Array, ref: Reference) -> Array:
@@ -383,7 +515,7 @@ class NominalInertiaSMC(Controller):
             return a
         self.surface_rows(q, v, rq, rv, ra, G, s, a)
         tau = np.ascontiguousarray(self.nominal.inverse_dynamics(q, v, a))
-        robust_rows(q, v, s, self.nominal.mass_matrix(q), P, tau)
+        robust_rows(q, v, s, self.nominal.mass_matrix(q), P, self._L, self.layer.state, tau)
         self.s = s
         return tau
 
@@ -394,7 +526,7 @@ class NominalInertiaSMC(Controller):
         tau_cmd[:] = self.rnea(q, v, tau_cmd)
         nom = self.nominal
         M = pin.crba(nom.model, nom.data, q) if nom._identity else nom.mass_matrix(q)
-        robust_row(q, v, s, M, P, tau_cmd)
+        robust_row(q, v, s, M, P, self._L, self.layer.state, tau_cmd)
         self.s = s
 
     def robust_term(self, q: Array, v: Array, s: Array) -> Array:
@@ -402,19 +534,42 @@ class NominalInertiaSMC(Controller):
         q, v, s = (np.ascontiguousarray(x, dtype=float) for x in (q, v, s))
         out = np.zeros(s.shape)
         P = self._packed()[1]
+        state = self.layer.state.copy()  # a probe: the run's figures stay as they are
         if q.ndim == 1:
-            robust_row(q, v, s, self.nominal.mass_matrix(q), P, out)
+            robust_row(q, v, s, self.nominal.mass_matrix(q), P, self._L, state, out)
         else:
-            robust_rows(q, v, s, self.nominal.mass_matrix(q), P, out)
+            robust_rows(q, v, s, self.nominal.mass_matrix(q), P, self._L, state, out)
         return out
+
+    def diagnostics(self) -> dict[str, Any]:
+        """The largest sampled-data layer gain dt (u/phi) m seen (when m is known), and the
+        auto layer's range."""
+        return self.layer.diagnostics() if self._amplification() is not None else {}
+
+    def reset(self) -> None:
+        super().reset()
+        self.layer.reset()
+
+
+def _layer_bounds(bounds: Bounds, dt: float | None) -> dict[str, Any]:
+    r"""The period and :math:`\bar\lambda = m_2/\min D \ge \sup_q\lambda_{\max}(M^{-1})`
+    (since :math:`D^{1/2}M^{-1}D^{1/2} \preceq m_2 I`) for a baseline's layer."""
+    d_min = 1.0 if bounds.D is None else float(np.min(bounds.D))
+    out: dict[str, Any] = {"dt": dt, "lam_inv": float(bounds.m2) / d_min}
+    if bounds.passivity is not None:
+        out["mu2"] = float(bounds.passivity.mu2)
+    return out
 
 
 @kernel
-def robust_row(q: Array, v: Array, s: Array, M: Array, P: Array, tau: Array) -> None:
+def robust_row(q: Array, v: Array, s: Array, M: Array, P: Array, L: Array, state: Array,
+               tau: Array) -> None:
     r"""Adds the switching torque :math:`u_1` of (69) to ``tau`` (one arm, ``(n,)``).
 
     :math:`\lambda_{\min}(M_0(q))` comes from ``M``'s upper triangle (CRBA's).
-    ``P = [b0, b1, b2, k1, phi]`` (phi 0: the discontinuous law, 0 at s = 0).
+    ``P = [b0, b1, b2, k1, m, scaled]`` with ``m`` the layer's amplification bound and
+    ``scaled`` 1 for the arm-scaled form (:class:`NominalInertiaSMC`); ``L, state`` the
+    boundary layer (:func:`layer_width`; the discontinuous law gives 0 at s = 0).
     """
     n = q.shape[0]
     A = np.empty((n, n))
@@ -430,15 +585,29 @@ def robust_row(q: Array, v: Array, s: Array, M: Array, P: Array, tau: Array) -> 
         q_sq += q[i] * q[i]
         v_sq += v[i] * v[i]
         s_sq += s[i] * s[i]
+    if P[5] > 0.0:  # arm-scaled: -u_a M0(q) sat(s/phi), element-wise, u_a [rad/s^2]
+        u_a = (P[0] + P[1] * math.sqrt(q_sq) + P[2] * v_sq) / lam_min + P[3]
+        phi = layer_width(L, u_a, P[4], state)
+        w = np.empty(n)
+        for j in range(n):
+            den_j = abs(s[j]) + phi
+            w[j] = s[j] / den_j if den_j > 0.0 else 0.0
+        for i in range(n):
+            acc = 0.0
+            for j in range(n):
+                acc += A[i, j] * w[j]
+            tau[i] += -u_a * acc
+        return
     gain = P[0] + P[1] * math.sqrt(q_sq) + P[2] * v_sq + P[3] * lam_min
-    den = math.sqrt(s_sq) + P[4]
+    den = math.sqrt(s_sq) + layer_width(L, gain, P[4], state)
     if den > 0.0:
         for i in range(n):
             tau[i] += -gain * (s[i] / den)
 
 
 @kernel
-def robust_rows(q: Array, v: Array, s: Array, M: Array, P: Array, tau: Array) -> None:
+def robust_rows(q: Array, v: Array, s: Array, M: Array, P: Array, L: Array, state: Array,
+                tau: Array) -> None:
     """:func:`robust_row` on each row of ``(B, n)`` arrays; ``M`` ``(B, n, n)``."""
     for b in range(q.shape[0]):
-        robust_row(q[b], v[b], s[b], M[b], P, tau[b])
+        robust_row(q[b], v[b], s[b], M[b], P, L, state, tau[b])

@@ -8,6 +8,8 @@ finite-time, convergence. The recorded :math:`s` is :math:`\dot e + K_d^{-1}K_p 
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Any
+
 import numpy as np
 from numpy.typing import ArrayLike
 
@@ -15,9 +17,14 @@ from ..dynamics import Dynamics
 from ..jit import kernel
 from ..trajectories import Reference
 from . import register_controller
-from .base import Array, Controller, positive_diagonal
+from ._bandwidth import hold_bandwidth
+from .base import Array, Controller, in_range, positive_diagonal
 
-__all__ = ["ComputedTorque", "computed_torque_row", "computed_torque_rows"]
+if TYPE_CHECKING:
+    from ..bounds import Bounds
+
+__all__ = ["ComputedTorque", "computed_torque_row", "computed_torque_rows", "bandwidth",
+           "pd_settling_time"]
 
 
 @register_controller
@@ -41,6 +48,45 @@ class ComputedTorque(Controller):
         self.Kd = positive_diagonal("Kd", Kd, self.n)
         self._record(Kp=self.Kp, Kd=self.Kd)
         self._G = np.ascontiguousarray(np.stack([self.Kp, self.Kd]))
+
+    @classmethod
+    def from_bounds(cls, nominal: Dynamics, bounds: Bounds, *, dt: float | None = None,
+                    kappa_omega: float = 0.03, **gains: Any) -> ComputedTorque:
+        r"""Critically damped PD at the highest bandwidth the arm allows:
+        :math:`K_p = \omega^2`, :math:`K_d = 2\omega` (the law multiplies them by
+        :math:`M_0(q)`, so they are accelerations per rad and per rad/s on every joint).
+
+        .. math:: \omega = \min(\omega_{\mathrm{hold}},\ \kappa_\omega/dt)
+
+        :math:`\omega_{\mathrm{hold}}` keeps the zero-order-hold loop
+        :math:`\ddot e = -\mu(K_pe + K_d\dot e)` inside spectral radius 0.95 for every
+        :math:`\mu \in [\mu_1, 2\mu_2]` (:math:`\lambda(M^{-1}M_0)` from the bounds, 1
+        without them; :func:`~fixedtime_robot.controllers._bandwidth.hold_bandwidth`): about
+        390 rad/s at 1 ms. What limits :math:`\omega` first in practice is the torque limit:
+        at the 0.1 rad start offset :math:`K_p e_0 M_0` saturates the joints, and a saturated
+        start couples them through :math:`M^{-1}`. The feedback stays inside the limits only up
+        to 10-15 rad/s (:func:`~fixedtime_robot.controllers._bandwidth.torque_bandwidth` on
+        the bundled arms); the loop tolerates a brief saturation up to about 30 rad/s
+        (computed torque with integral action at 40 rad/s diverged on Panda, measured), hence
+        :math:`\kappa_\omega = 0.03` (30 rad/s at 1 ms). An arm without effort limits gets
+        :math:`\omega_{\mathrm{hold}}`. Predicted settling of a start
+        offset :math:`e_0` to :math:`\varepsilon`: :math:`(1 + \omega t)e^{-\omega t} \le
+        \varepsilon/e_0` (:func:`pd_settling_time`).
+
+        Args:
+            nominal: the nominal model.
+            bounds: the model bounds (their :math:`\mu_1, \mu_2` when estimated).
+            dt: control period [s]; default 1 ms.
+            kappa_omega: :math:`\omega\,dt` cap, in (0, 1).
+            **gains: explicit Kp, Kd override the placed ones.
+
+        Returns:
+            The controller.
+        """
+        w = bandwidth(nominal, bounds, dt, kappa_omega, [1, 2])
+        params: dict[str, Any] = {"Kp": w ** 2, "Kd": 2 * w}
+        params.update(gains)
+        return cls(nominal, **params)
 
     def compute_torque(self, t: float, q: Array, v: Array, ref: Reference) -> Array:
         """The computed torque. See :class:`~fixedtime_robot.controllers.base.Controller`."""
@@ -80,3 +126,41 @@ def computed_torque_rows(q: Array, v: Array, rq: Array, rv: Array, ra: Array, G:
     """:func:`computed_torque_row` on each row of ``(B, n)`` arrays."""
     for b in range(q.shape[0]):
         computed_torque_row(q[b], v[b], rq[b], rv[b], ra[b], G, s_out[b], a_out[b])
+
+
+def bandwidth(nominal: Dynamics, bounds: Bounds, dt: float | None, kappa_omega: float,
+              coeffs: list[float]) -> float:
+    r""":math:`\omega = \min(\omega_{\mathrm{hold}}, \kappa_\omega/dt)` [rad/s] of
+    :meth:`ComputedTorque.from_bounds` (``coeffs`` ``[1, 2]`` PD, ``[1, 3, 3]`` PID);
+    :math:`\omega_{\mathrm{hold}}` alone for an arm whose URDF gives no effort limits (no
+    torque limit binds then)."""
+    kappa_omega = in_range("kappa_omega", kappa_omega, 0.0, 1.0)
+    dt = 1e-3 if dt is None else float(dt)
+    p = bounds.passivity
+    mu1, mu2 = (p.mu1, p.mu2) if p is not None else (1.0, 1.0)
+    omega = hold_bandwidth(dt, coeffs, mu1, mu2)
+    limits = np.asarray(nominal.model.effortLimit, float)
+    return min(omega, kappa_omega / dt) if np.any(limits > 0) else omega
+
+
+def pd_settling_time(omega: float, e0: float, eps: float) -> float:
+    r"""The time [s] after which a critically damped :math:`\ddot e + 2\omega\dot e +
+    \omega^2 e = 0` from :math:`e(0) = e_0`, :math:`\dot e(0) = 0` stays within ``eps``:
+    the root of :math:`(1 + \omega t)e^{-\omega t} = \varepsilon/e_0` (0 if
+    :math:`e_0 \le \varepsilon`).
+
+    Args:
+        omega: bandwidth [rad/s], > 0.
+        e0: initial error [rad].
+        eps: tolerance [rad], > 0.
+
+    Returns:
+        The time [s].
+    """
+    r = eps / e0
+    if r >= 1.0:
+        return 0.0
+    x = max(1.0, -np.log(r))  # Newton on f(x) = log(1 + x) - x - log r, x = omega t
+    for _ in range(50):
+        x -= (np.log1p(x) - x - np.log(r)) / (1.0 / (1.0 + x) - 1.0)
+    return float(x / omega)

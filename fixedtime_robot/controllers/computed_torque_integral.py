@@ -9,13 +9,8 @@ r"""Computed torque with integral action: the usual fix for a constant gravity m
 With the exact model the error obeys :math:`\dddot z + K_d\ddot z + K_p\dot z + K_i z = 0`.
 :meth:`ComputedTorqueIntegral.from_bounds` places the three poles at :math:`-\omega`
 (critically damped): :math:`K_d = 3\omega`, :math:`K_p = 3\omega^2`, :math:`K_i = \omega^3`,
-at a bandwidth set by the period, :math:`\omega = \kappa_\omega / dt`. The default
-:math:`\kappa_\omega = 0.02` (20 rad/s at 1 ms) is the highest of 0.02, 0.03, 0.05 that kept
-Panda stable on the generic scenario (measured: RMS after 2 s 8.7e-4 rad on Panda, 3.2e-4 on
-UR5, no saturation after 1 s). The hold alone would allow far more (its half-period delay costs
-only :math:`\omega\,dt/2` of phase); what limits :math:`\omega` first is the torque limit:
-the start's 0.1 rad offset times :math:`K_p = 3\omega^2` saturates, and with 30 rad/s the
-saturated loop with a 20%-light nominal model diverged. A
+at the highest bandwidth the hold and the torque limits allow (its docstring: 30 rad/s at
+1 ms). A
 constant torque error :math:`\Delta` leaves :math:`e = 0` and :math:`z = \hat M^{-1}\Delta/K_i`
 at rest, so the clamp :math:`z_{\max}` must exceed that. The integrator runs only near the
 reference (conditional integration, :math:`|e_j| \le e_{\mathrm{on}}`), so a large initial
@@ -73,21 +68,36 @@ class ComputedTorqueIntegral(Controller):
 
     @classmethod
     def from_bounds(cls, nominal: Dynamics, bounds: Bounds, *, dt: float | None = None,
-                    kappa_omega: float = 0.02, **gains: Any) -> ComputedTorqueIntegral:
-        r"""Critically damped poles at :math:`-\omega`, :math:`\omega = \kappa_\omega/dt`.
+                    kappa_omega: float = 0.03, **gains: Any) -> ComputedTorqueIntegral:
+        r"""Three poles at :math:`-\omega`: :math:`K_p = 3\omega^2`, :math:`K_d = 3\omega`,
+        :math:`K_i = \omega^3`, with
+
+        .. math:: \omega = \min(\omega_{\mathrm{hold}},\ \kappa_\omega/dt)
+
+        :math:`\omega_{\mathrm{hold}}` keeps the held loop :math:`\ddot e = -\mu(K_pe +
+        K_d\dot e + K_iz)` inside spectral radius 0.95 for :math:`\mu \in [\mu_1, 2\mu_2]`
+        (about 260 rad/s at 1 ms,
+        :func:`~fixedtime_robot.controllers._bandwidth.hold_bandwidth`). The torque limits at
+        the start offset bind first (as for
+        :meth:`~fixedtime_robot.controllers.computed_torque.ComputedTorque.from_bounds`): with
+        :math:`\kappa_\omega = 0.03` (30 rad/s at 1 ms) every bundled arm without rotor
+        inertia stays stable and reaches RMS after 2 s of 1e-4-9e-4 rad on the generic
+        scenario (measured: Panda 2.6e-4, xarm7 7.0e-4, so100 8.8e-4); 0.02 left xarm7 at
+        2.3e-3 and 0.04 diverged on Panda.
 
         Args:
             nominal: the nominal model.
-            bounds: unused (the law needs no model bounds).
+            bounds: the model bounds (their :math:`\mu_1, \mu_2` when estimated).
             dt: control period [s]; default 1 ms.
-            kappa_omega: :math:`\omega\,dt`, in (0, 1).
+            kappa_omega: :math:`\omega\,dt` cap, in (0, 1).
             **gains: explicit Kp, Kd, Ki, z_max override the placed ones.
 
         Returns:
             The controller.
         """
-        kappa_omega = in_range("kappa_omega", kappa_omega, 0.0, 1.0)
-        omega = kappa_omega / (1e-3 if dt is None else float(dt))
+        from .computed_torque import bandwidth  # noqa: PLC0415
+
+        omega = bandwidth(nominal, bounds, dt, kappa_omega, [1, 3, 3])
         params: dict[str, Any] = {"Kp": 3 * omega ** 2, "Kd": 3 * omega, "Ki": omega ** 3}
         params.update(gains)
         return cls(nominal, **params)

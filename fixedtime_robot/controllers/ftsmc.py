@@ -53,7 +53,7 @@ def ftsmc_surface_rows(q: Array, v: Array, rq: Array, rv: Array, ra: Array, G: A
 
 @register_controller
 class FTSMC(NominalInertiaSMC):
-    """Nonsingular fast TSMC (70)-(71).
+    r"""Nonsingular fast TSMC (70)-(71).
 
     Args:
         nominal: nominal model.
@@ -64,7 +64,17 @@ class FTSMC(NominalInertiaSMC):
         b0: bound constant [N m] >= 0.
         b1: bound on the ||q|| part >= 0.
         b2: bound on the ||q_dot||^2 part >= 0.
-        phi: boundary layer > 0, or None (discontinuous).
+        phi: boundary layer: None (discontinuous), a width > 0, or ``"auto"`` (sampling-aware,
+            :class:`~fixedtime_robot.controllers.base.NominalInertiaSMC`).
+        dt: control period [s]; needed for ``phi="auto"``.
+        kappa: target :math:`dt\,(u/\varphi)\,m` of the auto layer, in (0, 2).
+        phi_min: floor of the auto layer, > 0.
+        lam_inv: a bound of :math:`\lambda_{\max}(M^{-1}(q))` [1/(kg m^2)] (auto layer).
+        edot_max: velocity error [rad/s] up to which the layer bounds
+            :math:`\partial s/\partial\dot e`, > 0.
+        scaled: the arm-scaled switching term :math:`-u_a M_0(q)\,\mathrm{sat}(s/\varphi)`
+            of :class:`~fixedtime_robot.controllers.base.NominalInertiaSMC` instead of (69).
+        mu2: a bound of :math:`\lambda_{\max}(M^{-1}M_0)` (auto layer of the scaled form).
 
     Raises:
         InvalidGainError: exponents out of range, or a gain out of range.
@@ -76,8 +86,13 @@ class FTSMC(NominalInertiaSMC):
     def __init__(self, nominal: Dynamics, *, Gamma1: ArrayLike = 2.0,
                  Gamma2: ArrayLike = 5.0 / 3.0, k1: float = 1.0, k2: float = 2.0,
                  b0: float = 12.0, b1: float = 2.2, b2: float = 2.8,
-                 phi: float | None = None) -> None:
-        super().__init__(nominal, k1=k1, b0=b0, b1=b1, b2=b2, phi=phi)
+                 phi: float | str | None = None, dt: float | None = None, kappa: float = 0.9,
+                 phi_min: float = 1e-3, lam_inv: float | None = None,
+                 edot_max: float = 1.0, scaled: bool = False,
+                 mu2: float | None = None) -> None:
+        super().__init__(nominal, k1=k1, b0=b0, b1=b1, b2=b2, phi=phi, dt=dt, kappa=kappa,
+                         phi_min=phi_min, lam_inv=lam_inv, edot_max=edot_max, scaled=scaled,
+                         mu2=mu2)
         self.Gamma1 = positive_diagonal("Gamma1", Gamma1, self.n)
         self.Gamma2 = positive_diagonal("Gamma2", Gamma2, self.n)
         if np.any(self.Gamma2 <= 1.0) or np.any(self.Gamma2 >= 2.0):
@@ -89,8 +104,13 @@ class FTSMC(NominalInertiaSMC):
             )
         self.k2 = in_range("k2", k2, 0.0, np.inf)
         self._record(Gamma1=self.Gamma1, Gamma2=self.Gamma2, k1=self.k1, k2=self.k2,
-                     b0=self.b0, b1=self.b1, b2=self.b2, phi=self.phi)
+                     b0=self.b0, b1=self.b1, b2=self.b2, **self._layer_params())
 
     def _gains(self) -> Array:
         return np.stack([self.Gamma1, self.Gamma2, np.full(self.n, self.k2)])
+
+    def layer_slope(self) -> float:
+        r""":math:`\partial s_i/\partial\dot e_i = \Gamma_{2,i}|\dot e_i|^{\Gamma_{2,i}-1}
+        \le \max_i \Gamma_{2,i}\,\dot e_{\max}^{\Gamma_{2,i}-1}` (71)."""
+        return float(np.max(self.Gamma2 * self.edot_max ** (self.Gamma2 - 1.0)))
 

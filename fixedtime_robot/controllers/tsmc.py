@@ -50,7 +50,7 @@ def tsmc_surface_rows(q: Array, v: Array, rq: Array, rv: Array, ra: Array, G: Ar
 
 @register_controller
 class TSMC(NominalInertiaSMC):
-    """Nonsingular TSMC (66)-(69).
+    r"""Nonsingular TSMC (66)-(69).
 
     Args:
         nominal: nominal model, gives :math:`M_0(q)`, :math:`C_0`, :math:`g_0`.
@@ -60,7 +60,17 @@ class TSMC(NominalInertiaSMC):
         b0: bound constant [N m] >= 0.
         b1: bound on the ||q|| part >= 0.
         b2: bound on the ||q_dot||^2 part >= 0.
-        phi: boundary layer > 0, or None (discontinuous).
+        phi: boundary layer: None (discontinuous), a width > 0, or ``"auto"`` (sampling-aware,
+            :class:`~fixedtime_robot.controllers.base.NominalInertiaSMC`).
+        dt: control period [s]; needed for ``phi="auto"``.
+        kappa: target :math:`dt\,(u/\varphi)\,m` of the auto layer, in (0, 2).
+        phi_min: floor of the auto layer, > 0.
+        lam_inv: a bound of :math:`\lambda_{\max}(M^{-1}(q))` [1/(kg m^2)] (auto layer).
+        edot_max: velocity error [rad/s] up to which the layer bounds
+            :math:`\partial s/\partial\dot e`, > 0.
+        scaled: the arm-scaled switching term :math:`-u_a M_0(q)\,\mathrm{sat}(s/\varphi)`
+            of :class:`~fixedtime_robot.controllers.base.NominalInertiaSMC` instead of (69).
+        mu2: a bound of :math:`\lambda_{\max}(M^{-1}M_0)` (auto layer of the scaled form).
 
     Raises:
         InvalidGainError: m, n not odd positive integers with 1 < m/n < 2, or a gain out of
@@ -72,8 +82,13 @@ class TSMC(NominalInertiaSMC):
 
     def __init__(self, nominal: Dynamics, *, m: int = 5, n: int = 3, k1: float = 4.0,
                  b0: float = 12.0, b1: float = 2.2, b2: float = 2.8,
-                 phi: float | None = None) -> None:
-        super().__init__(nominal, k1=k1, b0=b0, b1=b1, b2=b2, phi=phi)
+                 phi: float | str | None = None, dt: float | None = None, kappa: float = 0.9,
+                 phi_min: float = 1e-3, lam_inv: float | None = None,
+                 edot_max: float = 1.0, scaled: bool = False,
+                 mu2: float | None = None) -> None:
+        super().__init__(nominal, k1=k1, b0=b0, b1=b1, b2=b2, phi=phi, dt=dt, kappa=kappa,
+                         phi_min=phi_min, lam_inv=lam_inv, edot_max=edot_max, scaled=scaled,
+                         mu2=mu2)
         if not all(float(x).is_integer() and int(x) > 0 and int(x) % 2 == 1 for x in (m, n)):
             raise InvalidGainError(f"m and n must be positive odd integers, got m={m}, n={n}")
         self.m, self.n_exp = int(m), int(n)
@@ -81,8 +96,13 @@ class TSMC(NominalInertiaSMC):
         if not 1.0 < self.gamma < 2.0:
             raise InvalidGainError(f"m/n must be in (1, 2), got {m}/{n} = {self.gamma:.4g}")
         self._record(m=self.m, n=self.n_exp, k1=self.k1, b0=self.b0, b1=self.b1, b2=self.b2,
-                     phi=self.phi)
+                     **self._layer_params())
 
     def _gains(self) -> Array:
         return np.full((1, self.n), self.gamma)
+
+    def layer_slope(self) -> float:
+        r""":math:`\partial s_i/\partial\dot e_i = \gamma|\dot e_i|^{\gamma-1} \le
+        \gamma\,\dot e_{\max}^{\gamma-1}` (66), :math:`\gamma = m/n`."""
+        return self.gamma * self.edot_max ** (self.gamma - 1.0)
 
