@@ -299,10 +299,16 @@ def _bounds_from_controller_file(args: argparse.Namespace) -> int:
     print(f"bounds for {run.robot.name} from {args.controller_file} ({b.mode}, nominal "
           f"{run.meta['nominal']})")
     print(b.table())
+    doc = b.to_dict()
+    if not hasattr(law, "convergence_time"):  # a baseline's file: no Theorem 1
+        print(f"{law.name} has no Theorem 1; `design` recorded its own bound in the "
+              "controller file (design.predicted_T)")
+        atomic_write_text(out, json.dumps(doc, indent=2) + "\n")
+        print(f"wrote {out}")
+        return 0
     T = law.convergence_time()
     print(f"Theorem 1 for {law.name} (the controller file's gains): "
           f"Ts = {T.Ts:.4g} s, Te = {T.Te:.4g} s, T = {T.T:.4g} s")
-    doc = b.to_dict()
     doc["theorem1"] = {"law": law.name, "gains": law.params, **T._asdict()}
     atomic_write_text(out, json.dumps(doc, indent=2) + "\n")
     print(f"wrote {out}")
@@ -590,8 +596,10 @@ def _build_parser() -> argparse.ArgumentParser:
     s.add_argument("--T", type=POS_FLOAT, required=True, metavar="SECONDS",
                    help="target of Theorem 1's bound T = Ts + Te [s]")
     s.add_argument("--out", required=True, metavar="FILE.json", help="the controller file")
-    s.add_argument("--law", choices=("fixed-tsmc", "fixed-tsmc-passivity"),
-                   help="the law to tune (default: the arm's default law)")
+    s.add_argument("--law", choices=("fixed-tsmc", "fixed-tsmc-passivity", "tsmc", "ftsmc",
+                                      "computed-torque", "computed-torque-integral"),
+                   help="the law to tune (default: the arm's default law); the baselines get "
+                   "the bound of their own structure (fixedtime_robot.baseline_design)")
     s.add_argument("--max-initial-error", type=POS_FLOAT, default=1.0, metavar="RAD",
                    help="largest initial error per joint the held loop must stay stable for "
                    "(default 1 rad)")

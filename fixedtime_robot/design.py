@@ -57,6 +57,7 @@ from typing import Any
 
 import numpy as np
 
+from .baseline_design import BASELINE_LAWS, BaselineDesign, check_law, design_baseline
 from .controller_file import ControllerFile, model_fingerprint, urdf_fingerprint
 from .controllers import make_controller_from_bounds
 from .dynamics import Dynamics
@@ -150,13 +151,16 @@ def design(
     armature: float | list[float] | None = None,
     lock_joints: list[str] | None = None,
     bound_samples: int = 4096,
-) -> Design:
-    """The least-effort gains of a fixed-time law whose Theorem-1 bound is <= ``T``.
+) -> Design | BaselineDesign:
+    """The least-effort gains of a fixed-time law whose Theorem-1 bound is <= ``T`` (for a
+    baseline, :func:`~fixedtime_robot.baseline_design.design_baseline`).
 
     Args:
         robot: bundled name, URDF path, or a loaded robot.
         T: target time [s], > 0.
-        law: ``fixed-tsmc`` or ``fixed-tsmc-passivity``; default the arm's default law.
+        law: ``fixed-tsmc`` or ``fixed-tsmc-passivity``, or a baseline of
+            :data:`~fixedtime_robot.baseline_design.BASELINE_LAWS`; default the arm's default
+            law.
         max_initial_error: the largest initial error [rad] the gains must keep stable
             under the hold (per joint).
         dt: control period (zero-order hold) [s].
@@ -186,8 +190,12 @@ def design(
         raise InvalidArgumentError(f"kappa_h must be in (0, 2), got {kappa_h}")
     name = getattr(robot, "name", None) or os.path.splitext(os.path.basename(str(robot)))[0]
     law = law or default_controllers(name)[0]
-    if law not in FIXED_TIME_LAWS:
-        raise InvalidArgumentError(f"design tunes {' or '.join(FIXED_TIME_LAWS)}, got {law!r}")
+    check_law(law, FIXED_TIME_LAWS)
+    if law in BASELINE_LAWS:  # no Theorem 1: each baseline's own bound (baseline_design)
+        return design_baseline(robot, T, law=law, max_initial_error=max_initial_error, dt=dt,
+                               scenario=scenario, mass_scale=mass_scale,
+                               uncertainty=uncertainty, seed=seed, armature=armature,
+                               lock_joints=lock_joints, bound_samples=bound_samples)
     run = build_run(robot, scenario, law, dt=dt, mass_scale=mass_scale, uncertainty=uncertainty,
                     seed=seed, armature=armature, lock_joints=lock_joints,
                     bound_samples=bound_samples)

@@ -18,7 +18,7 @@ LAWS = ("fixed-tsmc-passivity", "fixed-tsmc", "tsmc", "ftsmc", "computed-torque"
         "computed-torque-integral")
 NO_LAYER = ("computed-torque", "computed-torque-integral")
 COLUMNS = ("arm", "DOF", "rotor inertia", "law", "c scalar", "c diagonal", "c of the law",
-           "Theorem 1 T [s]", "phi", "t(1e-2) [s]", "RMS after 2 s", "chattering [N m/s]",
+           "Theorem 1 T [s]", "phi", "omega [rad/s]", "t(1e-2) [s]", "RMS after 2 s", "chattering [N m/s]",
            "RMS torque [N m]", "peak / limit", "saturated after 1 s", "status")
 
 
@@ -28,6 +28,15 @@ def _phi(res) -> str:
         return f"auto {d['phi_min_used']:.3g}-{d['phi_max_used']:.3g}"
     phi = res.meta["gains"].get("phi")
     return "-" if phi is None else f"{phi:g}"
+
+
+def _omega(ctrl) -> str:
+    """The bandwidth computed torque (and its integral form) was placed at."""
+    if ctrl.name == "computed-torque":
+        return f"{float(np.sqrt(ctrl.Kp[0])):.3g}"
+    if ctrl.name == "computed-torque-integral":
+        return f"{float(np.sqrt(ctrl.Kp[0] / 3)):.3g}"
+    return "-"
 
 
 def rows_for(name: str, armature: float | None) -> list[dict[str, str]]:
@@ -54,6 +63,7 @@ def rows_for(name: str, armature: float | None) -> list[dict[str, str]]:
             "c of the law": f"{ctrl.c:.4f}" if law == "fixed-tsmc" else "-",
             "Theorem 1 T [s]": f"{t1:.3g}" if t1 is not None else "-",
             "phi": _phi(res) if law not in NO_LAYER else "-",
+            "omega [rad/s]": _omega(ctrl),
             "t(1e-2) [s]": "never" if np.isnan(m.settling[0.01]) else f"{m.settling[0.01]:.3f}",
             "RMS after 2 s": f"{m.rms_after:.1e}", "chattering [N m/s]": f"{m.chattering:.3g}",
             "RMS torque [N m]": f"{float(np.sqrt(np.mean(np.sum(res.tau ** 2, axis=1)))):.3g}",
@@ -77,7 +87,8 @@ def summarize(rows: list[dict[str, str]]) -> str:
 
     pb, fb = pick("fixed-tsmc-passivity", False), pick("fixed-tsmc", False)
     pr, fr = pick("fixed-tsmc-passivity", True), pick("fixed-tsmc", True)
-    ct = [r for r in rows if r["arm"] != PAPER_ROBOT and r["law"] == "computed-torque"]
+    late = [f"{r['law']} on {r['arm']} ({r['saturated after 1 s']})" for r in rows
+            if r["saturated after 1 s"] != "0"]
     big = [r for r in pb if int(r["DOF"]) >= 6]
     wins = sum(rms(p) < rms(f) for p, f in zip(pb + pr, fb + fr))
     cb = [float(r["c diagonal"]) for r in fb]
@@ -96,11 +107,10 @@ def summarize(rows: list[dict[str, str]]) -> str:
         f"passivity form stays at {min(map(rms, pr)):.1e}-{max(map(rms, pr)):.1e} rad, T "
         f"{min(map(T, pr)):.2g}-{max(map(T, pr)):.2g} s.",
         f"- The passivity form has the lower error than the paper's law in {wins} of "
-        f"{len(pb + pr)} arm runs. **Computed torque** on the same 20% mass error has RMS "
-        f"{min(map(rms, ct)):.1e}-{max(map(rms, ct)):.1e} rad: its PD gains do not reject the "
-        "gravity mismatch.",
+        f"{len(pb + pr)} arm runs.",
         "- Most arms reach their torque limits during the first 0.2 s (the 0.1 rad initial "
-        f"offset is removed then); {sat_late} samples saturate after 1 s in the whole gallery.",
+        f"offset is removed then); {sat_late} samples saturate after 1 s in the whole gallery"
+        + (f", all in {', '.join(late)}." if late else "."),
         f"- {sum(r['status'] == 'completed' for r in rows)} of {len(rows)} runs complete; "
         f"{sum(r['status'] != 'completed' for r in rows)} diverge.",
     ])
@@ -142,12 +152,16 @@ def baselines(rows: list[dict[str, str]]) -> str:
     fixed = {r["arm"]: float(r["RMS after 2 s"]) for r in arms
              if r["law"] == "fixed-tsmc-passivity"}
     cti_wins = [r["arm"] for r in cti if float(r["RMS after 2 s"]) < fixed[r["arm"]]]
+    omegas = sorted({r["omega [rad/s]"] for r in cti}, key=float)
     return "\n".join([
-        f"- **Computed torque with integral action** (three poles at -30 rad/s) reaches RMS "
+        f"- **Computed torque with integral action** (three poles at -omega, omega = "
+        f"{', '.join(omegas)} rad/s) reaches RMS "
         f"after 2 s of at most {worst['RMS after 2 s']} rad on the arms without rotor inertia "
         f"(worst: {worst['arm']}); it beats the passivity form on "
         f"{', '.join(cti_wins) if cti_wins else 'none of them'}. Plain **computed torque** "
-        f"(critically damped, 30 rad/s) stays at {min(float(r['RMS after 2 s']) for r in ct):.1e}"
+        f"(critically damped, omega = "
+        f"{', '.join(sorted({r['omega [rad/s]'] for r in ct}, key=float))} rad/s) stays at "
+        f"{min(float(r['RMS after 2 s']) for r in ct):.1e}"
         f"-{max(float(r['RMS after 2 s']) for r in ct):.1e} rad: the 20% gravity mismatch over "
         "K_p.",
         f"- **TSMC and FTSMC** (arm-scaled switching gain, sampling-aware layer) chatter at most "
@@ -188,9 +202,11 @@ Six laws run on the same plant, nominal model and bounds: the passivity form
 `phi="auto"`), the paper's law `fixed-tsmc` (diagonal preconditioner D, `phi="auto"`,
 K1 = K2 = 8, K0 = 2 M0), and the baselines as `from_bounds` tunes them for the arm: `tsmc` and
 `ftsmc` with the arm-scaled switching gain and the sampling-aware layer (`tuning="arm"`),
-`computed-torque` (critically damped PD at 30 rad/s) and `computed-torque-integral` (three
-poles at -30 rad/s). On the paper's arm the baselines keep the paper's gains (run B). Each arm runs twice: with the
-URDF's rotor inertia (none in example-robot-data; grippers locked) and with 0.1 kg m^2 on
+`computed-torque` (critically damped PD) and `computed-torque-integral` (three poles at
+-omega), at the bandwidth "omega" the hold and the torque limits allow (`from_bounds`). On
+the paper's arm TSMC, FTSMC and computed torque keep the paper's gains (run B); the integral
+form, which the paper did not run, is placed as on the other arms. Each arm runs twice: with
+the URDF's rotor inertia (none in example-robot-data; grippers locked) and with 0.1 kg m^2 on
 every joint.
 
 "c scalar" and "c diagonal" are sampled over the joint box; "c of the law" is the one the

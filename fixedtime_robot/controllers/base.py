@@ -401,10 +401,18 @@ class NominalInertiaSMC(Controller):
                        lam_inv=self.lam_inv, mu2=self.mu2, edot_max=self.edot_max)
         return out
 
-    def layer_slope(self) -> float:
-        r""":math:`\bar P \ge \max_i \partial s_i/\partial\dot e_i` for
-        :math:`|\dot e_i| \le \dot e_{\max}` (the law's)."""
+    def edot_exponent(self) -> float:
+        r"""The law's exponent :math:`\gamma` on :math:`\dot e` in s, so that
+        :math:`\partial s_i/\partial\dot e_i = \gamma|\dot e_i|^{\gamma-1}`."""
         raise NotImplementedError
+
+    def layer_slope(self) -> float:
+        r""":math:`\bar P = \gamma\,\dot e_{\max}^{\gamma-1} \ge \max_i \partial s_i/
+        \partial\dot e_i` for :math:`|\dot e_i| \le \dot e_{\max}`. At run time the layer
+        uses :math:`\gamma\max(\dot e_{\max}, \max_i|\dot e_i|)^{\gamma-1}`, so a fast
+        transient widens it instead of leaving it unstable."""
+        g = self.edot_exponent()
+        return g * self.edot_max ** (g - 1.0)
 
     @property
     def layer_gain_bound(self) -> float:
@@ -415,7 +423,7 @@ class NominalInertiaSMC(Controller):
 
     @classmethod
     def from_bounds(cls, nominal: Dynamics, bounds: Bounds, *, dt: float | None = None,
-                    tuning: str = "given", kappa_omega: float = 0.02,
+                    tuning: str = "given", kappa_omega: float = 0.03,
                     **gains: Any) -> Controller:
         r"""The law from ``bounds``: b0, b1, b2 of (69), :math:`\bar\lambda = m_2/\min D`,
         :math:`\mu_2` (when estimated) and the period ``dt``; ``gains`` override them.
@@ -443,11 +451,12 @@ class NominalInertiaSMC(Controller):
           stiffness :math:`u_a/\varphi \le \omega^2` on s, capped at the computed-torque
           bandwidth :math:`\omega` the hold and the torque limits allow
           (:meth:`~fixedtime_robot.controllers.computed_torque.ComputedTorque.from_bounds`),
-          so that the 0.1 rad start offset does not saturate the arm for long. The cap
-          :math:`\kappa_\omega = 0.02` (20 rad/s) is lower than computed torque's 0.03: the
-          surface (66) damps :math:`\dot e` only through
-          :math:`\operatorname{Sig}^{m/n}(\dot e)`, and at 0.03 the saturated start of Panda
-          threw its wrist 3.6 rad off (FTSMC chattering 5e4 N m/s, measured).
+          so that the 0.1 rad start offset does not saturate the arm for long. At 1 ms
+          with :math:`\kappa_\omega = 0.03` the hold binds first on the bundled arms
+          (:math:`\omega^2 m\,dt \ge 0.9`). :math:`\bar P` is taken at
+          :math:`\max(\dot e_{\max}, \max_i|\dot e_i|)` at every sample: with a fixed
+          :math:`\dot e_{\max} = 1` rad/s the saturated start of Panda reached 16 rad/s,
+          the figure passed 2 and the wrist was thrown 3.6 rad off (measured).
 
         Args:
             nominal: the nominal model.
@@ -499,8 +508,10 @@ class NominalInertiaSMC(Controller):
     def _packed(self) -> tuple[Array, Array]:
         if not hasattr(self, "_G"):
             self._G = np.ascontiguousarray(self._gains())
-            self._P = np.array([self.b0, self.b1, self.b2, self.k1, self.layer_gain_bound,
-                                float(self.scaled)])
+            amp = self._amplification()
+            self._P = np.array([self.b0, self.b1, self.b2, self.k1,
+                                0.0 if amp is None else amp, float(self.scaled),
+                                self.edot_exponent(), self.edot_max])
             self._L = self.layer.packed()
         return self._G, self._P
 
@@ -515,7 +526,8 @@ class NominalInertiaSMC(Controller):
             return a
         self.surface_rows(q, v, rq, rv, ra, G, s, a)
         tau = np.ascontiguousarray(self.nominal.inverse_dynamics(q, v, a))
-        robust_rows(q, v, s, self.nominal.mass_matrix(q), P, self._L, self.layer.state, tau)
+        robust_rows(q, v, rv, s, self.nominal.mass_matrix(q), P, self._L, self.layer.state,
+                    tau)
         self.s = s
         return tau
 
@@ -526,19 +538,22 @@ class NominalInertiaSMC(Controller):
         tau_cmd[:] = self.rnea(q, v, tau_cmd)
         nom = self.nominal
         M = pin.crba(nom.model, nom.data, q) if nom._identity else nom.mass_matrix(q)
-        robust_row(q, v, s, M, P, self._L, self.layer.state, tau_cmd)
+        robust_row(q, v, rv, s, M, P, self._L, self.layer.state, tau_cmd)
         self.s = s
 
-    def robust_term(self, q: Array, v: Array, s: Array) -> Array:
-        """The switching torque :math:`u_1` of (69) [N m], shape of ``s``."""
+    def robust_term(self, q: Array, v: Array, s: Array, v_d: Array | None = None) -> Array:
+        """The switching torque :math:`u_1` of (69) [N m], shape of ``s`` (``v_d``: the
+        desired velocity, default 0; it sets the auto layer's slope)."""
         q, v, s = (np.ascontiguousarray(x, dtype=float) for x in (q, v, s))
+        rv = np.zeros_like(v) if v_d is None else np.ascontiguousarray(
+            np.broadcast_to(np.asarray(v_d, dtype=float), v.shape))
         out = np.zeros(s.shape)
         P = self._packed()[1]
         state = self.layer.state.copy()  # a probe: the run's figures stay as they are
         if q.ndim == 1:
-            robust_row(q, v, s, self.nominal.mass_matrix(q), P, self._L, state, out)
+            robust_row(q, v, rv, s, self.nominal.mass_matrix(q), P, self._L, state, out)
         else:
-            robust_rows(q, v, s, self.nominal.mass_matrix(q), P, self._L, state, out)
+            robust_rows(q, v, rv, s, self.nominal.mass_matrix(q), P, self._L, state, out)
         return out
 
     def diagnostics(self) -> dict[str, Any]:
@@ -562,14 +577,15 @@ def _layer_bounds(bounds: Bounds, dt: float | None) -> dict[str, Any]:
 
 
 @kernel
-def robust_row(q: Array, v: Array, s: Array, M: Array, P: Array, L: Array, state: Array,
-               tau: Array) -> None:
+def robust_row(q: Array, v: Array, rv: Array, s: Array, M: Array, P: Array, L: Array,
+               state: Array, tau: Array) -> None:
     r"""Adds the switching torque :math:`u_1` of (69) to ``tau`` (one arm, ``(n,)``).
 
     :math:`\lambda_{\min}(M_0(q))` comes from ``M``'s upper triangle (CRBA's).
-    ``P = [b0, b1, b2, k1, m, scaled]`` with ``m`` the layer's amplification bound and
-    ``scaled`` 1 for the arm-scaled form (:class:`NominalInertiaSMC`); ``L, state`` the
-    boundary layer (:func:`layer_width`; the discontinuous law gives 0 at s = 0).
+    ``P = [b0, b1, b2, k1, amp, scaled, gamma, edot_max]``: the layer's amplification bound
+    is ``amp * gamma * max(edot_max, max|v - rv|)**(gamma - 1)`` (:class:`NominalInertiaSMC`),
+    ``scaled`` 1 for the arm-scaled form; ``L, state`` the boundary layer
+    (:func:`layer_width`; the discontinuous law gives 0 at s = 0).
     """
     n = q.shape[0]
     A = np.empty((n, n))
@@ -581,13 +597,16 @@ def robust_row(q: Array, v: Array, s: Array, M: Array, P: Array, L: Array, state
     q_sq = 0.0
     v_sq = 0.0
     s_sq = 0.0
+    ed_max = P[7]
     for i in range(n):
         q_sq += q[i] * q[i]
         v_sq += v[i] * v[i]
         s_sq += s[i] * s[i]
+        ed_max = max(ed_max, abs(v[i] - rv[i]))
+    m = P[4] * P[6] * ed_max ** (P[6] - 1.0)
     if P[5] > 0.0:  # arm-scaled: -u_a M0(q) sat(s/phi), element-wise, u_a [rad/s^2]
         u_a = (P[0] + P[1] * math.sqrt(q_sq) + P[2] * v_sq) / lam_min + P[3]
-        phi = layer_width(L, u_a, P[4], state)
+        phi = layer_width(L, u_a, m, state)
         w = np.empty(n)
         for j in range(n):
             den_j = abs(s[j]) + phi
@@ -599,15 +618,15 @@ def robust_row(q: Array, v: Array, s: Array, M: Array, P: Array, L: Array, state
             tau[i] += -u_a * acc
         return
     gain = P[0] + P[1] * math.sqrt(q_sq) + P[2] * v_sq + P[3] * lam_min
-    den = math.sqrt(s_sq) + layer_width(L, gain, P[4], state)
+    den = math.sqrt(s_sq) + layer_width(L, gain, m, state)
     if den > 0.0:
         for i in range(n):
             tau[i] += -gain * (s[i] / den)
 
 
 @kernel
-def robust_rows(q: Array, v: Array, s: Array, M: Array, P: Array, L: Array, state: Array,
-                tau: Array) -> None:
+def robust_rows(q: Array, v: Array, rv: Array, s: Array, M: Array, P: Array, L: Array,
+                state: Array, tau: Array) -> None:
     """:func:`robust_row` on each row of ``(B, n)`` arrays; ``M`` ``(B, n, n)``."""
     for b in range(q.shape[0]):
-        robust_row(q[b], v[b], s[b], M[b], P, L, state, tau[b])
+        robust_row(q[b], v[b], rv[b], s[b], M[b], P, L, state, tau[b])

@@ -109,8 +109,8 @@ class FTSMC(NominalInertiaSMC):
     def _gains(self) -> Array:
         return np.stack([self.Gamma1, self.Gamma2, np.full(self.n, self.k2)])
 
-    def layer_slope(self) -> float:
-        r""":math:`\partial s_i/\partial\dot e_i = \Gamma_{2,i}|\dot e_i|^{\Gamma_{2,i}-1}
-        \le \max_i \Gamma_{2,i}\,\dot e_{\max}^{\Gamma_{2,i}-1}` (71)."""
-        return float(np.max(self.Gamma2 * self.edot_max ** (self.Gamma2 - 1.0)))
+    def edot_exponent(self) -> float:
+        r""":math:`\max_i\Gamma_{2,i}` of (71) (:math:`\partial s_i/\partial\dot e_i =
+        \Gamma_{2,i}|\dot e_i|^{\Gamma_{2,i}-1}`)."""
+        return float(np.max(self.Gamma2))
 

@@ -101,8 +101,7 @@ class TSMC(NominalInertiaSMC):
     def _gains(self) -> Array:
         return np.full((1, self.n), self.gamma)
 
-    def layer_slope(self) -> float:
-        r""":math:`\partial s_i/\partial\dot e_i = \gamma|\dot e_i|^{\gamma-1} \le
-        \gamma\,\dot e_{\max}^{\gamma-1}` (66), :math:`\gamma = m/n`."""
-        return self.gamma * self.edot_max ** (self.gamma - 1.0)
+    def edot_exponent(self) -> float:
+        r""":math:`\gamma = m/n` of (66)."""
+        return self.gamma
 
