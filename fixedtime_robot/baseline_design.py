@@ -29,11 +29,10 @@ These bounds are for the discontinuous law; the controller file uses the auto la
 which the law is a stiffness on s (the run tracks to the layer's width, not to 0).
 
 **Computed torque** (and with integral action): no reaching phase; the bandwidth is set by the
-hold and the torque limits (:meth:`~fixedtime_robot.controllers.computed_torque.ComputedTorque.
-from_bounds`), and the predicted settling time of the error :math:`E` to the tolerance
-:math:`\varepsilon` (the default law's :math:`\delta`) is that of the critically damped loop:
-:math:`(1 + \omega t)e^{-\omega t}` (PD) or :math:`(1 + \omega t - \omega^2t^2)e^{-\omega t}`
-(three poles at :math:`-\omega`, for :math:`e = \dot z`). A target below it fails: the
+hold and the torque limits (``ComputedTorque.from_bounds``), and the predicted settling time
+of the error :math:`E` to the tolerance :math:`\varepsilon` (the default law's :math:`\delta`)
+is that of the critically damped loop: :math:`(1 + \omega t)e^{-\omega t}` (PD) or
+:math:`(1 + \omega t - \omega^2t^2)e^{-\omega t}` (three poles at :math:`-\omega`, for :math:`e = \dot z`). A target below it fails: the
 bandwidth cannot be raised past what the hold and the limits allow.
 """
 

@@ -103,6 +103,9 @@ def _parse_gains(items: Sequence[str] | None) -> dict[str, Any]:
             raise InvalidArgumentError(f"--gain expects NAME=VALUE (e.g. K0=5,4), got {item!r}")
         key, value = item.split("=", 1)
         parsed = _parse_value(value)
+        if key.strip() == "tuning" and parsed in ("given", "arm"):  # the baselines' from_bounds
+            out["tuning"] = parsed
+            continue
         if isinstance(parsed, str) and parsed != "auto":
             raise InvalidGainError(f"--gain {key.strip()}: expected a number, a comma list "
                                    f"(e.g. 5,4), auto or none, got {value!r}")

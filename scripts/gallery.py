@@ -18,8 +18,9 @@ LAWS = ("fixed-tsmc-passivity", "fixed-tsmc", "tsmc", "ftsmc", "computed-torque"
         "computed-torque-integral")
 NO_LAYER = ("computed-torque", "computed-torque-integral")
 COLUMNS = ("arm", "DOF", "rotor inertia", "law", "c scalar", "c diagonal", "c of the law",
-           "Theorem 1 T [s]", "phi", "omega [rad/s]", "t(1e-2) [s]", "RMS after 2 s", "chattering [N m/s]",
-           "RMS torque [N m]", "peak / limit", "saturated after 1 s", "status")
+           "Theorem 1 T [s]", "phi", "omega [rad/s]", "t(1e-2) [s]", "RMS after 2 s",
+           "chattering [N m/s]", "RMS torque [N m]", "peak / limit", "saturated after 1 s",
+           "status")
 
 
 def _phi(res) -> str:
@@ -136,7 +137,8 @@ def winners(rows: list[dict[str, str]]) -> str:
         lines.append(
             f"| {arm} | {rotor} | {by_err[0]['law']} ({by_err[0]['RMS after 2 s']}) | "
             f"{by_err[1]['law']} ({by_err[1]['RMS after 2 s']}) | {eff['law']} "
-            f"({eff['RMS torque [N m]']} N m) | {chat['law']} ({chat['chattering [N m/s]']} N m/s) |")
+            f"({eff['RMS torque [N m]']} N m) | {chat['law']} "
+            f"({chat['chattering [N m/s]']} N m/s) |")
     return "\n".join(lines)
 
 

@@ -10,9 +10,13 @@ import numpy as np
 import pytest
 
 from fixedtime_robot.baseline_design import reaching_time
-from fixedtime_robot.cli import main
+from fixedtime_robot.cli import _parse_gains, main
 from fixedtime_robot.controllers import make_controller_from_bounds
-from fixedtime_robot.controllers._bandwidth import _radius, hold_bandwidth
+from fixedtime_robot.controllers._bandwidth import (
+    held_radius,
+    hold_bandwidth,
+    torque_bandwidth,
+)
 from fixedtime_robot.design import InfeasibleTargetError, design
 from fixedtime_robot.dynamics import Dynamics
 from fixedtime_robot.exceptions import InvalidBoundError, InvalidGainError
@@ -100,7 +104,21 @@ def test_computed_torque_is_critically_damped_at_the_bandwidth_the_hold_allows()
     free = build_run("double_pendulum", "generic", "computed-torque", bound_samples=64)
     w = float(np.sqrt(free.controller.Kp[0]))
     assert w == pytest.approx(hold_bandwidth(1e-3, [1, 2]), rel=1e-9)
-    assert _radius(w, 1e-3, [1, 2], 2.0) <= 0.95 < _radius(1.05 * w, 1e-3, [1, 2], 2.0)
+    assert held_radius(w, 1e-3, [1, 2], 2.0) <= 0.95 < held_radius(1.05 * w, 1e-3, [1, 2], 2.0)
+
+
+def test_the_placed_bandwidth_is_above_the_no_saturation_one_and_none_binds_without_limits():
+    panda = build_run("panda", "generic", "computed-torque", bound_samples=64)
+    w = torque_bandwidth(Dynamics(panda.nominal), 0.1, 3.0)
+    assert 5.0 < w < 30.0  # measured 8.2 rad/s: the 30 rad/s start saturates briefly
+    free = build_run("double_pendulum", "generic", "computed-torque", bound_samples=64)
+    assert torque_bandwidth(Dynamics(free.nominal), 0.1) == float("inf")
+
+
+def test_the_tuning_words_pass_through_gain_and_other_words_do_not():
+    assert _parse_gains(["tuning=given", "phi=0.05"]) == {"tuning": "given", "phi": 0.05}
+    with pytest.raises(InvalidGainError, match=r"--gain phi: expected a number"):
+        _parse_gains(["phi=arm"])
 
 
 def test_the_bandwidth_cap_scales_with_the_control_period():

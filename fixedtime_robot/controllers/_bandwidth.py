@@ -16,8 +16,10 @@ largest :math:`\omega` (gains :math:`K = c\,\omega^{j}`) whose spectral radius s
 feedback asks for :math:`\hat M(q)\,c_p\omega^2 e_0` on top of the gravity feed-forward
 :math:`\hat g(q)`. :func:`torque_bandwidth` is the largest :math:`\omega` with
 :math:`c_p\omega^2 e_0\sum_j|\hat M_{ij}(q)| \le \tau_{\max,i} - |\hat g_i(q)|` on every joint,
-over sampled configurations (a saturated start couples the joints through :math:`M^{-1}` and
-can destabilise the held loop).
+at the median of sampled configurations (a saturated start couples the joints through
+:math:`M^{-1}` and can destabilise the held loop). It is 8-14 rad/s for three poles and
+10-20 rad/s for the PD on the bundled arms; the laws tolerate a brief saturated start and are
+placed above it (``ComputedTorque.from_bounds``).
 """
 
 from __future__ import annotations
@@ -28,11 +30,12 @@ import numpy as np
 
 from ..dynamics import Dynamics
 
-__all__ = ["hold_bandwidth", "torque_bandwidth"]
+__all__ = ["hold_bandwidth", "held_radius", "torque_bandwidth"]
 
 
-def _radius(omega: float, dt: float, coeffs: Sequence[float], mu: float) -> float:
-    """Spectral radius of the held loop with gains ``coeffs[j] * omega**(len - j)``."""
+def held_radius(omega: float, dt: float, coeffs: Sequence[float], mu: float) -> float:
+    """Spectral radius of the held loop (module docstring) with gains
+    ``coeffs[j] * omega**(len(coeffs) - j)`` and the gain spread ``mu``."""
     a = dt * dt / 2.0
     k = [c * omega ** (len(coeffs) - j) for j, c in enumerate(coeffs)]
     if len(coeffs) == 2:  # [Kp, Kd] on x = [e, e_dot]
@@ -66,7 +69,7 @@ def hold_bandwidth(dt: float, coeffs: Sequence[float], mu1: float = 1.0, mu2: fl
     lo, hi = 0.0, 2.0 / dt
     for _ in range(60):  # bisection on the first omega that leaves the radius
         mid = 0.5 * (lo + hi)
-        if all(_radius(mid, dt, coeffs, mu) <= radius for mu in mus):
+        if all(held_radius(mid, dt, coeffs, mu) <= radius for mu in mus):
             lo = mid
         else:
             hi = mid
@@ -82,7 +85,7 @@ def torque_bandwidth(nominal: Dynamics, e0: float, c_p: float = 1.0, *, samples:
         nominal: the nominal model (its URDF effort limits and joint limits).
         e0: initial offset [rad] on every joint.
         c_p: :math:`K_p = c_p\omega^2`.
-        samples: configurations sampled in the joint limits.
+        samples: configurations sampled in the joint limits (the median one is taken).
         seed: seed of the sample.
 
     Returns:

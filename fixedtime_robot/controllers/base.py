@@ -435,7 +435,8 @@ class NominalInertiaSMC(Controller):
           :math:`u_a = (b_0 + b_1\|q\| + b_2\|\dot q\|^2)\,\|M_0^{-1}(q)\| + k_1`
           [rad/s^2], where :math:`b_0` is at least :math:`\sqrt{\mu_2\bar M}(\beta_g +
           \beta_d) \ge \|\Delta g + d\|` (:math:`\hat M \preceq \mu_2 M \preceq \mu_2\bar M
-          I`; a floor for arms whose URDF gives no effort limits to sample). Since :math:`\ddot e = \ddot e_{eq} - u_a\,\mathrm{sat}(s/\varphi)
+          I`; a floor for arms whose URDF gives no effort limits to sample). Since
+          :math:`\ddot e = \ddot e_{eq} - u_a\,\mathrm{sat}(s/\varphi)
           - M_0^{-1}\rho` and :math:`\|M_0^{-1}\rho\|_\infty \le \|M_0^{-1}\|\,
           (b_0 + b_1\|q\| + b_2\|\dot q\|^2)`, outside the layer
           :math:`\tfrac{d}{dt}\tfrac12 s^\top s = -\sum_i P_i s_i(u_a\operatorname{sgn}s_i
