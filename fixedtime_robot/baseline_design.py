@@ -10,12 +10,14 @@ laws (:func:`~fixedtime_robot.design.design` dispatches here).
 sampling-aware layer). Outside the layer each joint obeys
 :math:`\dot s_i = -P_i\,(u_a\operatorname{sgn}s_i + (M_0^{-1}\rho)_i\,[+ k_2 s_i])`, so
 :math:`|s_i|` falls at least at :math:`P_i k_1`, with :math:`P_i = \gamma|\dot e_i|^{\gamma-1}`
-(:math:`\gamma = m/n`, or :math:`\Gamma_2`). From rest, :math:`\ddot e_i \le -k_1 +
-\tfrac1\gamma c_e|\dot e_i|^{2-\gamma}` (the equivalent control opposes; :math:`c_e = 1` for
-TSMC, :math:`1 + \Gamma_1E^{\Gamma_1-1}` for FTSMC), and :math:`|\dot e_i|` stays below
-:math:`s_0^{1/\gamma}` before s reaches 0, so with :math:`k_e = k_1 - \tfrac1\gamma c_e
-s_0^{(2-\gamma)/\gamma} > 0`: :math:`|\dot e_i| \ge k_e t` and :math:`|s_i(t)| \le s_0 -
-(k_e t)^\gamma`. The **reaching phase** therefore ends by
+(:math:`\gamma = m/n`, or :math:`\Gamma_2`; the arm tuning's surface coefficient
+:math:`\lambda` multiplies P and divides the equivalent control; it is 1 here for brevity,
+:func:`reaching_time` and :func:`sliding_time` carry it). From rest,
+:math:`\ddot e_i \le -k_1 + \tfrac1\gamma c_e|\dot e_i|^{2-\gamma}` (the equivalent control
+opposes; :math:`c_e = 1` for TSMC, :math:`1 + \Gamma_1E^{\Gamma_1-1}` for FTSMC), and
+:math:`|\dot e_i|` stays below :math:`s_0^{1/\gamma}` before s reaches 0, so with
+:math:`k_e = k_1 - \tfrac1\gamma c_e s_0^{(2-\gamma)/\gamma} > 0`: :math:`|\dot e_i| \ge k_e t`
+and :math:`|s_i(t)| \le s_0 - (k_e t)^\gamma`. The **reaching phase** therefore ends by
 
 .. math:: t_r \le s_0^{1/\gamma} / k_e, \qquad s_0 = E\ \text{(TSMC)},\quad
           s_0 = E + E^{\Gamma_1}\ \text{(FTSMC)}.
@@ -32,8 +34,9 @@ which the law is a stiffness on s (the run tracks to the layer's width, not to 0
 hold and the torque limits (``ComputedTorque.from_bounds``), and the predicted settling time
 of the error :math:`E` to the tolerance :math:`\varepsilon` (the default law's :math:`\delta`)
 is that of the critically damped loop: :math:`(1 + \omega t)e^{-\omega t}` (PD) or
-:math:`(1 + \omega t - \omega^2t^2)e^{-\omega t}` (three poles at :math:`-\omega`, for :math:`e = \dot z`). A target below it fails: the
-bandwidth cannot be raised past what the hold and the limits allow.
+:math:`(1 + \omega t - \omega^2t^2)e^{-\omega t}` (three poles at :math:`-\omega`, for
+:math:`e = \dot z`). A target below it fails: the bandwidth cannot be raised past what the
+hold and the limits allow.
 """
 
 from __future__ import annotations
@@ -88,7 +91,7 @@ class BaselineDesign:
     def summary(self) -> str:
         """Several lines for the terminal."""
         shown = {k: v for k, v in self.gains.items() if k in (
-            "k1", "k2", "m", "n", "Gamma1", "Gamma2", "Kp", "Kd", "Ki", "phi", "kappa")}
+            "k1", "k2", "m", "n", "lam", "Gamma1", "Gamma2", "Kp", "Kd", "Ki", "phi", "kappa")}
         def fmt(v: Any) -> str:
             if isinstance(v, list) and len(set(v)) == 1:
                 v = v[0]  # the same on every joint
@@ -107,17 +110,21 @@ class BaselineDesign:
         ])
 
 
-def sliding_time(E: float, gamma: float) -> float:
-    r"""The sliding phase :math:`E^{1-1/\gamma}/(1 - 1/\gamma)` [s] of
-    :math:`\dot e = -\operatorname{Sig}^{1/\gamma}(e)` from :math:`E` (module docstring)."""
-    return float(E ** (1 - 1 / gamma) / (1 - 1 / gamma))
+def sliding_time(E: float, gamma: float, lam: float = 1.0) -> float:
+    r"""The sliding phase :math:`\lambda^{1/\gamma}E^{1-1/\gamma}/(1 - 1/\gamma)` [s] of
+    :math:`\dot e = -\operatorname{Sig}^{1/\gamma}(e/\lambda)` from :math:`E` (module
+    docstring)."""
+    return float(lam ** (1 / gamma) * E ** (1 - 1 / gamma) / (1 - 1 / gamma))
 
 
-def reaching_time(k1: float, s0: float, gamma: float, c_e: float = 1.0) -> float:
-    r"""The reaching bound :math:`s_0^{1/\gamma}/k_e`, :math:`k_e = k_1 -
-    \tfrac1\gamma c_e s_0^{(2-\gamma)/\gamma}` [s]; inf when :math:`k_e \le 0`."""
-    k_e = k1 - c_e / gamma * s0 ** ((2 - gamma) / gamma)
-    return float(s0 ** (1 / gamma) / k_e) if k_e > 0 else float("inf")
+def reaching_time(k1: float, s0: float, gamma: float, c_e: float = 1.0,
+                  lam: float = 1.0) -> float:
+    r"""The reaching bound :math:`(s_0/\lambda)^{1/\gamma}/k_e`, :math:`k_e = k_1 -
+    \tfrac{c_e}{\lambda\gamma}(s_0/\lambda)^{(2-\gamma)/\gamma}` [s]; inf when
+    :math:`k_e \le 0`."""
+    v = (s0 / lam) ** (1 / gamma)  # the largest |e_dot| before s reaches 0
+    k_e = k1 - c_e / (lam * gamma) * v ** (2 - gamma)
+    return float(v / k_e) if k_e > 0 else float("inf")
 
 
 def settling_time_poles(omega: float, e0: float, eps: float, order: int) -> float:
@@ -179,8 +186,9 @@ def design_baseline(robot: Any, T: float, *, law: str, max_initial_error: float 
             gamma = float(np.min(ctrl.Gamma2))
             G1 = float(np.max(ctrl.Gamma1))
             s0, c_e = E + E ** G1, 1.0 + G1 * E ** (G1 - 1)
-        t_s = sliding_time(E, gamma)
-        t_r = np.array([reaching_time(k, s0, gamma, c_e) for k in _K1])
+        lam = ctrl.lam  # the arm tuning's surface, matched to the Fixed TSMC's
+        t_s = sliding_time(E, gamma, lam)
+        t_r = np.array([reaching_time(k, s0, gamma, c_e, lam) for k in _K1])
         ok = t_r + t_s <= T
         if not ok.any():
             smallest = t_s + float(np.min(t_r))
@@ -191,7 +199,7 @@ def design_baseline(robot: Any, T: float, *, law: str, max_initial_error: float 
         k1 = float(_K1[np.argmax(ok)])
         ctrl = make_controller_from_bounds(law, nom, b, dt=dt, **{
             **{k: v for k, v in SCENARIOS[run.meta["scenario"]].controllers.get(law, {}).items()
-               if k != "phi"}, "tuning": "arm", "k1": k1})  # the paper's layer is not the arm's
+               if k != "phi"}, "tuning": "arm", "k1": k1, "lam": lam})  # not the paper's layer
         gains = {k: v for k, v in ctrl.params.items() if k != "dt"}  # dt is the file's
         gains["tuning"] = "given"  # the file holds every gain: rebuild exactly these
         parts = {"reaching": float(t_r[np.argmax(ok)]), "sliding": t_s}

@@ -12,7 +12,7 @@ import numpy as np
 from fixedtime_robot.bounds import inertia_spread
 from fixedtime_robot.comparison import escape
 from fixedtime_robot.robots import list_robots, load_robot
-from fixedtime_robot.scenarios import PAPER_ROBOT, build_run
+from fixedtime_robot.scenarios import PAPER_ROBOT, SCENARIOS, build_run
 
 LAWS = ("fixed-tsmc-passivity", "fixed-tsmc", "tsmc", "ftsmc", "computed-torque",
         "computed-torque-integral")
@@ -142,6 +142,12 @@ def winners(rows: list[dict[str, str]]) -> str:
     return "\n".join(lines)
 
 
+def _paper_offset() -> float:
+    """The largest initial joint error of run B [rad]."""
+    sc = SCENARIOS["paper-B"]
+    return float(np.max(np.abs(np.asarray(sc.q0) - sc.reference(0.0).q)))
+
+
 def baselines(rows: list[dict[str, str]]) -> str:
     """The issue's acceptance figures for the baselines, from the rows."""
     arms = [r for r in rows if r["arm"] != PAPER_ROBOT and "argument" not in r["rotor inertia"]]
@@ -166,14 +172,21 @@ def baselines(rows: list[dict[str, str]]) -> str:
         f"{min(float(r['RMS after 2 s']) for r in ct):.1e}"
         f"-{max(float(r['RMS after 2 s']) for r in ct):.1e} rad: the 20% gravity mismatch over "
         "K_p.",
-        f"- **TSMC and FTSMC** (arm-scaled switching gain, sampling-aware layer) chatter at most "
+        f"- **TSMC and FTSMC** (arm-scaled switching gain, surface matched to the Fixed TSMC's "
+        f"sliding phase, sampling-aware layer) chatter at most "
         f"{chat['chattering [N m/s]']} N m/s ({chat['law']} on {chat['arm']}), with "
         f"{sum(int(r['saturated after 1 s']) for r in smc)} saturated samples after 1 s, and "
         f"track to {min(err_smc):.1e}-{max(err_smc):.1e} rad: their surfaces are linear in e, so "
         "inside the layer the error is the acceleration mismatch over the stiffness the hold "
         "allows, as for computed torque; the fixed-time surface's S_alpha(e) is what the "
         "Fixed TSMC gains over them.",
-    ])
+        "- On the paper's arm the integral form, placed at the same bandwidth, saturates after "
+        f"1 s: run B starts {_paper_offset():.2g} rad off the reference, far beyond the 0.1 rad "
+        "the cap was chosen for; the paper's own gains keep the other laws inside the limits "
+        "there."
+        if any(r["law"] == "computed-torque-integral" and r["arm"] == PAPER_ROBOT
+               and r["saturated after 1 s"] != "0" for r in rows) else "",
+    ]).rstrip()
 
 
 def main() -> None:
@@ -203,7 +216,8 @@ Six laws run on the same plant, nominal model and bounds: the passivity form
 `fixed-tsmc-passivity` (the default on arms, `docs/passivity_form.md`; its default gains,
 `phi="auto"`), the paper's law `fixed-tsmc` (diagonal preconditioner D, `phi="auto"`,
 K1 = K2 = 8, K0 = 2 M0), and the baselines as `from_bounds` tunes them for the arm: `tsmc` and
-`ftsmc` with the arm-scaled switching gain and the sampling-aware layer (`tuning="arm"`),
+`ftsmc` with the arm-scaled switching gain, the surface matched to the Fixed TSMC's and the
+sampling-aware layer (`tuning="arm"`),
 `computed-torque` (critically damped PD) and `computed-torque-integral` (three poles at
 -omega), at the bandwidth "omega" the hold and the torque limits allow (`from_bounds`). On
 the paper's arm TSMC, FTSMC and computed torque keep the paper's gains (run B); the integral

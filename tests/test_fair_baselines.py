@@ -17,6 +17,7 @@ from fixedtime_robot.controllers._bandwidth import (
     hold_bandwidth,
     torque_bandwidth,
 )
+from fixedtime_robot.controllers.base import fixed_time_sliding_time
 from fixedtime_robot.design import InfeasibleTargetError, design
 from fixedtime_robot.dynamics import Dynamics
 from fixedtime_robot.exceptions import InvalidBoundError, InvalidGainError
@@ -66,7 +67,7 @@ def test_tsmc_and_ftsmc_do_not_chatter_nor_saturate_after_1_s(generic_runs, arm,
     assert res.status == "completed"
     assert res.metrics.chattering <= 2000.0  # was 4.4e4 N m/s with phi = 0.05
     assert _saturated_after(res, 1.0) == 0
-    assert _rms_after(res, 2.0) <= 0.05  # measured 1.6e-2 (Panda), 2.5e-2 (xarm7)
+    assert _rms_after(res, 2.0) <= 0.03  # measured 1.1e-2 (Panda), 1.8e-2 (xarm7)
     # the sampling-aware layer kept dt (u/phi) m at its target kappa <= 0.9 at every sample
     d = run.controller.diagnostics()
     assert d["max_layer_gain"] <= run.controller.kappa * (1 + 1e-9)
@@ -85,7 +86,7 @@ def test_the_arm_tuning_scales_the_switching_term_by_the_nominal_inertia(generic
     lam_min = np.linalg.eigvalsh(M)[0]
     u_a = (c.b0 + c.b1 * np.linalg.norm(q) + c.b2 * v @ v) / lam_min + c.k1  # [rad/s^2]
     edot = max(c.edot_max, float(np.max(np.abs(v))))
-    m = c.mu2 * c.gamma * edot ** (c.gamma - 1)
+    m = c.mu2 * c.lam * c.gamma * edot ** (c.gamma - 1)
     phi = max(c.phi_min, u_a * m * c.dt / c.kappa)
     want = -u_a * M @ (s / (np.abs(s) + phi))
     np.testing.assert_allclose(c.robust_term(q, v, s), want, rtol=1e-10)
@@ -151,7 +152,7 @@ def baseline_files(tmp_path_factory):
     out = {}
     d = tmp_path_factory.mktemp("baselines")
     for law in ("tsmc", "computed-torque-integral"):
-        res = design("panda", 3.0, law=law, bound_samples=128)
+        res = design("panda", 1.5, law=law, bound_samples=128)
         out[law] = (res, res.controller_file.save(d / f"{law}.json"))
     return out
 
@@ -159,11 +160,13 @@ def baseline_files(tmp_path_factory):
 def test_design_gives_tsmc_the_least_k1_whose_reaching_and_sliding_fit_the_target(
         baseline_files):
     d, _ = baseline_files["tsmc"]
-    assert d.T <= 3.0 and d.parts["sliding"] == pytest.approx(2.5)  # E^0.4 / 0.4 at E = 1
-    assert d.smallest_T < d.T
-    k1 = d.gains["k1"]
-    assert reaching_time(k1, 1.0, 5 / 3) + 2.5 <= 3.0
-    assert reaching_time(k1 / 10 ** 0.05, 1.0, 5 / 3) + 2.5 > 3.0  # the grid's previous k1
+    lam, k1 = d.gains["lam"], d.gains["k1"]
+    t_s = lam ** 0.6 * 1.0 ** 0.4 / 0.4  # lambda^(1/gamma) E^(1-1/gamma) / (1 - 1/gamma)
+    assert d.parts["sliding"] == pytest.approx(t_s)
+    assert t_s == pytest.approx(fixed_time_sliding_time(7))  # matched to the Fixed TSMC's Te
+    assert d.T <= 1.5 and d.smallest_T < d.T
+    assert reaching_time(k1, 1.0, 5 / 3, lam=lam) + t_s <= 1.5
+    assert reaching_time(k1 / 10 ** 0.05, 1.0, 5 / 3, lam=lam) + t_s > 1.5  # the previous k1
 
 
 @pytest.mark.parametrize("law", ["tsmc", "computed-torque-integral"])
@@ -178,14 +181,14 @@ def test_a_baseline_controller_file_rebuilds_the_same_law(baseline_files, law):
 
 
 @pytest.mark.parametrize("law, match", [
-    ("ftsmc", r"ftsmc cannot reach T <= 2 s from initial errors up to 1 rad: its sliding "
-              r"phase alone takes 2\.5 s; the smallest feasible T is 2\.5\d* s"),
+    ("ftsmc", r"ftsmc cannot reach T <= 0\.5 s from initial errors up to 1 rad: its sliding "
+              r"phase alone takes 0\.9\d* s; the smallest feasible T is 0\.9\d* s"),
     ("computed-torque", r"computed-torque at the 30 rad/s the 0\.001 s hold and the torque "
                         r"limits allow settles 1 rad to 0\.005 rad in 0\.24\d* s > T = 0\.1 s"),
 ])
 def test_an_infeasible_baseline_target_fails_with_one_line_and_exit_2(tmp_path, capsys, law,
                                                                        match):
-    T = "2" if law == "ftsmc" else "0.1"
+    T = "0.5" if law == "ftsmc" else "0.1"
     code = main(["design", "panda", "--T", T, "--law", law, "--samples", "64",
                  "--out", str(tmp_path / "c.json")])
     err = capsys.readouterr().err.strip().splitlines()

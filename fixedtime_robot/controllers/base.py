@@ -403,16 +403,21 @@ class NominalInertiaSMC(Controller):
 
     def edot_exponent(self) -> float:
         r"""The law's exponent :math:`\gamma` on :math:`\dot e` in s, so that
-        :math:`\partial s_i/\partial\dot e_i = \gamma|\dot e_i|^{\gamma-1}`."""
+        :math:`\partial s_i/\partial\dot e_i = \lambda\gamma|\dot e_i|^{\gamma-1}`."""
+        raise NotImplementedError
+
+    def edot_coefficient(self) -> float:
+        r"""The law's coefficient :math:`\lambda` of :math:`\operatorname{Sig}^\gamma(\dot e)`
+        in s."""
         raise NotImplementedError
 
     def layer_slope(self) -> float:
-        r""":math:`\bar P = \gamma\,\dot e_{\max}^{\gamma-1} \ge \max_i \partial s_i/
+        r""":math:`\bar P = \lambda\gamma\,\dot e_{\max}^{\gamma-1} \ge \max_i \partial s_i/
         \partial\dot e_i` for :math:`|\dot e_i| \le \dot e_{\max}`. At run time the layer
-        uses :math:`\gamma\max(\dot e_{\max}, \max_i|\dot e_i|)^{\gamma-1}`, so a fast
+        uses :math:`\lambda\gamma\max(\dot e_{\max}, \max_i|\dot e_i|)^{\gamma-1}`, so a fast
         transient widens it instead of leaving it unstable."""
         g = self.edot_exponent()
-        return g * self.edot_max ** (g - 1.0)
+        return self.edot_coefficient() * g * self.edot_max ** (g - 1.0)
 
     @property
     def layer_gain_bound(self) -> float:
@@ -446,15 +451,24 @@ class NominalInertiaSMC(Controller):
           dt/\kappa` with :math:`\bar\lambda = \sup\lambda_{\max}(M^{-1})` of 300-20000
           1/(kg m^2) on the bundled arms, which leaves a stiffness :math:`u/\varphi` of a few
           N m/rad (measured on Panda: RMS error 4 rad).
+        - **the surface matched to the Fixed TSMC's**: on :math:`s = e +
+          \lambda\operatorname{Sig}^\gamma(\dot e) = 0` the sliding phase from 1 rad takes
+          :math:`\lambda^{1/\gamma}/(1 - 1/\gamma)` (2.5 s with the paper's
+          :math:`\lambda = 1`); :math:`\lambda = ((1 - 1/\gamma)\,T_e)^\gamma` makes it the
+          passivity form's :math:`T_e` with its default surface
+          (:func:`fixed_time_sliding_time`, 0.86-0.95 s on 2-7 joints). This also lowers the
+          layer's :math:`\bar P = \lambda\gamma\dot e_{\max}^{\gamma-1}`, so the hold allows a
+          stiffer layer (measured on Panda: RMS after 2 s 1.1e-2 rad against 1.6e-2 with
+          :math:`\lambda = 1`).
         - **the layer sampling-aware** (``phi="auto"``) with the scaled form's amplification
           bound :math:`m = \mu_2\bar P` (:math:`M^{-1}M_0 \preceq \mu_2 I`), and
           :math:`\kappa = \min(0.9,\ \omega^2 m\,dt)`: inside the layer the law is a
           stiffness :math:`u_a/\varphi \le \omega^2` on s, capped at the computed-torque
           bandwidth :math:`\omega` the hold and the torque limits allow
           (:meth:`~fixedtime_robot.controllers.computed_torque.ComputedTorque.from_bounds`),
-          so that the 0.1 rad start offset does not saturate the arm for long. At 1 ms
-          with :math:`\kappa_\omega = 0.03` the hold binds first on the bundled arms
-          (:math:`\omega^2 m\,dt \ge 0.9`). :math:`\bar P` is taken at
+          so that the 0.1 rad start offset does not saturate the arm for long (with the
+          matched :math:`\lambda` the cap binds: :math:`\kappa = 0.25` on Panda at 1 ms and
+          :math:`\kappa_\omega = 0.03`). :math:`\bar P` is taken at
           :math:`\max(\dot e_{\max}, \max_i|\dot e_i|)` at every sample: with a fixed
           :math:`\dot e_{\max} = 1` rad/s the saturated start of Panda reached 16 rad/s,
           the figure passed 2 and the wrist was thrown 3.6 rad off (measured).
@@ -491,6 +505,10 @@ class NominalInertiaSMC(Controller):
         base["b0"] = max(base["b0"], float(np.sqrt(p.mu2 * p.M_bar) * (p.beta_g + p.beta_d)))
         params = {**base, "scaled": True, "phi": "auto", **gains}
         law = cls(nominal, **params)
+        if "lam" not in gains:  # the surface matched to the Fixed TSMC's sliding phase
+            g = law.edot_exponent()
+            params["lam"] = ((1.0 - 1.0 / g) * fixed_time_sliding_time(law.n)) ** g
+            law = cls(nominal, **params)
         if "kappa" not in gains and law.dt is not None:
             params["kappa"] = min(0.9, omega ** 2 * law.layer_gain_bound * law.dt)
             law = cls(nominal, **params)
@@ -511,7 +529,8 @@ class NominalInertiaSMC(Controller):
             self._G = np.ascontiguousarray(self._gains())
             amp = self._amplification()
             self._P = np.array([self.b0, self.b1, self.b2, self.k1,
-                                0.0 if amp is None else amp, float(self.scaled),
+                                0.0 if amp is None else amp * self.edot_coefficient(),
+                                float(self.scaled),
                                 self.edot_exponent(), self.edot_max])
             self._L = self.layer.packed()
         return self._G, self._P
@@ -565,6 +584,19 @@ class NominalInertiaSMC(Controller):
     def reset(self) -> None:
         super().reset()
         self.layer.reset()
+
+
+def fixed_time_sliding_time(n: int) -> float:
+    r"""Theorem 1's :math:`T_e` [s] of the passivity form's default surface (its constructor's
+    :math:`K_1, K_2, \alpha, \beta`) on ``n`` joints: what the baselines' surfaces are matched
+    to (:meth:`NominalInertiaSMC.from_bounds`)."""
+    import inspect  # noqa: PLC0415
+
+    from ..theory import sliding_time  # noqa: PLC0415
+    from . import CONTROLLERS  # noqa: PLC0415
+
+    sig = inspect.signature(CONTROLLERS["fixed-tsmc-passivity"].__init__).parameters
+    return sliding_time(n=n, **{k: sig[k].default for k in ("K1", "K2", "alpha", "beta")})
 
 
 def _layer_bounds(bounds: Bounds, dt: float | None) -> dict[str, Any]:

@@ -2,10 +2,11 @@ r"""Nonsingular fast terminal sliding mode, the paper's [20], (70)-(71).
 
 .. math::
 
-    s &= e + \operatorname{Sig}^{\Gamma_1}(e) + \operatorname{Sig}^{\Gamma_2}(\dot e)   && (71)\\
+    s &= e + \operatorname{Sig}^{\Gamma_1}(e) + \lambda\operatorname{Sig}^{\Gamma_2}(\dot e)
+                                                                                    && (71)\\
     \tau &= M_0(q)\ddot q_d + C_0\dot q + g_0 + u_0 + u_1\\
     u_0 &= -M_0(q)\big[k_2 s + \Gamma_2^{-1}
-            (I + \Gamma_1 \operatorname{diag}(|e_i|^{\Gamma_{1,i}-1}))
+            (I + \Gamma_1 \operatorname{diag}(|e_i|^{\Gamma_{1,i}-1}))/\lambda
             \operatorname{Sig}^{2-\Gamma_2}(\dot e)\big]                           && (70)
 
 and :math:`u_1` as (69) with this :math:`s`. :math:`\Gamma_1 > \Gamma_2`, :math:`1 < \Gamma_2 < 2`
@@ -32,15 +33,16 @@ __all__ = ["FTSMC", "ftsmc_surface_row", "ftsmc_surface_rows"]
 def ftsmc_surface_row(q: Array, v: Array, rq: Array, rv: Array, ra: Array, G: Array,
                       s_out: Array, a_out: Array) -> None:
     r"""One arm: s of (71) and :math:`a = \ddot q_d - u_0\text{'s bracket}` of (70), so that
-    :math:`M_0\ddot q_d + C_0\dot q + g_0 + u_0` is one RNEA. ``G = [Gamma1, Gamma2, k2]``."""
+    :math:`M_0\ddot q_d + C_0\dot q + g_0 + u_0` is one RNEA.
+    ``G = [Gamma1, Gamma2, k2, lam]``."""
     for i in range(q.shape[0]):
-        G1, G2, k2 = G[0, i], G[1, i], G[2, i]
+        G1, G2, k2, lam = G[0, i], G[1, i], G[2, i], G[3, i]
         e = q[i] - rq[i]
         e_dot = v[i] - rv[i]
-        s = e + sig_scalar(e, G1) + sig_scalar(e_dot, G2)  # (71)
+        s = e + sig_scalar(e, G1) + lam * sig_scalar(e_dot, G2)  # (71)
         s_out[i] = s
         a_out[i] = ra[i] - (k2 * s + (1.0 + G1 * h_beta_scalar(e, G1))
-                            * sig_scalar(e_dot, 2.0 - G2) / G2)  # (70)
+                            * sig_scalar(e_dot, 2.0 - G2) / (lam * G2))  # (70)
 
 
 @kernel
@@ -59,6 +61,8 @@ class FTSMC(NominalInertiaSMC):
         nominal: nominal model.
         Gamma1: exponents on e, diagonal ``(n,)`` or scalar, each > Gamma2.
         Gamma2: exponents on e_dot, each in (1, 2).
+        lam: coefficient :math:`\lambda > 0` of :math:`\operatorname{Sig}^{\Gamma_2}(\dot e)`
+            in s (1 in the paper) [rad^(1-Gamma2) s^Gamma2].
         k1: reaching gain > 0 of (69).
         k2: linear gain > 0 on s in (70).
         b0: bound constant [N m] >= 0.
@@ -84,7 +88,8 @@ class FTSMC(NominalInertiaSMC):
     surface_row, surface_rows = ftsmc_surface_row, ftsmc_surface_rows
 
     def __init__(self, nominal: Dynamics, *, Gamma1: ArrayLike = 2.0,
-                 Gamma2: ArrayLike = 5.0 / 3.0, k1: float = 1.0, k2: float = 2.0,
+                 Gamma2: ArrayLike = 5.0 / 3.0, lam: float = 1.0, k1: float = 1.0,
+                 k2: float = 2.0,
                  b0: float = 12.0, b1: float = 2.2, b2: float = 2.8,
                  phi: float | str | None = None, dt: float | None = None, kappa: float = 0.9,
                  phi_min: float = 1e-3, lam_inv: float | None = None,
@@ -103,14 +108,21 @@ class FTSMC(NominalInertiaSMC):
                 f"Gamma2 = {self.Gamma2.tolist()}"
             )
         self.k2 = in_range("k2", k2, 0.0, np.inf)
-        self._record(Gamma1=self.Gamma1, Gamma2=self.Gamma2, k1=self.k1, k2=self.k2,
+        self.lam = in_range("lam", lam, 0.0, np.inf)
+        self._record(Gamma1=self.Gamma1, Gamma2=self.Gamma2,
+                     **({} if self.lam == 1.0 else {"lam": self.lam}), k1=self.k1, k2=self.k2,
                      b0=self.b0, b1=self.b1, b2=self.b2, **self._layer_params())
 
     def _gains(self) -> Array:
-        return np.stack([self.Gamma1, self.Gamma2, np.full(self.n, self.k2)])
+        return np.stack([self.Gamma1, self.Gamma2, np.full(self.n, self.k2),
+                         np.full(self.n, self.lam)])
 
     def edot_exponent(self) -> float:
         r""":math:`\max_i\Gamma_{2,i}` of (71) (:math:`\partial s_i/\partial\dot e_i =
         \Gamma_{2,i}|\dot e_i|^{\Gamma_{2,i}-1}`)."""
         return float(np.max(self.Gamma2))
+
+    def edot_coefficient(self) -> float:
+        r""":math:`\lambda` of (71)."""
+        return self.lam
 

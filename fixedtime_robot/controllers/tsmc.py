@@ -2,13 +2,15 @@ r"""Nonsingular terminal sliding mode of Feng, Yu and Man (Automatica 2002), the
 
 .. math::
 
-    s &= e + \operatorname{Sig}^{m/n}(\dot e)                                  && (66)\\
+    s &= e + \lambda\operatorname{Sig}^{m/n}(\dot e)                          && (66)\\
     \tau &= M_0(q)\ddot q_d + C_0\dot q + g_0 + u_0 + u_1                     && (67)\\
-    u_0 &= -\tfrac{n}{m} M_0(q) \operatorname{Sig}^{2 - m/n}(\dot e)          && (68)\\
+    u_0 &= -\tfrac{n}{\lambda m} M_0(q) \operatorname{Sig}^{2 - m/n}(\dot e)  && (68)\\
     u_1 &= -\big(b_0 + b_1\|q\| + b_2\|\dot q\|^2 + k_1/\|M_0^{-1}(q)\|\big) s/\|s\|  && (69)
 
-with odd integers :math:`m > n > 0`, :math:`1 < m/n < 2`, and the nominal inertia matrix
-:math:`M_0(q)`. The continuous form replaces :math:`s/\|s\|` by :math:`s/(\|s\| + \varphi)`.
+with odd integers :math:`m > n > 0`, :math:`1 < m/n < 2`, the nominal inertia matrix
+:math:`M_0(q)` and the surface coefficient :math:`\lambda > 0` (1 in the paper's print; Feng,
+Yu and Man's :math:`1/\beta`). The continuous form replaces :math:`s/\|s\|` by
+:math:`s/(\|s\| + \varphi)`.
 At :math:`\dot e = 0` the law is regular (:math:`2 - m/n > 0`), and at :math:`s = 0`
 the switching direction is taken as 0.
 """
@@ -22,7 +24,7 @@ from ..exceptions import InvalidGainError
 from ..functions import sig_scalar
 from ..jit import kernel
 from . import register_controller
-from .base import Array, NominalInertiaSMC
+from .base import Array, NominalInertiaSMC, in_range
 
 __all__ = ["TSMC", "tsmc_surface_row", "tsmc_surface_rows"]
 
@@ -30,14 +32,15 @@ __all__ = ["TSMC", "tsmc_surface_row", "tsmc_surface_rows"]
 @kernel
 def tsmc_surface_row(q: Array, v: Array, rq: Array, rv: Array, ra: Array, G: Array,
                      s_out: Array, a_out: Array) -> None:
-    r"""One arm: :math:`s = e + \operatorname{Sig}^{m/n}(\dot e)` (66) and
-    :math:`a = \ddot q_d - \frac nm \operatorname{Sig}^{2-m/n}(\dot e)` (67)-(68), so that
-    :math:`\tau_0 + u_0 = M_0\,a + C_0\dot q + g_0` is one RNEA. ``G = [gamma]`` ``(1, n)``."""
+    r"""One arm: :math:`s = e + \lambda\operatorname{Sig}^{m/n}(\dot e)` (66) and
+    :math:`a = \ddot q_d - \frac{n}{\lambda m} \operatorname{Sig}^{2-m/n}(\dot e)` (67)-(68), so
+    that :math:`\tau_0 + u_0 = M_0\,a + C_0\dot q + g_0` is one RNEA.
+    ``G = [gamma, lam]`` ``(2, n)``."""
     for i in range(q.shape[0]):
-        gamma = G[0, i]
+        gamma, lam = G[0, i], G[1, i]
         e_dot = v[i] - rv[i]
-        s_out[i] = q[i] - rq[i] + sig_scalar(e_dot, gamma)
-        a_out[i] = ra[i] - sig_scalar(e_dot, 2.0 - gamma) / gamma
+        s_out[i] = q[i] - rq[i] + lam * sig_scalar(e_dot, gamma)
+        a_out[i] = ra[i] - sig_scalar(e_dot, 2.0 - gamma) / (lam * gamma)
 
 
 @kernel
@@ -56,6 +59,10 @@ class TSMC(NominalInertiaSMC):
         nominal: nominal model, gives :math:`M_0(q)`, :math:`C_0`, :math:`g_0`.
         m: odd numerator of the exponent, > n.
         n: odd denominator, with 1 < m/n < 2.
+        lam: surface coefficient :math:`\lambda > 0` of :math:`s = e + \lambda
+            \operatorname{Sig}^{m/n}(\dot e)` (Feng's :math:`1/\beta`; 1 in the paper)
+            [rad^(1-m/n) s^(m/n)]. On the surface the sliding phase from :math:`|e| = E` takes
+            :math:`\lambda^{n/m}E^{1-n/m}/(1 - n/m)`.
         k1: reaching gain > 0.
         b0: bound constant [N m] >= 0.
         b1: bound on the ||q|| part >= 0.
@@ -80,7 +87,8 @@ class TSMC(NominalInertiaSMC):
     name = "tsmc"
     surface_row, surface_rows = tsmc_surface_row, tsmc_surface_rows
 
-    def __init__(self, nominal: Dynamics, *, m: int = 5, n: int = 3, k1: float = 4.0,
+    def __init__(self, nominal: Dynamics, *, m: int = 5, n: int = 3, lam: float = 1.0,
+                 k1: float = 4.0,
                  b0: float = 12.0, b1: float = 2.2, b2: float = 2.8,
                  phi: float | str | None = None, dt: float | None = None, kappa: float = 0.9,
                  phi_min: float = 1e-3, lam_inv: float | None = None,
@@ -95,13 +103,18 @@ class TSMC(NominalInertiaSMC):
         self.gamma = self.m / self.n_exp
         if not 1.0 < self.gamma < 2.0:
             raise InvalidGainError(f"m/n must be in (1, 2), got {m}/{n} = {self.gamma:.4g}")
-        self._record(m=self.m, n=self.n_exp, k1=self.k1, b0=self.b0, b1=self.b1, b2=self.b2,
-                     **self._layer_params())
+        self.lam = in_range("lam", lam, 0.0, np.inf)
+        self._record(m=self.m, n=self.n_exp, **({} if self.lam == 1.0 else {"lam": self.lam}),
+                     k1=self.k1, b0=self.b0, b1=self.b1, b2=self.b2, **self._layer_params())
 
     def _gains(self) -> Array:
-        return np.full((1, self.n), self.gamma)
+        return np.stack([np.full(self.n, self.gamma), np.full(self.n, self.lam)])
 
     def edot_exponent(self) -> float:
         r""":math:`\gamma = m/n` of (66)."""
         return self.gamma
+
+    def edot_coefficient(self) -> float:
+        r""":math:`\lambda` of (66)."""
+        return self.lam
 
