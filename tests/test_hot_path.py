@@ -3,7 +3,11 @@
 ``tests/data/reference_runs.npz`` holds q, tau and s of runs recorded with the code before the
 rewrite (``tests/data/make_reference_runs.py``), with each law's gains. Each case is rebuilt
 with those gains and must agree to 1e-12 (relative to the signal's scale): the rewrite only
-changed the order of a few sums (roundoff).
+changed the order of a few sums (roundoff). Cases c5-c7 (Panda, generic: computed-torque, tsmc,
+ftsmc) were re-recorded at issue 11 with the arm-tuned defaults of ``from_bounds`` (computed
+torque at 30 rad/s, TSMC/FTSMC scaled with the sampling-aware layer), so that they anchor the
+code paths the generic scenario now runs; the old fixed-layer path stays covered by the
+paper's runs.
 """
 
 from __future__ import annotations

@@ -2,7 +2,8 @@
 
 Run once from the repository root: ``python tests/data/make_reference_runs.py``. It writes
 ``tests/data/reference_runs.npz``: for each case the controller's gains (JSON) and the first
-samples of q, tau and s, so that the test rebuilds the same law and compares.
+samples of q, tau and s, so that the test rebuilds the same law and compares. The Panda
+generic baselines (c5-c7) were re-recorded alone at issue 11, when their defaults changed.
 """
 
 import json
