@@ -330,6 +330,11 @@ class NominalInertiaSMC(Controller):
 
     with :math:`1/\|M_0^{-1}(q)\|_2 = \lambda_{\min}(M_0(q))`, and b0, b1, b2 bounding the
     classic lumped uncertainty :math:`\|\Delta M\ddot q + \Delta C\dot q + \Delta g + d\|`.
+    The **arm-scaled form** (``scaled=True``, ours; :meth:`from_bounds` derives it) uses the
+    gain matrix :math:`u_a M_0(q)` instead of the scalar u, element-wise:
+
+    .. math:: u_1 = -u_a M_0(q)\,\frac{s}{|s| (+\varphi)}, \qquad u_a = (b_0 + b_1\|q\|
+              + b_2\|\dot q\|^2)\,\|M_0^{-1}(q)\| + k_1 \quad [\mathrm{rad/s^2}].
 
     **Sampled-data layer** (``phi="auto"``, as the Fixed TSMC's, SPEC's sampled-data note).
     Inside the layer :math:`u_1` is the torque gain :math:`u/\varphi` on s. It changes
@@ -344,7 +349,12 @@ class NominalInertiaSMC(Controller):
 
     at every sample (:class:`BoundaryLayer`), which keeps :math:`dt\,(u/\varphi)\,m \le
     \kappa`. :meth:`from_bounds` takes :math:`\bar\lambda = m_2/\min D` from the bounds
-    (:math:`m_2 \ge \lambda_{\max}(D^{1/2}M^{-1}D^{1/2})`).
+    (:math:`m_2 \ge \lambda_{\max}(D^{1/2}M^{-1}D^{1/2})`). In the scaled form the torque
+    gain is :math:`(u_a/\varphi) M_0`, which moves :math:`\ddot q` by at most
+    :math:`\mu_2 u_a/\varphi` per unit of s (:math:`M^{-1}M_0 \preceq \mu_2 I`), so
+    :math:`m = \mu_2\bar P` with :math:`u = u_a`: uniform over the joints, as the passivity
+    form's. At run time :math:`\bar P` is evaluated at :math:`\max(\dot e_{\max},
+    \max_i|\dot e_i|)`, so a fast transient widens the layer instead of destabilising it.
 
     Args:
         nominal: nominal model.
@@ -360,10 +370,13 @@ class NominalInertiaSMC(Controller):
         lam_inv: :math:`\bar\lambda \ge \sup_q\lambda_{\max}(M^{-1}(q))` [1/(kg m^2)];
             needed for ``phi="auto"``.
         edot_max: the velocity error [rad/s] up to which :meth:`layer_slope` bounds P, > 0.
+        scaled: the arm-scaled form (above) instead of (69).
+        mu2: :math:`\mu_2 \ge \sup_q\lambda_{\max}(M^{-1}M_0)`; needed for the scaled
+            form's ``phi="auto"``.
 
     Raises:
-        InvalidGainError: a gain out of range, or ``phi="auto"`` without ``dt`` or
-            ``lam_inv``.
+        InvalidGainError: a gain out of range, or ``phi="auto"`` without ``dt``, or without
+            ``lam_inv`` (``mu2`` for the scaled form).
     """
 
     def __init__(self, nominal: Dynamics, *, k1: float, b0: float, b1: float, b2: float,
@@ -477,7 +490,8 @@ class NominalInertiaSMC(Controller):
             nominal: the nominal model.
             bounds: the model bounds.
             dt: control period [s].
-            tuning: ``"given"`` (the gains as given: the paper's runs) or ``"arm"``.
+            tuning: ``"given"`` (the gains as given: the paper's runs) or ``"arm"`` (the
+                generic scenario's default on every other arm).
             kappa_omega: the bandwidth cap :math:`\omega\,dt` of ``tuning="arm"``.
             **gains: the law's gains; they override what the bounds give.
 

@@ -33,7 +33,8 @@ class ComputedTorque(Controller):
 
     Args:
         nominal: nominal model.
-        Kp: positive diagonal stiffness [1/s^2], ``(n,)`` or scalar.
+        Kp: positive diagonal stiffness [1/s^2], ``(n,)`` or scalar (every command builds
+            the law with ``from_bounds``, which places Kp, Kd unless given).
         Kd: positive diagonal damping [1/s].
 
     Raises:

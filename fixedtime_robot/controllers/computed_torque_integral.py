@@ -43,7 +43,8 @@ class ComputedTorqueIntegral(Controller):
 
     Args:
         nominal: nominal model.
-        Kp: positive diagonal stiffness [1/s^2], ``(n,)`` or scalar.
+        Kp: positive diagonal stiffness [1/s^2], ``(n,)`` or scalar (every command builds
+            the law with ``from_bounds``, which places Kp, Kd, Ki unless given).
         Kd: positive diagonal damping [1/s].
         Ki: positive diagonal integral gain [1/s^3].
         z_max: clamp of each integral state, > 0 [rad s].

@@ -68,15 +68,15 @@ class TSMC(NominalInertiaSMC):
         b1: bound on the ||q|| part >= 0.
         b2: bound on the ||q_dot||^2 part >= 0.
         phi: boundary layer: None (discontinuous), a width > 0, or ``"auto"`` (sampling-aware,
-            :class:`~fixedtime_robot.controllers.base.NominalInertiaSMC`).
+            as the Fixed TSMC's; see ``NominalInertiaSMC``).
         dt: control period [s]; needed for ``phi="auto"``.
         kappa: target :math:`dt\,(u/\varphi)\,m` of the auto layer, in (0, 2).
         phi_min: floor of the auto layer, > 0.
         lam_inv: a bound of :math:`\lambda_{\max}(M^{-1}(q))` [1/(kg m^2)] (auto layer).
         edot_max: velocity error [rad/s] up to which the layer bounds
             :math:`\partial s/\partial\dot e`, > 0.
-        scaled: the arm-scaled switching term :math:`-u_a M_0(q)\,\mathrm{sat}(s/\varphi)`
-            of :class:`~fixedtime_robot.controllers.base.NominalInertiaSMC` instead of (69).
+        scaled: the arm-scaled switching term :math:`-u_a M_0(q) s/(|s| + \varphi)`
+            (element-wise, ``NominalInertiaSMC``) instead of (69).
         mu2: a bound of :math:`\lambda_{\max}(M^{-1}M_0)` (auto layer of the scaled form).
 
     Raises:
