@@ -445,10 +445,14 @@ def cmd_compare(args: argparse.Namespace) -> int:
                    uncertainty=args.mass_uncertainty, seed=args.seed,
                    armature=_armature(args.armature), lock_joints=args.lock,
                    q0=None if args.q0 is None else _floats(args.q0, "--q0"),
-                   realism=_realism(args),
+                   realism=_realism(args), error_bound=args.max_error,
                    reference=args.reference, disturbance=args.disturbance,
                    **({"controller_file": args.controller_file} if args.controller_file
                       else {}))
+    if cmp_.interrupted:
+        print(f"{PROG}: interrupted: saved the runs computed so far "
+              f"({', '.join(cmp_.results)}) in {out}", file=sys.stderr)
+        return 130
     print(f"{cmp_.robot} / {cmp_.scenario}")
     print(cmp_.table())
     print("wrote " + ", ".join(str(p) for p in cmp_.files))

@@ -109,12 +109,15 @@ class Comparison:
         scenario: scenario name.
         results: controller -> run.
         files: paths written.
+        interrupted: Ctrl-C stopped the comparison; ``results`` holds the runs finished and
+            the interrupted one (partial), and they were written like a finished comparison.
     """
 
     robot: str
     scenario: str
     results: dict[str, SimulationResult]
     files: list[Path]
+    interrupted: bool = False
 
     def table(self) -> str:
         """The metrics as a Markdown table."""
@@ -163,7 +166,8 @@ class Comparison:
 
 
 def compare(robot: str, controllers: Sequence[str] | None = None, scenario: str | None = None,
-            *, out: str | os.PathLike[str] | None = None, **overrides: Any) -> Comparison:
+            *, out: str | os.PathLike[str] | None = None, error_bound: float = np.inf,
+            **overrides: Any) -> Comparison:
     """Run several controllers on one scenario with shared plant, nominal model and bounds.
 
     Args:
@@ -173,6 +177,7 @@ def compare(robot: str, controllers: Sequence[str] | None = None, scenario: str 
             the baselines).
         scenario: scenario name (default per robot).
         out: directory for results, tables and figures (None writes nothing).
+        error_bound: stop a run, as diverged, once its ||e|| exceeds this [rad].
         **overrides: :func:`~fixedtime_robot.scenarios.build_run` keywords (``dt``,
             ``duration``, ``mass_scale``, ``bounds``, ...). ``gains`` apply to every law.
 
@@ -195,9 +200,9 @@ def compare(robot: str, controllers: Sequence[str] | None = None, scenario: str 
                         bound_laws=controllers, **overrides)
         plant = run.robot
         bounds = run.bounds  # estimated once (for every law), shared by all
-        results[name] = run.simulate()
-        if results[name].status == "interrupted":  # Ctrl-C: stop here, not at the next law
-            raise KeyboardInterrupt
+        results[name] = run.simulate(error_bound=error_bound)
+        if results[name].status == "interrupted":  # Ctrl-C: keep what ran, skip the others
+            break
     sc = next(iter(results.values())).meta["scenario"]
     files: list[Path] = []
     if out is not None:
@@ -212,4 +217,5 @@ def compare(robot: str, controllers: Sequence[str] | None = None, scenario: str 
         files += [d / "metrics.md", write_csv(rows, d / "metrics.csv"),
                   plot_comparison(results, d / "errors.png", quantity="error", title=title),
                   plot_comparison(results, d / "torques.png", quantity="torque", title=title)]
-    return Comparison(plant.name if plant else str(robot), sc, results, files)
+    return Comparison(plant.name if plant else str(robot), sc, results, files,
+                      interrupted=results[name].status == "interrupted")

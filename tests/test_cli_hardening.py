@@ -305,6 +305,37 @@ def test_ctrl_c_during_simulate_saves_the_partial_result_and_exits_130(tmp_path)
     assert res.message.startswith("interrupted at t = ")
 
 
+def test_ctrl_c_during_compare_keeps_the_runs_computed_so_far_and_exits_130(tmp_path):
+    out = tmp_path / "c"
+    proc = subprocess.Popen([*CLI, "compare", "su2020_2dof", "--controllers",
+                             "computed-torque,fixed-tsmc", "--duration", "1500", "--out",
+                             str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    # as for simulate: once the first law's records (300 MB) stop growing, its loop runs
+    history, deadline = [0.0], time.monotonic() + 120
+    while time.monotonic() < deadline and proc.poll() is None and not (
+            history[-1] > 200 and len(history) > 4 and len(set(history[-4:])) == 1):
+        time.sleep(0.2)
+        history.append(rss_mb(proc.pid))
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and "saved the runs computed so far" in err
+    res = SimulationResult.load(out / "computed-torque")
+    assert res.status == "interrupted" and 0 < res.t[-1] < 1500
+    assert np.all(np.isfinite(res.q))
+    assert not (out / "fixed-tsmc").exists()  # the law after the interrupt did not run
+    assert "computed-torque" in (out / "metrics.md").read_text()
+
+
+def test_compare_stops_each_run_that_leaves_max_error_and_exits_1(tmp_path, capsys):
+    rc = main(["compare", "su2020_2dof", "--controllers", "fixed-tsmc,tsmc", "--max-error",
+               "1e-6", "--duration", "0.5", "--out", str(tmp_path / "c")])
+    assert rc == 1
+    for law in ("fixed-tsmc", "tsmc"):
+        res = SimulationResult.load(tmp_path / "c" / law)
+        assert res.status == "error-bound" and res.t[-1] < 0.1
+
+
 def test_ctrl_c_during_a_two_worker_campaign_returns_fast_and_saves_what_finished(tmp_path):
     out = tmp_path / "c"
     proc = subprocess.Popen([*CLI, "campaign", "su2020_2dof", "--controllers", "fixed-tsmc",
