@@ -18,6 +18,7 @@ from __future__ import annotations
 import asyncio
 import errno
 import sys
+import threading
 import time
 from collections.abc import Callable
 from typing import Any
@@ -114,7 +115,9 @@ def serve_scene(recorder: SceneRecorder, *, seconds: float | None = None,
     """Serve a recorded scene to browsers on ``http://127.0.0.1:PORT/static/``.
 
     Runs tornado's loop in this thread until ``seconds`` have passed or KeyboardInterrupt;
-    the listening socket is closed before returning (or raising).
+    the listening socket is closed before returning (or raising). Called where an asyncio loop
+    already runs (a Jupyter cell), it serves from a thread with its own loop and blocks the
+    same way; an interrupt stops that thread's server before it is re-raised.
 
     Args:
         recorder: the scene.
@@ -144,6 +147,8 @@ def serve_scene(recorder: SceneRecorder, *, seconds: float | None = None,
         (r"/", _Quiet, {"bridge": bridge}),
     ])
 
+    stop = threading.Event()
+
     async def run() -> str:
         server, p = _listen(app, port)
         url = f"http://{HOST}:{p}/static/"
@@ -152,7 +157,7 @@ def serve_scene(recorder: SceneRecorder, *, seconds: float | None = None,
             if ready is not None:
                 ready(url)
             deadline = None if seconds is None else time.monotonic() + seconds
-            while deadline is None or time.monotonic() < deadline:
+            while not stop.is_set() and (deadline is None or time.monotonic() < deadline):
                 await asyncio.sleep(0.1)
         finally:
             server.stop()
@@ -162,6 +167,30 @@ def serve_scene(recorder: SceneRecorder, *, seconds: float | None = None,
         return url
 
     try:
-        return asyncio.run(run())
+        try:
+            asyncio.get_running_loop()
+        except RuntimeError:  # no loop here: the usual case (the CLI, a script)
+            return asyncio.run(run())
+        out: list[Any] = []
+        worker = threading.Thread(target=lambda: out.append(_outcome(run)), daemon=True,
+                                  name="fixedtime-robot-serve")
+        worker.start()
+        try:
+            while worker.is_alive():
+                worker.join(0.1)
+        finally:  # an interrupt (or a normal end): stop that server and wait for its close
+            stop.set()
+            worker.join()
+        if isinstance(out[0], BaseException):
+            raise out[0]
+        return str(out[0])
     finally:
         sys.stderr.flush()
+
+
+def _outcome(run: Callable[[], Any]) -> Any:
+    """``asyncio.run(run())`` in a fresh loop; the exception instead of raising it."""
+    try:
+        return asyncio.run(run())
+    except BaseException as exc:  # handed to the calling thread, which re-raises it
+        return exc

@@ -134,3 +134,31 @@ def test_a_signal_to_play_leaves_no_process_and_no_listening_socket(result_dir, 
     assert not [p for p in tree if Path(f"/proc/{p}").exists()]
     assert not listening(inodes)
     assert "Traceback" not in proc.stderr.read()
+
+
+def test_serving_from_inside_a_running_asyncio_loop_works_like_jupyter_and_closes_its_port():
+    import asyncio
+
+    from fixedtime_robot.meshcat_local import SceneRecorder, recording_visualizer, serve_scene
+
+    import threading
+
+    vis, recorder = recording_visualizer()
+    assert isinstance(recorder, SceneRecorder)
+    seen: dict[str, object] = {}
+
+    def browse(url: str) -> None:  # a browser, while the server runs
+        seen["page"] = urllib.request.urlopen(url, timeout=10).status
+        seen["listening"] = listening(socket_inodes({os.getpid()}))
+
+    def ready(url: str) -> None:
+        threading.Thread(target=browse, args=(url,)).start()
+
+    async def cell() -> str:  # a notebook cell runs inside the kernel's event loop
+        return serve_scene(recorder, seconds=1.5, ready=ready)
+
+    url = asyncio.run(cell())
+    assert url.startswith("http://127.0.0.1:") and seen["page"] == 200
+    assert seen["listening"] and all(loopback(a) for a in seen["listening"])
+    port = url.split(":")[2].split("/")[0]
+    assert not [a for a in listening(socket_inodes({os.getpid()})) if a.endswith(":" + port)]
