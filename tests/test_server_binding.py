@@ -138,10 +138,9 @@ def test_a_signal_to_play_leaves_no_process_and_no_listening_socket(result_dir, 
 
 def test_serving_from_inside_a_running_asyncio_loop_works_like_jupyter_and_closes_its_port():
     import asyncio
+    import threading
 
     from fixedtime_robot.meshcat_local import SceneRecorder, recording_visualizer, serve_scene
-
-    import threading
 
     vis, recorder = recording_visualizer()
     assert isinstance(recorder, SceneRecorder)
