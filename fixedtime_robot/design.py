@@ -11,13 +11,17 @@ logarithmic grid, and keeps, among those that satisfy
    - K_2 \operatorname{Sig}^\beta(e)` have slope at most
    :math:`K_1\delta^{\alpha-1} + \beta K_2 E^{\beta-1}` over :math:`|e_i| \le E` (the largest
    initial error), and :math:`dt \cdot` slope :math:`\le \kappa_h`;
-3. **the reaching term under the hold**: :math:`\operatorname{Sig}^r(s)` has slope
-   :math:`r|s|^{r-1}`, largest at the largest :math:`|s_i| \le s_0 = K_1 S_\alpha(E) +
-   K_2 E^\beta` reachable from rest at :math:`|e_i| \le E`. The acceleration it causes is
-   bounded by :math:`m_2 \cdot 2/(m_1+m_2) \cdot g_0` for the paper's law with
-   :math:`K_0 = g_0 M_0` (exact: :math:`\lambda(D^{1/2}M^{-1}D^{1/2}) \le m_2`), and estimated
-   by :math:`\mu_2 \kappa_0` for the passivity form (exact when :math:`\hat M` is diagonal).
-   So :math:`dt \cdot a\, r\, s_0^{r-1} \le \kappa_h`;
+3. **the reaching term under the hold**: the reaching torque gives
+   :math:`\dot s = -a\,g\operatorname{Sig}^r(s) + \dots` with :math:`|s_i| \le s_0 = K_1
+   S_\alpha(E) + K_2 E^\beta` from rest at :math:`|e_i| \le E`; one held step shrinks
+   :math:`|s|` while :math:`dt\, a\, g\, s_0^{r-1} < 2` (the secant of
+   :math:`\operatorname{Sig}^r`, not its slope: the slope is 0 at the equilibrium), so
+   :math:`dt\,a\,g\,s_0^{r-1} \le \kappa_r` (default 1.8). For the paper's law with
+   :math:`K_0 = g_0 M_0`, :math:`a = m_2 \cdot 2/(m_1+m_2)` (exact:
+   :math:`\lambda(D^{1/2}M^{-1}D^{1/2}) \le m_2`); for the passivity form with
+   :math:`K_0 = \kappa_0\operatorname{diag}\hat M`, :math:`a` bounds
+   :math:`\lambda_{\max}(M^{-1}\operatorname{diag}\hat M)` sampled near the reference
+   (:func:`reaching_amplification`);
 4. **the switching term under the hold**: the sampling-aware layer ``phi="auto"``
    (:class:`~fixedtime_robot.controllers.base.BoundaryLayer`) keeps
    :math:`dt\,(u/\varphi)\,m \le \kappa` at every sample, so the file always uses it;
@@ -33,26 +37,36 @@ error, from rest (:math:`\dot e = 0`, so the surface's feed-forward term is 0),
 A target below the smallest T the constraints allow raises :class:`InfeasibleTargetError`,
 which names that T.
 
-Known limit (measured, open): the hold limits are per-term linearisations. Campaigns of
-10^3 initial conditions over four decades up to 1 rad, without saturation, settled every
-trajectory before T for the paper's arm at T = 2, 5 and 10 s (max 0.26, 0.70, 1.06 s) and for
-Panda at T = 10 s and 5 s (max 1.03 s, 0.52 s). For Panda at T = 2 s (kappa0 = 31.6, k = 56,
-effort estimate 6 kN m)
-192 of 250 trajectories from 0.1 rad and 154 of 250 from 1 rad diverged, although a 2 s
-simulation of the generic scenario with saturation tracks to 1e-4 rad. The reaching estimate
-:math:`\mu_2\kappa_0` ignores the coupling of :math:`M^{-1}\operatorname{diag}\hat M`
-(sampled on Panda: up to 67, against :math:`\mu_2 = 0.84`), and the sampled worst case is
-far too conservative to use as it is (it rejects gains that work); a sharper held-loop bound is
-the next step. The grid spans :math:`k, K_1, K_2 \in [10^{-2}, 10^3]` and
-:math:`g_0, \kappa_0 \in [10^{-3}, 10^4]`, 8 points a decade; the smallest T is the smallest
-over that grid (at 1 ms the surface and reaching limits are what bound it on the paper's arm
-and Panda: :math:`k` at the grid's edge adds under 5 ms to :math:`T_s`).
+**Verification.** The limits are per-term linearisations, so the chosen gains are then
+simulated under the hold without saturation (:func:`verify_gains`: each joint alone at
+:math:`\pm E`, and 4 random initial errors on each of the spheres :math:`E, E/10, E/100,
+E/1000`); every trajectory must settle to the law's :math:`\delta` before T. If one does
+not, the search is repeated with both hold limits shrunk by 0.7, up to 5 times, and then
+fails (:class:`InfeasibleTargetError`). The controller file records the outcome
+(``design.verification``, ``design.attempts``). A design takes about 1-2 s (the bound
+estimate, the grid and one verification batch).
+
+**Why Panda at T = 2 s diverged, and why it is refused now** (measured): the earlier reaching
+limit used :math:`\mu_2 = 0.84` for :math:`a`. Near the generic reference Panda's
+:math:`q_2 \approx 0` aligns the axes of joints 1 and 3, and
+:math:`\lambda_{\max}(M^{-1}\operatorname{diag}\hat M)` is 60-68 (eigenvector: joints 1 and 3
+in antiphase), so the gains chosen for T = 2 s (:math:`\kappa_0 = 31.6`) had
+:math:`dt\,a\,\kappa_0 s_0^{r-1}` of 5-10: the reaching term, not the switching term or the
+surface: from 40 initial errors on each of the spheres 0.1 and 1 rad, 29 and 22 diverged
+within 10 ms; with :math:`\kappa_0 \le 10` none did, with k = 10 instead of 316 or a layer
+3 times thicker 25/22 and 28/22 still did). With :math:`a` sampled, the smallest T the hold
+allows on Panda at 1 rad is 4.95 s (scenario exponents), so ``design panda --T 2`` fails
+and names it. Freeing the exponents does not rescue 2 s: the bound is about 2.7 s at the
+limit 2 with :math:`r = 1.2, \beta = 2`, and such gains diverged in simulation as well.
+The grid spans :math:`k, K_1, K_2 \in [10^{-2}, 10^3]` and :math:`g_0, \kappa_0 \in [10^{-3},
+10^4]`, 8 points a decade; the smallest T is the smallest over that grid.
 """
 
 from __future__ import annotations
 
 import os
 from dataclasses import dataclass, field
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -63,13 +77,16 @@ from .dynamics import Dynamics
 from .exceptions import FixedTimeRobotError, InvalidArgumentError
 from .scenarios import build_run, default_controllers
 
-__all__ = ["Design", "InfeasibleTargetError", "design", "FIXED_TIME_LAWS"]
+__all__ = ["Design", "InfeasibleTargetError", "design", "FIXED_TIME_LAWS",
+           "reaching_amplification", "verify_gains"]
 
 #: the laws ``design`` tunes (those with a Theorem-1 bound)
 FIXED_TIME_LAWS = ("fixed-tsmc", "fixed-tsmc-passivity")
 _K = np.logspace(-2, 3, 41)      # k
 _G = np.logspace(-3, 4, 57)      # g0 (paper's law: K0 = g0 M0) or kappa0
 _K12 = np.logspace(-2, 3, 41)    # K1, K2
+_ATTEMPTS = 5                    # screenings, each with the hold limits shrunk by _SHRINK
+_SHRINK = 0.7
 
 
 class InfeasibleTargetError(FixedTimeRobotError, ValueError):
@@ -93,6 +110,7 @@ class Design:
         usage: each constraint's value over its limit (1 = binding).
         smallest_T: the smallest T the constraints allow [s].
         controller_file: the file to save.
+        verification: :func:`verify_gains`' outcome for these gains (None when not verified).
     """
 
     law: str
@@ -106,6 +124,7 @@ class Design:
     usage: dict[str, float]
     smallest_T: float
     controller_file: ControllerFile = field(repr=False)
+    verification: dict[str, Any] | None = None
 
     def summary(self) -> str:
         """Several lines for the terminal."""
@@ -122,7 +141,17 @@ class Design:
             f"effort estimate (gain-dependent torque at the largest initial error, from rest): "
             f"{self.effort:.4g} N m",
             f"binding: {', '.join(self.binding) or 'none'}; usage (value/limit): {use}",
+            self._verified(),
         ])
+
+    def _verified(self) -> str:
+        v = self.verification
+        if v is None:
+            return "not verified in simulation (verify=False)"
+        E = self.controller_file.design["max_initial_error"]
+        return (f"verified under the hold, without saturation: {v['initial_conditions']} "
+                f"initial errors up to {E:g} rad, 0 diverged, all settled by "
+                f"{v['max_settling']:.3g} s < {self.target:g} s")
 
 
 def _surface(E: float, alpha: float, beta: float, delta: float) -> tuple[Any, Any, Any, Any]:
@@ -134,6 +163,132 @@ def _surface(E: float, alpha: float, beta: float, delta: float) -> tuple[Any, An
     return K1, K2, s0, slope
 
 
+def _screen(T: float, Ts: Any, Te: Any, s0: Any, surf: Any, effort: Callable[[Any], Any],
+            reach_gain: Any, r: float, dt: float, kappa_h: float, kappa_r: float,
+            tau_lim: float | None) -> tuple[tuple[float, tuple[int, int, int, int]] | None,
+                                            float]:
+    """The least-effort grid point meeting ``T`` under the limits, and the smallest T allowed.
+
+    Args:
+        T: the target [s].
+        Ts: Theorem 1's reaching time on the (k, g) grid [s].
+        Te: Theorem 1's sliding time on the (K1, K2) grid [s].
+        s0: the largest |s_i| from rest on the (K1, K2) grid.
+        surf: the surface slope on the (K1, K2) grid [1/s].
+        effort: the effort estimate on the (k, g) grid at one s0 [N m].
+        reach_gain: the reaching term's acceleration gain a g on the (k, g) grid.
+        r: the reaching exponent.
+        dt: control period [s].
+        kappa_h: limit of dt x surface slope.
+        kappa_r: limit of the reaching term's figure dt a g s0^(r-1).
+        tau_lim: the torque limit the effort must respect, or None.
+
+    Returns:
+        ``(effort, (i, j, a, c))`` of the chosen point (None when none meets T), and the
+        smallest T over the points within the limits (inf when there is none).
+    """
+    best: tuple[float, tuple[int, int, int, int]] | None = None
+    smallest = np.inf
+    for i in range(s0.shape[0]):
+        for j in range(s0.shape[1]):
+            if dt * surf[i, j] > kappa_h:
+                continue
+            ok = dt * reach_gain * s0[i, j] ** (r - 1) <= kappa_r
+            eff = effort(s0[i, j])
+            if tau_lim is not None:
+                ok &= eff <= tau_lim
+            if not ok.any():
+                continue
+            T_ij = Ts + Te[i, j]
+            smallest = min(smallest, float(T_ij[ok].min()))
+            meet = ok & (T_ij <= T)
+            if meet.any():
+                e_m = np.where(meet, eff, np.inf)
+                a, c = np.unravel_index(int(np.argmin(e_m)), e_m.shape)
+                if best is None or e_m[a, c] < best[0]:
+                    best = (float(e_m[a, c]), (i, j, int(a), int(c)))
+    return best, smallest
+
+
+def reaching_amplification(run: Any, E: float, *, samples: int = 256, seed: int = 0,
+                           margin: float = 1.1) -> float:
+    r"""How much the passivity form's reaching term accelerates s: a sampled bound of
+    :math:`\lambda_{\max}(M^{-1}(q)\operatorname{diag}\hat M(q))` near the reference.
+
+    The reaching torque :math:`-\kappa_0\operatorname{diag}\hat M\,\operatorname{Sig}^r(s)`
+    gives :math:`\dot s = -\kappa_0 M^{-1}\operatorname{diag}\hat M\,\operatorname{Sig}^r(s)
+    + \dots`; the eigenvalues of :math:`M^{-1}\operatorname{diag}\hat M` are real, positive,
+    and those of :math:`\mu_2` (:math:`M^{-1}\hat M`) only when :math:`\hat M` is diagonal. On
+    arms with two joints whose axes align (Panda at :math:`q_2 \approx 0`: joints 1 and 3 in
+    antiphase) it is 60-70 where :math:`\mu_2 = 0.84`.
+
+    Args:
+        run: the :class:`~fixedtime_robot.scenarios.Run` (true plant, nominal model, reference).
+        E: the largest initial error [rad]: q = reference + E u (u on the unit sphere),
+            clipped to the joint limits, and the reference itself.
+        samples: configurations.
+        seed: seed of the draw.
+        margin: factor on the largest sampled value.
+
+    Returns:
+        The bound (>= 0).
+    """
+    plant, nom = Dynamics(run.robot.model), Dynamics(run.nominal)
+    rng = np.random.default_rng(seed)
+    t = rng.uniform(0.0, run.duration, samples)
+    q_ref = run.reference(t).q
+    u = rng.normal(size=q_ref.shape)
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    lo, hi = run.robot.position_limits
+    q = np.vstack([q_ref, np.clip(q_ref + E * rng.uniform(0, 1, (samples, 1)) * u, lo, hi)])
+    M, Mh = plant.mass_matrix(q), nom.mass_matrix(q)
+    d = np.sqrt(np.einsum("bii->bi", Mh))  # D^(1/2): D^(1/2) M^-1 D^(1/2) is symmetric
+    S = d[:, :, None] * np.linalg.inv(M) * d[:, None, :]
+    return margin * float(np.linalg.eigvalsh(S)[:, -1].max())
+
+
+def verify_gains(run: Any, controller: Any, T: float, E: float, *, samples: int = 4,
+                 seed: int = 0) -> dict[str, Any]:
+    r"""Simulate the held loop (no saturation) from worst-case initial errors up to ``E``.
+
+    The initial conditions are the reference's start plus ``E`` on each joint alone, both
+    signs (the largest :math:`|s_i|` from rest), and ``samples`` random ones on the sphere
+    :math:`\|e(0)\| = E\cdot 10^{-j}`, j = 0..3 (:func:`~fixedtime_robot.campaign.
+    initial_conditions`, seeds ``seed + j``), at rest relative to the reference. The run lasts
+    ``T`` (it stops early once every trajectory has stayed settled for 0.25 s).
+
+    Args:
+        run: the :class:`~fixedtime_robot.scenarios.Run`.
+        controller: the law with the gains to check.
+        T: the target [s]: every trajectory must settle to the law's delta before it.
+        E: the largest initial error [rad].
+        samples: random initial conditions per decade.
+        seed: their seed.
+
+    Returns:
+        ``passed``, ``initial_conditions``, ``diverged``, ``unsettled`` and ``max_settling``
+        [s] (nan when none settled).
+    """
+    from .batch import simulate_batch
+    from .campaign import initial_conditions
+
+    ref0 = run.reference(0.0)
+    n = run.robot.n
+    q0 = [ref0.q + E * np.vstack([np.eye(n), -np.eye(n)])]
+    q0 += [initial_conditions(ref0.q, E * 10.0 ** -j, samples, seed + j) for j in range(4)]
+    q = np.vstack(q0)
+    res = simulate_batch(run.robot, controller, run.reference, duration=T, q0=q,
+                         v0=np.broadcast_to(ref0.v, q.shape), dt=run.dt, tau_max=np.inf,
+                         error_bound=10.0 * (E + 1.0), eps=(controller.delta,),
+                         hold=min(0.25, T / 4))
+    st = res.settling[:, 0]
+    unsettled = int((np.isnan(st) & ~res.diverged).sum())
+    worst = float(np.nanmax(st)) if np.isfinite(st).any() else float("nan")
+    return {"passed": bool(not res.diverged.any() and not unsettled and worst < T),
+            "initial_conditions": int(q.shape[0]), "diverged": int(res.diverged.sum()),
+            "unsettled": unsettled, "max_settling": worst}
+
+
 def design(
     robot: Any,
     T: float,
@@ -142,6 +297,7 @@ def design(
     max_initial_error: float = 1.0,
     dt: float = 1e-3,
     kappa_h: float = 0.5,
+    kappa_r: float = 1.8,
     respect_torque_limits: bool = False,
     scenario: str | None = None,
     mass_scale: float | None = None,
@@ -150,6 +306,8 @@ def design(
     armature: float | list[float] | None = None,
     lock_joints: list[str] | None = None,
     bound_samples: int = 4096,
+    verify: bool = True,
+    verify_samples: int = 4,
 ) -> Design:
     """The least-effort gains of a fixed-time law whose Theorem-1 bound is <= ``T``.
 
@@ -160,7 +318,10 @@ def design(
         max_initial_error: the largest initial error [rad] the gains must keep stable
             under the hold (per joint).
         dt: control period (zero-order hold) [s].
-        kappa_h: the stability margin: dt x slope <= kappa_h (< 2 is the held loop's limit).
+        kappa_h: the surface's stability margin: dt x slope <= kappa_h (< 2 is the held
+            loop's limit).
+        kappa_r: the reaching term's limit: dt a kappa0 s0^(r-1) <= kappa_r (< 2: one held
+            step shrinks |s|).
         respect_torque_limits: also require the effort estimate <= the smallest effort limit.
         scenario: the scenario (reference, offset, bounds); default the arm's.
         mass_scale: nominal = this factor x the URDF's masses (default the scenario's 0.8).
@@ -169,6 +330,10 @@ def design(
         armature: rotor inertia [kg m^2] replacing the URDF's.
         lock_joints: joints to lock.
         bound_samples: samples for the bound estimate.
+        verify: simulate the chosen gains from worst-case initial errors (:func:`verify_gains`)
+            and, while they fail, screen again with the hold limits shrunk by 0.7 (up to 5
+            times).
+        verify_samples: random initial conditions per decade of the verification.
 
     Returns:
         The :class:`Design` (its ``controller_file`` is ready to save).
@@ -182,8 +347,9 @@ def design(
     if not (np.isfinite(max_initial_error) and max_initial_error > 0):
         raise InvalidArgumentError(f"--max-initial-error must be > 0 rad, got "
                                    f"{max_initial_error}")
-    if not 0 < kappa_h < 2:
-        raise InvalidArgumentError(f"kappa_h must be in (0, 2), got {kappa_h}")
+    for label, v in (("kappa_h", kappa_h), ("kappa_r", kappa_r)):
+        if not 0 < v < 2:
+            raise InvalidArgumentError(f"{label} must be in (0, 2), got {v}")
     name = getattr(robot, "name", None) or os.path.splitext(os.path.basename(str(robot)))[0]
     law = law or default_controllers(name)[0]
     if law not in FIXED_TIME_LAWS:
@@ -213,51 +379,64 @@ def design(
         q = b.passivity
         b_coef = q.mu1 * (n * q.M_d) ** ((1 - r) / 2) * (2.0 / q.nu) ** ((r + 1) / 2)
         Ts = np.sqrt(2.0) / (kk * np.sqrt(q.mu1)) + 2.0 / ((r - 1) * gg * b_coef)
-        accel = q.mu2
+        accel = reaching_amplification(run, E, seed=seed)
 
         def effort(s: Any) -> Any:
             return gg * q.M_d * s ** r + np.sqrt(q.M_bar) * (kk + q.beta_g + q.beta_d)
     tau_lim = float(np.min(run.tau_max))
-    best: tuple[float, tuple[int, int, int, int]] | None = None
-    smallest = np.inf
-    for i in range(K1.shape[0]):
-        for j in range(K1.shape[1]):
-            if dt * surf[i, j] > kappa_h:
-                continue
-            reach_ok = dt * accel * gg * r * s0[i, j] ** (r - 1) <= kappa_h
-            eff = effort(s0[i, j])
-            ok = reach_ok & ((eff <= tau_lim) if respect_torque_limits else True)
-            if not ok.any():
-                continue
-            T_ij = Ts + Te[i, j]
-            smallest = min(smallest, float(T_ij[ok].min()))
-            meet = ok & (T_ij <= T)
-            if meet.any():
-                e_m = np.where(meet, eff, np.inf)
-                a, c = np.unravel_index(int(np.argmin(e_m)), e_m.shape)
-                if best is None or e_m[a, c] < best[0]:
-                    best = (float(e_m[a, c]), (i, j, int(a), int(c)))
-    if best is None:
-        why = "the 1 ms hold" if dt == 1e-3 else f"the {dt:g} s hold"
-        lim = " and the torque limits" if respect_torque_limits else ""
+    attempts: list[dict[str, Any]] = []
+    smallest0 = None
+    for attempt in range(_ATTEMPTS if verify else 1):
+        shrink = _SHRINK ** attempt
+        found, smallest = _screen(T, Ts, Te, s0, surf, effort, accel * gg, r, dt,
+                                  kappa_h * shrink, kappa_r * shrink,
+                                  tau_lim if respect_torque_limits else None)
+        smallest0 = smallest if smallest0 is None else smallest0
+        if found is None:
+            break
+        eff_best, (i, j, a, c) = found
+        k, g = float(_K[a]), float(_G[c])
+        gains: dict[str, Any] = {"k": k, "K1": float(_K12[i]), "K2": float(_K12[j]),
+                                 "alpha": alpha, "beta": beta, "r": r, "delta": delta,
+                                 "phi": "auto"}
+        if law == "fixed-tsmc":
+            gains["K0"] = (g * K0_of_g).tolist()
+        else:
+            gains["kappa0"] = g
+        ctrl = make_controller_from_bounds(law, Dynamics(run.nominal), b, dt=dt, **gains)
+        if not verify:
+            break
+        check = verify_gains(run, ctrl, T, E, samples=verify_samples, seed=seed)
+        attempts.append({"limit_scale": shrink, "gains": {k_: gains[k_] for k_ in
+                                                          ("k", "K1", "K2", "kappa0", "K0")
+                                                          if k_ in gains}, **check})
+        if check["passed"]:
+            break
+    else:
+        found = None
+    why = "the 1 ms hold" if dt == 1e-3 else f"the {dt:g} s hold"
+    lim = " and the torque limits" if respect_torque_limits else ""
+    if found is None and not attempts:
         raise InfeasibleTargetError(
             f"no gains of {law} reach T <= {T:g} s within {why}{lim} for initial errors up to "
-            f"{E:g} rad; the smallest feasible T is {smallest:.4g} s")
-    eff_best, (i, j, a, c) = best
-    k, g = float(_K[a]), float(_G[c])
-    gains: dict[str, Any] = {"k": k, "K1": float(_K12[i]), "K2": float(_K12[j]),
-                             "alpha": alpha, "beta": beta, "r": r, "delta": delta,
-                             "phi": "auto"}
-    if law == "fixed-tsmc":
-        gains["K0"] = (g * K0_of_g).tolist()
-    else:
-        gains["kappa0"] = g
-    ctrl = make_controller_from_bounds(law, Dynamics(run.nominal), b, dt=dt, **gains)
+            f"{E:g} rad; the smallest feasible T is {smallest0:.4g} s (or cover smaller "
+            "initial errors with --max-initial-error)")
+    if found is None:
+        last = attempts[-1]
+        raise InfeasibleTargetError(
+            f"no gains of {law} reaching T <= {T:g} s stayed stable under {why} in simulation "
+            f"for initial errors up to {E:g} rad ({len(attempts)} least-effort candidates, "
+            f"the last: {last['diverged']} diverged, {last['unsettled']} unsettled of "
+            f"{last['initial_conditions']}); the "
+            f"smallest T the hold limits allow is {smallest0:.4g} s: try a larger T or a "
+            "smaller --max-initial-error")
+    smallest = smallest0
     t1 = ctrl.convergence_time()
+    shrink = attempts[-1]["limit_scale"] if attempts else 1.0
     usage = {"target T": t1.T / T,
-             "surface under the hold": dt * float(surf[i, j]) / kappa_h,
-             "reaching term under the hold": dt * accel * g * r * float(s0[i, j]) ** (r - 1)
-             / kappa_h,
+             "surface under the hold": dt * float(surf[i, j]) / (kappa_h * shrink),
+             "reaching term under the hold": dt * accel * g * float(s0[i, j]) ** (r - 1)
+             / (kappa_r * shrink),
              "torque limits": eff_best / tau_lim}
     binding = [k_ for k_, v in usage.items() if v >= 0.9
                and (k_ != "torque limits" or respect_torque_limits)]
@@ -269,9 +448,13 @@ def design(
         urdf_sha256=urdf_fingerprint(robot_obj.urdf_path),
         nominal_sha256=model_fingerprint(run.nominal), dt=dt, theorem1=t1._asdict(),
         design={"target_T": T, "max_initial_error": E, "kappa_h": kappa_h,
+                "kappa_r": kappa_r, "reaching_amplification": accel,
+                "verification": attempts[-1] if attempts else None,
+                "attempts": attempts,
                 "effort_estimate": eff_best, "effort_limit_min": tau_lim,
                 "binding": binding, "usage": usage, "smallest_T": smallest,
                 "respect_torque_limits": respect_torque_limits,
                 "bound_samples": bound_samples},
         source=robot_obj.name if robot_obj.source != "path" else str(robot_obj.urdf_path))
-    return Design(law, gains, t1.Ts, t1.Te, t1.T, T, eff_best, binding, usage, smallest, cf)
+    return Design(law, gains, t1.Ts, t1.Te, t1.T, T, eff_best, binding, usage, smallest, cf,
+                  attempts[-1] if attempts else None)

@@ -9,17 +9,26 @@ import pytest
 
 from fixedtime_robot.cli import main
 from fixedtime_robot.controller_file import ControllerFile, FingerprintMismatchError
-from fixedtime_robot.design import InfeasibleTargetError, design
+from fixedtime_robot.design import (
+    InfeasibleTargetError,
+    design,
+    reaching_amplification,
+    verify_gains,
+)
 from fixedtime_robot.scenarios import build_run
 
 SAMPLES = 128  # bounds with few samples: fast, and the same file serves every command
+
+
+#: the targets design meets on each arm (Panda at 2 s: see the refusal test below)
+TARGETS = {"su2020_2dof": (10.0, 5.0, 2.0), "panda": (10.0, 5.0)}
 
 
 @pytest.fixture(scope="module")
 def designs() -> dict[tuple[str, float], object]:
     out = {}
     for robot, law in (("su2020_2dof", None), ("panda", "fixed-tsmc-passivity")):
-        for T in (10.0, 5.0, 2.0):
+        for T in TARGETS[robot]:
             out[robot, T] = design(robot, T, law=law, bound_samples=SAMPLES)
     return out
 
@@ -28,7 +37,7 @@ def designs() -> dict[tuple[str, float], object]:
                                         ("panda", "fixed-tsmc-passivity")])
 def test_design_meets_each_target_and_effort_rises_as_the_target_falls(designs, robot, law):
     efforts = []
-    for T in (10.0, 5.0, 2.0):
+    for T in TARGETS[robot]:
         d = designs[robot, T]
         assert d.law == law
         assert d.T <= T and d.T > 0.8 * T  # meets the target, not far below it
@@ -37,7 +46,44 @@ def test_design_meets_each_target_and_effort_rises_as_the_target_falls(designs, 
         assert d.usage["reaching term under the hold"] <= 1.0
         assert "target T" in d.binding
         efforts.append(d.effort)
-    assert efforts[0] < efforts[1] < efforts[2]
+    assert all(a < b for a, b in zip(efforts, efforts[1:]))
+
+
+@pytest.mark.parametrize("robot", ["su2020_2dof", "panda"])
+def test_designed_gains_are_verified_in_simulation_and_the_file_records_it(designs, robot):
+    for T in TARGETS[robot]:
+        d = designs[robot, T]
+        v = d.controller_file.design["verification"]
+        assert v == d.verification and v["passed"]
+        assert v["diverged"] == 0 and v["unsettled"] == 0 and v["max_settling"] < T
+        assert v["initial_conditions"] == 2 * d.controller_file.armature.__len__() + 16
+        assert "verified under the hold" in d.summary()
+
+
+def test_panda_reaching_term_is_amplified_by_the_coupling_of_joints_1_and_3():
+    # the cause of the old divergence at T = 2 s: M^-1 diag(M_hat) reaches ~60 near the
+    # generic reference (q2 ~ 0 aligns joints 1 and 3), where mu2 = lambda(M^-1 M_hat) < 1
+    run = build_run("panda", None, "fixed-tsmc-passivity", bound_samples=SAMPLES)
+    a = reaching_amplification(run, 1.0)
+    assert a > 50 * run.bounds.passivity.mu2
+
+
+def test_verification_catches_the_old_panda_gains_that_diverged_under_the_hold():
+    run = build_run("panda", None, "fixed-tsmc-passivity", bound_samples=SAMPLES,
+                    gains=dict(k=316.2, K1=5.623, K2=7.499, kappa0=31.62, phi="auto"))
+    assert run.controller.convergence_time().T <= 2.0
+    check = verify_gains(run, run.controller, 2.0, 1.0, samples=2)
+    assert not check["passed"] and check["diverged"] >= 4
+
+
+def test_panda_at_two_seconds_is_refused_naming_the_smallest_feasible_time():
+    with pytest.raises(InfeasibleTargetError, match=r"T <= 2 s .* initial errors up to 1 rad; "
+                       r"the smallest feasible T is [4-6]\.\d+ s"):
+        design("panda", 2.0, law="fixed-tsmc-passivity", bound_samples=SAMPLES)
+    # a smaller covered range is not enough either: Ts + Te >= 2 s needs kappa0 past the hold
+    d = design("panda", 5.0, law="fixed-tsmc-passivity", max_initial_error=0.1,
+               bound_samples=SAMPLES)
+    assert d.T <= 5.0 and d.verification["passed"]
 
 
 def test_designed_gains_rebuild_the_same_theorem1_time_from_the_file(designs, tmp_path):
