@@ -228,12 +228,16 @@ def _print_law_times(robot: Any, samples: int, seed: int) -> None:
 
 
 def cmd_bounds(args: argparse.Namespace) -> int:
-    """Estimate the bounds, print them with Theorem 1's T, and write JSON."""
+    """Estimate the bounds, print them with Theorem 1's T, and write JSON.
+
+    The run is built by :func:`~fixedtime_robot.scenarios.build_run` with ``bounds="auto"``
+    (the same scenario, nominal model, gains and estimation as ``simulate ROBOT --bounds
+    auto``), so both report the same T; ``--uncertainty-set A`` instead makes the URDF the
+    nominal model and the bounds hold for every plant within [1-A, 1+A] of it.
+    """
     from .bounds import estimate_bounds
-    from .controllers import make_controller_from_bounds
-    from .dynamics import Dynamics
-    from .theory import convergence_time
-    from .uncertainty import perturb_model
+    from .controller_file import model_fingerprint
+    from .scenarios import build_run
 
     if args.controller_file:
         return _bounds_from_controller_file(args)
@@ -249,37 +253,34 @@ def cmd_bounds(args: argparse.Namespace) -> int:
         check_output_file(args.json, "--json")
     robot = _load(args)
     out = check_output_file(args.json or f"results/bounds-{robot.name}.json", "--json")
-    if args.mass_uncertainty is not None:
-        nominal = None
+    opts: dict[str, Any] = {"margin": args.margin, "holdout": args.holdout}
+    if args.preconditioner is not None:
+        opts["D"] = "auto" if args.preconditioner == "diagonal" else None
+    if args.disturbance_bound is not None:
+        opts["disturbance_bound"] = args.disturbance_bound
+    kw: dict[str, Any] = dict(gains=user, seed=args.seed, bound_samples=args.samples)
+    if args.uncertainty_set is not None:  # robust bounds: the URDF is the nominal model
+        b = estimate_bounds(robot, None, uncertainty=args.uncertainty_set,
+                            samples=args.samples, seed=args.seed, laws=(args.law,),
+                            **{"D": None, **opts})
+        run = build_run(robot, args.scenario, args.law, bounds=b, nominal=robot.model, **kw)
+        what = f"masses within +-{args.uncertainty_set:g} of the URDF's"
     else:
-        nominal = perturb_model(robot.model, mass_scale=args.mass_scale)
-    D = "auto" if args.preconditioner == "diagonal" else None
-    b = estimate_bounds(robot, nominal, uncertainty=args.mass_uncertainty, D=D,
-                        disturbance_bound=args.disturbance_bound, samples=args.samples,
-                        seed=args.seed, margin=args.margin, holdout=args.holdout,
-                        laws=(args.law,))
-    print(f"bounds for {robot.name} ({b.mode}"
-          + (f", nominal = {args.mass_scale:g} x masses" if nominal is not None else
-             f", masses within +-{args.mass_uncertainty:g}") + ")")
+        run = build_run(robot, args.scenario, args.law, bounds="auto", mass_scale=args.mass_scale,
+                        uncertainty=args.mass_uncertainty, bound_options=opts, **kw)
+        b = run.bounds
+        what = f"nominal {run.meta['nominal']}"
+    law = run.controller
+    print(f"bounds for {robot.name} ({b.mode}, {what}; scenario {run.meta['scenario']})")
     print(b.table())
-    if args.law == "fixed-tsmc":
-        gains = dict(n=robot.n, k=1.0, r=1.2, K0=2.0, K1=2.0, K2=2.0, alpha=0.5, beta=1.2)
-        gains.update(user)
-        T = convergence_time(m1=b.m1, m2=b.m2, D=b.D, **gains)
-    else:
-        law = make_controller_from_bounds(args.law, Dynamics(robot.model), b,
-                                          **user)
-        T = law.convergence_time()
-        gains = {k: law.params[k] for k in ("kappa0", "k", "r", "K1", "K2", "alpha", "beta",
-                                            "mu1", "M_d", "nu")}
+    T = law.convergence_time()
+    gains = {k: law.params[k] for k in known if k in law.params}
     shown = ", ".join(f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}"
-                      for k, v in gains.items() if k != "n")
+                      for k, v in gains.items())
     print(f"Theorem 1 for {args.law} ({shown}): "
           f"Ts = {T.Ts:.4g} s, Te = {T.Te:.4g} s, T = {T.T:.4g} s")
-    from .controller_file import model_fingerprint
-
     # the nominal model the bounds are for: build_run refuses them for another one
-    b.nominal_sha256 = model_fingerprint(robot.model if nominal is None else nominal)
+    b.nominal_sha256 = model_fingerprint(run.nominal)
     doc = b.to_dict()
     doc["theorem1"] = {"law": args.law, "gains": gains, **T._asdict()}
     atomic_write_text(out, json.dumps(doc, indent=2) + "\n")
@@ -553,27 +554,35 @@ def _build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("info", help="joints, limits, masses, rotor inertia and c of a robot")
     _robot_args(s)
-    s.add_argument("--samples", type=POS_INT, default=2048)
+    s.add_argument("--samples", type=POS_INT, default=4096,
+                   help="bound samples (default 4096, as in every command)")
     s.add_argument("--seed", type=int, default=0)
     s.set_defaults(func=cmd_info)
 
     s = sub.add_parser("bounds", help="estimate m1, m2, c, b0, b2 (and the baselines' b's)")
     _robot_args(s)
+    s.add_argument("--scenario", type=NAME, help="gains and nominal model as in simulate "
+                   "(default: paper-A on su2020_2dof, generic elsewhere)")
     g = s.add_mutually_exclusive_group()
-    g.add_argument("--mass-scale", type=POS_FLOAT, default=0.8,
-                   help="known plant: nominal = this factor x the URDF's masses (default 0.8)")
+    g.add_argument("--mass-scale", type=POS_FLOAT,
+                   help="the URDF is the true plant; nominal = this factor x its masses "
+                   "(default 0.8, as in every command)")
     g.add_argument("--mass-uncertainty", type=float, metavar="A",
-                   help="uncertainty set: the URDF is the NOMINAL model and the bounds hold "
-                   "for any true plant with masses within [1-A, 1+A] of it (in simulate, "
-                   "compare and design the URDF is the truth instead)")
-    s.add_argument("--disturbance-bound", type=NONNEG_FLOAT, default=0.0, metavar="DM",
-                   help="d_M >= ||d(t)|| [N m]")
-    s.add_argument("--samples", type=POS_INT, default=8192)
+                   help="the URDF is the TRUE plant; the nominal model's masses are drawn in "
+                   "[1-A, 1+A] of it (with --seed), as in every command")
+    g.add_argument("--uncertainty-set", type=float, metavar="A",
+                   help="robust bounds: the URDF is the NOMINAL model and the bounds hold for "
+                   "any true plant with masses within [1-A, 1+A] of it")
+    s.add_argument("--disturbance-bound", type=NONNEG_FLOAT, metavar="DM",
+                   help="d_M >= ||d(t)|| [N m] (default: the scenario's disturbance)")
+    s.add_argument("--samples", type=POS_INT, default=4096,
+                   help="bound samples (default 4096, as in every command)")
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--margin", type=NONNEG_FLOAT, default=0.05, help="safety margin on the b's")
     s.add_argument("--holdout", type=NONNEG_INT, default=100_000, help="fresh samples to check")
-    s.add_argument("--preconditioner", choices=("scalar", "diagonal"), default="scalar",
-                   help="scalar M0 (the paper's) or an optimised diagonal D")
+    s.add_argument("--preconditioner", choices=("scalar", "diagonal"),
+                   help="scalar M0 (the paper's) or an optimised diagonal D (default: the "
+                   "scenario's, as in simulate: scalar on the paper's runs, diagonal on generic)")
     s.add_argument("--law", choices=("fixed-tsmc", "fixed-tsmc-passivity"), default="fixed-tsmc",
                    help="whose bounds: the paper's law (and the baselines), or also the "
                    "passivity form's beta_M, beta_C, beta_g, beta_d, mu1, mu2, M_bar, M_d, nu")
@@ -631,8 +640,7 @@ def _build_parser() -> argparse.ArgumentParser:
                        "nominal = this factor x its masses (default 0.8, as in bounds)")
         g.add_argument("--mass-uncertainty", type=float, metavar="A",
                        help="the URDF is the TRUE plant; the nominal model's masses are "
-                       "drawn in [1-A, 1+A] of it (with --seed); in `bounds` the same option "
-                       "means the URDF is nominal")
+                       "drawn in [1-A, 1+A] of it (with --seed), as in every command")
         s.add_argument("--seed", type=int, default=0)
         s.add_argument("--q0", help="initial positions, comma list")
         s.add_argument("--max-error", type=BOUND, default=1e3,

@@ -283,6 +283,7 @@ def build_run(
     reference: Trajectory | str | os.PathLike[str] | None = None,
     disturbance: Disturbance | str | None = None,
     controller_file: Any = None,
+    bound_options: dict[str, Any] | None = None,
 ) -> Run:
     """Assemble a run from names and overrides.
 
@@ -329,6 +330,10 @@ def build_run(
             bounds, the scenario and the law with its gains (``controller``, ``scenario``,
             ``bounds`` and ``gains`` given here still override). The URDF's and the rebuilt
             nominal model's fingerprints must match the file's.
+        bound_options: keywords for :func:`~fixedtime_robot.bounds.estimate_bounds` when the
+            bounds are estimated here (``margin``, ``holdout``, ``D``, ``refine``,
+            ``disturbance_bound``); the defaults are those of every command, so that
+            ``bounds ROBOT`` reports the T of ``simulate ROBOT --bounds auto``.
 
     Returns:
         The :class:`Run`.
@@ -409,10 +414,9 @@ def build_run(
                 f"scenario {scenario!r} has no paper bounds; use --bounds auto or a JSON file")
         b = sc.bounds
     elif bounds == "auto":
-        b = estimate_bounds(plant, nominal,
-                            D=sc.preconditioner if "fixed-tsmc" in laws else None,
-                            disturbance_bound=d_M, samples=bound_samples, seed=seed, holdout=0,
-                            refine=2, laws=laws)
+        opts = {"D": sc.preconditioner if "fixed-tsmc" in laws else None,
+                "disturbance_bound": d_M, "holdout": 0, "refine": 2, **(bound_options or {})}
+        b = estimate_bounds(plant, nominal, samples=bound_samples, seed=seed, laws=laws, **opts)
     else:
         b = Bounds.load(Path(bounds))
         _check_bounds_nominal(b, nominal, str(bounds))
@@ -423,6 +427,7 @@ def build_run(
 
     params: dict[str, Any] = dict(sc.controllers.get(controller, {}))
     params.update(gains or {})
+    gains_given = dict(gains or {})
     ctrl = make_controller_from_bounds(controller, Dynamics(nominal), b, dt=dt, **params)
     sensing = resolve_realism(realism)
     layer = sensing_layer(ctrl, sensing)  # realism: phi="auto" knows the noise and the delay
@@ -453,6 +458,14 @@ def build_run(
         "gravity": plant.gravity.tolist(),
         "disturbance_bound": d_M,
         **({"realism_layer": layer} if layer else {}),
+        # what the user gave (--gain, a controller file) apart from what the law derived
+        "gains_given": {k: v.tolist() if isinstance(v, np.ndarray) else v
+                        for k, v in gains_given.items()},
+        **({"gains_scaled": {"K0": {"K0_per_inertia": params["K0_per_inertia"],
+                                    "K0": ctrl.params.get("K0"),
+                                    "rule": "K0 = K0_per_inertia x 2/(m1+m2) D "
+                                    "(the scenario's default; a given K0 is a torque gain)"}}}
+           if "K0_per_inertia" in params and "K0" not in params else {}),
     }
     return Run(plant, nominal, ctrl, ref, q_init, np.zeros(plant.n),
                sc.duration if duration is None else float(duration), dt, substeps, tau_max,
