@@ -279,6 +279,13 @@ def cmd_bounds(args: argparse.Namespace) -> int:
                       for k, v in gains.items())
     print(f"Theorem 1 for {args.law} ({shown}): "
           f"Ts = {T.Ts:.4g} s, Te = {T.Te:.4g} s, T = {T.T:.4g} s")
+    if run.meta["scenario"] != "generic" and args.uncertainty_set is None:
+        given = build_run(robot, run.meta["scenario"], args.law, mass_scale=args.mass_scale,
+                          uncertainty=args.mass_uncertainty, **kw)
+        if given.bounds.mode == "given":
+            print(f"(simulate and campaign use {run.meta['scenario']}'s given bounds unless "
+                  f"--bounds auto: with the scenario's given bounds Theorem 1 gives "
+                  f"T = {given.controller.convergence_time().T:.4g} s)")
     # the nominal model the bounds are for: build_run refuses them for another one
     b.nominal_sha256 = model_fingerprint(run.nominal)
     doc = b.to_dict()

@@ -37,3 +37,29 @@ def test_bounds_simulate_campaign_and_info_report_the_same_T_without_a_controlle
     T["info"] = float(re.search(r"= ([\d.]+) s$", line).group(1))
     for cmd, t in T.items():
         assert t == pytest.approx(T["bounds"], rel=1e-12 if cmd != "info" else 1e-3), (cmd, T)
+
+
+def test_on_the_paper_arm_bounds_reports_the_T_of_simulate_with_estimated_bounds(
+        tmp_path, capsys):
+    T = _T_of_commands("su2020_2dof", "fixed-tsmc", tmp_path, capsys)
+    assert T["bounds"] == pytest.approx(T["simulate"], rel=1e-12)
+    # the campaign (and a plain simulate) use paper-A's given bounds: bounds says so
+    assert main(["bounds", "su2020_2dof", "--holdout", "0", "--samples", "256",
+                 "--json", str(tmp_path / "b2.json")]) == 0
+    out = capsys.readouterr().out
+    paper_T = float(re.search(r"with the scenario's given bounds .*T = ([\d.]+) s", out).group(1))
+    assert paper_T == pytest.approx(T["campaign"], rel=1e-3)
+
+
+def test_result_json_records_the_gains_given_and_the_scaled_K0_apart(tmp_path):
+    assert main(["simulate", "panda", "--controller", "fixed-tsmc", "--duration", "0.01",
+                 "--no-plot", "--out", str(tmp_path / "a")]) == 0
+    doc = json.loads((tmp_path / "a" / "result.json").read_text())
+    assert doc["gains_given"] == {}
+    scaled = doc["gains_scaled"]["K0"]
+    assert scaled["K0_per_inertia"] == 2.0 and scaled["K0"] == doc["gains"]["K0"]
+    assert main(["simulate", "panda", "--controller", "fixed-tsmc", "--gain", "K0=2",
+                 "--duration", "0.01", "--no-plot", "--out", str(tmp_path / "b")]) in (0, 1)
+    doc = json.loads((tmp_path / "b" / "result.json").read_text())
+    assert doc["gains_given"] == {"K0": 2.0} and "gains_scaled" not in doc
+    assert doc["gains"]["K0"] in (2.0, [2.0] * 7)  # a given K0 is used as given

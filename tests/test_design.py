@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -117,22 +118,56 @@ def paper_file(tmp_path_factory) -> str:
     return str(path)
 
 
-def test_bounds_simulate_and_campaign_report_the_same_T_from_one_file(paper_file, tmp_path):
-    T_file = ControllerFile.load(paper_file).theorem1["T"]
-    assert main(["bounds", "su2020_2dof", "--controller-file", paper_file,
+@pytest.fixture(scope="module")
+def panda_file(designs, tmp_path_factory) -> str:
+    path = tmp_path_factory.mktemp("cf") / "panda.json"
+    return str(designs["panda", 5.0].controller_file.save(path))
+
+
+@pytest.mark.parametrize("robot, which", [("su2020_2dof", "paper_file"),
+                                          ("panda", "panda_file")])
+def test_bounds_simulate_and_campaign_report_the_same_T_from_one_file(robot, which, tmp_path,
+                                                                     request):
+    path = request.getfixturevalue(which)
+    cf = ControllerFile.load(path)
+    T_file = cf.theorem1["T"]
+    assert main(["bounds", robot, "--controller-file", path,
                  "--json", str(tmp_path / "b.json")]) == 0
     T_bounds = json.loads((tmp_path / "b.json").read_text())["theorem1"]["T"]
-    assert main(["simulate", "su2020_2dof", "--controller-file", paper_file, "--duration",
+    assert main(["simulate", robot, "--controller-file", path, "--duration",
                  "0.3", "--no-plot", "--out", str(tmp_path / "sim")]) in (0, 1)
     T_sim = json.loads((tmp_path / "sim" / "result.json").read_text())["theorem1"]["T"]
-    assert main(["campaign", "su2020_2dof", "--controller-file", paper_file, "--samples", "2",
+    assert main(["campaign", robot, "--controller-file", path, "--samples", "2",
                  "--error-scales", "0.1", "--duration", "1", "--saturation", "off",
-                 "--controllers", "fixed-tsmc", "--workers", "1", "--no-progress",
+                 "--controllers", cf.law, "--workers", "1", "--no-progress",
                  "--out", str(tmp_path / "camp")]) == 0
     T_camp = json.loads((tmp_path / "camp" / "campaign.json").read_text())["T"]
     for T in (T_bounds, T_sim, T_camp):
         assert abs(T - T_file) <= 1e-12
     assert T_file <= 5.0
+
+
+def test_the_design_campaign_script_settles_every_trajectory_before_each_target():
+    # the acceptance campaign (docs/design.md) with 5 instead of 250 initial errors a decade
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    script = Path(__file__).resolve().parents[1] / "scripts" / "design_campaign.py"
+    run = subprocess.run([sys.executable, str(script), "--samples", "5", "--bound-samples",
+                          str(SAMPLES)], capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stdout + run.stderr
+    lines = [ln for ln in run.stdout.splitlines() if " at T = " in ln]
+    assert len(lines) == 6
+    checked = [ln for ln in lines if "refused" not in ln]
+    assert len(checked) == 5 and all("20 trajectories" in ln and " 0 diverged, 0 unsettled"
+                                     in ln for ln in checked)
+    for ln in checked:
+        target = float(re.search(r"at T = ([\d.]+) s", ln).group(1))
+        assert float(re.search(r"largest settling ([\d.]+) s", ln).group(1)) < target
+        assert float(re.search(r"Theorem 1 T = ([\d.]+) s", ln).group(1)) <= target
+    refused = [ln for ln in lines if "refused" in ln]
+    assert refused and refused[0].startswith("panda") and "smallest feasible T" in refused[0]
 
 
 @pytest.mark.parametrize("argv, what", [
