@@ -253,8 +253,9 @@ def verify_gains(run: Any, controller: Any, T: float, E: float, *, samples: int 
 
     The initial conditions are the reference's start plus ``E`` on each joint alone, both
     signs (the largest :math:`|s_i|` from rest), and ``samples`` random ones on the sphere
-    :math:`\|e(0)\| = E\cdot 10^{-j}`, j = 0..3 (:func:`~fixedtime_robot.campaign.
-    initial_conditions`, seeds ``seed + j``), at rest relative to the reference. The run lasts
+    :math:`\|e(0)\| = E\cdot 10^{-j}`, j = 0..3
+    (:func:`~fixedtime_robot.campaign.initial_conditions`, seeds ``seed + j``), at rest
+    relative to the reference. The run lasts
     ``T`` (it stops early once every trajectory has stayed settled for 0.25 s).
 
     Args:
@@ -321,7 +322,7 @@ def design(
         kappa_h: the surface's stability margin: dt x slope <= kappa_h (< 2 is the held
             loop's limit).
         kappa_r: the reaching term's limit: dt a kappa0 s0^(r-1) <= kappa_r (< 2: one held
-            step shrinks |s|).
+            step shrinks ``|s|``).
         respect_torque_limits: also require the effort estimate <= the smallest effort limit.
         scenario: the scenario (reference, offset, bounds); default the arm's.
         mass_scale: nominal = this factor x the URDF's masses (default the scenario's 0.8).
