@@ -3,8 +3,9 @@ r"""Gains from a target time: the least-effort gains whose Theorem-1 bound meets
 ``fixedtime-robot design ROBOT --T 3 --out controller.json`` builds the arm's default run
 (nominal model, bounds) through :func:`~fixedtime_robot.scenarios.build_run`, then searches the
 gains :math:`k, K_0` (or :math:`\kappa_0`), :math:`K_1, K_2` of a fixed-time law (scalar on
-every joint; the exponents :math:`\alpha, \beta, r, \delta` stay the scenario's) on a
-logarithmic grid, and keeps, among those that satisfy
+every joint) on a logarithmic grid, with the exponents :math:`r \in \{1.2, 1.3, 1.5, 2\}`
+and :math:`\beta \in \{1.2, 1.5, 2\}` beside the scenario's (:math:`\alpha, \delta` stay the
+scenario's; ``search_exponents=False`` keeps all of them), and keeps, among those that satisfy
 
 1. **the target**: Theorem 1's :math:`T_s + T_e \le T` (:mod:`~fixedtime_robot.theory`);
 2. **the surface under the hold**: the sliding dynamics :math:`\dot e = -K_1 S_\alpha(e)
@@ -35,7 +36,8 @@ error, from rest (:math:`\dot e = 0`, so the surface's feed-forward term is 0),
 
 [N m] (:math:`\tau_0`, the model feed-forward, does not depend on the gains and is left out).
 A target below the smallest T the constraints allow raises :class:`InfeasibleTargetError`,
-which names that T.
+which names that T and, when one exists, the largest covered error at which the target is
+feasible (a bisection on log E, rounded down to 2 digits).
 
 **Verification.** The limits are per-term linearisations, so the chosen gains are then
 simulated under the hold without saturation (:func:`verify_gains`: each joint alone at
@@ -43,8 +45,7 @@ simulated under the hold without saturation (:func:`verify_gains`: each joint al
 E/1000`); every trajectory must settle to the law's :math:`\delta` before T. If one does
 not, the search is repeated with both hold limits shrunk by 0.7, up to 5 times, and then
 fails (:class:`InfeasibleTargetError`). The controller file records the outcome
-(``design.verification``, ``design.attempts``). A design takes about 1-2 s (the bound
-estimate, the grid and one verification batch).
+(``design.verification``, ``design.attempts``).
 
 **Why Panda at T = 2 s diverged, and why it is refused now** (measured): the earlier reaching
 limit used :math:`\mu_2 = 0.84` for :math:`a`. Near the generic reference Panda's
@@ -55,18 +56,24 @@ in antiphase), so the gains chosen for T = 2 s (:math:`\kappa_0 = 31.6`) had
 surface: from 40 initial errors on each of the spheres 0.1 and 1 rad, 29 and 22 diverged
 within 10 ms; with :math:`\kappa_0 \le 10` none did, with k = 10 instead of 316 or a layer
 3 times thicker 25/22 and 28/22 still did). With :math:`a` sampled, the smallest T the hold
-allows on Panda at 1 rad is 4.95 s (scenario exponents), so ``design panda --T 2`` fails
-and names it. Freeing the exponents does not rescue 2 s: the bound is about 2.7 s at the
-limit 2 with :math:`r = 1.2, \beta = 2`, and such gains diverged in simulation as well.
+allows on Panda at 1 rad is 4.95 s with the scenario's exponents and 3.11 s with the
+exponent search, so ``design panda --T 2`` fails, names 3.11 s, and says that 2 s is
+feasible with ``--max-initial-error 0.12`` (that design verifies, and a 10^3-error campaign
+up to 0.12 rad settles by 0.07 s: ``docs/design.md``). Gains with a Theorem-1 T <= 2 s at
+1 rad need a figure :math:`dt\,a\,\kappa_0 s_0^{r-1}` above 2 (a held step then grows
+:math:`|s|`); those tried (r = 1.1-1.3,
+:math:`\beta = 2`, :math:`\kappa_0` = 22-45) diverged in simulation.
 The grid spans :math:`k, K_1, K_2 \in [10^{-2}, 10^3]` and :math:`g_0, \kappa_0 \in [10^{-3},
-10^4]`, 8 points a decade; the smallest T is the smallest over that grid.
+10^4]`, 8 points a decade; the smallest T is the smallest over that grid. A design takes
+1-4 s (the bound estimate, 12-13 exponent pairs on the grid, one verification batch; the
+bisection of a refusal about 2 s more).
 """
 
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass, field
 from collections.abc import Callable
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -85,12 +92,26 @@ FIXED_TIME_LAWS = ("fixed-tsmc", "fixed-tsmc-passivity")
 _K = np.logspace(-2, 3, 41)      # k
 _G = np.logspace(-3, 4, 57)      # g0 (paper's law: K0 = g0 M0) or kappa0
 _K12 = np.logspace(-2, 3, 41)    # K1, K2
+#: the exponents searched besides the scenario's: r of Sig^r(s), beta of Sig^beta(e)
+_R = (1.2, 1.3, 1.5, 2.0)
+_BETA = (1.2, 1.5, 2.0)
 _ATTEMPTS = 5                    # screenings, each with the hold limits shrunk by _SHRINK
 _SHRINK = 0.7
 
 
 class InfeasibleTargetError(FixedTimeRobotError, ValueError):
-    """No gains meet the target T within the sampled-data (and torque) limits."""
+    """No gains meet the target T within the sampled-data (and torque) limits.
+
+    Attributes:
+        smallest_T: the smallest T the limits allow at the covered error [s].
+        largest_error: the largest covered error at which the target is feasible [rad]
+            (None when not searched or none).
+    """
+
+    def __init__(self, message: str, *, smallest_T: float = float("nan"),
+                 largest_error: float | None = None) -> None:
+        super().__init__(message)
+        self.smallest_T, self.largest_error = smallest_T, largest_error
 
 
 @dataclass
@@ -210,6 +231,65 @@ def _screen(T: float, Ts: Any, Te: Any, s0: Any, surf: Any, effort: Callable[[An
     return best, smallest
 
 
+class _Grid:
+    """Theorem 1's times, the hold figures and the effort over the gain grid, for one law,
+    one covered error E and one pair of exponents (r, beta)."""
+
+    def __init__(self, law: str, b: Any, n: int, E: float, alpha: float, beta: float,
+                 r: float, delta: float) -> None:
+        self.law, self.alpha, self.beta, self.r, self.delta = law, alpha, beta, r, delta
+        K1, K2, self.s0, self.surf = _surface(E, alpha, beta, delta)
+        self.Te = (2.0 ** ((1 - alpha) / 2) / ((1 - alpha) * K1)
+                   + 2.0 ** ((1 - beta) / 2) * n ** ((beta - 1) / 2) / ((beta - 1) * K2))
+        kk, gg = np.meshgrid(_K, _G, indexing="ij")  # (k, g)
+        self.gg = gg
+        if law == "fixed-tsmc":
+            D = np.ones(n) if b.D is None else np.asarray(b.D, float)
+            msum = b.m1 + b.m2
+            self.K0_of_g = 2.0 / msum * D  # K0 = g M0
+            self.Ts = (2.0 / (kk * np.sqrt(msum)) + 2.0 * n ** ((r - 1) / 2)
+                       * D.max() ** ((r + 1) / 2) / ((r - 1) * gg * self.K0_of_g.min()
+                                                     * msum ** ((r + 1) / 2)))
+
+            def effort(s: Any) -> Any:
+                reach = gg * self.K0_of_g.max() * s ** r
+                return reach + np.sqrt(D.max()) * (kk + b.b0 + b.c * reach) / (1 - b.c)
+        else:
+            q = b.passivity
+            b_coef = q.mu1 * (n * q.M_d) ** ((1 - r) / 2) * (2.0 / q.nu) ** ((r + 1) / 2)
+            self.Ts = np.sqrt(2.0) / (kk * np.sqrt(q.mu1)) + 2.0 / ((r - 1) * gg * b_coef)
+
+            def effort(s: Any) -> Any:
+                return gg * q.M_d * s ** r + np.sqrt(q.M_bar) * (kk + q.beta_g + q.beta_d)
+        self.effort = effort
+
+    def gains(self, i: int, j: int, a: int, c: int) -> dict[str, Any]:
+        """The constructor keywords of grid point (K1[i], K2[j], k[a], g[c])."""
+        out: dict[str, Any] = {"k": float(_K[a]), "K1": float(_K12[i]), "K2": float(_K12[j]),
+                               "alpha": self.alpha, "beta": self.beta, "r": self.r,
+                               "delta": self.delta, "phi": "auto"}
+        g = float(_G[c])
+        if self.law == "fixed-tsmc":
+            out["K0"] = (g * self.K0_of_g).tolist()
+        else:
+            out["kappa0"] = g
+        return out
+
+
+def _largest_covered(feasible: Callable[[float], bool], E: float) -> float | None:
+    """The largest covered error in [E/1000, E] at which ``feasible`` holds (a bisection on
+    log E, to 5%, rounded down to 2 digits), or None when it fails even at E/1000."""
+    lo = E * 1e-3
+    if not feasible(lo):
+        return None
+    hi = E
+    while hi / lo > 1.05:
+        mid = float(np.sqrt(lo * hi))
+        lo, hi = (mid, hi) if feasible(mid) else (lo, mid)
+    step = 10.0 ** (np.floor(np.log10(lo)) - 1)  # rounded down to 2 digits: still feasible
+    return float(np.floor(lo / step + 1e-9) * step)
+
+
 def reaching_amplification(run: Any, E: float, *, samples: int = 256, seed: int = 0,
                            margin: float = 1.1) -> float:
     r"""How much the passivity form's reaching term accelerates s: a sampled bound of
@@ -309,6 +389,7 @@ def design(
     bound_samples: int = 4096,
     verify: bool = True,
     verify_samples: int = 4,
+    search_exponents: bool = True,
 ) -> Design:
     """The least-effort gains of a fixed-time law whose Theorem-1 bound is <= ``T``.
 
@@ -335,6 +416,8 @@ def design(
             and, while they fail, screen again with the hold limits shrunk by 0.7 (up to 5
             times).
         verify_samples: random initial conditions per decade of the verification.
+        search_exponents: also search r in (1.2, 1.3, 1.5, 2) and beta in (1.2, 1.5, 2); False
+            keeps the scenario's.
 
     Returns:
         The :class:`Design` (its ``controller_file`` is ready to save).
@@ -359,85 +442,79 @@ def design(
                     seed=seed, armature=armature, lock_joints=lock_joints,
                     bound_samples=bound_samples)
     b, p, n = run.bounds, run.controller.params, run.robot.n
-    alpha, beta, r, delta = p["alpha"], p["beta"], p["r"], p["delta"]
+    alpha, delta = p["alpha"], p["delta"]
+    exponents = [(p["r"], p["beta"])] + ([(r_, b_) for r_ in _R for b_ in _BETA
+                                          if (r_, b_) != (p["r"], p["beta"])]
+                                         if search_exponents else [])
     E = float(max_initial_error)
-    K1, K2, s0, surf = _surface(E, alpha, beta, delta)
-    Te = (2.0 ** ((1 - alpha) / 2) / ((1 - alpha) * K1)
-          + 2.0 ** ((1 - beta) / 2) * n ** ((beta - 1) / 2) / ((beta - 1) * K2))
-    kk, gg = np.meshgrid(_K, _G, indexing="ij")  # (k, g)
-    if law == "fixed-tsmc":
-        D = np.ones(n) if b.D is None else np.asarray(b.D, float)
-        msum = b.m1 + b.m2
-        K0_of_g = 2.0 / msum * D  # K0 = g M0
-        Ts = (2.0 / (kk * np.sqrt(msum)) + 2.0 * n ** ((r - 1) / 2) * D.max() ** ((r + 1) / 2)
-              / ((r - 1) * gg * K0_of_g.min() * msum ** ((r + 1) / 2)))
-        accel = 2.0 * b.m2 / msum  # acceleration per unit g0
-
-        def effort(s: Any) -> Any:
-            reach = gg * K0_of_g.max() * s ** r
-            return reach + np.sqrt(D.max()) * (kk + b.b0 + b.c * reach) / (1 - b.c)
-    else:
-        q = b.passivity
-        b_coef = q.mu1 * (n * q.M_d) ** ((1 - r) / 2) * (2.0 / q.nu) ** ((r + 1) / 2)
-        Ts = np.sqrt(2.0) / (kk * np.sqrt(q.mu1)) + 2.0 / ((r - 1) * gg * b_coef)
-        accel = reaching_amplification(run, E, seed=seed)
-
-        def effort(s: Any) -> Any:
-            return gg * q.M_d * s ** r + np.sqrt(q.M_bar) * (kk + q.beta_g + q.beta_d)
     tau_lim = float(np.min(run.tau_max))
+    lim = tau_lim if respect_torque_limits else None
+    accel_of: dict[float, float] = {}
+
+    def screen(E_: float, shrink: float) -> tuple[Any, float]:
+        """The least-effort point over every exponent pair at covered error E_."""
+        if E_ not in accel_of:
+            accel_of[E_] = (2.0 * b.m2 / (b.m1 + b.m2) if law == "fixed-tsmc"
+                            else reaching_amplification(run, E_, seed=seed))
+        best, smallest = None, np.inf
+        for r_, beta_ in exponents:
+            g = _Grid(law, b, n, E_, alpha, beta_, r_, delta)
+            found, sm = _screen(T, g.Ts, g.Te, g.s0, g.surf, g.effort, accel_of[E_] * g.gg,
+                                r_, dt, kappa_h * shrink, kappa_r * shrink, lim)
+            smallest = min(smallest, sm)
+            if found is not None and (best is None or found[0] < best[0][0]):
+                best = (found, g)
+        return best, smallest
+
     attempts: list[dict[str, Any]] = []
     smallest0 = None
     for attempt in range(_ATTEMPTS if verify else 1):
         shrink = _SHRINK ** attempt
-        found, smallest = _screen(T, Ts, Te, s0, surf, effort, accel * gg, r, dt,
-                                  kappa_h * shrink, kappa_r * shrink,
-                                  tau_lim if respect_torque_limits else None)
+        best, smallest = screen(E, shrink)
         smallest0 = smallest if smallest0 is None else smallest0
-        if found is None:
+        if best is None:
             break
-        eff_best, (i, j, a, c) = found
-        k, g = float(_K[a]), float(_G[c])
-        gains: dict[str, Any] = {"k": k, "K1": float(_K12[i]), "K2": float(_K12[j]),
-                                 "alpha": alpha, "beta": beta, "r": r, "delta": delta,
-                                 "phi": "auto"}
-        if law == "fixed-tsmc":
-            gains["K0"] = (g * K0_of_g).tolist()
-        else:
-            gains["kappa0"] = g
+        (eff_best, (i, j, a, c)), grid = best
+        gains = grid.gains(i, j, a, c)
         ctrl = make_controller_from_bounds(law, Dynamics(run.nominal), b, dt=dt, **gains)
         if not verify:
             break
         check = verify_gains(run, ctrl, T, E, samples=verify_samples, seed=seed)
         attempts.append({"limit_scale": shrink, "gains": {k_: gains[k_] for k_ in
-                                                          ("k", "K1", "K2", "kappa0", "K0")
-                                                          if k_ in gains}, **check})
+                                                          ("k", "K1", "K2", "kappa0", "K0",
+                                                           "r", "beta") if k_ in gains},
+                         **check})
         if check["passed"]:
             break
     else:
-        found = None
+        best = None
     why = "the 1 ms hold" if dt == 1e-3 else f"the {dt:g} s hold"
-    lim = " and the torque limits" if respect_torque_limits else ""
-    if found is None and not attempts:
+    lim_text = " and the torque limits" if respect_torque_limits else ""
+    if best is None and not attempts:
+        covered = _largest_covered(lambda E_: screen(E_, 1.0)[0] is not None, E)
+        alt = ("" if covered is None else
+               f", or T = {T:g} s with --max-initial-error {covered:.2g}")
         raise InfeasibleTargetError(
-            f"no gains of {law} reach T <= {T:g} s within {why}{lim} for initial errors up to "
-            f"{E:g} rad; the smallest feasible T is {smallest0:.4g} s (or cover smaller "
-            "initial errors with --max-initial-error)")
-    if found is None:
+            f"no gains of {law} reach T <= {T:g} s within {why}{lim_text} for initial errors "
+            f"up to {E:g} rad; the smallest feasible T is {smallest0:.4g} s{alt}",
+            smallest_T=smallest0, largest_error=covered)
+    if best is None:
         last = attempts[-1]
         raise InfeasibleTargetError(
             f"no gains of {law} reaching T <= {T:g} s stayed stable under {why} in simulation "
             f"for initial errors up to {E:g} rad ({len(attempts)} least-effort candidates, "
             f"the last: {last['diverged']} diverged, {last['unsettled']} unsettled of "
-            f"{last['initial_conditions']}); the "
-            f"smallest T the hold limits allow is {smallest0:.4g} s: try a larger T or a "
-            "smaller --max-initial-error")
+            f"{last['initial_conditions']}); the smallest T the hold limits allow is "
+            f"{smallest0:.4g} s: try a larger T or a smaller --max-initial-error",
+            smallest_T=smallest0)
     smallest = smallest0
+    accel = accel_of[E]
     t1 = ctrl.convergence_time()
     shrink = attempts[-1]["limit_scale"] if attempts else 1.0
     usage = {"target T": t1.T / T,
-             "surface under the hold": dt * float(surf[i, j]) / (kappa_h * shrink),
-             "reaching term under the hold": dt * accel * g * float(s0[i, j]) ** (r - 1)
-             / (kappa_r * shrink),
+             "surface under the hold": dt * float(grid.surf[i, j]) / (kappa_h * shrink),
+             "reaching term under the hold": dt * accel * float(grid.gg[a, c])
+             * float(grid.s0[i, j]) ** (grid.r - 1) / (kappa_r * shrink),
              "torque limits": eff_best / tau_lim}
     binding = [k_ for k_, v in usage.items() if v >= 0.9
                and (k_ != "torque limits" or respect_torque_limits)]

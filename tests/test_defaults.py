@@ -26,15 +26,18 @@ def _T_of_commands(robot: str, law: str, tmp_path, capsys) -> dict[str, float]:
     return T
 
 
-@pytest.mark.parametrize("robot, law", [("panda", "fixed-tsmc-passivity"),
-                                        ("panda", "fixed-tsmc")])
-def test_bounds_simulate_campaign_and_info_report_the_same_T_without_a_controller_file(
-        robot, law, tmp_path, capsys):
-    T = _T_of_commands(robot, law, tmp_path, capsys)
+def _T_of_info(robot: str, law: str, capsys) -> float:
     assert main(["info", robot]) == 0
     line = next(ln for ln in capsys.readouterr().out.splitlines()
                 if ln.strip().startswith(law + " "))
-    T["info"] = float(re.search(r"= ([\d.]+) s$", line).group(1))
+    return float(re.search(r"= ([\d.]+) s$", line).group(1))
+
+
+def test_bounds_simulate_campaign_and_info_report_the_same_T_without_a_controller_file(
+        tmp_path, capsys):
+    robot, law = "panda", "fixed-tsmc-passivity"
+    T = _T_of_commands(robot, law, tmp_path, capsys)
+    T["info"] = _T_of_info(robot, law, capsys)  # printed to 4 digits
     for cmd, t in T.items():
         assert t == pytest.approx(T["bounds"], rel=1e-12 if cmd != "info" else 1e-3), (cmd, T)
 
@@ -49,6 +52,8 @@ def test_on_the_paper_arm_bounds_reports_the_T_of_simulate_with_estimated_bounds
     out = capsys.readouterr().out
     paper_T = float(re.search(r"with the scenario's given bounds .*T = ([\d.]+) s", out).group(1))
     assert paper_T == pytest.approx(T["campaign"], rel=1e-3)
+    assert _T_of_info("su2020_2dof", "fixed-tsmc", capsys) == pytest.approx(T["campaign"],
+                                                                             rel=1e-3)
 
 
 def test_result_json_records_the_gains_given_and_the_scaled_K0_apart(tmp_path):

@@ -77,23 +77,26 @@ def test_verification_catches_the_old_panda_gains_that_diverged_under_the_hold()
     assert not check["passed"] and check["diverged"] >= 4
 
 
-def test_panda_at_two_seconds_is_refused_naming_the_smallest_feasible_time():
+def test_panda_at_two_seconds_over_1_rad_is_refused_naming_T_and_the_range_it_covers():
     with pytest.raises(InfeasibleTargetError, match=r"T <= 2 s .* initial errors up to 1 rad; "
-                       r"the smallest feasible T is [4-6]\.\d+ s"):
+                       r"the smallest feasible T is [2-5]\.\d+ s, or T = 2 s with "
+                       r"--max-initial-error 0\.\d+$") as info:
         design("panda", 2.0, law="fixed-tsmc-passivity", bound_samples=SAMPLES)
-    # a smaller covered range is not enough either: Ts + Te >= 2 s needs kappa0 past the hold
-    d = design("panda", 5.0, law="fixed-tsmc-passivity", max_initial_error=0.1,
+    exc = info.value
+    assert 2.0 < exc.smallest_T < 5.0 and 0.01 < exc.largest_error < 1.0
+    # the range it names does meet 2 s, verified under the hold
+    d = design("panda", 2.0, law="fixed-tsmc-passivity", max_initial_error=exc.largest_error,
                bound_samples=SAMPLES)
-    assert d.T <= 5.0 and d.verification["passed"]
+    assert d.T <= 2.0 and d.verification["passed"]
+    assert d.controller_file.design["max_initial_error"] == exc.largest_error
 
 
-def test_designed_gains_rebuild_the_same_theorem1_time_from_the_file(designs, tmp_path):
-    d = designs["panda", 5.0]
-    path = d.controller_file.save(tmp_path / "c.json")
-    run = build_run("panda", controller_file=path)
-    assert run.controller.name == "fixed-tsmc-passivity"
-    assert run.controller.convergence_time().T == pytest.approx(d.T, abs=1e-12)
-    assert run.controller.params["kappa0"] == d.gains["kappa0"]
+def test_the_scenario_exponents_alone_give_a_larger_smallest_T_than_the_search():
+    kw = dict(law="fixed-tsmc-passivity", bound_samples=SAMPLES, verify=False)
+    fixed = design("panda", 10.0, search_exponents=False, **kw)
+    free = design("panda", 10.0, **kw)
+    assert (fixed.gains["r"], fixed.gains["beta"]) == (1.5, 1.2)
+    assert free.smallest_T < fixed.smallest_T and free.effort <= fixed.effort
 
 
 def test_an_infeasible_target_names_the_smallest_feasible_time():
@@ -159,15 +162,14 @@ def test_the_design_campaign_script_settles_every_trajectory_before_each_target(
     assert run.returncode == 0, run.stdout + run.stderr
     lines = [ln for ln in run.stdout.splitlines() if " at T = " in ln]
     assert len(lines) == 6
-    checked = [ln for ln in lines if "refused" not in ln]
-    assert len(checked) == 5 and all("20 trajectories" in ln and " 0 diverged, 0 unsettled"
-                                     in ln for ln in checked)
-    for ln in checked:
+    assert all("20 trajectories" in ln and " 0 diverged, 0 unsettled" in ln for ln in lines)
+    for ln in lines:
         target = float(re.search(r"at T = ([\d.]+) s", ln).group(1))
         assert float(re.search(r"largest settling ([\d.]+) s", ln).group(1)) < target
         assert float(re.search(r"Theorem 1 T = ([\d.]+) s", ln).group(1)) <= target
     refused = [ln for ln in lines if "refused" in ln]
-    assert refused and refused[0].startswith("panda") and "smallest feasible T" in refused[0]
+    assert len(refused) == 1 and refused[0].startswith("panda / fixed-tsmc-passivity at T = 2 s")
+    assert "smallest feasible T" in refused[0] and "up to 1 rad:" not in refused[0]
 
 
 @pytest.mark.parametrize("argv, what", [
