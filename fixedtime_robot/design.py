@@ -424,7 +424,10 @@ def design(
 
     Raises:
         InvalidArgumentError: a bad target, error range, margin or law.
-        InfeasibleTargetError: no gains meet ``T``; the message names the smallest feasible T.
+        InfeasibleTargetError: no gains meet ``T`` (or none that met it passed the
+            verification); the message names the smallest feasible T and, when there is one,
+            the largest covered error at which ``T`` is feasible (also its attributes
+            ``smallest_T`` and ``largest_error``).
     """
     if not (np.isfinite(T) and T > 0):
         raise InvalidArgumentError(f"--T must be a finite time > 0 s, got {T}")
