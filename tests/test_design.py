@@ -3,23 +3,33 @@
 from __future__ import annotations
 
 import json
+import re
 
 import numpy as np
 import pytest
 
 from fixedtime_robot.cli import main
 from fixedtime_robot.controller_file import ControllerFile, FingerprintMismatchError
-from fixedtime_robot.design import InfeasibleTargetError, design
+from fixedtime_robot.design import (
+    InfeasibleTargetError,
+    design,
+    reaching_amplification,
+    verify_gains,
+)
 from fixedtime_robot.scenarios import build_run
 
 SAMPLES = 128  # bounds with few samples: fast, and the same file serves every command
+
+
+#: the targets design meets on each arm (Panda at 2 s: see the refusal test below)
+TARGETS = {"su2020_2dof": (10.0, 5.0, 2.0), "panda": (10.0, 5.0)}
 
 
 @pytest.fixture(scope="module")
 def designs() -> dict[tuple[str, float], object]:
     out = {}
     for robot, law in (("su2020_2dof", None), ("panda", "fixed-tsmc-passivity")):
-        for T in (10.0, 5.0, 2.0):
+        for T in TARGETS[robot]:
             out[robot, T] = design(robot, T, law=law, bound_samples=SAMPLES)
     return out
 
@@ -28,7 +38,7 @@ def designs() -> dict[tuple[str, float], object]:
                                         ("panda", "fixed-tsmc-passivity")])
 def test_design_meets_each_target_and_effort_rises_as_the_target_falls(designs, robot, law):
     efforts = []
-    for T in (10.0, 5.0, 2.0):
+    for T in TARGETS[robot]:
         d = designs[robot, T]
         assert d.law == law
         assert d.T <= T and d.T > 0.8 * T  # meets the target, not far below it
@@ -37,16 +47,56 @@ def test_design_meets_each_target_and_effort_rises_as_the_target_falls(designs, 
         assert d.usage["reaching term under the hold"] <= 1.0
         assert "target T" in d.binding
         efforts.append(d.effort)
-    assert efforts[0] < efforts[1] < efforts[2]
+    assert all(a < b for a, b in zip(efforts, efforts[1:]))
 
 
-def test_designed_gains_rebuild_the_same_theorem1_time_from_the_file(designs, tmp_path):
-    d = designs["panda", 5.0]
-    path = d.controller_file.save(tmp_path / "c.json")
-    run = build_run("panda", controller_file=path)
-    assert run.controller.name == "fixed-tsmc-passivity"
-    assert run.controller.convergence_time().T == pytest.approx(d.T, abs=1e-12)
-    assert run.controller.params["kappa0"] == d.gains["kappa0"]
+@pytest.mark.parametrize("robot", ["su2020_2dof", "panda"])
+def test_designed_gains_are_verified_in_simulation_and_the_file_records_it(designs, robot):
+    for T in TARGETS[robot]:
+        d = designs[robot, T]
+        v = d.controller_file.design["verification"]
+        assert v == d.verification and v["passed"]
+        assert v["diverged"] == 0 and v["unsettled"] == 0 and v["max_settling"] < T
+        assert v["initial_conditions"] == 2 * d.controller_file.armature.__len__() + 16
+        assert "verified under the hold" in d.summary()
+
+
+def test_panda_reaching_term_is_amplified_by_the_coupling_of_joints_1_and_3():
+    # the cause of the old divergence at T = 2 s: M^-1 diag(M_hat) reaches ~60 near the
+    # generic reference (q2 ~ 0 aligns joints 1 and 3), where mu2 = lambda(M^-1 M_hat) < 1
+    run = build_run("panda", None, "fixed-tsmc-passivity", bound_samples=SAMPLES)
+    a = reaching_amplification(run, 1.0)
+    assert a > 50 * run.bounds.passivity.mu2
+
+
+def test_verification_catches_the_old_panda_gains_that_diverged_under_the_hold():
+    run = build_run("panda", None, "fixed-tsmc-passivity", bound_samples=SAMPLES,
+                    gains=dict(k=316.2, K1=5.623, K2=7.499, kappa0=31.62, phi="auto"))
+    assert run.controller.convergence_time().T <= 2.0
+    check = verify_gains(run, run.controller, 2.0, 1.0, samples=2)
+    assert not check["passed"] and check["diverged"] >= 4
+
+
+def test_panda_at_two_seconds_over_1_rad_is_refused_naming_T_and_the_range_it_covers():
+    with pytest.raises(InfeasibleTargetError, match=r"T <= 2 s .* initial errors up to 1 rad; "
+                       r"the smallest feasible T is [2-5]\.\d+ s, or T = 2 s with "
+                       r"--max-initial-error 0\.\d+$") as info:
+        design("panda", 2.0, law="fixed-tsmc-passivity", bound_samples=SAMPLES)
+    exc = info.value
+    assert 2.0 < exc.smallest_T < 5.0 and 0.01 < exc.largest_error < 1.0
+    # the range it names does meet 2 s, verified under the hold
+    d = design("panda", 2.0, law="fixed-tsmc-passivity", max_initial_error=exc.largest_error,
+               bound_samples=SAMPLES)
+    assert d.T <= 2.0 and d.verification["passed"]
+    assert d.controller_file.design["max_initial_error"] == exc.largest_error
+
+
+def test_the_scenario_exponents_alone_give_a_larger_smallest_T_than_the_search():
+    kw = dict(law="fixed-tsmc-passivity", bound_samples=SAMPLES, verify=False)
+    fixed = design("panda", 10.0, search_exponents=False, **kw)
+    free = design("panda", 10.0, **kw)
+    assert (fixed.gains["r"], fixed.gains["beta"]) == (1.5, 1.2)
+    assert free.smallest_T < fixed.smallest_T and free.effort <= fixed.effort
 
 
 def test_an_infeasible_target_names_the_smallest_feasible_time():
@@ -71,22 +121,55 @@ def paper_file(tmp_path_factory) -> str:
     return str(path)
 
 
-def test_bounds_simulate_and_campaign_report_the_same_T_from_one_file(paper_file, tmp_path):
-    T_file = ControllerFile.load(paper_file).theorem1["T"]
-    assert main(["bounds", "su2020_2dof", "--controller-file", paper_file,
+@pytest.fixture(scope="module")
+def panda_file(designs, tmp_path_factory) -> str:
+    path = tmp_path_factory.mktemp("cf") / "panda.json"
+    return str(designs["panda", 5.0].controller_file.save(path))
+
+
+@pytest.mark.parametrize("robot, which", [("su2020_2dof", "paper_file"),
+                                          ("panda", "panda_file")])
+def test_bounds_simulate_and_campaign_report_the_same_T_from_one_file(robot, which, tmp_path,
+                                                                     request):
+    path = request.getfixturevalue(which)
+    cf = ControllerFile.load(path)
+    T_file = cf.theorem1["T"]
+    assert main(["bounds", robot, "--controller-file", path,
                  "--json", str(tmp_path / "b.json")]) == 0
     T_bounds = json.loads((tmp_path / "b.json").read_text())["theorem1"]["T"]
-    assert main(["simulate", "su2020_2dof", "--controller-file", paper_file, "--duration",
+    assert main(["simulate", robot, "--controller-file", path, "--duration",
                  "0.3", "--no-plot", "--out", str(tmp_path / "sim")]) in (0, 1)
     T_sim = json.loads((tmp_path / "sim" / "result.json").read_text())["theorem1"]["T"]
-    assert main(["campaign", "su2020_2dof", "--controller-file", paper_file, "--samples", "2",
+    assert main(["campaign", robot, "--controller-file", path, "--samples", "2",
                  "--error-scales", "0.1", "--duration", "1", "--saturation", "off",
-                 "--controllers", "fixed-tsmc", "--workers", "1", "--no-progress",
+                 "--controllers", cf.law, "--workers", "1", "--no-progress",
                  "--out", str(tmp_path / "camp")]) == 0
     T_camp = json.loads((tmp_path / "camp" / "campaign.json").read_text())["T"]
     for T in (T_bounds, T_sim, T_camp):
         assert abs(T - T_file) <= 1e-12
     assert T_file <= 5.0
+
+
+def test_the_design_campaign_script_settles_every_trajectory_before_each_target():
+    # the acceptance campaign (docs/design.md) with 5 instead of 250 initial errors a decade
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    script = Path(__file__).resolve().parents[1] / "scripts" / "design_campaign.py"
+    run = subprocess.run([sys.executable, str(script), "--samples", "5", "--bound-samples",
+                          str(SAMPLES)], capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stdout + run.stderr
+    lines = [ln for ln in run.stdout.splitlines() if " at T = " in ln]
+    assert len(lines) == 6
+    assert all("20 trajectories" in ln and " 0 diverged, 0 unsettled" in ln for ln in lines)
+    for ln in lines:
+        target = float(re.search(r"at T = ([\d.]+) s", ln).group(1))
+        assert float(re.search(r"largest settling ([\d.]+) s", ln).group(1)) < target
+        assert float(re.search(r"Theorem 1 T = ([\d.]+) s", ln).group(1)) <= target
+    refused = [ln for ln in lines if "refused" in ln]
+    assert len(refused) == 1 and refused[0].startswith("panda / fixed-tsmc-passivity at T = 2 s")
+    assert "smallest feasible T" in refused[0] and "up to 1 rad:" not in refused[0]
 
 
 @pytest.mark.parametrize("argv, what", [
