@@ -1,0 +1,166 @@
+"""Design gains for T = 2, 5, 10 s on two arms, then check each design on 10^3 initial errors."""
+
+from __future__ import annotations
+
+import argparse
+import re
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from fixedtime_robot.campaign import run_campaign
+from fixedtime_robot.design import InfeasibleTargetError, design
+
+DOCS = Path(__file__).resolve().parents[1] / "docs"
+#: (robot, law): the paper's arm with the paper's law, Panda (no rotor inertia) in passivity form
+ARMS = (("su2020_2dof", "fixed-tsmc"), ("panda", "fixed-tsmc-passivity"))
+TARGETS = (2.0, 5.0, 10.0)
+
+
+def check(robot: str, law: str, T: float, *, max_initial_error: float, samples: int,
+          bound_samples: int, workers: int, out: Path) -> dict[str, Any]:
+    """``design ROBOT --T T``, then a campaign with its controller file, without saturation.
+
+    The campaign draws ``samples`` initial errors on each of the spheres ||e(0)|| = E, E/10,
+    E/100, E/1000 (E = ``max_initial_error``), runs T + 1 s (ending once all have stayed within
+    the law's delta for 1 s) and measures the time to stay within delta.
+
+    Returns:
+        One row: the design (or its refusal) and the campaign's largest settling time,
+        diverged and unsettled counts.
+    """
+    row: dict[str, Any] = {"robot": robot, "law": law, "target": T,
+                           "covered": max_initial_error}
+    try:
+        d = design(robot, T, law=law, max_initial_error=max_initial_error,
+                   bound_samples=bound_samples)
+    except InfeasibleTargetError as exc:
+        row["refused"] = str(exc)
+        if exc.largest_error is None:
+            return row
+        # the range this target does cover, as design names it: checked the same way
+        max_initial_error = row["covered"] = exc.largest_error
+        d = design(robot, T, law=law, max_initial_error=max_initial_error,
+                   bound_samples=bound_samples)
+    path = d.controller_file.save(out / f"{robot}-{T:g}.json")
+    scales = [max_initial_error * 10.0 ** -j for j in (3, 2, 1, 0)]
+    res = run_campaign(robot, controllers=[law], error_scales=scales, samples=samples,
+                       saturation=(False,), duration=T + 1.0, hold=1.0, workers=workers,
+                       controller_file=path)
+    cells = [c for c in res.cells if c.controller == law]
+    settled = np.concatenate([c.settled for c in cells])
+    row.update(
+        gains={k: d.gains[k] for k in ("k", "K1", "K2", "kappa0", "K0") if k in d.gains},
+        T1=res.T, Ts=d.Ts, Te=d.Te, effort=d.effort, binding=d.binding,
+        trajectories=sum(c.samples for c in cells),
+        diverged=sum(c.n_diverged for c in cells), unsettled=sum(c.n_unsettled for c in cells),
+        max_settling=float(settled.max()) if settled.size else float("nan"))
+    row["ok"] = (row["diverged"] == 0 and row["unsettled"] == 0 and row["max_settling"] < T
+                 and abs(res.T - d.T) <= 1e-12)
+    return row
+
+
+def _gains(g: dict[str, Any]) -> str:
+    return ", ".join(f"{k} = {np.round(v, 3).tolist() if isinstance(v, list) else f'{v:.4g}'}"
+                     for k, v in g.items())
+
+
+def table(rows: list[dict[str, Any]]) -> str:
+    """The Markdown table of the rows."""
+    head = ("| arm / law | target [s] | covered \\|\\|e(0)\\|\\| [rad] | gains | "
+            "Theorem 1 T = Ts + Te [s] | effort estimate [N m] | trajectories | "
+            "largest settling [s] | diverged | unsettled |\n" + "|---" * 10 + "|")
+    body = []
+    for r in rows:
+        arm = f"{r['robot']} / {r['law']}"
+        if "gains" not in r:
+            body.append(f"| {arm} | {r['target']:g} | | refused: {r['refused']} | | | | | | |")
+            continue
+        body.append(
+            f"| {arm} | {r['target']:g} | {r['covered']:g} | {_gains(r['gains'])} | "
+            f"{r['T1']:.3f} = "
+            f"{r['Ts']:.3f} + {r['Te']:.3f} | {r['effort']:.4g} | {r['trajectories']} | "
+            f"{r['max_settling']:.3f} | {r['diverged']} | {r['unsettled']} |")
+    return head + "\n" + "\n".join(body)
+
+
+def section(rows: list[dict[str, Any]], args: argparse.Namespace, wall: float) -> str:
+    """The generated part of ``docs/design.md``."""
+    n = sum(r.get("trajectories", 0) for r in rows)
+    bad = [r for r in rows if "ok" in r and not r["ok"]]
+    refused = [r for r in rows if "refused" in r]
+    verdict = ("Every trajectory of every design settled before its target."
+               if not bad else f"{len(bad)} design(s) let a trajectory miss its target.")
+    for r in refused:
+        verdict += (f"\n\n{r['robot']} at {r['target']:g} s over {args.max_initial_error:g} rad "
+                    f"was refused, in one line: \"{r['refused']}\"")
+        if "gains" in r:
+            verdict += (f" Its row is the design over the range it names "
+                        f"(||e(0)|| <= {r['covered']:g} rad), checked the same way.")
+    return f"""Generated by `nice -n 10 python scripts/design_campaign.py --docs` ({wall:.0f} s on
+this machine, {args.workers} worker(s); bound samples {args.bound_samples}). For each arm and
+target, `design ROBOT --T T --max-initial-error {args.max_initial_error:g}` chose the gains
+(each design verified itself on its own seeded worst-case batch), then a campaign with that
+controller file drew {args.samples} initial errors on each of the spheres
+||e(0)|| = {args.max_initial_error:g} x 10^-3 ... {args.max_initial_error:g} rad (four
+decades, {4 * args.samples} per target; up to a smaller range where `design` names one), at
+rest relative to the reference, and simulated
+them without saturation under the 1 ms hold, to T + 1 s. {n} trajectories in all.
+{verdict}
+
+{table(rows)}
+"""
+
+
+def write_section(doc: Path, text: str) -> None:
+    """Replace the text between the design-campaign markers of ``doc``."""
+    start, end = "<!-- design-campaign:start -->", "<!-- design-campaign:end -->"
+    old = doc.read_text()
+    pattern = re.compile(re.escape(start) + ".*?" + re.escape(end), re.S)
+    if not pattern.search(old):
+        raise SystemExit(f"{doc} has no {start} ... {end} markers")
+    doc.write_text(pattern.sub(lambda _: f"{start}\n{text}{end}", old))
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__)
+    p.add_argument("--samples", type=int, default=250, help="initial errors per decade")
+    p.add_argument("--max-initial-error", type=float, default=1.0, help="E [rad]")
+    p.add_argument("--bound-samples", type=int, default=4096)
+    p.add_argument("--workers", type=int, default=1)
+    p.add_argument("--targets", default=",".join(f"{t:g}" for t in TARGETS))
+    p.add_argument("--docs", action="store_true", help="write its section of docs/design.md")
+    args = p.parse_args(argv)
+    targets = [float(t) for t in args.targets.split(",")]
+    t0 = time.perf_counter()
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for robot, law in ARMS:
+            for T in targets:
+                r = check(robot, law, T, max_initial_error=args.max_initial_error,
+                          samples=args.samples, bound_samples=args.bound_samples,
+                          workers=args.workers, out=Path(tmp))
+                rows.append(r)
+                note = f"refused: {r['refused']}; " if "refused" in r else ""
+                print(f"{robot} / {law} at T = {T:g} s: {note}" + (
+                    "" if "gains" not in r else
+                    f"up to {r['covered']:g} rad: "
+                    f"{_gains(r['gains'])}; Theorem 1 T = {r['T1']:.4g} s, effort "
+                    f"{r['effort']:.4g} N m; {r['trajectories']} trajectories, largest "
+                    f"settling {r['max_settling']:.3f} s, {r['diverged']} diverged, "
+                    f"{r['unsettled']} unsettled" + ("" if r["ok"] else "  <-- FAILS")),
+                    flush=True)
+    wall = time.perf_counter() - t0
+    print(f"{wall:.0f} s")
+    if args.docs:
+        write_section(DOCS / "design.md", section(rows, args, wall))
+        print(f"wrote {DOCS / 'design.md'}")
+    return 0 if all(r.get("ok", True) for r in rows) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
