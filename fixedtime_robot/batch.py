@@ -7,10 +7,21 @@ frozen and marked diverged; the others go on. Instead of full trajectories the b
 a campaign needs per trajectory: the settling time to each threshold (the first time after
 which :math:`\|e\| \le \varepsilon` to the end), the largest and final error, and the number of
 saturated samples. ``record=True`` also keeps the full ``q`` and ``tau`` (for tests).
+
+The hot path (the ideal loop on a plant whose configuration is its coordinates): every step is
+Pinocchio's parallel calls on preallocated C-contiguous ``(B, n)`` arrays (passed as their
+``(n, B)`` column-major transposes, so nothing is copied) and numba kernels for everything else:
+the law (:meth:`~fixedtime_robot.controllers.base.Controller.torque_rows`), the saturation and
+the per-sample bookkeeping (:func:`sample_rows`), the RK4 stage sums and the finiteness and
+error-bound check (:func:`~fixedtime_robot.simulator.rk4_stage_rows`). On two or more threads
+the kernels run in parallel too (:attr:`~fixedtime_robot.jit.Kernel.parallel`). Live rows stay
+at the front of the buffers: a trajectory that stops is dropped by compacting them. With
+``realism`` (or continuous joints) the loop is the generic one: the same steps in numpy.
 """
 
 from __future__ import annotations
 
+import math
 import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -24,9 +35,17 @@ from .controllers.base import Controller
 from .disturbances import Disturbance
 from .dynamics import Dynamics
 from .exceptions import InvalidArgumentError
+from .jit import kernel, prange
 from .realism import Realism, start_realism
 from .robots import Robot
-from .simulator import check_memory, check_timing, rk4_hold, stage_disturbances, torque_limits
+from .simulator import (
+    check_memory,
+    check_timing,
+    rk4_hold,
+    rk4_stage_rows,
+    stage_disturbances,
+    torque_limits,
+)
 from .trajectories import Reference, Trajectory
 
 __all__ = ["BatchResult", "simulate_batch"]
@@ -174,6 +193,12 @@ def simulate_batch(
     if rs is not None:
         dyn, fwd = rs.plant(dyn)
     # ---- end realism hook ----
+    if rs is None and dyn._identity:
+        N = _fused(dyn, controller, ref_all, t, q, v, lim, bound, eps_a, h, substeps, d_all,
+                   hold, threads, last_out, diverged_at, max_err, final_err, saturated, active,
+                   q_rec, tau_rec)
+        return _result(N, t, dt, eps_a, last_out, active, diverged_at, initial, final_err,
+                       max_err, saturated, q_rec, tau_rec)
     idx = np.arange(B)
     for k in range(N):
         if not idx.size:
@@ -215,6 +240,14 @@ def simulate_batch(
             active[bad] = False
             diverged_at[bad] = t[k + 1]
             idx = idx[ok]
+    return _result(N, t, dt, eps_a, last_out, active, diverged_at, initial, final_err, max_err,
+                   saturated, q_rec, tau_rec)
+
+
+def _result(N: int, t: Array, dt: float, eps_a: Array, last_out: NDArray[np.int64],
+            active: NDArray[np.bool_], diverged_at: Array, initial: Array, final_err: Array,
+            max_err: Array, saturated: NDArray[np.int64], q_rec: Array | None,
+            tau_rec: Array | None) -> BatchResult:
     t = t[:N]
     settled_idx = last_out + 1
     settling = np.where(last_out >= N - 1, np.nan, t[np.minimum(settled_idx, N - 1)])
@@ -225,3 +258,108 @@ def simulate_batch(
                        saturated=saturated, t_end=float(t[-1]), dt=dt,
                        q=None if q_rec is None else q_rec[:N],
                        tau=None if tau_rec is None else tau_rec[:N])
+
+
+@kernel
+def sample_rows(k: int, q: Array, rq: Array, tau_cmd: Array, lim: Array, tau: Array,
+                idx: NDArray[np.int64], eps: Array, saturated: NDArray[np.int64],
+                final_err: Array, max_err: Array, last_out: NDArray[np.int64],
+                chunks: int) -> int:
+    r"""One sample of every live row ``b`` (trajectory ``idx[b]``): the saturation
+    :math:`\tau = \operatorname{clip}(\tau^{cmd}, -\tau_{max}, \tau_{max})` into ``tau``, the
+    count of saturated samples, :math:`\|e\| = \|q - q_d\|` as the final and the largest
+    error, and ``last_out[., j] = k`` while :math:`\|e\| > \varepsilon_j`.
+
+    Returns:
+        The latest sample at which a live row was outside a threshold (-1: none), for ``hold``.
+    """
+    B = q.shape[0]
+    n = q.shape[1]
+    latest = np.full(chunks, -1)
+    for c in prange(chunks):
+        late = -1
+        for b in range(c * B // chunks, (c + 1) * B // chunks):
+            r = idx[b]
+            over = False
+            e2 = 0.0
+            for i in range(n):
+                x = tau_cmd[b, i]
+                over |= abs(x) > lim[i]
+                tau[b, i] = min(max(x, -lim[i]), lim[i])
+                e = q[b, i] - rq[i]
+                e2 += e * e
+            saturated[r] += over
+            err = math.sqrt(e2)
+            final_err[r] = err
+            if not err <= max_err[r]:  # np.maximum's rule: a nan is kept
+                max_err[r] = err
+            for j in range(eps.shape[0]):
+                if err > eps[j]:
+                    last_out[r, j] = k
+                late = max(late, last_out[r, j])
+        latest[c] = late
+    return latest.max()
+
+
+def _fused(dyn: Dynamics, controller: Controller, ref_all: Reference, t: Array, q0: Array,
+           v0: Array, lim: Array, bound: Array, eps_a: Array, h: float, substeps: int,
+           d_all: Array | None, hold: float | None, threads: int, last_out: NDArray[np.int64],
+           diverged_at: Array, max_err: Array, final_err: Array, saturated: NDArray[np.int64],
+           active: NDArray[np.bool_], q_rec: Array | None, tau_rec: Array | None) -> int:
+    """The hot path of :func:`simulate_batch` (module docstring); fills the outputs in place and
+    returns the number of samples run."""
+    N = t.size
+    B, n = q0.shape
+    dt = h * substeps
+    RQ, RV, RA = (np.ascontiguousarray(x, dtype=float) for x in ref_all)
+    # the state and the stage buffers, C-contiguous (B, n); live rows are [:m]
+    Q, V = np.array(q0, dtype=float, order="C"), np.array(v0, dtype=float, order="C")
+    TC, TAU, SS, QS, VS, AQ, AV, ACC = (np.empty((B, n)) for _ in range(8))
+    U = np.empty((3, B, n)) if d_all is not None else None
+    ok = np.ones(B, dtype=np.bool_)
+    idx = np.arange(B)
+    law, aba = controller.torque_rows, dyn.aba_rows
+    hold_steps = None if hold is None else int(round(hold / dt))
+    m = B
+    for k in range(N):
+        T = threads if m >= 512 else 1  # as Dynamics: small batches run on one thread
+        q, v, tau = Q[:m], V[:m], TAU[:m]
+        shape = (m, n)
+        law(t[k], q, v, np.broadcast_to(RQ[k], shape), np.broadcast_to(RV[k], shape),
+            np.broadcast_to(RA[k], shape), TC[:m], SS[:m], T)
+        latest = sample_rows.variant(T)(k, q, RQ[k], TC[:m], lim, tau, idx, eps_a, saturated,
+                                        final_err, max_err, last_out, T)
+        if q_rec is not None and tau_rec is not None:
+            q_rec[k, idx], tau_rec[k, idx] = q, tau
+        if k == N - 1:
+            break
+        if hold_steps is not None and k * dt >= hold and latest <= k - hold_steps:
+            return k + 1  # every live trajectory has been inside for `hold`: stop here
+        stage = rk4_stage_rows.variant(T)
+        qs, vs, aq, av, a, okm = QS[:m], VS[:m], AQ[:m], AV[:m], ACC[:m], ok[:m]
+        u0 = u1 = u2 = tau
+        for j in range(substeps):
+            if U is not None and d_all is not None:  # tau - d(t) at the stage times
+                u0, u1, u2 = U[0, :m], U[1, :m], U[2, :m]
+                for u, row in ((u0, 2 * j), (u1, 2 * j + 1), (u2, 2 * j + 2)):
+                    np.subtract(tau, d_all[k, row], out=u)
+            last = j == substeps - 1
+            aba(q, v, u0, a, T)
+            stage(0, h, q, v, a, qs, vs, aq, av, RQ[k + 1], bound, idx, okm, last, T)
+            aba(qs, vs, u1, a, T)
+            stage(1, h, q, v, a, qs, vs, aq, av, RQ[k + 1], bound, idx, okm, last, T)
+            aba(qs, vs, u1, a, T)
+            stage(2, h, q, v, a, qs, vs, aq, av, RQ[k + 1], bound, idx, okm, last, T)
+            aba(qs, vs, u2, a, T)
+            stage(3, h, q, v, a, qs, vs, aq, av, RQ[k + 1], bound, idx, okm, last, T)
+        if not okm.all():  # drop the rows that stopped: compact the live ones to the front
+            keep = np.flatnonzero(okm)
+            bad = idx[~okm]
+            active[bad] = False
+            diverged_at[bad] = t[k + 1]
+            m = keep.size
+            Q[:m], V[:m], idx = Q[keep], V[keep], idx[keep]
+            controller.keep_rows(keep)
+            if not m:  # all stopped: as the generic loop, the batch still spans the duration
+                return N
+    return N

@@ -125,6 +125,23 @@ class Dynamics:
             self._pool = pin.ModelPool(self.model, self.threads)
         return self._pool
 
+    def _pool_for(self, threads: int) -> pin.ModelPool:
+        pool = self._batch(threads)
+        if pool.size() < threads:
+            self._pool = pool = pin.ModelPool(self.model, threads)
+        return pool
+
+    def rnea_rows(self, q: Array, v: Array, a: Array, out: Array, threads: int = 1) -> None:
+        """``rneaInParallel`` on C-contiguous ``(B, n)`` rows into ``out``, no copies (Pinocchio
+        reads and writes the ``(n, B)`` column-major transposes in place). Identity
+        configurations only (``nq == nv``); the caller checks the shapes."""
+        pin.rneaInParallel(threads, self._pool_for(threads), q.T, v.T, a.T, out.T)
+
+    def aba_rows(self, q: Array, v: Array, tau: Array, out: Array, threads: int = 1) -> None:
+        """``abaInParallel`` on C-contiguous ``(B, n)`` rows into ``out`` (see
+        :meth:`rnea_rows`)."""
+        pin.abaInParallel(threads, self._pool_for(threads), q.T, v.T, tau.T, out.T)
+
     def _rnea(self, q: Array, v: Array, a: Array) -> Array:
         if np.ndim(q) == 1:
             return pin.rnea(self.model, self.data, self.configuration(q), v, a).copy()

@@ -29,14 +29,15 @@ from .controllers.base import Controller
 from .disturbances import Disturbance
 from .dynamics import Dynamics
 from .exceptions import InvalidArgumentError
-from .jit import kernel
+from .jit import kernel, prange
 from .realism import Realism, start_realism
 from .results import SimulationResult
 from .robots import Robot
 from .trajectories import Trajectory
 
-__all__ = ["simulate", "check_timing", "check_memory", "rk4_hold", "stage_disturbances",
-           "torque_limits", "warn_outside_limits"]
+__all__ = ["simulate", "check_timing", "check_memory", "rk4_hold", "rk4_stage",
+           "rk4_stage_rows", "saturate", "stage_disturbances", "torque_limits",
+           "warn_outside_limits"]
 
 Array = NDArray[np.float64]
 
@@ -147,6 +148,9 @@ def rk4_hold(fwd: Callable[[Array, Array, Array], Array], q: Array, v: Array, ta
              h: float, substeps: int, d: Array | None = None) -> tuple[Array, Array]:
     r"""Integrate :math:`\ddot q = f(q, \dot q, \tau - d(t))` over one held period by RK4.
 
+    The stage sums are :func:`rk4_stage` (the one copy of RK4's arithmetic); ``fwd`` gives
+    the four accelerations.
+
     Args:
         fwd: forward dynamics ``(q, v, tau) -> a`` (single or batched shapes).
         q: positions ``(n,)`` or ``(B, n)``.
@@ -158,22 +162,29 @@ def rk4_hold(fwd: Callable[[Array, Array, Array], Array], q: Array, v: Array, ta
             :func:`stage_disturbances`), or None.
 
     Returns:
-        ``(q, v)`` at the end of the period.
+        ``(q, v)`` at the end of the period (new arrays).
     """
+    q = np.array(q, dtype=float)
+    v = np.array(v, dtype=float)
+    qs, vs, aq, av = (np.empty_like(q) for _ in range(4))
+    if q.ndim == 1:
+        def stage(j: int, a: Array) -> None:
+            rk4_stage(j, h, q, v, np.ascontiguousarray(a, dtype=float), qs, vs, aq, av, q, v)
+    else:
+        ok, idx, bound = np.empty(q.shape[0], np.bool_), np.zeros(1, np.int64), np.ones(1)
+
+        def stage(j: int, a: Array) -> None:  # no error bound here: check=False
+            rk4_stage_rows(j, h, q, v, np.ascontiguousarray(a, dtype=float), qs, vs, aq, av,
+                           q[0], bound, idx, ok, False, 1)
     for j in range(substeps):
         if d is None:
             u0 = u1 = u2 = tau
         else:
             u0, u1, u2 = tau - d[2 * j], tau - d[2 * j + 1], tau - d[2 * j + 2]
-        a1 = fwd(q, v, u0)
-        q2, v2 = q + 0.5 * h * v, v + 0.5 * h * a1
-        a2 = fwd(q2, v2, u1)
-        q3, v3 = q + 0.5 * h * v2, v + 0.5 * h * a2
-        a3 = fwd(q3, v3, u1)
-        q4, v4 = q + h * v3, v + h * a3
-        a4 = fwd(q4, v4, u2)
-        q = q + h / 6.0 * (v + 2 * v2 + 2 * v3 + v4)
-        v = v + h / 6.0 * (a1 + 2 * a2 + 2 * a3 + a4)
+        stage(0, fwd(q, v, u0))
+        stage(1, fwd(qs, vs, u1))
+        stage(2, fwd(qs, vs, u1))
+        stage(3, fwd(qs, vs, u2))
     return q, v
 
 
@@ -190,31 +201,70 @@ def saturate(tau_cmd: Array, lim: Array, tau: Array) -> bool:
 
 
 @kernel
-def rk4_stage(j: int, q: Array, v: Array, a: Array, A: Array, Xs: Array, h: float,
-              q_out: Array, v_out: Array) -> bool:
-    r"""One stage of :func:`rk4_hold` (one substep, no disturbance), after its ABA gave ``a``.
+def rk4_stage(j: int, h: float, q: Array, v: Array, a: Array, qs: Array, vs: Array, aq: Array,
+              av: Array, q_out: Array, v_out: Array) -> bool:
+    r"""Stage ``j`` of one RK4 step of :math:`(\dot q, \ddot q = a)` on one arm ``(n,)``, after
+    the forward dynamics at the stage's point gave ``a``: the one copy of RK4's sums.
 
-    Stages 0-2 write the next stage's point :math:`(q + c\,\dot q_j, \dot q + c\,a_j)`
-    (:math:`c = h/2, h/2, h`) into ``Xs[j + 1]`` (``[q | v]``); stage 3 writes the step's end
-    :math:`q + \frac h6(\dot q_1 + 2\dot q_2 + 2\dot q_3 + \dot q_4)` (and the same for
-    :math:`\dot q`) into ``q_out, v_out`` and returns whether it is finite.
+    With :math:`c = h/2, h/2, h`, stages 0-2 write the next stage's point
+    :math:`(q + c\,\dot q_j, \dot q + c\,a_j)` into ``(qs, vs)`` and add stage j's terms to
+    the sums ``aq`` :math:`= \dot q_1 + 2\dot q_2 + 2\dot q_3` and ``av`` :math:`= a_1 + 2a_2
+    + 2a_3` (in that order, so the bits are those of the textbook formula); stage 3 writes the
+    step's end :math:`q + \frac h6(\dot q_1 + 2\dot q_2 + 2\dot q_3 + \dot q_4)` (the same
+    for :math:`\dot q`) into ``q_out, v_out`` (which may be ``q, v``) and returns whether it
+    is finite.
     """
     n = q.shape[0]
-    A[j, :] = a
-    if j < 3:
-        c = 0.5 * h if j < 2 else h
+    if j == 0:
+        c = 0.5 * h
         for i in range(n):
-            vj = v[i] if j == 0 else Xs[j, n + i]
-            Xs[j + 1, i] = q[i] + c * vj
-            Xs[j + 1, n + i] = v[i] + c * a[i]
+            aq[i] = v[i]
+            av[i] = a[i]
+            qs[i] = q[i] + c * v[i]
+            vs[i] = v[i] + c * a[i]
+        return True
+    if j < 3:
+        c = 0.5 * h if j == 1 else h
+        for i in range(n):
+            aq[i] += 2 * vs[i]
+            av[i] += 2 * a[i]
+            qs[i] = q[i] + c * vs[i]
+            vs[i] = v[i] + c * a[i]
         return True
     h6 = h / 6.0
     total = 0.0
     for i in range(n):
-        q_out[i] = q[i] + h6 * (v[i] + 2 * Xs[1, n + i] + 2 * Xs[2, n + i] + Xs[3, n + i])
-        v_out[i] = v[i] + h6 * (A[0, i] + 2 * A[1, i] + 2 * A[2, i] + A[3, i])
-        total += q_out[i] + v_out[i]
+        qn = q[i] + h6 * (aq[i] + vs[i])
+        vn = v[i] + h6 * (av[i] + a[i])
+        q_out[i] = qn
+        v_out[i] = vn
+        total += qn + vn
     return math.isfinite(total)
+
+
+@kernel
+def rk4_stage_rows(j: int, h: float, q: Array, v: Array, a: Array, qs: Array, vs: Array,
+                   aq: Array, av: Array, rq: Array, bound: Array, idx: NDArray[np.int64],
+                   ok: NDArray[np.bool_], check: bool, chunks: int) -> None:
+    r""":func:`rk4_stage` on each row of ``(B, n)`` arrays, the step's end written over ``q, v``.
+
+    At stage 3, ``ok[b]`` says the new row is finite and, with ``check``, that
+    :math:`\|q_b - r_q\| \le` ``bound[idx[b]]``. ``chunks`` splits the rows among threads
+    (:attr:`~fixedtime_robot.jit.Kernel.parallel`).
+    """
+    B = q.shape[0]
+    n = q.shape[1]
+    for c in prange(chunks):
+        for b in range(c * B // chunks, (c + 1) * B // chunks):
+            fine = rk4_stage(j, h, q[b], v[b], a[b], qs[b], vs[b], aq[b], av[b], q[b], v[b])
+            if j == 3:
+                if fine and check:
+                    e2 = 0.0
+                    for i in range(n):
+                        e = q[b, i] - rq[i]
+                        e2 += e * e
+                    fine = math.sqrt(e2) <= bound[idx[b]]
+                ok[b] = fine
 
 
 def simulate(
@@ -303,8 +353,7 @@ def simulate(
     lean = rs is None and d_all is None and substeps == 1 and dyn._identity
     if lean:
         model, data, aba = dyn.model, dyn.data, pin.aba
-        A, Xs = np.empty((4, n)), np.empty((4, 2 * n))
-        stage_q, stage_v = [Xs[j, :n] for j in range(4)], [Xs[j, n:] for j in range(4)]
+        qs, vs, aq, av = np.empty((4, n))
     check_error = bool(np.isfinite(error_bound))
     status, message, last, k = "completed", "", N - 1, 0
     started = time.perf_counter()
@@ -325,13 +374,11 @@ def simulate(
                 break
             if lean:
                 q1, v1 = Q[k + 1], V[k + 1]
-                rk4_stage(0, q, v, aba(model, data, q, v, tau), A, Xs, h, q1, v1)
-                rk4_stage(1, q, v, aba(model, data, stage_q[1], stage_v[1], tau), A, Xs, h, q1,
-                          v1)
-                rk4_stage(2, q, v, aba(model, data, stage_q[2], stage_v[2], tau), A, Xs, h, q1,
-                          v1)
-                finite = rk4_stage(3, q, v, aba(model, data, stage_q[3], stage_v[3], tau), A,
-                                   Xs, h, q1, v1)
+                rk4_stage(0, h, q, v, aba(model, data, q, v, tau), qs, vs, aq, av, q1, v1)
+                rk4_stage(1, h, q, v, aba(model, data, qs, vs, tau), qs, vs, aq, av, q1, v1)
+                rk4_stage(2, h, q, v, aba(model, data, qs, vs, tau), qs, vs, aq, av, q1, v1)
+                finite = rk4_stage(3, h, q, v, aba(model, data, qs, vs, tau), qs, vs, aq, av,
+                                   q1, v1)
             else:
                 Q[k + 1], V[k + 1] = rk4_hold(fwd, q, v, tau, h, substeps,
                                               None if d_all is None else d_all[k])

@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 
 from ..dynamics import Dynamics, shape_errors
 from ..exceptions import InvalidGainError
-from ..jit import Kernel, kernel
+from ..jit import Kernel, kernel, prange
 from ..trajectories import Reference
 from ..validation import in_range, positive_diagonal
 
@@ -80,6 +80,30 @@ def layer_width(P: Array, u: float, m: float, state: Array) -> float:
     if dt == dt:  # dt given
         state[2] = max(state[2], dt * u / phi * m)
     return phi
+
+
+_ZERO = np.zeros(0)
+
+
+def zero_rows(shape: tuple[int, ...]) -> Array:
+    """A shared read-only array of zeros of ``shape`` (C-contiguous), e.g. the zero
+    acceleration of a batched RNEA, without a new allocation per call."""
+    global _ZERO
+    size = math.prod(shape)
+    if _ZERO.size < size:
+        _ZERO = np.zeros(max(size, 2 * _ZERO.size))
+        _ZERO.flags.writeable = False
+    return _ZERO[:size].reshape(shape)
+
+
+@kernel
+def merge_layer_state(state: Array, part: Array) -> None:
+    """Fold the per-chunk figures ``part`` ``(C, 3)`` of a parallel rows kernel into ``state``
+    (the min, max and max that :func:`layer_width` keeps)."""
+    for c in range(part.shape[0]):
+        state[0] = min(state[0], part[c, 0])
+        state[1] = max(state[1], part[c, 1])
+        state[2] = max(state[2], part[c, 2])
 
 
 class LayerGainWarning(UserWarning):
@@ -242,6 +266,23 @@ class Controller(ABC):
         tau_cmd[:] = self.compute_torque(t, q, v, Reference(rq, rv, ra))
         s[:] = self.s
 
+    def torque_rows(self, t: float, q: Array, v: Array, rq: Array, rv: Array, ra: Array,
+                    tau_cmd: Array, s: Array, threads: int = 1) -> None:
+        """The batched hot path of :func:`~fixedtime_robot.batch.simulate_batch`:
+        :meth:`compute_torque` on ``(B, n)`` rows, written into ``tau_cmd`` and ``s``.
+
+        ``q, v, tau_cmd, s`` are C-contiguous; the reference rows may be read-only broadcast
+        views. The laws with kernels override it (their batched :meth:`compute_torque` calls it
+        too); ``threads`` is for their Pinocchio calls and parallel kernels. This default calls
+        :meth:`compute_torque`.
+        """
+        tau_cmd[:] = self.compute_torque(t, q, v, Reference(rq, rv, ra))
+        s[:] = self.s
+
+    def keep_rows(self, rows: NDArray[np.intp]) -> None:
+        """A batch dropped its other rows: keep the run-time state of ``rows`` only, in that
+        order (a law with per-row state overrides it; the default has none)."""
+
     def rows(self, q: Array, v: Array, ref: Reference) -> tuple[Array, ...]:
         """``q, v`` and the reference as C-contiguous float arrays of ``q``'s shape (a kernel's
         arguments), checked: a kernel does not check its bounds.
@@ -377,15 +418,24 @@ class NominalInertiaSMC(Controller):
         :class:`Controller`."""
         q, v, rq, rv, ra = self.rows(q, v, ref)
         s, a = np.empty_like(q), np.empty_like(q)
-        G, P = self._packed()
         if q.ndim == 1:
             self.torque_into(t, q, v, rq, rv, ra, a, s)
             return a
-        self.surface_rows(q, v, rq, rv, ra, G, s, a)
-        tau = np.ascontiguousarray(self.nominal.inverse_dynamics(q, v, a))
-        robust_rows(q, v, s, self.nominal.mass_matrix(q), P, tau)
+        self.torque_rows(t, q, v, rq, rv, ra, a, s, self.nominal._threads(q.shape[0]))
+        return a
+
+    def torque_rows(self, t: float, q: Array, v: Array, rq: Array, rv: Array, ra: Array,
+                    tau_cmd: Array, s: Array, threads: int = 1) -> None:
+        G, P = self._packed()
+        a = np.empty_like(tau_cmd)
+        self.surface_rows.variant(threads)(q, v, rq, rv, ra, G, s, a)
+        nom = self.nominal
+        if nom._identity:
+            nom.rnea_rows(q, v, a, tau_cmd, threads)
+        else:
+            tau_cmd[:] = nom.inverse_dynamics(q, v, a)
+        robust_rows.variant(threads)(q, v, s, nom.mass_matrix(q), P, tau_cmd)
         self.s = s
-        return tau
 
     def torque_into(self, t: float, q: Array, v: Array, rq: Array, rv: Array, ra: Array,
                     tau_cmd: Array, s: Array) -> None:
@@ -440,5 +490,5 @@ def robust_row(q: Array, v: Array, s: Array, M: Array, P: Array, tau: Array) -> 
 @kernel
 def robust_rows(q: Array, v: Array, s: Array, M: Array, P: Array, tau: Array) -> None:
     """:func:`robust_row` on each row of ``(B, n)`` arrays; ``M`` ``(B, n, n)``."""
-    for b in range(q.shape[0]):
+    for b in prange(q.shape[0]):
         robust_row(q[b], v[b], s[b], M[b], P, tau[b])

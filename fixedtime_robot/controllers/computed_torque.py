@@ -12,7 +12,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ..dynamics import Dynamics
-from ..jit import kernel
+from ..jit import kernel, prange
 from ..trajectories import Reference
 from . import register_controller
 from .base import Array, Controller, positive_diagonal
@@ -49,9 +49,18 @@ class ComputedTorque(Controller):
         if q.ndim == 1:
             self.torque_into(t, q, v, rq, rv, ra, a, s)
             return a
-        computed_torque_rows(q, v, rq, rv, ra, self._G, s, a)
+        self.torque_rows(t, q, v, rq, rv, ra, a, s, self.nominal._threads(q.shape[0]))
+        return a
+
+    def torque_rows(self, t: float, q: Array, v: Array, rq: Array, rv: Array, ra: Array,
+                    tau_cmd: Array, s: Array, threads: int = 1) -> None:
+        a = np.empty_like(tau_cmd)
+        computed_torque_rows.variant(threads)(q, v, rq, rv, ra, self._G, s, a)
+        if self.nominal._identity:
+            self.nominal.rnea_rows(q, v, a, tau_cmd, threads)
+        else:
+            tau_cmd[:] = self.nominal.inverse_dynamics(q, v, a)
         self.s = s
-        return self.nominal.inverse_dynamics(q, v, a)
 
     def torque_into(self, t: float, q: Array, v: Array, rq: Array, rv: Array, ra: Array,
                     tau_cmd: Array, s: Array) -> None:
@@ -78,5 +87,5 @@ def computed_torque_row(q: Array, v: Array, rq: Array, rv: Array, ra: Array, G: 
 def computed_torque_rows(q: Array, v: Array, rq: Array, rv: Array, ra: Array, G: Array,
                          s_out: Array, a_out: Array) -> None:
     """:func:`computed_torque_row` on each row of ``(B, n)`` arrays."""
-    for b in range(q.shape[0]):
+    for b in prange(q.shape[0]):
         computed_torque_row(q[b], v[b], rq[b], rv[b], ra[b], G, s_out[b], a_out[b])

@@ -39,7 +39,7 @@ from numpy.typing import ArrayLike
 from ..dynamics import Dynamics
 from ..exceptions import InvalidBoundError
 from ..functions import sig_scalar, sliding_surface_scalar
-from ..jit import kernel
+from ..jit import kernel, prange
 from ..theory import ConvergenceTime, convergence_time
 from ..trajectories import Reference
 from . import register_controller
@@ -48,7 +48,9 @@ from .base import (
     Controller,
     LayerGainWarning,
     layer_width,
+    merge_layer_state,
     positive_diagonal,
+    zero_rows,
 )
 
 if TYPE_CHECKING:
@@ -105,11 +107,21 @@ def fixed_tsmc_row(q: Array, v: Array, rq: Array, rv: Array, ra: Array, nle: Arr
 @kernel
 def fixed_tsmc_rows(q: Array, v: Array, rq: Array, rv: Array, ra: Array, nle: Array,
                     G: Array, S: Array, L: Array, state: Array, tau_cmd: Array, s_out: Array,
-                    u_out: Array) -> None:
-    """:func:`fixed_tsmc_row` on each row of ``(B, n)`` arrays; ``u_out`` ``(B,)``."""
-    for b in range(q.shape[0]):
-        u_out[b] = fixed_tsmc_row(q[b], v[b], rq[b], rv[b], ra[b], nle[b], G, S, L, state,
-                                  tau_cmd[b], s_out[b])
+                    u_out: Array, chunks: int) -> None:
+    """:func:`fixed_tsmc_row` on each row of ``(B, n)`` arrays; ``u_out`` ``(B,)``.
+
+    The rows are split into ``chunks`` (one per thread in the parallel form), each keeping its
+    own copy of the layer's figures, folded into ``state`` at the end.
+    """
+    B = q.shape[0]
+    part = np.empty((chunks, state.shape[0]))
+    for c in range(chunks):
+        part[c, :] = state
+    for c in prange(chunks):
+        for b in range(c * B // chunks, (c + 1) * B // chunks):
+            u_out[b] = fixed_tsmc_row(q[b], v[b], rq[b], rv[b], ra[b], nle[b], G, S, L,
+                                      part[c], tau_cmd[b], s_out[b])
+    merge_layer_state(state, part)
 
 
 @register_controller
@@ -244,18 +256,28 @@ class FixedTSMC(Controller):
         """The torque (21) = (22) + (23) + (24)/(60) (:func:`fixed_tsmc_row`). See the class
         for arguments."""
         q, v, rq, rv, ra = self.rows(q, v, ref)
-        nle = self.rnea(q, v, np.zeros_like(v))
         tau, s = np.empty_like(q), np.empty_like(q)
         if q.ndim == 1:
+            nle = self.rnea(q, v, np.zeros_like(v))
             self.u = np.array([fixed_tsmc_row(q, v, rq, rv, ra, nle, self._G, self._S,
                                               self._L, self.layer.state, tau, s)])
+            self.s = s
         else:
-            u = np.empty(q.shape[0])
-            fixed_tsmc_rows(q, v, rq, rv, ra, np.ascontiguousarray(nle), self._G, self._S,
-                            self._L, self.layer.state, tau, s, u)
-            self.u = u[:, None]
-        self.s = s
+            self.torque_rows(t, q, v, rq, rv, ra, tau, s, self.nominal._threads(q.shape[0]))
         return tau
+
+    def torque_rows(self, t: float, q: Array, v: Array, rq: Array, rv: Array, ra: Array,
+                    tau_cmd: Array, s: Array, threads: int = 1) -> None:
+        nom = self.nominal
+        nle = np.empty_like(tau_cmd)
+        if nom._identity:
+            nom.rnea_rows(q, v, zero_rows(tau_cmd.shape), nle, threads)
+        else:
+            nle[:] = nom.nle(q, v)
+        u = np.empty(q.shape[0])
+        fixed_tsmc_rows.variant(threads)(q, v, rq, rv, ra, nle, self._G, self._S, self._L,
+                                         self.layer.state, tau_cmd, s, u, threads)
+        self.s, self.u = s, u[:, None]
 
     def torque_into(self, t: float, q: Array, v: Array, rq: Array, rv: Array, ra: Array,
                     tau_cmd: Array, s: Array) -> None:

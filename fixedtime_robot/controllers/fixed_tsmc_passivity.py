@@ -43,11 +43,11 @@ from numpy.typing import ArrayLike
 from ..dynamics import Dynamics
 from ..exceptions import InvalidBoundError
 from ..functions import sig_scalar, sliding_surface_scalar
-from ..jit import kernel
+from ..jit import kernel, prange
 from ..theory import ConvergenceTime, passivity_convergence_time
 from ..trajectories import Reference
 from . import register_controller
-from .base import Array, Controller, in_range, layer_width
+from .base import Array, Controller, in_range, layer_width, merge_layer_state, zero_rows
 
 if TYPE_CHECKING:
     from ..bounds import Bounds
@@ -133,7 +133,7 @@ def passivity_phase1_rows(q: Array, v: Array, rq: Array, rv: Array, ra: Array, G
                           S: Array, s_out: Array, qr_dot: Array, qr_ddot: Array, x1: Array,
                           x2: Array) -> None:
     """:func:`passivity_phase1` on each row of ``(B, n)`` arrays."""
-    for b in range(q.shape[0]):
+    for b in prange(q.shape[0]):
         passivity_phase1(q[b], v[b], rq[b], rv[b], ra[b], G, S, s_out[b], qr_dot[b],
                          qr_ddot[b], x1[b], x2[b])
 
@@ -141,11 +141,19 @@ def passivity_phase1_rows(q: Array, v: Array, rq: Array, rv: Array, ra: Array, G
 @kernel
 def passivity_phase2_rows(M: Array, nle1: Array, nle2: Array, v: Array, s: Array,
                           qr_dot: Array, qr_ddot: Array, S: Array, L: Array, state: Array,
-                          tau: Array, u_out: Array) -> None:
-    """:func:`passivity_phase2` on each row of ``(B, n)`` arrays; ``M`` ``(B, n, n)``."""
-    for b in range(s.shape[0]):
-        u_out[b] = passivity_phase2(M[b], nle1[b], nle2[b], v[b], s[b], qr_dot[b],
-                                    qr_ddot[b], S, L, state, tau[b])
+                          tau: Array, u_out: Array, chunks: int) -> None:
+    """:func:`passivity_phase2` on each row of ``(B, n)`` arrays; ``M`` ``(B, n, n)``; the rows
+    in ``chunks``, each with its own copy of the layer's figures (as
+    :func:`~.fixed_tsmc.fixed_tsmc_rows`)."""
+    B = s.shape[0]
+    part = np.empty((chunks, state.shape[0]))
+    for c in range(chunks):
+        part[c, :] = state
+    for c in prange(chunks):
+        for b in range(c * B // chunks, (c + 1) * B // chunks):
+            u_out[b] = passivity_phase2(M[b], nle1[b], nle2[b], v[b], s[b], qr_dot[b],
+                                        qr_ddot[b], S, L, part[c], tau[b])
+    merge_layer_state(state, part)
 
 
 @register_controller
@@ -277,17 +285,26 @@ class FixedTSMCPassivity(Controller):
         if q.ndim == 1:
             self.torque_into(t, q, v, rq, rv, ra, tau, s)
             return tau
-        qr_dot, qr_ddot, x1, x2 = (np.empty_like(q) for _ in range(4))
-        passivity_phase1_rows(q, v, rq, rv, ra, self._G, self._S, s, qr_dot, qr_ddot, x1, x2)
-        M = self.nominal.mass_matrix(q)  # (B, n, n)
-        z = np.zeros_like(q)
-        nle1 = np.ascontiguousarray(self.nominal.inverse_dynamics(q, x1, z))
-        nle2 = np.ascontiguousarray(self.nominal.inverse_dynamics(q, x2, z))
-        u = np.empty(q.shape[0])
-        passivity_phase2_rows(M, nle1, nle2, v, s, qr_dot, qr_ddot, self._S, self._L,
-                              self.layer.state, tau, u)
-        self.s, self.u = s, u[:, None]
+        self.torque_rows(t, q, v, rq, rv, ra, tau, s, self.nominal._threads(q.shape[0]))
         return tau
+
+    def torque_rows(self, t: float, q: Array, v: Array, rq: Array, rv: Array, ra: Array,
+                    tau_cmd: Array, s: Array, threads: int = 1) -> None:
+        qr_dot, qr_ddot, x1, x2, nle1, nle2 = (np.empty_like(tau_cmd) for _ in range(6))
+        passivity_phase1_rows.variant(threads)(q, v, rq, rv, ra, self._G, self._S, s, qr_dot,
+                                               qr_ddot, x1, x2)
+        nom = self.nominal
+        M = nom.mass_matrix(q)  # (B, n, n)
+        if nom._identity:
+            z = zero_rows(q.shape)
+            nom.rnea_rows(q, x1, z, nle1, threads)
+            nom.rnea_rows(q, x2, z, nle2, threads)
+        else:
+            nle1[:], nle2[:] = nom.nle(q, x1), nom.nle(q, x2)
+        u = np.empty(q.shape[0])
+        passivity_phase2_rows.variant(threads)(M, nle1, nle2, v, s, qr_dot, qr_ddot, self._S,
+                                               self._L, self.layer.state, tau_cmd, u, threads)
+        self.s, self.u = s, u[:, None]
 
     def torque_into(self, t: float, q: Array, v: Array, rq: Array, rv: Array, ra: Array,
                     tau_cmd: Array, s: Array) -> None:

@@ -21,7 +21,7 @@ from numpy.typing import ArrayLike
 from ..dynamics import Dynamics
 from ..exceptions import InvalidGainError
 from ..functions import h_beta_scalar, sig_scalar
-from ..jit import kernel
+from ..jit import kernel, prange
 from . import register_controller
 from .base import Array, NominalInertiaSMC, in_range, positive_diagonal
 
@@ -47,7 +47,7 @@ def ftsmc_surface_row(q: Array, v: Array, rq: Array, rv: Array, ra: Array, G: Ar
 def ftsmc_surface_rows(q: Array, v: Array, rq: Array, rv: Array, ra: Array, G: Array,
                        s_out: Array, a_out: Array) -> None:
     """:func:`ftsmc_surface_row` on each row of ``(B, n)`` arrays."""
-    for b in range(q.shape[0]):
+    for b in prange(q.shape[0]):
         ftsmc_surface_row(q[b], v[b], rq[b], rv[b], ra[b], G, s_out[b], a_out[b])
 
 

@@ -20,7 +20,7 @@ import numpy as np
 from ..dynamics import Dynamics
 from ..exceptions import InvalidGainError
 from ..functions import sig_scalar
-from ..jit import kernel
+from ..jit import kernel, prange
 from . import register_controller
 from .base import Array, NominalInertiaSMC
 
@@ -44,7 +44,7 @@ def tsmc_surface_row(q: Array, v: Array, rq: Array, rv: Array, ra: Array, G: Arr
 def tsmc_surface_rows(q: Array, v: Array, rq: Array, rv: Array, ra: Array, G: Array,
                       s_out: Array, a_out: Array) -> None:
     """:func:`tsmc_surface_row` on each row of ``(B, n)`` arrays."""
-    for b in range(q.shape[0]):
+    for b in prange(q.shape[0]):
         tsmc_surface_row(q[b], v[b], rq[b], rv[b], ra[b], G, s_out[b], a_out[b])
 
 
