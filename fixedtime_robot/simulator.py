@@ -167,15 +167,11 @@ def rk4_hold(fwd: Callable[[Array, Array, Array], Array], q: Array, v: Array, ta
     q = np.array(q, dtype=float)
     v = np.array(v, dtype=float)
     qs, vs, aq, av = (np.empty_like(q) for _ in range(4))
-    if q.ndim == 1:
-        def stage(j: int, a: Array) -> None:
-            rk4_stage(j, h, q, v, np.ascontiguousarray(a, dtype=float), qs, vs, aq, av, q, v)
-    else:
-        ok, idx, bound = np.empty(q.shape[0], np.bool_), np.zeros(1, np.int64), np.ones(1)
+    flat = [x.reshape(-1) for x in (q, v, qs, vs, aq, av)]
 
-        def stage(j: int, a: Array) -> None:  # no error bound here: check=False
-            rk4_stage_rows(j, h, q, v, np.ascontiguousarray(a, dtype=float), qs, vs, aq, av,
-                           q[0], bound, idx, ok, False, 1)
+    def stage(j: int, a: Array) -> None:  # the rows of a batch, flattened
+        rk4_stage(j, h, flat[0], flat[1], np.ascontiguousarray(a, dtype=float).reshape(-1),
+                  *flat[2:], flat[0], flat[1])
     for j in range(substeps):
         if d is None:
             u0 = u1 = u2 = tau
@@ -203,10 +199,11 @@ def saturate(tau_cmd: Array, lim: Array, tau: Array) -> bool:
 @kernel
 def rk4_stage(j: int, h: float, q: Array, v: Array, a: Array, qs: Array, vs: Array, aq: Array,
               av: Array, q_out: Array, v_out: Array) -> bool:
-    r"""Stage ``j`` of one RK4 step of :math:`(\dot q, \ddot q = a)` on one arm ``(n,)``, after
-    the forward dynamics at the stage's point gave ``a``: the one copy of RK4's sums.
+    r"""Stage ``j`` of one RK4 step of :math:`(\dot q, \ddot q = a)`, after the forward dynamics
+    at the stage's point gave ``a``: the one copy of RK4's sums.
 
-    With :math:`c = h/2, h/2, h`, stages 0-2 write the next stage's point
+    Element-wise on 1-D arrays: one arm ``(n,)``, or the flattened rows of a batch. With
+    :math:`c = h/2, h/2, h`, stages 0-2 write the next stage's point
     :math:`(q + c\,\dot q_j, \dot q + c\,a_j)` into ``(qs, vs)`` and add stage j's terms to
     the sums ``aq`` :math:`= \dot q_1 + 2\dot q_2 + 2\dot q_3` and ``av`` :math:`= a_1 + 2a_2
     + 2a_3` (in that order, so the bits are those of the textbook formula); stage 3 writes the
@@ -246,25 +243,32 @@ def rk4_stage(j: int, h: float, q: Array, v: Array, a: Array, qs: Array, vs: Arr
 def rk4_stage_rows(j: int, h: float, q: Array, v: Array, a: Array, qs: Array, vs: Array,
                    aq: Array, av: Array, rq: Array, bound: Array, idx: NDArray[np.int64],
                    ok: NDArray[np.bool_], check: bool, chunks: int) -> None:
-    r""":func:`rk4_stage` on each row of ``(B, n)`` arrays, the step's end written over ``q, v``.
+    r""":func:`rk4_stage` on C-contiguous ``(B, n)`` rows, the step's end written over ``q, v``.
 
-    At stage 3, ``ok[b]`` says the new row is finite and, with ``check``, that
+    At stage 3, ``ok[b]`` says row b is finite and, with ``check``, that
     :math:`\|q_b - r_q\| \le` ``bound[idx[b]]``. ``chunks`` splits the rows among threads
-    (:attr:`~fixedtime_robot.jit.Kernel.parallel`).
+    (:attr:`~fixedtime_robot.jit.Kernel.parallel`); each chunk is one call of
+    :func:`rk4_stage` on its flattened rows.
     """
     B = q.shape[0]
     n = q.shape[1]
+    qf, vf, af, qsf, vsf, aqf, avf = (q.reshape(-1), v.reshape(-1), a.reshape(-1),
+                                      qs.reshape(-1), vs.reshape(-1), aq.reshape(-1),
+                                      av.reshape(-1))
     for c in prange(chunks):
-        for b in range(c * B // chunks, (c + 1) * B // chunks):
-            fine = rk4_stage(j, h, q[b], v[b], a[b], qs[b], vs[b], aq[b], av[b], q[b], v[b])
-            if j == 3:
-                if fine and check:
-                    e2 = 0.0
-                    for i in range(n):
-                        e = q[b, i] - rq[i]
-                        e2 += e * e
-                    fine = math.sqrt(e2) <= bound[idx[b]]
-                ok[b] = fine
+        lo = c * B // chunks * n
+        hi = (c + 1) * B // chunks * n
+        rk4_stage(j, h, qf[lo:hi], vf[lo:hi], af[lo:hi], qsf[lo:hi], vsf[lo:hi], aqf[lo:hi],
+                  avf[lo:hi], qf[lo:hi], vf[lo:hi])
+        if j == 3:
+            for b in range(lo // n, hi // n):
+                e2 = 0.0
+                total = 0.0
+                for i in range(n):
+                    e = q[b, i] - rq[i]
+                    e2 += e * e
+                    total += q[b, i] + v[b, i]
+                ok[b] = math.isfinite(total) and (not check or math.sqrt(e2) <= bound[idx[b]])
 
 
 def simulate(

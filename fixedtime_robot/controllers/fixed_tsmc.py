@@ -79,7 +79,8 @@ def fixed_tsmc_row(q: Array, v: Array, rq: Array, rv: Array, ra: Array, nle: Arr
         The switching gain u of (25).
     """
     n = q.shape[0]
-    K0, K1, K2, M0, D, sqrtD = G[0], G[1], G[2], G[3], G[4], G[5]
+    # G's rows [K0, K1, K2, M0, D, sqrt(D)] read in place (a row view per call costs more
+    # than the arithmetic in a batch)
     alpha, beta, r, delta, kb0, b2, c, m2 = S[0], S[1], S[2], S[3], S[4], S[5], S[6], S[7]
     v_sq = 0.0
     w_sq = 0.0
@@ -87,20 +88,20 @@ def fixed_tsmc_row(q: Array, v: Array, rq: Array, rv: Array, ra: Array, nle: Arr
     for i in range(n):
         e = q[i] - rq[i]
         e_dot = v[i] - rv[i]
-        s, gain = sliding_surface_scalar(e, e_dot, K1[i], K2[i], alpha, beta, delta)  # (20)
-        tau0 = M0[i] * ra[i] + nle[i]  # (22)
-        tau1 = -K0[i] * sig_scalar(s, r) - M0[i] * gain * e_dot  # (23)
+        s, gain = sliding_surface_scalar(e, e_dot, G[1, i], G[2, i], alpha, beta, delta)  # (20)
+        tau0 = G[3, i] * ra[i] + nle[i]  # (22)
+        tau1 = -G[0, i] * sig_scalar(s, r) - G[3, i] * gain * e_dot  # (23)
         s_out[i] = s
         tau_cmd[i] = tau0 + tau1
         v_sq += v[i] * v[i]
-        w = (tau0 + tau1) / sqrtD[i]
+        w = (tau0 + tau1) / G[5, i]
         w_sq += w * w
-        sD_sq += D[i] * s * s
+        sD_sq += G[4, i] * s * s
     u = (kb0 + b2 * v_sq + c * math.sqrt(w_sq)) / (1.0 - c)  # (25)
     den = math.sqrt(sD_sq) + layer_width(L, u, m2, state)
     if den > 0.0:  # (24)/(60); 0 at s = 0 exactly in the discontinuous law
         for i in range(n):
-            tau_cmd[i] += -u * D[i] * (s_out[i] / den)
+            tau_cmd[i] += -u * G[4, i] * (s_out[i] / den)
     return u
 
 
