@@ -28,6 +28,50 @@ def test_the_batch_equals_the_single_simulator_to_1e_9(name, rng):
         assert batch.saturated[i] == int(np.any(np.abs(one.tau_cmd) > one.tau_max, 1).sum())
 
 
+@pytest.mark.parametrize("name", sorted(CONTROLLERS))
+def test_the_fused_batch_on_two_threads_equals_the_single_simulator_to_1e_9(name, rng):
+    """512 rows (the size from which the batch uses its threads): parallel kernels and
+    Pinocchio's OpenMP; three rows are checked against the single simulator, and the whole
+    batch against the same batch on one thread (bit for bit, the layer's figures included)."""
+    from fixedtime_robot.simulator import rk4_stage_rows
+
+    run = build_run("su2020_2dof", "paper-C", name, duration=0.1)  # continuous, with d1
+    q0 = run.q0 + rng.normal(size=(512, 2)) * 0.3
+    kw = dict(duration=0.1, q0=q0, disturbance=run.disturbance, record=True)
+    two = simulate_batch(run.robot, run.controller, run.reference, threads=2, **kw)
+    diag_two = run.controller.diagnostics()
+    assert rk4_stage_rows._parallel is not None  # the parallel kernels ran
+    one = simulate_batch(run.robot, run.controller, run.reference, threads=1, **kw)
+    assert run.controller.diagnostics() == diag_two
+    for key in ("q", "tau", "settling", "max_error", "final_error", "saturated"):
+        np.testing.assert_array_equal(getattr(two, key), getattr(one, key), err_msg=key)
+    for i in (0, 255, 511):
+        single = simulate(run.robot, run.controller, run.reference, duration=0.1, q0=q0[i],
+                          disturbance=run.disturbance)
+        np.testing.assert_allclose(two.q[:, i], single.q, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(two.tau[:, i], single.tau, rtol=0, atol=1e-9)
+        assert two.max_error[i] == pytest.approx(np.linalg.norm(single.e, axis=1).max(),
+                                                 abs=1e-9)
+
+
+def test_the_batch_keeps_the_layer_figures_of_every_row_on_two_threads(rng):
+    """The auto layer's min/max phi and largest layer gain, kept per chunk and folded, equal
+    those of the rows run one by one."""
+    run = build_run("su2020_2dof", "generic", "fixed-tsmc", duration=0.05)
+    q0 = run.q0 + rng.normal(size=(512, 2)) * 0.3
+    simulate_batch(run.robot, run.controller, run.reference, duration=0.05, q0=q0, threads=2)
+    got = run.controller.diagnostics()
+    lo, hi, gain = np.inf, 0.0, 0.0
+    for i in (0, 100, 511):
+        simulate(run.robot, run.controller, run.reference, duration=0.05, q0=q0[i])
+        d = run.controller.diagnostics()
+        lo, hi, gain = min(lo, d["phi_min_used"]), max(hi, d["phi_max_used"]), max(
+            gain, d["max_layer_gain"])
+    assert got["phi_min_used"] <= lo and got["phi_max_used"] >= hi
+    assert got["max_layer_gain"] >= gain * (1 - 1e-12)
+    assert got["phi_min_used"] < got["phi_max_used"]
+
+
 def test_a_diverging_trajectory_is_frozen_and_never_counted_as_settled(rng):
     run = build_run("su2020_2dof", "paper-A", "fixed-tsmc")
     q0 = initial_conditions(run.reference(0.0).q, 1.0, 3, 0)
