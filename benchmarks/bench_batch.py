@@ -4,15 +4,17 @@ Run: ``python benchmarks/bench_batch.py [--B 1000] [--threads 2] [--rounds 5]``.
 same law (Fixed TSMC, generic scenario, fingers locked) in this process; the ratio is single /
 batched. Target: the batch at least 5x cheaper per trajectory-step.
 
-Then, on 1 thread and on ``--threads`` threads, interleaved rounds (medians) of the batch
-against its floor, 4 x ``abaInParallel`` per step on the same (n, B) arrays (issue 14's targets:
-<= 1.15x on 1 thread, <= 1.25x on 2), with 1 x ``rneaInParallel`` (the nominal C0 q_dot + g0
-every step needs) printed beside it.
+Then the batch against its floor, 4 x ``abaInParallel`` per step on the same (n, B) arrays
+(issue 14's targets: <= 1.15x on 1 thread, <= 1.25x on 2), with 1 x ``rneaInParallel`` (the
+nominal C0 q_dot + g0 every step needs) printed beside it: each round measures the batch and the
+floor on 1 thread and on ``--threads`` threads in turn, so both ratios come from one run
+(medians over the rounds). The machine's load average is printed with the figures.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import time
 
@@ -48,23 +50,27 @@ def batched_us(run: Run, q0: np.ndarray, duration: float, steps: int, threads: i
     return (time.perf_counter() - t0) / (steps * q0.shape[0]) * 1e6
 
 
-def against_floor(run: Run, q0: np.ndarray, duration: float, threads: int,
+def against_floor(run: Run, q0: np.ndarray, duration: float, thread_counts: list[int],
                   rounds: int) -> None:
-    """Print the batch against its floor, interleaved, medians of ``rounds``."""
+    """Print the batch against its floor for each thread count: every round measures all of
+    them in turn (interleaved), medians of ``rounds`` after one warm-up round."""
     steps = int(round(duration / run.dt)) + 1
-    batch, aba, rnea = [], [], []
-    for i in range(rounds + 1):  # round 0 warms up
-        b = batched_us(run, q0, duration, steps, threads)
-        a, r = floor_us(run, q0, steps, threads)
-        if i:
-            batch.append(b)
-            aba.append(a)
-            rnea.append(r)
-    b, a, r = (statistics.median(x) for x in (batch, aba, rnea))
-    target = 1.15 if threads == 1 else 1.25
-    print(f"{threads} thread(s): batch {b:6.2f}, floor 4 x abaInParallel {a:6.2f}, "
-          f"1 x rneaInParallel {r:5.2f} us per trajectory-step; batch / floor "
-          f"{b / a:5.3f} (target <= {target}), batch / (floor + rnea) {b / (a + r):5.3f}")
+    got: dict[int, dict[str, list[float]]] = {
+        T: {"batch": [], "aba": [], "rnea": []} for T in thread_counts}
+    for i in range(rounds + 1):  # round 0 warms up (kernels, thread pools)
+        for T in thread_counts:
+            b = batched_us(run, q0, duration, steps, T)
+            a, r = floor_us(run, q0, steps, T)
+            if i:
+                for key, x in (("batch", b), ("aba", a), ("rnea", r)):
+                    got[T][key].append(x)
+    for T in thread_counts:
+        b, a, r = (statistics.median(got[T][key]) for key in ("batch", "aba", "rnea"))
+        target = 1.15 if T == 1 else 1.25
+        print(f"{T} thread(s): batch {b:6.2f}, floor 4 x abaInParallel {a:6.2f}, "
+              f"1 x rneaInParallel {r:5.2f} us per trajectory-step; batch / floor "
+              f"{b / a:5.3f} (target <= {target}), batch / (floor + rnea) {b / (a + r):5.3f}, "
+              f"rnea / floor {r / a:5.3f}")
 
 
 def main() -> None:
@@ -81,19 +87,32 @@ def main() -> None:
     single = res.meta["wall_time"] / steps * 1e6
     rng = np.random.default_rng(0)
     q0 = run.q0 + 0.05 * rng.normal(size=(args.B, run.robot.n))
+    for T in sorted({1, args.threads}):  # warm-up: compile or load the kernels
+        simulate_batch(run.robot, run.controller, run.reference, duration=0.01, q0=q0,
+                       threads=T)
     t0 = time.perf_counter()
     simulate_batch(run.robot, run.controller, run.reference, duration=args.duration, q0=q0,
                    threads=args.threads)
     batched = (time.perf_counter() - t0) / (steps * args.B) * 1e6
-    print(f"panda, {steps} steps, fixed-tsmc")
+    print(f"panda, {steps} steps, fixed-tsmc; load average {os.getloadavg()[0]:.2f} "
+          f"(numba threading layer: {_layer()})")
     print(f"single simulator:           {single:8.2f} us per trajectory-step")
     print(f"batched, B = {args.B}, {args.threads} threads: {batched:8.2f} us per trajectory-step")
     print(f"ratio single / batched:     {single / batched:8.1f}x (target >= 5x)")
     short = min(args.duration, 0.05)
     print(f"\nagainst the floor, B = {args.B}, {short:g} s runs, median of {args.rounds} "
-          "interleaved rounds:")
-    for threads in sorted({1, args.threads}):
-        against_floor(run, q0, short, threads, args.rounds)
+          "rounds, the thread counts interleaved in each:")
+    against_floor(run, q0, short, sorted({1, args.threads}), args.rounds)
+    print(f"load average after: {os.getloadavg()[0]:.2f}")
+
+
+def _layer() -> str:
+    try:
+        import numba  # noqa: PLC0415
+
+        return str(numba.threading_layer())
+    except (ImportError, ValueError):  # ValueError: no parallel kernel has run
+        return "none started"
 
 
 if __name__ == "__main__":
