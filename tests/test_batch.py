@@ -72,6 +72,28 @@ def test_the_batch_keeps_the_layer_figures_of_every_row_on_two_threads(rng):
     assert got["phi_min_used"] < got["phi_max_used"]
 
 
+@pytest.mark.parametrize("threads", [1, 2])
+def test_the_integral_state_follows_its_rows_when_a_trajectory_stops(threads, rng):
+    """computed-torque-integral keeps one integral state per row; when a row stops, the batch
+    drops it and the others keep theirs (each equals its single run)."""
+    run = build_run("su2020_2dof", "paper-A", "computed-torque-integral", duration=0.5)
+    B = 512 if threads == 2 else 4
+    q0 = run.reference(0.0).q + rng.normal(size=(B, 2)) * 0.01  # the integrator runs at once
+    v0 = np.zeros((B, 2))
+    v0[1] = [5.0, -5.0]  # row 1 leaves its error bound after a few steps
+    bound = np.full(B, np.inf)
+    bound[1] = 0.05
+    res = simulate_batch(run.robot, run.controller, run.reference, duration=0.5, q0=q0, v0=v0,
+                         error_bound=bound, record=True, threads=threads)
+    assert res.diverged.tolist()[:3] == [False, True, False] and res.diverged.sum() == 1
+    assert 0.002 < res.diverged_at[1] < 0.05
+    for i in (0, 2, B - 1):
+        one = simulate(run.robot, run.controller, run.reference, duration=0.5, q0=q0[i])
+        np.testing.assert_allclose(res.q[:, i], one.q, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(res.tau[:, i], one.tau, rtol=0, atol=1e-9)
+    assert np.any(run.controller._z != 0.0)  # the integrator ran in this last single run
+
+
 def test_a_diverging_trajectory_is_frozen_and_never_counted_as_settled(rng):
     run = build_run("su2020_2dof", "paper-A", "fixed-tsmc")
     q0 = initial_conditions(run.reference(0.0).q, 1.0, 3, 0)

@@ -91,3 +91,22 @@ def test_a_kernel_compiled_equals_its_own_python_source():
     for a, b in zip(out[0], out[1]):
         np.testing.assert_allclose(a, b, rtol=1e-14)
     assert out[0][2][0] <= out[0][2][1] and out[0][2][2] > 0  # the layer's figures were kept
+
+
+CTI = np.load(Path(__file__).parent / "data" / "cti_reference.npz")
+
+
+@pytest.mark.parametrize("robot,scenario", [("panda", None), ("su2020_2dof", "paper-C")])
+def test_computed_torque_integral_as_a_kernel_equals_its_numpy_form_to_1e_12(robot, scenario):
+    """``cti_reference.npz``: q, tau, s (every 5th sample of 1 s) recorded with the numpy form
+    of the law, before it became the kernel ``cti_row``."""
+    run = build_run(robot, scenario, "computed-torque-integral", bound_samples=128,
+                    duration=1.0)
+    res = run.simulate()
+    key = f"{robot}_{scenario}"
+    for name in ("q", "tau", "s"):
+        ref = CTI[f"{key}_{name}"]
+        got = getattr(res, name)[::STRIDE]
+        assert got.shape == ref.shape
+        scale = max(1.0, float(np.max(np.abs(ref))))
+        assert float(np.max(np.abs(got - ref))) <= 1e-12 * scale, name

@@ -22,6 +22,10 @@ reference (conditional integration, :math:`|e_j| \le e_{\mathrm{on}}`), so a lar
 error, during which the torque saturates, does not wind it up; it
 advances by the time between calls (forward Euler), and :meth:`reset` clears it.
 The recorded :math:`s` is :math:`\dot e + K_d^{-1}K_p e`.
+
+The law is one kernel (:func:`cti_row`, and :func:`cti_rows` on a batch); the integral state
+is one row per arm, kept in the order of the batch's live rows
+(:meth:`ComputedTorqueIntegral.keep_rows`).
 """
 
 from __future__ import annotations
@@ -29,9 +33,10 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 
 from ..dynamics import Dynamics
+from ..jit import kernel, prange
 from ..trajectories import Reference
 from . import register_controller
 from .base import Array, Controller, in_range, positive_diagonal
@@ -39,7 +44,51 @@ from .base import Array, Controller, in_range, positive_diagonal
 if TYPE_CHECKING:
     from ..bounds import Bounds
 
-__all__ = ["ComputedTorqueIntegral"]
+__all__ = ["ComputedTorqueIntegral", "cti_row", "cti_rows"]
+
+
+@kernel
+def cti_row(q: Array, v: Array, rq: Array, rv: Array, ra: Array, G: Array, P: Array,
+            z: Array, e_prev: Array, dt: float, s_out: Array, a_out: Array) -> None:
+    r"""One arm: the integrator step, :math:`s` and the commanded acceleration (the torque is
+    ``rnea(q, v, a)``), the one implementation of the law (module docstring).
+
+    With ``dt > 0`` (the time since the last call) the integral state advances first by
+    forward Euler on the previous error, where it is within :math:`e_{on}`, and is clamped:
+    :math:`z \leftarrow \operatorname{clip}(z + dt\,e_{prev}, -z_{max}, z_{max})`. Then
+    ``e_prev`` becomes this call's error, :math:`s = \dot e + K_p/K_d\,e` and
+    :math:`a = \ddot q_d - K_d\dot e - K_p e - K_i z`.
+
+    Args:
+        q, v, rq, rv, ra: the state and the reference ``(n,)``.
+        G: ``[Kp, Kd, Ki]`` ``(3, n)``.
+        P: ``[z_max, e_on]``.
+        z: the integral state ``(n,)`` [rad s], updated in place.
+        e_prev: the previous error ``(n,)``, updated in place.
+        dt: time since the previous call [s]; <= 0: no integration.
+        s_out: out, ``(n,)``.
+        a_out: out, the commanded acceleration ``(n,)``.
+    """
+    z_max, e_on = P[0], P[1]
+    for i in range(q.shape[0]):
+        if dt > 0.0:
+            ep = e_prev[i]
+            zi = z[i] + dt * (ep if abs(ep) <= e_on else 0.0)
+            z[i] = min(max(zi, -z_max), z_max)
+        e = q[i] - rq[i]
+        e_dot = v[i] - rv[i]
+        e_prev[i] = e
+        s_out[i] = e_dot + G[0, i] / G[1, i] * e
+        a_out[i] = ra[i] - G[1, i] * e_dot - G[0, i] * e - G[2, i] * z[i]
+
+
+@kernel
+def cti_rows(q: Array, v: Array, rq: Array, rv: Array, ra: Array, G: Array, P: Array,
+             z: Array, e_prev: Array, dt: float, s_out: Array, a_out: Array) -> None:
+    """:func:`cti_row` on each row of ``(B, n)`` arrays (``z``, ``e_prev`` one row each)."""
+    for b in prange(q.shape[0]):
+        cti_row(q[b], v[b], rq[b], rv[b], ra[b], G, P, z[b], e_prev[b], dt, s_out[b],
+                a_out[b])
 
 
 @register_controller
@@ -69,6 +118,8 @@ class ComputedTorqueIntegral(Controller):
         self.z_max = in_range("z_max", z_max, 0.0, np.inf)
         self.e_on = in_range("e_on", e_on, 0.0, np.inf)
         self._record(Kp=self.Kp, Kd=self.Kd, Ki=self.Ki, z_max=self.z_max, e_on=self.e_on)
+        self._G = np.ascontiguousarray(np.stack([self.Kp, self.Kd, self.Ki]))
+        self._P = np.array([self.z_max, self.e_on])
         self.reset()
 
     @classmethod
@@ -93,18 +144,50 @@ class ComputedTorqueIntegral(Controller):
         return cls(nominal, **params)
 
     def compute_torque(self, t: float, q: Array, v: Array, ref: Reference) -> Array:
-        """The torque of the module docstring. See :class:`Controller` for arguments."""
-        e, e_dot = self.errors(q, v, ref)
-        if self._z is None or self._z.shape != e.shape:
-            self._z = np.zeros_like(e)
+        """The torque of the module docstring (:func:`cti_row`). See :class:`Controller` for
+        arguments."""
+        q, v, rq, rv, ra = self.rows(q, v, ref)
+        tau, s = np.empty_like(q), np.empty_like(q)
+        if q.ndim == 1:
+            self.torque_into(t, q, v, rq, rv, ra, tau, s)
+        else:
+            self.torque_rows(t, q, v, rq, rv, ra, tau, s, self.nominal._threads(q.shape[0]))
+        return tau
+
+    def _advance(self, t: float, shape: tuple[int, ...]) -> float:
+        """The integration step of this call: 0 on the first call (or a new shape, which
+        restarts the integrator), else the time since the previous call (if it advanced)."""
+        dt = 0.0
+        if self._z is None or self._z.shape != shape:
+            self._z, self._e = np.zeros(shape), np.zeros(shape)
         elif self._t is not None and t > self._t:
-            active = np.abs(self._e) <= self.e_on
-            self._z = np.clip(self._z + (t - self._t) * np.where(active, self._e, 0.0),
-                              -self.z_max, self.z_max)
-        self._t, self._e = float(t), e.copy()
-        self.s = e_dot + self.Kp / self.Kd * e
-        a = ref.a - self.Kd * e_dot - self.Kp * e - self.Ki * self._z
-        return self.nominal.inverse_dynamics(q, v, a)
+            dt = t - self._t
+        self._t = float(t)
+        return dt
+
+    def torque_into(self, t: float, q: Array, v: Array, rq: Array, rv: Array, ra: Array,
+                    tau_cmd: Array, s: Array) -> None:
+        dt = self._advance(t, q.shape)
+        cti_row(q, v, rq, rv, ra, self._G, self._P, self._z, self._e, dt, s, tau_cmd)
+        tau_cmd[:] = self.rnea(q, v, tau_cmd)
+        self.s = s
+
+    def torque_rows(self, t: float, q: Array, v: Array, rq: Array, rv: Array, ra: Array,
+                    tau_cmd: Array, s: Array, threads: int = 1) -> None:
+        dt = self._advance(t, q.shape)
+        a = np.empty_like(tau_cmd)
+        cti_rows.variant(threads)(q, v, rq, rv, ra, self._G, self._P, self._z, self._e, dt, s,
+                                  a)
+        if self.nominal._identity:
+            self.nominal.rnea_rows(q, v, a, tau_cmd, threads)
+        else:
+            tau_cmd[:] = self.nominal.inverse_dynamics(q, v, a)
+        self.s = s
+
+    def keep_rows(self, rows: NDArray[np.intp]) -> None:
+        """Keep the integral state of the batch's rows ``rows`` (the others stopped)."""
+        if self._z is not None and self._z.ndim == 2 and self._e is not None:
+            self._z, self._e = self._z[rows], self._e[rows]
 
     def reset(self) -> None:
         super().reset()
