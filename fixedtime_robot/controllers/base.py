@@ -292,11 +292,16 @@ class Controller(ABC):
         """
         q = np.ascontiguousarray(q, dtype=float)
         v = np.ascontiguousarray(v, dtype=float)
-        if q.ndim not in (1, 2) or q.shape[-1] != self.n or v.shape != q.shape:
+        shape = q.shape
+        if q.ndim not in (1, 2) or shape[-1] != self.n or v.shape != shape:
             raise ValueError(f"q {q.shape} and v {v.shape} must be (n,) or (B, n), n = {self.n}")
-        return (q, v) + tuple(np.ascontiguousarray(np.broadcast_to(np.asarray(x, dtype=float),
-                                                                   q.shape))
-                              for x in (ref.q, ref.v, ref.a))
+        out = [q, v]
+        for x in (ref.q, ref.v, ref.a):
+            x = np.ascontiguousarray(x, dtype=float)
+            if x.shape != shape:  # broadcast_to costs ~2 us: only when the shapes differ
+                x = np.ascontiguousarray(np.broadcast_to(x, shape))
+            out.append(x)
+        return tuple(out)
 
     def rnea(self, q: Array, v: Array, a: Array) -> Array:
         """The nominal RNEA on one arm ``(n,)`` on its own Pinocchio data, or the batched one."""
