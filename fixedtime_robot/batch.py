@@ -14,7 +14,9 @@ Pinocchio's parallel calls on preallocated C-contiguous ``(B, n)`` arrays (passe
 the law (:meth:`~fixedtime_robot.controllers.base.Controller.torque_rows`), the saturation and
 the per-sample bookkeeping (:func:`sample_rows`), the RK4 stage sums and the finiteness and
 error-bound check (:func:`~fixedtime_robot.simulator.rk4_stage_rows`). On two or more threads
-the kernels run in parallel too (:attr:`~fixedtime_robot.jit.Kernel.parallel`). Live rows stay
+(and from 512 rows, as :class:`~fixedtime_robot.dynamics.Dynamics`) the law's kernels run in
+parallel too (:attr:`~fixedtime_robot.jit.Kernel.parallel`); the bookkeeping and the RK4 sums,
+a few ns per row, stay serial: a parallel region costs more than they do. Live rows stay
 at the front of the buffers: a trajectory that stops is dropped by compacting them. With
 ``realism`` (or continuous joints) the loop is the generic one: the same steps in numpy.
 """
@@ -35,7 +37,7 @@ from .controllers.base import Controller
 from .disturbances import Disturbance
 from .dynamics import Dynamics
 from .exceptions import InvalidArgumentError
-from .jit import kernel, prange
+from .jit import kernel
 from .realism import Realism, start_realism
 from .robots import Robot
 from .simulator import (
@@ -263,42 +265,38 @@ def _result(N: int, t: Array, dt: float, eps_a: Array, last_out: NDArray[np.int6
 @kernel
 def sample_rows(k: int, q: Array, rq: Array, tau_cmd: Array, lim: Array, tau: Array,
                 idx: NDArray[np.int64], eps: Array, saturated: NDArray[np.int64],
-                final_err: Array, max_err: Array, last_out: NDArray[np.int64],
-                chunks: int) -> int:
+                final_err: Array, max_err: Array, last_out: NDArray[np.int64]) -> int:
     r"""One sample of every live row ``b`` (trajectory ``idx[b]``): the saturation
     :math:`\tau = \operatorname{clip}(\tau^{cmd}, -\tau_{max}, \tau_{max})` into ``tau``, the
     count of saturated samples, :math:`\|e\| = \|q - q_d\|` as the final and the largest
-    error, and ``last_out[., j] = k`` while :math:`\|e\| > \varepsilon_j`.
+    error, and ``last_out[., j] = k`` while :math:`\|e\| > \varepsilon_j`. Serial (~30 ns a
+    row, less than a parallel region's start).
 
     Returns:
         The latest sample at which a live row was outside a threshold (-1: none), for ``hold``.
     """
-    B = q.shape[0]
     n = q.shape[1]
-    latest = np.full(chunks, -1)
-    for c in prange(chunks):
-        late = -1
-        for b in range(c * B // chunks, (c + 1) * B // chunks):
-            r = idx[b]
-            over = False
-            e2 = 0.0
-            for i in range(n):
-                x = tau_cmd[b, i]
-                over |= abs(x) > lim[i]
-                tau[b, i] = min(max(x, -lim[i]), lim[i])
-                e = q[b, i] - rq[i]
-                e2 += e * e
-            saturated[r] += over
-            err = math.sqrt(e2)
-            final_err[r] = err
-            if not err <= max_err[r]:  # np.maximum's rule: a nan is kept
-                max_err[r] = err
-            for j in range(eps.shape[0]):
-                if err > eps[j]:
-                    last_out[r, j] = k
-                late = max(late, last_out[r, j])
-        latest[c] = late
-    return latest.max()
+    latest = -1
+    for b in range(q.shape[0]):
+        r = idx[b]
+        over = False
+        e2 = 0.0
+        for i in range(n):
+            x = tau_cmd[b, i]
+            over |= abs(x) > lim[i]
+            tau[b, i] = min(max(x, -lim[i]), lim[i])
+            e = q[b, i] - rq[i]
+            e2 += e * e
+        saturated[r] += over
+        err = math.sqrt(e2)
+        final_err[r] = err
+        if not err <= max_err[r]:  # np.maximum's rule: a nan is kept
+            max_err[r] = err
+        for j in range(eps.shape[0]):
+            if err > eps[j]:
+                last_out[r, j] = k
+            latest = max(latest, last_out[r, j])
+    return latest
 
 
 def _fused(dyn: Dynamics, controller: Controller, ref_all: Reference, t: Array, q0: Array,
@@ -327,15 +325,15 @@ def _fused(dyn: Dynamics, controller: Controller, ref_all: Reference, t: Array, 
         shape = (m, n)
         law(t[k], q, v, np.broadcast_to(RQ[k], shape), np.broadcast_to(RV[k], shape),
             np.broadcast_to(RA[k], shape), TC[:m], SS[:m], T)
-        latest = sample_rows.variant(T)(k, q, RQ[k], TC[:m], lim, tau, idx, eps_a, saturated,
-                                        final_err, max_err, last_out, T)
+        latest = sample_rows(k, q, RQ[k], TC[:m], lim, tau, idx, eps_a, saturated, final_err,
+                             max_err, last_out)
         if q_rec is not None and tau_rec is not None:
             q_rec[k, idx], tau_rec[k, idx] = q, tau
         if k == N - 1:
             break
         if hold_steps is not None and k * dt >= hold and latest <= k - hold_steps:
             return k + 1  # every live trajectory has been inside for `hold`: stop here
-        stage = rk4_stage_rows.variant(T)
+        stage = rk4_stage_rows
         qs, vs, aq, av, a, okm = QS[:m], VS[:m], AQ[:m], AV[:m], ACC[:m], ok[:m]
         u0 = u1 = u2 = tau
         for j in range(substeps):
@@ -345,13 +343,13 @@ def _fused(dyn: Dynamics, controller: Controller, ref_all: Reference, t: Array, 
                     np.subtract(tau, d_all[k, row], out=u)
             last = j == substeps - 1
             aba(q, v, u0, a, T)
-            stage(0, h, q, v, a, qs, vs, aq, av, RQ[k + 1], bound, idx, okm, last, T)
+            stage(0, h, q, v, a, qs, vs, aq, av, RQ[k + 1], bound, idx, okm, last)
             aba(qs, vs, u1, a, T)
-            stage(1, h, q, v, a, qs, vs, aq, av, RQ[k + 1], bound, idx, okm, last, T)
+            stage(1, h, q, v, a, qs, vs, aq, av, RQ[k + 1], bound, idx, okm, last)
             aba(qs, vs, u1, a, T)
-            stage(2, h, q, v, a, qs, vs, aq, av, RQ[k + 1], bound, idx, okm, last, T)
+            stage(2, h, q, v, a, qs, vs, aq, av, RQ[k + 1], bound, idx, okm, last)
             aba(qs, vs, u2, a, T)
-            stage(3, h, q, v, a, qs, vs, aq, av, RQ[k + 1], bound, idx, okm, last, T)
+            stage(3, h, q, v, a, qs, vs, aq, av, RQ[k + 1], bound, idx, okm, last)
         if not okm.all():  # drop the rows that stopped: compact the live ones to the front
             keep = np.flatnonzero(okm)
             bad = idx[~okm]

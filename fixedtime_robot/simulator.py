@@ -29,7 +29,7 @@ from .controllers.base import Controller
 from .disturbances import Disturbance
 from .dynamics import Dynamics
 from .exceptions import InvalidArgumentError
-from .jit import kernel, prange
+from .jit import kernel
 from .realism import Realism, start_realism
 from .results import SimulationResult
 from .robots import Robot
@@ -242,33 +242,26 @@ def rk4_stage(j: int, h: float, q: Array, v: Array, a: Array, qs: Array, vs: Arr
 @kernel
 def rk4_stage_rows(j: int, h: float, q: Array, v: Array, a: Array, qs: Array, vs: Array,
                    aq: Array, av: Array, rq: Array, bound: Array, idx: NDArray[np.int64],
-                   ok: NDArray[np.bool_], check: bool, chunks: int) -> None:
-    r""":func:`rk4_stage` on C-contiguous ``(B, n)`` rows, the step's end written over ``q, v``.
+                   ok: NDArray[np.bool_], check: bool) -> None:
+    r""":func:`rk4_stage` on C-contiguous ``(B, n)`` rows (one call on the flattened rows), the
+    step's end written over ``q, v``.
 
     At stage 3, ``ok[b]`` says row b is finite and, with ``check``, that
-    :math:`\|q_b - r_q\| \le` ``bound[idx[b]]``. ``chunks`` splits the rows among threads
-    (:attr:`~fixedtime_robot.jit.Kernel.parallel`); each chunk is one call of
-    :func:`rk4_stage` on its flattened rows.
+    :math:`\|q_b - r_q\| \le` ``bound[idx[b]]``. Serial: at ~7 ns per row and stage it costs
+    less than a parallel region's start (measured, ``docs/performance.md``).
     """
-    B = q.shape[0]
     n = q.shape[1]
-    qf, vf, af, qsf, vsf, aqf, avf = (q.reshape(-1), v.reshape(-1), a.reshape(-1),
-                                      qs.reshape(-1), vs.reshape(-1), aq.reshape(-1),
-                                      av.reshape(-1))
-    for c in prange(chunks):
-        lo = c * B // chunks * n
-        hi = (c + 1) * B // chunks * n
-        rk4_stage(j, h, qf[lo:hi], vf[lo:hi], af[lo:hi], qsf[lo:hi], vsf[lo:hi], aqf[lo:hi],
-                  avf[lo:hi], qf[lo:hi], vf[lo:hi])
-        if j == 3:
-            for b in range(lo // n, hi // n):
-                e2 = 0.0
-                total = 0.0
-                for i in range(n):
-                    e = q[b, i] - rq[i]
-                    e2 += e * e
-                    total += q[b, i] + v[b, i]
-                ok[b] = math.isfinite(total) and (not check or math.sqrt(e2) <= bound[idx[b]])
+    rk4_stage(j, h, q.reshape(-1), v.reshape(-1), a.reshape(-1), qs.reshape(-1),
+              vs.reshape(-1), aq.reshape(-1), av.reshape(-1), q.reshape(-1), v.reshape(-1))
+    if j == 3:
+        for b in range(q.shape[0]):
+            e2 = 0.0
+            total = 0.0
+            for i in range(n):
+                e = q[b, i] - rq[i]
+                e2 += e * e
+                total += q[b, i] + v[b, i]
+            ok[b] = math.isfinite(total) and (not check or math.sqrt(e2) <= bound[idx[b]])
 
 
 def simulate(

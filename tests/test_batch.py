@@ -33,14 +33,16 @@ def test_the_fused_batch_on_two_threads_equals_the_single_simulator_to_1e_9(name
     """512 rows (the size from which the batch uses its threads): parallel kernels and
     Pinocchio's OpenMP; three rows are checked against the single simulator, and the whole
     batch against the same batch on one thread (bit for bit, the layer's figures included)."""
-    from fixedtime_robot.simulator import rk4_stage_rows
+    import os
+
+    from fixedtime_robot import jit
 
     run = build_run("su2020_2dof", "paper-C", name, duration=0.1)  # continuous, with d1
     q0 = run.q0 + rng.normal(size=(512, 2)) * 0.3
     kw = dict(duration=0.1, q0=q0, disturbance=run.disturbance, record=True)
     two = simulate_batch(run.robot, run.controller, run.reference, threads=2, **kw)
     diag_two = run.controller.diagnostics()
-    assert rk4_stage_rows._parallel is not None  # the parallel kernels ran
+    assert jit._parallel_pid == os.getpid()  # the law's parallel kernel ran
     one = simulate_batch(run.robot, run.controller, run.reference, threads=1, **kw)
     assert run.controller.diagnostics() == diag_two
     for key in ("q", "tau", "settling", "max_error", "final_error", "saturated"):
