@@ -282,6 +282,7 @@ class Controller(ABC):
     def keep_rows(self, rows: NDArray[np.intp]) -> None:
         """A batch dropped its other rows: keep the run-time state of ``rows`` only, in that
         order (a law with per-row state overrides it; the default has none)."""
+        return None
 
     def rows(self, q: Array, v: Array, ref: Reference) -> tuple[Array, ...]:
         """``q, v`` and the reference as C-contiguous float arrays of ``q``'s shape (a kernel's
