@@ -148,8 +148,9 @@ def rk4_hold(fwd: Callable[[Array, Array, Array], Array], q: Array, v: Array, ta
              h: float, substeps: int, d: Array | None = None) -> tuple[Array, Array]:
     r"""Integrate :math:`\ddot q = f(q, \dot q, \tau - d(t))` over one held period by RK4.
 
-    The stage sums are :func:`rk4_stage` (the one copy of RK4's arithmetic); ``fwd`` gives
-    the four accelerations.
+    The generic path (realism, callable forward dynamics). The lean paths of :func:`simulate`
+    and :func:`~fixedtime_robot.batch.simulate_batch` do the same sums in :func:`rk4_stage`
+    between their ABA calls (same order, same bits).
 
     Args:
         fwd: forward dynamics ``(q, v, tau) -> a`` (single or batched shapes).
@@ -162,25 +163,22 @@ def rk4_hold(fwd: Callable[[Array, Array, Array], Array], q: Array, v: Array, ta
             :func:`stage_disturbances`), or None.
 
     Returns:
-        ``(q, v)`` at the end of the period (new arrays).
+        ``(q, v)`` at the end of the period.
     """
-    q = np.array(q, dtype=float)
-    v = np.array(v, dtype=float)
-    qs, vs, aq, av = (np.empty_like(q) for _ in range(4))
-    flat = [x.reshape(-1) for x in (q, v, qs, vs, aq, av)]
-
-    def stage(j: int, a: Array) -> None:  # the rows of a batch, flattened
-        rk4_stage(j, h, flat[0], flat[1], np.ascontiguousarray(a, dtype=float).reshape(-1),
-                  *flat[2:], flat[0], flat[1])
     for j in range(substeps):
         if d is None:
             u0 = u1 = u2 = tau
         else:
             u0, u1, u2 = tau - d[2 * j], tau - d[2 * j + 1], tau - d[2 * j + 2]
-        stage(0, fwd(q, v, u0))
-        stage(1, fwd(qs, vs, u1))
-        stage(2, fwd(qs, vs, u1))
-        stage(3, fwd(qs, vs, u2))
+        a1 = fwd(q, v, u0)
+        q2, v2 = q + 0.5 * h * v, v + 0.5 * h * a1
+        a2 = fwd(q2, v2, u1)
+        q3, v3 = q + 0.5 * h * v2, v + 0.5 * h * a2
+        a3 = fwd(q3, v3, u1)
+        q4, v4 = q + h * v3, v + h * a3
+        a4 = fwd(q4, v4, u2)
+        q = q + h / 6.0 * (v + 2 * v2 + 2 * v3 + v4)
+        v = v + h / 6.0 * (a1 + 2 * a2 + 2 * a3 + a4)
     return q, v
 
 
