@@ -316,7 +316,7 @@ def _fused(dyn: Dynamics, controller: Controller, ref_all: Reference, t: Array, 
     U = np.empty((3, B, n)) if d_all is not None else None
     ok = np.ones(B, dtype=np.bool_)
     idx = np.arange(B)
-    law, aba = controller.torque_rows, dyn.aba_rows
+    law, aba, stage = controller.torque_rows, dyn.aba_rows, rk4_stage_rows
     hold_steps = None if hold is None else int(round(hold / dt))
     m = B
     for k in range(N):
@@ -333,7 +333,6 @@ def _fused(dyn: Dynamics, controller: Controller, ref_all: Reference, t: Array, 
             break
         if hold_steps is not None and k * dt >= hold and latest <= k - hold_steps:
             return k + 1  # every live trajectory has been inside for `hold`: stop here
-        stage = rk4_stage_rows
         qs, vs, aq, av, a, okm = QS[:m], VS[:m], AQ[:m], AV[:m], ACC[:m], ok[:m]
         u0 = u1 = u2 = tau
         for j in range(substeps):
