@@ -59,11 +59,17 @@ def against_floor(run: Run, q0: np.ndarray, duration: float, thread_counts: list
         T: {"batch": [], "aba": [], "rnea": []} for T in thread_counts}
     for i in range(rounds + 1):  # round 0 warms up (kernels, thread pools)
         for T in thread_counts:
-            # a short run first: OpenMP's threads awake and settled before the timed ones
+            # a short run first: OpenMP's threads awake and settled before the timed ones;
+            # the batch and its floor take turns at going first (the first after a change of
+            # thread count reads slower)
             simulate_batch(run.robot, run.controller, run.reference, duration=0.005, q0=q0,
                            threads=T)
-            b = batched_us(run, q0, duration, steps, T)
-            a, r = floor_us(run, q0, steps, T)
+            if i % 2:
+                a, r = floor_us(run, q0, steps, T)
+                b = batched_us(run, q0, duration, steps, T)
+            else:
+                b = batched_us(run, q0, duration, steps, T)
+                a, r = floor_us(run, q0, steps, T)
             if i:
                 for key, x in (("batch", b), ("aba", a), ("rnea", r)):
                     got[T][key].append(x)
