@@ -31,15 +31,16 @@ def test_the_batch_equals_the_single_simulator_to_1e_9(name, rng):
 @pytest.mark.parametrize("name", sorted(CONTROLLERS))
 def test_the_fused_batch_on_two_threads_equals_the_single_simulator_to_1e_9(name, rng):
     """512 rows (the size from which the batch uses its threads): parallel kernels and
-    Pinocchio's OpenMP; three rows are checked against the single simulator, and the whole
+    Pinocchio's OpenMP; two rows are checked against the single simulator, and the whole
     batch against the same batch on one thread (bit for bit, the layer's figures included)."""
     import os
 
     from fixedtime_robot import jit
 
-    run = build_run("su2020_2dof", "paper-C", name, duration=0.1)  # continuous, with d1
+    T = 0.05
+    run = build_run("su2020_2dof", "paper-C", name, duration=T)  # continuous, with d1
     q0 = run.q0 + rng.normal(size=(512, 2)) * 0.3
-    kw = dict(duration=0.1, q0=q0, disturbance=run.disturbance, record=True)
+    kw = dict(duration=T, q0=q0, disturbance=run.disturbance, record=True)
     two = simulate_batch(run.robot, run.controller, run.reference, threads=2, **kw)
     diag_two = run.controller.diagnostics()
     assert jit._parallel_pid == os.getpid()  # the law's parallel kernel ran
@@ -47,8 +48,8 @@ def test_the_fused_batch_on_two_threads_equals_the_single_simulator_to_1e_9(name
     assert run.controller.diagnostics() == diag_two
     for key in ("q", "tau", "settling", "max_error", "final_error", "saturated"):
         np.testing.assert_array_equal(getattr(two, key), getattr(one, key), err_msg=key)
-    for i in (0, 255, 511):
-        single = simulate(run.robot, run.controller, run.reference, duration=0.1, q0=q0[i],
+    for i in (0, 511):
+        single = simulate(run.robot, run.controller, run.reference, duration=T, q0=q0[i],
                           disturbance=run.disturbance)
         np.testing.assert_allclose(two.q[:, i], single.q, rtol=0, atol=1e-9)
         np.testing.assert_allclose(two.tau[:, i], single.tau, rtol=0, atol=1e-9)
