@@ -35,8 +35,9 @@ from .results import SimulationResult
 from .robots import Robot
 from .trajectories import Trajectory
 
-__all__ = ["simulate", "check_timing", "check_memory", "rk4_hold", "stage_disturbances",
-           "torque_limits", "warn_outside_limits"]
+__all__ = ["simulate", "check_timing", "check_memory", "rk4_hold", "rk4_stage",
+           "rk4_stage_rows", "saturate", "stage_disturbances", "torque_limits",
+           "warn_outside_limits"]
 
 Array = NDArray[np.float64]
 
@@ -147,6 +148,10 @@ def rk4_hold(fwd: Callable[[Array, Array, Array], Array], q: Array, v: Array, ta
              h: float, substeps: int, d: Array | None = None) -> tuple[Array, Array]:
     r"""Integrate :math:`\ddot q = f(q, \dot q, \tau - d(t))` over one held period by RK4.
 
+    The generic path (realism, callable forward dynamics). The lean paths of :func:`simulate`
+    and :func:`~fixedtime_robot.batch.simulate_batch` do the same sums in :func:`rk4_stage`
+    between their ABA calls (same order, same bits).
+
     Args:
         fwd: forward dynamics ``(q, v, tau) -> a`` (single or batched shapes).
         q: positions ``(n,)`` or ``(B, n)``.
@@ -190,31 +195,71 @@ def saturate(tau_cmd: Array, lim: Array, tau: Array) -> bool:
 
 
 @kernel
-def rk4_stage(j: int, q: Array, v: Array, a: Array, A: Array, Xs: Array, h: float,
-              q_out: Array, v_out: Array) -> bool:
-    r"""One stage of :func:`rk4_hold` (one substep, no disturbance), after its ABA gave ``a``.
+def rk4_stage(j: int, h: float, q: Array, v: Array, a: Array, qs: Array, vs: Array, aq: Array,
+              av: Array, q_out: Array, v_out: Array) -> bool:
+    r"""Stage ``j`` of one RK4 step of :math:`(\dot q, \ddot q = a)`, after the forward dynamics
+    at the stage's point gave ``a``: the one copy of RK4's sums.
 
-    Stages 0-2 write the next stage's point :math:`(q + c\,\dot q_j, \dot q + c\,a_j)`
-    (:math:`c = h/2, h/2, h`) into ``Xs[j + 1]`` (``[q | v]``); stage 3 writes the step's end
-    :math:`q + \frac h6(\dot q_1 + 2\dot q_2 + 2\dot q_3 + \dot q_4)` (and the same for
-    :math:`\dot q`) into ``q_out, v_out`` and returns whether it is finite.
+    Element-wise on 1-D arrays: one arm ``(n,)``, or the flattened rows of a batch. With
+    :math:`c = h/2, h/2, h`, stages 0-2 write the next stage's point
+    :math:`(q + c\,\dot q_j, \dot q + c\,a_j)` into ``(qs, vs)`` and add stage j's terms to
+    the sums ``aq`` :math:`= \dot q_1 + 2\dot q_2 + 2\dot q_3` and ``av`` :math:`= a_1 + 2a_2
+    + 2a_3` (in that order, so the bits are those of the textbook formula); stage 3 writes the
+    step's end :math:`q + \frac h6(\dot q_1 + 2\dot q_2 + 2\dot q_3 + \dot q_4)` (the same
+    for :math:`\dot q`) into ``q_out, v_out`` (which may be ``q, v``) and returns whether it
+    is finite.
     """
     n = q.shape[0]
-    A[j, :] = a
-    if j < 3:
-        c = 0.5 * h if j < 2 else h
+    if j == 0:
+        c = 0.5 * h
         for i in range(n):
-            vj = v[i] if j == 0 else Xs[j, n + i]
-            Xs[j + 1, i] = q[i] + c * vj
-            Xs[j + 1, n + i] = v[i] + c * a[i]
+            aq[i] = v[i]
+            av[i] = a[i]
+            qs[i] = q[i] + c * v[i]
+            vs[i] = v[i] + c * a[i]
+        return True
+    if j < 3:
+        c = 0.5 * h if j == 1 else h
+        for i in range(n):
+            aq[i] += 2 * vs[i]
+            av[i] += 2 * a[i]
+            qs[i] = q[i] + c * vs[i]
+            vs[i] = v[i] + c * a[i]
         return True
     h6 = h / 6.0
     total = 0.0
     for i in range(n):
-        q_out[i] = q[i] + h6 * (v[i] + 2 * Xs[1, n + i] + 2 * Xs[2, n + i] + Xs[3, n + i])
-        v_out[i] = v[i] + h6 * (A[0, i] + 2 * A[1, i] + 2 * A[2, i] + A[3, i])
-        total += q_out[i] + v_out[i]
+        qn = q[i] + h6 * (aq[i] + vs[i])
+        vn = v[i] + h6 * (av[i] + a[i])
+        q_out[i] = qn
+        v_out[i] = vn
+        total += qn + vn
     return math.isfinite(total)
+
+
+@kernel
+def rk4_stage_rows(j: int, h: float, q: Array, v: Array, a: Array, qs: Array, vs: Array,
+                   aq: Array, av: Array, rq: Array, bound: Array, idx: NDArray[np.int64],
+                   ok: NDArray[np.bool_], check: bool) -> None:
+    r""":func:`rk4_stage` on C-contiguous ``(B, n)`` rows (one call on the flattened rows), the
+    step's end written over ``q, v``.
+
+    At stage 3, ``ok[b]`` says row b is finite and, with ``check``, that
+    :math:`\|q_b - r_q\| \le` ``bound[idx[b]]``. Serial: at ~7 ns per row and stage it costs
+    less than a parallel region's start (measured, ``docs/performance.md``).
+    """
+    n = q.shape[1]
+    rk4_stage(j, h, q.reshape(-1), v.reshape(-1), a.reshape(-1), qs.reshape(-1),
+              vs.reshape(-1), aq.reshape(-1), av.reshape(-1), q.reshape(-1), v.reshape(-1))
+    if j == 3:
+        for b in range(q.shape[0]):
+            e2 = 0.0
+            total = 0.0
+            for i in range(n):
+                e = q[b, i] - rq[i]
+                e2 += e * e
+                total += q[b, i] + v[b, i]
+            ok[b] = math.isfinite(total) and (not check or math.sqrt(e2) <= bound[idx[b]])
 
 
 def simulate(
@@ -303,8 +348,7 @@ def simulate(
     lean = rs is None and d_all is None and substeps == 1 and dyn._identity
     if lean:
         model, data, aba = dyn.model, dyn.data, pin.aba
-        A, Xs = np.empty((4, n)), np.empty((4, 2 * n))
-        stage_q, stage_v = [Xs[j, :n] for j in range(4)], [Xs[j, n:] for j in range(4)]
+        qs, vs, aq, av = np.empty((4, n))
     check_error = bool(np.isfinite(error_bound))
     status, message, last, k = "completed", "", N - 1, 0
     started = time.perf_counter()
@@ -325,13 +369,11 @@ def simulate(
                 break
             if lean:
                 q1, v1 = Q[k + 1], V[k + 1]
-                rk4_stage(0, q, v, aba(model, data, q, v, tau), A, Xs, h, q1, v1)
-                rk4_stage(1, q, v, aba(model, data, stage_q[1], stage_v[1], tau), A, Xs, h, q1,
-                          v1)
-                rk4_stage(2, q, v, aba(model, data, stage_q[2], stage_v[2], tau), A, Xs, h, q1,
-                          v1)
-                finite = rk4_stage(3, q, v, aba(model, data, stage_q[3], stage_v[3], tau), A,
-                                   Xs, h, q1, v1)
+                rk4_stage(0, h, q, v, aba(model, data, q, v, tau), qs, vs, aq, av, q1, v1)
+                rk4_stage(1, h, q, v, aba(model, data, qs, vs, tau), qs, vs, aq, av, q1, v1)
+                rk4_stage(2, h, q, v, aba(model, data, qs, vs, tau), qs, vs, aq, av, q1, v1)
+                finite = rk4_stage(3, h, q, v, aba(model, data, qs, vs, tau), qs, vs, aq, av,
+                                   q1, v1)
             else:
                 Q[k + 1], V[k + 1] = rk4_hold(fwd, q, v, tau, h, substeps,
                                               None if d_all is None else d_all[k])

@@ -28,6 +28,75 @@ def test_the_batch_equals_the_single_simulator_to_1e_9(name, rng):
         assert batch.saturated[i] == int(np.any(np.abs(one.tau_cmd) > one.tau_max, 1).sum())
 
 
+@pytest.mark.parametrize("name", sorted(CONTROLLERS))
+def test_the_fused_batch_on_two_threads_equals_the_single_simulator_to_1e_9(name, rng):
+    """512 rows (the size from which the batch uses its threads): parallel kernels and
+    Pinocchio's OpenMP; two rows are checked against the single simulator, and the whole
+    batch against the same batch on one thread (bit for bit, the layer's figures included)."""
+    import os
+
+    from fixedtime_robot import jit
+
+    T = 0.05
+    run = build_run("su2020_2dof", "paper-C", name, duration=T)  # continuous, with d1
+    q0 = run.q0 + rng.normal(size=(512, 2)) * 0.3
+    kw = dict(duration=T, q0=q0, disturbance=run.disturbance, record=True)
+    two = simulate_batch(run.robot, run.controller, run.reference, threads=2, **kw)
+    diag_two = run.controller.diagnostics()
+    assert jit._parallel_pid == os.getpid()  # the law's parallel kernel ran
+    one = simulate_batch(run.robot, run.controller, run.reference, threads=1, **kw)
+    assert run.controller.diagnostics() == diag_two
+    for key in ("q", "tau", "settling", "max_error", "final_error", "saturated"):
+        np.testing.assert_array_equal(getattr(two, key), getattr(one, key), err_msg=key)
+    for i in (0, 511):
+        single = simulate(run.robot, run.controller, run.reference, duration=T, q0=q0[i],
+                          disturbance=run.disturbance)
+        np.testing.assert_allclose(two.q[:, i], single.q, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(two.tau[:, i], single.tau, rtol=0, atol=1e-9)
+        assert two.max_error[i] == pytest.approx(np.linalg.norm(single.e, axis=1).max(),
+                                                 abs=1e-9)
+
+
+def test_the_batch_keeps_the_layer_figures_of_every_row_on_two_threads(rng):
+    """The auto layer's min/max phi and largest layer gain, kept per chunk and folded, equal
+    those of the rows run one by one."""
+    run = build_run("su2020_2dof", "generic", "fixed-tsmc", duration=0.05)
+    q0 = run.q0 + rng.normal(size=(512, 2)) * 0.3
+    simulate_batch(run.robot, run.controller, run.reference, duration=0.05, q0=q0, threads=2)
+    got = run.controller.diagnostics()
+    lo, hi, gain = np.inf, 0.0, 0.0
+    for i in (0, 100, 511):
+        simulate(run.robot, run.controller, run.reference, duration=0.05, q0=q0[i])
+        d = run.controller.diagnostics()
+        lo, hi, gain = min(lo, d["phi_min_used"]), max(hi, d["phi_max_used"]), max(
+            gain, d["max_layer_gain"])
+    assert got["phi_min_used"] <= lo and got["phi_max_used"] >= hi
+    assert got["max_layer_gain"] >= gain * (1 - 1e-12)
+    assert got["phi_min_used"] < got["phi_max_used"]
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_the_integral_state_follows_its_rows_when_a_trajectory_stops(threads, rng):
+    """computed-torque-integral keeps one integral state per row; when a row stops, the batch
+    drops it and the others keep theirs (each equals its single run)."""
+    run = build_run("su2020_2dof", "paper-A", "computed-torque-integral", duration=0.5)
+    B = 512 if threads == 2 else 4
+    q0 = run.reference(0.0).q + rng.normal(size=(B, 2)) * 0.01  # the integrator runs at once
+    v0 = np.zeros((B, 2))
+    v0[1] = [5.0, -5.0]  # row 1 leaves its error bound after a few steps
+    bound = np.full(B, np.inf)
+    bound[1] = 0.05
+    res = simulate_batch(run.robot, run.controller, run.reference, duration=0.5, q0=q0, v0=v0,
+                         error_bound=bound, record=True, threads=threads)
+    assert res.diverged.tolist()[:3] == [False, True, False] and res.diverged.sum() == 1
+    assert 0.002 < res.diverged_at[1] < 0.05
+    for i in (0, 2, B - 1):
+        one = simulate(run.robot, run.controller, run.reference, duration=0.5, q0=q0[i])
+        np.testing.assert_allclose(res.q[:, i], one.q, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(res.tau[:, i], one.tau, rtol=0, atol=1e-9)
+    assert np.any(run.controller._z != 0.0)  # the integrator ran in this last single run
+
+
 def test_a_diverging_trajectory_is_frozen_and_never_counted_as_settled(rng):
     run = build_run("su2020_2dof", "paper-A", "fixed-tsmc")
     q0 = initial_conditions(run.reference(0.0).q, 1.0, 3, 0)

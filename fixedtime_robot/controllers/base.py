@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 
 from ..dynamics import Dynamics, shape_errors
 from ..exceptions import InvalidBoundError, InvalidGainError
-from ..jit import Kernel, kernel
+from ..jit import Kernel, kernel, prange
 from ..trajectories import Reference
 from ..validation import in_range, positive_diagonal
 
@@ -80,6 +80,30 @@ def layer_width(P: Array, u: float, m: float, state: Array) -> float:
     if dt == dt:  # dt given
         state[2] = max(state[2], dt * u / phi * m)
     return phi
+
+
+_ZERO = np.zeros(0)
+
+
+def zero_rows(shape: tuple[int, ...]) -> Array:
+    """A shared read-only array of zeros of ``shape`` (C-contiguous), e.g. the zero
+    acceleration of a batched RNEA, without a new allocation per call."""
+    global _ZERO
+    size = math.prod(shape)
+    if _ZERO.size < size:
+        _ZERO = np.zeros(max(size, 2 * _ZERO.size))
+        _ZERO.flags.writeable = False
+    return _ZERO[:size].reshape(shape)
+
+
+@kernel
+def merge_layer_state(state: Array, part: Array) -> None:
+    """Fold the per-chunk figures ``part`` ``(C, 3)`` of a parallel rows kernel into ``state``
+    (the min, max and max that :func:`layer_width` keeps)."""
+    for c in range(part.shape[0]):
+        state[0] = min(state[0], part[c, 0])
+        state[1] = max(state[1], part[c, 1])
+        state[2] = max(state[2], part[c, 2])
 
 
 class LayerGainWarning(UserWarning):
@@ -242,6 +266,24 @@ class Controller(ABC):
         tau_cmd[:] = self.compute_torque(t, q, v, Reference(rq, rv, ra))
         s[:] = self.s
 
+    def torque_rows(self, t: float, q: Array, v: Array, rq: Array, rv: Array, ra: Array,
+                    tau_cmd: Array, s: Array, threads: int = 1) -> None:
+        """The batched hot path of :func:`~fixedtime_robot.batch.simulate_batch`:
+        :meth:`compute_torque` on ``(B, n)`` rows, written into ``tau_cmd`` and ``s``.
+
+        ``q, v, tau_cmd, s`` are C-contiguous; the reference rows may be read-only broadcast
+        views. The laws with kernels override it (their batched :meth:`compute_torque` calls it
+        too); ``threads`` is for their Pinocchio calls and parallel kernels. This default calls
+        :meth:`compute_torque`.
+        """
+        tau_cmd[:] = self.compute_torque(t, q, v, Reference(rq, rv, ra))
+        s[:] = self.s
+
+    def keep_rows(self, rows: NDArray[np.intp]) -> None:
+        """A batch dropped its other rows: keep the run-time state of ``rows`` only, in that
+        order (a law with per-row state overrides it; the default has none)."""
+        return None
+
     def rows(self, q: Array, v: Array, ref: Reference) -> tuple[Array, ...]:
         """``q, v`` and the reference as C-contiguous float arrays of ``q``'s shape (a kernel's
         arguments), checked: a kernel does not check its bounds.
@@ -251,11 +293,16 @@ class Controller(ABC):
         """
         q = np.ascontiguousarray(q, dtype=float)
         v = np.ascontiguousarray(v, dtype=float)
-        if q.ndim not in (1, 2) or q.shape[-1] != self.n or v.shape != q.shape:
+        shape = q.shape
+        if q.ndim not in (1, 2) or shape[-1] != self.n or v.shape != shape:
             raise ValueError(f"q {q.shape} and v {v.shape} must be (n,) or (B, n), n = {self.n}")
-        return (q, v) + tuple(np.ascontiguousarray(np.broadcast_to(np.asarray(x, dtype=float),
-                                                                   q.shape))
-                              for x in (ref.q, ref.v, ref.a))
+        out = [q, v]
+        for x in (ref.q, ref.v, ref.a):
+            x = np.ascontiguousarray(x, dtype=float)
+            if x.shape != shape:  # broadcast_to costs ~2 us: only when the shapes differ
+                x = np.ascontiguousarray(np.broadcast_to(x, shape))
+            out.append(x)
+        return tuple(out)
 
     def rnea(self, q: Array, v: Array, a: Array) -> Array:
         """The nominal RNEA on one arm ``(n,)`` on its own Pinocchio data, or the batched one."""
@@ -554,16 +601,25 @@ class NominalInertiaSMC(Controller):
         :class:`Controller`."""
         q, v, rq, rv, ra = self.rows(q, v, ref)
         s, a = np.empty_like(q), np.empty_like(q)
-        G, P = self._packed()
         if q.ndim == 1:
             self.torque_into(t, q, v, rq, rv, ra, a, s)
             return a
-        self.surface_rows(q, v, rq, rv, ra, G, s, a)
-        tau = np.ascontiguousarray(self.nominal.inverse_dynamics(q, v, a))
-        robust_rows(q, v, rv, s, self.nominal.mass_matrix(q), P, self._L, self.layer.state,
-                    tau)
+        self.torque_rows(t, q, v, rq, rv, ra, a, s, self.nominal._threads(q.shape[0]))
+        return a
+
+    def torque_rows(self, t: float, q: Array, v: Array, rq: Array, rv: Array, ra: Array,
+                    tau_cmd: Array, s: Array, threads: int = 1) -> None:
+        G, P = self._packed()
+        a = np.empty_like(tau_cmd)
+        self.surface_rows.variant(threads)(q, v, rq, rv, ra, G, s, a)
+        nom = self.nominal
+        if nom._identity:
+            nom.rnea_rows(q, v, a, tau_cmd, threads)
+        else:
+            tau_cmd[:] = nom.inverse_dynamics(q, v, a)
+        robust_rows.variant(threads)(q, v, rv, s, nom.mass_matrix(q), P, self._L,
+                                     self.layer.state, tau_cmd, threads)
         self.s = s
-        return tau
 
     def torque_into(self, t: float, q: Array, v: Array, rq: Array, rv: Array, ra: Array,
                     tau_cmd: Array, s: Array) -> None:
@@ -587,7 +643,7 @@ class NominalInertiaSMC(Controller):
         if q.ndim == 1:
             robust_row(q, v, rv, s, self.nominal.mass_matrix(q), P, self._L, state, out)
         else:
-            robust_rows(q, v, rv, s, self.nominal.mass_matrix(q), P, self._L, state, out)
+            robust_rows(q, v, rv, s, self.nominal.mass_matrix(q), P, self._L, state, out, 1)
         return out
 
     def diagnostics(self) -> dict[str, Any]:
@@ -673,7 +729,17 @@ def robust_row(q: Array, v: Array, rv: Array, s: Array, M: Array, P: Array, L: A
 
 @kernel
 def robust_rows(q: Array, v: Array, rv: Array, s: Array, M: Array, P: Array, L: Array,
-                state: Array, tau: Array) -> None:
-    """:func:`robust_row` on each row of ``(B, n)`` arrays; ``M`` ``(B, n, n)``."""
-    for b in range(q.shape[0]):
-        robust_row(q[b], v[b], rv[b], s[b], M[b], P, L, state, tau[b])
+                state: Array, tau: Array, chunks: int) -> None:
+    """:func:`robust_row` on each row of ``(B, n)`` arrays; ``M`` ``(B, n, n)``.
+
+    The rows are split into ``chunks`` (one per thread in the parallel form), each keeping its
+    own copy of the layer's figures, folded into ``state`` at the end.
+    """
+    B = q.shape[0]
+    part = np.empty((chunks, state.shape[0]))
+    for c in range(chunks):
+        part[c, :] = state
+    for c in prange(chunks):
+        for b in range(c * B // chunks, (c + 1) * B // chunks):
+            robust_row(q[b], v[b], rv[b], s[b], M[b], P, L, part[c], tau[b])
+    merge_layer_state(state, part)

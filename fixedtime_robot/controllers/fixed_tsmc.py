@@ -39,7 +39,7 @@ from numpy.typing import ArrayLike
 from ..dynamics import Dynamics
 from ..exceptions import InvalidBoundError
 from ..functions import sig_scalar, sliding_surface_scalar
-from ..jit import kernel
+from ..jit import kernel, prange
 from ..theory import ConvergenceTime, convergence_time
 from ..trajectories import Reference
 from . import register_controller
@@ -48,7 +48,9 @@ from .base import (
     Controller,
     LayerGainWarning,
     layer_width,
+    merge_layer_state,
     positive_diagonal,
+    zero_rows,
 )
 
 if TYPE_CHECKING:
@@ -77,7 +79,8 @@ def fixed_tsmc_row(q: Array, v: Array, rq: Array, rv: Array, ra: Array, nle: Arr
         The switching gain u of (25).
     """
     n = q.shape[0]
-    K0, K1, K2, M0, D, sqrtD = G[0], G[1], G[2], G[3], G[4], G[5]
+    # G's rows [K0, K1, K2, M0, D, sqrt(D)] read in place (a row view per call costs more
+    # than the arithmetic in a batch)
     alpha, beta, r, delta, kb0, b2, c, m2 = S[0], S[1], S[2], S[3], S[4], S[5], S[6], S[7]
     v_sq = 0.0
     w_sq = 0.0
@@ -85,31 +88,41 @@ def fixed_tsmc_row(q: Array, v: Array, rq: Array, rv: Array, ra: Array, nle: Arr
     for i in range(n):
         e = q[i] - rq[i]
         e_dot = v[i] - rv[i]
-        s, gain = sliding_surface_scalar(e, e_dot, K1[i], K2[i], alpha, beta, delta)  # (20)
-        tau0 = M0[i] * ra[i] + nle[i]  # (22)
-        tau1 = -K0[i] * sig_scalar(s, r) - M0[i] * gain * e_dot  # (23)
+        s, gain = sliding_surface_scalar(e, e_dot, G[1, i], G[2, i], alpha, beta, delta)  # (20)
+        tau0 = G[3, i] * ra[i] + nle[i]  # (22)
+        tau1 = -G[0, i] * sig_scalar(s, r) - G[3, i] * gain * e_dot  # (23)
         s_out[i] = s
         tau_cmd[i] = tau0 + tau1
         v_sq += v[i] * v[i]
-        w = (tau0 + tau1) / sqrtD[i]
+        w = (tau0 + tau1) / G[5, i]
         w_sq += w * w
-        sD_sq += D[i] * s * s
+        sD_sq += G[4, i] * s * s
     u = (kb0 + b2 * v_sq + c * math.sqrt(w_sq)) / (1.0 - c)  # (25)
     den = math.sqrt(sD_sq) + layer_width(L, u, m2, state)
     if den > 0.0:  # (24)/(60); 0 at s = 0 exactly in the discontinuous law
         for i in range(n):
-            tau_cmd[i] += -u * D[i] * (s_out[i] / den)
+            tau_cmd[i] += -u * G[4, i] * (s_out[i] / den)
     return u
 
 
 @kernel
 def fixed_tsmc_rows(q: Array, v: Array, rq: Array, rv: Array, ra: Array, nle: Array,
                     G: Array, S: Array, L: Array, state: Array, tau_cmd: Array, s_out: Array,
-                    u_out: Array) -> None:
-    """:func:`fixed_tsmc_row` on each row of ``(B, n)`` arrays; ``u_out`` ``(B,)``."""
-    for b in range(q.shape[0]):
-        u_out[b] = fixed_tsmc_row(q[b], v[b], rq[b], rv[b], ra[b], nle[b], G, S, L, state,
-                                  tau_cmd[b], s_out[b])
+                    u_out: Array, chunks: int) -> None:
+    """:func:`fixed_tsmc_row` on each row of ``(B, n)`` arrays; ``u_out`` ``(B,)``.
+
+    The rows are split into ``chunks`` (one per thread in the parallel form), each keeping its
+    own copy of the layer's figures, folded into ``state`` at the end.
+    """
+    B = q.shape[0]
+    part = np.empty((chunks, state.shape[0]))
+    for c in range(chunks):
+        part[c, :] = state
+    for c in prange(chunks):
+        for b in range(c * B // chunks, (c + 1) * B // chunks):
+            u_out[b] = fixed_tsmc_row(q[b], v[b], rq[b], rv[b], ra[b], nle[b], G, S, L,
+                                      part[c], tau_cmd[b], s_out[b])
+    merge_layer_state(state, part)
 
 
 @register_controller
@@ -244,18 +257,28 @@ class FixedTSMC(Controller):
         """The torque (21) = (22) + (23) + (24)/(60) (:func:`fixed_tsmc_row`). See the class
         for arguments."""
         q, v, rq, rv, ra = self.rows(q, v, ref)
-        nle = self.rnea(q, v, np.zeros_like(v))
         tau, s = np.empty_like(q), np.empty_like(q)
         if q.ndim == 1:
+            nle = self.rnea(q, v, np.zeros_like(v))
             self.u = np.array([fixed_tsmc_row(q, v, rq, rv, ra, nle, self._G, self._S,
                                               self._L, self.layer.state, tau, s)])
+            self.s = s
         else:
-            u = np.empty(q.shape[0])
-            fixed_tsmc_rows(q, v, rq, rv, ra, np.ascontiguousarray(nle), self._G, self._S,
-                            self._L, self.layer.state, tau, s, u)
-            self.u = u[:, None]
-        self.s = s
+            self.torque_rows(t, q, v, rq, rv, ra, tau, s, self.nominal._threads(q.shape[0]))
         return tau
+
+    def torque_rows(self, t: float, q: Array, v: Array, rq: Array, rv: Array, ra: Array,
+                    tau_cmd: Array, s: Array, threads: int = 1) -> None:
+        nom = self.nominal
+        nle = np.empty_like(tau_cmd)
+        if nom._identity:
+            nom.rnea_rows(q, v, zero_rows(tau_cmd.shape), nle, threads)
+        else:
+            nle[:] = nom.nle(q, v)
+        u = np.empty(q.shape[0])
+        fixed_tsmc_rows.variant(threads)(q, v, rq, rv, ra, nle, self._G, self._S, self._L,
+                                         self.layer.state, tau_cmd, s, u, threads)
+        self.s, self.u = s, u[:, None]
 
     def torque_into(self, t: float, q: Array, v: Array, rq: Array, rv: Array, ra: Array,
                     tau_cmd: Array, s: Array) -> None:
