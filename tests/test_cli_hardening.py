@@ -266,6 +266,13 @@ def rss_mb(pid: int) -> float:
     return 0.0
 
 
+def default_sigint() -> None:
+    """In the child, before exec: SIGINT back to its default. A shell that starts the suite in
+    the background (``cmd &`` without job control) makes its children ignore SIGINT, and
+    Python then installs no KeyboardInterrupt handler: a Ctrl-C test would test nothing."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def read_until(proc: subprocess.Popen, pattern: str, timeout: float) -> str:
     """Read the child's stderr until ``pattern`` matches (progress bars write no newline)."""
     import selectors
@@ -286,8 +293,8 @@ def read_until(proc: subprocess.Popen, pattern: str, timeout: float) -> str:
 def test_ctrl_c_during_simulate_saves_the_partial_result_and_exits_130(tmp_path):
     out = tmp_path / "r"
     proc = subprocess.Popen([*CLI, "simulate", "su2020_2dof", "--duration", "1500",
-                             "--no-plot", "--out", str(out)], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+                             "--no-plot", "--out", str(out)], preexec_fn=default_sigint,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     # the reference and the records (300 MB) are computed and allocated before the loop: once
     # the memory stops growing, the 1 500 000-step loop runs
     history, deadline = [0.0], time.monotonic() + 120
@@ -309,7 +316,8 @@ def test_ctrl_c_during_compare_keeps_the_runs_computed_so_far_and_exits_130(tmp_
     out = tmp_path / "c"
     proc = subprocess.Popen([*CLI, "compare", "su2020_2dof", "--controllers",
                              "computed-torque,fixed-tsmc", "--duration", "1500", "--out",
-                             str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                             str(out)], preexec_fn=default_sigint, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
     # as for simulate: once the first law's records (300 MB) stop growing, its loop runs
     history, deadline = [0.0], time.monotonic() + 120
     while time.monotonic() < deadline and proc.poll() is None and not (
@@ -342,7 +350,8 @@ def test_ctrl_c_during_a_two_worker_campaign_returns_fast_and_saves_what_finishe
                              "--error-scales", "0.1,1,10", "--samples", "60", "--chunk", "2",
                              "--saturation", "off", "--duration", "4", "--workers", "2",
                              "--out", str(out)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+                            preexec_fn=default_sigint, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE)
     seen = read_until(proc, r"\b([2-9]|[1-8]\d)/90\b", 120)  # the bar: a few tasks done
     assert re.search(r"\b([2-9]|[1-8]\d)/90\b", seen), seen
     tree = descendants(proc.pid)

@@ -405,3 +405,23 @@ def test_reproduce_runs_take_the_same_realism_for_every_law():
     for res in runs["X"].values():
         assert res.meta["realism"] == PROFILES["lab"].to_dict()
         assert not np.array_equal(res.q_meas, res.q)
+
+
+@pytest.mark.parametrize("law", ["fixed-tsmc", "fixed-tsmc-passivity"])
+def test_the_sensing_aware_layer_is_the_layer_the_law_runs_with(law):
+    """sensing_layer changes kappa and phi_min after the law is built: the run must use them,
+    exactly as a law built with those values from the start (it once kept its kernels' packed
+    copy of the layer, and the adaptation was silently lost)."""
+    adapted = build_run("panda", "generic", law, realism="industrial", bound_samples=256,
+                        duration=0.3)
+    layer = adapted.controller.layer
+    assert adapted.meta["realism_layer"]["kappa"] == layer.kappa < 0.8  # one-sample delay
+    assert layer.packed()[2:4].tolist() == [layer.phi_min, layer.kappa]
+    given = build_run("panda", "generic", law, bound_samples=256, duration=0.3,
+                      gains={"kappa": layer.kappa, "phi_min": layer.phi_min})
+    plain = build_run("panda", "generic", law, bound_samples=256, duration=0.3)
+    bench = adapted.realism
+    a, g = adapted.simulate(), given.simulate(realism=bench)
+    p = plain.simulate(realism=bench)  # the same bench, the layer not adapted
+    np.testing.assert_array_equal(a.tau, g.tau)
+    assert float(np.max(np.abs(a.tau - p.tau))) > 1e-6

@@ -132,9 +132,8 @@ class BoundaryLayer:
 
     def __init__(self, phi: float | str | None, dt: float | None, kappa: float,
                  phi_min: float) -> None:
+        self._P = np.full(5, np.nan)  # the live packed form (packed())
         self.dt = None if dt is None else in_range("dt (control period)", dt, 0.0, np.inf)
-        self.kappa = in_range("kappa", kappa, 0.0, 2.0)
-        self.phi_min = in_range("phi_min", phi_min, 0.0, np.inf)
         if isinstance(phi, str):
             if phi != "auto":
                 raise InvalidGainError(f"phi must be None, a width > 0 or 'auto', got {phi!r}")
@@ -145,7 +144,29 @@ class BoundaryLayer:
             self.phi = None
         else:
             self.phi = in_range("phi", phi, 0.0, np.inf)
+        self.kappa = kappa
+        self.phi_min = phi_min
         self.reset()
+
+    @property
+    def kappa(self) -> float:
+        """Target figure of the auto layer, in (0, 2); setting it updates :meth:`packed`."""
+        return self._kappa
+
+    @kappa.setter
+    def kappa(self, value: float) -> None:
+        self._kappa = in_range("kappa", value, 0.0, 2.0)
+        self._P[3] = self._kappa
+
+    @property
+    def phi_min(self) -> float:
+        """Floor of the auto layer, > 0; setting it updates :meth:`packed`."""
+        return self._phi_min
+
+    @phi_min.setter
+    def phi_min(self, value: float) -> None:
+        self._phi_min = in_range("phi_min", value, 0.0, np.inf)
+        self._P[2] = self._phi_min
 
     @property
     def mode(self) -> int:
@@ -153,9 +174,16 @@ class BoundaryLayer:
         return 0 if self.phi is None else (2 if self.phi == "auto" else 1)
 
     def packed(self) -> Array:
-        """``[mode, phi, phi_min, kappa, dt]`` for :func:`layer_width` (nan: no phi or dt)."""
-        return np.array([self.mode, self.phi if isinstance(self.phi, float) else np.nan,
-                         self.phi_min, self.kappa, np.nan if self.dt is None else self.dt])
+        """``[mode, phi, phi_min, kappa, dt]`` for :func:`layer_width` (nan: no phi or dt).
+
+        The same array on every call, updated in place when :attr:`kappa` or :attr:`phi_min`
+        change (e.g. by :func:`~fixedtime_robot.realism.sensing_layer` after the law was
+        built), so a law that keeps it for its kernels always passes the current layer.
+        """
+        self._P[0] = self.mode
+        self._P[1] = self.phi if isinstance(self.phi, float) else np.nan
+        self._P[4] = np.nan if self.dt is None else self.dt
+        return self._P
 
     def warn_if_thin(self, u_min: float, m: float) -> None:
         """Warn when a fixed layer is past 2 even at the smallest switching gain ``u_min``."""
