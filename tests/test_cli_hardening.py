@@ -290,20 +290,26 @@ def read_until(proc: subprocess.Popen, pattern: str, timeout: float) -> str:
     return text
 
 
-def test_ctrl_c_during_simulate_saves_the_partial_result_and_exits_130(tmp_path):
-    out = tmp_path / "r"
-    proc = subprocess.Popen([*CLI, "simulate", "su2020_2dof", "--duration", "1500",
-                             "--no-plot", "--out", str(out)], preexec_fn=default_sigint,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    # the reference and the records (300 MB) are computed and allocated before the loop: once
-    # the memory stops growing, the 1 500 000-step loop runs
+def interrupt_in_the_loop(proc: subprocess.Popen) -> str:
+    """SIGINT once a 1500 s run is in its loop; the child's stderr.
+
+    The reference and the records (300 MB) are computed and allocated before the loop: once
+    the memory stops growing, the 1 500 000-step loop runs."""
     history, deadline = [0.0], time.monotonic() + 120
     while time.monotonic() < deadline and proc.poll() is None and not (
             history[-1] > 200 and len(history) > 4 and len(set(history[-4:])) == 1):
         time.sleep(0.2)
         history.append(rss_mb(proc.pid))
     proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=60)
+    return proc.communicate(timeout=60)[1]
+
+
+def test_ctrl_c_during_simulate_saves_the_partial_result_and_exits_130(tmp_path):
+    out = tmp_path / "r"
+    proc = subprocess.Popen([*CLI, "simulate", "su2020_2dof", "--duration", "1500",
+                             "--no-plot", "--out", str(out)], preexec_fn=default_sigint,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    err = interrupt_in_the_loop(proc)
     assert proc.returncode == 130, err
     assert "interrupted" in err and "saved the partial result" in err and "Traceback" not in err
     res = SimulationResult.load(out)
@@ -318,14 +324,7 @@ def test_ctrl_c_during_compare_keeps_the_runs_computed_so_far_and_exits_130(tmp_
                              "computed-torque,fixed-tsmc", "--duration", "1500", "--out",
                              str(out)], preexec_fn=default_sigint, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
-    # as for simulate: once the first law's records (300 MB) stop growing, its loop runs
-    history, deadline = [0.0], time.monotonic() + 120
-    while time.monotonic() < deadline and proc.poll() is None and not (
-            history[-1] > 200 and len(history) > 4 and len(set(history[-4:])) == 1):
-        time.sleep(0.2)
-        history.append(rss_mb(proc.pid))
-    proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=60)
+    err = interrupt_in_the_loop(proc)  # in the first law's loop
     assert proc.returncode == 130, err
     assert "Traceback" not in err and "saved the runs computed so far" in err
     res = SimulationResult.load(out / "computed-torque")
