@@ -82,6 +82,20 @@ def against_floor(run: Run, q0: np.ndarray, duration: float, thread_counts: list
               f"rnea / floor {r / a:5.3f}")
 
 
+def bare_single_us(run: Run, steps: int) -> float:
+    """µs per step of the bare Pinocchio calls a single Fixed-TSMC step makes (4 aba, 1 rnea),
+    on their own data, along a recorded state."""
+    model, data = run.robot.model, run.robot.model.createData()
+    nom, ndata = run.nominal, run.nominal.createData()
+    q, v, tau = run.q0.copy(), np.zeros(run.robot.n), np.zeros(run.robot.n)
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        pin.rnea(nom, ndata, q, v, tau)
+        for _ in range(4):
+            pin.aba(model, data, q, v, tau)
+    return (time.perf_counter() - t0) / steps * 1e6
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__)
     p.add_argument("--B", type=int, default=1000)
@@ -107,7 +121,11 @@ def main() -> None:
           f"(numba threading layer: {_layer()})")
     print(f"single simulator:           {single:8.2f} us per trajectory-step")
     print(f"batched, B = {args.B}, {args.threads} threads: {batched:8.2f} us per trajectory-step")
-    print(f"ratio single / batched:     {single / batched:8.1f}x (target >= 5x)")
+    bare = bare_single_us(run, steps)
+    print(f"ratio single / batched:     {single / batched:8.1f}x (issue 7's target >= 5x)")
+    print(f"  the single step is {single / bare:.2f}x its own bare Pinocchio calls (4 aba + 1 "
+          f"rnea, {bare:.2f} us): since issue 14 it has little overhead left for the batch to "
+          "save, and the ratio is at most about that floor over the batch's (below)")
     short = min(args.duration, 0.05)
     print(f"\nagainst the floor, B = {args.B}, {short:g} s runs, median of {args.rounds} "
           "rounds, the thread counts interleaved in each:")
