@@ -170,7 +170,7 @@ def design_baseline(robot: Any, T: float, *, law: str, max_initial_error: float 
         InfeasibleTargetError: ``T`` below the smallest T the law allows (one line that names
             it).
     """
-    from .design import InfeasibleTargetError  # noqa: PLC0415 (design imports this module)
+    from .design import InfeasibleTargetError, round_up  # noqa: PLC0415 (design imports this module)
 
     E = float(max_initial_error)
     smc = law in ("tsmc", "ftsmc")
@@ -195,7 +195,7 @@ def design_baseline(robot: Any, T: float, *, law: str, max_initial_error: float 
             raise InfeasibleTargetError(
                 f"{law} cannot reach T <= {T:g} s from initial errors up to {E:g} rad: its "
                 f"sliding phase alone takes {t_s:.4g} s; the smallest feasible T is "
-                f"{smallest:.4g} s")
+                f"{round_up(smallest)} s")
         k1 = float(_K1[np.argmax(ok)])
         ctrl = make_controller_from_bounds(law, nom, b, dt=dt, **{
             **{k: v for k, v in SCENARIOS[run.meta["scenario"]].controllers.get(law, {}).items()
@@ -216,7 +216,7 @@ def design_baseline(robot: Any, T: float, *, law: str, max_initial_error: float 
             raise InfeasibleTargetError(
                 f"{law} at the {omega:.4g} rad/s the {dt:g} s hold and the torque limits allow "
                 f"settles {E:g} rad to {eps:g} rad in {t_settle:.4g} s > T = {T:g} s; the "
-                f"smallest feasible T is {t_settle:.4g} s")
+                f"smallest feasible T is {round_up(t_settle)} s")
         gains = dict(ctrl.params)
         parts = {"settling": t_settle}
         note = ("settling of the loop with the exact model; a model error leaves e = "

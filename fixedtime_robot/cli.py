@@ -240,10 +240,13 @@ def cmd_bounds(args: argparse.Namespace) -> int:
     """
     from .bounds import estimate_bounds
     from .controller_file import model_fingerprint
-    from .scenarios import build_run
+    from .scenarios import build_run, default_controllers
 
     if args.controller_file:
         return _bounds_from_controller_file(args)
+    if args.law is None:  # the arm's default law, as simulate and campaign take it
+        args.law = default_controllers(Path(args.robot).stem if args.robot.endswith(".urdf")
+                                       else args.robot)[0]
     user = _parse_gains(args.gain)
     known = THEOREM1_GAINS[args.law]
     unknown = sorted(set(user) - set(known))
@@ -302,6 +305,14 @@ def _bounds_from_controller_file(args: argparse.Namespace) -> int:
     """``bounds --controller-file``: the file's bounds and T, through build_run's one path."""
     from .scenarios import build_run
 
+    given = [f for f, v in (("--mass-scale", args.mass_scale),
+                            ("--mass-uncertainty", args.mass_uncertainty),
+                            ("--uncertainty-set", args.uncertainty_set), ("--law", args.law),
+                            ("--gain", args.gain)) if v is not None]
+    if given:
+        raise InvalidArgumentError(
+            f"bounds --controller-file: the file fixes the law, its gains and the nominal model;"
+            f" drop {', '.join(given)}")
     if args.json:
         check_output_file(args.json, "--json")
     run = build_run(_load(args), controller_file=args.controller_file)
@@ -603,9 +614,11 @@ def _build_parser() -> argparse.ArgumentParser:
     s.add_argument("--preconditioner", choices=("scalar", "diagonal"),
                    help="scalar M0 (the paper's) or an optimised diagonal D (default: the "
                    "scenario's, as in simulate: scalar on the paper's runs, diagonal on generic)")
-    s.add_argument("--law", choices=("fixed-tsmc", "fixed-tsmc-passivity"), default="fixed-tsmc",
-                   help="whose bounds: the paper's law (and the baselines), or also the "
-                   "passivity form's beta_M, beta_C, beta_g, beta_d, mu1, mu2, M_bar, M_d, nu")
+    s.add_argument("--law", choices=("fixed-tsmc", "fixed-tsmc-passivity"),
+                   help="whose bounds and Theorem 1: the paper's law (and the baselines), or "
+                   "also the passivity form's beta_M, beta_C, beta_g, beta_d, mu1, mu2, M_bar, "
+                   "M_d, nu (default: the arm's default law, as in simulate: fixed-tsmc on "
+                   "the paper's arm, fixed-tsmc-passivity elsewhere)")
     s.add_argument("--gain", action="append", metavar="NAME=VALUE",
                    help="gains for Theorem 1 (k, r, K0 or kappa0, K1, K2, alpha, beta)")
     s.add_argument("--json", metavar="OUT", help="where to write the JSON")

@@ -100,6 +100,15 @@ _ATTEMPTS = 5                    # screenings, each with the hold limits shrunk 
 _SHRINK = 0.7
 
 
+def round_up(x: float, digits: int = 4) -> str:
+    """``x`` to ``digits`` significant digits, rounded up: a smallest feasible T printed so
+    that typing it back is feasible (``.4g`` may round it down)."""
+    if not (np.isfinite(x) and x > 0):
+        return f"{x:g}"
+    step = 10.0 ** (np.floor(np.log10(x)) - digits + 1)
+    return f"{np.ceil(x / step - 1e-9) * step:.{digits}g}"
+
+
 class InfeasibleTargetError(FixedTimeRobotError, ValueError):
     """No gains meet the target T within the sampled-data (and torque) limits.
 
@@ -505,9 +514,17 @@ def design(
         covered = _largest_covered(lambda E_: screen(E_, 1.0)[0] is not None, E)
         alt = ("" if covered is None else
                f", or T = {T:g} s with --max-initial-error {covered:.2g}")
+        if not np.isfinite(smallest0):
+            raise InfeasibleTargetError(
+                f"no gains of {law} satisfy {why}{lim_text} at any T for initial errors up to "
+                f"{E:g} rad" + (f" (the smallest effort limit, {tau_lim:g} N m, is below the "
+                                "effort estimate of every searched gain, whose switching part "
+                                "covers the model error whatever the gains: drop "
+                                "--respect-torque-limits)"
+                                if respect_torque_limits else ""), smallest_T=smallest0)
         raise InfeasibleTargetError(
             f"no gains of {law} reach T <= {T:g} s within {why}{lim_text} for initial errors "
-            f"up to {E:g} rad; the smallest feasible T is {smallest0:.4g} s{alt}",
+            f"up to {E:g} rad; the smallest feasible T is {round_up(smallest0)} s{alt}",
             smallest_T=smallest0, largest_error=covered)
     if best is None:
         last = attempts[-1]
@@ -516,7 +533,7 @@ def design(
             f"for initial errors up to {E:g} rad ({len(attempts)} least-effort candidates, "
             f"the last: {last['diverged']} diverged, {last['unsettled']} unsettled of "
             f"{last['initial_conditions']}); the smallest T the hold limits allow is "
-            f"{smallest0:.4g} s: try a larger T or a smaller --max-initial-error",
+            f"{round_up(smallest0)} s: try a larger T or a smaller --max-initial-error",
             smallest_T=smallest0)
     smallest = smallest0
     accel = accel_of[E]

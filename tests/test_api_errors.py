@@ -144,3 +144,15 @@ def test_bounds_load_refuses_a_json_that_is_not_an_object(tmp_path):
         (tmp_path / "b.json").write_text(text)
         with pytest.raises(InvalidBoundError, match="not a bounds file"):
             Bounds.load(tmp_path / "b.json")
+
+
+@pytest.mark.parametrize("law", ["fixed-tsmc", "fixed-tsmc-passivity", "tsmc", "ftsmc",
+                                 "computed-torque", "computed-torque-integral"])
+def test_an_unknown_gain_name_is_refused_with_the_laws_gain_names(law):
+    from fixedtime_robot.exceptions import InvalidGainError
+    from fixedtime_robot.scenarios import build_run
+
+    with pytest.raises(InvalidGainError, match=rf"{law} has no gain 'foo'; its gains are .*\bphi\b"
+                       if law not in ("computed-torque", "computed-torque-integral") else
+                       rf"{law} has no gain 'foo'; its gains are .*\bKp\b"):
+        build_run("su2020_2dof", "paper-A", law, gains={"foo": 1.0})

@@ -56,9 +56,13 @@ def good(tmp_path_factory):
 @pytest.fixture
 def no_compute(monkeypatch):
     """Fail the test if a command gets as far as building a run or a campaign."""
+    import fixedtime_robot.comparison as comparison_mod  # noqa: PLC0415 (imported before the
+    # patch: a first import under it would bind the patched build_run for the whole session)
+
     def boom(*a, **k):
         raise AssertionError("computation started before the bad input was caught")
     monkeypatch.setattr(scenarios_mod, "build_run", boom)
+    monkeypatch.setattr(comparison_mod, "build_run", boom)
     monkeypatch.setattr(campaign_mod, "run_campaign", boom)
 
 

@@ -50,7 +50,7 @@ BAD_GAINS = [
     ("fixed-tsmc", {"K2": [1.0, 2.0, 3.0]}, r"K2 must have 2 diagonal entries, got 3"),
     ("fixed-tsmc", {"phi": "wide"}, r"phi must be None, a width > 0 or 'auto'"),
     ("fixed-tsmc", {"phi": "auto"}, r"phi='auto' needs the control period dt"),
-    ("fixed-tsmc", {"foo": 1.0}, r"fixed-tsmc: .*unexpected keyword argument 'foo'"),
+    ("fixed-tsmc", {"foo": 1.0}, r"fixed-tsmc has no gain 'foo'; its gains are .*K0"),
     ("tsmc", {"m": 4, "n": 3}, r"m and n must be positive odd integers, got m=4, n=3"),
     ("tsmc", {"m": 7, "n": 3}, r"m/n must be in \(1, 2\), got 7/3"),
     ("tsmc", {"k1": -1.0}, r"k1 must be in \(0, inf\), got -1.0"),
@@ -64,7 +64,7 @@ BAD_GAINS = [
     ("fixed-tsmc-passivity", {"K1": [1.0, 0.0]}, r"K1 must be positive diagonal"),
     ("fixed-tsmc-passivity", {"phi": "auto"}, r"phi='auto' needs the control period dt"),
     ("fixed-tsmc-passivity", {"kappa": 2.0, "dt": 1e-3}, r"kappa must be in \(0, 2\)"),
-    ("fixed-tsmc-passivity", {"K0": 2.0}, r"fixed-tsmc-passivity: .*unexpected keyword.*'K0'"),
+    ("fixed-tsmc-passivity", {"K0": 2.0}, r"fixed-tsmc-passivity has no gain 'K0'.*kappa0"),
     ("computed-torque", {"Kd": [1.0, np.nan]}, r"Kd must be positive diagonal"),
 ]
 

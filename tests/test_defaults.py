@@ -10,13 +10,21 @@ import pytest
 from fixedtime_robot.cli import main
 
 
-def _T_of_commands(robot: str, law: str, tmp_path, capsys) -> dict[str, float]:
+def _T_of_commands(robot: str, law: str | None, tmp_path, capsys) -> dict[str, float]:
+    """T from bounds, simulate and campaign; ``law`` None: bounds and simulate take their
+    default law (the campaign is given the arm's default law)."""
     T: dict[str, float] = {}
-    assert main(["bounds", robot, "--law", law, "--holdout", "0",
+    pick = [] if law is None else ["--law", law]
+    assert main(["bounds", robot, *pick, "--holdout", "0",
                  "--json", str(tmp_path / "b.json")]) == 0
-    T["bounds"] = json.loads((tmp_path / "b.json").read_text())["theorem1"]["T"]
-    assert main(["simulate", robot, "--controller", law, "--bounds", "auto", "--duration",
+    doc = json.loads((tmp_path / "b.json").read_text())["theorem1"]
+    T["bounds"] = doc["T"]
+    law = law or doc["law"]
+    pick = [] if "--law" not in pick else ["--controller", law]
+    assert main(["simulate", robot, *pick, "--bounds", "auto", "--duration",
                  "0.01", "--no-plot", "--out", str(tmp_path / "sim")]) == 0
+    assert json.loads((tmp_path / "sim" / "result.json").read_text())["controller"] \
+        == law
     T["simulate"] = json.loads((tmp_path / "sim" / "result.json").read_text())["theorem1"]["T"]
     assert main(["campaign", robot, "--controllers", law, "--samples", "1", "--error-scales",
                  "0.01", "--duration", "0.01", "--hold", "0", "--saturation", "off",
@@ -36,7 +44,7 @@ def _T_of_info(robot: str, law: str, capsys) -> float:
 def test_bounds_simulate_campaign_and_info_report_the_same_T_without_a_controller_file(
         tmp_path, capsys):
     robot, law = "panda", "fixed-tsmc-passivity"
-    T = _T_of_commands(robot, law, tmp_path, capsys)
+    T = _T_of_commands(robot, None, tmp_path, capsys)  # every command's default law
     T["info"] = _T_of_info(robot, law, capsys)  # printed to 4 digits
     for cmd, t in T.items():
         assert t == pytest.approx(T["bounds"], rel=1e-12 if cmd != "info" else 1e-3), (cmd, T)

@@ -246,3 +246,29 @@ def test_a_bounds_json_for_another_nominal_model_is_rejected(tmp_path, capsys):
     assert rc == 2 and "another nominal model" in err and len(err.strip().splitlines()) == 1
     assert main(["simulate", "su2020_2dof", "--bounds", str(bjson), "--duration", "0.1",
                  "--no-plot", "--out", str(tmp_path / "ok")]) == 0
+
+
+@pytest.mark.parametrize("extra", [["--mass-scale", "0.9"], ["--mass-uncertainty", "0.2"],
+                                   ["--law", "fixed-tsmc-passivity"]])
+def test_bounds_with_a_controller_file_refuses_options_the_file_fixes(paper_file, tmp_path,
+                                                                     capsys, extra):
+    rc = main(["bounds", "su2020_2dof", "--controller-file", paper_file, *extra,
+               "--json", str(tmp_path / "b.json")])
+    err = capsys.readouterr().err
+    assert rc == 2 and extra[0] in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "b.json").exists()
+
+
+def test_the_smallest_feasible_T_a_refusal_names_is_feasible_when_typed_back():
+    with pytest.raises(InfeasibleTargetError) as info:
+        design("su2020_2dof", 0.01, bound_samples=SAMPLES)
+    named = float(re.search(r"smallest feasible T is ([\d.]+) s", str(info.value)).group(1))
+    assert named >= info.value.smallest_T  # rounded up, not down
+    assert design("su2020_2dof", named, bound_samples=SAMPLES).T <= named
+
+
+def test_torque_limits_no_gain_can_meet_are_named_instead_of_an_infinite_time():
+    with pytest.raises(InfeasibleTargetError, match=r"smallest effort limit, 12 N m") as info:
+        design("panda", 100.0, law="fixed-tsmc-passivity", respect_torque_limits=True,
+               max_initial_error=0.001, bound_samples=SAMPLES)
+    assert "inf" not in str(info.value)

@@ -61,6 +61,7 @@ def make_controller(name: str, nominal: Dynamics, **gains: Any) -> Controller:
         InvalidGainError: a gain out of range, or a gain the law does not take.
     """
     cls = _lookup(name)
+    _check_names(name, gains, cls.__init__)
     try:
         return cls(nominal, **gains)
     except TypeError as exc:
@@ -87,10 +88,30 @@ def make_controller_from_bounds(name: str, nominal: Dynamics, bounds: Bounds, *,
         InvalidBoundError: bounds the law cannot use.
     """
     cls = _lookup(name)
+    _check_names(name, gains, cls.__init__, cls.from_bounds)
     try:
         return cls.from_bounds(nominal, bounds, dt=dt, **gains)
     except TypeError as exc:
         raise InvalidGainError(f"{name}: {exc}") from None
+
+
+def _check_names(name: str, gains: dict[str, Any], *functions: Any) -> None:
+    """InvalidGainError naming the law's gains when ``gains`` has one none of them takes."""
+    import inspect  # noqa: PLC0415
+
+    known: set[str] = set()
+    for f in functions:
+        params = inspect.signature(f).parameters.values()
+        if any(p.kind is p.VAR_KEYWORD and f is functions[0] for p in params):
+            return  # the constructor takes any keyword: let it judge
+        known |= {p.name for p in params if p.kind is p.KEYWORD_ONLY
+                  or (p.kind is p.POSITIONAL_OR_KEYWORD and p.name not in ("self", "cls"))}
+    known -= {"nominal", "bounds", "dt"} if len(functions) > 1 else {"nominal"}
+    bad = sorted(set(gains) - known)
+    if bad:
+        raise InvalidGainError(
+            f"{name} has no gain {', '.join(map(repr, bad))}; its gains are "
+            f"{', '.join(sorted(known))} (see --help for units and ranges)")
 
 
 def _lookup(name: str) -> type[Controller]:
