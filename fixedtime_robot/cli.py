@@ -587,7 +587,8 @@ def _build_parser() -> argparse.ArgumentParser:
     _robot_args(s)
     s.add_argument("--samples", type=POS_INT, default=4096,
                    help="bound samples (default 4096, as in every command)")
-    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--seed", type=int, default=0,
+                   help="seed of the nominal draw (--mass-uncertainty) and of the bound sampling")
     s.set_defaults(func=cmd_info)
 
     s = sub.add_parser("bounds", help="estimate m1, m2, c, b0, b2 (and the baselines' b's)")
@@ -608,7 +609,8 @@ def _build_parser() -> argparse.ArgumentParser:
                    help="d_M >= ||d(t)|| [N m] (default: the scenario's disturbance)")
     s.add_argument("--samples", type=POS_INT, default=4096,
                    help="bound samples (default 4096, as in every command)")
-    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--seed", type=int, default=0,
+                   help="seed of the nominal draw (--mass-uncertainty) and of the bound sampling")
     s.add_argument("--margin", type=NONNEG_FLOAT, default=0.05, help="safety margin on the b's")
     s.add_argument("--holdout", type=NONNEG_INT, default=100_000, help="fresh samples to check")
     s.add_argument("--preconditioner", choices=("scalar", "diagonal"),
@@ -653,7 +655,8 @@ def _build_parser() -> argparse.ArgumentParser:
                    help="nominal factors drawn in [1-A, 1+A] (with --seed), the URDF is the "
                    "truth; the same meaning as in simulate")
     s.add_argument("--samples", type=POS_INT, default=4096, help="bound samples")
-    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--seed", type=int, default=0,
+                   help="seed of the nominal draw (--mass-uncertainty) and of the bound sampling")
     s.set_defaults(func=cmd_design)
 
     from .gain_docs import gain_help
@@ -676,7 +679,9 @@ def _build_parser() -> argparse.ArgumentParser:
         g.add_argument("--mass-uncertainty", type=float, metavar="A",
                        help="the URDF is the TRUE plant; the nominal model's masses are "
                        "drawn in [1-A, 1+A] of it (with --seed), as in every command")
-        s.add_argument("--seed", type=int, default=0)
+        s.add_argument("--seed", type=int, default=0,
+                       help="seed of the nominal draw (--mass-uncertainty) and of the bound "
+                       "sampling")
         s.add_argument("--q0", help="initial positions, comma list")
         s.add_argument("--max-error", type=BOUND, default=1e3,
                        help="stop when ||e|| exceeds this [rad] (inf: never)")
@@ -739,7 +744,8 @@ def _build_parser() -> argparse.ArgumentParser:
                    help="end a batch once all have stayed settled this long [s]")
     s.add_argument("--dt", type=POS_FLOAT, default=1e-3)
     s.add_argument("--chunk", type=POS_INT, default=2000, help="trajectories per batched task")
-    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--seed", type=int, default=0,
+                   help="seed of the initial conditions drawn at each error scale")
     s.add_argument("--workers", type=POS_INT, help="local processes (default: CPU count)")
     s.add_argument("--scheduler", metavar="ADDRESS",
                    help="run on a Dask distributed scheduler, e.g. tcp://127.0.0.1:8786")
