@@ -65,8 +65,8 @@ up to 0.12 rad settles by 0.07 s: ``docs/design.md``). Gains with a Theorem-1 T 
 :math:`\beta = 2`, :math:`\kappa_0` = 22-45) diverged in simulation.
 The grid spans :math:`k, K_1, K_2 \in [10^{-2}, 10^3]` and :math:`g_0, \kappa_0 \in [10^{-3},
 10^4]`, 8 points a decade; the smallest T is the smallest over that grid. A design takes
-1-4 s (the bound estimate, 12-13 exponent pairs on the grid, one verification batch; the
-bisection of a refusal about 2 s more).
+1-4 s on a quiet machine, up to ~6 s under load (the bound estimate, 12-13 exponent pairs on
+the grid, one verification batch; the bisection of a refusal about 2 s more).
 """
 
 from __future__ import annotations
