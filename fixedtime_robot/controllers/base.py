@@ -332,6 +332,21 @@ class Controller(ABC):
             out.append(x)
         return tuple(out)
 
+
+    def kernel_torque(self, t: float, q: Array, v: Array, ref: Reference) -> Array:
+        """:meth:`compute_torque` of a law with kernels: the checked :meth:`rows`, then
+        :meth:`torque_into` for one arm or :meth:`torque_rows` for ``(B, n)`` rows.
+
+        Returns:
+            Torque [N m], ``q``'s shape; :attr:`s` is set by the kernels.
+        """
+        q, v, rq, rv, ra = self.rows(q, v, ref)
+        tau, s = np.empty_like(q), np.empty_like(q)
+        if q.ndim == 1:
+            self.torque_into(t, q, v, rq, rv, ra, tau, s)
+        else:
+            self.torque_rows(t, q, v, rq, rv, ra, tau, s, self.nominal._threads(q.shape[0]))
+        return tau
     def rnea(self, q: Array, v: Array, a: Array) -> Array:
         """The nominal RNEA on one arm ``(n,)`` on its own Pinocchio data, or the batched one."""
         nom = self.nominal
@@ -627,13 +642,7 @@ class NominalInertiaSMC(Controller):
     def compute_torque(self, t: float, q: Array, v: Array, ref: Reference) -> Array:
         r"""The torque :math:`\mathrm{rnea}(q, \dot q, a) + u_1` (69). See
         :class:`Controller`."""
-        q, v, rq, rv, ra = self.rows(q, v, ref)
-        s, a = np.empty_like(q), np.empty_like(q)
-        if q.ndim == 1:
-            self.torque_into(t, q, v, rq, rv, ra, a, s)
-            return a
-        self.torque_rows(t, q, v, rq, rv, ra, a, s, self.nominal._threads(q.shape[0]))
-        return a
+        return self.kernel_torque(t, q, v, ref)
 
     def torque_rows(self, t: float, q: Array, v: Array, rq: Array, rv: Array, ra: Array,
                     tau_cmd: Array, s: Array, threads: int = 1) -> None:

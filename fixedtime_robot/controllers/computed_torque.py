@@ -91,13 +91,7 @@ class ComputedTorque(Controller):
 
     def compute_torque(self, t: float, q: Array, v: Array, ref: Reference) -> Array:
         """The computed torque. See :class:`~fixedtime_robot.controllers.base.Controller`."""
-        q, v, rq, rv, ra = self.rows(q, v, ref)
-        s, a = np.empty_like(q), np.empty_like(q)
-        if q.ndim == 1:
-            self.torque_into(t, q, v, rq, rv, ra, a, s)
-            return a
-        self.torque_rows(t, q, v, rq, rv, ra, a, s, self.nominal._threads(q.shape[0]))
-        return a
+        return self.kernel_torque(t, q, v, ref)
 
     def torque_rows(self, t: float, q: Array, v: Array, rq: Array, rv: Array, ra: Array,
                     tau_cmd: Array, s: Array, threads: int = 1) -> None:

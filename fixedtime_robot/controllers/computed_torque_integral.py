@@ -157,13 +157,7 @@ class ComputedTorqueIntegral(Controller):
     def compute_torque(self, t: float, q: Array, v: Array, ref: Reference) -> Array:
         """The torque of the module docstring (:func:`cti_row`). See :class:`Controller` for
         arguments."""
-        q, v, rq, rv, ra = self.rows(q, v, ref)
-        tau, s = np.empty_like(q), np.empty_like(q)
-        if q.ndim == 1:
-            self.torque_into(t, q, v, rq, rv, ra, tau, s)
-        else:
-            self.torque_rows(t, q, v, rq, rv, ra, tau, s, self.nominal._threads(q.shape[0]))
-        return tau
+        return self.kernel_torque(t, q, v, ref)
 
     def _advance(self, t: float, shape: tuple[int, ...]) -> float:
         """The integration step of this call: 0 on the first call (or a new shape, which

@@ -280,13 +280,7 @@ class FixedTSMCPassivity(Controller):
     def compute_torque(self, t: float, q: Array, v: Array, ref: Reference) -> Array:
         """The torque of the module docstring (:func:`passivity_phase1`, one CRBA and two RNEA,
         :func:`passivity_phase2`). See the class for arguments."""
-        q, v, rq, rv, ra = self.rows(q, v, ref)
-        tau, s = np.empty_like(q), np.empty_like(q)
-        if q.ndim == 1:
-            self.torque_into(t, q, v, rq, rv, ra, tau, s)
-            return tau
-        self.torque_rows(t, q, v, rq, rv, ra, tau, s, self.nominal._threads(q.shape[0]))
-        return tau
+        return self.kernel_torque(t, q, v, ref)
 
     def torque_rows(self, t: float, q: Array, v: Array, rq: Array, rv: Array, ra: Array,
                     tau_cmd: Array, s: Array, threads: int = 1) -> None:
