@@ -96,17 +96,17 @@ def make_controller_from_bounds(name: str, nominal: Dynamics, bounds: Bounds, *,
 
 
 def _check_names(name: str, gains: dict[str, Any], *functions: Any) -> None:
-    """InvalidGainError naming the law's gains when ``gains`` has one none of them takes."""
+    """InvalidGainError naming the law's gains when ``gains`` has one none of ``functions``
+    (the constructor, then ``from_bounds``) takes as a keyword."""
     import inspect  # noqa: PLC0415
 
-    known: set[str] = set()
-    for f in functions:
-        params = inspect.signature(f).parameters.values()
-        if any(p.kind is p.VAR_KEYWORD and f is functions[0] for p in params):
-            return  # the constructor takes any keyword: let it judge
-        known |= {p.name for p in params if p.kind is p.KEYWORD_ONLY
-                  or (p.kind is p.POSITIONAL_OR_KEYWORD and p.name not in ("self", "cls"))}
-    known -= {"nominal", "bounds", "dt"} if len(functions) > 1 else {"nominal"}
+    signatures = [inspect.signature(f).parameters.values() for f in functions]
+    if any(p.kind is p.VAR_KEYWORD for p in signatures[0]):
+        return  # the constructor takes any keyword: let it judge
+    known = {p.name for params in signatures for p in params
+             if p.kind in (p.KEYWORD_ONLY, p.POSITIONAL_OR_KEYWORD)}
+    # from_bounds takes the model, the bounds and dt itself
+    known -= {"self", "cls", "nominal"} | ({"bounds", "dt"} if len(functions) > 1 else set())
     bad = sorted(set(gains) - known)
     if bad:
         raise InvalidGainError(
