@@ -305,9 +305,7 @@ def _bounds_from_controller_file(args: argparse.Namespace) -> int:
     """``bounds --controller-file``: the file's bounds and T, through build_run's one path."""
     from .scenarios import build_run
 
-    given = [f for f, v in (("--mass-scale", args.mass_scale),
-                            ("--mass-uncertainty", args.mass_uncertainty),
-                            ("--uncertainty-set", args.uncertainty_set), ("--law", args.law),
+    given = [f for f, v in (("--uncertainty-set", args.uncertainty_set), ("--law", args.law),
                             ("--gain", args.gain)) if v is not None]
     if given:
         raise InvalidArgumentError(
@@ -315,7 +313,9 @@ def _bounds_from_controller_file(args: argparse.Namespace) -> int:
             f" drop {', '.join(given)}")
     if args.json:
         check_output_file(args.json, "--json")
-    run = build_run(_load(args), controller_file=args.controller_file)
+    # build_run refuses --mass-scale / --mass-uncertainty beside a file, as in every command
+    run = build_run(_load(args), controller_file=args.controller_file,
+                    mass_scale=args.mass_scale, uncertainty=args.mass_uncertainty)
     out = check_output_file(args.json or f"results/bounds-{run.robot.name}.json", "--json")
     b, law = run.bounds, run.controller
     print(f"bounds for {run.robot.name} from {args.controller_file} ({b.mode}, nominal "
