@@ -21,8 +21,8 @@ import time
 import numpy as np
 import pinocchio as pin
 
-from fixedtime_robot.batch import simulate_batch
-from fixedtime_robot.scenarios import Run, build_run
+from fixedtime_robot.sim.batch import simulate_batch
+from fixedtime_robot.sim.build import Run, build_run
 
 
 def floor_us(run: Run, q0: np.ndarray, steps: int, threads: int) -> tuple[float, float]:

@@ -10,8 +10,8 @@ from __future__ import annotations
 import time
 
 from fixedtime_robot.bounds import estimate_bounds
-from fixedtime_robot.robots import load_robot
-from fixedtime_robot.uncertainty import perturb_model
+from fixedtime_robot.model.robots import load_robot
+from fixedtime_robot.model.uncertainty import perturb_model
 
 
 def rate(name: str, samples: int = 16384, **kw) -> float:

@@ -9,7 +9,7 @@ law, as one would call it from one's own control loop: the median and the 99th p
 single calls timed one by one (``perf_counter_ns``, whose own cost, ~0.1 µs, is included), at
 the states of a closed-loop run.
 
-Then the same for :class:`fixedtime_robot.loop.LoopController`, the controller-file API for
+Then the same for :class:`fixedtime_robot.sim.loop.LoopController`, the controller-file API for
 one's own loop (law + Reference + saturation per call).
 
 The last lines time one closed-loop step of the passivity form (one CRBA and two RNEA in the
@@ -25,8 +25,8 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from fixedtime_robot.controllers import CONTROLLERS
-from fixedtime_robot.scenarios import build_run
+from fixedtime_robot.controllers.registry import CONTROLLERS
+from fixedtime_robot.sim.build import build_run
 from fixedtime_robot.trajectories import Reference
 
 
@@ -84,7 +84,8 @@ def print_latency(robot: str = "panda") -> None:
 
 
 def loop_latency_us(robot: str = "panda", calls: int = 5000) -> tuple[float, float]:
-    """Median and 99th percentile [µs] of one ``LoopController`` call (``fixedtime_robot.loop``).
+    """Median and 99th percentile [µs] of one ``LoopController`` call
+    (``fixedtime_robot.sim.loop``).
 
     The controller comes from a controller file designed for T = 5 s (the arm's default law),
     and each call includes building the Reference and the saturation, as a user's loop pays.
@@ -92,8 +93,8 @@ def loop_latency_us(robot: str = "panda", calls: int = 5000) -> tuple[float, flo
     import tempfile
     from pathlib import Path
 
-    from fixedtime_robot.design import design
-    from fixedtime_robot.loop import load_controller
+    from fixedtime_robot.design.target import design
+    from fixedtime_robot.sim.loop import load_controller
 
     with tempfile.TemporaryDirectory() as tmp:
         path = design(robot, 5.0, bound_samples=512).controller_file.save(Path(tmp) / "c.json")
@@ -124,7 +125,7 @@ def main() -> None:
               f"{1e3 / us:12.1f}")
     print_latency("panda")
     med, p99 = loop_latency_us("panda")
-    print(f"LoopController (fixedtime_robot.loop) on panda: median {med:.2f} us, "
+    print(f"LoopController (fixedtime_robot.sim.loop) on panda: median {med:.2f} us, "
           f"p99 {p99:.2f} us per call")
     runs = {law: build_run("panda", "generic", law, duration=2.0)
             for law in ("fixed-tsmc", "fixed-tsmc-passivity")}

@@ -8,10 +8,10 @@ the printed ratios stay meaningful. Per robot (Panda, UR5; rotor inertia 0.1 kg 
 joint; the ``generic`` scenario; dt = 1 ms, one RK4 substep) it times:
 
 - **ours, loop**: this package's ``simulate()`` for every registered law
-  (``fixedtime_robot.controllers.CONTROLLERS``), as the loop's own wall time (``meta
+  (``fixedtime_robot.controllers.registry.CONTROLLERS``), as the loop's own wall time (``meta
   ["wall_time"]``) over the number of samples; **ours, call**: the whole ``simulate()`` call
   (validation, reference table, result assembly) over the same count;
-- **MuJoCo**: ``mj_step`` with RK4 at 1 ms on the same URDF (``fixedtime_robot.mujoco_plant``:
+- **MuJoCo**: ``mj_step`` with RK4 at 1 ms on the same URDF (``fixedtime_robot.model.mujoco_plant``:
   geometry stripped; damping, limits, contacts off; the same rotor inertia and gravity), with a
   PD torque ``Kp (q_d - q) + Kd (v_d - v)`` computed in numpy each step from a precomputed
   reference table, written to ``qfrc_applied``;
@@ -31,10 +31,10 @@ from collections.abc import Callable
 import numpy as np
 import pinocchio as pin
 
-from fixedtime_robot.controllers import CONTROLLERS
-from fixedtime_robot.mujoco_plant import mujoco_model
-from fixedtime_robot.robots import Robot, load_robot
-from fixedtime_robot.scenarios import Run, build_run
+from fixedtime_robot.controllers.registry import CONTROLLERS
+from fixedtime_robot.model.mujoco_plant import mujoco_model
+from fixedtime_robot.model.robots import Robot, load_robot
+from fixedtime_robot.sim.build import Run, build_run
 
 ARMATURE = 0.1  # [kg m^2] on every joint, as in bench_batch.py
 

@@ -33,10 +33,10 @@ from collections.abc import Callable
 import numpy as np
 import pinocchio as pin
 
-from fixedtime_robot.dynamics import Dynamics
-from fixedtime_robot.robots import load_robot
-from fixedtime_robot.scenarios import build_run
-from fixedtime_robot.simulator import rk4_hold
+from fixedtime_robot.model.dynamics import Dynamics
+from fixedtime_robot.model.robots import load_robot
+from fixedtime_robot.sim.build import build_run
+from fixedtime_robot.sim.simulator import rk4_hold
 from fixedtime_robot.trajectories import Reference
 
 

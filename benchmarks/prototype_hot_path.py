@@ -46,9 +46,9 @@ from types import SimpleNamespace
 import numpy as np
 import pinocchio as pin
 
-from fixedtime_robot.batch import simulate_batch
-from fixedtime_robot.robots import load_robot
-from fixedtime_robot.scenarios import Run, build_run
+from fixedtime_robot.model.robots import load_robot
+from fixedtime_robot.sim.batch import simulate_batch
+from fixedtime_robot.sim.build import Run, build_run
 
 ARMATURE = 0.1
 #: where the numba kernels' module and cache are written (outside the repository)

@@ -23,37 +23,43 @@ except metadata.PackageNotFoundError:  # run from a source tree that was never i
 
 #: public name -> module that defines it
 _LAZY: dict[str, str] = {
-    "load_robot": "robots",
-    "list_robots": "robots",
-    "Robot": "robots",
-    "build_run": "scenarios",
-    "SCENARIOS": "scenarios",
-    "simulate": "simulator",
-    "SimulationResult": "results",
-    "compare": "comparison",
+    "load_robot": "model.robots",
+    "list_robots": "model.catalogue",
+    "Robot": "model.robots",
+    "RunSpec": "sim.spec",
+    "build_run": "sim.build",
+    "SCENARIOS": "sim.scenarios",
+    "simulate": "sim.simulator",
+    "SimulationResult": "sim.results",
+    "compare": "analysis.comparison",
     "estimate_bounds": "bounds",
     "Bounds": "bounds",
     "make_controller": "controllers",
     "CONTROLLERS": "controllers",
     "Waypoints": "trajectories",
 }
-_SUBMODULES = ("trajectories", "disturbances")
+#: public submodule -> where it lives
+_SUBMODULES: dict[str, str] = {"trajectories": "trajectories", "disturbances": "model.disturbances"}
 
 __all__ = [
-    "__version__", "load_robot", "list_robots", "Robot", "build_run", "SCENARIOS", "simulate",
-    "SimulationResult", "compare", "estimate_bounds", "Bounds", "make_controller",
+    "__version__", "load_robot", "list_robots", "Robot", "RunSpec", "build_run", "SCENARIOS",
+    "simulate", "SimulationResult", "compare", "estimate_bounds", "Bounds", "make_controller",
     "CONTROLLERS", "Waypoints", "trajectories", "disturbances",
 ]
 
 if TYPE_CHECKING:  # for type checkers and IDEs; at run time the names load lazily
-    from . import disturbances, trajectories
+    from . import trajectories
+    from .analysis.comparison import compare
     from .bounds import Bounds, estimate_bounds
-    from .comparison import compare
-    from .controllers import CONTROLLERS, make_controller
-    from .results import SimulationResult
-    from .robots import Robot, list_robots, load_robot
-    from .scenarios import SCENARIOS, build_run
-    from .simulator import simulate
+    from .controllers.registry import CONTROLLERS, make_controller
+    from .model import disturbances
+    from .model.catalogue import list_robots
+    from .model.robots import Robot, load_robot
+    from .sim.build import build_run
+    from .sim.results import SimulationResult
+    from .sim.scenarios import SCENARIOS
+    from .sim.simulator import simulate
+    from .sim.spec import RunSpec
     from .trajectories import Waypoints
 
 
@@ -61,7 +67,7 @@ def __getattr__(name: str) -> Any:
     if name in _LAZY:
         value = getattr(import_module(f".{_LAZY[name]}", __name__), name)
     elif name in _SUBMODULES:
-        value = import_module(f".{name}", __name__)
+        value = import_module(f".{_SUBMODULES[name]}", __name__)
     else:
         raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
     globals()[name] = value

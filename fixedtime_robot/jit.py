@@ -5,7 +5,8 @@ decorated object calls the compiled kernel (``numba.njit(cache=True)``); numba i
 then, so ``import fixedtime_robot`` stays light. The kernel's source is the Python function
 itself (:attr:`Kernel.py_func`): there is no second copy of a law to keep in sync.
 
-A kernel may call other kernels (e.g. the scalar :func:`~fixedtime_robot.functions.s_alpha_scalar`):
+A kernel may call other kernels (e.g. the scalar
+:func:`~fixedtime_robot.controllers.functions.s_alpha_scalar`):
 on compilation, every :class:`Kernel` the function names among its globals is compiled first
 and passed in its place. The compiled code is cached beside the module in ``__pycache__`` (or
 in numba's user cache directory when that is read-only), so the ~1 s compilation is paid once
@@ -20,7 +21,7 @@ in a process forked from one that used it, so a forked child gets the serial for
 
 Caveat (numba's cache): a cached kernel is invalidated when its own source file changes, not
 when a kernel it calls changes in another file. After editing ``functions.py`` or
-``controllers/base.py``, clear the caches (``find fixedtime_robot -name '*.nb[ci]' -delete``)
+``controllers/layer.py``, clear the caches (``find fixedtime_robot -name '*.nb[ci]' -delete``)
 or the callers keep the old callee.
 """
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from fixedtime_robot.scenarios import build_run
+from fixedtime_robot.sim.build import build_run
 
 
 def main() -> None:
@@ -23,7 +23,7 @@ def main() -> None:
     ratio = results["paper-A"].metrics.chattering / results["paper-B"].metrics.chattering
     print(f"the boundary layer (60) lowers the chattering index {ratio:.0f}x")
     if args.meshcat:
-        from fixedtime_robot.visualization import serve
+        from fixedtime_robot.viz.playback import serve
 
         try:
             serve(results["paper-B"], ready=lambda url: print(f"open {url} (Ctrl-C to stop)"))

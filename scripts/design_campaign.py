@@ -12,8 +12,9 @@ from typing import Any
 
 import numpy as np
 
-from fixedtime_robot.campaign import run_campaign
-from fixedtime_robot.design import InfeasibleTargetError, design
+from fixedtime_robot.analysis.campaign import run_campaign
+from fixedtime_robot.design.common import InfeasibleTargetError
+from fixedtime_robot.design.target import design
 
 DOCS = Path(__file__).resolve().parents[1] / "docs"
 #: (robot, law): the paper's arm with the paper's law, Panda (no rotor inertia) in passivity form
@@ -128,7 +129,8 @@ def write_section(doc: Path, text: str) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__)
-    p.add_argument("--samples", type=int, default=250, help="initial errors per decade")
+    p.add_argument("--initial-conditions", type=int, dest="samples", default=250,
+                   help="initial errors per decade")
     p.add_argument("--max-initial-error", type=float, default=1.0, help="E [rad]")
     p.add_argument("--bound-samples", type=int, default=4096)
     p.add_argument("--workers", type=int, default=1)

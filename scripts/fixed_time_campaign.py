@@ -11,8 +11,8 @@ from pathlib import Path
 
 import numpy as np
 
-from fixedtime_robot.campaign import COLUMNS, CampaignResult, run_campaign
-from fixedtime_robot.comparison import escape
+from fixedtime_robot.analysis.campaign import COLUMNS, CampaignResult, run_campaign
+from fixedtime_robot.analysis.tables import escape
 
 DOCS = Path(__file__).resolve().parents[1] / "docs"
 PAPER_SCALES = (0.01, 0.1, 1.0, 10.0, 100.0)
@@ -131,7 +131,8 @@ def main() -> None:
     p.add_argument("--robot", default="su2020_2dof")
     p.add_argument("--law", help="default: fixed-tsmc and the baselines on the paper's arm; "
                    "fixed-tsmc-passivity alone elsewhere")
-    p.add_argument("--samples", type=int, default=2000, help="initial conditions per scale")
+    p.add_argument("--initial-conditions", type=int, dest="samples", default=2000,
+                   help="initial conditions per scale")
     p.add_argument("--dt", type=float, default=None,
                    help="hold [s] (default 1e-3 on the paper's arm, 1e-4 elsewhere)")
     p.add_argument("--workers", type=int, default=None)

@@ -9,10 +9,12 @@ from pathlib import Path
 
 import numpy as np
 
+from fixedtime_robot.analysis.tables import escape
 from fixedtime_robot.bounds import inertia_spread
-from fixedtime_robot.comparison import escape
-from fixedtime_robot.robots import list_robots, load_robot
-from fixedtime_robot.scenarios import PAPER_ROBOT, SCENARIOS, build_run
+from fixedtime_robot.model.catalogue import list_robots
+from fixedtime_robot.model.robots import load_robot
+from fixedtime_robot.sim.build import build_run
+from fixedtime_robot.sim.scenarios import PAPER_ROBOT, SCENARIOS
 
 LAWS = ("fixed-tsmc-passivity", "fixed-tsmc", "tsmc", "ftsmc", "computed-torque",
         "computed-torque-integral")

@@ -8,8 +8,8 @@ import subprocess
 import tempfile
 from pathlib import Path
 
-from fixedtime_robot.scenarios import build_run
-from fixedtime_robot.visualization import write_html
+from fixedtime_robot.sim.build import build_run
+from fixedtime_robot.viz.playback import write_html
 
 DOCS = Path(__file__).resolve().parents[1] / "docs" / "figures"
 RUNS = {"su2020_2dof": dict(scenario="paper-B", duration=10.0),

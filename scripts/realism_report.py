@@ -20,12 +20,13 @@ from typing import Any
 
 import numpy as np
 
-from fixedtime_robot import bench
-from fixedtime_robot.comparison import escape
-from fixedtime_robot.controllers import CONTROLLERS
+from fixedtime_robot.analysis import hardware_replay as bench
+from fixedtime_robot.analysis.tables import escape
+from fixedtime_robot.controllers.registry import CONTROLLERS
 from fixedtime_robot.exceptions import FixedTimeRobotError
-from fixedtime_robot.realism import PROFILES, Realism, sliding_noise_bound, velocity_noise_bound
-from fixedtime_robot.scenarios import build_run
+from fixedtime_robot.sim.build import build_run
+from fixedtime_robot.sim.noise import sliding_noise_bound, velocity_noise_bound
+from fixedtime_robot.sim.realism import PROFILES, Realism
 
 BUDGETS = (3e3, 5e3, 1e4, 2e4, 5e4)
 NAMES = {"fixed-tsmc": "Fixed TSMC", "tsmc": "TSMC [17]", "ftsmc": "FTSMC [20]"}
@@ -258,7 +259,7 @@ def main(argv: list[str] | None = None) -> int:
     claims_tuned = bench.check_hardware_claims(tuned) if len(tuned) == 3 else []
 
     progress("the simulation runs A-E and X under lab")
-    from fixedtime_robot.reproduction import check_claims, run_all
+    from fixedtime_robot.analysis.reproduction import check_claims, run_all
 
     sim_claims = check_claims(run_all(realism="lab"))
 
@@ -328,7 +329,7 @@ def main(argv: list[str] | None = None) -> int:
         "",
         "The ideal simulator gives every law the exact state at each 1 ms sample and applies its "
         "torque at once to a frictionless plant: the regime in which a sliding-mode law looks "
-        "best. `fixedtime_robot.realism` puts what a bench has between the plant and every "
+        "best. `fixedtime_robot.sim.realism` puts what a bench has between the plant and every "
         "law, the same for every law, seeded, off by default:",
         "",
         "- **position sensing:** encoder rounding to 2π/counts (revolute) or a step in metres "

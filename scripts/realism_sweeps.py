@@ -3,7 +3,7 @@
 Around the ``lab`` profile, with the paper's Table 1 gains, one parameter at a time: encoder
 resolution (2^10 to 2^20 counts), delay (0 to 3 samples), velocity-filter cutoff, friction level
 and payload. Every parameter value is one trajectory of one batch per law
-(:func:`~fixedtime_robot.batch.simulate_batch` with one Realism per trajectory); the payload,
+(:func:`~fixedtime_robot.sim.batch.simulate_batch` with one Realism per trajectory); the payload,
 which changes the plant's model, is one batch per value. Writes docs/figures/realism_sweeps.png
 and the numbers as docs/figures/realism_sweeps.json.
 
@@ -50,9 +50,9 @@ def _fields(sweep: str, value: Any) -> dict[str, Any]:
 
 def run_sweep(task: tuple[str, str, float]) -> dict[str, Any]:
     """One law, one sweep: RMS after 2 s, max after 5 s and chattering per value."""
-    from fixedtime_robot.batch import simulate_batch
-    from fixedtime_robot.realism import PROFILES
-    from fixedtime_robot.scenarios import build_run
+    from fixedtime_robot.sim.batch import simulate_batch
+    from fixedtime_robot.sim.build import build_run
+    from fixedtime_robot.sim.realism import PROFILES
 
     law, sweep, duration = task
     values = SWEEPS[sweep][1]

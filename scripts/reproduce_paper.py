@@ -7,7 +7,7 @@ import shutil
 import tempfile
 from pathlib import Path
 
-from fixedtime_robot.reproduction import report_markdown, reproduce
+from fixedtime_robot.analysis.reproduction import report_markdown, reproduce
 
 DOCS = Path(__file__).resolve().parents[1] / "docs"
 DOC_FIGURES = ("fig02", "fig05", "fig07", "fig09", "fig11", "fig18")

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from hypothesis import settings
 
-from fixedtime_robot.dynamics import Dynamics
-from fixedtime_robot.robots import load_robot
-from fixedtime_robot.uncertainty import perturb_model
+from fixedtime_robot.model.dynamics import Dynamics
+from fixedtime_robot.model.robots import load_robot
+from fixedtime_robot.model.uncertainty import perturb_model
 
 # Seed every generator: hypothesis draws the same examples on every run.
 settings.register_profile("seeded", derandomize=True)

@@ -50,7 +50,7 @@ def model_problems(model) -> str:
 
 def run_urdf(text: str, tmp: str) -> dict:
     from fixedtime_robot.exceptions import FixedTimeRobotError
-    from fixedtime_robot.robots import load_robot
+    from fixedtime_robot.model.robots import load_robot
 
     path = os.path.join(tmp, "case.urdf")
     with open(path, "w", encoding="utf-8", errors="surrogateescape") as fh:
@@ -85,7 +85,7 @@ def main() -> None:
     devnull = os.open(os.devnull, os.O_WRONLY)
     os.dup2(devnull, 1)
     import fixedtime_robot.cli  # noqa: F401 - warm up before the first case
-    import fixedtime_robot.robots  # noqa: F401
+    import fixedtime_robot.model.robots  # noqa: F401
 
     proto.write(json.dumps({"ready": True}) + "\n")
     with tempfile.TemporaryDirectory() as tmp:

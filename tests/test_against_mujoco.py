@@ -1,7 +1,7 @@
 """The plant checked against an independent engine: MuJoCo, compiled from the same URDF.
 
 Runs with the optional extra (``pip install -e ".[bench]"``, installed in CI) and is skipped
-without it. :func:`fixedtime_robot.mujoco_plant.mujoco_model` builds the MuJoCo model; its
+without it. :func:`fixedtime_robot.model.mujoco_plant.mujoco_model` builds the MuJoCo model; its
 docstring lists what MuJoCo's URDF import changes by default and how each change is undone:
 joint damping and friction (set to 0), joint limits (disabled, with contacts and all
 constraints), gravity 9.81 (set to the Pinocchio model's, 9.8 on the paper's arm), rotor inertia
@@ -21,16 +21,16 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fixedtime_robot.controllers import make_controller
-from fixedtime_robot.dynamics import Dynamics
-from fixedtime_robot.robots import load_robot
-from fixedtime_robot.simulator import simulate
+from fixedtime_robot.controllers.registry import make_controller
+from fixedtime_robot.model.dynamics import Dynamics
+from fixedtime_robot.model.robots import load_robot
+from fixedtime_robot.model.uncertainty import perturb_model
+from fixedtime_robot.sim.simulator import simulate
 from fixedtime_robot.trajectories import Sinusoid
-from fixedtime_robot.uncertainty import perturb_model
 
 mujoco = pytest.importorskip("mujoco")
 
-from fixedtime_robot.mujoco_plant import mass_matrix, mujoco_model  # noqa: E402
+from fixedtime_robot.model.mujoco_plant import mass_matrix, mujoco_model  # noqa: E402
 
 ARMS = ("panda", "ur5", "su2020_2dof")
 BOUND_INERTIA = 1e-14  # [kg m^2], mujoco_model's default

@@ -16,8 +16,8 @@ from matplotlib.figure import Figure
 
 import fixedtime_robot as ftr
 from fixedtime_robot.cli import main
-from fixedtime_robot.plotting import comparison_figure, log_floor
-from fixedtime_robot.scenarios import build_run
+from fixedtime_robot.sim.build import build_run
+from fixedtime_robot.viz.plotting import comparison_figure, log_floor
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -57,7 +57,7 @@ def test_importing_every_public_module_changes_no_global_state():
     out = subprocess.run([sys.executable, "-c", GLOBAL_STATE], capture_output=True, text=True,
                          check=True, env={"PATH": "/usr/bin:/bin", "MPLBACKEND": ""})
     doc = json.loads(out.stdout)
-    assert len(doc["modules"]) >= 25 and "fixedtime_robot.plotting" in doc["modules"]
+    assert len(doc["modules"]) >= 25 and "fixedtime_robot.viz.plotting" in doc["modules"]
     before, after = doc["before"], doc["after"]
     assert after["backend"] == before["backend"] == "None"  # still unresolved: not forced
     assert after["rc"] == before["rc"]
@@ -84,7 +84,7 @@ def test_the_top_level_api_names_what_a_user_needs():
                  "SimulationResult", "make_controller", "CONTROLLERS", "trajectories",
                  "__version__"):
         assert name in ftr.__all__ and getattr(ftr, name) is not None
-    assert ftr.build_run is __import__("fixedtime_robot.scenarios").scenarios.build_run
+    assert ftr.build_run is __import__("fixedtime_robot.sim.build").sim.build.build_run
     assert "fixed-tsmc" in ftr.CONTROLLERS
     with pytest.raises(AttributeError, match="no attribute 'nope'"):
         ftr.nope  # noqa: B018
@@ -103,7 +103,7 @@ def test_a_non_editable_install_ships_py_typed_and_the_version(tmp_path):
     subprocess.run([sys.executable, "-m", "pip", "install", "--no-deps", "--no-build-isolation",
                     "--quiet", "--target", str(tmp_path / "site"), str(ROOT)], check=True)
     pkg = tmp_path / "site" / "fixedtime_robot"
-    assert (pkg / "py.typed").is_file() and (pkg / "meshes.py").is_file()
+    assert (pkg / "py.typed").is_file() and (pkg / "viz" / "meshes.py").is_file()
     code = "import sys; sys.path.insert(0, sys.argv[1]); import fixedtime_robot as f; " \
            "print(f.__file__, f.__version__)"
     out = subprocess.run([sys.executable, "-c", code, str(tmp_path / "site")], check=True,
@@ -151,7 +151,7 @@ def test_compare_torque_plots_draw_labelled_limits_and_every_run_stays_visible(p
 
 
 def test_result_play_embeds_the_same_page_as_play_html(paper_run, tmp_path):
-    from fixedtime_robot.visualization import write_html
+    from fixedtime_robot.viz.playback import write_html
 
     shown = paper_run.play(meshes="shapes", fps=10)._repr_html_()
     assert shown.startswith("<iframe srcdoc=\"") and "<script" not in shown.split('"')[0]
@@ -162,7 +162,7 @@ def test_result_play_embeds_the_same_page_as_play_html(paper_run, tmp_path):
 
 
 def test_a_campaign_plots_and_replays_its_slowest_initial_condition():
-    from fixedtime_robot.campaign import run_campaign
+    from fixedtime_robot.analysis.campaign import run_campaign
 
     camp = run_campaign("su2020_2dof", controllers=["fixed-tsmc", "tsmc"], error_scales=[1.0],
                         samples=3, saturation=(False,), duration=6.0, workers=1)
@@ -177,7 +177,7 @@ def test_a_campaign_plots_and_replays_its_slowest_initial_condition():
 
 
 def test_a_comparison_plays_one_viewer_per_controller(paper_run):
-    from fixedtime_robot.comparison import Comparison
+    from fixedtime_robot.analysis.comparison import Comparison
     from fixedtime_robot.exceptions import InvalidArgumentError
 
     cmp_ = Comparison("su2020_2dof", "paper-A", {"a": paper_run, "b": paper_run}, [])

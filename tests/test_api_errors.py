@@ -10,7 +10,6 @@ import pytest
 from test_robots import joint, link, urdf
 
 import fixedtime_robot.exceptions as exceptions
-from fixedtime_robot.dynamics import Dynamics
 from fixedtime_robot.exceptions import (
     CorruptResultError,
     FixedTimeRobotError,
@@ -20,9 +19,10 @@ from fixedtime_robot.exceptions import (
     ResultNotFoundError,
     UnsupportedRobotError,
 )
-from fixedtime_robot.results import SimulationResult
-from fixedtime_robot.robots import load_robot
-from fixedtime_robot.scenarios import build_run
+from fixedtime_robot.model.dynamics import Dynamics
+from fixedtime_robot.model.robots import load_robot
+from fixedtime_robot.sim.build import build_run
+from fixedtime_robot.sim.results import SimulationResult
 from fixedtime_robot.trajectories import Sinusoid
 
 BUILTINS = (ValueError, LookupError, OSError)
@@ -150,7 +150,7 @@ def test_bounds_load_refuses_a_json_that_is_not_an_object(tmp_path):
                                  "computed-torque", "computed-torque-integral"])
 def test_an_unknown_gain_name_is_refused_with_the_laws_gain_names(law):
     from fixedtime_robot.exceptions import InvalidGainError
-    from fixedtime_robot.scenarios import build_run
+    from fixedtime_robot.sim.build import build_run
 
     with pytest.raises(InvalidGainError, match=rf"{law} has no gain 'foo'; its gains are .*\bphi\b"
                        if law not in ("computed-torque", "computed-torque-integral") else

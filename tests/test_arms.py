@@ -14,9 +14,11 @@ from fixedtime_robot.bounds import estimate_bounds, inertia_spread, verify_bound
 from fixedtime_robot.cli import main
 from fixedtime_robot.controllers.fixed_tsmc import FixedTSMC
 from fixedtime_robot.exceptions import UnsupportedRobotError
-from fixedtime_robot.robots import BUNDLED_ROBOTS, load_robot
-from fixedtime_robot.scenarios import PAPER_ROBOT, build_run
-from fixedtime_robot.uncertainty import perturb_model
+from fixedtime_robot.model.catalogue import BUNDLED_ROBOTS
+from fixedtime_robot.model.robots import load_robot
+from fixedtime_robot.model.uncertainty import perturb_model
+from fixedtime_robot.sim.build import build_run
+from fixedtime_robot.sim.scenarios import PAPER_ROBOT
 
 
 @pytest.fixture(scope="module", params=["panda", "ur5"])
@@ -138,7 +140,7 @@ def test_a_urdf_with_continuous_prismatic_and_fixed_joints_tracks_its_reference(
 
 
 def test_info_prints_joints_limits_masses_rotor_inertia_and_both_cs(capsys):
-    assert main(["info", "panda", "--armature", "0.1", "--samples", "256"]) == 0
+    assert main(["info", "panda", "--armature", "0.1", "--bound-samples", "256"]) == 0
     out = capsys.readouterr().out
     assert "panda_joint7" in out and "rotor inertia (armature) source: argument" in out
     assert "c (scalar M0)" in out and "c (diagonal D)" in out

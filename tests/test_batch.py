@@ -5,12 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fixedtime_robot.batch import BatchResult, simulate_batch
-from fixedtime_robot.campaign import initial_conditions, run_campaign
+from fixedtime_robot.analysis.campaign import run_campaign
 from fixedtime_robot.cli import main
-from fixedtime_robot.controllers import CONTROLLERS
-from fixedtime_robot.scenarios import build_run
-from fixedtime_robot.simulator import simulate
+from fixedtime_robot.controllers.registry import CONTROLLERS
+from fixedtime_robot.sim.batch import BatchResult, initial_conditions, simulate_batch
+from fixedtime_robot.sim.build import build_run
+from fixedtime_robot.sim.simulator import simulate
 
 
 @pytest.mark.parametrize("name", sorted(CONTROLLERS))
@@ -188,8 +188,8 @@ def test_a_small_campaign_runs_on_a_real_dask_local_cluster(tmp_path):
 
 
 def test_campaign_cli_writes_table_plot_and_raw_times(tmp_path, capsys):
-    code = main(["campaign", "su2020_2dof", "--controllers", "fixed-tsmc", "--error-scales",
-                 "0.1,10", "--samples", "4", "--saturation", "off", "--workers", "1",
+    code = main(["campaign", "su2020_2dof", "--laws", "fixed-tsmc", "--error-scales",
+                 "0.1,10", "--initial-conditions", "4", "--saturation", "off", "--workers", "1",
                  "--no-progress", "--out", str(tmp_path)])
     assert code == 0
     for name in ("campaign.md", "campaign.csv", "settling.png", "settling.npz"):

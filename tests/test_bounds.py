@@ -7,12 +7,12 @@ import pinocchio as pin
 import pytest
 
 from fixedtime_robot.bounds import Bounds, estimate_bounds, verify_bounds
-from fixedtime_robot.disturbances import PaperD1
-from fixedtime_robot.dynamics import Dynamics
+from fixedtime_robot.controllers.theory import convergence_time
 from fixedtime_robot.exceptions import InvalidArgumentError, InvalidBoundError
-from fixedtime_robot.scenarios import build_run
-from fixedtime_robot.theory import convergence_time
-from fixedtime_robot.uncertainty import perturb_model
+from fixedtime_robot.model.disturbances import PaperD1
+from fixedtime_robot.model.dynamics import Dynamics
+from fixedtime_robot.model.uncertainty import perturb_model
+from fixedtime_robot.sim.build import build_run
 
 
 @pytest.fixture(scope="module")

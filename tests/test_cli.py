@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from fixedtime_robot.cli import main
-from fixedtime_robot.results import SimulationResult
+from fixedtime_robot.sim.results import SimulationResult
 
 
 def run_main(argv):
@@ -53,7 +53,7 @@ def test_simulate_accepts_gain_and_timing_overrides(tmp_path):
     (["simulate", "nobot"], "unknown robot 'nobot'"),
     (["simulate", "/no/such.urdf"], "URDF file not found"),
     (["simulate", "su2020_2dof", "--gain", "alpha=2"], r"alpha must be in \(0, 1\), got 2.0"),
-    (["simulate", "su2020_2dof", "--controller", "pid"], "unknown controller 'pid'"),
+    (["simulate", "su2020_2dof", "--law", "pid"], "unknown controller 'pid'"),
     (["simulate", "su2020_2dof", "--scenario", "paper-Z"], "unknown scenario 'paper-Z'"),
     (["simulate", "su2020_2dof", "--gain", "c=1.2"], r"c must be in \[0, 1\)"),
     (["simulate", "su2020_2dof", "--gain", "K0"], "--gain expects NAME=VALUE"),
@@ -91,7 +91,7 @@ def test_robots_lists_every_bundled_arm_with_dof_and_limits(capsys):
 
 def test_bounds_prints_the_table_and_theorem_1_and_writes_json(tmp_path, capsys):
     out = tmp_path / "b.json"
-    assert main(["bounds", "su2020_2dof", "--samples", "1024", "--holdout", "2000",
+    assert main(["bounds", "su2020_2dof", "--bound-samples", "1024", "--holdout", "2000",
                  "--json", str(out)]) == 0
     text = capsys.readouterr().out
     assert "m1" in text and "Theorem 1" in text and "Te = 3.689" in text
@@ -102,7 +102,7 @@ def test_bounds_prints_the_table_and_theorem_1_and_writes_json(tmp_path, capsys)
 
 def test_simulate_uses_a_bounds_json(tmp_path):
     bjson = tmp_path / "b.json"
-    assert main(["bounds", "su2020_2dof", "--samples", "512", "--holdout", "0",
+    assert main(["bounds", "su2020_2dof", "--bound-samples", "512", "--holdout", "0",
                  "--json", str(bjson)]) == 0
     out = tmp_path / "r"
     assert main(["simulate", "su2020_2dof", "--bounds", str(bjson), "--duration", "2",
@@ -113,7 +113,7 @@ def test_simulate_uses_a_bounds_json(tmp_path):
 
 
 def test_info_reports_rotor_inertia_source_and_both_cs(capsys):
-    assert main(["info", "su2020_2dof", "--samples", "512"]) == 0
+    assert main(["info", "su2020_2dof", "--bound-samples", "512"]) == 0
     out = capsys.readouterr().out
     assert "rotor inertia (armature) source: urdf" in out
     assert "c (scalar M0):   0.3778" in out

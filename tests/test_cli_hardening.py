@@ -22,12 +22,12 @@ import pytest
 from test_robots import urdf
 from test_server_binding import descendants
 
-import fixedtime_robot.campaign as campaign_mod
-import fixedtime_robot.scenarios as scenarios_mod
+import fixedtime_robot.analysis.campaign as campaign_mod
+import fixedtime_robot.sim.build as build_mod
 from fixedtime_robot.cli import main
 from fixedtime_robot.exceptions import CorruptResultError, ResultNotFoundError
-from fixedtime_robot.results import SimulationResult
-from fixedtime_robot.scenarios import build_run
+from fixedtime_robot.sim.build import build_run
+from fixedtime_robot.sim.results import SimulationResult
 
 CLI = [sys.executable, "-m", "fixedtime_robot.cli"]
 
@@ -56,12 +56,12 @@ def good(tmp_path_factory):
 @pytest.fixture
 def no_compute(monkeypatch):
     """Fail the test if a command gets as far as building a run or a campaign."""
-    import fixedtime_robot.comparison as comparison_mod  # noqa: PLC0415 (imported before the
-    # patch: a first import under it would bind the patched build_run for the whole session)
+    import fixedtime_robot.analysis.comparison as comparison_mod  # noqa: PLC0415 (imported before
+    # the patch: a first import under it would bind the patched build_run for the whole session)
 
     def boom(*a, **k):
         raise AssertionError("computation started before the bad input was caught")
-    monkeypatch.setattr(scenarios_mod, "build_run", boom)
+    monkeypatch.setattr(build_mod, "build_run", boom)
     monkeypatch.setattr(comparison_mod, "build_run", boom)
     monkeypatch.setattr(campaign_mod, "run_campaign", boom)
 
@@ -77,7 +77,7 @@ def no_compute(monkeypatch):
     (["simulate", "su2020_2dof", "--duration", "inf"], r"--duration: expected a finite number"),
     (["bounds", "su2020_2dof", "--gain", "foo=2"], r"unknown gain\(s\) \['foo'\]"),
     (["bounds", "su2020_2dof", "--holdout", "-1"], r"--holdout: expected an integer >= 0"),
-    (["info", "su2020_2dof", "--samples", "0"], r"--samples: expected an integer >= 1"),
+    (["info", "su2020_2dof", "--bound-samples", "0"], r"--bound-samples: expected an integer >= 1"),
     (["play", "x", "--fps", "0"], r"--fps: expected frames/s in \(0, 240\]"),
     (["campaign", "su2020_2dof", "--error-scales", "nan,1"], r"--error-scales expects finite"),
     (["campaign", "su2020_2dof", "--error-scales", "inf"], r"--error-scales expects finite"),
@@ -134,10 +134,10 @@ def test_a_non_numeric_mass_in_a_urdf_is_a_one_line_error(tmp_path, capsys):
 ])
 def test_an_out_that_is_a_regular_file_is_refused_before_computing(tmp_path, capsys, command,
                                                                    no_compute, monkeypatch):
-    import fixedtime_robot.comparison as comparison
-    import fixedtime_robot.reproduction as reproduction
-    monkeypatch.setattr(comparison, "compare", scenarios_mod.build_run)  # the boom
-    monkeypatch.setattr(reproduction, "reproduce", scenarios_mod.build_run)
+    import fixedtime_robot.analysis.comparison as comparison
+    import fixedtime_robot.analysis.reproduction as reproduction
+    monkeypatch.setattr(comparison, "compare", build_mod.build_run)  # the boom
+    monkeypatch.setattr(reproduction, "reproduce", build_mod.build_run)
     f = tmp_path / "file"
     f.write_text("keep me")
     assert main([*command, str(f)]) == 2
@@ -324,7 +324,7 @@ def test_ctrl_c_during_simulate_saves_the_partial_result_and_exits_130(tmp_path)
 
 def test_ctrl_c_during_compare_keeps_the_runs_computed_so_far_and_exits_130(tmp_path):
     out = tmp_path / "c"
-    proc = subprocess.Popen([*CLI, "compare", "su2020_2dof", "--controllers",
+    proc = subprocess.Popen([*CLI, "compare", "su2020_2dof", "--laws",
                              "computed-torque,fixed-tsmc", "--duration", "1500", "--out",
                              str(out)], preexec_fn=default_sigint, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
@@ -339,7 +339,7 @@ def test_ctrl_c_during_compare_keeps_the_runs_computed_so_far_and_exits_130(tmp_
 
 
 def test_compare_stops_each_run_that_leaves_max_error_and_exits_1(tmp_path, capsys):
-    rc = main(["compare", "su2020_2dof", "--controllers", "fixed-tsmc,tsmc", "--max-error",
+    rc = main(["compare", "su2020_2dof", "--laws", "fixed-tsmc,tsmc", "--max-error",
                "1e-6", "--duration", "0.5", "--out", str(tmp_path / "c")])
     assert rc == 1
     for law in ("fixed-tsmc", "tsmc"):
@@ -349,8 +349,9 @@ def test_compare_stops_each_run_that_leaves_max_error_and_exits_1(tmp_path, caps
 
 def test_ctrl_c_during_a_two_worker_campaign_returns_fast_and_saves_what_finished(tmp_path):
     out = tmp_path / "c"
-    proc = subprocess.Popen([*CLI, "campaign", "su2020_2dof", "--controllers", "fixed-tsmc",
-                             "--error-scales", "0.1,1,10", "--samples", "60", "--chunk", "2",
+    proc = subprocess.Popen([*CLI, "campaign", "su2020_2dof", "--laws", "fixed-tsmc",
+                             "--error-scales", "0.1,1,10", "--initial-conditions", "60",
+                             "--chunk", "2",
                              "--saturation", "off", "--duration", "4", "--workers", "2",
                              "--out", str(out)],
                             preexec_fn=default_sigint, stdout=subprocess.PIPE,
@@ -377,7 +378,7 @@ def test_ctrl_c_during_a_two_worker_campaign_returns_fast_and_saves_what_finishe
 
 # ----------------------------------------------------------------------------- reports
 def test_a_joint_without_a_torque_limit_is_reported_as_no_limit_not_0_percent():
-    from fixedtime_robot.cli import _summary
+    from fixedtime_robot.cli.simulate import summary as _summary
 
     res = build_run("su2020_2dof", "paper-B", duration=0.2).simulate(tau_max=np.inf)
     line = next(ln for ln in _summary(res).splitlines() if ln.startswith("peak |tau|"))
@@ -385,7 +386,7 @@ def test_a_joint_without_a_torque_limit_is_reported_as_no_limit_not_0_percent():
 
 
 def test_the_campaign_table_says_horizon_below_t_when_nothing_could_be_measured():
-    from fixedtime_robot.campaign import CampaignResult, Cell
+    from fixedtime_robot.analysis.campaign import CampaignResult, Cell
 
     unsettled = Cell("fixed-tsmc", False, 1.0, np.full(3, np.nan), np.zeros(3, bool))
     diverged = Cell("fixed-tsmc", False, 10.0, np.full(3, np.nan), np.array([True, 0, 0]))

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fixedtime_robot.controllers import CONTROLLERS
-from fixedtime_robot.scenarios import build_run
+from fixedtime_robot.controllers.registry import CONTROLLERS
+from fixedtime_robot.sim.build import build_run
 
 
 @pytest.fixture(scope="module")

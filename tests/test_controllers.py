@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fixedtime_robot.controllers import CONTROLLERS, make_controller
 from fixedtime_robot.controllers.fixed_tsmc import FixedTSMC, LayerGainWarning
-from fixedtime_robot.dynamics import Dynamics
+from fixedtime_robot.controllers.registry import CONTROLLERS, make_controller
 from fixedtime_robot.exceptions import InvalidBoundError, InvalidGainError, UnknownNameError
-from fixedtime_robot.simulator import simulate
+from fixedtime_robot.model.dynamics import Dynamics
+from fixedtime_robot.sim.simulator import simulate
 from fixedtime_robot.trajectories import PaperStep65, Reference
 
 BOUNDS = dict(m1=0.09, m2=0.2, b0=12.0, b2=2.8)

@@ -20,13 +20,13 @@ def _T_of_commands(robot: str, law: str | None, tmp_path, capsys) -> dict[str, f
     doc = json.loads((tmp_path / "b.json").read_text())["theorem1"]
     T["bounds"] = doc["T"]
     law = law or doc["law"]
-    pick = [] if "--law" not in pick else ["--controller", law]
+    pick = [] if "--law" not in pick else ["--law", law]
     assert main(["simulate", robot, *pick, "--bounds", "auto", "--duration",
                  "0.01", "--no-plot", "--out", str(tmp_path / "sim")]) == 0
     assert json.loads((tmp_path / "sim" / "result.json").read_text())["controller"] \
         == law
     T["simulate"] = json.loads((tmp_path / "sim" / "result.json").read_text())["theorem1"]["T"]
-    assert main(["campaign", robot, "--controllers", law, "--samples", "1", "--error-scales",
+    assert main(["campaign", robot, "--laws", law, "--initial-conditions", "1", "--error-scales",
                  "0.01", "--duration", "0.01", "--hold", "0", "--saturation", "off",
                  "--workers", "1", "--no-progress", "--out", str(tmp_path / "camp")]) == 0
     T["campaign"] = json.loads((tmp_path / "camp" / "campaign.json").read_text())["T"]
@@ -55,7 +55,7 @@ def test_on_the_paper_arm_bounds_reports_the_T_of_simulate_with_estimated_bounds
     T = _T_of_commands("su2020_2dof", "fixed-tsmc", tmp_path, capsys)
     assert T["bounds"] == pytest.approx(T["simulate"], rel=1e-12)
     # the campaign (and a plain simulate) use paper-A's given bounds: bounds says so
-    assert main(["bounds", "su2020_2dof", "--holdout", "0", "--samples", "256",
+    assert main(["bounds", "su2020_2dof", "--holdout", "0", "--bound-samples", "256",
                  "--json", str(tmp_path / "b2.json")]) == 0
     out = capsys.readouterr().out
     paper_T = float(re.search(r"with the scenario's given bounds .*T = ([\d.]+) s", out).group(1))
@@ -65,13 +65,13 @@ def test_on_the_paper_arm_bounds_reports_the_T_of_simulate_with_estimated_bounds
 
 
 def test_result_json_records_the_gains_given_and_the_scaled_K0_apart(tmp_path):
-    assert main(["simulate", "panda", "--controller", "fixed-tsmc", "--duration", "0.01",
+    assert main(["simulate", "panda", "--law", "fixed-tsmc", "--duration", "0.01",
                  "--no-plot", "--out", str(tmp_path / "a")]) == 0
     doc = json.loads((tmp_path / "a" / "result.json").read_text())
     assert doc["gains_given"] == {}
     scaled = doc["gains_scaled"]["K0"]
     assert scaled["K0_per_inertia"] == 2.0 and scaled["K0"] == doc["gains"]["K0"]
-    assert main(["simulate", "panda", "--controller", "fixed-tsmc", "--gain", "K0=2",
+    assert main(["simulate", "panda", "--law", "fixed-tsmc", "--gain", "K0=2",
                  "--duration", "0.01", "--no-plot", "--out", str(tmp_path / "b")]) in (0, 1)
     doc = json.loads((tmp_path / "b" / "result.json").read_text())
     assert doc["gains_given"] == {"K0": 2.0} and "gains_scaled" not in doc

@@ -9,14 +9,11 @@ import numpy as np
 import pytest
 
 from fixedtime_robot.cli import main
-from fixedtime_robot.controller_file import ControllerFile, FingerprintMismatchError
-from fixedtime_robot.design import (
-    InfeasibleTargetError,
-    design,
-    reaching_amplification,
-    verify_gains,
-)
-from fixedtime_robot.scenarios import build_run
+from fixedtime_robot.controllers.controller_file import ControllerFile, FingerprintMismatchError
+from fixedtime_robot.design.common import InfeasibleTargetError
+from fixedtime_robot.design.fixed_time import reaching_amplification, verify_gains
+from fixedtime_robot.design.target import design
+from fixedtime_robot.sim.build import build_run
 
 SAMPLES = 128  # bounds with few samples: fast, and the same file serves every command
 
@@ -106,7 +103,7 @@ def test_an_infeasible_target_names_the_smallest_feasible_time():
 
 def test_design_cli_fails_on_one_line_with_exit_2_for_an_infeasible_target(tmp_path, capsys):
     rc = main(["design", "su2020_2dof", "--T", "0.01", "--out", str(tmp_path / "c.json"),
-               "--samples", str(SAMPLES)])
+               "--bound-samples", str(SAMPLES)])
     err = capsys.readouterr().err
     assert rc == 2
     assert len(err.strip().splitlines()) == 1 and "smallest feasible T" in err
@@ -117,7 +114,7 @@ def test_design_cli_fails_on_one_line_with_exit_2_for_an_infeasible_target(tmp_p
 def paper_file(tmp_path_factory) -> str:
     path = tmp_path_factory.mktemp("cf") / "c.json"
     assert main(["design", "su2020_2dof", "--T", "5", "--out", str(path),
-                 "--samples", str(SAMPLES)]) == 0
+                 "--bound-samples", str(SAMPLES)]) == 0
     return str(path)
 
 
@@ -140,9 +137,9 @@ def test_bounds_simulate_and_campaign_report_the_same_T_from_one_file(robot, whi
     assert main(["simulate", robot, "--controller-file", path, "--duration",
                  "0.3", "--no-plot", "--out", str(tmp_path / "sim")]) in (0, 1)
     T_sim = json.loads((tmp_path / "sim" / "result.json").read_text())["theorem1"]["T"]
-    assert main(["campaign", robot, "--controller-file", path, "--samples", "2",
+    assert main(["campaign", robot, "--controller-file", path, "--initial-conditions", "2",
                  "--error-scales", "0.1", "--duration", "1", "--saturation", "off",
-                 "--controllers", cf.law, "--workers", "1", "--no-progress",
+                 "--laws", cf.law, "--workers", "1", "--no-progress",
                  "--out", str(tmp_path / "camp")]) == 0
     T_camp = json.loads((tmp_path / "camp" / "campaign.json").read_text())["T"]
     for T in (T_bounds, T_sim, T_camp):
@@ -157,7 +154,8 @@ def test_the_design_campaign_script_settles_every_trajectory_before_each_target(
     from pathlib import Path
 
     script = Path(__file__).resolve().parents[1] / "scripts" / "design_campaign.py"
-    run = subprocess.run([sys.executable, str(script), "--samples", "5", "--bound-samples",
+    run = subprocess.run([sys.executable, str(script), "--initial-conditions", "5",
+                          "--bound-samples",
                           str(SAMPLES)], capture_output=True, text=True, timeout=300)
     assert run.returncode == 0, run.stdout + run.stderr
     lines = [ln for ln in run.stdout.splitlines() if " at T = " in ln]
@@ -205,8 +203,8 @@ def test_the_controller_file_records_law_gains_bounds_nominal_and_fingerprints(p
 def test_the_loop_controller_from_a_file_tracks_the_arm_in_a_hand_written_loop(paper_file):
     import pinocchio as pin
 
-    from fixedtime_robot.loop import load_controller, saturate
-    from fixedtime_robot.robots import load_robot
+    from fixedtime_robot.model.robots import load_robot
+    from fixedtime_robot.sim.loop import load_controller, saturate
 
     ctrl = load_controller(paper_file)
     plant = load_robot("su2020_2dof")
@@ -228,7 +226,7 @@ def test_the_loop_controller_from_a_file_tracks_the_arm_in_a_hand_written_loop(p
 
 
 def test_the_loop_controller_rejects_a_file_for_another_arm(paper_file):
-    from fixedtime_robot.loop import load_controller
+    from fixedtime_robot.sim.loop import load_controller
 
     with pytest.raises(FingerprintMismatchError, match="another URDF"):
         load_controller(paper_file, "panda")
@@ -236,7 +234,7 @@ def test_the_loop_controller_rejects_a_file_for_another_arm(paper_file):
 
 def test_a_bounds_json_for_another_nominal_model_is_rejected(tmp_path, capsys):
     bjson = tmp_path / "b.json"
-    assert main(["bounds", "su2020_2dof", "--samples", "128", "--holdout", "0",
+    assert main(["bounds", "su2020_2dof", "--bound-samples", "128", "--holdout", "0",
                  "--json", str(bjson)]) == 0
     assert len(json.loads(bjson.read_text())["nominal_sha256"]) == 64
     capsys.readouterr()
@@ -272,3 +270,11 @@ def test_torque_limits_no_gain_can_meet_are_named_instead_of_an_infinite_time():
         design("panda", 100.0, law="fixed-tsmc-passivity", respect_torque_limits=True,
                max_initial_error=0.001, bound_samples=SAMPLES)
     assert "inf" not in str(info.value)
+
+
+def test_a_robust_design_from_an_uncertainty_set_rebuilds_the_same_law_from_its_file(tmp_path):
+    d = design("su2020_2dof", 5.0, uncertainty_set=0.1, bound_samples=SAMPLES)
+    path = d.controller_file.save(tmp_path / "robust.json")
+    run = build_run("su2020_2dof", controller_file=path)
+    assert run.bounds.mode == "uncertainty-set" and run.meta["nominal"]["uncertainty_set"] == 0.1
+    assert run.controller.convergence_time().T == pytest.approx(d.T, abs=1e-12) and d.T <= 5.0

@@ -40,12 +40,13 @@ def test_the_api_docs_build_with_zero_warnings(built):
 def test_every_public_module_has_a_page_with_its_docstrings(built):
     _, out = built
     pages = out / "api" / "generated"
-    for mod in ("robots", "scenarios", "trajectories", "disturbances", "bounds.container",
-                "bounds.estimate", "plotting", "controllers.fixed_tsmc_passivity",
-                "notebook", "controllers.fixed_tsmc", "visualization"):
+    for mod in ("model.robots", "sim.scenarios", "sim.spec", "trajectories",
+                "model.disturbances", "bounds.container", "bounds.estimate", "viz.plotting",
+                "controllers.fixed_tsmc_passivity", "viz.notebook", "controllers.fixed_tsmc",
+                "viz.playback", "cli.simulate"):
         page = (pages / f"fixedtime_robot.{mod}.html").read_text()
         assert "Parameters" in page or "Variables" in page, mod  # napoleon rendered Args:
-    text = (pages / "fixedtime_robot.scenarios.html").read_text()
+    text = (pages / "fixedtime_robot.sim.build.html").read_text()
     assert "build_run" in text and "reference" in text and "Raises" in text
 
 

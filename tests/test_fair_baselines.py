@@ -9,19 +9,17 @@ import re
 import numpy as np
 import pytest
 
-from fixedtime_robot.baseline_design import reaching_time
-from fixedtime_robot.cli import _parse_gains, main
-from fixedtime_robot.controllers import make_controller_from_bounds
-from fixedtime_robot.controllers._bandwidth import (
-    held_radius,
-    hold_bandwidth,
-    torque_bandwidth,
-)
-from fixedtime_robot.controllers.base import fixed_time_sliding_time
-from fixedtime_robot.design import InfeasibleTargetError, design
-from fixedtime_robot.dynamics import Dynamics
+from fixedtime_robot.cli import main
+from fixedtime_robot.cli.common import parse_gains as _parse_gains
+from fixedtime_robot.controllers._bandwidth import held_radius, hold_bandwidth, torque_bandwidth
+from fixedtime_robot.controllers.registry import make_controller_from_bounds
+from fixedtime_robot.controllers.smc import fixed_time_sliding_time
+from fixedtime_robot.design.baselines import reaching_time
+from fixedtime_robot.design.common import InfeasibleTargetError
+from fixedtime_robot.design.target import design
 from fixedtime_robot.exceptions import InvalidBoundError, InvalidGainError
-from fixedtime_robot.scenarios import build_run
+from fixedtime_robot.model.dynamics import Dynamics
+from fixedtime_robot.sim.build import build_run
 
 LAWS = ("fixed-tsmc-passivity", "fixed-tsmc", "tsmc", "ftsmc", "computed-torque",
         "computed-torque-integral")
@@ -189,7 +187,7 @@ def test_a_baseline_controller_file_rebuilds_the_same_law(baseline_files, law):
 def test_an_infeasible_baseline_target_fails_with_one_line_and_exit_2(tmp_path, capsys, law,
                                                                        match):
     T = "0.5" if law == "ftsmc" else "0.1"
-    code = main(["design", "panda", "--T", T, "--law", law, "--samples", "64",
+    code = main(["design", "panda", "--T", T, "--law", law, "--bound-samples", "64",
                  "--out", str(tmp_path / "c.json")])
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1

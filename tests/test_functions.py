@@ -5,7 +5,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from fixedtime_robot.functions import f_alpha, h_beta, s_alpha, sig
+from fixedtime_robot.controllers.functions import f_alpha, h_beta, s_alpha, sig
 
 alphas = st.floats(0.05, 0.95)
 deltas = st.floats(1e-3, 1.0)
@@ -76,7 +76,7 @@ def test_functions_act_elementwise_without_mutating_input():
 @settings(max_examples=100, deadline=None)
 @given(x=st.lists(st.floats(-50, 50), min_size=1, max_size=8), alpha=alphas, delta=deltas)
 def test_the_one_pass_form_equals_s_alpha_and_f_alpha(x, alpha, delta):
-    from fixedtime_robot.functions import s_and_f_alpha
+    from fixedtime_robot.controllers.functions import s_and_f_alpha
 
     s, f = s_and_f_alpha(np.array(x), alpha, delta)
     np.testing.assert_allclose(s, s_alpha(np.array(x), alpha, delta), rtol=1e-12, atol=1e-300)

@@ -20,9 +20,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fixedtime_robot.controllers import make_controller
-from fixedtime_robot.dynamics import Dynamics
-from fixedtime_robot.scenarios import build_run
+from fixedtime_robot.controllers.registry import make_controller
+from fixedtime_robot.model.dynamics import Dynamics
+from fixedtime_robot.sim.build import build_run
 
 DATA = np.load(Path(__file__).parent / "data" / "reference_runs.npz")
 CASES = sorted({k.split("_")[0] for k in DATA.files}, key=lambda k: int(k[1:]))
@@ -71,8 +71,9 @@ def test_numba_is_imported_only_when_a_law_first_runs():
     import subprocess
     import sys
 
-    code = ("import sys; import fixedtime_robot.simulator, fixedtime_robot.controllers.fixed_tsmc; "
-            "print('numba' in sys.modules); from fixedtime_robot.functions import sig; "
+    code = ("import sys; import fixedtime_robot.sim.simulator, "
+            "fixedtime_robot.controllers.fixed_tsmc; "
+            "print('numba' in sys.modules); from fixedtime_robot.controllers.functions import sig; "
             "sig(-2.0, 2.0); print('numba' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True).stdout.split()

@@ -15,10 +15,11 @@ import numpy as np
 import pytest
 from test_playback import browser  # tests/ is on sys.path
 
-from fixedtime_robot.meshes import MAX_FACES, resolve_mesh, simplified_mesh, visual_geometry
-from fixedtime_robot.robots import example_robot_data_share, load_robot
-from fixedtime_robot.scenarios import build_run
-from fixedtime_robot.visualization import load_scene, write_html
+from fixedtime_robot.model.catalogue import example_robot_data_share
+from fixedtime_robot.model.robots import load_robot
+from fixedtime_robot.sim.build import build_run
+from fixedtime_robot.viz.meshes import MAX_FACES, resolve_mesh, simplified_mesh, visual_geometry
+from fixedtime_robot.viz.playback import load_scene, write_html
 
 
 def screenshot(html, png, budget_ms):

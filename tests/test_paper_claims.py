@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from fixedtime_robot.analysis.comparison import compare
+from fixedtime_robot.analysis.reproduction import chattering_ratios, check_claims, run_all
 from fixedtime_robot.cli import main
-from fixedtime_robot.comparison import compare
-from fixedtime_robot.reproduction import chattering_ratios, check_claims, run_all
 
 
 @pytest.fixture(scope="module")
@@ -90,6 +90,6 @@ def test_compare_writes_tables_and_figures_for_every_controller(tmp_path):
 
 
 def test_compare_cli_exits_2_on_an_unknown_controller(tmp_path, capsys):
-    assert main(["compare", "su2020_2dof", "--controllers", "fixed-tsmc,nope",
+    assert main(["compare", "su2020_2dof", "--laws", "fixed-tsmc,nope",
                  "--out", str(tmp_path)]) == 2
     assert "unknown controller 'nope'" in capsys.readouterr().err

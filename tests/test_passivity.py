@@ -8,20 +8,22 @@ import json
 import numpy as np
 import pytest
 
+from fixedtime_robot.analysis.campaign import run_campaign
+from fixedtime_robot.analysis.comparison import compare
 from fixedtime_robot.bounds import estimate_bounds, estimate_passivity, verify_passivity
-from fixedtime_robot.campaign import run_campaign
 from fixedtime_robot.cli import main
-from fixedtime_robot.comparison import compare
 from fixedtime_robot.controllers.fixed_tsmc import FixedTSMC
 from fixedtime_robot.controllers.fixed_tsmc_passivity import FixedTSMCPassivity
-from fixedtime_robot.dynamics import Dynamics
-from fixedtime_robot.functions import sliding_surface
-from fixedtime_robot.robots import BUNDLED_ROBOTS, load_robot
-from fixedtime_robot.scenarios import build_run, default_controllers
-from fixedtime_robot.simulator import simulate
-from fixedtime_robot.theory import passivity_convergence_time
+from fixedtime_robot.controllers.functions import sliding_surface
+from fixedtime_robot.controllers.theory import passivity_convergence_time
+from fixedtime_robot.model.catalogue import BUNDLED_ROBOTS
+from fixedtime_robot.model.dynamics import Dynamics
+from fixedtime_robot.model.robots import load_robot
+from fixedtime_robot.model.uncertainty import perturb_model
+from fixedtime_robot.sim.build import build_run
+from fixedtime_robot.sim.scenarios import default_controllers
+from fixedtime_robot.sim.simulator import simulate
 from fixedtime_robot.trajectories import Reference
-from fixedtime_robot.uncertainty import perturb_model
 
 TIGHT = {"panda", "ur5", "ur10", "z1", "xarm7"}  # RMS after 2 s <= 3e-4 rad; others 1e-3
 
@@ -285,7 +287,7 @@ def test_compare_shows_both_laws_and_the_baselines_with_one_set_of_bounds():
 # ------------------------------------------------------------------------- CLI
 def test_bounds_cli_prints_and_writes_the_passivity_quantities(tmp_path, capsys):
     out = tmp_path / "b.json"
-    assert main(["bounds", "ur5", "--law", "fixed-tsmc-passivity", "--samples", "256",
+    assert main(["bounds", "ur5", "--law", "fixed-tsmc-passivity", "--bound-samples", "256",
                  "--holdout", "2000", "--json", str(out)]) == 0
     text = capsys.readouterr().out
     for key in ("beta_M", "beta_C", "beta_g", "mu1", "M_bar", "nu", "hold-out: 2000 fresh"):
@@ -299,7 +301,7 @@ def test_bounds_cli_prints_and_writes_the_passivity_quantities(tmp_path, capsys)
 
 def test_simulate_uses_a_passivity_bounds_json(tmp_path, capsys):
     bjson = tmp_path / "b.json"
-    assert main(["bounds", "double_pendulum", "--law", "fixed-tsmc-passivity", "--samples",
+    assert main(["bounds", "double_pendulum", "--law", "fixed-tsmc-passivity", "--bound-samples",
                  "256", "--holdout", "0", "--json", str(bjson)]) == 0
     assert main(["simulate", "double_pendulum", "--bounds", str(bjson), "--duration", "2",
                  "--no-plot", "--out", str(tmp_path / "r")]) == 0

@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 
 from fixedtime_robot.cli import main
-from fixedtime_robot.results import SimulationResult
-from fixedtime_robot.scenarios import build_run
-from fixedtime_robot.visualization import _frames, load_scene, write_html
+from fixedtime_robot.sim.build import build_run
+from fixedtime_robot.sim.results import SimulationResult
+from fixedtime_robot.viz.playback import _frames, load_scene, write_html
 
 BROWSERS = ("chromium", "chromium-browser", "google-chrome")
 
@@ -61,7 +61,7 @@ def paper_result(tmp_path_factory):
 def test_static_html_shows_the_robot_and_moves(paper_result, tmp_path):
     html = write_html(SimulationResult.load(paper_result), tmp_path / "play.html")
     empty = tmp_path / "empty.html"
-    from fixedtime_robot.meshcat_local import recording_visualizer
+    from fixedtime_robot.viz.meshcat_server import recording_visualizer
 
     vis, rec = recording_visualizer()  # the same empty stage as the playback: grid hidden
     vis["/Grid"].set_property("visible", False)

@@ -11,11 +11,11 @@ import umsgpack
 from test_server_binding import descendants, listening, socket_inodes
 
 from fixedtime_robot.cli import main
-from fixedtime_robot.dynamics import Dynamics
-from fixedtime_robot.meshcat_local import recording_visualizer
-from fixedtime_robot.robots import load_robot
-from fixedtime_robot.scenarios import build_run
-from fixedtime_robot.visualization import animate, load_scene, tool_frame
+from fixedtime_robot.model.dynamics import Dynamics
+from fixedtime_robot.model.robots import load_robot, tool_frame
+from fixedtime_robot.sim.build import build_run
+from fixedtime_robot.viz.meshcat_server import recording_visualizer
+from fixedtime_robot.viz.playback import animate, load_scene
 
 
 @pytest.mark.parametrize(("robot", "frame"), [("panda", "panda_hand_tcp"), ("ur5", "tool0"),

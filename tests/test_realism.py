@@ -9,22 +9,17 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from fixedtime_robot.batch import simulate_batch
-from fixedtime_robot.controllers import make_controller
 from fixedtime_robot.controllers.base import Controller
-from fixedtime_robot.dynamics import Dynamics
+from fixedtime_robot.controllers.registry import make_controller
 from fixedtime_robot.exceptions import InvalidArgumentError, UnknownNameError
-from fixedtime_robot.realism import (
-    LEVANT_ACCURACY,
-    PROFILES,
-    Realism,
-    resolve_realism,
-    start_realism,
-    velocity_noise_bound,
-)
-from fixedtime_robot.results import SimulationResult
-from fixedtime_robot.scenarios import build_run
-from fixedtime_robot.simulator import simulate
+from fixedtime_robot.model.dynamics import Dynamics
+from fixedtime_robot.sim.batch import simulate_batch
+from fixedtime_robot.sim.build import build_run
+from fixedtime_robot.sim.noise import velocity_noise_bound
+from fixedtime_robot.sim.realism import LEVANT_ACCURACY, PROFILES, Realism, resolve_realism
+from fixedtime_robot.sim.results import SimulationResult
+from fixedtime_robot.sim.sensing import start_realism
+from fixedtime_robot.sim.simulator import simulate
 from fixedtime_robot.trajectories import Constant
 
 ARRAYS = ("q", "v", "tau", "tau_cmd", "e", "s")
@@ -202,7 +197,7 @@ def test_a_payload_loads_the_true_plant_only():
 
 # ------------------------------------------------------------------ velocity estimators
 def _estimate(realism, f, fdot, dt, T):
-    state = realism.start(1, dt, q0=[f(0.0)], v0=[fdot(0.0)])
+    state = start_realism(realism, 1, dt, q0=[f(0.0)], v0=[fdot(0.0)])
     t = np.arange(int(round(T / dt))) * dt
     est = np.array([state.sense(k, np.array([f(tk)]), np.array([fdot(tk)]))[1][0]
                     for k, tk in enumerate(t)])
@@ -340,7 +335,7 @@ def test_bad_realism_on_the_command_line_is_one_line_and_exit_2(argv, message, c
 
 
 def test_compare_under_realism_says_so_and_applies_it_to_every_law(tmp_path):
-    from fixedtime_robot.comparison import compare
+    from fixedtime_robot.analysis.comparison import compare
 
     cmp_ = compare("su2020_2dof", ["fixed-tsmc", "tsmc"], "paper-X", out=tmp_path,
                    duration=0.3, realism="lab")
@@ -351,8 +346,8 @@ def test_compare_under_realism_says_so_and_applies_it_to_every_law(tmp_path):
 def test_campaign_cli_under_lab_labels_theorem_1_as_outside_its_setting(tmp_path, capsys):
     from fixedtime_robot.cli import main
 
-    assert main(["campaign", "su2020_2dof", "--controllers", "fixed-tsmc", "--error-scales",
-                 "0.1", "--samples", "2", "--saturation", "both", "--workers", "1",
+    assert main(["campaign", "su2020_2dof", "--laws", "fixed-tsmc", "--error-scales",
+                 "0.1", "--initial-conditions", "2", "--saturation", "both", "--workers", "1",
                  "--duration", "3", "--no-progress", "--realism", "lab",
                  "--out", str(tmp_path)]) == 0
     md = (tmp_path / "campaign.md").read_text()
@@ -365,7 +360,7 @@ def test_campaign_cli_under_lab_labels_theorem_1_as_outside_its_setting(tmp_path
 # ------------------------------------------------------------------ phi="auto" under sensing
 @pytest.mark.parametrize("d", [0, 1, 2, 3])
 def test_the_delayed_layer_limit_is_where_the_sampled_loop_loses_stability(d):
-    from fixedtime_robot.realism import delayed_kappa
+    from fixedtime_robot.sim.noise import delayed_kappa
 
     limit = 2 * delayed_kappa(1.0, d)  # 2 sin(pi / (2 (2d + 1)))
     for g, stable in ((0.98 * limit, True), (1.02 * limit, False)):
@@ -379,7 +374,7 @@ def test_the_delayed_layer_limit_is_where_the_sampled_loop_loses_stability(d):
 
 
 def test_phi_auto_under_realism_widens_its_floor_to_the_sensing_noise_and_slows_for_delay():
-    from fixedtime_robot.realism import sliding_noise_bound
+    from fixedtime_robot.sim.noise import sliding_noise_bound
 
     ideal = build_run("su2020_2dof", "generic", "fixed-tsmc", bound_samples=256)
     lab = build_run("su2020_2dof", "generic", "fixed-tsmc", bound_samples=256, realism="lab")
@@ -399,7 +394,7 @@ def test_phi_auto_under_realism_widens_its_floor_to_the_sensing_noise_and_slows_
 
 
 def test_reproduce_runs_take_the_same_realism_for_every_law():
-    from fixedtime_robot.reproduction import run_all
+    from fixedtime_robot.analysis.reproduction import run_all
 
     runs = run_all({"X": ("paper-X", ("tsmc",))}, realism="lab")
     for res in runs["X"].values():

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from fixedtime_robot import bench
-from fixedtime_robot.bench import BenchFigures, TuningPoint
+from fixedtime_robot.analysis import hardware_replay as bench
+from fixedtime_robot.analysis.hardware_replay import BenchFigures, TuningPoint
 
 
 @pytest.fixture(scope="module")

@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from fixedtime_robot.cli import main
-from fixedtime_robot.disturbances import (
+from fixedtime_robot.exceptions import InvalidArgumentError
+from fixedtime_robot.model.disturbances import (
     ConstantDisturbance,
     PaperD1,
     SineDisturbance,
@@ -17,9 +18,8 @@ from fixedtime_robot.disturbances import (
     disturbance_from_dict,
     parse_disturbance,
 )
-from fixedtime_robot.exceptions import InvalidArgumentError
-from fixedtime_robot.robots import load_robot
-from fixedtime_robot.scenarios import build_run
+from fixedtime_robot.model.robots import load_robot
+from fixedtime_robot.sim.build import build_run
 from fixedtime_robot.trajectories import Waypoints, trajectory_from_dict
 
 PANDA_JOINTS = [f"panda_joint{i}" for i in range(1, 8)]
@@ -245,7 +245,7 @@ def test_compare_takes_the_reference_and_the_disturbance_too(tmp_path):
     csv = write_csv(tmp_path / "w.csv", np.array([0.0, 0.5, 1.0]),
                     np.array([[1.0, 1.5], [1.2, 1.3], [1.1, 1.4]]), names=["joint1", "joint2"])
     out = tmp_path / "cmp"
-    assert main(["compare", "su2020_2dof", "--controllers", "fixed-tsmc,tsmc", "--reference",
+    assert main(["compare", "su2020_2dof", "--laws", "fixed-tsmc,tsmc", "--reference",
                  str(csv), "--disturbance", "sine:0.5,3", "--out", str(out)]) == 0
     for c in ("fixed-tsmc", "tsmc"):
         doc = json.loads((out / c / "result.json").read_text())

@@ -11,7 +11,6 @@ import pinocchio as pin
 import pytest
 from conftest import closed_form
 
-from fixedtime_robot.dynamics import Dynamics
 from fixedtime_robot.exceptions import (
     FixedTimeRobotError,
     InvalidArgumentError,
@@ -20,8 +19,10 @@ from fixedtime_robot.exceptions import (
     UnsupportedRobotError,
     URDFParseError,
 )
-from fixedtime_robot.robots import BUNDLED_ROBOTS, load_robot
-from fixedtime_robot.uncertainty import perturb_model
+from fixedtime_robot.model.catalogue import BUNDLED_ROBOTS
+from fixedtime_robot.model.dynamics import Dynamics
+from fixedtime_robot.model.robots import load_robot
+from fixedtime_robot.model.uncertainty import perturb_model
 
 LINK = """<link name="{name}"><inertial><origin xyz="0 0 0.1"/><mass value="{mass}"/>
 <inertia ixx="{ixx}" ixy="0" ixz="0" iyy="{iyy}" iyz="0" izz="{izz}"/></inertial></link>"""
@@ -127,7 +128,7 @@ def test_bundled_urdf_is_found_by_a_non_editable_install(tmp_path):
     subprocess.run([sys.executable, "-m", "pip", "install", "--no-deps", "--no-build-isolation",
                     "--quiet", "--target", str(tmp_path / "site"), str(root)], check=True)
     code = ("import sys; sys.path.insert(0, sys.argv[1]);"
-            "from fixedtime_robot.robots import load_robot; r = load_robot('su2020_2dof');"
+            "from fixedtime_robot.model.robots import load_robot; r = load_robot('su2020_2dof');"
             "assert str(r.urdf_path).startswith(sys.argv[1]), r.urdf_path; print(r.n)")
     out = subprocess.run([sys.executable, "-c", code, str(tmp_path / "site")], check=True,
                          capture_output=True, text=True, cwd=tmp_path)
@@ -262,7 +263,7 @@ def test_pinocchio_model_is_unchanged_by_dynamics_copy(paper_robot):
 
 
 def test_bundled_grippers_are_locked_and_a_joint_named_like_its_link_can_be_locked():
-    from fixedtime_robot.robots import reduce_model
+    from fixedtime_robot.model.robots import reduce_model
 
     z1, so100 = load_robot("z1"), load_robot("so100")
     assert (z1.n, z1.locked_joints) == (6, ("jointGripper",))

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from fixedtime_robot.scenarios import build_run
+from fixedtime_robot.sim.build import build_run
 
 pytestmark = pytest.mark.skipif(not Path("/proc/net/tcp").exists(), reason="needs Linux /proc")
 
@@ -140,7 +140,7 @@ def test_serving_from_inside_a_running_asyncio_loop_works_like_jupyter_and_close
     import asyncio
     import threading
 
-    from fixedtime_robot.meshcat_local import SceneRecorder, recording_visualizer, serve_scene
+    from fixedtime_robot.viz.meshcat_server import SceneRecorder, recording_visualizer, serve_scene
 
     vis, recorder = recording_visualizer()
     assert isinstance(recorder, SceneRecorder)

@@ -5,14 +5,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fixedtime_robot.controllers import make_controller
 from fixedtime_robot.controllers.base import Controller
-from fixedtime_robot.dynamics import Dynamics
+from fixedtime_robot.controllers.registry import make_controller
 from fixedtime_robot.exceptions import InvalidArgumentError, ResultNotFoundError
-from fixedtime_robot.metrics import chattering_index, settling_time
-from fixedtime_robot.results import ARRAYS, SimulationResult
-from fixedtime_robot.scenarios import build_run
-from fixedtime_robot.simulator import simulate
+from fixedtime_robot.model.dynamics import Dynamics
+from fixedtime_robot.sim.build import build_run
+from fixedtime_robot.sim.metrics import chattering_index, settling_time
+from fixedtime_robot.sim.results import ARRAYS, SimulationResult
+from fixedtime_robot.sim.simulator import simulate
 from fixedtime_robot.trajectories import Constant, ExperimentX, PaperSine72, PaperStep65, Sinusoid
 
 

@@ -16,7 +16,7 @@ from fixedtime_robot.exceptions import (
     UnsupportedRobotError,
     URDFParseError,
 )
-from fixedtime_robot.robots import load_robot
+from fixedtime_robot.model.robots import load_robot
 
 
 def three_link(extra: str = "", **kw) -> str:

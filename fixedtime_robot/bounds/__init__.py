@@ -20,10 +20,10 @@ from .container import Bounds, PassivityBounds
 from .estimate import PASSIVITY_LAWS, estimate_bounds, verify_bounds, with_passivity
 from .passivity import estimate_passivity, verify_passivity
 from .preconditioner import (
-                             InertiaSpread,
-                             choose_preconditioner,
-                             inertia_spread,
-                             sample_inverse_inertia,
+    InertiaSpread,
+    choose_preconditioner,
+    inertia_spread,
+    sample_inverse_inertia,
 )
 
 __all__ = ["Bounds", "PassivityBounds", "estimate_bounds", "verify_bounds", "with_passivity",

@@ -14,8 +14,8 @@ from pathlib import Path
 from typing import Any
 
 from ..exceptions import InvalidBoundError
-from ..outputs import atomic_write_text
-from ..serialization import read_json, to_jsonable
+from ..files.outputs import atomic_write_text
+from ..files.serialization import read_json, to_jsonable
 
 __all__ = ["Bounds", "PassivityBounds"]
 
@@ -120,8 +120,9 @@ class Bounds:
         robot: robot name.
         diagnostics: running maxima, refinement gains and the hold-out check.
         nominal_sha256: fingerprint of the nominal model the bounds were estimated for
-            (:func:`~fixedtime_robot.controller_file.model_fingerprint`), or None when not
-            recorded; :func:`~fixedtime_robot.scenarios.build_run` refuses bounds made for
+            (:func:`~fixedtime_robot.controllers.controller_file.model_fingerprint`), or None
+            when not
+            recorded; :func:`~fixedtime_robot.sim.build.build_run` refuses bounds made for
             another nominal model.
         passivity: the passivity form's quantities, when estimated (``laws=`` of
             :func:`~fixedtime_robot.bounds.estimate_bounds`), else None.

@@ -15,7 +15,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..exceptions import InvalidArgumentError, InvalidBoundError
-from ..robots import Robot
+from ..model.robots import Robot
 from .container import Bounds
 from .paper import PAPER_QUANTITIES, PaperEvaluator
 from .passivity import estimate_passivity, verify_passivity

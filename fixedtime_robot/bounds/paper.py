@@ -41,7 +41,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from ..dynamics import Dynamics
+from ..model.dynamics import Dynamics
 from .sampling import Family
 
 __all__ = ["PaperEvaluator", "PAPER_QUANTITIES"]

@@ -59,9 +59,9 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
-from ..dynamics import Dynamics
 from ..exceptions import InvalidArgumentError
-from ..robots import Robot
+from ..model.dynamics import Dynamics
+from ..model.robots import Robot
 from .container import PassivityBounds
 from .sampling import (
     Family,

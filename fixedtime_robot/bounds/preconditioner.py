@@ -16,8 +16,8 @@ from numpy.typing import NDArray
 from scipy.optimize import minimize
 from scipy.stats import qmc
 
-from ..dynamics import Dynamics
-from ..robots import Robot
+from ..model.dynamics import Dynamics
+from ..model.robots import Robot
 
 __all__ = ["sample_inverse_inertia", "InertiaSpread", "inertia_spread", "choose_preconditioner"]
 

@@ -46,9 +46,9 @@ from scipy.optimize import minimize
 from scipy.stats import qmc
 from threadpoolctl import threadpool_limits
 
-from ..dynamics import Dynamics
 from ..exceptions import InvalidArgumentError
-from ..robots import Robot
+from ..model.dynamics import Dynamics
+from ..model.robots import Robot
 
 __all__ = ["Family", "body_models", "check_estimation", "plant_family", "Sampler", "running_max",
            "refine", "extremes", "holdout", "revolution_box", "evaluate_in_chunks"]

@@ -1,134 +1,16 @@
-"""Control laws, one per module, found by name through a registry.
+"""Control laws, one per module, found by name through the registry
+(:mod:`~fixedtime_robot.controllers.registry`).
 
 >>> from fixedtime_robot.controllers import CONTROLLERS, make_controller
 >>> sorted(CONTROLLERS)  # doctest: +SKIP
-['computed-torque', 'fixed-tsmc', 'ftsmc', 'tsmc']
+['computed-torque', 'computed-torque-integral', 'fixed-tsmc', 'fixed-tsmc-passivity', ...]
 
-To add a law, subclass :class:`Controller` in a new module and decorate it with
-:func:`register_controller` (recipe in ``docs/adding_a_controller.md``).
+The interface is :class:`~fixedtime_robot.controllers.base.Controller`; a new law subclasses it
+in its own module and is listed in the registry (recipe in ``docs/adding_a_controller.md``).
 """
 
-from __future__ import annotations
-
-from typing import TYPE_CHECKING, Any
-
-from ..dynamics import Dynamics
-from ..exceptions import InvalidGainError, UnknownNameError
 from .base import Controller
-
-if TYPE_CHECKING:
-    from ..bounds import Bounds
+from .registry import CONTROLLERS, make_controller, make_controller_from_bounds, register_controller
 
 __all__ = ["Controller", "CONTROLLERS", "register_controller", "make_controller",
            "make_controller_from_bounds"]
-
-#: name -> controller class
-CONTROLLERS: dict[str, type[Controller]] = {}
-
-
-def register_controller(cls: type[Controller]) -> type[Controller]:
-    """Class decorator: register a controller under ``cls.name``.
-
-    Args:
-        cls: the controller class.
-
-    Returns:
-        ``cls``, unchanged.
-
-    Raises:
-        ValueError: if the name is taken by another class.
-    """
-    other = CONTROLLERS.get(cls.name)
-    if other is not None and other is not cls:
-        raise ValueError(f"controller name {cls.name!r} is already registered by {other}")
-    CONTROLLERS[cls.name] = cls
-    return cls
-
-
-def make_controller(name: str, nominal: Dynamics, **gains: Any) -> Controller:
-    """Build a registered controller.
-
-    Args:
-        name: registry name, e.g. ``"fixed-tsmc"``.
-        nominal: the nominal model.
-        **gains: the law's gains (see each class).
-
-    Returns:
-        The controller.
-
-    Raises:
-        UnknownNameError: unknown name.
-        InvalidGainError: a gain out of range, or a gain the law does not take.
-    """
-    cls = _lookup(name)
-    _check_names(name, gains, cls.__init__)
-    try:
-        return cls(nominal, **gains)
-    except TypeError as exc:
-        raise InvalidGainError(f"{name}: {exc}") from None
-
-
-def make_controller_from_bounds(name: str, nominal: Dynamics, bounds: Bounds, *,
-                                dt: float | None = None, **gains: Any) -> Controller:
-    """Build a registered controller from a Bounds object (``Controller.from_bounds``).
-
-    Args:
-        name: registry name.
-        nominal: the nominal model.
-        bounds: the model bounds; the law reads what it needs.
-        dt: control period [s].
-        **gains: the law's gains; they override what the bounds give.
-
-    Returns:
-        The controller.
-
-    Raises:
-        UnknownNameError: unknown name.
-        InvalidGainError: a gain out of range, or a gain the law does not take.
-        InvalidBoundError: bounds the law cannot use.
-    """
-    cls = _lookup(name)
-    _check_names(name, gains, cls.__init__, cls.from_bounds)
-    try:
-        return cls.from_bounds(nominal, bounds, dt=dt, **gains)
-    except TypeError as exc:
-        raise InvalidGainError(f"{name}: {exc}") from None
-
-
-def _check_names(name: str, gains: dict[str, Any], *functions: Any) -> None:
-    """InvalidGainError naming the law's gains when ``gains`` has one none of ``functions``
-    (the constructor, then ``from_bounds``) takes as a keyword."""
-    import inspect  # noqa: PLC0415
-
-    signatures = [inspect.signature(f).parameters.values() for f in functions]
-    if any(p.kind is p.VAR_KEYWORD for p in signatures[0]):
-        return  # the constructor takes any keyword: let it judge
-    known = {p.name for params in signatures for p in params
-             if p.kind in (p.KEYWORD_ONLY, p.POSITIONAL_OR_KEYWORD)}
-    # from_bounds takes the model, the bounds and dt itself
-    known -= {"self", "cls", "nominal"} | ({"bounds", "dt"} if len(functions) > 1 else set())
-    bad = sorted(set(gains) - known)
-    if bad:
-        raise InvalidGainError(
-            f"{name} has no gain {', '.join(map(repr, bad))}; its gains are "
-            f"{', '.join(sorted(known))} (see --help for units and ranges)")
-
-
-def _lookup(name: str) -> type[Controller]:
-    try:
-        return CONTROLLERS[name]
-    except KeyError:
-        raise UnknownNameError(
-            f"unknown controller {name!r}; choose one of {', '.join(sorted(CONTROLLERS))}"
-        ) from None
-
-
-# Register the bundled laws (import order = listing order).
-from . import (  # noqa: E402, F401
-    computed_torque,
-    computed_torque_integral,  # noqa: E402, F401
-    fixed_tsmc,
-    fixed_tsmc_passivity,
-    ftsmc,
-    tsmc,
-)

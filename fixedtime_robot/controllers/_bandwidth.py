@@ -25,10 +25,15 @@ placed above it (``ComputedTorque.from_bounds``).
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..dynamics import Dynamics
+from ..model.dynamics import Dynamics
+from ..validation import in_range
+
+if TYPE_CHECKING:
+    from ..bounds import Bounds
 
 __all__ = ["hold_bandwidth", "held_radius", "torque_bandwidth"]
 
@@ -106,3 +111,18 @@ def torque_bandwidth(nominal: Dynamics, e0: float, c_p: float = 1.0, *, samples:
     budget = np.maximum(lim - g, 0.1 * lim)  # (samples, n)
     rows = np.abs(M).sum(axis=2)
     return float(np.sqrt(np.median(np.min(budget / (c_p * e0 * rows), axis=1))))
+
+
+def bandwidth(nominal: Dynamics, bounds: Bounds, dt: float | None, kappa_omega: float,
+              coeffs: list[float]) -> float:
+    r""":math:`\omega = \min(\omega_{\mathrm{hold}}, \kappa_\omega/dt)` [rad/s] of
+    :meth:`ComputedTorque.from_bounds` (``coeffs`` ``[1, 2]`` PD, ``[1, 3, 3]`` PID);
+    :math:`\omega_{\mathrm{hold}}` alone for an arm whose URDF gives no effort limits (no
+    torque limit binds then)."""
+    kappa_omega = in_range("kappa_omega", kappa_omega, 0.0, 1.0)
+    dt = 1e-3 if dt is None else float(dt)
+    p = bounds.passivity
+    mu1, mu2 = (p.mu1, p.mu2) if p is not None else (1.0, 1.0)
+    omega = hold_bandwidth(dt, coeffs, mu1, mu2)
+    limits = np.asarray(nominal.model.effortLimit, float)
+    return min(omega, kappa_omega / dt) if np.any(limits > 0) else omega

@@ -13,21 +13,19 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ..dynamics import Dynamics
 from ..jit import kernel, prange
+from ..model.dynamics import Dynamics
 from ..trajectories import Reference
-from . import register_controller
-from ._bandwidth import hold_bandwidth
-from .base import Array, Controller, in_range, positive_diagonal
+from ..validation import positive_diagonal
+from ._bandwidth import bandwidth
+from .base import Array, Controller
 
 if TYPE_CHECKING:
     from ..bounds import Bounds
 
-__all__ = ["ComputedTorque", "computed_torque_row", "computed_torque_rows", "bandwidth",
-           "pd_settling_time"]
+__all__ = ['ComputedTorque', 'computed_torque_row', 'computed_torque_rows', 'pd_settling_time']
 
 
-@register_controller
 class ComputedTorque(Controller):
     """Computed-torque control with nominal inverse dynamics.
 
@@ -130,21 +128,6 @@ def computed_torque_rows(q: Array, v: Array, rq: Array, rv: Array, ra: Array, G:
     """:func:`computed_torque_row` on each row of ``(B, n)`` arrays."""
     for b in prange(q.shape[0]):
         computed_torque_row(q[b], v[b], rq[b], rv[b], ra[b], G, s_out[b], a_out[b])
-
-
-def bandwidth(nominal: Dynamics, bounds: Bounds, dt: float | None, kappa_omega: float,
-              coeffs: list[float]) -> float:
-    r""":math:`\omega = \min(\omega_{\mathrm{hold}}, \kappa_\omega/dt)` [rad/s] of
-    :meth:`ComputedTorque.from_bounds` (``coeffs`` ``[1, 2]`` PD, ``[1, 3, 3]`` PID);
-    :math:`\omega_{\mathrm{hold}}` alone for an arm whose URDF gives no effort limits (no
-    torque limit binds then)."""
-    kappa_omega = in_range("kappa_omega", kappa_omega, 0.0, 1.0)
-    dt = 1e-3 if dt is None else float(dt)
-    p = bounds.passivity
-    mu1, mu2 = (p.mu1, p.mu2) if p is not None else (1.0, 1.0)
-    omega = hold_bandwidth(dt, coeffs, mu1, mu2)
-    limits = np.asarray(nominal.model.effortLimit, float)
-    return min(omega, kappa_omega / dt) if np.any(limits > 0) else omega
 
 
 def pd_settling_time(omega: float, e0: float, eps: float) -> float:

@@ -30,11 +30,12 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..dynamics import Dynamics
 from ..jit import kernel, prange
+from ..model.dynamics import Dynamics
 from ..trajectories import Reference
-from . import register_controller
-from .base import Array, Controller, in_range, positive_diagonal
+from ..validation import in_range, positive_diagonal
+from ._bandwidth import bandwidth
+from .base import Array, Controller
 
 if TYPE_CHECKING:
     from ..bounds import Bounds
@@ -86,7 +87,6 @@ def cti_rows(q: Array, v: Array, rq: Array, rv: Array, ra: Array, G: Array, P: A
                 a_out[b])
 
 
-@register_controller
 class ComputedTorqueIntegral(Controller):
     """Computed torque with integral action (module docstring).
 
@@ -147,8 +147,6 @@ class ComputedTorqueIntegral(Controller):
         Returns:
             The controller.
         """
-        from .computed_torque import bandwidth  # noqa: PLC0415
-
         omega = bandwidth(nominal, bounds, dt, kappa_omega, [1, 3, 3])
         params: dict[str, Any] = {"Kp": 3 * omega ** 2, "Kd": 3 * omega, "Ki": omega ** 3}
         params.update(gains)

@@ -36,22 +36,15 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ..dynamics import Dynamics
 from ..exceptions import InvalidBoundError
-from ..functions import sig_scalar, sliding_surface_scalar
 from ..jit import kernel, prange
-from ..theory import ConvergenceTime, convergence_time
+from ..model.dynamics import Dynamics
 from ..trajectories import Reference
-from . import register_controller
-from .base import (
-    Array,
-    Controller,
-    LayerGainWarning,
-    layer_width,
-    merge_layer_state,
-    positive_diagonal,
-    zero_rows,
-)
+from ..validation import positive_diagonal
+from .base import Array, Controller
+from .functions import sig_scalar, sliding_surface_scalar
+from .layer import LayerGainWarning, layer_width, merge_layer_state, zero_rows
+from .theory import ConvergenceTime, convergence_time
 
 if TYPE_CHECKING:
     from ..bounds import Bounds
@@ -125,7 +118,6 @@ def fixed_tsmc_rows(q: Array, v: Array, rq: Array, rv: Array, ra: Array, nle: Ar
     merge_layer_state(state, part)
 
 
-@register_controller
 class FixedTSMC(Controller):
     r"""Fixed TSMC (20)-(25), discontinuous (24) or continuous (60).
 

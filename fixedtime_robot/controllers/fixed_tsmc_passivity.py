@@ -23,7 +23,7 @@ factorization (:math:`\dot{\hat M} - 2\hat C` skew-symmetric). The bounds :math:
 
 Cost of one call: one CRBA (:math:`\hat M`, for :math:`\hat M\ddot q_r`, :math:`\hat M s`,
 :math:`\|s\|_{\hat M}` and :math:`K_0`) and two RNEA (:math:`\hat C(q,\dot q)\dot q_r + \hat g`
-by polarization, :meth:`~fixedtime_robot.dynamics.Dynamics.coriolis_gravity`).
+by polarization, :meth:`~fixedtime_robot.model.dynamics.Dynamics.coriolis_gravity`).
 
 Sampled-data layer (``phi="auto"``): inside the layer :math:`M\dot s \approx -(u/\varphi)\hat M s`,
 so s speeds up by at most :math:`(u/\varphi)\mu_2` with
@@ -40,14 +40,15 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike
 
-from ..dynamics import Dynamics
 from ..exceptions import InvalidBoundError
-from ..functions import sig_scalar, sliding_surface_scalar
 from ..jit import kernel, prange
-from ..theory import ConvergenceTime, passivity_convergence_time
+from ..model.dynamics import Dynamics
 from ..trajectories import Reference
-from . import register_controller
-from .base import Array, Controller, in_range, layer_width, merge_layer_state, zero_rows
+from ..validation import in_range
+from .base import Array, Controller
+from .functions import sig_scalar, sliding_surface_scalar
+from .layer import layer_width, merge_layer_state, zero_rows
+from .theory import PASSIVITY_SURFACE, ConvergenceTime, passivity_convergence_time
 
 if TYPE_CHECKING:
     from ..bounds import Bounds
@@ -65,7 +66,7 @@ def passivity_phase1(q: Array, v: Array, rq: Array, rv: Array, ra: Array, G: Arr
     Writes :math:`s` (20), :math:`\dot q_r = \dot q - s`,
     :math:`\ddot q_r = \ddot q_d - (K_1F_\alpha(e) + \beta K_2H_\beta(e))\dot e`, and the
     two RNEA velocities :math:`x_1 = (\dot q + \dot q_r)/\sqrt5`, :math:`x_2 = \dot q -
-    \dot q_r` of :meth:`~fixedtime_robot.dynamics.Dynamics.coriolis_gravity`.
+    \dot q_r` of :meth:`~fixedtime_robot.model.dynamics.Dynamics.coriolis_gravity`.
     ``G = [K1, K2]``, ``S = [alpha, beta, delta, ...]``.
     """
     K1, K2 = G[0], G[1]
@@ -156,7 +157,6 @@ def passivity_phase2_rows(M: Array, nle1: Array, nle2: Array, v: Array, s: Array
     merge_layer_state(state, part)
 
 
-@register_controller
 class FixedTSMCPassivity(Controller):
     r"""Fixed TSMC in passivity form (module docstring), discontinuous or continuous.
 
@@ -198,10 +198,10 @@ class FixedTSMCPassivity(Controller):
         nominal: Dynamics,
         *,
         kappa0: float = 10.0,
-        K1: ArrayLike = 10.0,
-        K2: ArrayLike = 8.0,
-        alpha: float = 0.5,
-        beta: float = 1.2,
+        K1: ArrayLike = PASSIVITY_SURFACE["K1"],
+        K2: ArrayLike = PASSIVITY_SURFACE["K2"],
+        alpha: float = PASSIVITY_SURFACE["alpha"],
+        beta: float = PASSIVITY_SURFACE["beta"],
         r: float = 1.5,
         delta: float = 0.005,
         k: float = 1.0,

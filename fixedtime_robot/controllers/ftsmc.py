@@ -19,12 +19,13 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ..dynamics import Dynamics
 from ..exceptions import InvalidGainError
-from ..functions import h_beta_scalar, sig_scalar
 from ..jit import kernel, prange
-from . import register_controller
-from .base import Array, NominalInertiaSMC, in_range, positive_diagonal
+from ..model.dynamics import Dynamics
+from ..validation import in_range, positive_diagonal
+from .base import Array
+from .functions import h_beta_scalar, sig_scalar
+from .smc import NominalInertiaSMC
 
 __all__ = ["FTSMC", "ftsmc_surface_row", "ftsmc_surface_rows"]
 
@@ -53,7 +54,6 @@ def ftsmc_surface_rows(q: Array, v: Array, rq: Array, rv: Array, ra: Array, G: A
         ftsmc_surface_row(q[b], v[b], rq[b], rv[b], ra[b], G, s_out[b], a_out[b])
 
 
-@register_controller
 class FTSMC(NominalInertiaSMC):
     r"""Nonsingular fast TSMC (70)-(71).
 

@@ -19,12 +19,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..dynamics import Dynamics
 from ..exceptions import InvalidGainError
-from ..functions import sig_scalar
 from ..jit import kernel, prange
-from . import register_controller
-from .base import Array, NominalInertiaSMC, in_range
+from ..model.dynamics import Dynamics
+from ..validation import in_range
+from .base import Array
+from .functions import sig_scalar
+from .smc import NominalInertiaSMC
 
 __all__ = ["TSMC", "tsmc_surface_row", "tsmc_surface_rows"]
 
@@ -51,7 +52,6 @@ def tsmc_surface_rows(q: Array, v: Array, rq: Array, rv: Array, ra: Array, G: Ar
         tsmc_surface_row(q[b], v[b], rq[b], rv[b], ra[b], G, s_out[b], a_out[b])
 
 
-@register_controller
 class TSMC(NominalInertiaSMC):
     r"""Nonsingular TSMC (66)-(69).
 

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fixedtime_robot.scenarios import build_run
+from fixedtime_robot.sim.build import build_run
 
 #: Every STRIDE-th sample is kept (a small file; errors would grow between them anyway).
 STRIDE = 5

@@ -1,0 +1,92 @@
+"""``fixedtime-robot campaign ROBOT``: settling time against initial error over many initial
+conditions, in batches, in local processes or on a Dask cluster: is it fixed time?"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from ..files.outputs import check_output_dir
+from ..sim.spec import RunSpec
+from . import common
+
+__all__ = ["add_parser", "campaign"]
+
+SATURATION = {"both": (False, True), "off": (False,), "on": (True,)}
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    """``campaign``: the model group, the laws, the realism, the grid and the executor."""
+    p = sub.add_parser("campaign", help="settling time against initial error (fixed time?)")
+    common.add_model(p)
+    common.add_laws(p)
+    common.add_realism(p)
+    p.add_argument("--error-scales", default="0.01,0.1,1,10,100",
+                   help="||e(0)|| magnitudes [rad], comma list")
+    p.add_argument("--initial-conditions", type=common.POS_INT, default=200, metavar="N",
+                   help="initial conditions per error scale (default 200)")
+    p.add_argument("--saturation", choices=tuple(SATURATION), default="both",
+                   help="off = no torque limits (Theorem 1's setting)")
+    common.add_duration(p, "(default 40; a batch ends early once settled, see --hold)",
+                        default=40.0)
+    p.add_argument("--hold", type=common.NONNEG_FLOAT, default=2.0,
+                   help="end a batch once all have stayed settled this long [s]")
+    p.add_argument("--chunk", type=common.POS_INT, default=2000,
+                   help="trajectories per batched task")
+    p.add_argument("--workers", type=common.POS_INT, help="local processes (default: CPU count)")
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="run on a Dask distributed scheduler, e.g. tcp://127.0.0.1:8786")
+    p.add_argument("--out", default="results/campaign", help="output directory")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(call=lambda a: campaign(
+        common.run_spec(a), common.names(a.laws),
+        error_scales=common.floats(a.error_scales, "--error-scales"),
+        initial_conditions=a.initial_conditions, saturation=SATURATION[a.saturation],
+        duration=a.duration, hold=a.hold, chunk=a.chunk, workers=a.workers,
+        scheduler=a.scheduler, out=a.out, progress=not a.no_progress))
+
+
+def campaign(spec: RunSpec, laws: Sequence[str] | None, *, error_scales: Sequence[float],
+             initial_conditions: int = 200, saturation: Sequence[bool] = (False, True),
+             duration: float = 40.0, hold: float = 2.0, chunk: int = 2000,
+             workers: int | None = None, scheduler: str | None = None,
+             out: str = "results/campaign", progress: bool = True) -> int:
+    """Run the campaign, print its table and Theorem 1's T, write the files.
+
+    Args:
+        spec: the run whose initial state is varied (its law is ignored: ``laws`` run).
+        laws: registry names (default: the arm's default law and the baselines).
+        error_scales: ``||e(0)||`` [rad].
+        initial_conditions: initial conditions per scale.
+        saturation: False: no torque limits; True: the URDF's.
+        duration: how long each run lasts [s].
+        hold: end a batch once all have stayed settled this long [s].
+        chunk: trajectories per batched task.
+        workers: local processes (default: CPU count).
+        scheduler: a Dask scheduler address, or None.
+        out: output directory.
+        progress: a progress bar.
+
+    Returns:
+        0, or 130 when interrupted (the finished tasks are written).
+    """
+    from ..analysis.campaign import run_campaign
+    from ..analysis.executor import check_scheduler
+    check_output_dir(out, "--out")
+    if scheduler is not None:
+        check_scheduler(scheduler)
+    res = run_campaign(spec, controllers=laws, error_scales=error_scales,
+                       samples=initial_conditions, saturation=saturation, duration=duration,
+                       hold=hold, chunk=chunk, workers=workers, scheduler=scheduler, out=out,
+                       progress=progress)
+    print((Path(out) / "campaign.md").read_text())
+    if res.T is not None:
+        print(f"Theorem 1: T = {res.T:.4g} s")
+    print("wrote " + ", ".join(str(p) for p in res.files))
+    if res.interrupted:
+        print(f"{common.PROG}: interrupted: saved the {res.tasks_done} of {res.tasks_total} tasks "
+              f"finished in {out}", file=sys.stderr)
+        return 130
+    return 0

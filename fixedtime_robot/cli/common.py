@@ -1,0 +1,327 @@
+"""What the commands share: argument types, value parsers, and the option groups that build a run.
+
+Every command that builds a run (``info``, ``bounds``, ``design``, ``simulate``, ``compare``,
+``campaign``) declares its options through the groups here, so an option has one spelling, one
+help text and one meaning everywhere; :func:`run_spec` turns the parsed group into the
+:class:`~fixedtime_robot.sim.spec.RunSpec` the command runs. Renamed options are refused in one
+line that names the new spelling (:func:`refuse_renamed`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from collections.abc import Callable, Sequence
+from typing import Any
+
+from ..exceptions import InvalidArgumentError, InvalidGainError
+from ..sim.spec import RunSpec
+
+__all__ = ["PROG", "POS_INT", "NONNEG_INT", "POS_FLOAT", "NONNEG_FLOAT", "BOUND", "NAME", "FPS",
+           "floats", "parse_value", "parse_gains", "parse_armature", "names", "law_names",
+           "add_robot", "add_nominal", "add_model", "add_run", "add_law", "add_laws", "add_bounds",
+           "add_motion", "add_duration", "add_realism", "add_html", "refuse_renamed",
+           "run_spec", "realism",
+           "HELP"]
+
+
+#: the command's name, as it prints itself
+PROG = "fixedtime-robot"
+
+
+def _number(kind: type, test: Callable[[Any], bool], what: str) -> Callable[[str], Any]:
+    """An argparse type: ``kind(text)`` that passes ``test``, else a one-line usage error."""
+    def parse(text: str) -> Any:
+        try:
+            x = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}") from None
+        if not test(x):
+            raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}")
+        return x
+
+    parse.__name__ = what
+    return parse
+
+
+POS_INT = _number(int, lambda x: x >= 1, "an integer >= 1")
+NONNEG_INT = _number(int, lambda x: x >= 0, "an integer >= 0")
+POS_FLOAT = _number(float, lambda x: math.isfinite(x) and x > 0, "a finite number > 0")
+NONNEG_FLOAT = _number(float, lambda x: math.isfinite(x) and x >= 0, "a finite number >= 0")
+BOUND = _number(float, lambda x: x > 0 and not math.isnan(x), "a number > 0 (inf for none)")
+NAME = _number(str, lambda x: bool(x.strip()), "a name")
+FPS = _number(float, lambda x: math.isfinite(x) and 0 < x <= 240, "frames/s in (0, 240]")
+
+
+def floats(text: str, what: str) -> list[float]:
+    """A comma list of finite numbers, or InvalidArgumentError naming ``what``."""
+    try:
+        values = [float(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        raise InvalidArgumentError(f"{what} expects a comma list of numbers, got {text!r}") \
+            from None
+    if not values or not all(math.isfinite(x) for x in values):
+        raise InvalidArgumentError(f"{what} expects finite numbers, got {text!r}")
+    return values
+
+
+def parse_value(text: str) -> Any:
+    """``none``/``null`` -> None, ``auto``, one number, a comma list of numbers, else the text."""
+    low = text.strip().lower()
+    if low in ("none", "null"):
+        return None
+    if low == "auto":
+        return "auto"
+    parts = [p for p in text.split(",") if p.strip()]
+    try:
+        nums = [float(p) for p in parts]
+    except ValueError:
+        return text
+    return nums[0] if len(nums) == 1 and "," not in text else nums
+
+
+def parse_gains(items: Sequence[str] | None) -> dict[str, Any]:
+    """``--gain NAME=VALUE`` items as a dict (``tuning=given|arm`` kept as text).
+
+    Raises:
+        InvalidArgumentError: an item without ``=``.
+        InvalidGainError: a value that is not a number, a list, auto or none.
+    """
+    out: dict[str, Any] = {}
+    for item in items or ():
+        if "=" not in item:
+            raise InvalidArgumentError(f"--gain expects NAME=VALUE (e.g. K0=5,4), got {item!r}")
+        key, value = item.split("=", 1)
+        parsed = parse_value(value)
+        if key.strip() == "tuning" and parsed in ("given", "arm"):  # the baselines' from_bounds
+            out["tuning"] = parsed
+            continue
+        if isinstance(parsed, str) and parsed != "auto":
+            raise InvalidGainError(f"--gain {key.strip()}: expected a number, a comma list "
+                                   f"(e.g. 5,4), auto or none, got {value!r}")
+        out[key.strip()] = parsed
+    return out
+
+
+def parse_armature(text: str | None) -> float | list[float] | None:
+    """``--armature``: one value, or a comma list per joint."""
+    if text is None:
+        return None
+    values = floats(text, "--armature")
+    return values[0] if len(values) == 1 and "," not in text else values
+
+
+def names(text: str | None) -> list[str] | None:
+    """A comma list of names (``--laws``), or None."""
+    return None if text is None else [c.strip() for c in text.split(",") if c.strip()]
+
+
+def law_names() -> str:
+    """The registered laws, for the help texts (read from the registry)."""
+    from ..controllers.registry import CONTROLLERS
+
+    return ", ".join(CONTROLLERS)
+
+
+#: The help text of every shared option: one meaning per option name, in every command.
+HELP: dict[str, str] = {
+    "robot": "bundled name (see `robots`), any example-robot-data name, or a URDF path",
+    "--armature": "rotor inertia [kg m^2]: one value or a comma list per joint (replaces the "
+                  "URDF's drake:rotor_inertia)",
+    "--lock": "lock a joint at its neutral position (repeatable; default: the bundled arm's)",
+    "--package-dir": "directory for package:// mesh URIs (repeatable)",
+    "--mass-scale": "the URDF is the true plant; the nominal model's masses and inertias are "
+                    "this factor x its own (default: the scenario's, 0.8)",
+    "--mass-uncertainty": "the URDF is the true plant; the nominal model's masses are drawn in "
+                          "[1-A, 1+A] of it (with --seed)",
+    "--uncertainty-set": "robust bounds: the URDF is the nominal model, and the bounds hold for "
+                         "any true plant with masses within [1-A, 1+A] of it",
+    "--seed": "seed of every random draw: the nominal masses (--mass-uncertainty), the bound "
+              "samples and, in campaign, the initial conditions",
+    "--scenario": "paper-A..E, paper-X or generic (default: paper-A on su2020_2dof, generic "
+                  "elsewhere; a controller file's own)",
+    "--dt": "control period [s] (zero-order hold; default 1e-3)",
+    "--bound-samples": "configurations sampled to estimate the bounds (default 4096)",
+    "--bounds": "paper, auto (estimate by sampling) or a bounds JSON (default: the paper's on "
+                "its runs, estimated elsewhere)",
+    "--controller-file": "a controller file written by `design`: law, gains, bounds and "
+                         "nominal model (checked against this arm's fingerprints)",
+    "--law": "the law (default: a controller file's, else fixed-tsmc on the paper's arm and "
+             "fixed-tsmc-passivity elsewhere); one of {laws}",
+    "--laws": "comma list of laws (default: the arm's default law and the baselines); from "
+              "{laws}",
+    "--phi": "boundary layer of the law: none, a width, or auto",
+    "--q0": "initial positions [rad], comma list (default: the reference's start + 0.1 rad)",
+    "--reference": "reference from a CSV: a header row (t, one column per joint, optionally "
+                   "v_<joint>, a_<joint>), then times and positions; sparse waypoints are "
+                   "joined by a quintic spline at rest at both ends",
+    "--disturbance": "d(t) replacing the scenario's: none, paper (d1), constant:V, sine:A,W "
+                     "[N m, rad/s], or a CSV of t, d_1..d_n",
+    "--duration": "how long each run lasts [s]",
+    "--substeps": "RK4 steps of the plant per control period (default 1)",
+    "--max-error": "stop a run, as diverged, when ||e|| exceeds this [rad] (inf: never; "
+                   "default 1e3)",
+    "--realism": "sensing, delay, actuators and friction between plant and law: ideal "
+                 "(default), lab, industrial, or a JSON/TOML file (docs/realism.md)",
+    "--realism-set": "set one realism parameter, e.g. encoder_counts=40000 or delay=2 "
+                     "(repeatable; on top of --realism)",
+    "--html": "also write a self-contained playback HTML file (default path: playback.html "
+              "in the result directory)",
+}
+
+
+class _Renamed(argparse.Action):
+    """An old spelling: refused at parse time, in one line naming the new one."""
+
+    def __init__(self, option_strings: Sequence[str], dest: str, *, new: str,
+                 **kw: Any) -> None:
+        super().__init__(option_strings, dest, nargs="?", help=argparse.SUPPRESS, **kw)
+        self.new = new
+
+    def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace,
+                 values: Any, option_string: str | None = None) -> None:
+        parser.error(f"{option_string} was renamed: use {self.new}")
+
+
+def refuse_renamed(p: argparse.ArgumentParser, old: str, new: str) -> None:
+    """Refuse ``old`` in one line that names ``new`` (hidden from ``--help``)."""
+    p.add_argument(old, action=_Renamed, new=new, dest=f"_renamed_{old.strip('-')}")
+
+
+def _add(p: Any, flag: str, **kw: Any) -> None:
+    p.add_argument(flag, help=HELP[flag].format(laws=law_names()), **kw)
+
+
+def add_robot(p: argparse.ArgumentParser) -> None:
+    """The arm: ``robot``, ``--armature``, ``--lock``, ``--package-dir``."""
+    p.add_argument("robot", help=HELP["robot"])
+    _add(p, "--armature", metavar="J")
+    _add(p, "--lock", action="append", metavar="JOINT")
+    _add(p, "--package-dir", action="append", default=[], metavar="DIR")
+
+
+def add_nominal(p: argparse.ArgumentParser) -> None:
+    """The nominal model the law knows: ``--mass-scale | --mass-uncertainty |
+    --uncertainty-set``, ``--seed``."""
+    g = p.add_mutually_exclusive_group()
+    _add(g, "--mass-scale", type=POS_FLOAT)
+    _add(g, "--mass-uncertainty", type=float, metavar="A")
+    _add(g, "--uncertainty-set", type=float, metavar="A")
+    _add(p, "--seed", type=NONNEG_INT, default=0)
+
+
+def add_model(p: argparse.ArgumentParser) -> None:
+    """What every command that builds a run takes: the arm, the nominal model, the scenario,
+    the control period, the bound samples and a controller file."""
+    add_robot(p)
+    add_nominal(p)
+    _add(p, "--scenario", type=NAME)
+    _add(p, "--dt", type=POS_FLOAT, default=1e-3)
+    _add(p, "--bound-samples", type=POS_INT, default=4096, metavar="N")
+    _add(p, "--controller-file", metavar="FILE.json")
+    refuse_renamed(p, "--samples", "--bound-samples for the bound samples (and, in campaign, "
+                   "--initial-conditions for the initial conditions per scale)")
+
+
+def add_run(p: argparse.ArgumentParser, *, several: bool = False) -> None:
+    """Everything a simulated run takes: the model group, the law (or ``several`` laws), given
+    bounds, the motion and the realism."""
+    add_model(p)
+    (add_laws if several else add_law)(p)
+    add_bounds(p)
+    add_motion(p)
+    add_realism(p)
+
+
+def add_law(p: argparse.ArgumentParser, *, gains: bool = True) -> None:
+    """One law: ``--law`` (and ``--gain``, ``--phi``)."""
+    _add(p, "--law", type=NAME)
+    refuse_renamed(p, "--controller", "--law")
+    if gains:
+        _add_gains(p)
+
+
+def add_laws(p: argparse.ArgumentParser) -> None:
+    """Several laws: ``--laws``, ``--gain``, ``--phi``."""
+    _add(p, "--laws", metavar="A,B,...")
+    refuse_renamed(p, "--controllers", "--laws")
+    _add_gains(p)
+
+
+def _add_gains(p: argparse.ArgumentParser) -> None:
+    from ..controllers.gain_docs import gain_help
+
+    p.add_argument("--gain", action="append", metavar="NAME=VALUE", help=gain_help())
+    _add(p, "--phi")
+
+
+def add_bounds(p: argparse.ArgumentParser) -> None:
+    """Given bounds: ``--bounds``."""
+    _add(p, "--bounds")
+
+
+def add_motion(p: argparse.ArgumentParser, *, q0: bool = True,
+               duration: str = "(default: the scenario's, or the reference's end)") -> None:
+    """The motion of a run: ``--q0``, ``--reference``, ``--disturbance``, ``--duration``,
+    ``--substeps``, ``--max-error``."""
+    if q0:
+        _add(p, "--q0")
+    _add(p, "--reference", metavar="FILE.csv")
+    _add(p, "--disturbance", metavar="SPEC")
+    add_duration(p, duration)
+    _add(p, "--substeps", type=POS_INT, default=1)
+    _add(p, "--max-error", type=BOUND, default=1e3)
+
+
+def add_duration(p: argparse.ArgumentParser, said: str, **kw: Any) -> None:
+    """``--duration``, with the command's default said after the shared help."""
+    p.add_argument("--duration", type=POS_FLOAT, help=f"{HELP['--duration']} {said}", **kw)
+
+
+def add_realism(p: argparse.ArgumentParser) -> None:
+    """``--realism`` and ``--realism-set``."""
+    _add(p, "--realism", metavar="PROFILE|FILE")
+    _add(p, "--realism-set", action="append", metavar="NAME=VALUE")
+
+
+def add_html(p: argparse.ArgumentParser) -> None:
+    """``--html [OUT.html]``."""
+    _add(p, "--html", nargs="?", const="", metavar="OUT.html")
+
+
+def realism(args: argparse.Namespace) -> Any:
+    """The :class:`~fixedtime_robot.sim.realism.Realism` of ``--realism`` and
+    ``--realism-set``, or None."""
+    from ..sim.realism import resolve_realism
+
+    sets = {}
+    for item in getattr(args, "realism_set", None) or ():
+        if "=" not in item:
+            raise InvalidArgumentError(
+                f"--realism-set expects NAME=VALUE (e.g. delay=1), got {item!r}")
+        key, value = item.split("=", 1)
+        sets[key.strip()] = parse_value(value)
+    return resolve_realism(getattr(args, "realism", None), sets)
+
+
+def run_spec(args: argparse.Namespace) -> RunSpec:
+    """The :class:`~fixedtime_robot.sim.spec.RunSpec` the parsed option groups describe.
+
+    Raises:
+        FixedTimeRobotError: bad values (gains, lists, a controller file).
+    """
+    a = vars(args)
+    gains = parse_gains(a.get("gain"))
+    if a.get("phi") is not None:
+        gains.update(parse_gains([f"phi={a['phi']}"]))
+    q0 = a.get("q0")
+    return RunSpec(
+        a["robot"], armature=parse_armature(a.get("armature")), lock_joints=a.get("lock"),
+        package_dirs=tuple(a.get("package_dir") or ()), mass_scale=a.get("mass_scale"),
+        uncertainty=a.get("mass_uncertainty"), uncertainty_set=a.get("uncertainty_set"),
+        seed=a.get("seed", 0), scenario=a.get("scenario"), reference=a.get("reference"),
+        disturbance=a.get("disturbance"), q0=None if q0 is None else floats(q0, "--q0"),
+        duration=a.get("duration"), law=a.get("law"), gains=gains or None,
+        controller_file=a.get("controller_file"), bounds=a.get("bounds"),
+        bound_samples=a.get("bound_samples", 4096), dt=a.get("dt", 1e-3),
+        substeps=a.get("substeps", 1), realism=realism(args))

@@ -1,0 +1,119 @@
+"""``fixedtime-robot simulate ROBOT``: one run, saved as result.npz + result.json, a PNG and
+optionally a playback page, with its metrics printed."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..files.outputs import check_output_dir, check_output_file
+from ..sim.spec import RunSpec
+from . import common
+
+__all__ = ["add_parser", "simulate", "summary"]
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    """``simulate``: the model group, the law, given bounds, the motion, the realism."""
+    p = sub.add_parser("simulate", help="run a scenario and save the result")
+    common.add_run(p)
+    p.add_argument("--out", help="result directory (default results/ROBOT-SCENARIO-LAW)")
+    p.add_argument("--no-plot", action="store_true", help="skip the PNG")
+    common.add_html(p)
+    p.set_defaults(call=lambda a: simulate(common.run_spec(a), out=a.out, plot=not a.no_plot,
+                                           html=a.html, max_error=a.max_error))
+
+
+def simulate(spec: RunSpec, *, out: str | None = None, plot: bool = True,
+             html: str | None = None, max_error: float = 1e3) -> int:
+    """Run the spec, save the result (and a PNG, a playback page), print the metrics.
+
+    Args:
+        spec: the run.
+        out: the result directory (default ``results/ROBOT-SCENARIO-LAW``).
+        plot: write ``result.png``.
+        html: a playback page's path, ``""`` for ``playback.html`` in the result directory, or
+            None for none.
+        max_error: stop, as diverged, once ``||e||`` exceeds this [rad].
+
+    Returns:
+        0 on success, 1 when the run diverged or left ``max_error``, 130 when interrupted.
+    """
+    from ..sim.build import build_run
+    from ..viz.plotting import plot_result
+    scenario = spec.scenario_name
+    files = ("result.npz", "result.json", "result.png", "playback.html")
+    if out:
+        check_output_dir(out, "--out", files)
+    if html:
+        check_output_file(html, "--html")
+    run = build_run(spec.replace(scenario=scenario))  # may estimate bounds: paths checked
+    out_dir = Path(out or f"results/{run.robot.name}-{scenario}-{run.controller.name}")
+    if not out:
+        check_output_dir(out_dir, "--out", files)
+    c = run.controller
+    if hasattr(c, "convergence_time"):
+        run.meta["theorem1"] = c.convergence_time()._asdict()
+    result = run.simulate(error_bound=max_error)
+    result.save(out_dir)
+    written = [out_dir / "result.npz", out_dir / "result.json"]
+    if result.status == "interrupted":
+        print(f"{common.PROG}: interrupted: {result.message}; saved the partial result in "
+              f"{out_dir}",
+              file=sys.stderr)
+        return 130
+    if plot:
+        written.append(plot_result(result, out_dir / "result.png"))
+    if html is not None:
+        from ..viz.playback import write_html
+
+        written.append(write_html(result, html or out_dir / "playback.html"))
+    print(f"{run.robot.name} / {scenario} / {run.controller.name} ({run.robot.n} DOF, "
+          f"dt = {run.dt:g} s)")
+    arm = run.robot.armature
+    print(f"rotor inertia: {np.round(arm, 6).tolist()} kg m^2 ({run.robot.armature_source}); "
+          f"nominal model: {run.meta['nominal']}")
+    print(summary(result))
+    print("wrote " + ", ".join(str(p) for p in written))
+    return 0 if result.ok else 1
+
+
+def summary(result: Any) -> str:
+    """Several lines for the terminal: status, settling, RMS, peaks, chattering, saturation,
+    realism, the boundary layer's figure and Theorem 1's T."""
+    m = result.metrics
+    lines = [f"{result.status}: {result.message}"]
+    st = ", ".join(f"{k:g}: " + ("never" if np.isnan(v) else f"{v:.3f} s")
+                   for k, v in m.settling.items())
+    lines.append(f"time to stay in ||e|| <= eps   {st}")
+    lines.append(f"after {m.transient:g} s: RMS ||e|| = {m.rms_after:.3g} rad, max = "
+                 f"{m.max_after:.3g} rad; final ||e|| = {m.final_error:.3g} rad")
+    peak = ", ".join(f"{p:.3g}" for p in m.peak_torque)
+    ratio = ", ".join(f"{r:.0%}" if np.isfinite(lim) else "no limit"
+                      for r, lim in zip(m.peak_torque_ratio, result.tau_max))
+    lines.append(f"peak |tau| = [{peak}] N m ([{ratio}] of the limits)")
+    lines.append(f"chattering = {m.chattering:.4g} N m/s; saturated samples = "
+                 f"{m.saturated_fraction:.2%} ({m.saturated_after} after {m.transient:g} s)")
+    if "realism" in result.meta:
+        from ..sim.realism import Realism
+
+        r = result.meta["realism"]
+        lines.append(f"realism {Realism.from_dict(r).describe()}; the law saw q_meas, v_meas, "
+                     "the metrics above are on the true error")
+    diag = result.meta.get("diagnostics") or {}
+    if "max_layer_gain" in diag:
+        lines.append(f"boundary layer: max dt (u/phi) m2 = {diag['max_layer_gain']:.3g}"
+                     + (f", auto phi in [{diag['phi_min_used']:.3g}, {diag['phi_max_used']:.3g}]"
+                        if "phi_min_used" in diag else "")
+                     + ("" if diag.get("layer_gain_stable", True) else
+                        " (past 2 at times: the held layer loop was unstable then; "
+                        "phi=auto keeps it at 0.8)"))
+    if "theorem1" in result.meta:
+        t1 = result.meta["theorem1"]
+        lines.append(f"Theorem 1: T <= Ts + Te = {t1['Ts']:.3g} + {t1['Te']:.3g} = "
+                     f"{t1['T']:.3g} s")
+    return "\n".join(lines)

@@ -1,0 +1,204 @@
+r"""One controller file: everything a run needs to rebuild the same tuned law on the same arm.
+
+A controller file (JSON, written by ``fixedtime-robot design``) holds
+
+- the law and its gains;
+- the bounds and how they were estimated (the :class:`~fixedtime_robot.bounds.Bounds` record:
+  mode, samples, seed, margin);
+- the nominal model's description (``mass_scale``, or ``uncertainty`` and ``seed``) and the
+  rotor inertia the arm was loaded with;
+- two fingerprints: the SHA-256 of the URDF's bytes, and the SHA-256 of the nominal model's
+  inertias (mass, centre of mass, rotational inertia of every body) and armature.
+
+:func:`~fixedtime_robot.sim.build.build_run` (``controller_file=``) reads it, rebuilds the
+nominal model from the description, checks both fingerprints, and builds the law from the
+file's bounds and gains. Every command (``bounds``, ``simulate``, ``compare``, ``campaign``,
+``play``) goes through that one path, so the same file gives the same Theorem-1 T everywhere.
+
+>>> cf = ControllerFile.load("controller.json")          # doctest: +SKIP
+>>> run = build_run("panda", controller_file=cf)          # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from ..bounds import Bounds
+from ..exceptions import FixedTimeRobotError, InvalidArgumentError
+from ..files.serialization import read_json, to_jsonable
+
+__all__ = ["ControllerFile", "FingerprintMismatchError", "urdf_fingerprint",
+           "model_fingerprint", "FORMAT"]
+
+#: the ``format`` field of a controller file
+FORMAT = "fixedtime-robot controller v1"
+
+
+class FingerprintMismatchError(FixedTimeRobotError, ValueError):
+    """A controller file made for another arm or another nominal model."""
+
+
+def urdf_fingerprint(path: str | os.PathLike[str]) -> str | None:
+    """SHA-256 of the URDF file's bytes, or None for a model without a file.
+
+    Args:
+        path: the URDF.
+
+    Returns:
+        Hex digest, or None when ``path`` is not a readable file.
+    """
+    p = Path(path)
+    try:
+        return hashlib.sha256(p.read_bytes()).hexdigest()
+    except OSError:
+        return None
+
+
+def model_fingerprint(model: pin.Model) -> str:
+    """SHA-256 of a model's inertias and armature, rounded to 12 significant digits.
+
+    Args:
+        model: a Pinocchio model (the nominal model).
+
+    Returns:
+        Hex digest.
+    """
+    parts = [np.array([I.mass, *np.asarray(I.lever), *np.asarray(I.inertia).ravel()])
+             for I in model.inertias[1:]]
+    parts.append(np.asarray(model.armature, float))
+    x = np.concatenate(parts)
+    text = ",".join(f"{v:.12g}" for v in x)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+@dataclass
+class ControllerFile:
+    """A tuned controller for one arm and one nominal model.
+
+    Attributes:
+        law: registry name of the controller.
+        gains: the law's gains (constructor keywords), JSON-ready.
+        bounds: the bounds the law is built from (:meth:`Bounds.to_dict`, which records the
+            mode, samples, seed and margin of the estimate).
+        nominal: the nominal model's description: ``{"mass_scale": f}`` or
+            ``{"uncertainty": a, "seed": s}``.
+        robot: robot name, for the record.
+        scenario: the scenario the file was designed on (its reference and initial offset).
+        armature: rotor inertia [kg m^2] per joint the arm was loaded with.
+        urdf_sha256: :func:`urdf_fingerprint` of the URDF, or None.
+        nominal_sha256: :func:`model_fingerprint` of the nominal model.
+        dt: control period the gains were designed for [s].
+        theorem1: ``{"Ts", "Te", "T"}`` of the law with these gains and bounds [s].
+        design: what ``design`` chose and why (target, binding constraints, effort).
+        source: how to load the arm again: the bundled name, or the URDF's path.
+    """
+
+    law: str
+    gains: dict[str, Any]
+    bounds: dict[str, Any]
+    nominal: dict[str, Any]
+    robot: str
+    scenario: str
+    armature: list[float]
+    urdf_sha256: str | None
+    nominal_sha256: str
+    dt: float = 1e-3
+    theorem1: dict[str, float] = field(default_factory=dict)
+    design: dict[str, Any] = field(default_factory=dict)
+    source: str = ""
+    format: str = FORMAT
+
+    def bounds_object(self) -> Bounds:
+        """The file's bounds as a :class:`~fixedtime_robot.bounds.Bounds`."""
+        known = set(Bounds.__dataclass_fields__)
+        return Bounds(**{k: v for k, v in self.bounds.items() if k in known})
+
+    def check(self, urdf_path: str | os.PathLike[str], nominal: pin.Model) -> None:
+        """Refuse an arm or a nominal model other than the file's.
+
+        Args:
+            urdf_path: the URDF of the arm about to run.
+            nominal: the nominal model rebuilt from :attr:`nominal`.
+
+        Raises:
+            FingerprintMismatchError: a fingerprint differs.
+        """
+        self.check_urdf(urdf_path)
+        got = model_fingerprint(nominal)
+        if got != self.nominal_sha256:
+            raise FingerprintMismatchError(
+                f"this controller file was designed for another nominal model (nominal "
+                f"{self.nominal}, rotor inertia {self.armature}; fingerprint "
+                f"{self.nominal_sha256[:12]}..., this arm's {got[:12]}...); check --armature "
+                "and the URDF's rotor inertia, or run `fixedtime-robot design` again")
+
+    def check_urdf(self, urdf_path: str | os.PathLike[str]) -> None:
+        """Refuse a URDF other than the file's.
+
+        Args:
+            urdf_path: the URDF of the arm about to run.
+
+        Raises:
+            FingerprintMismatchError: the URDF's bytes differ.
+        """
+        urdf = urdf_fingerprint(urdf_path)
+        if self.urdf_sha256 is not None and urdf != self.urdf_sha256:
+            raise FingerprintMismatchError(
+                f"this controller file was designed for another URDF ({self.robot}, sha256 "
+                f"{self.urdf_sha256[:12]}...), not {urdf_path} (sha256 "
+                f"{(urdf or 'none')[:12]}...); run `fixedtime-robot design` for this arm")
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready dictionary."""
+        return to_jsonable(asdict(self))
+
+    def save(self, path: str | os.PathLike[str]) -> Path:
+        """Write the file atomically as JSON.
+
+        Args:
+            path: where.
+
+        Returns:
+            The path.
+        """
+        from ..files.outputs import atomic_write_text
+
+        p = Path(path)
+        p.parent.mkdir(parents=True, exist_ok=True)
+        atomic_write_text(p, json.dumps(self.to_dict(), indent=2) + "\n")
+        return p
+
+    @classmethod
+    def load(cls, path: str | os.PathLike[str] | ControllerFile) -> ControllerFile:
+        """Read a controller file.
+
+        Args:
+            path: the JSON file (a :class:`ControllerFile` is returned as it is).
+
+        Returns:
+            The controller file.
+
+        Raises:
+            ResultNotFoundError: missing or unreadable file.
+            InvalidArgumentError: not a controller file.
+        """
+        if isinstance(path, ControllerFile):
+            return path
+        p = Path(path)
+        doc = read_json(p, "controller file")
+        if not isinstance(doc, dict) or doc.get("format") != FORMAT:
+            raise InvalidArgumentError(f"{p}: not a controller file (written by "
+                                       "`fixedtime-robot design`)")
+        known = set(cls.__dataclass_fields__)
+        try:
+            return cls(**{k: v for k, v in doc.items() if k in known})
+        except TypeError as exc:
+            raise InvalidArgumentError(f"{p}: not a controller file ({exc})") from None

@@ -1,0 +1,130 @@
+"""The registry of control laws: every law by its name, and the two ways to build one.
+
+The bundled laws are listed here, one module each (as qpsolvers lists its solvers): a law's
+module imports only the modules below it (:mod:`.base`, :mod:`.layer`, :mod:`.smc`,
+:mod:`.functions`, :mod:`.theory`), never this registry. A law of your own joins with
+:func:`register_controller` (recipe in ``docs/adding_a_controller.md``).
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+from ..exceptions import InvalidGainError, UnknownNameError
+from ..model.dynamics import Dynamics
+from .base import Controller
+from .computed_torque import ComputedTorque
+from .computed_torque_integral import ComputedTorqueIntegral
+from .fixed_tsmc import FixedTSMC
+from .fixed_tsmc_passivity import FixedTSMCPassivity
+from .ftsmc import FTSMC
+from .tsmc import TSMC
+
+if TYPE_CHECKING:
+    from ..bounds import Bounds
+
+__all__ = ["CONTROLLERS", "register_controller", "make_controller", "make_controller_from_bounds"]
+
+#: name -> controller class, in listing order: the bundled laws, then any registered later
+CONTROLLERS: dict[str, type[Controller]] = {
+    cls.name: cls
+    for cls in (ComputedTorque, ComputedTorqueIntegral, FixedTSMC, FixedTSMCPassivity, FTSMC, TSMC)
+}
+
+
+def register_controller(cls: type[Controller]) -> type[Controller]:
+    """Class decorator: register a law of your own under ``cls.name`` (the bundled laws are listed
+    in :data:`CONTROLLERS` above; ``docs/adding_a_controller.md``).
+
+    Args:
+        cls: the controller class.
+
+    Returns:
+        ``cls``, unchanged.
+
+    Raises:
+        ValueError: if the name is taken by another class.
+    """
+    other = CONTROLLERS.get(cls.name)
+    if other is not None and other is not cls:
+        raise ValueError(f"controller name {cls.name!r} is already registered by {other}")
+    CONTROLLERS[cls.name] = cls
+    return cls
+
+
+def make_controller(name: str, nominal: Dynamics, **gains: Any) -> Controller:
+    """Build a registered controller.
+
+    Args:
+        name: registry name, e.g. ``"fixed-tsmc"``.
+        nominal: the nominal model.
+        **gains: the law's gains (see each class).
+
+    Returns:
+        The controller.
+
+    Raises:
+        UnknownNameError: unknown name.
+        InvalidGainError: a gain out of range, or a gain the law does not take.
+    """
+    cls = _lookup(name)
+    _check_names(name, gains, cls.__init__)
+    try:
+        return cls(nominal, **gains)
+    except TypeError as exc:
+        raise InvalidGainError(f"{name}: {exc}") from None
+
+
+def make_controller_from_bounds(name: str, nominal: Dynamics, bounds: Bounds, *,
+                                dt: float | None = None, **gains: Any) -> Controller:
+    """Build a registered controller from a Bounds object (``Controller.from_bounds``).
+
+    Args:
+        name: registry name.
+        nominal: the nominal model.
+        bounds: the model bounds; the law reads what it needs.
+        dt: control period [s].
+        **gains: the law's gains; they override what the bounds give.
+
+    Returns:
+        The controller.
+
+    Raises:
+        UnknownNameError: unknown name.
+        InvalidGainError: a gain out of range, or a gain the law does not take.
+        InvalidBoundError: bounds the law cannot use.
+    """
+    cls = _lookup(name)
+    _check_names(name, gains, cls.__init__, cls.from_bounds)
+    try:
+        return cls.from_bounds(nominal, bounds, dt=dt, **gains)
+    except TypeError as exc:
+        raise InvalidGainError(f"{name}: {exc}") from None
+
+
+def _check_names(name: str, gains: dict[str, Any], *functions: Any) -> None:
+    """InvalidGainError naming the law's gains when ``gains`` has one none of ``functions``
+    (the constructor, then ``from_bounds``) takes as a keyword."""
+    import inspect  # noqa: PLC0415
+
+    signatures = [inspect.signature(f).parameters.values() for f in functions]
+    if any(p.kind is p.VAR_KEYWORD for p in signatures[0]):
+        return  # the constructor takes any keyword: let it judge
+    known = {p.name for params in signatures for p in params
+             if p.kind in (p.KEYWORD_ONLY, p.POSITIONAL_OR_KEYWORD)}
+    # from_bounds takes the model, the bounds and dt itself
+    known -= {"self", "cls", "nominal"} | ({"bounds", "dt"} if len(functions) > 1 else set())
+    bad = sorted(set(gains) - known)
+    if bad:
+        raise InvalidGainError(
+            f"{name} has no gain {', '.join(map(repr, bad))}; its gains are "
+            f"{', '.join(sorted(known))} (see --help for units and ranges)")
+
+
+def _lookup(name: str) -> type[Controller]:
+    try:
+        return CONTROLLERS[name]
+    except KeyError:
+        raise UnknownNameError(
+            f"unknown controller {name!r}; choose one of {', '.join(sorted(CONTROLLERS))}"
+        ) from None

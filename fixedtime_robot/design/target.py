@@ -1,0 +1,70 @@
+"""Gains from a target time T, for any law ``design`` tunes: the dispatch.
+
+The fixed-time laws get the least-effort gains whose Theorem-1 bound meets T
+(:mod:`.fixed_time`); the baselines, which have no Theorem 1, the bound of their own structure
+(:mod:`.baselines`). Both design the run a :class:`~fixedtime_robot.sim.spec.RunSpec`
+describes, and write a controller file.
+
+>>> d = design("panda", 5.0)                                # doctest: +SKIP
+>>> d.controller_file.save("controller.json")               # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from ..exceptions import InvalidArgumentError
+from ..sim.spec import RunSpec
+from .baselines import BaselineDesign, design_baseline
+from .common import BASELINE_LAWS, check_law
+from .fixed_time import Design, design_fixed_time
+
+__all__ = ["design"]
+
+
+def design(robot: RunSpec | Any, T: float, *, max_initial_error: float = 1.0,
+           kappa_h: float = 0.5, kappa_r: float = 1.8, respect_torque_limits: bool = False,
+           verify: bool = True, verify_samples: int = 4, search_exponents: bool = True,
+           **fields: Any) -> Design | BaselineDesign:
+    """The gains of the spec's law (default: the arm's default law) for the target ``T``.
+
+    Args:
+        robot: a :class:`~fixedtime_robot.sim.spec.RunSpec`, or the arm (bundled name, URDF
+            path, a loaded robot).
+        T: target time [s], > 0.
+        max_initial_error: the largest initial error [rad] per joint the gains must keep
+            stable under the hold.
+        kappa_h: the surface's hold margin (fixed-time laws; :func:`.design_fixed_time`).
+        kappa_r: the reaching term's hold limit (fixed-time laws).
+        respect_torque_limits: also keep the effort estimate within the smallest effort limit
+            (fixed-time laws).
+        verify: simulate the chosen gains (fixed-time laws).
+        verify_samples: random initial conditions per decade of the verification.
+        search_exponents: also search the exponents r and beta (fixed-time laws).
+        **fields: :class:`~fixedtime_robot.sim.spec.RunSpec` fields (``law``, ``dt``,
+            ``mass_scale``, ``bound_samples``, ...), replacing a given spec's.
+
+    Returns:
+        The :class:`~.fixed_time.Design` or :class:`~.baselines.BaselineDesign` (its
+        ``controller_file`` is ready to save).
+
+    Raises:
+        InvalidArgumentError: a bad target, error range, margin or law.
+        InfeasibleTargetError: no gains meet ``T``; the message names the smallest feasible T.
+    """
+    spec = RunSpec.of(robot, "design", **fields)
+    if not (np.isfinite(T) and T > 0):
+        raise InvalidArgumentError(f"--T must be a finite time > 0 s, got {T}")
+    if not (np.isfinite(max_initial_error) and max_initial_error > 0):
+        raise InvalidArgumentError(f"--max-initial-error must be > 0 rad, got "
+                                   f"{max_initial_error}")
+    law = spec.law_name
+    check_law(law)
+    if law in BASELINE_LAWS:  # no Theorem 1: each baseline's own bound
+        return design_baseline(spec.replace(law=law), T, max_initial_error=max_initial_error)
+    return design_fixed_time(spec.replace(law=law), T, max_initial_error=max_initial_error,
+                             kappa_h=kappa_h, kappa_r=kappa_r,
+                             respect_torque_limits=respect_torque_limits, verify=verify,
+                             verify_samples=verify_samples, search_exponents=search_exponents)

@@ -1,0 +1,117 @@
+"""The robots known by name: the bundled URDFs and example-robot-data's."""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import dataclass
+from functools import cache
+from importlib import resources
+from pathlib import Path
+
+from ..exceptions import RobotNotFoundError
+
+__all__ = ["BundledRobot", "BUNDLED_ROBOTS", "list_robots", "example_robot_data_share",
+           "bundled_urdf", "find_example_robot"]
+
+
+@dataclass(frozen=True)
+class BundledRobot:
+    """A robot known by name.
+
+    Attributes:
+        name: the name used on the command line.
+        source: ``"fixedtime-robot"`` (shipped in ``urdf/``) or ``"example-robot-data"``.
+        urdf: path of the URDF relative to the source's robots directory.
+        lock_joints: joints locked at their neutral position (e.g. Panda's fingers).
+        description: one line for ``fixedtime-robot robots``.
+    """
+
+    name: str
+    source: str
+    urdf: str
+    lock_joints: tuple[str, ...] = ()
+    description: str = ""
+
+
+BUNDLED_ROBOTS: dict[str, BundledRobot] = {
+    r.name: r
+    for r in (
+        BundledRobot("su2020_2dof", "fixedtime-robot", "su2020_2dof.urdf", (),
+                     "the paper's 2-DOF arm (61)-(64), vertical plane, J = 5 kg m^2 rotors"),
+        BundledRobot("panda", "example-robot-data", "panda_description/urdf/panda.urdf",
+                     ("panda_finger_joint1", "panda_finger_joint2"),
+                     "Franka Emika Panda, 7 DOF, fingers locked"),
+        BundledRobot("ur5", "example-robot-data", "ur_description/urdf/ur5_robot.urdf", (),
+                     "Universal Robots UR5, 6 DOF"),
+        BundledRobot("ur10", "example-robot-data", "ur_description/urdf/ur10_robot.urdf", (),
+                     "Universal Robots UR10, 6 DOF"),
+        BundledRobot("z1", "example-robot-data", "z1_description/urdf/z1.urdf",
+                     ("jointGripper",), "Unitree Z1, 6 DOF, gripper locked"),
+        BundledRobot("xarm7", "example-robot-data", "xarm_description/urdf/xarm7.urdf", (),
+                     "UFactory xArm7, 7 DOF"),
+        BundledRobot("so100", "example-robot-data", "so_arm_description/urdf/so100.urdf",
+                     ("gripper",), "SO-100 low-cost arm, 5 DOF, gripper locked"),
+        BundledRobot("double_pendulum", "example-robot-data",
+                     "double_pendulum_description/urdf/double_pendulum.urdf", (),
+                     "double pendulum, 2 DOF, no effort limits"),
+        BundledRobot("double_pendulum_continuous", "example-robot-data",
+                     "double_pendulum_description/urdf/double_pendulum_continuous.urdf", (),
+                     "double pendulum with continuous joints (nq = 4, nv = 2)"),
+    )
+}
+
+
+@cache
+def example_robot_data_share() -> Path:
+    """The directory that example-robot-data's ``package://`` URIs resolve against.
+
+    example-robot-data installs no Python module, only data under the cmeel prefix:
+    ``<site-packages>/cmeel.prefix/share/example-robot-data/robots/...``.
+
+    Returns:
+        ``<site-packages>/cmeel.prefix/share``.
+
+    Raises:
+        RobotNotFoundError: if example-robot-data is not installed.
+    """
+    candidates = []
+    try:
+        import cmeel  # noqa: PLC0415
+
+        candidates.append(Path(cmeel.__file__).resolve().parent.parent / "cmeel.prefix" / "share")
+    except ImportError:
+        pass
+    candidates += [Path(p) / "cmeel.prefix" / "share" for p in sys.path if p]
+    for c in candidates:
+        if (c / "example-robot-data" / "robots").is_dir():
+            return c
+    raise RobotNotFoundError(
+        "example-robot-data is not installed; install it with `pip install example-robot-data`"
+    )
+
+
+def bundled_urdf(entry: BundledRobot) -> tuple[Path, tuple[str, ...]]:
+    if entry.source == "fixedtime-robot":
+        path = Path(str(resources.files("fixedtime_robot._urdf").joinpath(entry.urdf)))
+        return path, ()
+    share = example_robot_data_share()
+    return share / "example-robot-data" / "robots" / entry.urdf, (str(share),)
+
+
+def list_robots() -> list[BundledRobot]:
+    """The robots known by name, in a stable order.
+
+    Returns:
+        The entries of :data:`BUNDLED_ROBOTS`.
+    """
+    return list(BUNDLED_ROBOTS.values())
+
+
+def find_example_robot(name: str) -> Path | None:
+    """Any ``<name>.urdf`` in example-robot-data's installed robots."""
+    try:
+        robots = example_robot_data_share() / "example-robot-data" / "robots"
+    except RobotNotFoundError:
+        return None
+    hits = sorted(robots.glob(f"*/urdf/{name}.urdf")) + sorted(robots.glob(f"*/robots/{name}.urdf"))
+    return hits[0] if hits else None

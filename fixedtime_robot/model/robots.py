@@ -1,0 +1,397 @@
+"""Load a robot arm from a URDF (a bundled name or a path) into Pinocchio, and check it.
+
+A :class:`Robot` is the *true plant*: the Pinocchio model with its rotor inertia
+(``model.armature``) and gravity set, fixed base only, locked joints removed. Loading checks what
+would otherwise surface later as a NaN or a wrong answer, and says so in one line:
+
+- a missing file, a directory, or an unknown bundled name (:class:`RobotNotFoundError`);
+- malformed XML, quoting urdfdom's own reason, which Pinocchio prints to file descriptor 2 and
+  leaves out of its exception (:class:`URDFParseError`);
+- a kinematic loop (a link that is the child of two joints, or a joint cycle), found in the XML
+  before Pinocchio sees it: Pinocchio's parser crashes the process on one
+  (:class:`UnsupportedRobotError`);
+- a value urdfdom would silently drop or misread, checked in the XML itself: a non-numeric,
+  NaN or infinite mass, inertia or origin (urdfdom drops such an ``<inertial>`` and the link
+  runs with mass 0), a zero-length axis, a lower limit above the upper one, a negative or zero
+  effort limit (:class:`URDFParseError`). A ``<limit>`` whose values are all 0 is the common
+  "unspecified" convention and means no limit; ``effort="0" velocity="0"`` beside real position
+  limits (what CAD exporters write) means no torque limit too, with a warning;
+- a floating base, no movable joint, an unlocked mimic joint (:class:`UnsupportedRobotError`);
+- negative mass, an inertia tensor that is not positive semi-definite or breaks the triangle
+  inequality, a moving body with neither mass nor inertia (:class:`NonPhysicalInertiaError`).
+
+URDF has no field for rotor inertia or gravity. Two extension elements carry them, and are read
+here:
+
+- ``<drake:rotor_inertia value="J"/>`` and ``<drake:gear_ratio value="G"/>`` inside a
+  ``<transmission>``'s ``<actuator>`` (Drake's convention): the reflected inertia
+  :math:`G^2 J` [kg m^2] becomes the armature of the transmission's joint.
+- ``<fixedtime:gravity xyz="gx gy gz"/>`` at robot level: the gravity vector [m/s^2]
+  (default ``0 0 -9.81``).
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from ..exceptions import InvalidArgumentError, RobotNotFoundError, URDFParseError
+from .catalogue import BUNDLED_ROBOTS, bundled_urdf, example_robot_data_share, find_example_robot
+from .urdf_checks import (
+    GRAVITY_TAG,
+    call_capturing_fd2,
+    check_link_inertias,
+    check_mass_matrix,
+    check_model_inertias,
+    check_structure,
+    check_tree,
+    check_values,
+    parse_xml,
+    rotor_inertia,
+    urdfdom_reason,
+)
+
+__all__ = ["Robot", "load_robot", "robot_from_model", "reduce_model", "tool_frame"]
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class Robot:
+    """A fixed-base arm: the true plant.
+
+    Generalized coordinates throughout this package are joint angles and displacements,
+    ``q`` of shape ``(n,)`` with ``n = model.nv``; a continuous joint's angle is unwrapped.
+    :class:`~fixedtime_robot.model.dynamics.Dynamics` maps them to Pinocchio's configuration.
+
+    Attributes:
+        name: bundled name, or the URDF's file stem.
+        model: the Pinocchio model (armature and gravity set, locked joints removed).
+        urdf_path: the URDF file.
+        package_dirs: directories that ``package://`` mesh URIs resolve against.
+        source: where it came from (``"fixedtime-robot"``, ``"example-robot-data"``, ``"path"``).
+        locked_joints: names of the joints removed by locking.
+        armature_source: where the rotor inertia came from: ``"urdf"``, ``"argument"`` or
+            ``"none"`` (all zero). Always stated, never silent.
+        extra: anything else a loader wants to record.
+    """
+
+    name: str
+    model: pin.Model
+    urdf_path: Path
+    package_dirs: tuple[str, ...] = ()
+    source: str = "path"
+    locked_joints: tuple[str, ...] = ()
+    armature_source: str = "none"
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def n(self) -> int:
+        """Number of degrees of freedom, ``model.nv``."""
+        return int(self.model.nv)
+
+    @property
+    def joint_names(self) -> list[str]:
+        """Names of the movable joints, in the order of ``q``."""
+        return [str(self.model.names[j]) for j in range(1, self.model.njoints)]
+
+    @property
+    def armature(self) -> np.ndarray:
+        """Rotor inertia per joint [kg m^2] (or [kg] for prismatic), shape ``(n,)``."""
+        return np.array(self.model.armature, dtype=float)
+
+    @property
+    def effort_limit(self) -> np.ndarray:
+        """Torque limits [N m] (or [N]), shape ``(n,)``; ``inf`` where the URDF gives none."""
+        lim = np.array(self.model.effortLimit, dtype=float)
+        return np.where(lim > 0, lim, np.inf)
+
+    @property
+    def position_limits(self) -> tuple[np.ndarray, np.ndarray]:
+        """Lower and upper joint limits in generalized coordinates, each ``(n,)``.
+
+        A continuous joint, or a joint whose URDF limits are empty (lower == upper), gets
+        ``[-pi, pi]``.
+        """
+        lo = np.full(self.n, -np.pi)
+        hi = np.full(self.n, np.pi)
+        m = self.model
+        for j in range(1, m.njoints):
+            jm = m.joints[j]
+            if jm.nq == jm.nv:
+                a, b = m.lowerPositionLimit[jm.idx_q], m.upperPositionLimit[jm.idx_q]
+                if np.isfinite(a) and np.isfinite(b) and b > a:
+                    lo[jm.idx_v], hi[jm.idx_v] = a, b
+        return lo, hi
+
+    @property
+    def gravity(self) -> np.ndarray:
+        """Gravity vector [m/s^2], shape ``(3,)``."""
+        return np.array(self.model.gravity.linear, dtype=float)
+
+    def describe(self) -> dict[str, Any]:
+        """A JSON-ready summary: name, source, DOF, joints, limits, armature and its source."""
+        lo, hi = self.position_limits
+        return {
+            "name": self.name,
+            "source": self.source,
+            "urdf": str(self.urdf_path),
+            "package_dirs": list(self.package_dirs),
+            "n": self.n,
+            "joints": self.joint_names,
+            "locked_joints": list(self.locked_joints),
+            "effort_limit": [None if not np.isfinite(x) else float(x) for x in self.effort_limit],
+            "position_lower": lo.tolist(),
+            "position_upper": hi.tolist(),
+            "armature": self.armature.tolist(),
+            "armature_source": self.armature_source,
+            "gravity": self.gravity.tolist(),
+        }
+
+
+def reduce_model(model: pin.Model, lock: Sequence[str],
+                 geometries: Sequence[pin.GeometryModel] = ()
+                 ) -> tuple[pin.Model, list[pin.GeometryModel]]:
+    """Lock joints at the neutral position (``pin.buildReducedModel``), geometries alongside.
+
+    Pinocchio refuses a joint whose name is also a link's (SO-100's ``gripper``): the link's
+    frame is renamed for the call and named back afterwards.
+
+    Args:
+        model: the full model (not modified).
+        lock: names of the joints to lock.
+        geometries: geometry models of ``model`` to reduce with it.
+
+    Returns:
+        The reduced model and the reduced geometry models.
+    """
+    model = pin.Model(model)
+    tag = "@fixedtime-robot-body"
+    for i, f in enumerate(model.frames):
+        if f.name in lock and f.type != pin.FrameType.JOINT:
+            f.name += tag
+            model.frames[i] = f
+    ids = [model.getJointId(j) for j in lock]
+    if geometries:
+        reduced, geoms = pin.buildReducedModel(model, list(geometries), ids, pin.neutral(model))
+    else:
+        reduced, geoms = pin.buildReducedModel(model, ids, pin.neutral(model)), []
+    for i, f in enumerate(reduced.frames):
+        if f.name.endswith(tag):
+            f.name = f.name[: -len(tag)]
+            reduced.frames[i] = f
+    return reduced, list(geoms)
+
+
+def load_robot(
+    robot: str | os.PathLike[str],
+    *,
+    package_dirs: Sequence[str | os.PathLike[str]] = (),
+    lock_joints: Sequence[str] | None = None,
+    armature: float | Sequence[float] | None = None,
+    gravity: Sequence[float] | None = None,
+) -> Robot:
+    """Load a fixed-base arm by bundled name or URDF path, and check it.
+
+    Args:
+        robot: a bundled name (see :func:`list_robots`), any URDF stem in example-robot-data
+            (e.g. ``"ur3"``), or a path to a URDF file.
+        package_dirs: directories that ``package://`` mesh URIs resolve against (meshes are only
+            needed for playback).
+        lock_joints: joint names locked at their neutral position. ``None`` keeps the bundled
+            default (Panda's fingers); ``[]`` locks nothing.
+        armature: rotor inertia [kg m^2] for every joint (scalar) or per joint (``(n,)``). It
+            replaces what the URDF's ``drake:rotor_inertia`` says. ``None`` keeps the URDF's.
+        gravity: gravity vector [m/s^2], ``(3,)``; ``None`` keeps the URDF's
+            ``fixedtime:gravity`` or ``[0, 0, -9.81]``.
+
+    Returns:
+        The checked :class:`Robot`.
+
+    Raises:
+        RobotNotFoundError: unknown name or missing file.
+        URDFParseError: the URDF parser rejects the file; the message quotes its reason.
+        UnsupportedRobotError: floating base, no movable joint, unlocked mimic joint.
+        NonPhysicalInertiaError: a link inertia no rigid body can have.
+        InvalidArgumentError: a lock name that is not a joint, or a bad armature shape.
+    """
+    name = str(robot)
+    entry = BUNDLED_ROBOTS.get(name)
+    dirs = tuple(str(d) for d in package_dirs)
+    if entry is not None:
+        path, default_dirs = bundled_urdf(entry)
+        source = entry.source
+        dirs = dirs + default_dirs
+        lock = tuple(entry.lock_joints if lock_joints is None else lock_joints)
+    else:
+        path = Path(name).expanduser()
+        source = "path"
+        if not path.suffix and not path.exists():
+            found = find_example_robot(name)
+            if found is None:
+                known = ", ".join(BUNDLED_ROBOTS)
+                raise RobotNotFoundError(
+                    f"unknown robot '{name}': give a URDF path or one of {known} "
+                    "(`fixedtime-robot robots` lists them)"
+                )
+            path, source = found, "example-robot-data"
+            dirs = dirs + (str(example_robot_data_share()),)
+        name = path.stem
+        lock = tuple(lock_joints or ())
+    if path.is_dir():
+        raise RobotNotFoundError(f"{path} is a directory, not a URDF file; give the .urdf file")
+    if not path.is_file():
+        raise RobotNotFoundError(f"URDF file not found: {path}; check the path")
+
+    root = parse_xml(path)
+    if root.tag != "robot":
+        raise URDFParseError(f"{path}: the root element is <{root.tag}>, not <robot>; not a URDF")
+    check_tree(root, path)
+    check_values(root, path)
+    model, error, printed = call_capturing_fd2(lambda: pin.buildModelFromUrdf(str(path)))
+    if error is not None or model is None:
+        raise URDFParseError(f"{path.name}: not a valid URDF: {urdfdom_reason(printed)}")
+    if printed.strip():
+        log.debug("urdfdom on %s: %s", path, printed.strip())
+
+    check_link_inertias(root, path)
+    check_model_inertias(model, path.name)
+    check_structure(model, root, path, lock)
+    unknown = [j for j in lock if not model.existJointName(j)]
+    if unknown:
+        raise InvalidArgumentError(
+            f"{path.name}: cannot lock {unknown}: no such joint; joints are "
+            f"{[str(n) for n in model.names[1:]]}"
+        )
+    if lock:
+        model, _ = reduce_model(model, lock)
+
+    g_el = root.find(GRAVITY_TAG)
+    if gravity is not None:
+        model.gravity.linear = np.asarray(gravity, dtype=float).reshape(3)
+    elif g_el is not None:
+        model.gravity.linear = np.array([float(x) for x in g_el.get("xyz", "0 0 -9.81").split()])
+
+    rotor = rotor_inertia(root)
+    armature_source = "none"
+    if armature is not None:
+        arm = np.broadcast_to(np.asarray(armature, dtype=float), (model.nv,)) \
+            if np.ndim(armature) == 0 else np.asarray(armature, dtype=float)
+        if arm.shape != (model.nv,) or np.any(arm < 0) or not np.all(np.isfinite(arm)):
+            raise InvalidArgumentError(
+                f"armature must be a scalar or {model.nv} values >= 0 [kg m^2], got "
+                f"{np.asarray(armature).tolist()}"
+            )
+        model.armature = arm.copy()
+        armature_source = "argument"
+    elif rotor:
+        arm = np.zeros(model.nv)
+        for jname, value in rotor.items():
+            if model.existJointName(jname):
+                arm[model.joints[model.getJointId(jname)].idx_v] = value
+        model.armature = arm
+        armature_source = "urdf"
+    check_mass_matrix(model, path)
+    return Robot(
+        name=entry.name if entry is not None else name,
+        model=model,
+        urdf_path=path.resolve(),
+        package_dirs=dirs,
+        source=source,
+        locked_joints=lock,
+        armature_source=armature_source,
+    )
+
+
+def robot_from_model(
+    model: Any,
+    *,
+    name: str | None = None,
+    lock_joints: Sequence[str] | None = None,
+    armature: float | Sequence[float] | None = None,
+) -> Robot:
+    """A :class:`Robot` from a ``pinocchio.Model`` or ``RobotWrapper``, checked like a URDF.
+
+    Args:
+        model: a ``pinocchio.Model`` or anything with a ``.model`` (``RobotWrapper``). It is
+            copied, never changed.
+        name: the robot's name (default the model's name).
+        lock_joints: joints locked at their neutral position.
+        armature: rotor inertia [kg m^2], scalar or ``(n,)``, replacing the model's.
+
+    Returns:
+        The checked :class:`Robot` (``source="model"``; playback needs a URDF and is not
+        available for it).
+
+    Raises:
+        InvalidArgumentError: not a Pinocchio model, an unknown lock name or a bad armature.
+        UnsupportedRobotError: floating base, mimic or other unsupported joints, nothing to move.
+        NonPhysicalInertiaError: a body inertia no rigid body has, or a singular M(q).
+    """
+    m = getattr(model, "model", model)
+    if not isinstance(m, pin.Model):
+        raise InvalidArgumentError(f"expected a pinocchio.Model or RobotWrapper, got "
+                                   f"{type(model).__name__}")
+    m = pin.Model(m)
+    label = name or str(m.name) or "model"
+    lock = tuple(lock_joints or ())
+    check_structure(m, None, Path(label), lock)
+    check_model_inertias(m, label)
+    unknown = [j for j in lock if not m.existJointName(j)]
+    if unknown:
+        raise InvalidArgumentError(f"{label}: cannot lock {unknown}: no such joint; joints are "
+                                   f"{[str(n) for n in m.names[1:]]}")
+    if lock:
+        m = pin.buildReducedModel(m, [m.getJointId(j) for j in lock], pin.neutral(m))
+    source = "model"
+    if armature is not None:
+        arm = np.asarray(armature, dtype=float)
+        arm = np.full(m.nv, float(arm)) if arm.ndim == 0 else arm
+        if arm.shape != (m.nv,) or np.any(arm < 0) or not np.all(np.isfinite(arm)):
+            raise InvalidArgumentError(f"armature must be a scalar or {m.nv} values >= 0 "
+                                       f"[kg m^2], got {np.asarray(armature).tolist()}")
+        m.armature = arm.copy()
+        source = "argument"
+    check_mass_matrix(m, Path(label))
+    return Robot(name=label, model=m, urdf_path=Path(f"<pinocchio model {label}>"),
+                 source="model", locked_joints=lock,
+                 armature_source=source if np.any(m.armature > 0) or source == "argument"
+                 else "none")
+
+
+def tool_frame(model: pin.Model) -> int:
+    """The tool frame: the deepest BODY or OP frame carried by the last joint.
+
+    That is the end of the kinematic chain (Panda's ``panda_hand_tcp``, UR5's ``tool0``, the
+    paper's arm's ``tool``), not the last link's centre of mass. Ties go to the frame farthest
+    from the joint, then to the later one.
+
+    Args:
+        model: the Pinocchio model.
+
+    Returns:
+        The frame index.
+    """
+    last = model.njoints - 1
+
+    def depth(i: int) -> int:
+        d, seen = 0, {i}
+        while model.frames[i].parentFrame not in seen:
+            i = model.frames[i].parentFrame
+            seen.add(i)
+            d += 1
+        return d
+
+    kinds = (pin.FrameType.BODY, pin.FrameType.OP_FRAME)
+    best = [(depth(i), float(np.linalg.norm(f.placement.translation)), i)
+            for i, f in enumerate(model.frames) if f.parentJoint == last and f.type in kinds]
+    if not best:  # a joint without bodies: its own frame
+        return next(i for i, f in enumerate(model.frames) if f.parentJoint == last)
+    return max(best)[2]

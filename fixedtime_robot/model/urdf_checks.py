@@ -1,0 +1,324 @@
+"""Checks of a URDF before and after Pinocchio parses it: what would otherwise surface later as a
+NaN or a wrong answer is said in one line (:func:`~fixedtime_robot.model.robots.load_robot`
+lists them).
+
+The XML checks run before Pinocchio sees the file (urdfdom silently drops a non-numeric
+``<inertial>``, and Pinocchio's parser crashes the process on a kinematic loop); the model checks
+run on the parsed model (joint types, inertias, a positive-definite mass matrix).
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import tempfile
+import warnings
+import xml.etree.ElementTree as ET
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from ..exceptions import NonPhysicalInertiaError, UnsupportedRobotError, URDFParseError
+
+__all__ = ["SUPPORTED_JOINTS", "FLOATING_JOINTS", "GEAR_TAG", "ROTOR_TAG", "GRAVITY_TAG",
+           "call_capturing_fd2", "urdfdom_reason", "check_values", "check_tree", "parse_xml",
+           "check_link_inertias", "check_tensor", "check_model_inertias", "rotor_inertia",
+           "check_structure", "check_mass_matrix"]
+
+#: Joint types whose generalized coordinates this package supports. ``RUB*`` is a continuous
+#: (unbounded) revolute joint: nq = 2 (cos, sin), nv = 1.
+SUPPORTED_JOINTS = ("JointModelR", "JointModelP", "JointModelRUB")
+FLOATING_JOINTS = ("JointModelFreeFlyer", "JointModelPlanar", "JointModelSpherical")
+GEAR_TAG = "{http://drake.mit.edu}gear_ratio"
+ROTOR_TAG = "{http://drake.mit.edu}rotor_inertia"
+GRAVITY_TAG = "{urn:fixedtime-robot}gravity"
+
+
+def call_capturing_fd2(fn: Callable[[], Any]) -> tuple[Any, BaseException | None, str]:
+    """Run ``fn`` with file descriptor 2 redirected, and return what it printed there."""
+    sys.stderr.flush()
+    saved = os.dup(2)
+    with tempfile.TemporaryFile() as tmp:
+        os.dup2(tmp.fileno(), 2)
+        result, error = None, None
+        try:
+            result = fn()
+        except Exception as exc:  # noqa: BLE001 - reported below with urdfdom's reason
+            error = exc
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+        tmp.seek(0)
+        text = tmp.read().decode(errors="replace")
+    return result, error, text
+
+
+def urdfdom_reason(text: str) -> str:
+    lines = [ln.strip() for ln in text.splitlines() if ln.strip()]
+    useful = [ln for ln in lines if "ReadPixels" not in ln]
+    return "; ".join(useful[:3]) if useful else "no reason given by the parser"
+
+
+def floats_attr(el: ET.Element, attr: str, count: int, where: str, path: Path,
+                 default: str | None = None) -> list[float] | None:
+    """``count`` finite numbers from ``el.get(attr)``; None when absent and no default."""
+    text = el.get(attr, default)
+    if text is None:
+        return None
+    try:
+        values = [float(x) for x in text.split()]
+    except ValueError:
+        values = []
+    if len(values) != count:
+        raise URDFParseError(f"{path.name}: {where}: {attr}={text!r} must be {count} "
+                             f"number{'s' if count > 1 else ''}")
+    if not all(np.isfinite(values)):
+        raise URDFParseError(f"{path.name}: {where}: {attr}={text!r} is not finite; urdfdom "
+                             "would drop or misread it: give a finite value")
+    return values
+
+
+def check_origin(el: ET.Element | None, where: str, path: Path) -> None:
+    if el is not None:
+        floats_attr(el, "xyz", 3, f"{where} <origin>", path, "0 0 0")
+        floats_attr(el, "rpy", 3, f"{where} <origin>", path, "0 0 0")
+
+
+def check_values(root: ET.Element, path: Path) -> None:
+    """Numbers urdfdom would drop or misread: check them in the XML, naming link and joint."""
+    for link in root.findall("link"):
+        inertial = link.find("inertial")
+        if inertial is None:
+            continue
+        where = f"link '{link.get('name', '?')}'"
+        check_origin(inertial.find("origin"), where, path)
+        mass_el = inertial.find("mass")
+        if mass_el is None:
+            raise URDFParseError(f"{path.name}: {where}: <inertial> has no <mass>; add "
+                                 '<mass value="..."/> [kg]')
+        floats_attr(mass_el, "value", 1, f"{where} <mass>", path, "")
+        el = inertial.find("inertia")
+        if el is not None:
+            for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz"):
+                floats_attr(el, k, 1, f"{where} <inertia>", path, "0")
+    for joint in root.findall("joint"):
+        name = joint.get("name", "?")
+        where = f"joint '{name}'"
+        check_origin(joint.find("origin"), where, path)
+        moving = joint.get("type") in ("revolute", "continuous", "prismatic")
+        axis_el = joint.find("axis")
+        if axis_el is not None and moving:
+            axis = floats_attr(axis_el, "xyz", 3, f"{where} <axis>", path, "1 0 0")
+            if float(np.linalg.norm(axis)) < 1e-9:
+                raise URDFParseError(f"{path.name}: {where}: <axis xyz={axis_el.get('xyz')!r}> "
+                                     "has zero length; give the joint's axis direction")
+        lim = joint.find("limit")
+        if lim is None or not moving:
+            continue
+        vals = {k: floats_attr(lim, k, 1, f"{where} <limit>", path) for k in
+                ("lower", "upper", "effort", "velocity")}
+        v = {k: (x[0] if x else None) for k, x in vals.items()}
+        if all(x in (None, 0.0) for x in v.values()):
+            continue  # all zero: the "unspecified" convention, no limits
+        if v["lower"] is not None and v["upper"] is not None and v["lower"] > v["upper"]:
+            raise URDFParseError(f"{path.name}: {where}: lower limit {v['lower']:g} is above "
+                                 f"the upper limit {v['upper']:g}; swap them")
+        for k in ("effort", "velocity"):
+            if v[k] is not None and v[k] < 0:
+                raise URDFParseError(f"{path.name}: {where}: negative {k} limit {v[k]:g}; a "
+                                     f"limit is a magnitude >= 0")
+        if v["effort"] == 0.0 and not v["velocity"]:  # CAD exporters' "unspecified" pair
+            warnings.warn(f"{path.name}: {where} has effort=\"0\" velocity=\"0\": read as no "
+                          "torque limit", stacklevel=3)
+        elif v["effort"] == 0.0:
+            raise URDFParseError(f"{path.name}: {where}: effort=\"0\" is a zero torque limit, "
+                                 "which cannot drive the joint; give the actuator's limit "
+                                 "[N m] (or all-zero limits for none)")
+
+
+def check_tree(root: ET.Element, path: Path) -> None:
+    """The joints must form a tree: Pinocchio's parser crashes the process on a loop."""
+    parent_of: dict[str, tuple[str, str]] = {}
+    names = [j.get("name", "") for j in root.findall("joint")]
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if twice:
+        raise URDFParseError(f"{path.name}: joint '{twice[0]}' is defined more than once; "
+                             "joint names must be unique")
+    for joint in root.findall("joint"):
+        p_el, c_el = joint.find("parent"), joint.find("child")
+        if p_el is None or c_el is None:
+            continue  # urdfdom says which is missing
+        parent, child = p_el.get("link", ""), c_el.get("link", "")
+        name = joint.get("name", "?")
+        if child in parent_of:
+            raise UnsupportedRobotError(
+                f"{path.name}: kinematic loop: link '{child}' is the child of joints "
+                f"'{parent_of[child][1]}' and '{name}'; only trees (serial or branched arms) "
+                "are supported: remove one of the joints")
+        parent_of[child] = (parent, name)
+    for start in parent_of:
+        seen, link = [start], start
+        while link in parent_of:
+            link = parent_of[link][0]
+            if link in seen:
+                joints = [parent_of[x][1] for x in seen[seen.index(link):]]
+                raise UnsupportedRobotError(
+                    f"{path.name}: kinematic loop through joints {joints}; only trees are "
+                    "supported: remove one of the joints")
+            seen.append(link)
+
+
+def parse_xml(path: Path) -> ET.Element:
+    try:
+        return ET.parse(path).getroot()
+    except ET.ParseError as exc:
+        raise URDFParseError(f"{path}: malformed XML: {exc}; fix the file") from None
+
+
+def check_link_inertias(root: ET.Element, path: Path, tol: float = 1e-9) -> None:
+    """Reject negative masses and inertia tensors that no rigid body can have."""
+    for link in root.findall("link"):
+        inertial = link.find("inertial")
+        if inertial is None:
+            continue
+        name = link.get("name", "?")
+        mass_el = inertial.find("mass")
+        mass = float(mass_el.get("value", "0")) if mass_el is not None else 0.0
+        if mass < 0:
+            raise NonPhysicalInertiaError(
+                f"{path.name}: link '{name}' has negative mass {mass:g} kg; a mass must be >= 0"
+            )
+        el = inertial.find("inertia")
+        if el is None:
+            continue
+        g = {k: float(el.get(k, "0")) for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")}
+        inertia = np.array([[g["ixx"], g["ixy"], g["ixz"]],
+                            [g["ixy"], g["iyy"], g["iyz"]],
+                            [g["ixz"], g["iyz"], g["izz"]]])
+        check_tensor(inertia, f"{path.name}: link '{name}'", tol)
+
+
+def check_tensor(inertia: np.ndarray, where: str, tol: float = 1e-9) -> None:
+    """A rotational inertia [kg m^2] must be finite, PSD and satisfy the triangle inequality."""
+    if not np.all(np.isfinite(inertia)):
+        raise NonPhysicalInertiaError(f"{where} has a non-finite inertia tensor")
+    lam = np.linalg.eigvalsh(inertia)
+    scale = tol * max(1.0, float(np.abs(lam).max()))
+    if lam[0] < -scale:
+        raise NonPhysicalInertiaError(
+            f"{where} has an inertia tensor with a negative principal moment {lam[0]:.4g} "
+            "kg m^2; all principal moments must be >= 0"
+        )
+    if lam[0] + lam[1] < lam[2] - scale:
+        raise NonPhysicalInertiaError(
+            f"{where} has principal moments {lam.round(6).tolist()} that violate the triangle "
+            "inequality (I1 + I2 >= I3); no rigid body has them"
+        )
+
+
+def check_model_inertias(model: pin.Model, label: str) -> None:
+    """Every body of a built model: finite mass >= 0, finite centre of mass, valid tensor."""
+    for j in range(1, model.njoints):
+        I = model.inertias[j]
+        where = f"{label}: the body of joint '{model.names[j]}'"
+        if not (np.isfinite(I.mass) and I.mass >= 0):
+            raise NonPhysicalInertiaError(f"{where} has mass {I.mass:g} kg; a mass must be a "
+                                          "finite number >= 0")
+        if not np.all(np.isfinite(I.lever)):
+            raise NonPhysicalInertiaError(f"{where} has a non-finite centre of mass")
+        check_tensor(np.asarray(I.inertia), where)
+
+
+def rotor_inertia(root: ET.Element) -> dict[str, float]:
+    """Reflected rotor inertia G^2 J per joint, from Drake's transmission extension."""
+    out: dict[str, float] = {}
+    for tr in root.iter("transmission"):
+        joint = tr.find("joint")
+        actuator = tr.find("actuator")
+        if joint is None or actuator is None:
+            continue
+        rotor = actuator.find(ROTOR_TAG)
+        if rotor is None:
+            continue
+        gear = actuator.find(GEAR_TAG)
+        ratio = float(gear.get("value", "1")) if gear is not None else 1.0
+        out[joint.get("name", "")] = float(rotor.get("value", "0")) * ratio**2
+    return out
+
+
+def check_structure(model: pin.Model, root: ET.Element | None, path: Path,
+                     lock: Sequence[str]) -> None:
+    for j in range(1, model.njoints):
+        short = model.joints[j].shortname()
+        if short.startswith(FLOATING_JOINTS):
+            raise UnsupportedRobotError(
+                f"{path.name}: joint '{model.names[j]}' is a floating base ({short}); this tool "
+                "controls fixed-base arms: make the root joint fixed in the URDF"
+            )
+        if not short.startswith(SUPPORTED_JOINTS):
+            raise UnsupportedRobotError(
+                f"{path.name}: joint '{model.names[j]}' has unsupported type {short}; use "
+                "revolute, continuous, prismatic or fixed joints, or lock it"
+            )
+    for joint in root.findall("joint") if root is not None else ():
+        mimic = joint.find("mimic")
+        name = joint.get("name", "?")
+        if mimic is not None and name not in lock:
+            raise UnsupportedRobotError(
+                f"{path.name}: joint '{name}' mimics '{mimic.get('joint')}'; mimic joints are not "
+                f"supported: lock it (lock_joints=['{name}'] or --lock {name})"
+            )
+    movable = [j for j in range(1, model.njoints) if model.names[j] not in lock]
+    if not movable:
+        raise UnsupportedRobotError(
+            f"{path.name}: the robot has no movable joint"
+            + (" left after locking" if lock else "")
+            + "; a controller needs at least one revolute, continuous or prismatic joint"
+        )
+
+
+def check_mass_matrix(model: pin.Model, path: Path) -> None:
+    """Every moving body needs mass or inertia somewhere beyond it, or M(q) is singular."""
+    for j in range(1, model.njoints):
+        sub = [i for i in model.subtrees[j]]
+        inertial = sum(model.inertias[i].mass + np.trace(model.inertias[i].inertia) for i in sub)
+        if inertial <= 0 and model.armature[model.joints[j].idx_v] <= 0:
+            body = next((f.name for f in model.frames
+                         if f.parentJoint == j and f.type == pin.FrameType.BODY), "?")
+            raise NonPhysicalInertiaError(
+                f"{path.name}: link '{body}' (moved by joint '{model.names[j]}') has no mass and "
+                "no inertia, and nothing beyond it does, so M(q) is singular; give it an "
+                "<inertial> or a rotor inertia"
+            )
+    data = model.createData()
+    rng = np.random.default_rng(0)
+    lo, hi = model.lowerPositionLimit, model.upperPositionLimit
+    box = np.isfinite(lo) & np.isfinite(hi) & (hi > lo)
+    for trial in range(4):
+        q = pin.neutral(model)
+        if trial:
+            q[box] = rng.uniform(lo[box], hi[box])
+            q = pin.normalize(model, q)
+        M = pin.crba(model, data, q)
+        M = np.triu(M) + np.triu(M, 1).T
+        if not np.all(np.isfinite(M)):
+            raise NonPhysicalInertiaError(f"{path.name}: the mass matrix is not finite at q = "
+                                          f"{np.round(q, 3).tolist()}; check the link inertias")
+        lam = np.linalg.eigvalsh(M)
+        if lam[-1] <= 0 or lam[0] <= 1e-12 * lam[-1]:  # relative: any unit system, any scale
+            masses = [(model.inertias[j].mass, model.names[j]) for j in range(1, model.njoints)]
+            heavy, light = max(masses), min(masses)
+            if lam[0] > 0 and heavy[0] > 1e6 * max(light[0], 1e-300):
+                raise NonPhysicalInertiaError(
+                    f"{path.name}: the mass matrix is too ill-conditioned to simulate "
+                    f"(eigenvalues {lam[0]:.3g} to {lam[-1]:.3g}): the body of joint "
+                    f"'{heavy[1]}' weighs {heavy[0]:.3g} kg against {light[0]:.3g} kg at "
+                    f"'{light[1]}'; check the masses and their units")
+            raise NonPhysicalInertiaError(
+                f"{path.name}: the mass matrix is singular (eigenvalues {lam[0]:.3g} to "
+                f"{lam[-1]:.3g}) at q = {np.round(q, 3).tolist()}; a moving body has too little "
+                "inertia about its joint axis"
+            )

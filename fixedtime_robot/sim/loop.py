@@ -1,0 +1,177 @@
+r"""The controller in your own loop (simulation or hardware).
+
+Build the tuned law from a controller file (written by ``fixedtime-robot design``), call it
+once per sample with the measured state and the desired motion, and get a torque already
+saturated to the arm's effort limits:
+
+>>> from fixedtime_robot.sim.loop import load_controller
+>>> ctrl = load_controller("controller.json")               # doctest: +SKIP
+>>> tau = ctrl(t, q, v, q_d, v_d, a_d)                      # doctest: +SKIP
+>>> ctrl.diagnostics()["saturated_calls"]                    # doctest: +SKIP
+
+The law itself never saturates (:mod:`~fixedtime_robot.controllers.base`); :func:`saturate`
+is the helper the loop applies, element-wise :math:`\tau_i \mapsto
+\operatorname{clip}(\tau_i, -\tau_{\max,i}, \tau_{\max,i})`. Call the controller at the
+period the file was designed for (:attr:`LoopController.dt`): the sampling-aware layer and the
+hold limits ``design`` respects assume it.
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ..controllers import Controller
+from ..controllers.controller_file import ControllerFile
+from ..exceptions import InvalidArgumentError
+from ..trajectories import Reference
+from .simulator import saturate as clip_torque
+
+__all__ = ["LoopController", "load_controller", "saturate"]
+
+Array = NDArray[np.float64]
+
+
+def saturate(tau: ArrayLike, tau_max: ArrayLike) -> Array:
+    """Clip a torque to the effort limits, element-wise (``inf`` = no limit): the simulator's
+    own saturation (:func:`~fixedtime_robot.sim.simulator.saturate`), row by row.
+
+    Args:
+        tau: torque [N m], ``(n,)`` or ``(B, n)``.
+        tau_max: limits [N m] > 0, ``(n,)``.
+
+    Returns:
+        A new array, ``|tau_i| <= tau_max_i``.
+    """
+    tau = np.asarray(tau, dtype=float)
+    lim = np.ascontiguousarray(np.broadcast_to(np.asarray(tau_max, float), tau.shape[-1:]))
+    out = np.empty(tau.shape)
+    for row, clipped in zip(np.atleast_2d(tau), np.atleast_2d(out)):
+        clip_torque(np.ascontiguousarray(row), lim, clipped)
+    return out
+
+
+class LoopController:
+    """A controller for a hand-written loop: ``tau = ctrl(t, q, v, q_d, v_d, a_d)``.
+
+    Args:
+        controller: the law (built from the nominal model and the bounds).
+        tau_max: effort limits [N m] ``(n,)``; None (or ``saturate=False``) returns the raw
+            request.
+        dt: the control period the law was designed for [s].
+        saturate: clip the torque to ``tau_max``.
+
+    Attributes:
+        controller: the law.
+        n: number of joints.
+        tau_max: the limits used.
+        dt: the design period [s].
+    """
+
+    def __init__(self, controller: Controller, tau_max: ArrayLike | None, dt: float,
+                 saturate: bool = True) -> None:
+        self.controller = controller
+        self.n = controller.n
+        self.tau_max = None if tau_max is None else np.asarray(tau_max, float).copy()
+        if self.tau_max is not None and self.tau_max.shape != (self.n,):
+            raise InvalidArgumentError(f"tau_max must have {self.n} entries, got "
+                                       f"{self.tau_max.shape}")
+        self.dt = float(dt)
+        self._saturate = saturate and self.tau_max is not None
+        self.reset()
+
+    def __call__(self, t: float, q: ArrayLike, v: ArrayLike, q_d: ArrayLike, v_d: ArrayLike,
+                 a_d: ArrayLike) -> Array:
+        """The torque for one sample.
+
+        Args:
+            t: time [s].
+            q: measured positions [rad], ``(n,)``.
+            v: measured velocities [rad/s], ``(n,)``.
+            q_d: desired positions, ``(n,)``.
+            v_d: desired velocities, ``(n,)``.
+            a_d: desired accelerations, ``(n,)``.
+
+        Returns:
+            Torque [N m] ``(n,)``, saturated to :attr:`tau_max` unless disabled.
+
+        Raises:
+            InvalidArgumentError: wrong shapes.
+        """
+        q_, v_ = np.asarray(q, float), np.asarray(v, float)
+        ref = Reference(np.asarray(q_d, float), np.asarray(v_d, float), np.asarray(a_d, float))
+        tau = self.controller.compute_torque(float(t), q_, v_, ref)
+        self._calls += 1
+        if not np.all(np.isfinite(tau)):
+            self._nonfinite += 1
+        if self._saturate:
+            out = saturate(tau, self.tau_max)
+            if np.any(out != tau):
+                self._saturated += 1
+            tau = out
+        self._last_tau = tau
+        return tau
+
+    def diagnostics(self) -> dict[str, Any]:
+        """Calls so far, how many were saturated, the last sliding variable and torque, and
+        the law's own figures (e.g. the sampled-data layer gain).
+
+        Returns:
+            A JSON-ready dict.
+        """
+        out: dict[str, Any] = {"law": self.controller.name, "calls": self._calls,
+                               "saturated_calls": self._saturated,
+                               "nonfinite_calls": self._nonfinite,
+                               "s": np.asarray(self.controller.s).tolist(),
+                               "tau": None if self._last_tau is None
+                               else np.asarray(self._last_tau).tolist()}
+        if hasattr(self.controller, "convergence_time"):
+            out["theorem1"] = self.controller.convergence_time()._asdict()
+        out.update(self.controller.diagnostics())
+        return out
+
+    def reset(self) -> None:
+        """Forget the counters and the law's run-time state (before a new run)."""
+        self.controller.reset()
+        self._calls = self._saturated = self._nonfinite = 0
+        self._last_tau: Array | None = None
+
+
+def load_controller(path: str | os.PathLike[str] | ControllerFile, robot: Any = None, *,
+                    saturate: bool = True, package_dirs: list[str] | None = None,
+                    lock_joints: list[str] | None = None,
+                    armature: float | list[float] | None = None) -> LoopController:
+    """Build the controller of a controller file for one's own loop.
+
+    The nominal model, bounds and gains come from the file through the same path every
+    command uses (:func:`~fixedtime_robot.sim.build.build_run`), with the same fingerprint
+    checks.
+
+    Args:
+        path: the controller file.
+        robot: the arm (bundled name, URDF path or loaded robot); default the file's.
+        saturate: clip the torque to the URDF's effort limits.
+        package_dirs: directories for ``package://`` URIs.
+        lock_joints: joints to lock.
+        armature: rotor inertia replacing the URDF's (must match the file's).
+
+    Returns:
+        The :class:`LoopController`.
+
+    Raises:
+        FingerprintMismatchError: the file was made for another arm or nominal model.
+    """
+    from ..model.robots import load_robot
+    from .build import build_run
+
+    cf = ControllerFile.load(path)
+    if robot is None:
+        robot = cf.source or cf.robot
+    if not hasattr(robot, "model"):
+        robot = load_robot(robot, package_dirs=package_dirs or (), lock_joints=lock_joints,
+                           armature=armature)
+    run = build_run(robot, controller_file=cf, dt=cf.dt)
+    return LoopController(run.controller, run.tau_max, cf.dt, saturate=saturate)

@@ -1,0 +1,242 @@
+"""The record of one closed-loop run, saved as ``result.npz`` + ``result.json``.
+
+``result.npz`` holds ``t`` ``(N,)`` and ``q, v, q_des, v_des, a_des, tau, tau_cmd, e, s``
+(each ``(N, n)``), ``tau_max`` ``(n,)``, and what the controller saw, ``q_meas, v_meas``
+``(N, n)`` (the true ``q, v`` without a realism layer; older files without them load with
+``q_meas = q``, ``v_meas = v``). ``result.json`` holds the status, the robot, the controller
+and its gains, the bounds, the scenario, dt, the metrics and the package versions.
+
+Saving is atomic: both files are written to temporary files in the directory first, then
+renamed over the old ones, so a full disk leaves the previous result whole. Both carry the same
+``save_id``; :meth:`SimulationResult.load` refuses a pair whose ids differ (a reader between the
+two renames, or files copied from different runs).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import uuid
+import zipfile
+import zlib
+from dataclasses import dataclass, field
+from functools import cached_property
+from importlib import metadata
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..exceptions import CorruptResultError, ResultNotFoundError
+from ..files.outputs import commit_temps, write_temp
+from ..files.serialization import to_jsonable
+from .metrics import Metrics, compute_metrics
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
+    from ..viz.notebook import Playback
+
+__all__ = ["SimulationResult", "package_versions", "ARRAYS"]
+
+ARRAYS = ("t", "q", "v", "q_des", "v_des", "a_des", "tau", "tau_cmd", "e", "s")
+MEASURED = ("q_meas", "v_meas")  # what the controller saw (realism); optional in old files
+NPZ, JSON = "result.npz", "result.json"
+
+
+def package_versions() -> dict[str, str]:
+    """Versions of this package and of the libraries a result depends on."""
+    out = {}
+    for dist in ("fixedtime-robot", "pin", "numpy", "scipy", "example-robot-data", "meshcat"):
+        try:
+            out[dist] = metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            out[dist] = "not installed"
+    return out
+
+
+@dataclass
+class SimulationResult:
+    """Recorded samples of a run, one row per control step, and what produced them.
+
+    Attributes:
+        t: sample times [s], ``(N,)``.
+        q: positions ``(N, n)``.
+        v: velocities ``(N, n)``.
+        q_des: desired positions ``(N, n)``.
+        v_des: desired velocities ``(N, n)``.
+        a_des: desired accelerations ``(N, n)``.
+        tau: applied (saturated) torques [N m] ``(N, n)``, held over the next period.
+        tau_cmd: requested torques [N m] ``(N, n)``.
+        e: tracking errors ``q - q_des`` ``(N, n)``.
+        s: the controller's sliding variable ``(N, n)``.
+        tau_max: torque limits [N m] ``(n,)``, inf for none.
+        status: ``"completed"``, ``"diverged"`` (non-finite state), ``"error-bound"`` or
+            ``"interrupted"`` (Ctrl-C: the samples up to then).
+        message: one line saying how the run ended.
+        meta: robot, controller, gains, bounds, scenario, dt, diagnostics, versions.
+        q_meas: the positions the controller saw ``(N, n)`` (default: the true ``q``).
+        v_meas: the velocities the controller saw ``(N, n)`` (default: the true ``v``).
+
+    The metrics are always on the true error ``e = q - q_des``.
+    """
+
+    t: NDArray[np.float64]
+    q: NDArray[np.float64]
+    v: NDArray[np.float64]
+    q_des: NDArray[np.float64]
+    v_des: NDArray[np.float64]
+    a_des: NDArray[np.float64]
+    tau: NDArray[np.float64]
+    tau_cmd: NDArray[np.float64]
+    e: NDArray[np.float64]
+    s: NDArray[np.float64]
+    tau_max: NDArray[np.float64]
+    status: str = "completed"
+    message: str = ""
+    meta: dict[str, Any] = field(default_factory=dict)
+    q_meas: NDArray[np.float64] | None = None
+    v_meas: NDArray[np.float64] | None = None
+
+    def __post_init__(self) -> None:
+        if self.q_meas is None:
+            self.q_meas = self.q
+        if self.v_meas is None:
+            self.v_meas = self.v
+
+    @property
+    def ok(self) -> bool:
+        """True when the run reached its final time."""
+        return self.status == "completed"
+
+    @property
+    def error_norm(self) -> NDArray[np.float64]:
+        """||e|| per sample, ``(N,)``."""
+        return np.linalg.norm(self.e, axis=1)
+
+    @cached_property
+    def metrics(self) -> Metrics:
+        """The run's :class:`~fixedtime_robot.sim.metrics.Metrics` (transient from ``meta``)."""
+        return compute_metrics(self.t, self.e, self.tau, self.tau_cmd, self.tau_max,
+                               transient=self.meta.get("transient"))
+
+    def plot(self, *, title: str | None = None) -> Figure:
+        """Errors, ||e|| and torques (:func:`~fixedtime_robot.viz.plotting.result_figure`).
+
+        Args:
+            title: figure title (default: robot, controller, scenario, status).
+
+        Returns:
+            A matplotlib Figure: shown inline in Jupyter, ``fig.savefig(path)`` to write it.
+        """
+        from ..viz.plotting import result_figure
+
+        return result_figure(self, title=title)
+
+    def play(self, *, fps: float = 30.0, meshes: str | None = None, ghost: bool = True,
+             height: int = 480) -> Playback:
+        """The 3D playback, shown inline in Jupyter (the page ``play --html`` writes).
+
+        Args:
+            fps: frames per second.
+            meshes: ``"visual"``, ``"collision"`` or ``"shapes"`` (default: the playback's).
+            ghost: draw the desired motion too.
+            height: viewer height [px].
+
+        Returns:
+            A :class:`~fixedtime_robot.viz.notebook.Playback` (``.save(path)`` writes the HTML).
+        """
+        from ..viz.notebook import playback
+
+        return playback(self, fps=fps, meshes=meshes, ghost=ghost, height=height)
+
+    def save(self, directory: str | os.PathLike[str]) -> Path:
+        """Write ``result.npz`` and ``result.json`` into ``directory`` (created if needed).
+
+        Args:
+            directory: the result directory.
+
+        Returns:
+            The directory.
+        """
+        out = Path(directory)
+        out.mkdir(parents=True, exist_ok=True)
+        save_id = uuid.uuid4().hex
+        arrays = {"tau_max": self.tau_max,
+                  **{k: getattr(self, k) for k in (*ARRAYS, *MEASURED)},
+                  "save_id": np.array(save_id)}
+        doc = {"status": self.status, "message": self.message, "samples": int(self.t.size),
+               **self.meta, "metrics": self.metrics.to_dict(), "versions": package_versions(),
+               "save_id": save_id}
+        text = json.dumps(to_jsonable(doc), indent=2) + "\n"
+        npz_tmp = write_temp(out / NPZ, lambda fh: np.savez_compressed(fh, **arrays))
+        try:
+            json_tmp = write_temp(out / JSON, lambda fh: fh.write(text.encode("utf-8")))
+        except BaseException:
+            npz_tmp.unlink(missing_ok=True)
+            raise
+        commit_temps([(npz_tmp, out / NPZ), (json_tmp, out / JSON)])
+        return out
+
+    @classmethod
+    def load(cls, directory: str | os.PathLike[str]) -> SimulationResult:
+        """Read a result written by :meth:`save`.
+
+        Args:
+            directory: the result directory.
+
+        Returns:
+            The result.
+
+        Raises:
+            ResultNotFoundError: no ``result.npz``/``result.json`` there, or unreadable.
+        """
+        d = Path(directory)
+        if not (d / NPZ).is_file() or not (d / JSON).is_file():
+            raise ResultNotFoundError(
+                f"no result in {d}: expected {NPZ} and {JSON} (written by "
+                "`fixedtime-robot simulate --out DIR`)"
+            )
+        try:
+            with np.load(d / NPZ, allow_pickle=False) as z:
+                missing = [k for k in (*ARRAYS, "tau_max") if k not in z.files]
+                if missing:
+                    raise CorruptResultError(f"damaged result in {d}: {NPZ} lacks {missing}")
+                arrays = {k: z[k] for k in (*ARRAYS, "tau_max")}
+                arrays.update({k: z[k] for k in MEASURED if k in z.files})
+                npz_id = str(z["save_id"]) if "save_id" in z.files else None
+            doc = json.loads((d / JSON).read_text())
+        except CorruptResultError:
+            raise
+        except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile, zlib.error) as exc:
+            raise CorruptResultError(f"damaged result in {d}: {type(exc).__name__}: {exc}; "
+                                     "re-run the simulation") from None
+        if not isinstance(doc, dict):
+            raise CorruptResultError(f"damaged result in {d}: {JSON} holds a "
+                                     f"{type(doc).__name__}, not an object")
+        if doc.pop("save_id", None) != npz_id:
+            raise CorruptResultError(f"mismatched result in {d}: {NPZ} and {JSON} come from "
+                                     "different saves; re-run the simulation")
+        _check_shapes(arrays, d)
+        status, message = doc.pop("status", "completed"), doc.pop("message", "")
+        for key in ("metrics", "versions", "samples"):
+            doc.pop(key, None)
+        return cls(**arrays, status=str(status), message=str(message), meta=doc)
+
+
+def _check_shapes(arrays: dict[str, np.ndarray], d: Path) -> None:
+    """``t`` (N,), every other record (N, n), ``tau_max`` (n,), all real numbers."""
+    t, q = arrays["t"], arrays["q"]
+    bad = [k for k, a in arrays.items() if not np.issubdtype(a.dtype, np.number)]
+    if bad or t.ndim != 1 or t.size < 1 or q.ndim != 2:
+        raise CorruptResultError(f"damaged result in {d}: t must be (N,) and q (N, n) numbers, "
+                                 f"got {t.shape} and {q.shape}" + (f"; not numeric: {bad}"
+                                                                   if bad else ""))
+    N, n = t.size, q.shape[1]
+    wrong = [f"{k} {arrays[k].shape}" for k in ARRAYS[1:] if arrays[k].shape != (N, n)]
+    if arrays["tau_max"].shape != (n,):
+        wrong.append(f"tau_max {arrays['tau_max'].shape}")
+    if wrong:
+        raise CorruptResultError(f"damaged result in {d}: expected ({N}, {n}) arrays and "
+                                 f"tau_max ({n},), got {', '.join(wrong)}")

@@ -1,0 +1,176 @@
+"""Named runs: robot + nominal model + reference + initial state + controller + gains + bounds.
+
+The paper's runs (SPEC's table) are ``paper-A`` ... ``paper-E`` and ``paper-X`` on
+``su2020_2dof``; ``generic`` fits any arm (a smooth reference inside the joint limits, an initial
+offset, a 20% lighter nominal model, bounds estimated by sampling, the diagonal preconditioner and
+the sampling-aware boundary layer).
+
+>>> run = build_run("su2020_2dof", "paper-A")          # doctest: +SKIP
+>>> result = run.simulate()                             # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+from ..bounds import Bounds
+from ..model.disturbances import Disturbance, PaperD1
+from ..model.robots import Robot
+from ..trajectories import ExperimentX, PaperSine72, PaperStep65, Sinusoid, Trajectory
+
+__all__ = ["Scenario", "SCENARIOS", "default_scenario", "default_controllers", "PAPER_ROBOT",
+           "PAPER_BOUNDS"]
+
+PAPER_ROBOT = "su2020_2dof"
+
+_FIXED_SIM = dict(delta=0.01, alpha=0.5, beta=1.2, r=1.2, k=1.0, K0=2.0, K1=2.0, K2=2.0)
+# The paper's law on other arms: K0 in acceleration units, K0 = 2 M0 (FixedTSMC.from_bounds).
+_FIXED_ARMS = {**{k: v for k, v in _FIXED_SIM.items() if k != "K0"}, "K0_per_inertia": 2.0,
+               "K1": 8.0, "K2": 8.0}
+_TSMC = dict(m=5, n=3, k1=4.0)
+_FTSMC = dict(k1=1.0, k2=2.0, Gamma1=2.0, Gamma2=5.0 / 3.0)
+#: the paper's rounded bounds (SPEC): m1 = 0.09, m2 = 0.2 (c = 0.3793), b0 = 12, b1 = 2.2, b2 = 2.8
+PAPER_BOUNDS = Bounds.from_values(m1=0.09, m2=0.2, b0=12.0, b1=2.2, b2=2.8, robot=PAPER_ROBOT)
+_CT = dict(Kp=100.0, Kd=20.0)
+# The passivity form beside the paper's runs (for `compare`; the paper's law stays the default),
+# on the paper's surface (K1 = K2 = 2, delta = 0.01): discontinuous in run A, the
+# sampling-aware layer in the continuous runs.
+_PASSIVITY_A: dict[str, Any] = dict(K1=2.0, K2=2.0, delta=0.01)
+_PASSIVITY_C: dict[str, Any] = {**_PASSIVITY_A, "phi": "auto"}
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A named run.
+
+    Attributes:
+        name: e.g. ``"paper-A"``.
+        description: one line.
+        reference: the trajectory, or a factory ``robot -> Trajectory`` for any arm.
+        q0: initial positions, or None for the reference's start plus ``offset``.
+        duration: final time [s].
+        controllers: default gains per controller name; the first is the default law. Each
+            law builds itself from these and the bounds (``Controller.from_bounds``).
+        bounds: the paper's bound values (a :class:`Bounds` of mode ``"given"``), or None to
+            estimate.
+        disturbance: d(t), or None.
+        gravity: False lays the arm in a horizontal plane (run X).
+        tau_max: torque limits [N m] replacing the URDF's, or None.
+        robot: the robot the scenario is written for (None = any).
+        offset: initial offset [rad] from the reference for ``q0 = None``.
+        mass_scale: nominal masses and inertias = true times this factor.
+        preconditioner: ``"auto"`` (diagonal D) or None (the paper's scalar M0), for the
+            paper's law's estimated bounds.
+    """
+
+    name: str
+    description: str
+    reference: Trajectory | Callable[[Robot], Trajectory]
+    q0: tuple[float, ...] | None
+    duration: float
+    controllers: dict[str, dict[str, Any]]
+    bounds: Bounds | None = None
+    disturbance: Disturbance | None = None
+    gravity: bool = True
+    tau_max: tuple[float, ...] | None = None
+    robot: str | None = PAPER_ROBOT
+    offset: float = 0.1
+    mass_scale: float = 0.8
+    preconditioner: str | None = None
+
+    def trajectory(self, robot: Robot) -> Trajectory:
+        """The reference for ``robot``."""
+        return self.reference if isinstance(self.reference, Trajectory) else self.reference(robot)
+
+
+def _generic_reference(robot: Robot) -> Trajectory:
+    lo, hi = robot.position_limits
+    return Sinusoid.inside_limits(lo, hi, fraction=0.3, max_amplitude=0.4, period=4.0)
+
+
+def _paper(name: str, description: str, reference: Trajectory, q0: tuple[float, ...],
+           controllers: dict[str, dict[str, Any]], duration: float = 5.0, **kw: Any) -> Scenario:
+    return Scenario(name, description, reference, q0, duration, controllers,
+                    bounds=kw.pop("bounds", PAPER_BOUNDS), **kw)
+
+
+_C = 0.005  # the paper's boundary layer phi
+SCENARIOS: dict[str, Scenario] = {
+    s.name: s
+    for s in (
+        _paper("paper-A", "run A (figs 2-4): reference (65), discontinuous laws (24)",
+               PaperStep65(), (1.0, 1.5),
+               {"fixed-tsmc": _FIXED_SIM, "tsmc": _TSMC, "ftsmc": _FTSMC,
+                "computed-torque": _CT,
+                "fixed-tsmc-passivity": _PASSIVITY_A}),
+        _paper("paper-B", "run B (figs 5-6): reference (65), continuous Fixed TSMC (60)",
+               PaperStep65(), (1.0, 1.5),
+               {"fixed-tsmc": {**_FIXED_SIM, "phi": _C}, "tsmc": {**_TSMC, "phi": _C},
+                "ftsmc": {**_FTSMC, "phi": _C}, "computed-torque": _CT,
+                "fixed-tsmc-passivity": _PASSIVITY_C}),
+        _paper("paper-C", "run C (figs 7-8): reference (65) from [3, 2.5] with d1, continuous",
+               PaperStep65(), (3.0, 2.5),
+               {"fixed-tsmc": {**_FIXED_SIM, "phi": _C}, "ftsmc": {**_FTSMC, "phi": _C},
+                "tsmc": {**_TSMC, "phi": _C}, "computed-torque": _CT,
+                "fixed-tsmc-passivity": _PASSIVITY_C},
+               disturbance=PaperD1()),
+        _paper("paper-D", "run D (figs 9-10): as C with K0 = diag(5, 4)",
+               PaperStep65(), (3.0, 2.5),
+               {"fixed-tsmc": {**_FIXED_SIM, "K0": [5.0, 4.0], "phi": _C},
+                "ftsmc": {**_FTSMC, "phi": _C}, "tsmc": {**_TSMC, "phi": _C},
+                "computed-torque": _CT,
+                "fixed-tsmc-passivity": _PASSIVITY_C},
+               disturbance=PaperD1()),
+        _paper("paper-E", "run E (figs 11-13): reference (72) with d1, continuous",
+               PaperSine72(), (1.0, 1.5),
+               {"fixed-tsmc": {**_FIXED_SIM, "phi": _C}, "ftsmc": {**_FTSMC, "phi": _C},
+                "tsmc": {**_TSMC, "phi": _C}, "computed-torque": _CT,
+                "fixed-tsmc-passivity": _PASSIVITY_C},
+               disturbance=PaperD1(), duration=10.0),
+        _paper("paper-X", "experiment (figs 17-20) replayed: horizontal plane, tau_max = 30 N m",
+               ExperimentX(), (0.0, 0.0),
+               {"fixed-tsmc": dict(delta=0.01, alpha=0.5, beta=1.2, r=1.5, k=1.0,
+                                   K0=[4.0, 3.0], K1=2.0, K2=2.0, phi=_C),
+                "tsmc": {**_TSMC, "phi": _C}, "ftsmc": {**_FTSMC, "k2": 3.0, "phi": _C},
+                "computed-torque": _CT,
+                "fixed-tsmc-passivity": _PASSIVITY_C},
+               duration=10.0, gravity=False, tau_max=(30.0, 30.0),
+               bounds=Bounds.from_values(m1=0.09, m2=0.2, c=0.5, b0=15.0, b1=3.0, b2=4.0,
+                                         robot=PAPER_ROBOT)),
+        Scenario("generic", "any arm: sinusoids inside the joint limits, 0.1 rad initial offset",
+                 _generic_reference, None, 5.0,
+                 {"fixed-tsmc-passivity": {"phi": "auto"},
+                  "fixed-tsmc": {**_FIXED_ARMS, "phi": "auto"},
+                  "tsmc": {**_TSMC, "tuning": "arm"}, "ftsmc": {**_FTSMC, "tuning": "arm"},
+                  "computed-torque": {}},
+                 robot=None, preconditioner="auto"),
+    )
+}
+
+
+def default_scenario(robot: str) -> str:
+    """``paper-A`` on the paper's arm, ``generic`` on any other."""
+    return "paper-A" if robot == PAPER_ROBOT else "generic"
+
+
+def default_controllers(robot: str, *, campaign: bool = False) -> tuple[str, ...]:
+    """The laws ``compare`` (or ``campaign``) runs by default, the default law first.
+
+    The paper's arm keeps the paper's law first; every other arm leads with the passivity form
+    (``docs/passivity_form.md``). ``compare`` shows both laws beside the baselines everywhere;
+    a campaign runs the default law and the baselines.
+
+    Args:
+        robot: robot name (or URDF stem).
+        campaign: the campaign's list rather than the comparison's.
+
+    Returns:
+        Registry names.
+    """
+    first, second = (("fixed-tsmc", "fixed-tsmc-passivity") if robot == PAPER_ROBOT
+                     else ("fixed-tsmc-passivity", "fixed-tsmc"))
+    return (first, "tsmc", "ftsmc") if campaign else (first, second, "tsmc", "ftsmc")
+
+

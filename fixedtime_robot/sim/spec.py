@@ -1,0 +1,219 @@
+"""One description of a run: the arm, the nominal model the law knows, the scenario, the law and
+its gains (or a controller file), the bounds, the control period and the realism.
+
+:func:`~fixedtime_robot.sim.build.build_run`, :func:`~fixedtime_robot.design.target.design`,
+:func:`~fixedtime_robot.analysis.comparison.compare`,
+:func:`~fixedtime_robot.analysis.campaign.run_campaign` and every command of the command line
+take a :class:`RunSpec` (the command line fills it from one shared group of options,
+:mod:`fixedtime_robot.cli.common`), so an option means the same thing everywhere.
+
+>>> spec = RunSpec("panda", mass_scale=0.9, dt=1e-3)         # doctest: +SKIP
+>>> run = build_run(spec)                                      # doctest: +SKIP
+>>> run = build_run(spec.replace(law="tsmc"))                  # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import pinocchio as pin
+
+from ..controllers.controller_file import ControllerFile
+from ..exceptions import InvalidArgumentError
+from ..model.robots import Robot, load_robot, robot_from_model
+from .scenarios import default_controllers, default_scenario
+
+__all__ = ["RunSpec", "robot_name"]
+
+
+def robot_name(robot: Any) -> str:
+    """The name a robot goes by: a loaded robot's name, else a URDF path's stem, else the name
+    itself (what :func:`~fixedtime_robot.sim.scenarios.default_scenario` keys on)."""
+    name = getattr(robot, "name", None)
+    if isinstance(name, str):
+        return name
+    text = os.fspath(robot) if isinstance(robot, (str, os.PathLike)) else str(robot)
+    return Path(text).stem if text.endswith(".urdf") else text
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """What builds a run. Every field but ``robot`` has a default: the scenario's, or the arm's.
+
+    Attributes:
+        robot: bundled name, URDF path, or a loaded :class:`~fixedtime_robot.model.robots.Robot`
+            (or a Pinocchio model).
+        armature: rotor inertia [kg m^2] per joint (one value or one per joint), replacing the
+            URDF's.
+        lock_joints: joints to lock (default: the bundled robot's).
+        package_dirs: directories for ``package://`` mesh URIs.
+        mass_scale: the URDF is the true plant; nominal masses and inertias = this factor times
+            its (default: the scenario's, 0.8).
+        uncertainty: the URDF is the true plant; the nominal factors are drawn uniform in
+            ``[1-a, 1+a]`` (with ``seed``).
+        uncertainty_set: robust bounds: the URDF is the nominal model, and the bounds hold for
+            every true plant whose masses are within ``[1-a, 1+a]`` of it.
+        nominal: the nominal model the law knows, given (replaces the three above).
+        seed: seed of every random draw of the run: the nominal masses (``uncertainty``) and
+            the bound samples (a campaign also seeds its initial conditions with it).
+        scenario: scenario name (default: ``paper-A`` on the paper's arm, ``generic`` elsewhere).
+        reference: a trajectory, or a CSV of waypoints, replacing the scenario's.
+        disturbance: :math:`d(t)` replacing the scenario's (an object or its command-line form).
+        q0: initial positions ``(n,)`` [rad], replacing the scenario's.
+        duration: final time [s] (default: the scenario's, or the reference's end).
+        law: registry name (default: the controller file's, else the scenario's first).
+        gains: the law's gains, overriding the scenario's (and the file's).
+        controller_file: a controller file written by ``design`` (path or
+            :class:`~fixedtime_robot.controllers.controller_file.ControllerFile`); read once,
+            here. It fixes the nominal model, the bounds, the scenario and the law.
+        bounds: ``None`` (the scenario's choice), ``"paper"``, ``"auto"``, a
+            :class:`~fixedtime_robot.bounds.Bounds`, a dict of values or a bounds JSON path.
+        bound_samples: samples for bound estimation.
+        bound_laws: the laws estimated bounds are for (default: this law).
+        bound_options: keywords for :func:`~fixedtime_robot.bounds.estimate_bounds`
+            (``margin``, ``holdout``, ``D``, ``refine``, ``disturbance_bound``).
+        dt: control period [s].
+        substeps: RK4 steps per period.
+        realism: ``None``/``"ideal"``, ``"lab"``, ``"industrial"``, a JSON/TOML path or a
+            :class:`~fixedtime_robot.sim.realism.Realism`.
+
+    Raises:
+        InvalidArgumentError: values out of range, or a nominal model given twice.
+        FixedTimeRobotError: an unreadable controller file.
+    """
+
+    robot: Any
+    # the arm
+    armature: float | Sequence[float] | None = None
+    lock_joints: Sequence[str] | None = None
+    package_dirs: Sequence[str] = ()
+    # the nominal model the law knows
+    mass_scale: float | None = None
+    uncertainty: float | None = None
+    uncertainty_set: float | None = None
+    nominal: Any = None
+    seed: int = 0
+    # the scenario
+    scenario: str | None = None
+    reference: Any = None
+    disturbance: Any = None
+    q0: Any = None
+    duration: float | None = None
+    # the law
+    law: str | None = None
+    gains: Mapping[str, Any] | None = None
+    controller_file: Any = None
+    # the bounds
+    bounds: Any = None
+    bound_samples: int = 4096
+    bound_laws: Sequence[str] | None = None
+    bound_options: Mapping[str, Any] | None = None
+    # the loop
+    dt: float = 1e-3
+    substeps: int = 1
+    realism: Any = None
+
+    def __post_init__(self) -> None:
+        if self.controller_file is not None and not isinstance(self.controller_file,
+                                                               ControllerFile):
+            object.__setattr__(self, "controller_file", ControllerFile.load(self.controller_file))
+        cf = self.controller_file
+        if cf is not None and (self.mass_scale is not None or self.uncertainty is not None
+                               or self.nominal is not None):
+            raise InvalidArgumentError(
+                "the controller file fixes the nominal model "
+                f"({cf.nominal}); drop --mass-scale / --mass-uncertainty")
+        if self.uncertainty_set is not None and (self.mass_scale is not None
+                                                 or self.uncertainty is not None
+                                                 or self.nominal is not None or cf is not None):
+            raise InvalidArgumentError(
+                "--uncertainty-set makes the URDF the nominal model; drop --mass-scale, "
+                "--mass-uncertainty and --controller-file")
+        if isinstance(self.bound_samples, bool) or not isinstance(self.bound_samples, int) \
+                or self.bound_samples < 1:
+            raise InvalidArgumentError(f"bound_samples must be an integer >= 1, got "
+                                       f"{self.bound_samples!r}")
+        if isinstance(self.package_dirs, (str, os.PathLike)):
+            object.__setattr__(self, "package_dirs", (os.fspath(self.package_dirs),))
+        object.__setattr__(self, "package_dirs", tuple(os.fspath(d) for d in self.package_dirs))
+
+    @property
+    def robot_name(self) -> str:
+        """The arm's name (:func:`robot_name`)."""
+        return robot_name(self.robot)
+
+    @property
+    def scenario_name(self) -> str:
+        """The scenario the run uses: the given one, the controller file's, or the arm's
+        default."""
+        cf = self.controller_file
+        return self.scenario or (cf.scenario if cf is not None else None) \
+            or default_scenario(self.robot_name)
+
+    @property
+    def law_name(self) -> str:
+        """The law the run uses: the given one, the controller file's, or the arm's default."""
+        cf = self.controller_file
+        return self.law or (cf.law if cf is not None else None) \
+            or default_controllers(self.robot_name)[0]
+
+    def load_robot(self) -> Robot:
+        """The arm as a loaded :class:`~fixedtime_robot.model.robots.Robot` (itself when the
+        spec holds one), with the spec's rotor inertia, locked joints and package directories.
+
+        Raises:
+            FixedTimeRobotError: what :func:`~fixedtime_robot.model.robots.load_robot` rejects.
+        """
+        if isinstance(self.robot, Robot):
+            return self.robot
+        if isinstance(self.robot, pin.Model) or isinstance(getattr(self.robot, "model", None),
+                                                            pin.Model):
+            return robot_from_model(self.robot, lock_joints=self.lock_joints,
+                                    armature=self.armature)
+        return load_robot(self.robot, package_dirs=self.package_dirs,
+                          lock_joints=self.lock_joints, armature=self.armature)
+
+    def replace(self, **changes: Any) -> RunSpec:
+        """A copy with ``changes`` (field names of :class:`RunSpec`).
+
+        Raises:
+            InvalidArgumentError: an unknown field.
+        """
+        check_fields(changes, "RunSpec.replace")
+        return dataclasses.replace(self, **changes)
+
+    @classmethod
+    def of(cls, robot: Any, what: str = "build_run", **fields: Any) -> RunSpec:
+        """``robot`` if it is a spec already (with ``fields`` replaced), else a new spec.
+
+        Args:
+            robot: a :class:`RunSpec`, or what its ``robot`` field takes.
+            what: the caller's name, for the error.
+            **fields: :class:`RunSpec` fields.
+
+        Raises:
+            InvalidArgumentError: an unknown field.
+        """
+        check_fields(fields, what)
+        if isinstance(robot, RunSpec):
+            return dataclasses.replace(robot, **fields) if fields else robot
+        return cls(robot, **fields)
+
+
+def check_fields(fields: Mapping[str, Any], what: str) -> None:
+    """Refuse keywords that are not :class:`RunSpec` fields, naming them and the valid ones.
+
+    Raises:
+        InvalidArgumentError: an unknown field.
+    """
+    known = [f.name for f in dataclasses.fields(RunSpec)]
+    bad = sorted(set(fields) - set(known))
+    if bad:
+        raise InvalidArgumentError(
+            f"{what}() has no option {', '.join(map(repr, bad))}; the options of a run are "
+            f"{', '.join(known[1:])}")

@@ -1,0 +1,312 @@
+"""Play results back in 3D in the browser with meshcat: live on 127.0.0.1, or as one HTML file.
+
+The robot is drawn from its URDF's visual meshes with their colours (simplified once and cached
+by :mod:`~fixedtime_robot.viz.meshes`, so a 10 s Panda playback is about 11 MB), from its collision
+meshes, or, where links have no visual (the paper's arm), from simple shapes: a cylinder from
+each joint to the next and a sphere at each body's centre of mass.
+The desired motion is shown as a translucent ghost robot and the path of the tool frame
+(:func:`tool_frame`).
+The scene is shifted so that the robot's workspace is centred on the origin, where the camera
+looks, and the camera is set back to frame it (meshcat 0.3.2 has no camera-target helper; the
+camera object's position property survives into the static HTML).
+"""
+
+from __future__ import annotations
+
+import os
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from ..exceptions import CorruptResultError, InvalidArgumentError
+from ..files.outputs import atomic_write_text
+from ..model.dynamics import Dynamics
+from ..model.robots import load_robot, reduce_model, tool_frame
+from .meshcat_server import recording_visualizer, serve_scene
+from .meshes import visual_geometry
+from .recording import Recording
+
+__all__ = ['Scene', 'load_scene', 'animate', 'playback_html', 'write_html', 'serve', 'shape_model']
+
+GHOST_COLOR = np.array([0.25, 0.6, 1.0, 0.35])
+PATH_COLOR = 0x2E86DE
+ACTUAL_COLOR = np.array([0.85, 0.45, 0.15, 1.0])
+
+
+@dataclass
+class Scene:
+    """What playback needs: the model, its drawable geometry and the recorded motion.
+
+    Attributes:
+        model: Pinocchio model (locked joints removed).
+        visual: geometry to draw.
+        source: ``"meshes"`` or ``"shapes"``.
+        result: the recorded run.
+    """
+
+    model: pin.Model
+    visual: pin.GeometryModel
+    source: str
+    result: Recording
+
+
+def shape_model(model: pin.Model, radius: float | None = None) -> pin.GeometryModel:
+    """Simple shapes for a model without visuals: links as cylinders, masses as spheres.
+
+    Args:
+        model: the Pinocchio model.
+        radius: cylinder radius [m]; default 2% of the total link length.
+
+    Returns:
+        A new :class:`pinocchio.GeometryModel`.
+    """
+    import coal
+
+    gm = pin.GeometryModel()
+    segments = []
+    for j in range(1, model.njoints):
+        children = [c for c in range(j + 1, model.njoints) if model.parents[c] == j]
+        ends = [model.jointPlacements[c].translation for c in children]
+        if not children:
+            ends = [model.inertias[j].lever]
+        segments += [(j, np.asarray(e, float)) for e in ends if np.linalg.norm(e) > 1e-6]
+    total = sum(np.linalg.norm(e) for _, e in segments) or 1.0
+    r = radius or 0.02 * total
+    for k, (j, end) in enumerate(segments):
+        length = float(np.linalg.norm(end))
+        z = end / length
+        axis = np.cross([0.0, 0.0, 1.0], z)
+        angle = np.arccos(np.clip(z[2], -1.0, 1.0))
+        R = pin.AngleAxis(angle, axis / np.linalg.norm(axis)).matrix() \
+            if np.linalg.norm(axis) > 1e-9 else (np.eye(3) if z[2] > 0 else np.diag([1, -1, -1.0]))
+        geo = pin.GeometryObject(f"link_{k}", j, pin.SE3(R, end / 2), coal.Cylinder(r, length))
+        geo.meshColor = ACTUAL_COLOR
+        gm.addGeometryObject(geo)
+    masses = [model.inertias[j].mass for j in range(1, model.njoints)]
+    m_max = max(masses) or 1.0
+    for j in range(1, model.njoints):
+        m = model.inertias[j].mass
+        if m <= 0:
+            continue
+        geo = pin.GeometryObject(f"mass_{j}", j, pin.SE3(np.eye(3), model.inertias[j].lever),
+                                 coal.Sphere(2.5 * r * (m / m_max) ** (1 / 3)))
+        geo.meshColor = np.array([0.3, 0.3, 0.35, 1.0])
+        gm.addGeometryObject(geo)
+    for j in range(1, model.njoints):  # joint discs
+        geo = pin.GeometryObject(f"joint_{j}", j, pin.SE3.Identity(), coal.Sphere(1.4 * r))
+        geo.meshColor = np.array([0.2, 0.2, 0.2, 1.0])
+        gm.addGeometryObject(geo)
+    return gm
+
+
+def load_scene(result: Recording, *, meshes: str = "visual") -> Scene:
+    """Rebuild the robot of a result with its geometry.
+
+    Args:
+        result: a saved or fresh run (its ``meta["robot"]`` names the URDF).
+        meshes: ``"visual"`` (the URDF's visuals with their colours, simplified and cached by
+            :mod:`~fixedtime_robot.viz.meshes`), ``"collision"`` (the collision meshes, one
+            colour) or ``"shapes"`` (cylinders and spheres).
+
+    Returns:
+        The :class:`Scene`.
+
+    Raises:
+        RobotNotFoundError: the result's robot cannot be found.
+        InvalidArgumentError: an unknown ``meshes`` choice or a result without its robot.
+    """
+    if meshes not in ("collision", "visual", "shapes"):
+        raise InvalidArgumentError(f"meshes must be collision, visual or shapes, got {meshes!r}")
+    desc = result.meta.get("robot")
+    if not isinstance(desc, dict) or not isinstance(desc.get("name"), str) or \
+            (desc.get("source") == "path" and not isinstance(desc.get("urdf"), str)):
+        raise CorruptResultError("the result does not say which robot it ran on (its "
+                                 "result.json has no robot name and URDF)")
+    if desc.get("source") == "model":
+        raise InvalidArgumentError("the result ran on a pinocchio.Model without a URDF; "
+                                   "playback needs the robot's URDF")
+    bundled = desc.get("source") != "path"  # by name: the loader knows its package dirs
+    robot = load_robot(desc["name"] if bundled else desc["urdf"],
+                       package_dirs=[] if bundled else desc.get("package_dirs", []),
+                       lock_joints=desc.get("locked_joints", []))
+    model = robot.model
+    geom = pin.GeometryModel()
+    if meshes == "visual":  # the URDF's visuals with their colours, simplified and cached
+        geom = visual_geometry(robot, model)
+    elif meshes == "collision":
+        kind = pin.GeometryType.COLLISION
+        try:
+            full, geom = pin.buildModelsFromUrdf(str(robot.urdf_path), list(robot.package_dirs),
+                                                  geometry_types=kind)
+        except (ValueError, RuntimeError, OSError) as exc:
+            warnings.warn(f"cannot load the {meshes} meshes of {robot.name} "
+                          f"({' '.join(str(exc).split())[:120]}); drawing simple shapes "
+                          "instead (give --package-dir, or --meshes shapes)", stacklevel=2)
+            return Scene(model, shape_model(model), "shapes", result)
+        if robot.locked_joints:
+            _, (geom,) = reduce_model(full, robot.locked_joints, [geom])
+    if geom.ngeoms == 0:
+        return Scene(model, shape_model(model), "shapes", result)
+    return Scene(model, geom, "meshes", result)
+
+
+def _frames(result: Recording, fps: float) -> np.ndarray:
+    t_end = float(result.t[-1])
+    times = np.arange(0.0, t_end + 1e-9, 1.0 / fps)
+    return np.searchsorted(result.t, times - 1e-9).clip(0, result.t.size - 1)
+
+
+def animate(scene: Scene, vis: Any, *, fps: float = 30.0, ghost: bool = True) -> int:
+    """Load the robot (and its ghost) into ``vis`` and set the animation at real time.
+
+    Args:
+        scene: from :func:`load_scene`.
+        vis: a ``meshcat.Visualizer``.
+        fps: frames per second of the animation.
+        ghost: also draw the desired motion (ghost robot and end-effector path).
+
+    Returns:
+        The number of frames.
+    """
+    import meshcat.geometry as mg
+    import meshcat.transformations as tf
+    from meshcat.animation import Animation
+    from pinocchio.visualize import MeshcatVisualizer
+
+    res = scene.result
+    dyn = Dynamics(scene.model)
+    idx = _frames(res, fps)
+    # workspace: joint positions over the run, for centring and framing
+    data = scene.model.createData()
+    tool = tool_frame(scene.model)
+    pts = []
+    for k in idx[:: max(1, len(idx) // 60)]:
+        for qq in (res.q[k], res.q_des[k]):
+            pin.framesForwardKinematics(scene.model, data, dyn.configuration(qq))
+            pts += [data.oMi[j].translation.copy() for j in range(scene.model.njoints)]
+            pts.append(data.oMf[tool].translation.copy())
+    pts = np.array(pts)
+    center = 0.5 * (pts.min(0) + pts.max(0))
+    extent = float(np.linalg.norm(pts.max(0) - pts.min(0))) or 1.0
+    root = "/fixedtime"
+    # the camera looks at the origin: centre the scene on it. The world grid would then cut
+    # through the robot at the centre's height, so it is hidden; the world axes stay at the base.
+    shift = tf.translation_matrix(-center)
+    vis[root].set_transform(shift)
+    vis["/Axes"].set_transform(shift)
+    vis["/Grid"].set_property("visible", False)
+
+    viz = MeshcatVisualizer(scene.model, scene.visual, scene.visual)
+    viz.initViewer(viewer=vis)
+    viz.loadViewerModel(rootNodeName=f"{root}/robot")
+    viz.displayCollisions(False)
+    gviz = None
+    if ghost:
+        gviz = MeshcatVisualizer(scene.model, scene.visual.copy(), scene.visual.copy())
+        gviz.initViewer(viewer=vis)
+        gviz.loadViewerModel(rootNodeName=f"{root}/desired", visual_color=GHOST_COLOR)
+        gviz.displayCollisions(False)
+        # the desired path of the tool frame
+        tip = []
+        for k in range(0, res.t.size, max(1, res.t.size // 400)):
+            pin.framesForwardKinematics(scene.model, data, dyn.configuration(res.q_des[k]))
+            tip.append(data.oMf[tool].translation.copy())
+        vis[f"{root}/path"].set_object(
+            mg.Line(mg.PointsGeometry(np.array(tip).T),
+                    mg.LineBasicMaterial(color=PATH_COLOR, linewidth=2)))
+    # camera: face the plane the motion spans most (the smallest principal direction of the
+    # swept points is its normal), tilted up and aside, at a distance set by the extent
+    _, _, Vt = np.linalg.svd(pts - pts.mean(0), full_matrices=False)
+    normal = Vt[-1] if np.abs(Vt[-1]).sum() > 0 else np.array([1.0, 0.0, 0.0])
+    normal = normal if normal[0] - normal[1] >= 0 else -normal
+    side = np.cross([0.0, 0.0, 1.0], normal)
+    side = side / np.linalg.norm(side) if np.linalg.norm(side) > 1e-9 else np.array([0, 1.0, 0])
+    direction = normal + 0.35 * side + np.array([0.0, 0.0, 0.35])
+    off = 1.1 * extent * direction / np.linalg.norm(direction)
+    vis["/Cameras/default/rotated/<object>"].set_property("position",
+                                                          [off[0], off[2], -off[1]])
+    anim = Animation(default_framerate=fps)
+    saved = viz.viewer
+    for frame, k in enumerate(idx):
+        with anim.at_frame(vis, frame) as f:
+            viz.viewer = f
+            viz.display(dyn.configuration(res.q[k]))
+            if gviz is not None:
+                gviz.viewer = f
+                gviz.display(dyn.configuration(res.q_des[k]))
+    viz.viewer = saved
+    if gviz is not None:
+        gviz.viewer = saved
+    # the scene's own (non-animated) placements: without them the ghost's bodies sit at the
+    # origin, e.g. Panda's link1 below its base, wherever the animation leaves them alone
+    viz.display(dyn.configuration(res.q[0]))
+    if gviz is not None:
+        gviz.display(dyn.configuration(res.q_des[0]))
+    vis.set_animation(anim, play=True, repetitions=1)
+    return len(idx)
+
+
+def playback_html(result: Recording, *, fps: float = 30.0, meshes: str = "visual",
+                  ghost: bool = True) -> str:
+    """The self-contained HTML page of a playback (what :func:`write_html` writes).
+
+    The scene is recorded in memory: no server is started and no port is opened.
+
+    Args:
+        result: the run.
+        fps: frames per second (the animation plays at real time).
+        meshes: see :func:`load_scene`.
+        ghost: draw the desired motion too.
+
+    Returns:
+        The page: meshcat's viewer, the scene and the animation, with no external resource.
+    """
+    scene = load_scene(result, meshes=meshes)
+    vis, recorder = recording_visualizer()  # in memory: no server, no port
+    animate(scene, vis, fps=fps, ghost=ghost)
+    return str(recorder.static_html())
+
+
+def write_html(result: Recording, path: str | os.PathLike[str], *, fps: float = 30.0,
+               meshes: str = "visual", ghost: bool = True) -> Path:
+    """Write a self-contained HTML playback (viewer, scene and animation embedded).
+
+    Args:
+        result: the run.
+        path: the HTML file.
+        fps: frames per second (the animation plays at real time).
+        meshes: see :func:`load_scene`.
+        ghost: draw the desired motion too.
+
+    Returns:
+        The path.
+    """
+    html = playback_html(result, fps=fps, meshes=meshes, ghost=ghost)
+    return atomic_write_text(path, html)
+
+
+def serve(result: Recording, *, fps: float = 30.0, meshes: str = "visual",
+          seconds: float | None = None, ready: Any = None) -> str:
+    """Play a result live from this process, on 127.0.0.1 only (see :mod:`.meshcat_local`).
+
+    Args:
+        result: the run.
+        fps: frames per second.
+        meshes: see :func:`load_scene`.
+        seconds: keep serving this long (None: until interrupted).
+        ready: called with the URL once the scene is loaded.
+
+    Returns:
+        The URL that was served.
+
+    Raises:
+        KeyboardInterrupt: on Ctrl-C, after the server has stopped.
+    """
+    scene = load_scene(result, meshes=meshes)
+    vis, recorder = recording_visualizer()
+    animate(scene, vis, fps=fps)
+    return serve_scene(recorder, seconds=seconds, ready=ready)
