@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import colorsys
 import os
-import signal
 import subprocess
 import sys
 import tempfile
@@ -13,36 +12,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from test_playback import browser  # tests/ is on sys.path
+from chromium import screenshot  # tests/ is on sys.path
 
 from fixedtime_robot.model.catalogue import example_robot_data_share
 from fixedtime_robot.model.robots import load_robot
 from fixedtime_robot.sim.build import build_run
 from fixedtime_robot.viz.meshes import MAX_FACES, resolve_mesh, simplified_mesh, visual_geometry
 from fixedtime_robot.viz.playback import load_scene, write_html
-
-
-def screenshot(html, png, budget_ms):
-    """test_playback's Chromium shot, with its output discarded rather than piped (a lingering
-    child must not hold a pipe) and retried: now and then headless Chromium stalls."""
-    import matplotlib.image as mpimg
-
-    for _ in range(3):
-        cmd = [browser(), "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
-               "--no-first-run", "--disable-background-networking",
-               "--disable-component-update", "--disable-sync",
-               f"--user-data-dir={tempfile.mkdtemp()}", "--window-size=800,600",
-               f"--virtual-time-budget={budget_ms}", f"--screenshot={png}", html.as_uri()]
-        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                                start_new_session=True)
-        try:
-            if proc.wait(timeout=30) == 0:  # 2-10 s when it does not stall
-                return (mpimg.imread(png)[..., :3] * 255).astype(int)
-        except subprocess.TimeoutExpired:
-            os.killpg(proc.pid, signal.SIGKILL)  # the browser we started, and its children
-            proc.wait()
-    pytest.fail(f"headless Chromium stalled three times on {html.name}")
-
 
 BOUNDS = {"m1": 0.1, "m2": 10.0, "b0": 10.0, "b1": 1.0, "b2": 1.0}  # skip the estimation
 PANDA_VISUAL = "example-robot-data/robots/panda_description/meshes/visual"

@@ -2,43 +2,16 @@
 
 from __future__ import annotations
 
-import os
 import shutil
-import subprocess
-import tempfile
-from pathlib import Path
 
 import numpy as np
 import pytest
+from chromium import screenshot  # tests/ is on sys.path
 
 from fixedtime_robot.cli import main
 from fixedtime_robot.sim.build import build_run
 from fixedtime_robot.sim.results import SimulationResult
 from fixedtime_robot.viz.playback import _frames, load_scene, write_html
-
-BROWSERS = ("chromium", "chromium-browser", "google-chrome")
-
-
-def browser() -> str:
-    for name in BROWSERS:
-        path = shutil.which(name)
-        if path:
-            return path
-    if os.environ.get("CI") == "true":
-        pytest.fail("no headless Chromium under CI=true: .ci/run must install Debian's chromium")
-    pytest.skip("no Chromium found (apt-get install chromium); the browser test needs one")
-
-
-def screenshot(html: Path, png: Path, budget_ms: int) -> np.ndarray:
-    import matplotlib.image as mpimg
-
-    subprocess.run(
-        [browser(), "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
-         "--no-first-run", "--disable-background-networking", "--disable-component-update",
-         "--disable-sync", f"--user-data-dir={tempfile.mkdtemp()}", "--window-size=800,600",
-         f"--virtual-time-budget={budget_ms}", f"--screenshot={png}", html.as_uri()],
-        check=True, capture_output=True, timeout=120)
-    return (mpimg.imread(png)[..., :3] * 255).astype(int)
 
 
 def foreground(img: np.ndarray) -> int:
