@@ -9,13 +9,13 @@ from __future__ import annotations
 
 import os
 from abc import ABC, abstractmethod
-from pathlib import Path
 from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .exceptions import InvalidArgumentError
+from .files.inputs import read_table
 
 __all__ = [
     "Reference",
@@ -268,8 +268,12 @@ class Waypoints(Trajectory):
                  source: str | None = None) -> None:
         from scipy.interpolate import BPoly, make_interp_spline
 
-        self.times = np.array(times, dtype=float).reshape(-1)
-        P = np.array(positions, dtype=float)
+        try:
+            self.times = np.array(times, dtype=float).reshape(-1)
+            P = np.array(positions, dtype=float)
+        except (TypeError, ValueError):
+            raise InvalidArgumentError(f"waypoint times and positions must be numbers, got "
+                                       f"{times!r} and {positions!r}") from None
         self.positions = P.reshape(self.times.size, -1) if P.ndim == 1 else P
         if self.times.size < 2 or self.positions.shape[0] != self.times.size:
             raise InvalidArgumentError(
@@ -315,11 +319,12 @@ class Waypoints(Trajectory):
 
     @classmethod
     def from_csv(cls, path: str | os.PathLike[str], *, kind: str = "spline") -> Waypoints:
-        """Read a reference from a CSV file.
+        """Read a reference from a CSV file (:func:`~fixedtime_robot.files.inputs.read_table`).
 
-        The first row names the columns: the time [s] first (``t`` or ``time``), then one
-        column per joint (its name), optionally followed by ``v_<joint>`` and ``a_<joint>``
-        columns with the velocities and accelerations. Lines starting with ``#`` are comments.
+        The first row names the columns, each once: the time [s] first (``t`` or ``time``),
+        then one column per joint (its name), optionally followed by ``v_<joint>`` and
+        ``a_<joint>`` columns with the velocities and accelerations. Lines starting with ``#``
+        are comments. UTF-8 (a byte-order mark is dropped), -16 or -32 with their mark.
 
         Args:
             path: the CSV file.
@@ -331,30 +336,9 @@ class Waypoints(Trajectory):
         Raises:
             InvalidArgumentError: a missing or malformed file, with what is wrong and where.
         """
-        import csv
-
-        p = Path(path)
-        if not p.is_file():
-            raise InvalidArgumentError(f"reference file not found: {p}")
-        with p.open(newline="") as fh:
-            rows = [r for r in csv.reader(fh) if r and not r[0].lstrip().startswith("#")]
-        if len(rows) < 3:
-            raise InvalidArgumentError(
-                f"{p}: expected a header row (t, joint names...) and at least 2 rows of numbers")
-        header = [h.strip() for h in rows[0]]
-        if header[0].lower() not in ("t", "time", "t [s]", "time [s]"):
-            raise InvalidArgumentError(
-                f"{p}: the first column must be the time (header 't'), got {header[0]!r}")
-        data = np.empty((len(rows) - 1, len(header)))
-        for i, row in enumerate(rows[1:], start=2):
-            if len(row) != len(header):
-                raise InvalidArgumentError(
-                    f"{p}: row {i} has {len(row)} values, the header has {len(header)}")
-            try:
-                data[i - 2] = [float(x) for x in row]
-            except ValueError:
-                raise InvalidArgumentError(f"{p}: row {i} is not all numbers: {row}") from None
-        cols = header[1:]
+        table = read_table(path, "reference file", min_rows=2)
+        p, header, data = table.source, table.header, table.data
+        cols = list(header[1:])
         joints = [c for c in cols if not c.startswith(("v_", "a_"))]
         col = {c: k + 1 for k, c in enumerate(cols)}
         stray = [c for c in cols if c.startswith(("v_", "a_")) and c[2:] not in joints]

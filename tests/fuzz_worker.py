@@ -1,7 +1,9 @@
 """Fuzz worker: runs many cases in one interpreter, one JSON line in and one out per case.
 
 Started by tests/test_fuzz.py. A case is ``{"kind": "urdf", "text": ...}`` (load it with
-load_robot) or ``{"kind": "cli", "argv": [...]}`` (run the command line in-process). The reply
+load_robot) or ``{"kind": "cli", "argv": [...]}`` (run the command line in-process; with
+``"file": [name, latin-1 text]`` the bytes are written to a fresh file first and ``@@F`` in
+``argv`` names it). The reply
 says how it ended: ``error`` (a package error, with its message), ``model`` (loaded, with
 ``valid`` and ``why``), ``exit`` (the CLI's code and stderr) or ``crash`` (another exception,
 with its traceback). A segfault or a hang ends the process; the test restarts it.
@@ -65,9 +67,15 @@ def run_urdf(text: str, tmp: str) -> dict:
     return {"outcome": "model", "valid": not why, "why": why, "n": robot.n}
 
 
-def run_cli(argv: list[str]) -> dict:
+def run_cli(argv: list[str], file: list[str] | None, tmp: str) -> dict:
     from fixedtime_robot.cli import main
 
+    if file is not None:
+        name, text = file
+        path = os.path.join(tmp, "input-" + name)
+        with open(path, "wb") as fh:
+            fh.write(text.encode("latin-1"))
+        argv = [path if a == "@@F" else a for a in argv]
     out, err = io.StringIO(), io.StringIO()
     try:
         with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
@@ -96,7 +104,7 @@ def main() -> None:
             elif case["kind"] == "segfault":  # for the test of crash isolation itself
                 os.kill(os.getpid(), signal.SIGSEGV)
             else:
-                reply = run_cli(case["argv"])
+                reply = run_cli(case["argv"], case.get("file"), tmp)
             proto.write(json.dumps(reply) + "\n")
 
 

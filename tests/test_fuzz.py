@@ -1,15 +1,24 @@
-"""Fuzzing: mutated URDFs and bad argument lists end in one line and exit 2, or a physical model.
+"""Fuzzing: mutated URDFs, bad argument lists and mutated input files end in one line and exit
+2, or a physical model (or a run).
 
 Hypothesis (derandomized, see conftest) mutates a valid arm's URDF (values, missing elements,
-structure, raw XML damage) and builds bad command lines. Every case must end in one of:
+structure, its extensions, raw XML damage), builds bad command lines (bad values, options a
+controller file fixes, special files as inputs, and a FIFO, a character device and symlinks
+to them as outputs, all made in a temporary directory), and mutates valid input files (a
+controller file, a bounds JSON, realism profiles, CSVs: tests/fuzz_inputs.py). Every case must
+end in one of:
 
 - a one-line error: a package error for a URDF; exit code 2 and a single
   ``fixedtime-robot: error:`` line, no traceback, for a command line;
 - a model whose every mass, centre of mass and inertia is finite and physical, with a positive
-  definite M(q).
+  definite M(q);
+- for a mutated input file that is still valid, a run that ends with exit code 0 or 1.
 
-A crash (any other exception, or a dead interpreter such as a segfault) or a hang fails. The
-cases run in one worker subprocess (tests/fuzz_worker.py), restarted after a crash or a hang.
+A special file given as an output is still what it was afterwards. A crash (any other
+exception, or a dead interpreter such as a segfault) or a hang fails. The cases run in one
+worker subprocess (tests/fuzz_worker.py), restarted after a crash or a hang. The suite's size
+(URDF_CASES, ARGV_CASES, FILE_CASES) is what runs in about 3 minutes here; the last test
+asserts the counts.
 """
 
 from __future__ import annotations
@@ -23,6 +32,14 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import pytest
+from fuzz_inputs import (
+    READERS,
+    SPECIAL_INPUTS,
+    base_documents,
+    file_case,
+    make_special_nodes,
+    nodes_replaced,
+)
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -38,6 +55,7 @@ class Worker:
         self.log = tempfile.TemporaryFile()
         self.restarts = 0  # crashes and hangs: the next case starts a new worker
         self.cases = 0
+        self.files = 0  # cases that carry an input file
         self.kinds: dict[str, int] = {}
 
     def _start(self) -> None:
@@ -66,6 +84,7 @@ class Worker:
             self._start()
         self.cases += 1
         self.kinds[case["kind"]] = self.kinds.get(case["kind"], 0) + 1
+        self.files += case.get("sort") == "file"
         self.proc.stdin.write(json.dumps(case) + "\n")
         self.proc.stdin.flush()
         line = self._read(CASE_TIMEOUT)
@@ -125,7 +144,8 @@ VALUE_SITES = [
     *[("joint", "limit", k) for k in ("lower", "upper", "effort", "velocity")],
 ]
 NUMBERS = ["nan", "-nan", "inf", "-inf", "-1", "0", "-0", "1e12", "1e-12", "1e309", "-1e12",
-           "heavy", "", " ", "1 2", "1 2 3 4", "0 0 0", "1,2,3", "0x10", "1e", "+5", "3.5"]
+           "heavy", "", " ", "1 2", "1 2 3 4", "0 0 0", "1,2,3", "0x10", "1e", "+5", "3.5",
+           "1_000", " 2 ", "2abc", "1e300", "1e200", "down", "0 -9.81", "0 0 nan"]
 value = st.one_of(st.sampled_from(NUMBERS),
                   st.floats(allow_nan=True, allow_infinity=True).map(repr),
                   st.lists(st.floats(-1e3, 1e3), min_size=3, max_size=3)
@@ -142,7 +162,11 @@ def find(root: ET.Element, kind: str, name: str) -> ET.Element | None:
 
 @st.composite
 def mutation(draw) -> tuple:
-    kind = draw(st.sampled_from(["value", "value", "value", "remove", "structure", "raw"]))
+    kind = draw(st.sampled_from(["value", "value", "value", "remove", "structure", "raw",
+                                 "extension"]))
+    if kind == "extension":  # fixedtime:gravity, drake:rotor_inertia and drake:gear_ratio
+        return ("extension", draw(st.sampled_from(["gravity", "rotor", "gear"])),
+                draw(st.sampled_from(JOINTS[:3])), draw(value))
     if kind == "value":
         site = draw(st.sampled_from(VALUE_SITES))
         owner = draw(st.sampled_from(LINKS[1:] if site[0] == "link" else JOINTS))
@@ -183,6 +207,8 @@ def apply(mutations: list[tuple]) -> str:
             child = holder.find(leaf) if holder is not None else None
             if child is not None:
                 holder.remove(child)
+        elif m[0] == "extension":
+            add_extension(root, *m[1:])
         elif m[0] == "structure":
             what, link, joint, jtype = m[1:]
             j = find(root, "joint", joint)
@@ -218,6 +244,20 @@ def apply(mutations: list[tuple]) -> str:
     return text
 
 
+def add_extension(root: ET.Element, what: str, joint: str, v: str) -> None:
+    """An extension element with the value ``v``: gravity, or a transmission's rotor inertia
+    (with a sound gear ratio) or gear ratio (with a sound rotor inertia)."""
+    if what == "gravity":
+        ET.SubElement(root, "{urn:fixedtime-robot}gravity", xyz=v)
+        return
+    tr = ET.SubElement(root, "transmission", name=f"t_{joint}")
+    ET.SubElement(tr, "joint", name=joint)
+    act = ET.SubElement(tr, "actuator", name=f"m_{joint}")
+    ET.SubElement(act, "{http://drake.mit.edu}rotor_inertia",
+                  value=v if what == "rotor" else "1e-4")
+    ET.SubElement(act, "{http://drake.mit.edu}gear_ratio", value=v if what == "gear" else "50")
+
+
 def check_urdf_reply(reply: dict, text: str) -> None:
     assert reply["outcome"] in ("error", "model"), (reply, text)
     if reply["outcome"] == "error":
@@ -226,8 +266,9 @@ def check_urdf_reply(reply: dict, text: str) -> None:
         assert reply["valid"], (reply["why"], text)
 
 
-URDF_CASES = 520
-ARGV_CASES = 220
+URDF_CASES = 1000
+ARGV_CASES = 300
+FILE_CASES = 260
 
 
 @settings(max_examples=URDF_CASES, deadline=None,
@@ -249,14 +290,24 @@ def test_the_unmutated_fuzz_arm_loads_and_the_worker_survives_a_segfault(worker)
 
 
 # ----------------------------------------------------------------------------- command lines
+MADE: dict = {}  # the special nodes the fixture directory holds: name -> the kind they keep
+
+
 @pytest.fixture(scope="module")
-def fixtures(tmp_path_factory):
+def bases():
+    return base_documents()
+
+
+@pytest.fixture(scope="module")
+def fixtures(tmp_path_factory, bases):
     d = tmp_path_factory.mktemp("fuzzcli")
     (d / "file").write_text("x")
     (d / "list.json").write_text("[1]")
     (d / "null.json").write_text("null")
     (d / "bad.urdf").write_text("<robot name='x'><link></robot>")
     (d / "res").mkdir()
+    (d / "controller.json").write_bytes(bases["controller.json"])
+    MADE.update(make_special_nodes(d))
     return d
 
 
@@ -276,27 +327,52 @@ RUN_BAD = [
     ("--armature", ["x", "-1", "nan", "1,2,3", "inf"]),
     ("--lock", ["nojoint", ""]),
     ("--phi", ["wide", "-1", "nan", "inf"]),
-    ("--seed", ["x", "1.5"]),
+    ("--seed", ["x", "1.5", "-1"]),
     ("--bogus", ["1"]),
+    ("--substeps", ["1000000000", "10001"]),
+    ("--lock", [["joint1", "--lock", "joint1"]]),
+    ("--disturbance", ["constant:nan", "constant:inf", "constant:1e400", "sine:nan,3",
+                       "sine:1,1e400", "constant:", "@pipe.csv", "@zero.csv", "@link-fifo"]),
+    ("--controller-file", [*SPECIAL_INPUTS, "@pipe.json", "@zero.json",
+                           ["@controller.json", "--dt", "0.002"],
+                           ["@controller.json", "--gain", "K0=3"],
+                           ["@controller.json", "--phi", "0.1"],
+                           ["@controller.json", "--mass-scale", "0.9"]]),
+    ("--bounds", ["@pipe.json", "@zero.json", "@link-chr", "@loop-a", "@res"]),
+    ("--realism", ["@pipe.json", "@pipe.toml", "@zero.json", "@zero.toml"]),
+    ("--reference", ["@pipe.csv", "@zero.csv", "@link-fifo", "@loop-a", "@res"]),
+    ("--realism-set", ["delay=abc", "delay=-1", "delay=1e300", "dac_bits=x", "viscous=nan",
+                       "velocity=3", "bogus=1", "x"]),
 ]
+#: output targets that are not results: each must be refused, and still be what it was
+SPECIALS_OUT = ["@fifo", "@chr", "@link-chr", "@link-fifo", "@loop-a"]
 BAD = {
-    "simulate": [*RUN_BAD, ("--law", ["pid", "x", ""]), ("--out", ["@file"])],
-    "compare": [*RUN_BAD, ("--laws", ["pid", "fixed-tsmc,x"]), ("--out", ["@file"])],
+    "simulate": [*RUN_BAD, ("--law", ["pid", "x", "", ["tsmc", "--controller-file",
+                                                        "@controller.json"]]),
+                 ("--out", ["@file", *SPECIALS_OUT]), ("--html", SPECIALS_OUT)],
+    "compare": [*RUN_BAD, ("--laws", ["pid", "fixed-tsmc,x"]),
+                ("--out", ["@file", *SPECIALS_OUT])],
+    "design": [("--out", SPECIALS_OUT), ("--T", ["0", "-1", "nan", "x"]),
+               ("--controller-file", SPECIAL_INPUTS), ("--lock", [["joint1", "--lock",
+                                                                   "joint1"]])],
     "bounds": [("--bound-samples", ["0", "-1", "x"]), ("--holdout", ["-1", "x"]),
                ("--margin", ["-1", "nan", "inf"]), ("--disturbance-bound", ["-1", "nan"]),
                ("--gain", ["foo=2", "K0=abc", "n=3", "K0=5 4", "auto=1"]),
-               ("--json", ["@res"]), ("--mass-uncertainty", ["1.5", "nan"]),
-               ("--preconditioner", ["x"])],
+               ("--json", ["@res", *SPECIALS_OUT]), ("--mass-uncertainty", ["1.5", "nan"]),
+               ("--preconditioner", ["x"]), ("--controller-file", SPECIAL_INPUTS)],
     "info": [("--bound-samples", ["0", "-5", "x"]), ("--armature", ["x", "-1"]),
-             ("--lock", ["no"])],
+             ("--lock", ["no", ["joint1", "--lock", "joint1"]]), ("--seed", ["-1"])],
     "play": [("--fps", ["0", "-1", "nan", "1000", "x"]), ("--seconds", ["0", "-1", "nan"]),
-             ("--meshes", ["x"]), ("--html", ["@res"])],
+             ("--meshes", ["x"]), ("--html", ["@res", *SPECIALS_OUT]),
+             ("--controller-file", SPECIAL_INPUTS)],
     "campaign": [("--error-scales", ["nan", "inf", "-1", "0", "x", "", "1,,nan"]),
                  ("--initial-conditions", ["0"]), ("--hold", ["-1", "nan"]),
-                 ("--workers", ["0", "-1"]),
+                 ("--workers", ["0", "-1", "100000"]),
                  ("--chunk", ["0"]), ("--duration", ["0", "nan"]), ("--dt", ["0", "inf"]),
                  ("--saturation", ["x"]), ("--scheduler", ["tcp://127.0.0.1:9", "nonsense"]),
-                 ("--laws", ["pid", ""]), ("--out", ["@file"]), ("--scenario", ["x"])],
+                 ("--laws", ["pid", ""]), ("--out", ["@file", *SPECIALS_OUT]),
+                 ("--scenario", ["x"])],
+    "reproduce": [("--out", SPECIALS_OUT), ("--realism", ["@pipe.json", "x"])],
 }
 BASE_ARGS = {
     "simulate": ["--duration", "0.01", "--no-plot"],
@@ -307,8 +383,11 @@ BASE_ARGS = {
     "campaign": ["--initial-conditions", "2", "--duration", "0.05", "--error-scales", "1",
                  "--laws", "fixed-tsmc", "--saturation", "off", "--workers", "1",
                  "--no-progress"],
+    "design": ["--T", "5", "--bound-samples", "64", "--out", "@design.json"],
+    "reproduce": [],
 }
-robot_names = st.one_of(st.sampled_from(["/no/such.urdf", "@bad.urdf", "@res", "@file"]),
+robot_names = st.one_of(st.sampled_from(["/no/such.urdf", "@bad.urdf", "@res", "@file",
+                                         "@pipe.urdf", "@zero.urdf", "@loop-a", "@fifo"]),
                         st.text(st.characters(blacklist_categories=("Cs",),
                                               blacklist_characters="\x00/"), max_size=12)
                         .map(lambda t: f"nobot-{t}"))
@@ -321,13 +400,14 @@ def bad_argv(draw, d: Path) -> list[str]:
     if cmd == "play":
         head = [str(d / "nothing-here") if draw(st.booleans()) else str(d / "res")]
     else:
-        head = ["su2020_2dof"]
-    if cmd not in ("play",) and draw(st.integers(0, 5)) == 0:
+        head = [] if cmd == "reproduce" else ["su2020_2dof"]
+    if cmd not in ("play", "reproduce") and draw(st.integers(0, 5)) == 0:
         head = [draw(robot_names)]  # a bad robot, with otherwise good options
         bad = []
     else:
         flag, values = draw(st.sampled_from(BAD[cmd]))
-        bad = [flag, draw(st.sampled_from(values))]
+        v = draw(st.sampled_from(values))
+        bad = [flag, *(v if isinstance(v, list) else [v])]
         if flag in base:  # argparse keeps the last value: drop the good one
             i = base.index(flag)
             del base[i:i + 2]
@@ -357,11 +437,29 @@ def check_cli_reply(reply: dict, argv: list[str]) -> None:
 def test_bad_argument_lists_end_in_one_line_and_exit_code_2(worker, fixtures, data):
     argv = data.draw(bad_argv(fixtures))
     check_cli_reply(worker.run({"kind": "cli", "argv": argv}), argv)
+    assert not nodes_replaced(fixtures, MADE), (argv, "a special file was replaced")
 
 
-def test_the_fuzz_ran_at_least_500_urdfs_and_200_argument_lists(worker):
+@settings(max_examples=FILE_CASES, deadline=None,
+          suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+@given(data=st.data())
+def test_mutated_input_files_end_in_one_line_or_a_run(worker, fixtures, bases, data):
+    name, blob = data.draw(file_case(bases))
+    argv = [str(fixtures / a[1:]) if a.startswith("@") and a != "@@F" else a
+            for a in READERS[name]]
+    reply = worker.run({"kind": "cli", "argv": argv, "file": [name, blob.decode("latin-1")],
+                        "sort": "file"})
+    assert reply["outcome"] == "exit" and reply["code"] in (0, 1, 2), (reply, name, blob[:300])
+    assert "Traceback" not in reply["stderr"], (reply, name, blob[:300])
+    if reply["code"] == 2:
+        errors = [ln for ln in reply["stderr"].splitlines()
+                  if ln.startswith("fixedtime-robot: error: ")]
+        assert len(errors) == 1, (reply, name, blob[:300])
+
+
+def test_the_fuzz_ran_1000_urdfs_and_500_argument_lists_and_input_files(worker):
     # runs last in this module (pytest keeps file order): counts what the worker received
     if worker.kinds.get("urdf", 0) + worker.kinds.get("cli", 0) < 10:
         pytest.skip("selected without the fuzz tests above")
-    assert worker.kinds.get("urdf", 0) >= 500 and worker.kinds.get("cli", 0) >= 200, \
-        worker.kinds
+    assert worker.kinds.get("urdf", 0) >= 1000, worker.kinds
+    assert worker.kinds.get("cli", 0) >= 500 and worker.files >= 250, worker.kinds

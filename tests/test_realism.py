@@ -267,7 +267,8 @@ def test_profiles_files_and_overrides_resolve(tmp_path):
 @pytest.mark.parametrize(("spec", "error", "message"), [
     ("bench", UnknownNameError, "unknown realism profile 'bench'"),
     ({"delays": 1}, UnknownNameError, "unknown realism parameter 'delays'"),
-    ({"delay": 1.5}, InvalidArgumentError, r"delay must be an integer >= 0, got 1.5"),
+    ({"delay": 1.5}, InvalidArgumentError,
+     r"delay must be an integer >= 0, at most 1000000 \[samples\], got 1.5"),
     ({"velocity": "kalman"}, InvalidArgumentError, "velocity must be one of true, difference"),
     ({"encoder_counts": 0}, InvalidArgumentError, r"encoder_counts must be finite and > 0"),
     ({"viscous": -1}, InvalidArgumentError, r"viscous must be finite and >= 0"),

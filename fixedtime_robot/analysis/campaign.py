@@ -33,14 +33,24 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ..exceptions import InvalidArgumentError, UnknownNameError
+from ..files.inputs import check_document, integer, number
 from ..files.outputs import atomic_write, atomic_write_text
 from ..sim.batch import initial_conditions, simulate_batch
 from ..sim.build import build_run
 from ..sim.realism import resolve_realism
 from ..sim.scenarios import default_controllers
 from ..sim.simulator import check_memory, check_timing
-from ..sim.spec import RunSpec
-from .executor import TasksInterrupted, map_tasks
+from ..sim.spec import RunSpec, law_list
+from .executor import TasksInterrupted, check_workers, map_tasks
+
+#: the campaign's own arguments: types and ranges
+CAMPAIGN_SCHEMA = {"type": "object", "properties": {
+    "samples": integer("an integer >= 1", minimum=1),
+    "chunk": integer("an integer >= 1", minimum=1),
+    "error_scales": {"type": "array", "minItems": 1, "description": "one error scale or more",
+                     "items": number("a finite number > 0 [rad]", exclusiveMinimum=0)},
+    "duration": number("a finite number > 0 [s]", exclusiveMinimum=0),
+    "hold": number("a finite number >= 0 [s]", minimum=0)}}
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -299,24 +309,17 @@ def run_campaign(
     spec = RunSpec.of(robot, "run_campaign", **fields)
     cf = spec.controller_file
     cf_law = None if cf is None else cf.law
+    controllers = law_list(controllers)
     if controllers is None:
         controllers = default_controllers(spec.robot_name, campaign=True)
         if cf is not None:
             controllers = [cf.law, *[c for c in controllers
                                      if c not in ("fixed-tsmc", "fixed-tsmc-passivity")]]
-    if not controllers or not error_scales:
-        raise InvalidArgumentError("give at least one controller and one error scale")
-    if samples < 1 or chunk < 1:
-        raise InvalidArgumentError(f"samples and chunk must be >= 1, got {samples}, {chunk}")
-    if not all(np.isfinite(s) and s > 0 for s in error_scales):
-        raise InvalidArgumentError(f"error scales must be finite and > 0, got "
-                                   f"{list(error_scales)}")
-    if not (np.isfinite(duration) and duration > 0):
-        raise InvalidArgumentError(f"duration must be a finite number > 0 s, got {duration}")
-    if not (np.isfinite(hold) and hold >= 0):
-        raise InvalidArgumentError(f"hold must be a finite number >= 0 s, got {hold}")
-    if workers is not None and workers < 1:
-        raise InvalidArgumentError(f"workers must be >= 1, got {workers}")
+    if not controllers:
+        raise InvalidArgumentError("give at least one controller")
+    check_document({"samples": samples, "chunk": chunk, "error_scales": error_scales,
+                    "duration": duration, "hold": hold}, CAMPAIGN_SCHEMA, "run_campaign")
+    check_workers(workers)
     spec = spec.replace(scenario=spec.scenario_name, law=controllers[0],
                         bound_laws=tuple(controllers))
     sensing = resolve_realism(spec.realism)

@@ -16,10 +16,11 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ..exceptions import InvalidArgumentError
+from ..files.outputs import atomic_write_text
 from ..sim.build import build_run
 from ..sim.results import SimulationResult
 from ..sim.scenarios import default_controllers
-from ..sim.spec import RunSpec
+from ..sim.spec import RunSpec, law_list
 from ..viz.plotting import plot_comparison
 from .tables import markdown_table, write_csv
 
@@ -169,6 +170,7 @@ def compare(robot: RunSpec | Any, controllers: Sequence[str] | None = None,
     if scenario is not None:
         fields["scenario"] = scenario
     spec = RunSpec.of(robot, "compare", **fields)
+    controllers = law_list(controllers)
     if controllers is None:
         controllers = default_controllers(spec.robot_name)
     if not controllers:
@@ -193,8 +195,8 @@ def compare(robot: RunSpec | Any, controllers: Sequence[str] | None = None,
             res.save(d / name)
         rows = metrics_rows(results)
         title = f"{plant.name if plant else spec.robot_name} - {sc}"
-        (d / "metrics.md").write_text(f"# {title}\n\n{realism_note(results)}"
-                                      f"{markdown_table(rows, COLUMNS)}\n")
+        atomic_write_text(d / "metrics.md", f"# {title}\n\n{realism_note(results)}"
+                          f"{markdown_table(rows, COLUMNS)}\n")
         files += [d / "metrics.md", write_csv(rows, d / "metrics.csv", COLUMNS),
                   plot_comparison(results, d / "errors.png", quantity="error", title=title),
                   plot_comparison(results, d / "torques.png", quantity="torque", title=title)]

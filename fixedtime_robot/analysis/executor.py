@@ -1,26 +1,96 @@
 """Run picklable tasks in this process, in local worker processes, or on a Dask cluster, with
-progress and Ctrl-C that keeps what finished (:func:`map_tasks`)."""
+progress and Ctrl-C that keeps what finished (:func:`map_tasks`).
+
+Local workers die with their parent: each asks the kernel for SIGKILL when its parent dies
+(``prctl(PR_SET_PDEATHSIG)`` on Linux) and watches its parent's id from a thread as well, so a
+``kill -9`` of a campaign leaves no worker computing on. A scheduler address is checked by a
+Dask handshake with a timeout before any work is sent (:func:`check_scheduler`): a port that
+answers with something else than Dask is refused in one line.
+"""
 
 from __future__ import annotations
 
 import concurrent.futures as cf
+import os
 import signal
 import socket
+import struct
+import threading
+import time
 from collections.abc import Callable
 from typing import Any
 
 from ..exceptions import InvalidArgumentError
 
-__all__ = ["check_scheduler", "map_tasks", "TasksInterrupted"]
+__all__ = ["check_scheduler", "map_tasks", "TasksInterrupted", "MAX_WORKERS",
+           "check_workers", "die_with_parent"]
 
 Task = dict[str, Any]
 
+#: the most local worker processes: four per CPU (more only queue for the same cores)
+MAX_WORKERS = 4 * (os.cpu_count() or 1)
+#: the largest first message [bytes] a Dask scheduler's handshake may have
+_HANDSHAKE_BYTES = 2**20
 
-def check_scheduler(address: str, timeout: float = 3.0) -> None:
-    """Fail fast, in one line, when Dask is missing or nothing listens at ``address``.
+
+def check_workers(workers: int | None) -> None:
+    """Refuse a worker count outside ``[1, MAX_WORKERS]``.
 
     Raises:
-        InvalidArgumentError: no ``distributed`` module, a malformed address, or a closed port.
+        InvalidArgumentError: with the valid range.
+    """
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int)
+                                or not 1 <= workers <= MAX_WORKERS):
+        raise InvalidArgumentError(f"workers must be an integer in [1, {MAX_WORKERS}] (four "
+                                   f"per CPU of this machine), got {workers!r}")
+
+
+def _recv_exactly(sock: socket.socket, n: int, deadline: float) -> bytes:
+    buf = bytearray()
+    while len(buf) < n:
+        sock.settimeout(max(deadline - time.monotonic(), 1e-3))
+        chunk = sock.recv(min(n - len(buf), 65536))
+        if not chunk:
+            raise ConnectionError("the peer closed the connection")
+        buf += chunk
+    return bytes(buf)
+
+
+def _dask_handshake(host: str, port: int, timeout: float) -> None:
+    """Read the scheduler's first message (Dask sends its handshake on connect) within
+    ``timeout``: 8 bytes of length, then frames that decode to a dict naming the pickle
+    protocol.
+
+    Raises:
+        OSError: no connection, or nothing within the timeout.
+        ValueError: an answer that is not a Dask handshake.
+    """
+    from distributed.protocol.core import loads
+    from distributed.protocol.utils import unpack_frames
+
+    deadline = time.monotonic() + timeout
+    with socket.create_connection((host, port), timeout=timeout) as sock:
+        (nbytes,) = struct.unpack("<Q", _recv_exactly(sock, 8, deadline))
+        if not 0 < nbytes <= _HANDSHAKE_BYTES:
+            raise ValueError(f"a first message of {nbytes} bytes")
+        frames, missing = unpack_frames(_recv_exactly(sock, nbytes, deadline), partial=True)
+        frames += [memoryview(_recv_exactly(sock, k, deadline)) for k in missing
+                   if k <= _HANDSHAKE_BYTES]
+        try:
+            msg = loads(frames, deserialize=False)
+        except Exception as exc:  # noqa: BLE001 - any decoding failure: not Dask
+            raise ValueError(f"undecodable frames ({type(exc).__name__})") from None
+    if not (isinstance(msg, dict) and "pickle-protocol" in msg):
+        raise ValueError("a message without the handshake's fields")
+
+
+def check_scheduler(address: str, timeout: float = 5.0) -> None:
+    """Fail fast, in one line, when Dask is missing or no Dask scheduler answers at ``address``
+    within ``timeout`` [s] (a closed port, a silent server, an HTTP server...).
+
+    Raises:
+        InvalidArgumentError: no ``distributed`` module, a malformed address, a closed port, or
+            no Dask handshake in time.
     """
     try:
         import distributed  # noqa: F401
@@ -32,11 +102,14 @@ def check_scheduler(address: str, timeout: float = 3.0) -> None:
     if not host or not port.isdigit():
         raise InvalidArgumentError(f"--scheduler expects tcp://HOST:PORT, got {address!r}")
     try:
-        socket.create_connection((host.strip("[]"), int(port)), timeout=timeout).close()
-    except OSError as exc:
-        raise InvalidArgumentError(f"no Dask scheduler at {address}: {exc.strerror or exc}; "
-                                   "start one with `dask scheduler` or drop --scheduler") \
-            from None
+        _dask_handshake(host.strip("[]"), int(port), timeout)
+    except (OSError, ValueError, OverflowError) as exc:
+        why = (f"no Dask handshake within {timeout:g} s"
+               if isinstance(exc, (TimeoutError, socket.timeout)) else
+               f"not a Dask scheduler ({exc})" if isinstance(exc, ValueError)
+               else (getattr(exc, "strerror", None) or str(exc)))
+        raise InvalidArgumentError(f"no Dask scheduler at {address}: {why}; start one with "
+                                   "`dask scheduler` or drop --scheduler") from None
 
 
 class TasksInterrupted(Exception):  # noqa: N818 (a signal, not an error)
@@ -51,11 +124,38 @@ class TasksInterrupted(Exception):  # noqa: N818 (a signal, not an error)
         self.done = done
 
 
-def _worker_signals() -> None:
-    """Workers leave Ctrl-C to the parent, and die at once when it terminates them (a forked
-    worker would otherwise inherit the CLI's SIGTERM-as-Ctrl-C handler)."""
+def _worker_init() -> None:
+    """Workers leave Ctrl-C to the parent, die at once when it terminates them (a forked
+    worker would otherwise inherit the CLI's SIGTERM-as-Ctrl-C handler), and die with it."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    die_with_parent()
+
+
+_PR_SET_PDEATHSIG = 1
+
+
+def die_with_parent(poll: float = 0.5) -> None:
+    """End this process when its parent dies: SIGKILL from the kernel (Linux's
+    ``PR_SET_PDEATHSIG``), and a daemon thread that polls the parent's id every ``poll`` [s]
+    (elsewhere, or should the signal not come)."""
+    parent = os.getppid()
+    try:
+        import ctypes
+
+        ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0,
+                                                0)
+    except (OSError, AttributeError):  # not Linux
+        pass
+    if os.getppid() != parent:  # the parent died before the request took effect
+        os._exit(1)
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(poll)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="die-with-parent", daemon=True).start()
 
 
 def map_tasks(fn: Callable[[Task], Task], tasks: list[Task], workers: int,
@@ -106,7 +206,8 @@ def _run_tasks(fn: Callable[[Task], Task], tasks: list[Task], workers: int,
             if progress:
                 progress(len(done), len(tasks))
         return
-    pool = cf.ProcessPoolExecutor(max_workers=workers, initializer=_worker_signals)
+    check_workers(workers)
+    pool = cf.ProcessPoolExecutor(max_workers=workers, initializer=_worker_init)
     try:
         pending = {pool.submit(fn, t) for t in tasks}
         while pending:

@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 from matplotlib.figure import Figure
 
+from ..files.outputs import atomic_write_text
 from ..sim.build import build_run
 from ..sim.results import SimulationResult
 from ..sim.scenarios import SCENARIOS
@@ -303,5 +304,5 @@ def reproduce(out: str | os.PathLike[str],
     if note:  # realism: say so under the title
         head, _, rest = text.partition("\n\n")
         text = f"{head}\n\n{note}{rest}"
-    report.write_text(text)
+    atomic_write_text(report, text)
     return Reproduction(runs, claims, [*files, report])

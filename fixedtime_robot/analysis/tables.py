@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 import csv
+import io
 import os
 from collections.abc import Sequence
 from pathlib import Path
+
+from ..files.outputs import atomic_write_text
 
 __all__ = ["markdown_table", "write_csv", "escape"]
 
@@ -26,9 +29,8 @@ def markdown_table(rows: Sequence[dict[str, str]], columns: Sequence[str]) -> st
 def write_csv(rows: Sequence[dict[str, str]], path: str | os.PathLike[str],
               columns: Sequence[str]) -> Path:
     """Write ``rows`` as CSV with the header ``columns``."""
-    p = Path(path)
-    with p.open("w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=list(columns))
-        w.writeheader()
-        w.writerows(rows)
-    return p
+    buf = io.StringIO(newline="")
+    w = csv.DictWriter(buf, fieldnames=list(columns))
+    w.writeheader()
+    w.writerows(rows)
+    return atomic_write_text(Path(path), buf.getvalue())

@@ -13,11 +13,60 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ..exceptions import InvalidBoundError
+from ..exceptions import InvalidBoundError, ResultNotFoundError
+from ..files.inputs import (
+    array_of,
+    check_document,
+    integer,
+    load_document,
+    nullable,
+    number,
+)
 from ..files.outputs import atomic_write_text
-from ..files.serialization import read_json, to_jsonable
+from ..files.serialization import to_jsonable
 
-__all__ = ["Bounds", "PassivityBounds"]
+__all__ = ["Bounds", "PassivityBounds", "BOUNDS_SCHEMA"]
+
+_POS = number("a finite number > 0", exclusiveMinimum=0)
+_NONNEG = number("a finite number >= 0", minimum=0)
+_SHA = {"type": "string", "pattern": "^[0-9a-f]{64}$",
+        "description": "a SHA-256 fingerprint (64 hex digits)"}
+_RAW = {"type": "object", "additionalProperties": nullable(number("a finite number")),
+        "description": "an object of finite numbers"}
+_FREE = {"type": "object", "description": "an object"}
+_PASSIVITY_SCHEMA = {
+    "type": "object", "description": "the passivity form's bounds (an object)",
+    "required": ["beta_M", "beta_C", "beta_g", "beta_d", "mu1", "mu2", "M_bar", "M_d", "nu"],
+    "properties": {**{k: _NONNEG for k in ("beta_M", "beta_C", "beta_g", "beta_d")},
+                   **{k: _POS for k in ("mu1", "mu2", "M_bar", "M_d")},
+                   "nu": number("a finite number >= 1", minimum=1),
+                   "domain": {"enum": ["revolutions", "limits"],
+                              "description": "'revolutions' or 'limits'"},
+                   "raw": _RAW, "diagnostics": _FREE},
+}
+#: The JSON Schema of a bounds file (and of the ``bounds`` of a controller file): types and
+#: ranges; the relations between values (m1 <= m2, c < 1) are checked by :class:`Bounds`.
+BOUNDS_SCHEMA = {
+    "type": "object",
+    "description": "an object of bounds (written by `fixedtime-robot bounds`)",
+    "required": ["m1", "m2", "c", "b0", "b2", "D"],
+    "properties": {
+        "m1": _POS, "m2": _POS,
+        "c": number("a finite number in [0, 1)", minimum=0, exclusiveMaximum=1),
+        "b0": _NONNEG, "b2": _NONNEG,
+        "D": nullable(array_of(_POS, "a list of numbers > 0, one per joint", minItems=1)),
+        "baseline_b0": _NONNEG, "baseline_b1": _NONNEG, "baseline_b2": _NONNEG,
+        "margin": _NONNEG, "disturbance_bound": _NONNEG,
+        "mode": {"enum": ["known-plant", "uncertainty-set", "given"],
+                 "description": "'known-plant', 'uncertainty-set' or 'given'"},
+        "uncertainty": nullable(number("a number in [0, 1)", minimum=0, exclusiveMaximum=1)),
+        "raw": _RAW, "samples": integer("an integer >= 0", minimum=0),
+        "seed": integer("an integer >= 0", minimum=0),
+        "robot": {"type": "string", "description": "a string"},
+        "diagnostics": _FREE, "nominal_sha256": nullable(_SHA),
+        "passivity": nullable(_PASSIVITY_SCHEMA),
+    },
+}
 
 
 @dataclass
@@ -230,20 +279,23 @@ class Bounds:
             The bounds.
 
         Raises:
-            ResultNotFoundError: missing or unreadable file.
-            InvalidBoundError: values out of range.
+            ResultNotFoundError: a missing file.
+            InvalidBoundError: not a regular file, too large, not JSON, too deep, a key of the
+                wrong type or out of range (:data:`BOUNDS_SCHEMA`).
         """
         p = Path(path)
-        doc = read_json(p, "bounds file")
+        doc = load_document(p, "bounds file", error=InvalidBoundError,
+                            missing=ResultNotFoundError)
         if not isinstance(doc, dict):
             raise InvalidBoundError(f"{p}: not a bounds file: a bounds JSON must be an object "
                                     f"(written by `fixedtime-robot bounds`), got "
                                     f"{json.dumps(doc)[:40]}")
+        check_document(doc, BOUNDS_SCHEMA, f"bounds file {p}", InvalidBoundError)
         known = {f for f in cls.__dataclass_fields__}
         try:
             return cls(**{k: v for k, v in doc.items() if k in known})
-        except TypeError as exc:
-            raise InvalidBoundError(f"{p}: not a bounds file ({exc})") from None
+        except InvalidBoundError as exc:
+            raise InvalidBoundError(f"bounds file {p}: {exc}") from None
 
     def table(self) -> str:
         """A readable table of the reported bounds beside their raw maxima."""

@@ -17,6 +17,7 @@ import pinocchio as pin
 from ..exceptions import InvalidArgumentError, InvalidBoundError
 from ..model.robots import Robot
 from .container import Bounds
+from .cost import check_cost
 from .paper import PAPER_QUANTITIES, PaperEvaluator
 from .passivity import estimate_passivity, verify_passivity
 from .preconditioner import choose_preconditioner
@@ -80,6 +81,7 @@ def estimate_bounds(
         InvalidBoundError: c >= 1 for the chosen D.
     """
     check_estimation(samples, margin, disturbance_bound)
+    check_cost(plant.model.nv, samples, holdout)
     family, nominal_dyn, mode = plant_family(plant, nominal, uncertainty, threads)
     n = plant.model.nv
     lo, hi = plant.position_limits

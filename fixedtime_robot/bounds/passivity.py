@@ -63,6 +63,7 @@ from ..exceptions import InvalidArgumentError
 from ..model.dynamics import Dynamics
 from ..model.robots import Robot
 from .container import PassivityBounds
+from .cost import check_cost
 from .sampling import (
     Family,
     Sampler,
@@ -202,6 +203,7 @@ def estimate_passivity(
         InvalidArgumentError: bad arguments.
     """
     check_estimation(samples, margin, disturbance_bound)
+    check_cost(plant.model.nv, samples, holdout_samples, "the passivity form's bounds")
     family, nominal_dyn, _ = plant_family(plant, nominal, uncertainty, threads)
     sampler = _sampler(plant, family, uncertainty, domain, seed)
     ev = PassivityEvaluator(family, nominal_dyn, uncertainty)

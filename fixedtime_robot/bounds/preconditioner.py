@@ -18,6 +18,7 @@ from scipy.stats import qmc
 
 from ..model.dynamics import Dynamics
 from ..model.robots import Robot
+from .cost import check_cost
 
 __all__ = ["sample_inverse_inertia", "InertiaSpread", "inertia_spread", "choose_preconditioner"]
 
@@ -74,6 +75,7 @@ def inertia_spread(robot: Robot, *, samples: int = 2048, seed: int = 0) -> Inert
     Returns:
         The :class:`InertiaSpread`.
     """
+    check_cost(robot.n, samples, what="the spread of M(q)")
     lo, hi = robot.position_limits
     q = lo + (hi - lo) * qmc.Sobol(robot.n, seed=seed).random(samples)
     M = Dynamics(robot.model).mass_matrix(q)

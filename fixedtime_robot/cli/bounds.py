@@ -13,7 +13,7 @@ import argparse
 import json
 from typing import Any
 
-from ..exceptions import InvalidArgumentError, InvalidGainError
+from ..exceptions import InvalidGainError
 from ..files.outputs import atomic_write_text, check_output_file
 from ..sim.spec import RunSpec
 from . import common
@@ -50,19 +50,18 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--json", metavar="OUT", help="where to write the JSON (default "
                    "results/bounds-ROBOT.json)")
     p.set_defaults(call=lambda a: bounds(
-        common.run_spec(a), gains_given=a.gain is not None, json_out=a.json, margin=a.margin,
+        common.run_spec(a), json_out=a.json, margin=a.margin,
         holdout=a.holdout, preconditioner=a.preconditioner,
         disturbance_bound=a.disturbance_bound))
 
 
-def bounds(spec: RunSpec, *, gains_given: bool = False, json_out: str | None = None,
+def bounds(spec: RunSpec, *, json_out: str | None = None,
            margin: float = 0.05, holdout: int = 100_000, preconditioner: str | None = None,
            disturbance_bound: float | None = None) -> int:
     """Estimate the bounds of the spec's run, print them and Theorem 1's T, write the JSON.
 
     Args:
         spec: the run (its law one of :data:`THEOREM1_GAINS`; its gains Theorem 1's).
-        gains_given: ``--gain`` was given (refused beside a controller file).
         json_out: the JSON's path (default ``results/bounds-ROBOT.json``).
         margin: safety margin on the b's.
         holdout: fresh samples that check the estimate.
@@ -76,7 +75,7 @@ def bounds(spec: RunSpec, *, gains_given: bool = False, json_out: str | None = N
     from ..sim.build import build_run
 
     if spec.controller_file is not None:
-        return _from_controller_file(spec, gains_given, json_out)
+        return _from_controller_file(spec, json_out)
     law_name = spec.law_name  # the arm's default law, as simulate and campaign take it
     user = dict(spec.gains or {})
     known = THEOREM1_GAINS[law_name]
@@ -124,16 +123,11 @@ def bounds(spec: RunSpec, *, gains_given: bool = False, json_out: str | None = N
     return 0
 
 
-def _from_controller_file(spec: RunSpec, gains_given: bool, json_out: str | None) -> int:
-    """``bounds --controller-file``: the file's bounds and T, through build_run's one path."""
+def _from_controller_file(spec: RunSpec, json_out: str | None) -> int:
+    """``bounds --controller-file``: the file's bounds and T, through build_run's one path (the
+    options the file fixes are refused by :func:`~fixedtime_robot.cli.common.run_spec`)."""
     from ..sim.build import build_run
 
-    given = [f for f, v in (("--law", spec.law), ("--gain", gains_given or None))
-             if v is not None]
-    if given:
-        raise InvalidArgumentError(
-            f"bounds --controller-file: the file fixes the law, its gains and the nominal model;"
-            f" drop {', '.join(given)}")
     if json_out:
         check_output_file(json_out, "--json")
     run = build_run(spec)

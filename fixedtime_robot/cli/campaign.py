@@ -35,7 +35,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="end a batch once all have stayed settled this long [s]")
     p.add_argument("--chunk", type=common.POS_INT, default=2000,
                    help="trajectories per batched task")
-    p.add_argument("--workers", type=common.POS_INT, help="local processes (default: CPU count)")
+    p.add_argument("--workers", type=common.POS_INT,
+                   help="local processes (default: CPU count; at most 4 per CPU)")
     p.add_argument("--scheduler", metavar="ADDRESS",
                    help="run on a Dask distributed scheduler, e.g. tcp://127.0.0.1:8786")
     p.add_argument("--out", default="results/campaign", help="output directory")

@@ -15,7 +15,7 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 from ..exceptions import InvalidArgumentError, InvalidGainError
-from ..sim.spec import RunSpec
+from ..sim.spec import MAX_SUBSTEPS, RunSpec
 
 __all__ = ["PROG", "POS_INT", "NONNEG_INT", "POS_FLOAT", "NONNEG_FLOAT", "BOUND", "NAME", "FPS",
            "floats", "parse_value", "parse_gains", "parse_armature", "names", "law_names",
@@ -51,6 +51,7 @@ NONNEG_FLOAT = _number(float, lambda x: math.isfinite(x) and x >= 0, "a finite n
 BOUND = _number(float, lambda x: x > 0 and not math.isnan(x), "a number > 0 (inf for none)")
 NAME = _number(str, lambda x: bool(x.strip()), "a name")
 FPS = _number(float, lambda x: math.isfinite(x) and 0 < x <= 240, "frames/s in (0, 240]")
+SUBSTEPS = _number(int, lambda x: 1 <= x <= MAX_SUBSTEPS, f"an integer in [1, {MAX_SUBSTEPS}]")
 
 
 def floats(text: str, what: str) -> list[float]:
@@ -140,7 +141,7 @@ HELP: dict[str, str] = {
               "samples and, in campaign, the initial conditions",
     "--scenario": "paper-A..E, paper-X or generic (default: paper-A on su2020_2dof, generic "
                   "elsewhere; a controller file's own)",
-    "--dt": "control period [s] (zero-order hold; default 1e-3)",
+    "--dt": "control period [s] (zero-order hold; default 1e-3, or the controller file's)",
     "--bound-samples": "configurations sampled to estimate the bounds (default 4096)",
     "--bounds": "paper, auto (estimate by sampling) or a bounds JSON (default: the paper's on "
                 "its runs, estimated elsewhere)",
@@ -158,7 +159,8 @@ HELP: dict[str, str] = {
     "--disturbance": "d(t) replacing the scenario's: none, paper (d1), constant:V, sine:A,W "
                      "[N m, rad/s], or a CSV of t, d_1..d_n",
     "--duration": "how long each run lasts [s]",
-    "--substeps": "RK4 steps of the plant per control period (default 1)",
+    "--substeps": f"RK4 steps of the plant per control period (default 1, at most "
+                  f"{MAX_SUBSTEPS})",
     "--max-error": "stop a run, as diverged, when ||e|| exceeds this [rad] (inf: never; "
                    "default 1e3)",
     "--realism": "sensing, delay, actuators and friction between plant and law: ideal "
@@ -216,7 +218,7 @@ def add_model(p: argparse.ArgumentParser) -> None:
     add_robot(p)
     add_nominal(p)
     _add(p, "--scenario", type=NAME)
-    _add(p, "--dt", type=POS_FLOAT, default=1e-3)
+    _add(p, "--dt", type=POS_FLOAT)
     _add(p, "--bound-samples", type=POS_INT, default=4096, metavar="N")
     _add(p, "--controller-file", metavar="FILE.json")
     refuse_renamed(p, "--samples", "--bound-samples for the bound samples (and, in campaign, "
@@ -269,7 +271,7 @@ def add_motion(p: argparse.ArgumentParser, *, q0: bool = True,
     _add(p, "--reference", metavar="FILE.csv")
     _add(p, "--disturbance", metavar="SPEC")
     add_duration(p, duration)
-    _add(p, "--substeps", type=POS_INT, default=1)
+    _add(p, "--substeps", type=SUBSTEPS, default=1)
     _add(p, "--max-error", type=BOUND, default=1e3)
 
 
@@ -315,7 +317,7 @@ def run_spec(args: argparse.Namespace) -> RunSpec:
     if a.get("phi") is not None:
         gains.update(parse_gains([f"phi={a['phi']}"]))
     q0 = a.get("q0")
-    return RunSpec(
+    spec = RunSpec(
         a["robot"], armature=parse_armature(a.get("armature")), lock_joints=a.get("lock"),
         package_dirs=tuple(a.get("package_dir") or ()), mass_scale=a.get("mass_scale"),
         uncertainty=a.get("mass_uncertainty"), uncertainty_set=a.get("uncertainty_set"),
@@ -323,5 +325,24 @@ def run_spec(args: argparse.Namespace) -> RunSpec:
         disturbance=a.get("disturbance"), q0=None if q0 is None else floats(q0, "--q0"),
         duration=a.get("duration"), law=a.get("law"), gains=gains or None,
         controller_file=a.get("controller_file"), bounds=a.get("bounds"),
-        bound_samples=a.get("bound_samples", 4096), dt=a.get("dt", 1e-3),
+        bound_samples=a.get("bound_samples", 4096), dt=a.get("dt"),
         substeps=a.get("substeps", 1), realism=realism(args))
+    _refuse_beside_file(spec, a)
+    return spec
+
+
+def _refuse_beside_file(spec: RunSpec, a: dict[str, Any]) -> None:
+    """A controller file fixes the law and its gains (and its dt, checked by the spec):
+    ``--law`` (another than the file's), ``--gain`` and ``--phi`` beside it are refused in one
+    line, never silently overriding the file."""
+    cf = spec.controller_file
+    if cf is None:
+        return
+    given = [flag for flag, key in (("--gain", "gain"), ("--phi", "phi"))
+             if a.get(key) is not None]
+    if a.get("law") not in (None, cf.law):
+        given.insert(0, f"--law {a['law']}")
+    if given:
+        raise InvalidArgumentError(
+            f"--controller-file {a['controller_file']} fixes the law ({cf.law}) and its gains; "
+            f"drop {', '.join(given)} (or run `fixedtime-robot design` for another law)")

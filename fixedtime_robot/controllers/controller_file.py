@@ -32,14 +32,71 @@ import numpy as np
 import pinocchio as pin
 
 from ..bounds import Bounds
-from ..exceptions import FixedTimeRobotError, InvalidArgumentError
-from ..files.serialization import read_json, to_jsonable
+from ..bounds.container import BOUNDS_SCHEMA
+from ..exceptions import FixedTimeRobotError, InvalidArgumentError, ResultNotFoundError
+from ..files.inputs import (
+    array_of,
+    check_document,
+    integer,
+    load_document,
+    nullable,
+    number,
+    one_of,
+)
+from ..files.serialization import to_jsonable
+from .registry import CONTROLLERS
 
 __all__ = ["ControllerFile", "FingerprintMismatchError", "urdf_fingerprint",
-           "model_fingerprint", "FORMAT"]
+           "model_fingerprint", "FORMAT", "CONTROLLER_FILE_SCHEMA", "GAINS_SCHEMA"]
 
 #: the ``format`` field of a controller file
 FORMAT = "fixedtime-robot controller v1"
+
+_SHA = BOUNDS_SCHEMA["properties"]["nominal_sha256"]["anyOf"][1]
+_STRING = {"type": "string", "description": "a string"}
+_FRACTION = number("a number in [0, 1)", minimum=0, exclusiveMaximum=1)
+#: a gain's value; its range is the law's to check (its constructor names gain and range)
+_GAIN = one_of("a number, a list of numbers, \"auto\" or null",
+               number("a finite number"),
+               array_of(number("a finite number"), "a list of finite numbers", minItems=1),
+               {"enum": ["auto", None]})
+#: The gains of a law by name: numbers, lists of numbers, "auto" or null (``scaled`` a
+#: boolean, ``tuning`` "given" or "arm"); their ranges are the law's.
+GAINS_SCHEMA = {"type": "object", "description": "an object of gains",
+                "properties": {"scaled": {"type": "boolean", "description": "true or false"},
+                               "tuning": {"enum": ["given", "arm"],
+                                          "description": "'given' or 'arm'"}},
+                "additionalProperties": _GAIN}
+#: The JSON Schema of a controller file: every key's type and range (the gains' ranges are the
+#: law's, the bounds' relations the :class:`~fixedtime_robot.bounds.Bounds`').
+CONTROLLER_FILE_SCHEMA = {
+    "type": "object",
+    "description": "an object (a controller file written by `fixedtime-robot design`)",
+    "required": ["format", "law", "gains", "bounds", "nominal", "robot", "scenario", "armature",
+                 "urdf_sha256", "nominal_sha256"],
+    "properties": {
+        "format": {"const": FORMAT, "description": f"{FORMAT!r}"},
+        "law": {"type": "string", "description": "a registered law's name"},
+        "gains": GAINS_SCHEMA,
+        "bounds": BOUNDS_SCHEMA,
+        "nominal": {"type": "object", "additionalProperties": False,
+                    "description": "an object of mass_scale, uncertainty, uncertainty_set, "
+                                   "seed",
+                    "properties": {
+                        "mass_scale": number("a finite number > 0", exclusiveMinimum=0),
+                        "uncertainty": _FRACTION, "uncertainty_set": _FRACTION,
+                        "seed": integer("an integer >= 0", minimum=0),
+                        "given": {"type": "boolean", "description": "true or false"}}},
+        "robot": _STRING, "scenario": _STRING, "source": _STRING,
+        "armature": array_of(number("a finite number >= 0 [kg m^2]", minimum=0),
+                             "a list of rotor inertias >= 0 [kg m^2], one per joint"),
+        "urdf_sha256": nullable(_SHA), "nominal_sha256": _SHA,
+        "dt": number("the control period, a finite number > 0 [s]", exclusiveMinimum=0),
+        "theorem1": {"type": "object", "description": "an object of times [s]",
+                     "additionalProperties": nullable(number("a time >= 0 [s]", minimum=0))},
+        "design": {"type": "object", "description": "an object"},
+    },
+}
 
 
 class FingerprintMismatchError(FixedTimeRobotError, ValueError):
@@ -187,18 +244,26 @@ class ControllerFile:
             The controller file.
 
         Raises:
-            ResultNotFoundError: missing or unreadable file.
-            InvalidArgumentError: not a controller file.
+            ResultNotFoundError: a missing file.
+            InvalidArgumentError: not a regular file, too large, not JSON, too deep, not a
+                controller file, or a key of the wrong type or out of range
+                (:data:`CONTROLLER_FILE_SCHEMA`, the bounds' own checks).
         """
         if isinstance(path, ControllerFile):
             return path
         p = Path(path)
-        doc = read_json(p, "controller file")
+        doc = load_document(p, "controller file", missing=ResultNotFoundError)
         if not isinstance(doc, dict) or doc.get("format") != FORMAT:
             raise InvalidArgumentError(f"{p}: not a controller file (written by "
                                        "`fixedtime-robot design`)")
+        check_document(doc, CONTROLLER_FILE_SCHEMA, f"controller file {p}")
+        if doc["law"] not in CONTROLLERS:  # read now: laws may be registered at run time
+            raise InvalidArgumentError(f"controller file {p}: law must be one of "
+                                       f"{', '.join(CONTROLLERS)}, got {doc['law']!r}")
         known = set(cls.__dataclass_fields__)
+        cf = cls(**{k: v for k, v in doc.items() if k in known})
         try:
-            return cls(**{k: v for k, v in doc.items() if k in known})
-        except TypeError as exc:
-            raise InvalidArgumentError(f"{p}: not a controller file ({exc})") from None
+            cf.bounds_object()
+        except FixedTimeRobotError as exc:
+            raise InvalidArgumentError(f"controller file {p}: bounds: {exc}") from None
+        return cf

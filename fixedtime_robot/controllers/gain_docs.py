@@ -8,6 +8,7 @@ gains as its constructor documents them (Google-style ``Args:``) and cannot drif
 
 from __future__ import annotations
 
+import functools
 import inspect
 import re
 
@@ -103,9 +104,15 @@ def gain_help() -> str:
     Returns:
         Text (``%`` escaped for argparse).
     """
+    return _gain_help(tuple(CONTROLLERS.items()))
+
+
+@functools.lru_cache(maxsize=4)
+def _gain_help(laws: tuple[tuple[str, type], ...]) -> str:
+    """:func:`gain_help` of these registered laws (read once: every parser asks for it)."""
     parts = ["override a gain, e.g. K0=5,4 or phi=auto (repeatable); diagonal gains take "
              "one value or a comma list per joint. Gains per law:"]
-    for name in CONTROLLERS:
+    for name, _ in laws:
         items = "; ".join(f"{g} (default {d!r}): {doc.rstrip('.')}" for g, d, doc in
                           law_gains(name))
         parts.append(f"[{name}] {items}.")

@@ -2,36 +2,11 @@
 
 from __future__ import annotations
 
-import json
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from ..exceptions import ResultNotFoundError
-
-__all__ = ["to_jsonable", "read_json"]
-
-
-def read_json(path: Path, what: str) -> Any:
-    """Parse a JSON file, with one-line errors for a missing or unreadable one.
-
-    Args:
-        path: the file.
-        what: what it should be, for the message (e.g. ``"bounds file"``).
-
-    Returns:
-        The parsed document (any JSON value: the caller checks its type).
-
-    Raises:
-        ResultNotFoundError: the file is missing, unreadable or not JSON.
-    """
-    try:
-        return json.loads(path.read_text())
-    except FileNotFoundError:
-        raise ResultNotFoundError(f"{what} not found: {path}") from None
-    except (OSError, ValueError) as exc:
-        raise ResultNotFoundError(f"unreadable {what} {path}: {exc}") from None
+__all__ = ["to_jsonable"]
 
 
 def to_jsonable(x: Any) -> Any:

@@ -14,6 +14,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..exceptions import InvalidArgumentError
+from ..files.inputs import read_table
 
 __all__ = ["Disturbance", "PaperD1", "ConstantDisturbance", "SineDisturbance",
            "TabulatedDisturbance", "disturbance_from_dict", "parse_disturbance"]
@@ -66,11 +67,15 @@ class PaperD1(Disturbance):
 
 def _per_joint(value: ArrayLike, n: int, what: str) -> NDArray[np.float64]:
     try:
-        return np.broadcast_to(np.asarray(value, dtype=float), (n,)).copy()
-    except ValueError:
+        out = np.broadcast_to(np.asarray(value, dtype=float), (n,)).copy()
+    except (TypeError, ValueError):
         raise InvalidArgumentError(
-            f"{what} needs one value or {n} (one per joint), got {np.asarray(value).tolist()}"
-        ) from None
+            f"{what} needs one value or {n} (one per joint), got "
+            f"{np.asarray(value, dtype=object).tolist()}") from None
+    if not np.all(np.isfinite(out)):
+        raise InvalidArgumentError(f"{what} must be finite numbers [N m, rad/s], got "
+                                   f"{out.tolist()}")
+    return out
 
 
 class ConstantDisturbance(Disturbance):
@@ -150,7 +155,9 @@ class TabulatedDisturbance(Disturbance):
 
     @classmethod
     def from_csv(cls, path: str | os.PathLike[str]) -> TabulatedDisturbance:
-        """Read ``t, d_1, ..., d_n`` rows (a header row first) from a CSV file.
+        """Read ``t, d_1, ..., d_n`` rows, a header row first, from a CSV file
+        (:func:`~fixedtime_robot.files.inputs.read_table`: a file without a header is refused,
+        never read one row short).
 
         Args:
             path: the file.
@@ -161,18 +168,12 @@ class TabulatedDisturbance(Disturbance):
         Raises:
             InvalidArgumentError: a missing or malformed file.
         """
-        p = Path(path)
-        if not p.is_file():
-            raise InvalidArgumentError(f"disturbance file not found: {p}")
-        try:
-            data = np.loadtxt(p, delimiter=",", skiprows=1, ndmin=2)
-        except ValueError as exc:
-            raise InvalidArgumentError(f"{p}: not a CSV of numbers after its header: {exc}") \
-                from None
+        table = read_table(path, "disturbance file")
+        p, data = table.source, table.data
         if data.shape[1] < 2:
             raise InvalidArgumentError(f"{p}: expected columns t, d_1, ..., d_n")
         try:
-            return cls(data[:, 0], data[:, 1:], source=str(p))
+            return cls(data[:, 0], data[:, 1:], source=p)
         except InvalidArgumentError as exc:
             raise InvalidArgumentError(f"{p}: {exc}") from None
 
@@ -224,14 +225,8 @@ def parse_disturbance(spec: str, n: int) -> Disturbance | None:
         return None
     if low in ("paper", "d1", "paper-d1"):
         d = PaperD1()
-    elif low.startswith("constant:"):
-        d = ConstantDisturbance(numbers(text.split(":", 1)[1], ","), n)
-    elif low.startswith("sine:"):
-        parts = text.split(":", 1)[1].split(",")
-        if len(parts) != 2:
-            raise InvalidArgumentError(
-                f"--disturbance {spec!r}: sine needs amplitude and frequency, e.g. sine:0.5,3")
-        d = SineDisturbance(numbers(parts[0], ";"), numbers(parts[1], ";"), n)
+    elif low.startswith(("constant:", "sine:")):
+        d = _parametric(text, spec, n, numbers)
     elif low.endswith(".csv") or Path(text).is_file():
         d = TabulatedDisturbance.from_csv(text)
     else:
@@ -240,6 +235,22 @@ def parse_disturbance(spec: str, n: int) -> Disturbance | None:
         raise InvalidArgumentError(
             f"the disturbance {spec!r} acts on {d.n} joints, the robot has {n}")
     return d
+
+
+def _parametric(text: str, spec: str, n: int, numbers: Any) -> Disturbance:
+    """``constant:V`` or ``sine:A,W``, its values checked like a CSV's (finite numbers)."""
+    kind, rest = text.split(":", 1)
+    try:
+        if kind.lower() == "constant":
+            return ConstantDisturbance(numbers(rest, ","), n)
+        parts = rest.split(",")
+        if len(parts) != 2:
+            raise InvalidArgumentError("sine needs amplitude and frequency, e.g. sine:0.5,3")
+        return SineDisturbance(numbers(parts[0], ";"), numbers(parts[1], ";"), n)
+    except InvalidArgumentError as exc:
+        msg = str(exc)
+        raise InvalidArgumentError(msg if msg.startswith("--disturbance") else
+                                   f"--disturbance {spec!r}: {msg}") from None
 
 
 def disturbance_from_dict(d: dict[str, Any] | None) -> Disturbance | None:

@@ -32,7 +32,6 @@ here:
 
 from __future__ import annotations
 
-import logging
 import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -43,25 +42,24 @@ import numpy as np
 import pinocchio as pin
 
 from ..exceptions import InvalidArgumentError, RobotNotFoundError, URDFParseError
+from ..files.inputs import MAX_URDF_BYTES, read_bytes
 from .catalogue import BUNDLED_ROBOTS, bundled_urdf, example_robot_data_share, find_example_robot
 from .urdf_checks import (
-    GRAVITY_TAG,
     call_capturing_fd2,
     check_link_inertias,
     check_mass_matrix,
     check_model_inertias,
     check_structure,
     check_tree,
+    check_urdfdom_messages,
     check_values,
     parse_xml,
     rotor_inertia,
+    urdf_gravity,
     urdfdom_reason,
 )
 
 __all__ = ["Robot", "load_robot", "robot_from_model", "reduce_model", "tool_frame"]
-
-log = logging.getLogger(__name__)
-
 
 @dataclass
 class Robot:
@@ -223,6 +221,10 @@ def load_robot(
         InvalidArgumentError: a lock name that is not a joint, or a bad armature shape.
     """
     name = str(robot)
+    if lock_joints is not None and (isinstance(lock_joints, str) or not all(
+            isinstance(j, str) for j in _iterable(lock_joints, "lock_joints"))):
+        raise InvalidArgumentError(f"lock_joints must be a list of joint names, got "
+                                   f"{lock_joints!r}")
     entry = BUNDLED_ROBOTS.get(name)
     dirs = tuple(str(d) for d in package_dirs)
     if entry is not None:
@@ -233,7 +235,7 @@ def load_robot(
     else:
         path = Path(name).expanduser()
         source = "path"
-        if not path.suffix and not path.exists():
+        if not path.suffix and not os.path.lexists(path):
             found = find_example_robot(name)
             if found is None:
                 known = ", ".join(BUNDLED_ROBOTS)
@@ -245,21 +247,22 @@ def load_robot(
             dirs = dirs + (str(example_robot_data_share()),)
         name = path.stem
         lock = tuple(lock_joints or ())
-    if path.is_dir():
-        raise RobotNotFoundError(f"{path} is a directory, not a URDF file; give the .urdf file")
-    if not path.is_file():
-        raise RobotNotFoundError(f"URDF file not found: {path}; check the path")
-
-    root = parse_xml(path)
+    if len(set(lock)) != len(lock):
+        twice = next(j for j in lock if lock.count(j) > 1)
+        raise InvalidArgumentError(f"joint '{twice}' is locked twice; name each joint to lock "
+                                   "once")
+    data = read_bytes(path, "URDF file", max_bytes=MAX_URDF_BYTES, error=RobotNotFoundError)
+    root = parse_xml(data, path)
     if root.tag != "robot":
         raise URDFParseError(f"{path}: the root element is <{root.tag}>, not <robot>; not a URDF")
     check_tree(root, path)
     check_values(root, path)
+    g_urdf = urdf_gravity(root, path)
+    rotor = rotor_inertia(root, path)
     model, error, printed = call_capturing_fd2(lambda: pin.buildModelFromUrdf(str(path)))
     if error is not None or model is None:
         raise URDFParseError(f"{path.name}: not a valid URDF: {urdfdom_reason(printed)}")
-    if printed.strip():
-        log.debug("urdfdom on %s: %s", path, printed.strip())
+    check_urdfdom_messages(printed, path)
 
     check_link_inertias(root, path)
     check_model_inertias(model, path.name)
@@ -273,23 +276,14 @@ def load_robot(
     if lock:
         model, _ = reduce_model(model, lock)
 
-    g_el = root.find(GRAVITY_TAG)
     if gravity is not None:
-        model.gravity.linear = np.asarray(gravity, dtype=float).reshape(3)
-    elif g_el is not None:
-        model.gravity.linear = np.array([float(x) for x in g_el.get("xyz", "0 0 -9.81").split()])
+        model.gravity.linear = _gravity(gravity)
+    elif g_urdf is not None:
+        model.gravity.linear = np.array(g_urdf)
 
-    rotor = rotor_inertia(root)
     armature_source = "none"
     if armature is not None:
-        arm = np.broadcast_to(np.asarray(armature, dtype=float), (model.nv,)) \
-            if np.ndim(armature) == 0 else np.asarray(armature, dtype=float)
-        if arm.shape != (model.nv,) or np.any(arm < 0) or not np.all(np.isfinite(arm)):
-            raise InvalidArgumentError(
-                f"armature must be a scalar or {model.nv} values >= 0 [kg m^2], got "
-                f"{np.asarray(armature).tolist()}"
-            )
-        model.armature = arm.copy()
+        model.armature = _armature(armature, model.nv)
         armature_source = "argument"
     elif rotor:
         arm = np.zeros(model.nv)
@@ -308,6 +302,37 @@ def load_robot(
         locked_joints=lock,
         armature_source=armature_source,
     )
+
+
+def _iterable(x: Any, what: str) -> list[Any]:
+    try:
+        return list(x)
+    except TypeError:
+        raise InvalidArgumentError(f"{what} must be a list, got {x!r}") from None
+
+
+def _armature(armature: Any, n: int) -> np.ndarray:
+    """Rotor inertia: one value for every joint or ``n`` values, finite and >= 0 [kg m^2]."""
+    try:
+        arm = np.asarray(armature, dtype=float)
+        arm = np.full(n, float(arm)) if arm.ndim == 0 else arm.copy()
+    except (TypeError, ValueError):
+        arm = np.full(0, np.nan)
+    if arm.shape != (n,) or np.any(arm < 0) or not np.all(np.isfinite(arm)):
+        raise InvalidArgumentError(f"armature must be a scalar or {n} values >= 0 [kg m^2], "
+                                   f"got {armature!r}")
+    return arm
+
+
+def _gravity(gravity: Any) -> np.ndarray:
+    """A gravity argument as three finite numbers [m/s^2]."""
+    try:
+        g = np.asarray(gravity, dtype=float).reshape(3)
+    except (TypeError, ValueError):
+        g = np.full(3, np.nan)
+    if not np.all(np.isfinite(g)):
+        raise InvalidArgumentError(f"gravity must be 3 finite numbers [m/s^2], got {gravity!r}")
+    return g
 
 
 def robot_from_model(
@@ -352,12 +377,7 @@ def robot_from_model(
         m = pin.buildReducedModel(m, [m.getJointId(j) for j in lock], pin.neutral(m))
     source = "model"
     if armature is not None:
-        arm = np.asarray(armature, dtype=float)
-        arm = np.full(m.nv, float(arm)) if arm.ndim == 0 else arm
-        if arm.shape != (m.nv,) or np.any(arm < 0) or not np.all(np.isfinite(arm)):
-            raise InvalidArgumentError(f"armature must be a scalar or {m.nv} values >= 0 "
-                                       f"[kg m^2], got {np.asarray(armature).tolist()}")
-        m.armature = arm.copy()
+        m.armature = _armature(armature, m.nv)
         source = "argument"
     check_mass_matrix(m, Path(label))
     return Robot(name=label, model=m, urdf_path=Path(f"<pinocchio model {label}>"),

@@ -10,6 +10,7 @@ run on the parsed model (joint types, inertias, a positive-definite mass matrix)
 from __future__ import annotations
 
 import os
+import re
 import sys
 import tempfile
 import warnings
@@ -24,9 +25,11 @@ import pinocchio as pin
 from ..exceptions import NonPhysicalInertiaError, UnsupportedRobotError, URDFParseError
 
 __all__ = ["SUPPORTED_JOINTS", "FLOATING_JOINTS", "GEAR_TAG", "ROTOR_TAG", "GRAVITY_TAG",
-           "call_capturing_fd2", "urdfdom_reason", "check_values", "check_tree", "parse_xml",
-           "check_link_inertias", "check_tensor", "check_model_inertias", "rotor_inertia",
-           "check_structure", "check_mass_matrix"]
+           "MAX_EFFORT", "MAX_POSITION", "MAX_REFLECTED_INERTIA",
+           "call_capturing_fd2", "urdfdom_reason", "check_urdfdom_messages", "check_values",
+           "check_tree", "parse_xml", "check_link_inertias", "check_tensor",
+           "check_model_inertias", "rotor_inertia", "urdf_gravity", "check_structure",
+           "check_mass_matrix"]
 
 #: Joint types whose generalized coordinates this package supports. ``RUB*`` is a continuous
 #: (unbounded) revolute joint: nq = 2 (cos, sin), nv = 1.
@@ -35,6 +38,16 @@ FLOATING_JOINTS = ("JointModelFreeFlyer", "JointModelPlanar", "JointModelSpheric
 GEAR_TAG = "{http://drake.mit.edu}gear_ratio"
 ROTOR_TAG = "{http://drake.mit.edu}rotor_inertia"
 GRAVITY_TAG = "{urn:fixedtime-robot}gravity"
+#: the largest effort limit [N m or N] a URDF may give (larger is a placeholder for "none":
+#: write effort="0" velocity="0" for that)
+MAX_EFFORT = 1e9
+#: the largest joint position limit [rad or m] in magnitude
+MAX_POSITION = 1e6
+#: the largest reflected rotor inertia G^2 J [kg m^2] of a transmission
+MAX_REFLECTED_INERTIA = 1e6
+#: a decimal number as urdfdom reads one (no underscores, no hex, no inner spaces)
+_DECIMAL = re.compile(r"[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?|[+-]?(nan|inf|infinity)",
+                      re.IGNORECASE)
 
 
 def call_capturing_fd2(fn: Callable[[], Any]) -> tuple[Any, BaseException | None, str]:
@@ -56,10 +69,27 @@ def call_capturing_fd2(fn: Callable[[], Any]) -> tuple[Any, BaseException | None
     return result, error, text
 
 
-def urdfdom_reason(text: str) -> str:
+def _urdfdom_lines(text: str) -> list[str]:
     lines = [ln.strip() for ln in text.splitlines() if ln.strip()]
-    useful = [ln for ln in lines if "ReadPixels" not in ln]
+    return [ln for ln in lines if "ReadPixels" not in ln and not ln.startswith("at line ")]
+
+
+def urdfdom_reason(text: str) -> str:
+    """urdfdom's own reason, from what it printed, in one line (its first three messages)."""
+    useful = _urdfdom_lines(text)
     return "; ".join(useful[:3]) if useful else "no reason given by the parser"
+
+
+def check_urdfdom_messages(printed: str, path: Path) -> None:
+    """A URDF that parsed, but with urdfdom's messages: each one drops or changes data (an
+    ``<inertial>``, a ``<visual>``, ...), so it is an error, not a note.
+
+    Raises:
+        URDFParseError: urdfdom printed a message; it is quoted.
+    """
+    if _urdfdom_lines(printed):
+        raise URDFParseError(f"{path.name}: urdfdom dropped or changed data while parsing it: "
+                             f"{urdfdom_reason(printed)}; fix the file")
 
 
 def floats_attr(el: ET.Element, attr: str, count: int, where: str, path: Path,
@@ -68,10 +98,8 @@ def floats_attr(el: ET.Element, attr: str, count: int, where: str, path: Path,
     text = el.get(attr, default)
     if text is None:
         return None
-    try:
-        values = [float(x) for x in text.split()]
-    except ValueError:
-        values = []
+    parts = text.split()
+    values = [float(x) for x in parts] if all(_DECIMAL.fullmatch(x) for x in parts) else []
     if len(values) != count:
         raise URDFParseError(f"{path.name}: {where}: {attr}={text!r} must be {count} "
                              f"number{'s' if count > 1 else ''}")
@@ -123,6 +151,12 @@ def check_values(root: ET.Element, path: Path) -> None:
         v = {k: (x[0] if x else None) for k, x in vals.items()}
         if all(x in (None, 0.0) for x in v.values()):
             continue  # all zero: the "unspecified" convention, no limits
+        for k, top in (("lower", MAX_POSITION), ("upper", MAX_POSITION), ("effort", MAX_EFFORT)):
+            if v[k] is not None and abs(v[k]) > top:
+                raise URDFParseError(f"{path.name}: {where}: {k} limit {v[k]:g} is beyond "
+                                     f"{top:g}; give the real limit" + (
+                                         ' (effort="0" velocity="0" for none)'
+                                         if k == "effort" else ""))
         if v["lower"] is not None and v["upper"] is not None and v["lower"] > v["upper"]:
             raise URDFParseError(f"{path.name}: {where}: lower limit {v['lower']:g} is above "
                                  f"the upper limit {v['upper']:g}; swap them")
@@ -171,9 +205,14 @@ def check_tree(root: ET.Element, path: Path) -> None:
             seen.append(link)
 
 
-def parse_xml(path: Path) -> ET.Element:
+def parse_xml(data: bytes, path: Path) -> ET.Element:
+    """The XML tree of a URDF's bytes (read by :func:`~fixedtime_robot.files.inputs.read_bytes`).
+
+    Raises:
+        URDFParseError: malformed XML, quoting the parser's reason.
+    """
     try:
-        return ET.parse(path).getroot()
+        return ET.fromstring(data)
     except ET.ParseError as exc:
         raise URDFParseError(f"{path}: malformed XML: {exc}; fix the file") from None
 
@@ -232,8 +271,13 @@ def check_model_inertias(model: pin.Model, label: str) -> None:
         check_tensor(np.asarray(I.inertia), where)
 
 
-def rotor_inertia(root: ET.Element) -> dict[str, float]:
-    """Reflected rotor inertia G^2 J per joint, from Drake's transmission extension."""
+def rotor_inertia(root: ET.Element, path: Path) -> dict[str, float]:
+    """Reflected rotor inertia G^2 J per joint, from Drake's transmission extension, checked:
+    J >= 0 [kg m^2], G > 0, G^2 J <= MAX_REFLECTED_INERTIA.
+
+    Raises:
+        URDFParseError: a value that is not a finite number in its range, naming the joint.
+    """
     out: dict[str, float] = {}
     for tr in root.iter("transmission"):
         joint = tr.find("joint")
@@ -243,10 +287,34 @@ def rotor_inertia(root: ET.Element) -> dict[str, float]:
         rotor = actuator.find(ROTOR_TAG)
         if rotor is None:
             continue
+        name = joint.get("name", "")
+        where = f"transmission of joint '{name}'"
+        J = floats_attr(rotor, "value", 1, f"{where} <drake:rotor_inertia>", path, "")[0]
         gear = actuator.find(GEAR_TAG)
-        ratio = float(gear.get("value", "1")) if gear is not None else 1.0
-        out[joint.get("name", "")] = float(rotor.get("value", "0")) * ratio**2
+        G = floats_attr(gear, "value", 1, f"{where} <drake:gear_ratio>", path, "")[0] \
+            if gear is not None else 1.0
+        if J < 0 or G <= 0:
+            raise URDFParseError(f"{path.name}: {where}: rotor inertia {J:g} kg m^2 and gear "
+                                 f"ratio {G:g} must be >= 0 and > 0")
+        if G * G * J > MAX_REFLECTED_INERTIA:
+            raise URDFParseError(f"{path.name}: {where}: the reflected rotor inertia G^2 J = "
+                                 f"{G * G * J:.3g} kg m^2 is beyond {MAX_REFLECTED_INERTIA:g}; "
+                                 "check the gear ratio and the rotor inertia (J is the "
+                                 "motor's, G the reduction)")
+        out[name] = G * G * J
     return out
+
+
+def urdf_gravity(root: ET.Element, path: Path) -> list[float] | None:
+    """The gravity vector [m/s^2] of ``<fixedtime:gravity xyz="gx gy gz"/>``, or None.
+
+    Raises:
+        URDFParseError: not three finite numbers.
+    """
+    el = root.find(GRAVITY_TAG)
+    if el is None:
+        return None
+    return floats_attr(el, "xyz", 3, "<fixedtime:gravity>", path, "0 0 -9.81")
 
 
 def check_structure(model: pin.Model, root: ET.Element | None, path: Path,

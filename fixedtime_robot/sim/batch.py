@@ -35,6 +35,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..controllers.base import Controller
 from ..exceptions import InvalidArgumentError
+from ..files.outputs import atomic_write
 from ..jit import kernel
 from ..model.disturbances import Disturbance
 from ..model.dynamics import Dynamics
@@ -99,9 +100,10 @@ class BatchResult:
     def save(self, path: str | os.PathLike[str]) -> Path:
         """Write the arrays to an ``.npz`` file (meta is not kept)."""
         p = Path(path)
+        p = p if p.suffix == ".npz" else p.with_name(p.name + ".npz")  # as numpy names it
         arrays = {k: v for k, v in self.__dict__.items() if isinstance(v, np.ndarray)}
-        np.savez_compressed(p, t_end=self.t_end, dt=self.dt, **arrays)
-        return p
+        return atomic_write(p, lambda fh: np.savez_compressed(fh, t_end=self.t_end, dt=self.dt,
+                                                              **arrays))
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> BatchResult:

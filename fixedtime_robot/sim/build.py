@@ -291,6 +291,9 @@ def _bounds(spec: RunSpec, bounds: Any, sc: Scenario, scenario: str, plant: Robo
                                samples=spec.bound_samples, seed=seed, laws=laws,
                                **{"D": None, "disturbance_bound": d_M,
                                   **(spec.bound_options or {})})
+    if not isinstance(bounds, (str, os.PathLike)):
+        raise InvalidBoundError(f"bounds must be None, 'paper', 'auto', a Bounds, a dict of "
+                                f"values or a bounds JSON path, got {bounds!r}")
     if bounds == "auto":
         opts = {"D": sc.preconditioner if "fixed-tsmc" in laws else None,
                 "disturbance_bound": d_M, "holdout": 0, "refine": 2,
@@ -303,10 +306,17 @@ def _bounds(spec: RunSpec, bounds: Any, sc: Scenario, scenario: str, plant: Robo
 
 
 def _check_bounds_nominal(bounds: Bounds, nominal: pin.Model, source: str) -> None:
-    """Bounds that record their nominal model's fingerprint must match this run's."""
+    """Estimated bounds must record their nominal model's fingerprint, and it must match this
+    run's (bounds whose mode is ``"given"`` are values, for no model in particular)."""
     recorded = bounds.nominal_sha256
-    if recorded is None:
+    if recorded is None and bounds.mode == "given":
         return
+    if recorded is None:
+        raise InvalidBoundError(
+            f"{source} holds {bounds.mode} bounds but no nominal_sha256 (the fingerprint of "
+            "the nominal model they were estimated for), so they cannot be checked against "
+            "this run; estimate them again with `fixedtime-robot bounds --json`, or give "
+            'values as "mode": "given"')
     from ..controllers.controller_file import model_fingerprint
 
     if model_fingerprint(nominal) != recorded:
@@ -318,6 +328,9 @@ def _check_bounds_nominal(bounds: Bounds, nominal: pin.Model, source: str) -> No
 
 def _user_reference(reference: Trajectory | str | os.PathLike[str], plant: Robot) -> Trajectory:
     """A given trajectory, or waypoints read from a CSV, with columns in the robot's order."""
+    if not isinstance(reference, (Trajectory, str, os.PathLike)):
+        raise InvalidArgumentError(f"reference must be a Trajectory or a CSV path, got "
+                                   f"{reference!r}")
     ref = reference if isinstance(reference, Trajectory) else Waypoints.from_csv(reference)
     names = getattr(ref, "names", None)
     if isinstance(ref, Waypoints) and names and names != plant.joint_names \

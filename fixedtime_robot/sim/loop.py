@@ -35,19 +35,47 @@ __all__ = ["LoopController", "load_controller", "saturate"]
 Array = NDArray[np.float64]
 
 
+def _finite(name: str, x: ArrayLike, shape: tuple[int, ...] | None = None) -> Array:
+    """``x`` as a float array of ``shape`` (any shape if None) whose entries are all finite."""
+    try:
+        a = np.asarray(x, dtype=float)
+    except (TypeError, ValueError):
+        raise InvalidArgumentError(f"{name} must be numbers, got {x!r}") from None
+    if shape is not None and a.shape != shape:
+        raise InvalidArgumentError(f"{name} must have shape {shape}, got {a.shape}")
+    if not np.all(np.isfinite(a)):
+        bad = np.flatnonzero(~np.isfinite(a.ravel()))
+        hint = "" if name == "tau" else "; check the sensor before calling the law"
+        raise InvalidArgumentError(f"{name} must be finite, got {a.ravel()[bad[0]]} at index "
+                                   f"{int(bad[0])}{hint}")
+    return a
+
+
 def saturate(tau: ArrayLike, tau_max: ArrayLike) -> Array:
     """Clip a torque to the effort limits, element-wise (``inf`` = no limit): the simulator's
     own saturation (:func:`~fixedtime_robot.sim.simulator.saturate`), row by row.
 
     Args:
-        tau: torque [N m], ``(n,)`` or ``(B, n)``.
-        tau_max: limits [N m] > 0, ``(n,)``.
+        tau: torque [N m], ``(n,)`` or ``(B, n)``, finite.
+        tau_max: limits [N m] > 0 (``inf`` for none), ``(n,)`` or one for every joint.
 
     Returns:
         A new array, ``|tau_i| <= tau_max_i``.
+
+    Raises:
+        InvalidArgumentError: a non-finite torque, or a limit that is not > 0 (NaN, 0, < 0).
     """
-    tau = np.asarray(tau, dtype=float)
-    lim = np.ascontiguousarray(np.broadcast_to(np.asarray(tau_max, float), tau.shape[-1:]))
+    tau = _finite("tau", tau)
+    if tau.ndim not in (1, 2):
+        raise InvalidArgumentError(f"tau must be (n,) or (B, n), got shape {tau.shape}")
+    try:
+        lim = np.ascontiguousarray(np.broadcast_to(np.asarray(tau_max, float), tau.shape[-1:]))
+    except (TypeError, ValueError):
+        raise InvalidArgumentError(f"tau_max must be one number or {tau.shape[-1]} numbers "
+                                   f"[N m], got {tau_max!r}") from None
+    if not np.all(lim > 0):  # NaN fails too
+        raise InvalidArgumentError(f"tau_max must be > 0 (inf for no limit), got "
+                                   f"{lim.tolist()}")
     out = np.empty(tau.shape)
     for row, clipped in zip(np.atleast_2d(tau), np.atleast_2d(out)):
         clip_torque(np.ascontiguousarray(row), lim, clipped)
@@ -76,9 +104,10 @@ class LoopController:
         self.controller = controller
         self.n = controller.n
         self.tau_max = None if tau_max is None else np.asarray(tau_max, float).copy()
-        if self.tau_max is not None and self.tau_max.shape != (self.n,):
-            raise InvalidArgumentError(f"tau_max must have {self.n} entries, got "
-                                       f"{self.tau_max.shape}")
+        if self.tau_max is not None and (self.tau_max.shape != (self.n,)
+                                         or not np.all(self.tau_max > 0)):
+            raise InvalidArgumentError(f"tau_max must be {self.n} limits > 0 [N m] (inf for "
+                                       f"none), got {self.tau_max.tolist()}")
         self.dt = float(dt)
         self._saturate = saturate and self.tau_max is not None
         self.reset()
@@ -96,17 +125,25 @@ class LoopController:
             a_d: desired accelerations, ``(n,)``.
 
         Returns:
-            Torque [N m] ``(n,)``, saturated to :attr:`tau_max` unless disabled.
+            Torque [N m] ``(n,)``, finite, saturated to :attr:`tau_max` unless disabled.
 
         Raises:
-            InvalidArgumentError: wrong shapes.
+            InvalidArgumentError: wrong shapes, a non-finite input (NaN or inf from a sensor),
+                or a law that produced a non-finite torque from finite input; never a NaN
+                torque.
         """
-        q_, v_ = np.asarray(q, float), np.asarray(v, float)
-        ref = Reference(np.asarray(q_d, float), np.asarray(v_d, float), np.asarray(a_d, float))
-        tau = self.controller.compute_torque(float(t), q_, v_, ref)
+        shape = (self.n,)
+        t_ = float(_finite("t", t, ()))
+        q_, v_ = _finite("q", q, shape), _finite("v", v, shape)
+        ref = Reference(_finite("q_d", q_d, shape), _finite("v_d", v_d, shape),
+                        _finite("a_d", a_d, shape))
+        tau = self.controller.compute_torque(t_, q_, v_, ref)
         self._calls += 1
         if not np.all(np.isfinite(tau)):
             self._nonfinite += 1
+            raise InvalidArgumentError(f"the law gave a non-finite torque {np.asarray(tau)} at "
+                                       f"t = {t_:g} s from q = {q_.tolist()}, v = "
+                                       f"{v_.tolist()}; check the state and the gains")
         if self._saturate:
             out = saturate(tau, self.tau_max)
             if np.any(out != tau):

@@ -55,7 +55,6 @@ batch; a batch may give one :class:`Realism` per trajectory, all with the same p
 from __future__ import annotations
 
 import dataclasses
-import json
 import os
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -66,6 +65,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..exceptions import InvalidArgumentError, UnknownNameError
+from ..files.inputs import check_document, integer, load_document, nullable, number, one_of
 
 __all__ = ["Realism", "PROFILES", "VELOCITY_ESTIMATORS", "LEVANT_ACCURACY", "LEVANT_GAINS",
            "PER_JOINT",
@@ -84,6 +84,32 @@ LEVANT_GAINS = (1.5, 1.1)
 LEVANT_ACCURACY = 2.0
 PER_JOINT = ("encoder_counts", "position_noise", "levant_L", "torque_noise", "viscous",
               "coulomb", "coulomb_velocity")
+#: the longest computation delay [samples]
+MAX_DELAY = 1_000_000
+
+_NUM = number("a finite number")
+_JOINTS = one_of("a number or a list of numbers, one per joint", _NUM,
+                 {"type": "array", "items": _NUM, "minItems": 1})
+#: The JSON Schema of a realism file (and of the fields of :class:`Realism`): the types; the
+#: ranges are checked by :class:`Realism`, whose messages name the parameter and its range.
+REALISM_SCHEMA = {
+    "type": "object", "description": "a table of realism parameters",
+    "properties": {
+        **{k: _JOINTS for k in PER_JOINT if k != "encoder_counts"},
+        "encoder_counts": nullable(_JOINTS),
+        "prismatic_step": nullable(_NUM), "velocity_cutoff": nullable(_NUM),
+        "velocity": {"enum": list(VELOCITY_ESTIMATORS),
+                     "description": "one of " + ", ".join(VELOCITY_ESTIMATORS)},
+        "delay": integer(f"an integer >= 0, at most {MAX_DELAY} [samples]", minimum=0,
+                         maximum=MAX_DELAY),
+        "dac_bits": nullable(integer("an integer in [2, 64]", minimum=2, maximum=64)),
+        **{k: _NUM for k in ("jitter", "actuator_lag", "payload")},
+        "payload_frame": nullable({"type": "string", "description": "a frame name"}),
+        "seed": integer("an integer >= 0", minimum=0),
+        "name": {"type": "string", "description": "a name"},
+        "profile": {"type": "string", "description": "a profile name"},
+    },
+}
 
 
 def _per_joint(name: str, value: Any, lo: float, *, allow_none: bool = False,
@@ -156,6 +182,8 @@ class Realism:
     name: str = field(default="custom", compare=False)
 
     def __post_init__(self) -> None:
+        check_document({f.name: getattr(self, f.name) for f in dataclasses.fields(self)},
+                       REALISM_SCHEMA, "realism")
         s = object.__setattr__
         s(self, "encoder_counts", _per_joint("encoder_counts", self.encoder_counts, 0.0,
                                              allow_none=True, lo_open=True))
@@ -268,18 +296,10 @@ def _profile(name: str) -> Realism:
 
 
 def _read_file(path: Path) -> dict[str, Any]:
-    if not path.is_file():
-        raise InvalidArgumentError(f"realism file not found: {path}")
-    try:
-        if path.suffix.lower() == ".toml":
-            import tomllib
-
-            return tomllib.loads(path.read_text())
-        doc = json.loads(path.read_text())
-    except (ValueError, OSError) as exc:
-        raise InvalidArgumentError(f"unreadable realism file {path}: {exc}") from None
+    doc = load_document(path, "realism file")
     if not isinstance(doc, dict):
         raise InvalidArgumentError(f"realism file {path} must hold a table of parameters")
+    check_document(doc, REALISM_SCHEMA, f"realism file {path}")
     return doc
 
 
@@ -308,7 +328,11 @@ def resolve_realism(spec: str | os.PathLike[str] | Realism | Mapping[str, Any] |
     elif str(spec) in PROFILES:
         base = PROFILES[str(spec)]
     elif str(spec).lower().endswith((".json", ".toml")):
-        base = Realism.from_dict(_read_file(Path(spec)))
+        try:
+            base = Realism.from_dict(_read_file(Path(spec)))
+        except InvalidArgumentError as exc:
+            raise InvalidArgumentError(f"realism file {spec}: {exc}" if str(spec) not in
+                                       str(exc) else str(exc)) from None
     else:
         raise UnknownNameError(f"unknown realism profile {str(spec)!r}; choose one of "
                                f"{', '.join(PROFILES)} or a .json/.toml file")

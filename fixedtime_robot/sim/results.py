@@ -209,7 +209,8 @@ class SimulationResult:
             doc = json.loads((d / JSON).read_text())
         except CorruptResultError:
             raise
-        except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile, zlib.error) as exc:
+        except (OSError, ValueError, KeyError, EOFError, RecursionError, zipfile.BadZipFile,
+                zlib.error) as exc:
             raise CorruptResultError(f"damaged result in {d}: {type(exc).__name__}: {exc}; "
                                      "re-run the simulation") from None
         if not isinstance(doc, dict):

@@ -16,6 +16,7 @@ far are kept and the result says why it stopped.
 from __future__ import annotations
 
 import math
+import numbers
 import time
 import warnings
 from collections.abc import Callable
@@ -36,7 +37,7 @@ from .realism import Realism
 from .results import SimulationResult
 from .sensing import start_realism
 
-__all__ = ["simulate", "check_timing", "check_memory", "rk4_hold", "rk4_stage",
+__all__ = ["simulate", "check_timing", "MAX_SUBSTEPS", "check_memory", "rk4_hold", "rk4_stage",
            "rk4_stage_rows", "saturate", "stage_disturbances", "torque_limits",
            "warn_outside_limits"]
 
@@ -91,18 +92,27 @@ def _warn_velocity_limits(plant: Robot | Dynamics, t: Array, v: Array) -> None:
                       stacklevel=3)
 
 
+#: the most RK4 steps of the plant per control period
+MAX_SUBSTEPS = 10_000
+
+
+def _real(x: Any) -> bool:
+    return isinstance(x, numbers.Real) and not isinstance(x, bool)
+
+
 def check_timing(duration: float, dt: float, substeps: int) -> int:
     """Validate the timing and return the number of samples ``N = round(duration/dt) + 1``.
 
     Raises:
         InvalidArgumentError: ``dt <= 0``, ``duration < dt`` or ``substeps < 1``.
     """
-    if not (np.isfinite(dt) and dt > 0):
-        raise InvalidArgumentError(f"dt (control period) must be > 0 s, got {dt}")
-    if not (np.isfinite(duration) and duration >= dt):
-        raise InvalidArgumentError(f"duration must be >= dt = {dt:g} s, got {duration}")
-    if int(substeps) != substeps or substeps < 1:
-        raise InvalidArgumentError(f"substeps must be an integer >= 1, got {substeps}")
+    if not (_real(dt) and np.isfinite(dt) and dt > 0):
+        raise InvalidArgumentError(f"dt (control period) must be > 0 s, got {dt!r}")
+    if not (_real(duration) and np.isfinite(duration) and duration >= dt):
+        raise InvalidArgumentError(f"duration must be >= dt = {dt:g} s, got {duration!r}")
+    if not (_real(substeps) and int(substeps) == substeps and 1 <= substeps <= MAX_SUBSTEPS):
+        raise InvalidArgumentError(f"substeps must be an integer in [1, {MAX_SUBSTEPS}], got "
+                                   f"{substeps!r}")
     return int(round(duration / dt)) + 1
 
 

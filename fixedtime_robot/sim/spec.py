@@ -23,12 +23,45 @@ from typing import Any
 
 import pinocchio as pin
 
-from ..controllers.controller_file import ControllerFile
+from ..controllers.controller_file import GAINS_SCHEMA, ControllerFile
 from ..exceptions import InvalidArgumentError
+from ..files.inputs import check_document, integer, nullable, number, one_of
 from ..model.robots import Robot, load_robot, robot_from_model
 from .scenarios import default_controllers, default_scenario
+from .simulator import MAX_SUBSTEPS
 
-__all__ = ["RunSpec", "robot_name"]
+__all__ = ["RunSpec", "robot_name", "law_list", "MAX_SUBSTEPS", "DEFAULT_DT", "RUN_SPEC_SCHEMA"]
+
+#: the control period [s] when neither the spec nor a controller file gives one
+DEFAULT_DT = 1e-3
+_FRACTION = nullable(number("in [0, 1)", minimum=0, exclusiveMaximum=1))
+_NAME = nullable({"type": "string", "minLength": 1, "description": "a name"})
+#: The JSON Schema of a spec's plain fields: their types and ranges, checked on construction.
+RUN_SPEC_SCHEMA = {
+    "type": "object", "properties": {
+        "seed": integer("an integer >= 0", minimum=0),
+        "bound_samples": integer("an integer >= 1", minimum=1),
+        "dt": number("a control period > 0 [s]", exclusiveMinimum=0),
+        "substeps": integer(f"an integer in [1, {MAX_SUBSTEPS}]", minimum=1,
+                            maximum=MAX_SUBSTEPS),
+        "duration": nullable(number("a duration > 0 [s]", exclusiveMinimum=0)),
+        "mass_scale": nullable(number("a factor > 0", exclusiveMinimum=0)),
+        "uncertainty": _FRACTION, "uncertainty_set": _FRACTION,
+        "lock_joints": nullable({"type": "array", "uniqueItems": True,
+                                 "items": {"type": "string", "description": "a joint name"},
+                                 "description": "joint names, each once"}),
+        "package_dirs": {"type": "array", "description": "directories",
+                         "items": {"type": "string", "description": "a directory"}},
+        "law": _NAME, "scenario": _NAME,
+        "gains": nullable(GAINS_SCHEMA),
+        "q0": nullable({"type": "array", "items": number("a finite number [rad]"),
+                        "description": "initial positions [rad], one finite number per joint"}),
+        "armature": nullable(one_of(
+            "a rotor inertia >= 0 [kg m^2], or a list of them, one per joint",
+            number("a number >= 0 [kg m^2]", minimum=0),
+            {"type": "array", "items": number("a number >= 0 [kg m^2]", minimum=0)})),
+    },
+}
 
 
 def robot_name(robot: Any) -> str:
@@ -77,13 +110,16 @@ class RunSpec:
         bound_laws: the laws estimated bounds are for (default: this law).
         bound_options: keywords for :func:`~fixedtime_robot.bounds.estimate_bounds`
             (``margin``, ``holdout``, ``D``, ``refine``, ``disturbance_bound``).
-        dt: control period [s].
-        substeps: RK4 steps per period.
+        dt: control period [s] (default: the controller file's, else 1e-3; beside a controller
+            file it must be the file's).
+        substeps: RK4 steps per period, at most :data:`MAX_SUBSTEPS`.
         realism: ``None``/``"ideal"``, ``"lab"``, ``"industrial"``, a JSON/TOML path or a
             :class:`~fixedtime_robot.sim.realism.Realism`.
 
     Raises:
-        InvalidArgumentError: values out of range, or a nominal model given twice.
+        InvalidArgumentError: values of the wrong type or out of range
+            (:data:`RUN_SPEC_SCHEMA`), a nominal model given twice, or a ``dt`` other than the
+            controller file's.
         FixedTimeRobotError: an unreadable controller file.
     """
 
@@ -114,7 +150,7 @@ class RunSpec:
     bound_laws: Sequence[str] | None = None
     bound_options: Mapping[str, Any] | None = None
     # the loop
-    dt: float = 1e-3
+    dt: float | None = None
     substeps: int = 1
     realism: Any = None
 
@@ -134,13 +170,17 @@ class RunSpec:
             raise InvalidArgumentError(
                 "--uncertainty-set makes the URDF the nominal model; drop --mass-scale, "
                 "--mass-uncertainty and --controller-file")
-        if isinstance(self.bound_samples, bool) or not isinstance(self.bound_samples, int) \
-                or self.bound_samples < 1:
-            raise InvalidArgumentError(f"bound_samples must be an integer >= 1, got "
-                                       f"{self.bound_samples!r}")
         if isinstance(self.package_dirs, (str, os.PathLike)):
             object.__setattr__(self, "package_dirs", (os.fspath(self.package_dirs),))
-        object.__setattr__(self, "package_dirs", tuple(os.fspath(d) for d in self.package_dirs))
+        if isinstance(self.lock_joints, str):
+            object.__setattr__(self, "lock_joints", (self.lock_joints,))
+        if isinstance(self.package_dirs, (list, tuple)):
+            object.__setattr__(self, "package_dirs", tuple(
+                os.fspath(d) if isinstance(d, (str, os.PathLike)) else d
+                for d in self.package_dirs))
+        object.__setattr__(self, "dt", _period(self.dt, cf))
+        check_document({k: getattr(self, k) for k in RUN_SPEC_SCHEMA["properties"]},
+                       RUN_SPEC_SCHEMA, "RunSpec")
 
     @property
     def robot_name(self) -> str:
@@ -203,6 +243,41 @@ class RunSpec:
         if isinstance(robot, RunSpec):
             return dataclasses.replace(robot, **fields) if fields else robot
         return cls(robot, **fields)
+
+
+def law_list(laws: Any, what: str = "controllers") -> list[str] | None:
+    """Law names as a list: a sequence of names, or one name (or a comma list) as text.
+
+    Args:
+        laws: None, ``"fixed-tsmc"``, ``"fixed-tsmc,tsmc"`` or ``["fixed-tsmc", "tsmc"]``.
+        what: the argument's name, for the message.
+
+    Returns:
+        The names, or None.
+
+    Raises:
+        InvalidArgumentError: anything else (a number, a list with a non-name in it).
+    """
+    if laws is None:
+        return None
+    if isinstance(laws, str):
+        return [x.strip() for x in laws.split(",") if x.strip()]
+    if isinstance(laws, Sequence) and all(isinstance(x, str) for x in laws):
+        return list(laws)
+    raise InvalidArgumentError(f"{what} must be law names (a list, or one name as text), got "
+                               f"{laws!r}")
+
+
+def _period(dt: Any, cf: ControllerFile | None) -> Any:
+    """The run's control period: the given one, else the controller file's, else DEFAULT_DT; a
+    given one beside a file must be the file's (its gains were designed for it)."""
+    if cf is None:
+        return DEFAULT_DT if dt is None else dt
+    if dt is not None and dt != cf.dt:
+        raise InvalidArgumentError(
+            f"the controller file was designed for dt = {cf.dt:g} s, not {dt!r}: drop --dt (the "
+            "file's period is used) or run `fixedtime-robot design --dt` for the new period")
+    return cf.dt
 
 
 def check_fields(fields: Mapping[str, Any], what: str) -> None:

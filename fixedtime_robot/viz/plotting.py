@@ -19,6 +19,7 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from numpy.typing import ArrayLike
 
+from ..files.outputs import atomic_write
 from .recording import CampaignRecord, Recording
 
 __all__ = ["InlineFigure", "result_figure", "comparison_figure", "save_figure", "plot_result",
@@ -206,9 +207,8 @@ def save_figure(fig: Figure, path: str | os.PathLike[str], *, dpi: int = 110) ->
         The path.
     """
     p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(p, dpi=dpi)
-    return p
+    fmt = p.suffix[1:].lower() or "png"
+    return atomic_write(p, lambda fh: fig.savefig(fh, format=fmt, dpi=dpi))
 
 
 def plot_result(result: Recording, path: str | os.PathLike[str], *,
