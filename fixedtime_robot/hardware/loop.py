@@ -1,0 +1,442 @@
+r"""The real-time loop: any registered law through any backend, at the backend's period.
+
+Each cycle :math:`k`, with the robot's time :math:`t_k` (from the backend):
+
+1. wait for the deadline (:class:`~fixedtime_robot.hardware.timing.Pacer`), unless the backend
+   is its own clock, and read :math:`(t_k, q_k, \dot q_k)`;
+2. the watchdog's state checks (:mod:`~fixedtime_robot.hardware.safety`);
+3. the law, :math:`\tau^{cmd}_k = \tau(t_k, q_k, \dot q_k, q_d(t_k), \dot q_d(t_k),
+   \ddot q_d(t_k))`, in the convention of the paper's (1) (gravity included);
+4. what the robot adds is taken off, :math:`\tau^{req}_k = \tau^{cmd}_k - \hat g(q_k)` when the
+   robot adds its own gravity (Franka, UR), else :math:`\tau^{req}_k = \tau^{cmd}_k`;
+5. the limiters (rate, then magnitude) give :math:`\tau^{sent}_k`, which is written;
+6. the watchdog's command checks (sustained limiting, error bound).
+
+The run ends at its duration (robot time) or when a check trips; either way the safe stop damps
+the arm to rest and the backend holds. Ctrl-C (and SIGTERM, which the command line turns into
+Ctrl-C) is a safe stop too. Everything is recorded in the format of
+:func:`~fixedtime_robot.sim.simulator.simulate` (:class:`~fixedtime_robot.sim.results.
+SimulationResult`: ``tau`` is the applied torque in the law's convention,
+:math:`\tau^{sent}_k + \hat g(q_k)` on a robot that adds gravity), so ``play``, ``plot`` and the
+metrics work on a robot run; the safe stop is a second result of the same format, and the wall
+clock a :class:`~fixedtime_robot.hardware.timing.TimingReport`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import NDArray
+
+from ..controllers.base import Controller
+from ..exceptions import InvalidArgumentError
+from ..files.outputs import atomic_write
+from ..sim.results import SimulationResult
+from ..trajectories import Trajectory
+from .backend import Backend, BackendError
+from .safety import (
+    STATUS,
+    SafeStop,
+    SafetyLimits,
+    TorqueLimiter,
+    Watchdog,
+    bounded_limits,
+    check_state,
+)
+from .timing import OVERRUN_TOLERANCE, Pacer, TimingReport
+
+__all__ = ["RobotRun", "LiveStatus", "run_loop", "check_start", "EXIT_CODE"]
+
+Array = NDArray[np.float64]
+
+#: the exit code of each result status (the command line's table)
+EXIT_CODE = {"completed": 0, "interrupted": 130}
+
+
+class LiveStatus(NamedTuple):
+    """What the live status line shows.
+
+    Attributes:
+        t: robot time [s].
+        error: :math:`\\|e\\|` [rad].
+        headroom: torque headroom, :math:`1 - \\max_i |\\tau^{sent}_i| / \\tau_{max,i}`.
+        jitter_ms: the largest :math:`|T_k - dt|` over the last status interval [ms].
+        overruns: overruns so far.
+    """
+
+    t: float
+    error: float
+    headroom: float
+    jitter_ms: float
+    overruns: int
+
+    def line(self) -> str:
+        """One line for the terminal."""
+        return (f"t {self.t:7.3f} s  ||e|| {self.error:.3e} rad  torque headroom "
+                f"{self.headroom:6.1%}  jitter {self.jitter_ms:6.3f} ms  overruns "
+                f"{self.overruns}")
+
+
+@dataclass
+class RobotRun:
+    """The record of one robot run.
+
+    Attributes:
+        result: the controlled phase, the format of ``simulate`` (its status and message say
+            how it ended; ``meta["safety"]`` holds the reason).
+        stop: the safe stop (same format; ``q_des`` is the pose where it began), or None.
+        timing: the wall-clock timing of the controlled phase.
+        tau_sent: the torque written to the robot [N m] ``(N, n)``.
+        reason: why it ended (:data:`~fixedtime_robot.hardware.safety.REASONS`).
+    """
+
+    result: SimulationResult
+    stop: SimulationResult | None
+    timing: TimingReport
+    tau_sent: Array
+    reason: str
+
+    @property
+    def exit_code(self) -> int:
+        """0 completed, 130 interrupted, 1 any other stop (the README's table)."""
+        return EXIT_CODE.get(self.result.status, 1)
+
+    def save(self, directory: str | os.PathLike[str]) -> Path:
+        """``result.npz`` + ``result.json`` (as ``simulate``), ``stop/`` (the safe stop) and
+        ``timing.npz`` (periods, work per cycle, the torque sent), each written atomically.
+
+        Args:
+            directory: the result directory.
+
+        Returns:
+            The directory.
+        """
+        out = self.result.save(directory)
+        if self.stop is not None:
+            self.stop.save(out / "stop")
+        arrays = {"periods": self.timing.periods, "work": self.timing.work,
+                  "tau_sent": self.tau_sent, "dt": np.array(self.timing.dt)}
+        atomic_write(out / "timing.npz", lambda fh: np.savez_compressed(fh, **arrays))
+        return out
+
+
+class _Shifted(Trajectory):
+    """A reference moved to start where the robot is: :math:`q_d(t) + \\Delta`."""
+
+    def __init__(self, base: Trajectory, offset: Array) -> None:
+        self.base, self.offset, self.n = base, np.asarray(offset, float), base.n
+
+    def __call__(self, t: Any) -> Any:
+        r = self.base(t)
+        return r._replace(q=r.q + self.offset)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"type": "shifted", "offset": self.offset.tolist(), "base": self.base.to_dict()}
+
+
+def check_start(reference: Trajectory, q0: Array, model: pin.Model, limits: SafetyLimits,
+                duration: float, *, relative: bool = False) -> Trajectory:
+    """The reference to run: it must start where the robot is, or be moved there.
+
+    Args:
+        reference: the desired trajectory.
+        q0: the robot's positions before the start [rad] ``(n,)``.
+        model: the arm (position limits of a moved reference).
+        limits: ``start_tolerance``.
+        duration: the run's duration [s].
+        relative: move the reference by :math:`q(0) - q_d(0)` rather than refuse.
+
+    Returns:
+        The reference (moved when ``relative``).
+
+    Raises:
+        InvalidArgumentError: the robot is too far from the reference's start, or the moved
+            reference leaves the joint limits.
+    """
+    r0 = np.asarray(reference(0.0).q, dtype=float)
+    gap = q0 - r0
+    if relative:
+        moved = _Shifted(reference, gap)
+        lo, hi = bounded_limits(model)
+        q = moved(np.linspace(0.0, duration, 1001)).q
+        bad = ((q < lo) | (q > hi)).any(axis=0)
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            raise InvalidArgumentError(
+                f"the reference moved to start at the robot's pose leaves the limits of joint "
+                f"{i + 1} ([{lo[i]:.4g}, {hi[i]:.4g}] rad); move the robot nearer the "
+                f"reference's start {np.round(r0, 4).tolist()}")
+        return moved
+    worst = float(np.max(np.abs(gap)))
+    if worst > limits.start_tolerance:
+        i = int(np.argmax(np.abs(gap)))
+        raise InvalidArgumentError(
+            f"the robot is {worst:.3g} rad from the reference's start at joint {i + 1} (more "
+            f"than the start tolerance {limits.start_tolerance:g} rad): q = "
+            f"{np.round(q0, 4).tolist()}, q_d(0) = {np.round(r0, 4).tolist()}; move the robot "
+            "there first, or pass --relative to start the reference where the robot is")
+    return reference
+
+
+def run_loop(backend: Backend, controller: Controller, reference: Trajectory, *,
+             nominal: pin.Model, model: pin.Model, duration: float,
+             safety: SafetyLimits | None = None, meta: dict[str, Any] | None = None,
+             on_status: Callable[[LiveStatus], None] | None = None,
+             status_every: float = 0.5, pace: bool = True) -> RobotRun:
+    """Run the law through a connected backend for ``duration`` seconds of robot time.
+
+    Args:
+        backend: a connected backend (:meth:`~fixedtime_robot.hardware.backend.Backend.connect`
+            done; it is left connected, in hold).
+        controller: the law (reset before the run).
+        reference: the desired trajectory (:func:`check_start` it first).
+        nominal: the nominal model the law knows (its :math:`\\hat g` is taken off for robots
+            that add gravity; the safe stop uses it).
+        model: the arm's model (position and velocity limits).
+        duration: robot time to run [s].
+        safety: the watchdog's thresholds (default :class:`SafetyLimits`).
+        meta: entries for the result's metadata (robot, scenario, bounds...).
+        on_status: called every ``status_every`` seconds of robot time with a
+            :class:`LiveStatus`.
+        status_every: the status interval [s].
+        pace: pace an unpaced backend to the wall clock (False: as fast as it goes, e.g. in
+            tests; the deadline check is then off).
+
+    Returns:
+        The :class:`RobotRun` (its ``exit_code`` is the command line's).
+
+    Raises:
+        InvalidArgumentError: a law, reference or duration that does not fit the backend.
+        BackendError: the robot refused to enter torque control.
+    """
+    safety = safety or SafetyLimits()
+    n, dt = backend.n, float(backend.period)
+    if controller.n != n or reference.n != n:
+        raise InvalidArgumentError(f"the {backend.name} backend has {n} joints, the law "
+                                   f"{controller.n} and the reference {reference.n}")
+    if not (np.isfinite(duration) and duration >= dt):
+        raise InvalidArgumentError(f"duration must be >= the period {dt:g} s, got {duration}")
+    N = int(round(duration / dt)) + 1
+    rec = {k: np.full((N, n), np.nan) for k in ("q", "v", "qm", "vm", "tau", "tc", "s", "sent")}
+    # the reference on the robot's time grid k dt (evaluated at t itself off the grid)
+    grid = np.arange(N) * dt
+    RQ, RV, RA = (np.ascontiguousarray(x, dtype=float) for x in reference(grid))
+    T, wall, work = np.full(N, np.nan), np.full(N, np.nan), np.full(N, np.nan)
+    truth = getattr(backend, "true_state", None)
+    stopper = SafeStop(nominal, safety, dt)
+    if not (pace or backend.paced):  # as fast as it goes: no deadline
+        safety = dataclasses.replace(safety, deadline=float("inf"))
+    dog = Watchdog(safety, model, dt)
+    tau_max = np.asarray(backend.limits.tau_max, dtype=float) * safety.tau_scale
+    dtau = np.broadcast_to(np.asarray(backend.limits.dtau_max if safety.dtau_max is None
+                                      else safety.dtau_max, dtype=float), (n,))
+    adds_g = backend.adds.gravity
+    pacer = Pacer(dt) if pace and not backend.paced else None
+    every = max(1, int(round(status_every / dt)))
+    load = os.getloadavg()
+    req, zero = np.empty(n), np.zeros(n)
+    _warm_up(controller, stopper, dog, RQ[0], RV[0], RA[0], req)
+    reason, k, pending, t0 = "completed", 0, None, None
+    limiter: TorqueLimiter | None = None
+    backend.start()
+    started = time.perf_counter()
+    try:
+        if pacer is not None:
+            pacer.start()
+        while k < N:
+            if pacer is not None and k > 0:
+                pacer.wait()
+            st = backend.read_state()
+            now = time.perf_counter()
+            t0 = st.t if t0 is None else t0
+            t = st.t - t0
+            qm, vm = st.q, st.v
+            j = int(round(t / dt))
+            if 0 <= j < N and abs(t - grid[j]) <= 1e-9 * dt:
+                rq, rv, ra = RQ[j], RV[j], RA[j]
+            else:
+                rq, rv, ra = (np.ascontiguousarray(x, dtype=float) for x in reference(t))
+            if limiter is None:  # the rate limit starts from what holds the arm now
+                hold = adds_g or not np.all(np.isfinite(qm))
+                limiter = TorqueLimiter(tau_max, dtau, dt,
+                                        zero if hold else stopper.gravity(qm))
+            q, v = (qm, vm) if truth is None else truth()
+            why = dog.state(0.0 if k == 0 else now - wall[k - 1], t, q, v, rq)
+            if why is not None:
+                reason, pending = why, st
+                break
+            tc, sent = rec["tc"][k], rec["sent"][k]
+            controller.torque_into(t, qm, vm, rq, rv, ra, tc, rec["s"][k])
+            g = stopper.gravity(qm) if adds_g else zero
+            np.subtract(tc, g, out=req)
+            finite = limiter(req, sent)
+            why = dog.command(req, limiter, finite)
+            if not finite:
+                reason, pending = why, st
+                break
+            backend.write_torque(sent)
+            rec["q"][k], rec["v"][k], rec["qm"][k], rec["vm"][k] = q, v, qm, vm
+            np.add(sent, g, out=rec["tau"][k])
+            T[k], wall[k] = t, now
+            work[k] = time.perf_counter() - now
+            k += 1
+            if why is not None:
+                reason = why
+                break
+            if on_status is not None and k % every == 0:
+                on_status(_status(t, q, rq, sent, tau_max, wall[max(0, k - every):k], dt,
+                                  wall[:k]))
+            if t >= duration - 0.5 * dt:
+                break
+    except KeyboardInterrupt:
+        reason, dog.detail = "interrupted", "interrupted (Ctrl-C or SIGTERM)"
+    except BackendError as exc:
+        reason, dog.detail = "robot-error", str(exc)
+    wall_time = time.perf_counter() - started
+    stop = None
+    if reason != "robot-error" and limiter is not None:
+        stop = _safe_stop(backend, stopper, limiter, pending, pacer, adds_g, safety, t0 or 0.0)
+    elif reason != "robot-error":
+        backend.hold()
+    clock = "loop" if pacer is not None else ("robot" if backend.paced else "none")
+    timing = TimingReport(dt, np.diff(wall[:k]), work[:k], clock, load)
+    rows = _rows(rec, k, reference, T, grid, RQ, RV, RA)
+    return _record(rows, T, k, reason, dog.detail, controller, reference, backend, safety,
+                   timing, stop, meta, duration, wall_time)
+
+
+def _warm_up(controller: Controller, stopper: SafeStop, dog: Watchdog, rq: Array, rv: Array,
+             ra: Array, out: Array) -> None:
+    """Compile (or load) every kernel of the cycle and run the law once at the reference's
+    start, before torque control: a robot's first cycle must not wait for numba (~50 ms)."""
+    s = np.empty_like(out)
+    controller.torque_into(0.0, rq.copy(), rv.copy(), rq, rv, ra, out, s)
+    TorqueLimiter(np.ones_like(out), np.ones_like(out), 1.0, np.zeros_like(out))(out, s)
+    check_state(rq, rv, rq, dog.lo, dog.hi, dog.v_max, dog.e_max)
+    stopper.torque(rq, rv)
+    stopper.q_rest = None
+    controller.reset()
+
+
+def _rows(rec: dict[str, Array], k: int, reference: Trajectory, T: Array, grid: Array,
+          RQ: Array, RV: Array, RA: Array) -> dict[str, Array]:
+    """The first ``k`` records, with the reference at the recorded times."""
+    out = {key: x[:k] for key, x in rec.items()}
+    if k and np.allclose(T[:k], grid[:k], rtol=0.0, atol=1e-9 * grid[1]):
+        out["rq"], out["rv"], out["ra"] = RQ[:k], RV[:k], RA[:k]
+    else:
+        r = reference(T[:k])
+        out["rq"], out["rv"], out["ra"] = (np.asarray(x, dtype=float).reshape(k, -1) for x in r)
+    return out
+
+
+def _status(t: float, q: Array, rq: Array, sent: Array, tau_max: Array, window: Array,
+            dt: float, walls: Array) -> LiveStatus:
+    head = 1.0 - float(np.max(np.abs(sent) / tau_max))
+    p = np.diff(window)
+    jitter = float(np.max(np.abs(p - dt))) * 1e3 if p.size else 0.0
+    over = int(np.count_nonzero(np.diff(walls) > (1 + OVERRUN_TOLERANCE) * dt))
+    return LiveStatus(t, float(np.linalg.norm(q - rq)), head, jitter, over)
+
+
+def _safe_stop(backend: Backend, stopper: SafeStop, limiter: TorqueLimiter, pending: Any,
+               pacer: Pacer | None, adds_g: bool, safety: SafetyLimits,
+               t0: float) -> dict[str, Any]:
+    """Damp to rest through the limiters, then hold (module docstring of ``safety``)."""
+    rows: list[tuple[float, Array, Array, Array, Array]] = []
+    note, ignored = "at rest", 0
+    started = None
+    while True:
+        try:
+            st = pending
+            if st is None:
+                if pacer is not None:
+                    pacer.wait()
+                st = backend.read_state()
+            pending = None
+            q, v = np.asarray(st.q, dtype=float), np.asarray(st.v, dtype=float)
+            started = st.t if started is None else started
+            if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
+                note = "the state was not finite: held at once"
+                break
+            g = stopper.gravity(q) if adds_g else 0.0
+            want = stopper.torque(q, v)
+            sent = np.empty(backend.n)
+            if not limiter(want - g, sent):
+                note = f"the stop torque was not finite at t = {st.t - t0:.4g} s: held at once"
+                break
+            backend.write_torque(sent)
+            rows.append((st.t - t0, q, v, sent + g, want))
+            if stopper.at_rest(v):
+                break
+            if st.t - started > safety.stop_timeout:
+                note = f"not at rest after {safety.stop_timeout:g} s: held anyway"
+                break
+        except KeyboardInterrupt:  # the stop is short: finish it
+            ignored += 1
+            pending = None
+        except BackendError as exc:
+            note = f"the robot stopped itself during the safe stop: {exc}"
+            break
+    try:
+        backend.hold()
+    except BackendError as exc:
+        note += f"; hold failed: {exc}"
+    return {"rows": rows, "note": note, "q_rest": stopper.q_rest,
+            "ignored_interrupts": ignored}
+
+
+def _record(r: dict[str, Array], T: Array, k: int, reason: str, detail: str,
+            controller: Controller, reference: Trajectory, backend: Backend,
+            safety: SafetyLimits, timing: TimingReport, stop: dict[str, Any] | None,
+            meta: dict[str, Any] | None, duration: float, wall_time: float) -> RobotRun:
+    """The two results (control phase, safe stop) in ``simulate``'s format."""
+    n = backend.n
+    status = STATUS[reason]
+    t_end = float(T[k - 1]) if k else 0.0
+    if reason == "completed":
+        message = f"completed {k} samples to t = {t_end:.4g} s"
+    else:
+        message = f"stopped ({reason}) at t = {t_end:.4g} s: {detail}; kept the {k} samples " \
+                  "before"
+    stop_info: dict[str, Any] = {"reason": reason, "detail": detail or None,
+                                 "limits": safety.to_dict()}
+    stop_res = None
+    if stop is not None:
+        rows = stop["rows"]
+        stop_info.update(note=stop["note"], ignored_interrupts=stop["ignored_interrupts"])
+        if rows:
+            ts = np.array([r[0] for r in rows])
+            qs, vs, taus, wants = (np.array([r[i] for r in rows]) for i in range(1, 5))
+            q_hold = np.broadcast_to(stop["q_rest"], qs.shape).copy()
+            stop_info.update(duration=float(ts[-1] - ts[0]), v_start=float(np.abs(vs[0]).max()),
+                             v_end=float(np.abs(vs[-1]).max()))
+            stop_res = SimulationResult(
+                t=ts, q=qs, v=vs, q_des=q_hold, v_des=np.zeros_like(vs), a_des=np.zeros_like(vs),
+                tau=taus, tau_cmd=wants, e=qs - q_hold, s=np.zeros_like(vs),
+                tau_max=np.asarray(backend.limits.tau_max, float),
+                status="completed", message=f"safe stop after {reason}: {stop['note']}",
+                meta={"controller": "safe-stop", "dt": backend.period, "backend":
+                      backend.describe(), "safety": stop_info})
+    info = {"controller": controller.name, "gains": controller.params, "dt": backend.period,
+            "substeps": 1, "duration": duration,
+            "tau_max": np.asarray(backend.limits.tau_max, float),
+            "q0": r["q"][0] if k else np.full(n, np.nan), "v0": r["v"][0] if k else
+            np.full(n, np.nan), "reference": reference.to_dict(), "disturbance": None,
+            "diagnostics": controller.diagnostics(), "wall_time": wall_time,
+            **(meta or {}), "backend": backend.describe(), "safety": stop_info,
+            "timing": timing.to_dict()}
+    result = SimulationResult(t=T[:k], q=r["q"], v=r["v"], q_des=r["rq"], v_des=r["rv"],
+                              a_des=r["ra"], tau=r["tau"], tau_cmd=r["tc"], e=r["q"] - r["rq"],
+                              s=r["s"], tau_max=np.asarray(backend.limits.tau_max, float),
+                              status=status, message=message, meta=info, q_meas=r["qm"],
+                              v_meas=r["vm"])
+    return RobotRun(result, stop_res, timing, r["sent"], reason)
