@@ -18,18 +18,19 @@ from collections.abc import Sequence
 from typing import Any
 
 from ..exceptions import FixedTimeRobotError
-from . import bounds, campaign, compare, design, info, play, reproduce, robots, simulate
+from . import bounds, campaign, compare, design, info, play, reproduce, robots, run, simulate
 from .common import PROG
 
 __all__ = ["main", "EXIT_CODES", "PROG", "build_parser"]
 
 #: What each exit code means; printed by ``--help``.
-EXIT_CODES = {0: "success", 1: "the run diverged or left its error bound",
+EXIT_CODES = {0: "success", 1: "the run diverged, left its error bound or (run) was safely "
+              "stopped by a safety check",
               2: "bad input (one-line message)", 130: "interrupted (Ctrl-C, SIGTERM); what was "
               "computed is saved"}
 EPILOG = "exit codes: " + "; ".join(f"{k} {v}" for k, v in EXIT_CODES.items())
 #: the commands, in the order ``--help`` lists them
-COMMANDS = (robots, info, bounds, design, simulate, compare, play, campaign, reproduce)
+COMMANDS = (robots, info, bounds, design, simulate, compare, play, campaign, reproduce, run)
 
 
 class _Parser(argparse.ArgumentParser):

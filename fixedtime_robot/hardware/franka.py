@@ -77,15 +77,18 @@ def probe_connect(host: str, timeout: float = 5.0, port: int = _PORT) -> float:
         BackendError: refused, unreachable, or no answer within ``timeout``.
     """
     t0 = time.perf_counter()
+    udp = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)  # where the robot would stream to
     try:
+        udp.bind(("127.0.0.1" if host.startswith("127.") else "", 0))
         sock = socket.create_connection((host, port), timeout=timeout)
     except OSError as exc:
+        udp.close()
         raise BackendError(f"cannot reach a Franka at {host}:{port}: {exc.strerror or exc}; "
                            "check the address and that FCI is enabled (or the simulator "
                            "runs)") from None
     try:
         sock.settimeout(max(1e-3, timeout - (time.perf_counter() - t0)))
-        body = struct.pack("<HH", LIBFRANKA_VERSION, 0)
+        body = struct.pack("<HH", LIBFRANKA_VERSION, udp.getsockname()[1])
         sock.sendall(_HEADER.pack(0, 0, _HEADER.size + len(body)) + body)
         got = b""
         while len(got) < _HEADER.size:
@@ -102,6 +105,7 @@ def probe_connect(host: str, timeout: float = 5.0, port: int = _PORT) -> float:
         ) from None
     finally:
         sock.close()
+        udp.close()
     return time.perf_counter() - t0
 
 
