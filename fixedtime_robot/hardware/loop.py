@@ -334,7 +334,8 @@ def _rows(rec: dict[str, Array], k: int, reference: Trajectory, T: Array, grid: 
         out["rq"], out["rv"], out["ra"] = RQ[:k], RV[:k], RA[:k]
     else:
         r = reference(T[:k])
-        out["rq"], out["rv"], out["ra"] = (np.asarray(x, dtype=float).reshape(k, -1) for x in r)
+        n = RQ.shape[1]
+        out["rq"], out["rv"], out["ra"] = (np.asarray(x, dtype=float).reshape(k, n) for x in r)
     return out
 
 
@@ -353,6 +354,7 @@ def _safe_stop(backend: Backend, stopper: SafeStop, limiter: TorqueLimiter, pend
     """Damp to rest through the limiters, then hold (module docstring of ``safety``)."""
     rows: list[tuple[float, Array, Array, Array, Array]] = []
     note, ignored = "at rest", 0
+    limiter.tau_max = np.asarray(backend.limits.tau_max, dtype=float)  # not the law's scale
     started = None
     while True:
         try:
@@ -416,7 +418,8 @@ def _record(r: dict[str, Array], T: Array, k: int, reason: str, detail: str,
         if rows:
             ts = np.array([r[0] for r in rows])
             qs, vs, taus, wants = (np.array([r[i] for r in rows]) for i in range(1, 5))
-            q_hold = np.broadcast_to(stop["q_rest"], qs.shape).copy()
+            q_hold = np.broadcast_to(qs[-1] if stop["q_rest"] is None else stop["q_rest"],
+                                     qs.shape).copy()
             stop_info.update(duration=float(ts[-1] - ts[0]), v_start=float(np.abs(vs[0]).max()),
                              v_end=float(np.abs(vs[-1]).max()))
             stop_res = SimulationResult(

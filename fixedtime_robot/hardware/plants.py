@@ -114,6 +114,9 @@ class SimBackend(_Plant):
         # simulate's lean RK4 (Pinocchio's ABA, the stage sums in one kernel: the same bits)
         self.lean = self.rs is None and self.substeps == 1 and dyn._identity
         self._pin = (dyn.model, dyn.data, np.empty((4, self.n)))
+        if self.lean:  # load the RK4 kernel now, not in the first cycle
+            self._lean_step(np.zeros(self.n))
+            self.q, self.v = self.q0.copy(), self.v0.copy()
 
     def read_state(self) -> RobotState:
         """The state at ``k dt``, as the realism's sensors see it."""

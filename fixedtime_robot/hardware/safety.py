@@ -26,17 +26,24 @@ stop reason:
 ``interrupted``     Ctrl-C or SIGTERM
 ==================  ====================================================================
 
-**Safe stop** (:class:`SafeStop`): from the state :math:`(q_s, \dot q_s)` the watchdog tripped
-on, bring the arm to rest at the pose a first-order decay of time constant :math:`T` would
-reach, :math:`q_r = q_s + T\dot q_s`, through the nominal model, critically damped,
+**Safe stop** (:class:`SafeStop`), through the nominal model, in two phases. While the arm moves
+faster than ``hold_velocity`` (:math:`\|\dot q\|_\infty`), damp every joint to a first-order
+decay of time constant :math:`T` (``stop_time``), which only ever takes energy out:
 
-.. math:: \tau = \hat n(q, \dot q) + \hat M(q)\big(\tfrac{1}{T^2}(q_r - q)
-          - \tfrac{2}{T}\dot q\big), \qquad \hat n = \hat C(q,\dot q)\dot q + \hat g(q),
+.. math:: \tau = \hat n(q, \dot q) - \hat M(q)\,\dot q / T,
+          \qquad \hat n = \hat C(q,\dot q)\dot q + \hat g(q);
 
-(damping alone would let the arm drift at :math:`T\,\Delta g / \hat M` under the nominal
-model's gravity error), through the same limiters, until :math:`\|\dot q\|_\infty <`
-``rest_velocity`` for ``rest_time``; then the backend holds (brakes or its position
-controller). A stop that does not reach rest within ``stop_timeout`` holds anyway and says so.
+then hold, critically damped, the pose that decay would reach,
+:math:`q_r = q_h + T\dot q_h` (fixed at the switch :math:`(q_h, \dot q_h)`):
+
+.. math:: \tau = \hat n(q, \dot q) + \hat M(q)\big((q_r - q)/T^2 - 2\dot q/T\big)
+
+(damping alone lets the arm drift at :math:`T\,\Delta g / \hat M` under the nominal model's
+gravity error; a hold toward a pose fixed while the arm is still fast would fight it). Both go
+through the same rate limit and the robot's own torque limits (not ``tau_scale``, which limits
+the law), until :math:`\|\dot q\|_\infty <` ``rest_velocity`` for ``rest_time``; then the
+backend holds (brakes or its position controller). A stop that does not reach rest within
+``stop_timeout`` holds anyway and says so.
 """
 
 from __future__ import annotations
@@ -92,6 +99,8 @@ class SafetyLimits:
         limit_time: how long the request may stay past a limit before the stop [s].
         error_bound: largest :math:`\\|e\\|` [rad] (inf: none).
         stop_time: the safe stop's time constant :math:`T` [s].
+        hold_velocity: below this :math:`\\|\\dot q\\|_\\infty` the safe stop turns from
+            damping to holding [rad/s].
         rest_velocity: :math:`\\|\\dot q\\|_\\infty` below which the arm is at rest [rad/s].
         rest_time: how long it must stay at rest before the hold [s].
         stop_timeout: longest safe stop before the hold regardless [s].
@@ -111,6 +120,7 @@ class SafetyLimits:
     limit_time: float = 0.05
     error_bound: float = 0.5
     stop_time: float = 0.1
+    hold_velocity: float = 0.5
     rest_velocity: float = 0.01
     rest_time: float = 0.05
     stop_timeout: float = 3.0
@@ -134,6 +144,7 @@ class SafetyLimits:
         _positive("limit_time [s]", self.limit_time, zero=True)
         _positive("error_bound [rad]", self.error_bound)
         _positive("stop_time [s]", self.stop_time, inf=False)
+        _positive("hold_velocity [rad/s]", self.hold_velocity, inf=False)
         _positive("rest_velocity [rad/s]", self.rest_velocity, inf=False)
         _positive("rest_time [s]", self.rest_time, inf=False, zero=True)
         _positive("stop_timeout [s]", self.stop_timeout, inf=False)
@@ -264,7 +275,8 @@ class Watchdog:
         vlim = np.asarray(model.velocityLimit, dtype=float)
         self.v_max = np.where(vlim > 0, vlim * limits.velocity_scale, np.inf)
         self.e_max = float(limits.error_bound)
-        self.limit_cycles = max(1, int(round(limits.limit_time / self.dt)))
+        self.limit_cycles = max(1, int(round(limits.limit_time / self.dt))) \
+            if math.isfinite(limits.limit_time) else math.inf
         self._t_last = -math.inf
         self._stale = 0
         self.detail = ""
@@ -342,11 +354,12 @@ class SafeStop:
 
     Args:
         nominal: the nominal model the law knows.
-        limits: ``stop_time`` (:math:`T`), ``rest_velocity``, ``rest_time``.
+        limits: ``stop_time`` (:math:`T`), ``hold_velocity``, ``rest_velocity``,
+            ``rest_time``.
         dt: control period [s].
 
     Attributes:
-        q_rest: :math:`q_r` ``(n,)``, set by the first :meth:`torque` call.
+        q_rest: :math:`q_r` ``(n,)``, set when the hold begins (None before).
     """
 
     def __init__(self, nominal: pin.Model, limits: SafetyLimits, dt: float) -> None:
@@ -357,11 +370,15 @@ class SafeStop:
         self.q_rest: Array | None = None
 
     def torque(self, q: Array, v: Array) -> Array:
-        """The stopping torque [N m] ``(n,)`` at ``(q, v)`` (the first call fixes ``q_rest``)."""
+        """The stopping torque [N m] ``(n,)`` at ``(q, v)``: damping, then (once slower than
+        ``hold_velocity``, which fixes ``q_rest``) the hold."""
         T = self.limits.stop_time
-        if self.q_rest is None:
+        if self.q_rest is None and np.max(np.abs(v)) < self.limits.hold_velocity:
             self.q_rest = q + T * v
-        acc = (self.q_rest - q) / T**2 - 2.0 * v / T
+        if self.q_rest is None:
+            acc = -v / T
+        else:
+            acc = (self.q_rest - q) / T**2 - 2.0 * v / T
         return self.dyn.nle(q, v) + self.dyn.mass_matrix(q) @ acc
 
     def gravity(self, q: Array) -> Array:
