@@ -193,8 +193,8 @@ def test_ctrl_c_on_the_command_line_is_a_safe_stop_that_saves_and_exits_130(pand
     out = tmp_path / "r"
     proc = subprocess.Popen([sys.executable, "-m", "fixedtime_robot.cli", "run", "panda",
                              "--controller-file", panda_file, "--duration", "60", "--out",
-                             str(out), "--deadline", "0.5"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True)
+                             str(out), "--deadline", "0.5"], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
     try:
         line = proc.stderr.readline()  # the first live status line: the loop runs
         assert line.startswith("t "), line + proc.stderr.read()

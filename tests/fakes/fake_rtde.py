@@ -27,11 +27,10 @@ from __future__ import annotations
 import datetime
 import threading
 import time
-from typing import Optional
 
 import numpy as np
 
-_ROBOTS: dict[str, "FakeURController"] = {}
+_ROBOTS: dict[str, FakeURController] = {}
 UR5E_TORQUE_LIMITS = np.array([150.0, 150.0, 150.0, 28.0, 28.0, 28.0])
 DEFAULT_VISCOUS = [0.9, 0.9, 0.8, 0.9, 0.9, 0.9]
 DEFAULT_COULOMB = [0.8, 0.8, 0.7, 0.8, 0.8, 0.8]
@@ -69,13 +68,13 @@ class FakeURController:
         self.q_hold = self.q.copy()
         self.protective_stop = False
         self.program_running = True
-        self.watchdog_period: Optional[float] = None
+        self.watchdog_period: float | None = None
         self.last_kick = 0.0
         self.steps = 0
         self.events: list[tuple[float, str]] = []
         self._stop = threading.Event()
         self.threaded = threaded
-        self._wall0: Optional[float] = None
+        self._wall0: float | None = None
         self._thread = threading.Thread(target=self._run, daemon=True) if threaded else None
         _ROBOTS[hostname] = self
         self.hostname = hostname
