@@ -59,13 +59,17 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="connect and read the state, command nothing")
     for flag, (_, kind, text) in SAFETY.items():
         p.add_argument(flag, type=kind, help=text)
+    p.add_argument("--rt-priority", type=common.NONNEG_INT, default=0, metavar="P",
+                   help="run the loop under SCHED_FIFO at priority P, 1-99 (needs root or "
+                   "CAP_SYS_NICE; default 0: the ordinary scheduler)")
     p.add_argument("--out", help="result directory (default results/ROBOT-run-BACKEND)")
     p.add_argument("--quiet", action="store_true", help="no live status line")
     p.set_defaults(call=lambda a: (dry if a.dry_run else run)(
         _spec(a), a.backend, host=a.host, relative=a.relative,
         safety={f: getattr(a, flag.lstrip("-").replace("-", "_")) for flag, (f, _, _) in
                 SAFETY.items()},
-        options=_options(a), **({} if a.dry_run else {"out": a.out, "quiet": a.quiet})))
+        options=_options(a), **({} if a.dry_run else {"out": a.out, "quiet": a.quiet,
+                                                      "priority": a.rt_priority})))
 
 
 def _spec(a: argparse.Namespace) -> RunSpec:
@@ -93,7 +97,7 @@ def _limits(safety: dict[str, Any]) -> Any:
 
 def run(spec: RunSpec, backend: str, *, host: str | None = None, relative: bool = False,
         safety: dict[str, Any] | None = None, options: dict[str, Any] | None = None,
-        out: str | None = None, quiet: bool = False) -> int:
+        out: str | None = None, quiet: bool = False, priority: int = 0) -> int:
     """Run, print the live status, the timing report and the summary, save the result.
 
     Args:
@@ -105,6 +109,7 @@ def run(spec: RunSpec, backend: str, *, host: str | None = None, relative: bool 
         options: the backend's own options.
         out: the result directory.
         quiet: no live status line.
+        priority: ``SCHED_FIFO`` priority of the loop (0: none).
 
     Returns:
         0 completed, 1 a safety stop (the reason is printed and saved), 130 interrupted.
@@ -123,7 +128,7 @@ def run(spec: RunSpec, backend: str, *, host: str | None = None, relative: bool 
               flush=True)
 
     rr = run_robot(spec, backend, host=host, safety=limits, relative=relative,
-                   on_status=None if quiet else status, **(options or {}))
+                   on_status=None if quiet else status, priority=priority, **(options or {}))
     if tty and not quiet:
         print(file=sys.stderr)
     rr.save(out_dir)

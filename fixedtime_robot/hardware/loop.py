@@ -25,6 +25,7 @@ clock a :class:`~fixedtime_robot.hardware.timing.TimingReport`.
 from __future__ import annotations
 
 import dataclasses
+import gc
 import os
 import time
 from collections.abc import Callable
@@ -190,7 +191,7 @@ def run_loop(backend: Backend, controller: Controller, reference: Trajectory, *,
              nominal: pin.Model, model: pin.Model, duration: float,
              safety: SafetyLimits | None = None, meta: dict[str, Any] | None = None,
              on_status: Callable[[LiveStatus], None] | None = None,
-             status_every: float = 0.5, pace: bool = True) -> RobotRun:
+             status_every: float = 0.5, pace: bool = True, priority: int = 0) -> RobotRun:
     """Run the law through a connected backend for ``duration`` seconds of robot time.
 
     Args:
@@ -209,6 +210,8 @@ def run_loop(backend: Backend, controller: Controller, reference: Trajectory, *,
         status_every: the status interval [s].
         pace: pace an unpaced backend to the wall clock (False: as fast as it goes, e.g. in
             tests; the deadline check is then off).
+        priority: run the loop under ``SCHED_FIFO`` at this priority (1-99; 0: the ordinary
+            scheduler). The garbage collector is off while the loop runs either way.
 
     Returns:
         The :class:`RobotRun` (its ``exit_code`` is the command line's).
@@ -246,6 +249,7 @@ def run_loop(backend: Backend, controller: Controller, reference: Trajectory, *,
     _warm_up(controller, stopper, dog, RQ[0], RV[0], RA[0], req)
     reason, k, pending, t0 = "completed", 0, None, None
     limiter: TorqueLimiter | None = None
+    restore = _realtime(priority)
     backend.start()
     started = time.perf_counter()
     try:
@@ -302,15 +306,50 @@ def run_loop(backend: Backend, controller: Controller, reference: Trajectory, *,
         reason, dog.detail = "robot-error", str(exc)
     wall_time = time.perf_counter() - started
     stop = None
-    if reason != "robot-error" and limiter is not None:
-        stop = _safe_stop(backend, stopper, limiter, pending, pacer, adds_g, safety, t0 or 0.0)
-    elif reason != "robot-error":
-        backend.hold()
+    try:
+        if reason != "robot-error" and limiter is not None:
+            stop = _safe_stop(backend, stopper, limiter, pending, pacer, adds_g, safety,
+                              t0 or 0.0)
+        elif reason != "robot-error":
+            backend.hold()
+    finally:
+        restore()
     clock = "loop" if pacer is not None else ("robot" if backend.paced else "none")
     timing = TimingReport(dt, np.diff(wall[:k]), work[:k], clock, load)
     rows = _rows(rec, k, reference, T, grid, RQ, RV, RA)
     return _record(rows, T, k, reason, dog.detail, controller, reference, backend, safety,
                    timing, stop, meta, duration, wall_time)
+
+
+def _realtime(priority: int) -> Callable[[], None]:
+    """Turn the garbage collector off and, with ``priority``, switch to ``SCHED_FIFO``; return
+    what undoes both.
+
+    Raises:
+        InvalidArgumentError: the priority is out of range or not permitted here.
+    """
+    if isinstance(priority, bool) or int(priority) != priority or not 0 <= priority <= 99:
+        raise InvalidArgumentError(f"the real-time priority must be an integer in 0..99, got "
+                                   f"{priority!r}")
+    old = None
+    if priority:
+        try:
+            old = (os.sched_getscheduler(0), os.sched_getparam(0))
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(int(priority)))
+        except (OSError, AttributeError) as exc:
+            raise InvalidArgumentError(
+                f"cannot run the loop under SCHED_FIFO at priority {priority} ({exc}); run as "
+                "root or with CAP_SYS_NICE, or drop --rt-priority") from None
+    was_on = gc.isenabled()
+    gc.disable()
+
+    def restore() -> None:
+        if was_on:
+            gc.enable()
+        if old is not None:
+            os.sched_setscheduler(0, old[0], old[1])
+
+    return restore
 
 
 def _warm_up(controller: Controller, stopper: SafeStop, dog: Watchdog, rq: Array, rv: Array,

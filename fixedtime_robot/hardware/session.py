@@ -110,7 +110,8 @@ def dry_run(spec: RunSpec, backend: str, *, host: str | None = None, reads: int 
 def run_robot(spec: RunSpec, backend: str = "sim", *, host: str | None = None,
               duration: float | None = None, safety: SafetyLimits | None = None,
               relative: bool = False, on_status: Callable[[LiveStatus], None] | None = None,
-              status_every: float = 0.5, pace: bool = True, **options: Any) -> RobotRun:
+              status_every: float = 0.5, pace: bool = True, priority: int = 0,
+              **options: Any) -> RobotRun:
     """Run a controller file's law on a backend, then hold.
 
     Args:
@@ -123,6 +124,7 @@ def run_robot(spec: RunSpec, backend: str = "sim", *, host: str | None = None,
         on_status: the live status callback.
         status_every: its interval [s].
         pace: pace unpaced backends to the wall clock.
+        priority: ``SCHED_FIFO`` priority of the loop (0: the ordinary scheduler).
         **options: the backend's own options (``realism`` for ``sim``, ``realtime`` for
             ``franka``, ``interfaces`` for ``ur``).
 
@@ -147,6 +149,6 @@ def run_robot(spec: RunSpec, backend: str = "sim", *, host: str | None = None,
             meta["theorem1"] = c.convergence_time()._asdict()
         return run_loop(be, c, reference, nominal=run.nominal, model=run.robot.model,
                         duration=duration, safety=safety, meta=meta, on_status=on_status,
-                        status_every=status_every, pace=pace)
+                        status_every=status_every, pace=pace, priority=priority)
     finally:
         be.close()

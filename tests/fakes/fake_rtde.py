@@ -1,6 +1,7 @@
-"""A fake of the ur_rtde 1.6.5 Python API (from the issue-24 research, /work/i24/proto) (rtde_control / rtde_receive), enough to test a `ur`
+"""A fake of the ur_rtde 1.6.5 Python API (rtde_control / rtde_receive), enough to test a `ur`
 torque backend without a URSim.  Signatures, types and units copy the installed 1.6.5 bindings;
-behaviour copies what ur_rtde's source and UR's script manual say (see REPORT.md section 3).
+behaviour copies what ur_rtde's source and UR's script manual say (docs/hardware.md, the
+issue-24 research).
 
 Use:  fake = FakeURController("127.0.0.1", model=pinocchio_model)   # registers a robot
       c = RTDEControlInterface("127.0.0.1"); r = RTDEReceiveInterface("127.0.0.1")
