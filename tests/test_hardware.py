@@ -219,32 +219,45 @@ def test_a_robot_far_from_the_reference_start_is_refused_before_anything_moves(p
     assert rr.result.q_des[0] == pytest.approx(rr.result.q[0])
 
 
-def test_a_controller_file_for_another_period_is_refused_in_one_line(tmp_path, capsys):
-    path = tmp_path / "ur5-1ms.json"
-    design("ur5", 5.0, bound_samples=64, verify=False).controller_file.save(path)
-    assert main(["run", "ur5", "--controller-file", str(path), "--backend", "ur", "--host",
-                 "127.0.0.1", "--dry-run"]) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "runs at 2 ms" in err[0] and "--dt 0.002" in err[0]
+def test_a_backend_of_ones_own_registers_and_a_period_not_the_files_is_refused(
+        monkeypatch, capsys):
+    from fixedtime_robot.hardware import registry
+    from fixedtime_robot.hardware.plants import SimBackend
+
+    monkeypatch.setattr(registry, "BACKENDS", dict(BACKENDS))
+
+    @registry.register_backend("sim-2ms", "the package's plant at 2 ms")
+    def sim_2ms(run):
+        return SimBackend(run.robot, 2e-3, q0=run.q0)
+
+    run = build_run("su2020_2dof", "paper-B", duration=1.0)  # dt = 1 ms
+    with pytest.raises(InvalidArgumentError, match=r"runs at 2 ms, the controller file was "
+                                                   r"designed for dt = 1 ms; .* --dt 0.002"):
+        registry.make_backend("sim-2ms", run)
+    with pytest.raises(InvalidArgumentError, match="takes no --host"):
+        registry.make_backend("sim", run, host="127.0.0.1")
+    with pytest.raises(FixedTimeRobotError, match="unknown backend 'kuka'; choose one of sim"):
+        registry.make_backend("kuka", run)
+    with pytest.raises(ValueError, match="already registered"):
+        registry.register_backend("sim-2ms", "another")(lambda run: None)
 
 
 @pytest.mark.parametrize("backend, module, extra", [("franka", "pylibfranka", "franka"),
                                                     ("ur", "rtde_control", "ur")])
 def test_a_missing_extra_is_refused_in_one_line_that_names_the_pip_command(
-        backend, module, extra, monkeypatch, capsys, tmp_path):
+        backend, module, extra, monkeypatch, capsys, panda_file):
+    from fixedtime_robot.hardware.franka import FrankaBackend
+    from fixedtime_robot.hardware.ur import URBackend
+
     monkeypatch.setitem(sys.modules, module, None)  # as if not installed
-    arm = "panda" if backend == "franka" else "ur5"
-    cf = tmp_path / "c.json"
-    d = design(arm, 5.0, dt=1e-3 if backend == "franka" else 2e-3, bound_samples=64,
-               verify=False)
-    d.controller_file.save(cf)
-    run, be = prepare(RunSpec(arm, controller_file=str(cf)), backend, host="127.0.0.1")
+    be = (FrankaBackend if backend == "franka" else URBackend)("127.0.0.1")
     with pytest.raises(BackendNotInstalledError, match=rf'pip install -e "\.\[{extra}\]"'):
         be.connect()
-    assert main(["run", arm, "--controller-file", str(cf), "--backend", backend, "--host",
-                 "127.0.0.1", "--dry-run"]) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and f'pip install -e ".[{extra}]"' in err[0]
+    if backend == "franka":  # the command line says it in one line, exit 2
+        assert main(["run", "panda", "--controller-file", panda_file, "--backend", "franka",
+                     "--host", "127.0.0.1", "--dry-run"]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and 'pip install -e ".[franka]"' in err[0]
 
 
 def test_the_base_install_imports_no_driver_and_the_extras_pin_them():

@@ -39,7 +39,8 @@ def ur5_file(tmp_path_factory) -> str:
 @pytest.fixture
 def ur_robot(ur5_file):
     run, _ = prepare(RunSpec("ur5", controller_file=ur5_file), "ur", host=HOST, interfaces=UR)
-    robot = fake_rtde.FakeURController(HOST, model=run.robot.model, q0=run.q0)
+    # one controller step per period: deterministic in robot time on a loaded machine
+    robot = fake_rtde.FakeURController(HOST, model=run.robot.model, q0=run.q0, wall_clock=False)
     yield robot
     robot.close()
 

@@ -7,11 +7,13 @@
   ``mujoco``;
 - :mod:`~fixedtime_robot.hardware.franka`: ``franka`` (pylibfranka, ``.[franka]``);
 - :mod:`~fixedtime_robot.hardware.ur`: ``ur`` (ur_rtde, ``.[ur]``);
-- :mod:`~fixedtime_robot.hardware.loop`: the loop, its recording and the safe stop;
+- :mod:`~fixedtime_robot.hardware.loop`: the loop and the safe stop;
+- :mod:`~fixedtime_robot.hardware.record`: the record of a run (``simulate``'s format);
 - :mod:`~fixedtime_robot.hardware.safety`: limiters, watchdog, safe stop;
 - :mod:`~fixedtime_robot.hardware.timing`: pacing and the timing report;
 - :mod:`~fixedtime_robot.hardware.session`: from a controller file to a run
-  (:func:`run_robot`, :func:`dry_run`).
+  (:func:`run_robot`, :func:`dry_run`);
+- :mod:`~fixedtime_robot.hardware.franky_sim`: a franky-sim launcher for the franka backend.
 
 No driver is imported until its backend connects.
 """
@@ -23,7 +25,7 @@ from typing import Any
 __all__ = ["run_robot", "dry_run", "run_loop", "make_backend", "register_backend", "BACKENDS",
            "SafetyLimits", "RobotRun"]
 
-_LAZY = {"run_robot": "session", "dry_run": "session", "run_loop": "loop", "RobotRun": "loop",
+_LAZY = {"run_robot": "session", "dry_run": "session", "run_loop": "loop", "RobotRun": "record",
          "make_backend": "registry", "register_backend": "registry", "BACKENDS": "registry",
          "SafetyLimits": "safety"}
 

@@ -29,8 +29,6 @@ import gc
 import os
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
-from pathlib import Path
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -39,12 +37,11 @@ from numpy.typing import NDArray
 
 from ..controllers.base import Controller
 from ..exceptions import InvalidArgumentError
-from ..files.outputs import atomic_write
-from ..sim.results import SimulationResult
+from ..sim.simulator import check_memory
 from ..trajectories import Trajectory
 from .backend import Backend, BackendError
+from .record import RobotRun, recorded_rows, robot_run
 from .safety import (
-    STATUS,
     SafeStop,
     SafetyLimits,
     TorqueLimiter,
@@ -54,13 +51,9 @@ from .safety import (
 )
 from .timing import OVERRUN_TOLERANCE, Pacer, TimingReport
 
-__all__ = ["RobotRun", "LiveStatus", "run_loop", "check_start", "EXIT_CODE"]
+__all__ = ["RobotRun", "LiveStatus", "run_loop", "check_start"]
 
 Array = NDArray[np.float64]
-
-#: the exit code of each result status (the command line's table)
-EXIT_CODE = {"completed": 0, "interrupted": 130}
-
 
 class LiveStatus(NamedTuple):
     """What the live status line shows.
@@ -84,49 +77,6 @@ class LiveStatus(NamedTuple):
         return (f"t {self.t:7.3f} s  ||e|| {self.error:.3e} rad  torque headroom "
                 f"{self.headroom:6.1%}  jitter {self.jitter_ms:6.3f} ms  overruns "
                 f"{self.overruns}")
-
-
-@dataclass
-class RobotRun:
-    """The record of one robot run.
-
-    Attributes:
-        result: the controlled phase, the format of ``simulate`` (its status and message say
-            how it ended; ``meta["safety"]`` holds the reason).
-        stop: the safe stop (same format; ``q_des`` is the pose where it began), or None.
-        timing: the wall-clock timing of the controlled phase.
-        tau_sent: the torque written to the robot [N m] ``(N, n)``.
-        reason: why it ended (:data:`~fixedtime_robot.hardware.safety.REASONS`).
-    """
-
-    result: SimulationResult
-    stop: SimulationResult | None
-    timing: TimingReport
-    tau_sent: Array
-    reason: str
-
-    @property
-    def exit_code(self) -> int:
-        """0 completed, 130 interrupted, 1 any other stop (the README's table)."""
-        return EXIT_CODE.get(self.result.status, 1)
-
-    def save(self, directory: str | os.PathLike[str]) -> Path:
-        """``result.npz`` + ``result.json`` (as ``simulate``), ``stop/`` (the safe stop) and
-        ``timing.npz`` (periods, work per cycle, the torque sent), each written atomically.
-
-        Args:
-            directory: the result directory.
-
-        Returns:
-            The directory.
-        """
-        out = self.result.save(directory)
-        if self.stop is not None:
-            self.stop.save(out / "stop")
-        arrays = {"periods": self.timing.periods, "work": self.timing.work,
-                  "tau_sent": self.tau_sent, "dt": np.array(self.timing.dt)}
-        atomic_write(out / "timing.npz", lambda fh: np.savez_compressed(fh, **arrays))
-        return out
 
 
 class _Shifted(Trajectory):
@@ -228,6 +178,7 @@ def run_loop(backend: Backend, controller: Controller, reference: Trajectory, *,
     if not (np.isfinite(duration) and duration >= dt):
         raise InvalidArgumentError(f"duration must be >= the period {dt:g} s, got {duration}")
     N = int(round(duration / dt)) + 1
+    check_memory(N, n, 12, "the robot run")
     rec = {k: np.full((N, n), np.nan) for k in ("q", "v", "qm", "vm", "tau", "tc", "s", "sent")}
     # the reference on the robot's time grid k dt (evaluated at t itself off the grid)
     grid = np.arange(N) * dt
@@ -239,8 +190,12 @@ def run_loop(backend: Backend, controller: Controller, reference: Trajectory, *,
         safety = dataclasses.replace(safety, deadline=float("inf"))
     dog = Watchdog(safety, model, dt)
     tau_max = np.asarray(backend.limits.tau_max, dtype=float) * safety.tau_scale
-    dtau = np.broadcast_to(np.asarray(backend.limits.dtau_max if safety.dtau_max is None
-                                      else safety.dtau_max, dtype=float), (n,))
+    try:
+        dtau = np.broadcast_to(np.asarray(backend.limits.dtau_max if safety.dtau_max is None
+                                          else safety.dtau_max, dtype=float), (n,))
+    except ValueError:
+        raise InvalidArgumentError(f"the torque-rate limit must be one value or {n}, got "
+                                   f"{safety.dtau_max!r}") from None
     adds_g = backend.adds.gravity
     pacer = Pacer(dt) if pace and not backend.paced else None
     every = max(1, int(round(status_every / dt)))
@@ -250,8 +205,13 @@ def run_loop(backend: Backend, controller: Controller, reference: Trajectory, *,
     reason, k, pending, t0 = "completed", 0, None, None
     limiter: TorqueLimiter | None = None
     restore = _realtime(priority)
-    backend.start()
+    try:
+        backend.start()
+    except BaseException:
+        restore()
+        raise
     started = time.perf_counter()
+    overruns = 0
     try:
         if pacer is not None:
             pacer.start()
@@ -296,8 +256,10 @@ def run_loop(backend: Backend, controller: Controller, reference: Trajectory, *,
                 reason = why
                 break
             if on_status is not None and k % every == 0:
-                on_status(_status(t, q, rq, sent, tau_max, wall[max(0, k - every):k], dt,
-                                  wall[:k]))
+                status = _status(t, q, rq, sent, tau_max, wall[max(0, k - every - 1):k], dt,
+                                 overruns)
+                overruns = status.overruns
+                on_status(status)
             if t >= duration - 0.5 * dt:
                 break
     except KeyboardInterrupt:
@@ -316,8 +278,8 @@ def run_loop(backend: Backend, controller: Controller, reference: Trajectory, *,
         restore()
     clock = "loop" if pacer is not None else ("robot" if backend.paced else "none")
     timing = TimingReport(dt, np.diff(wall[:k]), work[:k], clock, load)
-    rows = _rows(rec, k, reference, T, grid, RQ, RV, RA)
-    return _record(rows, T, k, reason, dog.detail, controller, reference, backend, safety,
+    rows = recorded_rows(rec, k, reference, T, grid, RQ, RV, RA)
+    return robot_run(rows, T, k, reason, dog.detail, controller, reference, backend, safety,
                    timing, stop, meta, duration, wall_time)
 
 
@@ -365,25 +327,13 @@ def _warm_up(controller: Controller, stopper: SafeStop, dog: Watchdog, rq: Array
     controller.reset()
 
 
-def _rows(rec: dict[str, Array], k: int, reference: Trajectory, T: Array, grid: Array,
-          RQ: Array, RV: Array, RA: Array) -> dict[str, Array]:
-    """The first ``k`` records, with the reference at the recorded times."""
-    out = {key: x[:k] for key, x in rec.items()}
-    if k and np.allclose(T[:k], grid[:k], rtol=0.0, atol=1e-9 * grid[1]):
-        out["rq"], out["rv"], out["ra"] = RQ[:k], RV[:k], RA[:k]
-    else:
-        r = reference(T[:k])
-        n = RQ.shape[1]
-        out["rq"], out["rv"], out["ra"] = (np.asarray(x, dtype=float).reshape(k, n) for x in r)
-    return out
-
-
 def _status(t: float, q: Array, rq: Array, sent: Array, tau_max: Array, window: Array,
-            dt: float, walls: Array) -> LiveStatus:
+            dt: float, overruns: int) -> LiveStatus:
+    """The status line of the last interval (``window``: its wall times, one before it)."""
     head = 1.0 - float(np.max(np.abs(sent) / tau_max))
     p = np.diff(window)
     jitter = float(np.max(np.abs(p - dt))) * 1e3 if p.size else 0.0
-    over = int(np.count_nonzero(np.diff(walls) > (1 + OVERRUN_TOLERANCE) * dt))
+    over = overruns + int(np.count_nonzero(p > (1 + OVERRUN_TOLERANCE) * dt))
     return LiveStatus(t, float(np.linalg.norm(q - rq)), head, jitter, over)
 
 
@@ -427,58 +377,14 @@ def _safe_stop(backend: Backend, stopper: SafeStop, limiter: TorqueLimiter, pend
         except BackendError as exc:
             note = f"the robot stopped itself during the safe stop: {exc}"
             break
-    try:
-        backend.hold()
-    except BackendError as exc:
-        note += f"; hold failed: {exc}"
+    for _ in range(3):  # the hold must happen: a Ctrl-C here does not skip it
+        try:
+            backend.hold()
+            break
+        except KeyboardInterrupt:
+            ignored += 1
+        except BackendError as exc:
+            note += f"; hold failed: {exc}"
+            break
     return {"rows": rows, "note": note, "q_rest": stopper.q_rest,
             "ignored_interrupts": ignored}
-
-
-def _record(r: dict[str, Array], T: Array, k: int, reason: str, detail: str,
-            controller: Controller, reference: Trajectory, backend: Backend,
-            safety: SafetyLimits, timing: TimingReport, stop: dict[str, Any] | None,
-            meta: dict[str, Any] | None, duration: float, wall_time: float) -> RobotRun:
-    """The two results (control phase, safe stop) in ``simulate``'s format."""
-    n = backend.n
-    status = STATUS[reason]
-    t_end = float(T[k - 1]) if k else 0.0
-    if reason == "completed":
-        message = f"completed {k} samples to t = {t_end:.4g} s"
-    else:
-        message = f"stopped ({reason}) at t = {t_end:.4g} s: {detail}; kept the {k} samples " \
-                  "before"
-    stop_info: dict[str, Any] = {"reason": reason, "detail": detail or None,
-                                 "limits": safety.to_dict()}
-    stop_res = None
-    if stop is not None:
-        rows = stop["rows"]
-        stop_info.update(note=stop["note"], ignored_interrupts=stop["ignored_interrupts"])
-        if rows:
-            ts = np.array([r[0] for r in rows])
-            qs, vs, taus, wants = (np.array([r[i] for r in rows]) for i in range(1, 5))
-            q_hold = np.broadcast_to(qs[-1] if stop["q_rest"] is None else stop["q_rest"],
-                                     qs.shape).copy()
-            stop_info.update(duration=float(ts[-1] - ts[0]), v_start=float(np.abs(vs[0]).max()),
-                             v_end=float(np.abs(vs[-1]).max()))
-            stop_res = SimulationResult(
-                t=ts, q=qs, v=vs, q_des=q_hold, v_des=np.zeros_like(vs), a_des=np.zeros_like(vs),
-                tau=taus, tau_cmd=wants, e=qs - q_hold, s=np.zeros_like(vs),
-                tau_max=np.asarray(backend.limits.tau_max, float),
-                status="completed", message=f"safe stop after {reason}: {stop['note']}",
-                meta={"controller": "safe-stop", "dt": backend.period, "backend":
-                      backend.describe(), "safety": stop_info})
-    info = {"controller": controller.name, "gains": controller.params, "dt": backend.period,
-            "substeps": 1, "duration": duration,
-            "tau_max": np.asarray(backend.limits.tau_max, float),
-            "q0": r["q"][0] if k else np.full(n, np.nan), "v0": r["v"][0] if k else
-            np.full(n, np.nan), "reference": reference.to_dict(), "disturbance": None,
-            "diagnostics": controller.diagnostics(), "wall_time": wall_time,
-            **(meta or {}), "backend": backend.describe(), "safety": stop_info,
-            "timing": timing.to_dict()}
-    result = SimulationResult(t=T[:k], q=r["q"], v=r["v"], q_des=r["rq"], v_des=r["rv"],
-                              a_des=r["ra"], tau=r["tau"], tau_cmd=r["tc"], e=r["q"] - r["rq"],
-                              s=r["s"], tau_max=np.asarray(backend.limits.tau_max, float),
-                              status=status, message=message, meta=info, q_meas=r["qm"],
-                              v_meas=r["vm"])
-    return RobotRun(result, stop_res, timing, r["sent"], reason)

@@ -76,7 +76,10 @@ REASONS = tuple(STATUS)
 
 
 def _positive(name: str, value: float, *, inf: bool = True, zero: bool = False) -> float:
-    x = float(value)
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise InvalidArgumentError(f"safety: {name} must be a number, got {value!r}") from None
     ok = (x >= 0 if zero else x > 0) and not math.isnan(x) and (inf or math.isfinite(x))
     if not ok:
         rng = (">= 0" if zero else "> 0") + (" (inf for none)" if inf else ", finite")

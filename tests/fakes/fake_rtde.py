@@ -7,13 +7,16 @@ Use:  fake = FakeURController("127.0.0.1", model=pinocchio_model)   # registers 
       c = RTDEControlInterface("127.0.0.1"); r = RTDEReceiveInterface("127.0.0.1")
       ... the same calls as with ur_rtde ...
       fake.close()
-Inject it by giving the backend a factory (e.g. `make_control=fake_rtde.RTDEControlInterface`),
-or by putting this module in sys.modules as `rtde_control` / `rtde_receive`.
+Inject it by giving the backend the two classes (`URBackend(..., interfaces=(
+fake_rtde.RTDEControlInterface, fake_rtde.RTDEReceiveInterface))`), or by putting this module
+in sys.modules as `rtde_control` / `rtde_receive`.
 
-The simulated controller steps at the robot period (2 ms on e-Series), either in lockstep
-(default: one step per waitPeriod call - deterministic, no thread, no GIL contention) or in a
-background thread (threaded=True: closer to the real asynchrony, but an in-process thread
-competes with the caller for the GIL, so its timing is loose). It:
+The simulated controller steps at the robot period (2 ms on e-Series), either in lockstep (the
+default: each waitPeriod advances it to the wall clock, so a late caller's missed steps happen
+with its last torque re-applied, as on the robot; `wall_clock=False`: exactly one step per
+waitPeriod, deterministic in robot time whatever the machine's load) or in a background thread
+(threaded=True: closer to the real asynchrony, but an in-process thread competes with the
+caller for the GIL, so its timing is loose). It:
   * compensates gravity itself: the plant integrates M qdd + c(q, v) + f(v) = tau_cmd + s*f(v)
     (f = viscous + Coulomb friction, s = the scales given to directTorque); gravity never
     appears, as on the real robot, where direct_torque "always compensates for gravity";
@@ -46,7 +49,8 @@ class FakeURController:
 
     def __init__(self, hostname: str = "127.0.0.1", model=None, q0=None, period: float = 0.002,
                  viscous=(2.0, 2.0, 1.5, 0.5, 0.5, 0.5), coulomb=(3.0, 3.0, 2.0, 0.8, 0.8, 0.8),
-                 torque_limits=UR5E_TORQUE_LIMITS, threaded: bool = False):
+                 torque_limits=UR5E_TORQUE_LIMITS, threaded: bool = False,
+                 wall_clock: bool = True):
         import pinocchio as pin
         self.pin = pin
         if model is None:   # a stand-in 6-joint arm; pass the package's UR model instead
@@ -75,6 +79,7 @@ class FakeURController:
         self.events: list[tuple[float, str]] = []
         self._stop = threading.Event()
         self.threaded = threaded
+        self.wall_clock = wall_clock  # False: one controller step per waitPeriod, exactly
         self._wall0: float | None = None
         self._thread = threading.Thread(target=self._run, daemon=True) if threaded else None
         _ROBOTS[hostname] = self
@@ -116,6 +121,9 @@ class FakeURController:
     def catch_up(self, max_steps: int = 5000):
         """Lockstep mode: advance the controller to the wall clock, one period at a time, so a
         late caller sees the steps it missed (with its last torque re-applied)."""
+        if not self.wall_clock:
+            self.step()
+            return
         if self._wall0 is None:
             self._wall0 = time.perf_counter() - self.period * self.steps
         due = int((time.perf_counter() - self._wall0) / self.period)
