@@ -24,8 +24,8 @@ from .common import PROG
 __all__ = ["main", "EXIT_CODES", "PROG", "build_parser"]
 
 #: What each exit code means; printed by ``--help``.
-EXIT_CODES = {0: "success", 1: "the run diverged, left its error bound or (run) was safely "
-              "stopped by a safety check",
+EXIT_CODES = {0: "success", 1: "the run diverged or left its error bound (run: or a safety "
+              "check stopped it, after the safe stop)",
               2: "bad input (one-line message)", 130: "interrupted (Ctrl-C, SIGTERM); what was "
               "computed is saved"}
 EPILOG = "exit codes: " + "; ".join(f"{k} {v}" for k, v in EXIT_CODES.items())
