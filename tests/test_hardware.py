@@ -59,6 +59,24 @@ def test_every_law_through_the_sim_backend_repeats_simulate_sample_for_sample(la
     assert r.metrics.rms_after == pytest.approx(sim.metrics.rms_after, rel=1e-9)
 
 
+@pytest.mark.parametrize("realism", ["lab", "industrial"])
+def test_the_sim_backend_with_a_realism_profile_repeats_simulate_with_it(realism):
+    run = build_run("su2020_2dof", "paper-B", "fixed-tsmc", duration=1.0, realism=realism)
+    sim = run.simulate()
+    be = make_backend("sim", run)
+    be.connect()
+    rr = run_loop(be, run.controller, run.reference, nominal=run.nominal,
+                  model=run.robot.model, duration=1.0, pace=False,
+                  safety=SafetyLimits(error_bound=np.inf, joint_margin=0.0,
+                                      limit_time=np.inf))
+    r = rr.result
+    assert r.meta["backend"]["realism"]["name"] == realism
+    np.testing.assert_array_equal(r.q, sim.q)  # the same noise draws, delays and friction
+    np.testing.assert_array_equal(r.q_meas, sim.q_meas)
+    np.testing.assert_array_equal(r.tau, sim.tau)
+    assert np.abs(r.q_meas - r.q).max() > 0  # the law saw the encoders, not the truth
+
+
 def test_a_robot_run_is_saved_in_simulates_format_and_play_plot_metrics_read_it(panda_file,
                                                                                tmp_path):
     rr = run_robot(_spec(panda_file), "sim", pace=False)

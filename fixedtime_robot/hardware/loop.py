@@ -184,7 +184,8 @@ def run_loop(backend: Backend, controller: Controller, reference: Trajectory, *,
     grid = np.arange(N) * dt
     RQ, RV, RA = (np.ascontiguousarray(x, dtype=float) for x in reference(grid))
     T, wall, work = np.full(N, np.nan), np.full(N, np.nan), np.full(N, np.nan)
-    truth = getattr(backend, "true_state", None)
+    truth = getattr(backend, "true_state", None)  # a simulator's true state and torque
+    applied = getattr(backend, "applied_torque", None)
     stopper = SafeStop(nominal, safety, dt)
     if not (pace or backend.paced):  # as fast as it goes: no deadline
         safety = dataclasses.replace(safety, deadline=float("inf"))
@@ -248,7 +249,10 @@ def run_loop(backend: Backend, controller: Controller, reference: Trajectory, *,
                 break
             backend.write_torque(sent)
             rec["q"][k], rec["v"][k], rec["qm"][k], rec["vm"][k] = q, v, qm, vm
-            np.add(sent, g, out=rec["tau"][k])
+            if applied is None:
+                np.add(sent, g, out=rec["tau"][k])
+            else:
+                rec["tau"][k] = applied()
             T[k], wall[k] = t, now
             work[k] = time.perf_counter() - now
             k += 1

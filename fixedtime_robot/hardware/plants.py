@@ -111,6 +111,7 @@ class SimBackend(_Plant):
                                 q0=self.q0, v0=self.v0)
         self.fwd = dyn.forward_dynamics if self.rs is None else self.rs.plant(dyn)[1]
         self.q, self.v, self.k = self.q0.copy(), self.v0.copy(), 0
+        self.applied = np.zeros(self.n)
         # simulate's lean RK4 (Pinocchio's ABA, the stage sums in one kernel: the same bits)
         self.lean = self.rs is None and self.substeps == 1 and dyn._identity
         self._pin = (dyn.model, dyn.data, np.empty((4, self.n)))
@@ -134,12 +135,18 @@ class SimBackend(_Plant):
             tau = np.asarray(tau, dtype=float)
             if self.rs is not None:
                 tau = self.rs.actuate(self.k, tau.copy())
+            self.applied = tau
             if self.lean:
                 self._lean_step(np.ascontiguousarray(tau, dtype=float))
             else:
                 self.q, self.v = rk4_hold(self.fwd, self.q, self.v, tau,
                                           self.period / self.substeps, self.substeps)
         self.k += 1
+
+    def applied_torque(self) -> Array:
+        """The torque the plant got over the last period [N m] ``(n,)``: after the realism's
+        delay, DAC, lag and noise (what ``simulate`` records as ``tau``)."""
+        return self.applied
 
     def _lean_step(self, tau: Array) -> None:
         (model, data, (qs, vs, aq, av)), h = self._pin, self.period
