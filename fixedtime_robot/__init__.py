@@ -37,6 +37,8 @@ _LAZY: dict[str, str] = {
     "make_controller": "controllers",
     "CONTROLLERS": "controllers",
     "Waypoints": "trajectories",
+    "TaskWaypoints": "model.taskspace",
+    "to_joint_reference": "model.ik",
 }
 #: public submodule -> where it lives
 _SUBMODULES: dict[str, str] = {"trajectories": "trajectories", "disturbances": "model.disturbances"}
@@ -44,7 +46,8 @@ _SUBMODULES: dict[str, str] = {"trajectories": "trajectories", "disturbances": "
 __all__ = [
     "__version__", "load_robot", "list_robots", "Robot", "RunSpec", "build_run", "SCENARIOS",
     "simulate", "SimulationResult", "compare", "estimate_bounds", "Bounds", "make_controller",
-    "CONTROLLERS", "Waypoints", "trajectories", "disturbances",
+    "CONTROLLERS", "Waypoints", "TaskWaypoints", "to_joint_reference", "trajectories",
+    "disturbances",
 ]
 
 if TYPE_CHECKING:  # for type checkers and IDEs; at run time the names load lazily
@@ -54,7 +57,9 @@ if TYPE_CHECKING:  # for type checkers and IDEs; at run time the names load lazi
     from .controllers.registry import CONTROLLERS, make_controller
     from .model import disturbances
     from .model.catalogue import list_robots
+    from .model.ik import to_joint_reference
     from .model.robots import Robot, load_robot
+    from .model.taskspace import TaskWaypoints
     from .sim.build import build_run
     from .sim.results import SimulationResult
     from .sim.scenarios import SCENARIOS

@@ -19,11 +19,12 @@ def blocks(text: str) -> list[tuple[str, str]]:
     return re.findall(r"^```(\w+)\n(.*?)^```", text, flags=re.S | re.M)
 
 
+@pytest.mark.slow  # ~25 s: every step of the tutorial, poses and playback included
 def test_the_tutorial_runs_from_its_own_markdown(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     found = blocks(TUTORIAL.read_text())
     langs = [lang for lang, _ in found]
-    assert langs.count("python") == 2 and langs.count("bash") >= 8
+    assert langs.count("python") == 3 and langs.count("bash") >= 10
     namespace: dict = {}
     commands = []
     for lang, code in found:
@@ -45,6 +46,11 @@ def test_the_tutorial_runs_from_its_own_markdown(tmp_path, monkeypatch):
     assert json.loads(Path("run/result.json").read_text())["theorem1"]["T"] == pytest.approx(
         T, abs=1e-12)
     assert Path("run.html").stat().st_size > 10_000
+    # the poses: tracked by the tool frame to well under a millimetre after the transient
+    task = json.loads(Path("taskrun/result.json").read_text())
+    assert task["reference"]["task"]["frame"] == "tool"
+    assert task["metrics"]["tool_position_max"] < 1e-3
+    assert Path("taskrun.html").stat().st_size > 10_000
     # the hand-written loop tracked the arm
     assert namespace["final_error"] < 1e-2
     assert json.loads(Path("controller.json").read_text())["armature"] == pytest.approx(

@@ -323,6 +323,10 @@ def run_campaign(
     probe = build_run(spec)
     source = probe.robot.name if probe.robot.source != "path" else str(probe.robot.urdf_path)
     spec = spec.replace(robot=source, bounds=probe.bounds)  # estimated once, for every law
+    from ..model.taskspace import TaskReference
+
+    if isinstance(probe.reference, TaskReference):  # poses: solved once, not per worker or
+        spec = spec.replace(reference=probe.reference, frame=None, retime=False)  # cell's q0
     check_memory(check_timing(duration, spec.dt, 1), probe.robot.n, 3, "each batch")
     delta = 0.01
     T_by: dict[str, float] = {}

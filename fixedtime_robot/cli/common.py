@@ -154,7 +154,14 @@ HELP: dict[str, str] = {
     "--q0": "initial positions [rad], comma list (default: the reference's start + 0.1 rad)",
     "--reference": "reference from a CSV: a header row (t, one column per joint, optionally "
                    "v_<joint>, a_<joint>), then times and positions; sparse waypoints are "
-                   "joined by a quintic spline at rest at both ends",
+                   "joined by a quintic spline at rest at both ends. Or poses of the tool "
+                   "frame, told apart by the header t,x,y,z[,qx,qy,qz,qw] or "
+                   "t,x,y,z,roll,pitch,yaw [s, m, rad]: turned into a joint reference by IK "
+                   "(pink with the [ik] extra, else CLIK; preferred posture --q0)",
+    "--frame": "the frame whose poses --reference gives (default: the tool frame, the end of "
+               "the chain)",
+    "--retime": "poses timed faster than the URDF's velocity limits allow: stretch their times "
+                "(with a warning that gives the new ones) instead of refusing them",
     "--disturbance": "d(t) replacing the scenario's: none, paper (d1), constant:V, sine:A,W "
                      "[N m, rad/s], or a CSV of t, d_1..d_n",
     "--duration": "how long each run lasts [s]",
@@ -262,11 +269,13 @@ def add_bounds(p: argparse.ArgumentParser) -> None:
 
 def add_motion(p: argparse.ArgumentParser, *, q0: bool = True,
                duration: str = "(default: the scenario's, or the reference's end)") -> None:
-    """The motion of a run: ``--q0``, ``--reference``, ``--disturbance``, ``--duration``,
-    ``--substeps``, ``--max-error``."""
+    """The motion of a run: ``--q0``, ``--reference``, ``--frame``, ``--retime``,
+    ``--disturbance``, ``--duration``, ``--substeps``, ``--max-error``."""
     if q0:
         _add(p, "--q0")
     _add(p, "--reference", metavar="FILE.csv")
+    _add(p, "--frame", type=NAME)
+    _add(p, "--retime", action="store_true")
     _add(p, "--disturbance", metavar="SPEC")
     add_duration(p, duration)
     _add(p, "--substeps", type=POS_INT, default=1)
@@ -320,6 +329,7 @@ def run_spec(args: argparse.Namespace) -> RunSpec:
         package_dirs=tuple(a.get("package_dir") or ()), mass_scale=a.get("mass_scale"),
         uncertainty=a.get("mass_uncertainty"), uncertainty_set=a.get("uncertainty_set"),
         seed=a.get("seed", 0), scenario=a.get("scenario"), reference=a.get("reference"),
+        frame=a.get("frame"), retime=a.get("retime", False),
         disturbance=a.get("disturbance"), q0=None if q0 is None else floats(q0, "--q0"),
         duration=a.get("duration"), law=a.get("law"), gains=gains or None,
         controller_file=a.get("controller_file"), bounds=a.get("bounds"),

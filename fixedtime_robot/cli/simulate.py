@@ -98,6 +98,13 @@ def summary(result: Any) -> str:
     lines.append(f"peak |tau| = [{peak}] N m ([{ratio}] of the limits)")
     lines.append(f"chattering = {m.chattering:.4g} N m/s; saturated samples = "
                  f"{m.saturated_fraction:.2%} ({m.saturated_after} after {m.transient:g} s)")
+    if m.tool_position_rms is not None:
+        angle = "" if m.tool_angle_rms is None else (
+            f"; orientation RMS {np.degrees(m.tool_angle_rms):.3g} deg, max "
+            f"{np.degrees(m.tool_angle_max):.3g} deg")
+        lines.append(f"tool frame {m.tool_frame} after {m.transient:g} s: position RMS "
+                     f"{1e3 * m.tool_position_rms:.3g} mm, max {1e3 * m.tool_position_max:.3g} "
+                     f"mm{angle}")
     if "realism" in result.meta:
         from ..sim.realism import Realism
 

@@ -6,5 +6,7 @@
 - :mod:`~fixedtime_robot.model.dynamics`: M, C q̇ + g, ABA, RNEA in generalized coordinates;
 - :mod:`~fixedtime_robot.model.uncertainty`: the nominal model with perturbed inertias;
 - :mod:`~fixedtime_robot.model.disturbances`: the disturbances d(t);
-- :mod:`~fixedtime_robot.model.mujoco_plant`: the same URDF in MuJoCo.
+- :mod:`~fixedtime_robot.model.mujoco_plant`: the same URDF in MuJoCo;
+- :mod:`~fixedtime_robot.model.taskspace`: poses of the tool (task-space references);
+- :mod:`~fixedtime_robot.model.ik`: poses turned into a feasible joint reference.
 """

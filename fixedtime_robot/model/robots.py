@@ -42,7 +42,12 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from ..exceptions import InvalidArgumentError, RobotNotFoundError, URDFParseError
+from ..exceptions import (
+    CorruptResultError,
+    InvalidArgumentError,
+    RobotNotFoundError,
+    URDFParseError,
+)
 from .catalogue import BUNDLED_ROBOTS, bundled_urdf, example_robot_data_share, find_example_robot
 from .urdf_checks import (
     GRAVITY_TAG,
@@ -58,7 +63,8 @@ from .urdf_checks import (
     urdfdom_reason,
 )
 
-__all__ = ["Robot", "load_robot", "robot_from_model", "reduce_model", "tool_frame"]
+__all__ = ["Robot", "load_robot", "robot_from_model", "reduce_model", "tool_frame",
+           "described_robot"]
 
 log = logging.getLogger(__name__)
 
@@ -364,6 +370,35 @@ def robot_from_model(
                  source="model", locked_joints=lock,
                  armature_source=source if np.any(m.armature > 0) or source == "argument"
                  else "none")
+
+
+def described_robot(desc: Any, needs: str) -> Robot:
+    """The arm a record describes (:meth:`Robot.describe`, a result's ``meta["robot"]``), loaded
+    again: a bundled arm by name, another by its URDF, with the same locked joints.
+
+    Args:
+        desc: the description.
+        needs: what needs the arm (``"playback"``), for the message.
+
+    Returns:
+        The :class:`Robot`.
+
+    Raises:
+        CorruptResultError: a description without the robot's name (and URDF).
+        InvalidArgumentError: a run on a Pinocchio model, which has no URDF to load.
+        RobotNotFoundError: the arm cannot be found any more.
+    """
+    if not isinstance(desc, dict) or not isinstance(desc.get("name"), str) or \
+            (desc.get("source") == "path" and not isinstance(desc.get("urdf"), str)):
+        raise CorruptResultError("the result does not say which robot it ran on (its "
+                                 "result.json has no robot name and URDF)")
+    if desc.get("source") == "model":
+        raise InvalidArgumentError(f"the result ran on a pinocchio.Model without a URDF; "
+                                   f"{needs} needs the robot's URDF")
+    bundled = desc.get("source") != "path"  # by name: the loader knows its package dirs
+    return load_robot(desc["name"] if bundled else desc["urdf"],
+                      package_dirs=[] if bundled else desc.get("package_dirs", []),
+                      lock_joints=desc.get("locked_joints", []))
 
 
 def tool_frame(model: pin.Model) -> int:

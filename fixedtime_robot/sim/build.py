@@ -195,8 +195,8 @@ def build(spec: RunSpec) -> Run:
         else parse_disturbance(str(spec.disturbance), plant.n))
     d_M = dist.bound if dist is not None else 0.0
     user_ref = None  # checked before any bound is estimated
-    if reference is not None:
-        user_ref = _user_reference(reference, plant)
+    if reference is not None or spec.frame is not None or spec.retime:
+        user_ref = _user_reference(reference, plant, spec.frame, spec.q0, spec.retime)
         if duration is None and hasattr(user_ref, "t_end"):
             duration = float(user_ref.t_end)
         _check_inside_limits(user_ref, plant, sc.duration if duration is None else duration)
@@ -316,8 +316,33 @@ def _check_bounds_nominal(bounds: Bounds, nominal: pin.Model, source: str) -> No
             "--lock as this run, or drop --bounds")
 
 
-def _user_reference(reference: Trajectory | str | os.PathLike[str], plant: Robot) -> Trajectory:
-    """A given trajectory, or waypoints read from a CSV, with columns in the robot's order."""
+def _user_reference(reference: Any, plant: Robot, frame: str | None = None,
+                    q_init: Any = None, retime: bool = False) -> Trajectory:
+    """A given trajectory, or waypoints read from a CSV, with columns in the robot's order; or
+    poses of ``frame`` (TaskWaypoints, or a CSV with a pose header) turned into a joint
+    reference by IK (preferred posture ``q_init``; ``retime``: stretch too fast a timing)."""
+    from ..model.ik import joint_reference
+    from ..model.taskspace import TaskWaypoints, is_pose_csv
+
+    if isinstance(reference, (str, os.PathLike)) and is_pose_csv(reference):
+        reference = TaskWaypoints.from_csv(reference)
+    if isinstance(reference, TaskWaypoints):
+        if frame is not None and reference.frame not in (None, frame):
+            raise InvalidArgumentError(f"the poses are of {reference.frame!r}, not of the frame "
+                                       f"{frame!r} given; give one frame")
+        posture = None if q_init is None else np.asarray(q_init, dtype=float).reshape(-1)
+        if posture is not None and posture.shape != (plant.n,):
+            raise InvalidArgumentError(f"q0 must be {plant.n} joint positions [rad] (also the "
+                                       f"IK's preferred posture), got {posture.tolist()}")
+        task = reference if frame is None else reference.with_frame(frame)
+        return joint_reference(plant, task, q_init=posture, retime=retime)
+    if frame is not None or retime:
+        said = (f"frame {frame!r} names the frame" if frame is not None
+                else "retime stretches the times")
+        raise InvalidArgumentError(
+            f"{said} of a pose reference, and this run has "
+            f"{'none' if reference is None else 'a joint reference'}; give poses (a CSV with "
+            "the header t,x,y,z[,qx,qy,qz,qw] or t,x,y,z,roll,pitch,yaw)")
     ref = reference if isinstance(reference, Trajectory) else Waypoints.from_csv(reference)
     names = getattr(ref, "names", None)
     if isinstance(ref, Waypoints) and names and names != plant.joint_names \

@@ -7,18 +7,25 @@ r"""Figures of merit of a closed-loop run.
 - **Chattering index**: the total variation of the applied torque per second,
   :math:`\frac{1}{T}\sum_k \sum_i |\tau_{k+1,i} - \tau_{k,i}|` [N m/s].
 - **Saturation**: the fraction of samples where any joint's request exceeded its limit.
+- **Tool frame** (a task-space reference only): RMS and max after the transient of the frame's
+  position error :math:`\lVert p(q) - p_d\rVert` [m] and orientation error
+  :math:`\lVert\log(R(q)^\top R_d)\rVert` [rad] against the blended poses
+  (:func:`~fixedtime_robot.model.taskspace.tool_error`).
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from ..files.serialization import to_jsonable
+
+if TYPE_CHECKING:
+    from ..model.taskspace import ToolError
 
 __all__ = ["Metrics", "settling_time", "chattering_index", "compute_metrics", "DEFAULT_EPS"]
 
@@ -77,6 +84,12 @@ class Metrics:
         chattering_after: the same after ``transient``.
         saturated_fraction: fraction of samples with a saturated joint.
         saturated_after: number of saturated samples after ``transient``.
+        tool_frame: the frame of a task-space reference, else None (and the four below).
+        tool_position_rms: RMS of the frame's position error after ``transient`` [m].
+        tool_position_max: max of the frame's position error after ``transient`` [m].
+        tool_angle_rms: RMS of its orientation error after ``transient`` [rad] (None for
+            positions only).
+        tool_angle_max: max of its orientation error after ``transient`` [rad].
     """
 
     settling: dict[float, float]
@@ -91,6 +104,11 @@ class Metrics:
     saturated_fraction: float
     saturated_after: int
     extra: dict[str, Any] = field(default_factory=dict)
+    tool_frame: str | None = None
+    tool_position_rms: float | None = None
+    tool_position_max: float | None = None
+    tool_angle_rms: float | None = None
+    tool_angle_max: float | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready (nan becomes None, keys of ``settling`` become strings)."""
@@ -109,6 +127,14 @@ class Metrics:
         return cls(**d)
 
 
+def _rms_max(x: NDArray[np.float64] | None,
+             after: NDArray[np.bool_]) -> tuple[float | None, float | None]:
+    """RMS and max of ``x`` ``(N,)`` over the samples ``after``, or None where there are none."""
+    if x is None or not after.any():
+        return None, None
+    return float(np.sqrt(np.mean(x[after] ** 2))), float(x[after].max())
+
+
 def compute_metrics(
     t: NDArray[np.float64],
     e: NDArray[np.float64],
@@ -118,6 +144,7 @@ def compute_metrics(
     *,
     eps: Sequence[float] = DEFAULT_EPS,
     transient: float | None = None,
+    tool: ToolError | None = None,
 ) -> Metrics:
     """Compute :class:`Metrics` from recorded arrays.
 
@@ -130,6 +157,7 @@ def compute_metrics(
         eps: settling thresholds.
         transient: start of the steady-state window [s]; default 2 s, or half the run if
             shorter.
+        tool: the tool frame's errors per sample (a task-space reference), or None.
 
     Returns:
         The metrics.
@@ -142,6 +170,8 @@ def compute_metrics(
     lim = np.where(np.isfinite(tau_max), tau_max, np.nan)
     peak = np.abs(tau).max(axis=0) if t.size else np.zeros(tau.shape[1])
     ratio = np.nan_to_num(peak / lim, nan=0.0)
+    pos = _rms_max(None if tool is None else tool.position, after)
+    ang = _rms_max(None if tool is None else tool.angle, after)
     return Metrics(
         settling={float(x): settling_time(t, err, x) for x in eps},
         transient=float(transient),
@@ -154,4 +184,7 @@ def compute_metrics(
         chattering_after=chattering_index(t[after], tau[after]) if after.sum() > 1 else 0.0,
         saturated_fraction=float(sat.mean()) if sat.size else 0.0,
         saturated_after=int(sat[after].sum()),
+        tool_frame=None if tool is None else tool.frame,
+        tool_position_rms=pos[0], tool_position_max=pos[1],
+        tool_angle_rms=ang[0], tool_angle_max=ang[1],
     )

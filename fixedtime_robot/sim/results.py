@@ -36,6 +36,7 @@ from .metrics import Metrics, compute_metrics
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
+    from ..model.taskspace import ToolError
     from ..viz.notebook import Playback
 
 __all__ = ["SimulationResult", "package_versions", "ARRAYS"]
@@ -116,10 +117,25 @@ class SimulationResult:
         return np.linalg.norm(self.e, axis=1)
 
     @cached_property
+    def tool_error(self) -> ToolError | None:
+        """The frame's position and orientation error per sample against the poses of a
+        task-space reference (:func:`~fixedtime_robot.model.taskspace.tool_error`, the arm
+        loaded again from ``meta["robot"]``); None for a joint reference or an arm without a
+        URDF (a Pinocchio model)."""
+        task = (self.meta.get("reference") or {}).get("task")
+        if not isinstance(task, dict) or (self.meta.get("robot") or {}).get("source") == "model":
+            return None
+        from ..model.robots import described_robot
+        from ..model.taskspace import TaskWaypoints, tool_error
+
+        robot = described_robot(self.meta.get("robot"), "the tool-frame error")
+        return tool_error(robot.model, TaskWaypoints.from_dict(task), self.t, self.q)
+
+    @cached_property
     def metrics(self) -> Metrics:
         """The run's :class:`~fixedtime_robot.sim.metrics.Metrics` (transient from ``meta``)."""
         return compute_metrics(self.t, self.e, self.tau, self.tau_cmd, self.tau_max,
-                               transient=self.meta.get("transient"))
+                               transient=self.meta.get("transient"), tool=self.tool_error)
 
     def plot(self, *, title: str | None = None) -> Figure:
         """Errors, ||e|| and torques (:func:`~fixedtime_robot.viz.plotting.result_figure`).

@@ -62,7 +62,13 @@ class RunSpec:
         seed: seed of every random draw of the run: the nominal masses (``uncertainty``) and
             the bound samples (a campaign also seeds its initial conditions with it).
         scenario: scenario name (default: ``paper-A`` on the paper's arm, ``generic`` elsewhere).
-        reference: a trajectory, or a CSV of waypoints, replacing the scenario's.
+        reference: a trajectory, a CSV of joint waypoints or of poses (told apart by the
+            header), or :class:`~fixedtime_robot.model.taskspace.TaskWaypoints`, replacing the
+            scenario's; poses become a joint reference by IK
+            (:func:`~fixedtime_robot.model.ik.joint_reference`, preferred posture ``q0``).
+        frame: the frame a pose reference gives the poses of (default: the tool frame).
+        retime: stretch the times of a pose reference that is faster than the URDF's velocity
+            limits allow (with a warning) instead of refusing it.
         disturbance: :math:`d(t)` replacing the scenario's (an object or its command-line form).
         q0: initial positions ``(n,)`` [rad], replacing the scenario's.
         duration: final time [s] (default: the scenario's, or the reference's end).
@@ -101,6 +107,8 @@ class RunSpec:
     # the scenario
     scenario: str | None = None
     reference: Any = None
+    frame: str | None = None
+    retime: bool = False
     disturbance: Any = None
     q0: Any = None
     duration: float | None = None

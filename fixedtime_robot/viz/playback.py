@@ -5,7 +5,9 @@ by :mod:`~fixedtime_robot.viz.meshes`, so a 10 s Panda playback is about 11 MB),
 meshes, or, where links have no visual (the paper's arm), from simple shapes: a cylinder from
 each joint to the next and a sphere at each body's centre of mass.
 The desired motion is shown as a translucent ghost robot and the path of the tool frame
-(:func:`tool_frame`).
+(:func:`tool_frame`), the motion itself by the path the tool actually followed; a task-space
+reference adds its Cartesian targets (a sphere at each waypoint, with axes when it has an
+orientation) and uses its own frame.
 The scene is shifted so that the robot's workspace is centred on the origin, where the camera
 looks, and the camera is set back to frame it (meshcat 0.3.2 has no camera-target helper; the
 camera object's position property survives into the static HTML).
@@ -22,10 +24,11 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from ..exceptions import CorruptResultError, InvalidArgumentError
+from ..exceptions import InvalidArgumentError
 from ..files.outputs import atomic_write_text
 from ..model.dynamics import Dynamics
-from ..model.robots import load_robot, reduce_model, tool_frame
+from ..model.robots import described_robot, reduce_model, tool_frame
+from ..model.taskspace import TaskWaypoints
 from .meshcat_server import recording_visualizer, serve_scene
 from .meshes import visual_geometry
 from .recording import Recording
@@ -35,6 +38,8 @@ __all__ = ['Scene', 'load_scene', 'animate', 'playback_html', 'write_html', 'ser
 GHOST_COLOR = np.array([0.25, 0.6, 1.0, 0.35])
 PATH_COLOR = 0x2E86DE
 ACTUAL_COLOR = np.array([0.85, 0.45, 0.15, 1.0])
+TOOL_PATH_COLOR = 0xD97326  # ACTUAL_COLOR: the path the tool followed
+TARGET_COLOR = 0x27AE60
 
 
 @dataclass
@@ -121,18 +126,7 @@ def load_scene(result: Recording, *, meshes: str = "visual") -> Scene:
     """
     if meshes not in ("collision", "visual", "shapes"):
         raise InvalidArgumentError(f"meshes must be collision, visual or shapes, got {meshes!r}")
-    desc = result.meta.get("robot")
-    if not isinstance(desc, dict) or not isinstance(desc.get("name"), str) or \
-            (desc.get("source") == "path" and not isinstance(desc.get("urdf"), str)):
-        raise CorruptResultError("the result does not say which robot it ran on (its "
-                                 "result.json has no robot name and URDF)")
-    if desc.get("source") == "model":
-        raise InvalidArgumentError("the result ran on a pinocchio.Model without a URDF; "
-                                   "playback needs the robot's URDF")
-    bundled = desc.get("source") != "path"  # by name: the loader knows its package dirs
-    robot = load_robot(desc["name"] if bundled else desc["urdf"],
-                       package_dirs=[] if bundled else desc.get("package_dirs", []),
-                       lock_joints=desc.get("locked_joints", []))
+    robot = described_robot(result.meta.get("robot"), "playback")
     model = robot.model
     geom = pin.GeometryModel()
     if meshes == "visual":  # the URDF's visuals with their colours, simplified and cached
@@ -172,7 +166,6 @@ def animate(scene: Scene, vis: Any, *, fps: float = 30.0, ghost: bool = True) ->
     Returns:
         The number of frames.
     """
-    import meshcat.geometry as mg
     import meshcat.transformations as tf
     from meshcat.animation import Animation
     from pinocchio.visualize import MeshcatVisualizer
@@ -182,8 +175,10 @@ def animate(scene: Scene, vis: Any, *, fps: float = 30.0, ghost: bool = True) ->
     idx = _frames(res, fps)
     # workspace: joint positions over the run, for centring and framing
     data = scene.model.createData()
-    tool = tool_frame(scene.model)
-    pts = []
+    task = _task(res)
+    tool = tool_frame(scene.model) if task is None or not scene.model.existFrame(str(task.frame)) \
+        else scene.model.getFrameId(str(task.frame))
+    pts = [] if task is None else list(task.positions)
     for k in idx[:: max(1, len(idx) // 60)]:
         for qq in (res.q[k], res.q_des[k]):
             pin.framesForwardKinematics(scene.model, data, dyn.configuration(qq))
@@ -210,14 +205,10 @@ def animate(scene: Scene, vis: Any, *, fps: float = 30.0, ghost: bool = True) ->
         gviz.initViewer(viewer=vis)
         gviz.loadViewerModel(rootNodeName=f"{root}/desired", visual_color=GHOST_COLOR)
         gviz.displayCollisions(False)
-        # the desired path of the tool frame
-        tip = []
-        for k in range(0, res.t.size, max(1, res.t.size // 400)):
-            pin.framesForwardKinematics(scene.model, data, dyn.configuration(res.q_des[k]))
-            tip.append(data.oMf[tool].translation.copy())
-        vis[f"{root}/path"].set_object(
-            mg.Line(mg.PointsGeometry(np.array(tip).T),
-                    mg.LineBasicMaterial(color=PATH_COLOR, linewidth=2)))
+        _tool_line(vis[f"{root}/path"], scene.model, tool, res.q_des, PATH_COLOR)  # desired
+    _tool_line(vis[f"{root}/tool_path"], scene.model, tool, res.q, TOOL_PATH_COLOR)  # followed
+    if task is not None:
+        _draw_targets(vis[f"{root}/targets"], task, 0.01 * extent)
     # camera: face the plane the motion spans most (the smallest principal direction of the
     # swept points is its normal), tilted up and aside, at a distance set by the extent
     _, _, Vt = np.linalg.svd(pts - pts.mean(0), full_matrices=False)
@@ -248,6 +239,44 @@ def animate(scene: Scene, vis: Any, *, fps: float = 30.0, ghost: bool = True) ->
         gviz.display(dyn.configuration(res.q_des[0]))
     vis.set_animation(anim, play=True, repetitions=1)
     return len(idx)
+
+
+def _tool_line(node: Any, model: pin.Model, frame: int, q: np.ndarray, color: int) -> None:
+    """The path of ``frame`` through the joint samples ``q`` ``(N, n)`` (400 of them at most)
+    as a line of ``color``."""
+    import meshcat.geometry as mg
+
+    dyn, data = Dynamics(model), model.createData()
+    tip = []
+    for qk in q[:: max(1, len(q) // 400)]:
+        pin.framesForwardKinematics(model, data, dyn.configuration(qk))
+        tip.append(data.oMf[frame].translation.copy())
+    node.set_object(mg.Line(mg.PointsGeometry(np.array(tip).T),
+                            mg.LineBasicMaterial(color=color, linewidth=2)))
+
+
+def _task(result: Recording) -> TaskWaypoints | None:
+    """The poses of the run's task-space reference (``meta["reference"]["task"]``), or None."""
+    task = (result.meta.get("reference") or {}).get("task")
+    return TaskWaypoints.from_dict(task) if isinstance(task, dict) else None
+
+
+def _draw_targets(node: Any, task: TaskWaypoints, radius: float) -> None:
+    """A sphere of ``radius`` [m] at each waypoint, and its axes (3 radii long) if oriented."""
+    import meshcat.geometry as mg
+
+    rot = task.rotations()
+    for k, p in enumerate(task.positions):
+        pose = np.eye(4)
+        pose[:3, 3] = p
+        if rot is not None:
+            pose[:3, :3] = rot[k]
+            node[f"axes_{k}"].set_object(mg.triad(3 * radius))
+            node[f"axes_{k}"].set_transform(pose)
+        node[f"target_{k}"].set_object(mg.Sphere(radius),
+                                       mg.MeshLambertMaterial(color=TARGET_COLOR, opacity=0.8,
+                                                              transparent=True))
+        node[f"target_{k}"].set_transform(pose)
 
 
 def playback_html(result: Recording, *, fps: float = 30.0, meshes: str = "visual",

@@ -89,7 +89,9 @@ def _limit_lines(ax: Axes, limit: float, label: str | None) -> None:
 
 
 def result_figure(result: Recording, *, title: str | None = None) -> Figure:
-    """Errors per joint, ||e|| on a log scale, and applied torques with their limits.
+    """Errors per joint, ||e|| on a log scale, and applied torques with their limits; for a
+    task-space reference also the tool frame's position error on a log scale (the record's
+    ``tool_error``, when it has one).
 
     Args:
         result: the run.
@@ -101,8 +103,9 @@ def result_figure(result: Recording, *, title: str | None = None) -> Figure:
     """
     names = joint_labels(result)
     n = len(names)
-    fig = InlineFigure(figsize=(8, 8), layout="constrained")
-    ax = fig.subplots(3, 1, sharex=True)
+    tool = getattr(result, "tool_error", None)
+    fig = InlineFigure(figsize=(8, 8 if tool is None else 10), layout="constrained")
+    ax = fig.subplots(3 if tool is None else 4, 1, sharex=True)
     t = result.t
     colors = [f"C{i % 10}" for i in range(n)]
     for i, name in enumerate(names):
@@ -129,8 +132,13 @@ def result_figure(result: Recording, *, title: str | None = None) -> Figure:
             span = 1.15 * max(float(np.abs(result.tau).max(initial=0.0)), float(finite.min()))
             ax[2].set_ylim(-span, span)
     ax[2].set_ylabel("tau [N m]")
-    ax[2].set_xlabel("t [s]")
+    ax[-1].set_xlabel("t [s]")
     ax[2].legend(loc="upper right", ncol=min(4, n + 1), fontsize=7)
+    if tool is not None:
+        mm = 1e3 * np.asarray(tool.position)
+        semilog_floored(ax[3], t, mm, log_floor(mm), lw=1, color="k")
+        ax[3].set_ylabel(f"{tool.frame}\nposition error [mm]")
+        ax[3].grid(True, which="both", alpha=0.3)
     robot = result.meta.get("robot", {}).get("name", "")
     ax[0].set_title(title or f"{robot} - {result.meta.get('controller', '')} - "
                     f"{result.meta.get('scenario', '')} ({result.status})")

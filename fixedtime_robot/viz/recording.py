@@ -33,6 +33,10 @@ class Recording(Protocol):
         meta: what the run recorded: ``robot`` (its ``describe()``: name, source, urdf,
             package_dirs, joints, locked_joints, armature, gravity), ``controller``,
             ``scenario``, ...
+
+    A record may also have ``tool_error`` (a
+    :class:`~fixedtime_robot.model.taskspace.ToolError` or None: the frame's position and
+    orientation error of a task-space reference); the views read it with ``getattr``.
     """
 
     t: Array
