@@ -13,8 +13,9 @@ Then the same for :class:`fixedtime_robot.sim.loop.LoopController`, the controll
 one's own loop (law + Reference + saturation per call).
 
 The last lines time one closed-loop step of the passivity form (one CRBA and two RNEA in the
-law) beside one of the paper's law on Panda, same scenario, same run; issue 10 asks for a ratio
-of at most 1.5.
+law) beside one of the paper's law on Panda, same scenario, same run (issue 10 asks for a ratio
+of at most 1.5), and the metric form, the default, beside the passivity form, single and batched
+(issue 20 asks for at most 1.2).
 """
 
 from __future__ import annotations
@@ -128,15 +129,41 @@ def main() -> None:
     print(f"LoopController (fixedtime_robot.sim.loop) on panda: median {med:.2f} us, "
           f"p99 {p99:.2f} us per call")
     runs = {law: build_run("panda", "generic", law, duration=2.0)
-            for law in ("fixed-tsmc", "fixed-tsmc-passivity")}
+            for law in ("fixed-tsmc", "fixed-tsmc-passivity", "fixed-tsmc-metric")}
     best = {law: np.inf for law in runs}
     for _ in range(5):  # interleaved, the best of 5 each
         for law, run in runs.items():
             res = run.simulate()
             best[law] = min(best[law], res.meta["wall_time"] / res.t.size * 1e6)
-    paper, passive = best["fixed-tsmc"], best["fixed-tsmc-passivity"]
+    paper, passive, metric = (best[law] for law in runs)
     print(f"panda step: fixed-tsmc {paper:.1f} us, fixed-tsmc-passivity {passive:.1f} us, "
           f"ratio {passive / paper:.2f} (target <= 1.5)")
+    print(f"panda step: fixed-tsmc-metric (the default, torque limits on) {metric:.1f} us, "
+          f"ratio to fixed-tsmc-passivity {metric / passive:.2f} (issue 20: target <= 1.2)")
+    print_batched_ratio()
+
+
+def print_batched_ratio(B: int = 256, duration: float = 0.5) -> None:
+    """One batched step per trajectory of the metric form against the passivity form's (Panda,
+    B trajectories at 1 rad, the URDF's limits, one thread), interleaved, the best of 3."""
+    from fixedtime_robot.sim.batch import initial_conditions, simulate_batch
+
+    best = {}
+    for law in ("fixed-tsmc-passivity", "fixed-tsmc-metric"):
+        run = build_run("panda", "generic", law)
+        ref0 = run.reference(0.0)
+        q0 = initial_conditions(ref0.q, 1.0, B, 0)
+        simulate_batch(run.robot, run.controller, run.reference, duration=0.01, q0=q0)  # warm
+        times = []
+        for _ in range(3):
+            t0 = time.perf_counter()
+            simulate_batch(run.robot, run.controller, run.reference, duration=duration, q0=q0,
+                           v0=np.broadcast_to(ref0.v, q0.shape), error_bound=30.0)
+            times.append(time.perf_counter() - t0)
+        best[law] = min(times) / (B * round(duration / run.dt)) * 1e6
+    print(f"panda batched (B = {B}): fixed-tsmc-passivity {best['fixed-tsmc-passivity']:.2f} "
+          f"us, fixed-tsmc-metric {best['fixed-tsmc-metric']:.2f} us per trajectory-step, "
+          f"ratio {best['fixed-tsmc-metric'] / best['fixed-tsmc-passivity']:.2f}")
 
 
 if __name__ == "__main__":

@@ -1,5 +1,5 @@
-"""Run every bundled arm with every law (both Fixed TSMC laws and the four baselines); write
-docs/gallery.md."""
+"""Run every bundled arm with every law (the three Fixed TSMC forms and the four baselines);
+write docs/gallery.md."""
 
 from __future__ import annotations
 
@@ -16,7 +16,9 @@ from fixedtime_robot.model.robots import load_robot
 from fixedtime_robot.sim.build import build_run
 from fixedtime_robot.sim.scenarios import PAPER_ROBOT, SCENARIOS
 
-LAWS = ("fixed-tsmc-passivity", "fixed-tsmc", "tsmc", "ftsmc", "computed-torque",
+#: the default law on arms (the metric form) first
+DEFAULT = "fixed-tsmc-metric"
+LAWS = (DEFAULT, "fixed-tsmc-passivity", "fixed-tsmc", "tsmc", "ftsmc", "computed-torque",
         "computed-torque-integral")
 NO_LAYER = ("computed-torque", "computed-torque-integral")
 COLUMNS = ("arm", "DOF", "rotor inertia", "law", "c scalar", "c diagonal", "c of the law",
@@ -55,7 +57,8 @@ def rows_for(name: str, armature: float | None) -> list[dict[str, str]]:
         m = res.metrics
         ctrl = run.controller
         t1 = ctrl.convergence_time().T if hasattr(ctrl, "convergence_time") else None
-        sat_after = int((np.any(np.abs(res.tau_cmd) > res.tau_max, axis=1)
+        # at a limit: clipped by the simulator, or put there by the law's own allocation
+        sat_after = int((np.any(np.abs(res.tau_cmd) >= res.tau_max, axis=1)
                          & (res.t >= 1.0)).sum())
         ratio = max(m.peak_torque_ratio) if np.isfinite(res.tau_max).any() else None
         out.append({
@@ -88,8 +91,9 @@ def summarize(rows: list[dict[str, str]]) -> str:
         return [r for r in rows if r["arm"] != PAPER_ROBOT and r["law"] == law
                 and (("argument" in r["rotor inertia"]) == rotor)]
 
-    pb, fb = pick("fixed-tsmc-passivity", False), pick("fixed-tsmc", False)
-    pr, fr = pick("fixed-tsmc-passivity", True), pick("fixed-tsmc", True)
+    pb, fb = pick(DEFAULT, False), pick("fixed-tsmc", False)
+    pr, fr = pick(DEFAULT, True), pick("fixed-tsmc", True)
+    eb = pick("fixed-tsmc-passivity", False)
     late = [f"{r['law']} on {r['arm']} ({r['saturated after 1 s']})" for r in rows
             if r["saturated after 1 s"] != "0"]
     big = [r for r in pb if int(r["DOF"]) >= 6]
@@ -97,19 +101,21 @@ def summarize(rows: list[dict[str, str]]) -> str:
     cb = [float(r["c diagonal"]) for r in fb]
     sat_late = sum(int(r["saturated after 1 s"]) for r in rows)
     return "\n".join([
-        f"- **Without rotor inertia** (the URDFs users bring) the passivity form tracks to RMS "
+        f"- **Without rotor inertia** (the URDFs users bring) the metric form tracks to RMS "
         f"{min(map(rms, pb)):.1e}-{max(map(rms, pb)):.1e} rad after 2 s, with a chattering index "
         f"of at most {max(float(r['chattering [N m/s]']) for r in pb):.3g} N m/s, and its "
         f"Theorem-1 T is {min(map(T, big)):.2g}-{max(map(T, big)):.2g} s on the 6-7-DOF arms. "
         f"The paper's law on the same runs: RMS {min(map(rms, fb)):.1e}-{max(map(rms, fb)):.1e} "
         f"rad and T = {min(map(T, fb)):.3g}-{max(map(T, fb)):.3g} s, because even with the "
         f"diagonal D its c is {min(cb):.3f}-{max(cb):.4f} (switching gain 1/(1 - c) = "
-        f"{1 / (1 - min(cb)):.0f}-{1 / (1 - max(cb)):.0f}x).",
+        f"{1 / (1 - min(cb)):.0f}-{1 / (1 - max(cb)):.0f}x). The element-wise passivity form "
+        f"`fixed-tsmc-passivity`: RMS {min(map(rms, eb)):.1e}-{max(map(rms, eb)):.1e} rad, T "
+        f"{min(map(T, eb)):.2g}-{max(map(T, eb)):.2g} s.",
         f"- **With rotor inertia 0.1 kg m^2** the paper's law improves (RMS at most "
         f"{max(map(rms, fr)):.1e} rad, T {min(map(T, fr)):.3g}-{max(map(T, fr)):.3g} s) and the "
-        f"passivity form stays at {min(map(rms, pr)):.1e}-{max(map(rms, pr)):.1e} rad, T "
+        f"metric form stays at {min(map(rms, pr)):.1e}-{max(map(rms, pr)):.1e} rad, T "
         f"{min(map(T, pr)):.2g}-{max(map(T, pr)):.2g} s.",
-        f"- The passivity form has the lower error than the paper's law in {wins} of "
+        f"- The metric form has the lower error than the paper's law in {wins} of "
         f"{len(pb + pr)} arm runs.",
         "- Most arms reach their torque limits during the first 0.2 s (the 0.1 rad initial "
         f"offset is removed then); {sat_late} samples saturate after 1 s in the whole gallery"
@@ -159,15 +165,14 @@ def baselines(rows: list[dict[str, str]]) -> str:
     worst = max(cti, key=lambda r: float(r["RMS after 2 s"]))
     chat = max(smc, key=lambda r: float(r["chattering [N m/s]"]))
     err_smc = [float(r["RMS after 2 s"]) for r in smc]
-    fixed = {r["arm"]: float(r["RMS after 2 s"]) for r in arms
-             if r["law"] == "fixed-tsmc-passivity"}
+    fixed = {r["arm"]: float(r["RMS after 2 s"]) for r in arms if r["law"] == DEFAULT}
     cti_wins = [r["arm"] for r in cti if float(r["RMS after 2 s"]) < fixed[r["arm"]]]
     omegas = sorted({r["omega [rad/s]"] for r in cti}, key=float)
     return "\n".join([
         f"- **Computed torque with integral action** (three poles at -omega, omega = "
         f"{', '.join(omegas)} rad/s) reaches RMS "
         f"after 2 s of at most {worst['RMS after 2 s']} rad on the arms without rotor inertia "
-        f"(worst: {worst['arm']}); it beats the passivity form on "
+        f"(worst: {worst['arm']}); it beats the metric form on "
         f"{', '.join(cti_wins) if cti_wins else 'none of them'}. Plain **computed torque** "
         f"(critically damped, omega = "
         f"{', '.join(sorted({r['omega [rad/s]'] for r in ct}, key=float))} rad/s) stays at "
@@ -214,12 +219,13 @@ Generated by `python scripts/gallery.py` ({time.perf_counter() - started:.0f} s)
 its default scenario: `paper-B` on the paper's arm (the paper's gains and bounds; its law is the
 default there), `generic` elsewhere (sinusoids inside the joint limits, 0.1 rad initial offset,
 nominal masses 0.8x the URDF's, bounds estimated by sampling, 1 ms hold, URDF effort limits).
-Six laws run on the same plant, nominal model and bounds: the passivity form
-`fixed-tsmc-passivity` (the default on arms, `docs/passivity_form.md`; its default gains,
-`phi="auto"`), the paper's law `fixed-tsmc` (diagonal preconditioner D, `phi="auto"`,
-K1 = K2 = 8, K0 = 2 M0), and the baselines as `from_bounds` tunes them for the arm: `tsmc` and
-`ftsmc` with the arm-scaled switching gain, the surface matched to the Fixed TSMC's and the
-sampling-aware layer (`tuning="arm"`),
+Seven laws run on the same plant, nominal model and bounds: the metric form
+`fixed-tsmc-metric` (the default on arms, `docs/passivity_form.md`; its default gains,
+`phi="auto"`, its torque allocated under the limits), the element-wise passivity form
+`fixed-tsmc-passivity` (the same gains), the paper's law `fixed-tsmc` (diagonal
+preconditioner D, `phi="auto"`, K1 = K2 = 8, K0 = 2 M0), and the baselines as `from_bounds`
+tunes them for the arm: `tsmc` and `ftsmc` with the arm-scaled switching gain, the surface
+matched to the Fixed TSMC's and the sampling-aware layer (`tuning="arm"`),
 `computed-torque` (critically damped PD) and `computed-torque-integral` (three poles at
 -omega), at the bandwidth "omega" the hold and the torque limits allow (`from_bounds`). On
 the paper's arm TSMC, FTSMC and computed torque keep the paper's gains (run B); the integral
@@ -231,6 +237,8 @@ every joint.
 paper's law used (from its estimated bounds); 1/(1 - c) multiplies its switching gain (25).
 "Theorem 1 T" is each law's a-priori convergence time. "phi" is the range the sampling-aware
 layer took. "peak / limit" is the largest ratio of peak applied torque to the effort limit.
+"saturated after 1 s" counts the samples with a joint at its torque limit after 1 s: clipped by
+the simulator, or put there by the metric form's allocation.
 
 {head}
 {body}

@@ -153,7 +153,7 @@ def test_info_prints_joints_limits_masses_rotor_inertia_and_both_cs(capsys):
 def test_simulate_panda_works_with_no_other_argument(tmp_path, capsys):
     assert main(["simulate", "panda", "--out", str(tmp_path), "--no-plot",
                  "--duration", "1"]) == 0
-    assert "panda / generic / fixed-tsmc-passivity" in capsys.readouterr().out
+    assert "panda / generic / fixed-tsmc-metric" in capsys.readouterr().out
 
 
 def test_ur5_on_a_floating_joint_is_rejected_with_the_fix(tmp_path):

@@ -25,7 +25,7 @@ def test_the_batch_equals_the_single_simulator_to_1e_9(name, rng):
         np.testing.assert_allclose(batch.q[:, i], one.q, rtol=0, atol=1e-9)
         np.testing.assert_allclose(batch.tau[:, i], one.tau, rtol=0, atol=1e-9)
         np.testing.assert_allclose(batch.settling[i, 0], one.metrics.settling[1e-2], atol=1e-12)
-        assert batch.saturated[i] == int(np.any(np.abs(one.tau_cmd) > one.tau_max, 1).sum())
+        assert batch.saturated[i] == int(np.any(np.abs(one.tau_cmd) >= one.tau_max, 1).sum())
 
 
 @pytest.mark.parametrize("name", sorted(CONTROLLERS))
@@ -194,7 +194,7 @@ def test_campaign_cli_writes_table_plot_and_raw_times(tmp_path, capsys):
     assert code == 0
     for name in ("campaign.md", "campaign.csv", "settling.png", "settling.npz"):
         assert (tmp_path / name).is_file()
-    assert "Theorem 1: T = 28.32 s" in capsys.readouterr().out
+    assert "fixed-tsmc: T_cert = 28.32 s (Theorem 1" in capsys.readouterr().out
 
 
 def test_campaign_progress_is_reported():

@@ -16,16 +16,17 @@ BOUNDS = dict(m1=0.09, m2=0.2, b0=12.0, b2=2.8)
 BASE = dict(b0=12.0, b1=2.2, b2=2.8)
 PASSIVITY = dict(beta_M=0.3, beta_C=0.3, beta_g=3.0, mu1=0.8, mu2=0.8, M_d=8.0)
 DEFAULTS = {"fixed-tsmc": BOUNDS, "tsmc": BASE, "ftsmc": BASE, "computed-torque": {},
-            "fixed-tsmc-passivity": PASSIVITY, "computed-torque-integral": {}}
+            "fixed-tsmc-passivity": PASSIVITY, "fixed-tsmc-metric": PASSIVITY,
+            "computed-torque-integral": {}}
 
 
 def make(name, nominal, **kw):
     return make_controller(name, nominal, **{**DEFAULTS[name], **kw})
 
 
-def test_the_registry_holds_the_six_laws():
-    assert set(CONTROLLERS) == {"fixed-tsmc", "fixed-tsmc-passivity", "tsmc", "ftsmc",
-                                "computed-torque", "computed-torque-integral"}
+def test_the_registry_holds_the_seven_laws():
+    assert set(CONTROLLERS) == {"fixed-tsmc", "fixed-tsmc-passivity", "fixed-tsmc-metric",
+                                "tsmc", "ftsmc", "computed-torque", "computed-torque-integral"}
 
 
 @pytest.mark.parametrize("name", sorted(CONTROLLERS))
@@ -66,6 +67,10 @@ BAD_GAINS = [
     ("fixed-tsmc-passivity", {"kappa": 2.0, "dt": 1e-3}, r"kappa must be in \(0, 2\)"),
     ("fixed-tsmc-passivity", {"K0": 2.0}, r"fixed-tsmc-passivity has no gain 'K0'.*kappa0"),
     ("computed-torque", {"Kd": [1.0, np.nan]}, r"Kd must be positive diagonal"),
+    ("fixed-tsmc-metric", {"kappa0": -1.0}, r"kappa0 must be in \(0, inf\), got -1.0"),
+    ("fixed-tsmc-metric", {"m_ref": 0.0}, r"m_ref must be in \(0, inf\), got 0.0"),
+    ("fixed-tsmc-metric", {"kappa_r": 1.5}, r"kappa_r must be in \(0, 1.1\), got 1.5"),
+    ("fixed-tsmc-metric", {"K0": 2.0}, r"fixed-tsmc-metric has no gain 'K0'.*kappa0.*m_ref"),
 ]
 
 
@@ -79,7 +84,8 @@ def test_bad_gains_are_rejected_with_the_value_and_the_range(name, gains, messag
 @pytest.mark.parametrize("name", sorted(CONTROLLERS))
 def test_every_controller_rejects_a_negative_gain(name, paper_nominal_dyn):
     key = {"fixed-tsmc": "K0", "tsmc": "k1", "ftsmc": "k2", "computed-torque": "Kp",
-           "fixed-tsmc-passivity": "kappa0", "computed-torque-integral": "Ki"}[name]
+           "fixed-tsmc-passivity": "kappa0", "fixed-tsmc-metric": "kappa0",
+           "computed-torque-integral": "Ki"}[name]
     with pytest.raises(InvalidGainError, match=key):
         make(name, paper_nominal_dyn, **{key: -1.0})
 

@@ -43,7 +43,7 @@ def _T_of_info(robot: str, law: str, capsys) -> float:
 
 def test_bounds_simulate_campaign_and_info_report_the_same_T_without_a_controller_file(
         tmp_path, capsys):
-    robot, law = "panda", "fixed-tsmc-passivity"
+    robot, law = "panda", "fixed-tsmc-metric"
     T = _T_of_commands(robot, None, tmp_path, capsys)  # every command's default law
     T["info"] = _T_of_info(robot, law, capsys)  # printed to 4 digits
     for cmd, t in T.items():

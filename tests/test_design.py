@@ -18,27 +18,25 @@ from fixedtime_robot.sim.build import build_run
 SAMPLES = 128  # bounds with few samples: fast, and the same file serves every command
 
 
-#: the targets design meets on each arm (Panda at 2 s: see the refusal test below)
-TARGETS = {"su2020_2dof": (10.0, 5.0, 2.0), "panda": (10.0, 5.0)}
+#: the targets design meets on each arm, Panda with the default law (the metric form)
+TARGETS = {"su2020_2dof": (10.0, 5.0, 2.0), "panda": (10.0, 5.0, 2.0)}
+DRAWS = 20  # independent draws of each verification (the command's default is 200)
 
 
 @pytest.fixture(scope="module")
 def designs() -> dict[tuple[str, float], object]:
-    out = {}
-    for robot, law in (("su2020_2dof", None), ("panda", "fixed-tsmc-passivity")):
-        for T in TARGETS[robot]:
-            out[robot, T] = design(robot, T, law=law, bound_samples=SAMPLES)
-    return out
+    return {(robot, T): design(robot, T, bound_samples=SAMPLES, verify_samples=DRAWS)
+            for robot in TARGETS for T in TARGETS[robot]}
 
 
 @pytest.mark.parametrize("robot, law", [("su2020_2dof", "fixed-tsmc"),
-                                        ("panda", "fixed-tsmc-passivity")])
+                                        ("panda", "fixed-tsmc-metric")])
 def test_design_meets_each_target_and_effort_rises_as_the_target_falls(designs, robot, law):
     efforts = []
     for T in TARGETS[robot]:
         d = designs[robot, T]
         assert d.law == law
-        assert d.T <= T and d.T > 0.8 * T  # meets the target, not far below it
+        assert d.T <= T and d.T > 0.8 * T  # Theorem 1 meets the target, not far below it
         assert d.Ts + d.Te == pytest.approx(d.T)
         assert d.usage["surface under the hold"] <= 1.0
         assert d.usage["reaching term under the hold"] <= 1.0
@@ -48,14 +46,32 @@ def test_design_meets_each_target_and_effort_rises_as_the_target_falls(designs, 
 
 
 @pytest.mark.parametrize("robot", ["su2020_2dof", "panda"])
-def test_designed_gains_are_verified_in_simulation_and_the_file_records_it(designs, robot):
+def test_designed_gains_are_verified_with_the_torque_limits_and_the_file_states_both_times(
+        designs, robot):
     for T in TARGETS[robot]:
         d = designs[robot, T]
-        v = d.controller_file.design["verification"]
-        assert v == d.verification and v["passed"]
+        v, file = d.verification, d.controller_file.design
+        assert file["verification"] == v and v["passed"] and v["torque_limits"]
         assert v["diverged"] == 0 and v["unsettled"] == 0 and v["max_settling"] < T
-        assert v["initial_conditions"] == 2 * d.controller_file.armature.__len__() + 16
-        assert "verified under the hold" in d.summary()
+        assert v["initial_conditions"] == 2 * len(d.controller_file.armature) + DRAWS
+        assert file["T_cert"] == d.T and file["T_verified"] == v["max_settling"]
+        assert file["T_cert_premise_held"] == (v["at_limit"] == 0)
+        assert file["epsilon"] == pytest.approx(np.log(1e3) / DRAWS)
+        assert file["target_met_by"] == d.met_by == (
+            "T_cert" if v["premise_held"] else "T_verified")
+        assert f"T_cert = {d.T:.4g} s" in d.one_line() and "T_verified = " in d.one_line()
+        assert d.one_line() == file["summary"] and d.summary().endswith(d.one_line())
+
+
+def test_a_panda_design_is_met_by_t_cert_only_where_its_premise_held(designs):
+    for T in TARGETS["panda"]:
+        d, v = designs["panda", T], designs["panda", T].verification
+        assert v["max_settling"] < T
+        if v["premise_held"]:
+            assert d.met_by == "T_cert" and d.T <= T
+        else:  # a torque limit was reached: T_cert does not apply from t = 0
+            assert d.met_by == "T_verified" and v["last_at_limit"] < v["max_settling"]
+    assert not designs["panda", 2.0].verification["premise_held"]  # 1 rad in 2 s saturates
 
 
 def test_panda_reaching_term_is_amplified_by_the_coupling_of_joints_1_and_3():
@@ -70,22 +86,19 @@ def test_verification_catches_the_old_panda_gains_that_diverged_under_the_hold()
     run = build_run("panda", None, "fixed-tsmc-passivity", bound_samples=SAMPLES,
                     gains=dict(k=316.2, K1=5.623, K2=7.499, kappa0=31.62, phi="auto"))
     assert run.controller.convergence_time().T <= 2.0
-    check = verify_gains(run, run.controller, 2.0, 1.0, samples=2)
+    check = verify_gains(run, run.controller, 2.0, 1.0, samples=2, torque_limits=False)
     assert not check["passed"] and check["diverged"] >= 4
 
 
-def test_panda_at_two_seconds_over_1_rad_is_refused_naming_T_and_the_range_it_covers():
-    with pytest.raises(InfeasibleTargetError, match=r"T <= 2 s .* initial errors up to 1 rad; "
-                       r"the smallest feasible T is [2-5]\.\d+ s, or T = 2 s with "
-                       r"--max-initial-error 0\.\d+$") as info:
-        design("panda", 2.0, law="fixed-tsmc-passivity", bound_samples=SAMPLES)
-    exc = info.value
-    assert 2.0 < exc.smallest_T < 5.0 and 0.01 < exc.largest_error < 1.0
-    # the range it names does meet 2 s, verified under the hold
-    d = design("panda", 2.0, law="fixed-tsmc-passivity", max_initial_error=exc.largest_error,
-               bound_samples=SAMPLES)
-    assert d.T <= 2.0 and d.verification["passed"]
-    assert d.controller_file.design["max_initial_error"] == exc.largest_error
+def test_a_target_theorem_1_cannot_certify_is_accepted_by_the_verified_time_and_says_so():
+    # the passivity form's reaching limit allows no T_cert below ~3 s on Panda at 1 rad; its
+    # fastest gains under the hold, verified with the torque limits, settle well within 2 s
+    d = design("panda", 2.0, law="fixed-tsmc-passivity", bound_samples=SAMPLES,
+               verify_samples=DRAWS)
+    assert d.T > 2.0 and d.smallest_T > 2.0
+    assert d.met_by == "T_verified" and d.verification["max_settling"] < 2.0
+    assert d.controller_file.stated_time == (d.verification["max_settling"], "T_verified")
+    assert "the target 2 s is met by T_verified" in d.one_line()
 
 
 def test_the_scenario_exponents_alone_give_a_larger_smallest_T_than_the_search():
@@ -98,12 +111,12 @@ def test_the_scenario_exponents_alone_give_a_larger_smallest_T_than_the_search()
 
 def test_an_infeasible_target_names_the_smallest_feasible_time():
     with pytest.raises(InfeasibleTargetError, match=r"smallest feasible T is 0\.\d+ s"):
-        design("su2020_2dof", 0.01, bound_samples=SAMPLES)
+        design("su2020_2dof", 0.01, bound_samples=SAMPLES, torque_limits=False)
 
 
 def test_design_cli_fails_on_one_line_with_exit_2_for_an_infeasible_target(tmp_path, capsys):
     rc = main(["design", "su2020_2dof", "--T", "0.01", "--out", str(tmp_path / "c.json"),
-               "--bound-samples", str(SAMPLES)])
+               "--bound-samples", str(SAMPLES), "--no-torque-limits"])
     err = capsys.readouterr().err
     assert rc == 2
     assert len(err.strip().splitlines()) == 1 and "smallest feasible T" in err
@@ -142,9 +155,11 @@ def test_bounds_simulate_and_campaign_report_the_same_T_from_one_file(robot, whi
                  "--laws", cf.law, "--workers", "1", "--no-progress",
                  "--out", str(tmp_path / "camp")]) == 0
     T_camp = json.loads((tmp_path / "camp" / "campaign.json").read_text())["T"]
-    for T in (T_bounds, T_sim, T_camp):
+    for T in (T_bounds, T_sim):
         assert abs(T - T_file) <= 1e-12
     assert T_file <= 5.0
+    # the campaign judges by the time the file stands for: T_cert, or T_verified
+    assert abs(T_camp - cf.stated_time[0]) <= 1e-12
 
 
 def test_the_design_campaign_script_settles_every_trajectory_before_each_target():
@@ -155,19 +170,23 @@ def test_the_design_campaign_script_settles_every_trajectory_before_each_target(
 
     script = Path(__file__).resolve().parents[1] / "scripts" / "design_campaign.py"
     run = subprocess.run([sys.executable, str(script), "--initial-conditions", "5",
-                          "--bound-samples",
-                          str(SAMPLES)], capture_output=True, text=True, timeout=300)
+                          "--bound-samples", str(SAMPLES)], capture_output=True, text=True,
+                         timeout=1200)
     assert run.returncode == 0, run.stdout + run.stderr
     lines = [ln for ln in run.stdout.splitlines() if " at T = " in ln]
-    assert len(lines) == 6
-    assert all("20 trajectories" in ln and " 0 diverged, 0 unsettled" in ln for ln in lines)
+    assert len(lines) == 7 and not any("refused" in ln for ln in lines)
+    assert [ln.split(" at T = ")[0] for ln in lines].count("panda / fixed-tsmc-metric") == 2
     for ln in lines:
         target = float(re.search(r"at T = ([\d.]+) s", ln).group(1))
-        assert float(re.search(r"largest settling ([\d.]+) s", ln).group(1)) < target
-        assert float(re.search(r"Theorem 1 T = ([\d.]+) s", ln).group(1)) <= target
-    refused = [ln for ln in lines if "refused" in ln]
-    assert len(refused) == 1 and refused[0].startswith("panda / fixed-tsmc-passivity at T = 2 s")
-    assert "smallest feasible T" in refused[0] and "up to 1 rad:" not in refused[0]
+        on = re.search(r"limits on: 20 trajectories, largest settling ([\d.]+) s, 0 diverged, "
+                       r"0 unsettled", ln)
+        assert on and float(on.group(1)) < target, ln
+        assert re.search(r"limits off: largest settling [\d.]+ s, 0 diverged", ln), ln
+        T_cert = float(re.search(r"T_cert = ([\d.]+) s", ln).group(1))
+        T_verified = float(re.search(r"T_verified = ([\d.]+) s", ln).group(1))
+        met_by = re.search(r"met by (T_cert|T_verified)", ln).group(1)
+        assert min(T_cert if met_by == "T_cert" else np.inf, T_verified) <= target
+        assert "N = 200, epsilon = 0.0345" in ln
 
 
 @pytest.mark.parametrize("argv, what", [
@@ -259,17 +278,20 @@ def test_bounds_with_a_controller_file_refuses_options_the_file_fixes(paper_file
 
 def test_the_smallest_feasible_T_a_refusal_names_is_feasible_when_typed_back():
     with pytest.raises(InfeasibleTargetError) as info:
-        design("su2020_2dof", 0.01, bound_samples=SAMPLES)
+        design("su2020_2dof", 0.01, bound_samples=SAMPLES, torque_limits=False)
     named = float(re.search(r"smallest feasible T is ([\d.]+) s", str(info.value)).group(1))
     assert named >= info.value.smallest_T  # rounded up, not down
-    assert design("su2020_2dof", named, bound_samples=SAMPLES).T <= named
+    assert design("su2020_2dof", named, bound_samples=SAMPLES, torque_limits=False).T <= named
 
 
-def test_torque_limits_no_gain_can_meet_are_named_instead_of_an_infinite_time():
-    with pytest.raises(InfeasibleTargetError, match=r"smallest effort limit, 12 N m") as info:
-        design("panda", 100.0, law="fixed-tsmc-passivity", respect_torque_limits=True,
-               max_initial_error=0.001, bound_samples=SAMPLES)
-    assert "inf" not in str(info.value)
+def test_the_old_respect_torque_limits_flag_is_refused_naming_the_new_default(tmp_path,
+                                                                             capsys):
+    with pytest.raises(SystemExit) as stop:
+        main(["design", "panda", "--T", "5", "--respect-torque-limits",
+              "--out", str(tmp_path / "c.json")])
+    err = capsys.readouterr().err.strip()
+    assert stop.value.code == 2 and len(err.splitlines()) == 1
+    assert "respected by default" in err and "--no-torque-limits" in err
 
 
 def test_a_robust_design_from_an_uncertainty_set_rebuilds_the_same_law_from_its_file(tmp_path):

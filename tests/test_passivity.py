@@ -218,14 +218,14 @@ def _generic(name):
 
 
 @pytest.mark.parametrize("name", sorted(BUNDLED_ROBOTS))
-def test_every_bundled_arm_tracks_with_the_passivity_form_by_default(name):
+def test_every_bundled_arm_tracks_with_the_metric_form_by_default(name):
     run, res = _generic(name)
-    assert run.controller.name == "fixed-tsmc-passivity" and run.controller.phi == "auto"
+    assert run.controller.name == "fixed-tsmc-metric" and run.controller.phi == "auto"
     assert run.robot.armature_source in ("none", "urdf")
     assert res.ok, res.message
     assert res.metrics.rms_after <= (3e-4 if name in TIGHT else 1e-3)
     late = res.t >= 1.0
-    assert not np.any(np.abs(res.tau_cmd[late]) > res.tau_max)
+    assert not np.any(np.abs(res.tau_cmd[late]) >= res.tau_max)  # none at a limit after 1 s
     assert res.metrics.chattering <= 1000.0
     assert res.meta["diagnostics"]["max_layer_gain"] <= 0.9 + 1e-9
 
@@ -278,8 +278,8 @@ def test_compare_shows_both_laws_and_the_baselines_with_one_set_of_bounds():
     metas = [r.meta["bounds"] for r in cmp_.results.values()]
     assert all(m == metas[0] for m in metas) and metas[0]["passivity"]["mu1"] > 0
     assert metas[0]["m1"] == 0.09  # the paper's values, with the passivity quantities added
-    assert default_controllers("panda")[:2] == ("fixed-tsmc-passivity", "fixed-tsmc")
-    assert default_controllers("panda", campaign=True) == ("fixed-tsmc-passivity", "tsmc",
+    assert default_controllers("panda")[:2] == ("fixed-tsmc-metric", "fixed-tsmc")
+    assert default_controllers("panda", campaign=True) == ("fixed-tsmc-metric", "tsmc",
                                                            "ftsmc")
     assert default_controllers("su2020_2dof", campaign=True)[0] == "fixed-tsmc"
 
@@ -306,5 +306,5 @@ def test_simulate_uses_a_passivity_bounds_json(tmp_path, capsys):
     assert main(["simulate", "double_pendulum", "--bounds", str(bjson), "--duration", "2",
                  "--no-plot", "--out", str(tmp_path / "r")]) == 0
     text = capsys.readouterr().out
-    assert "double_pendulum / generic / fixed-tsmc-passivity" in text
+    assert "double_pendulum / generic / fixed-tsmc-metric" in text  # the default law
     assert "Theorem 1: T <= Ts + Te" in text

@@ -172,7 +172,7 @@ def test_simulate_panda_with_a_waypoint_csv_tracks_it_and_records_it(tmp_path, c
     assert main(["simulate", "panda", "--reference", str(csv), "--out", str(out),
                  "--no-plot"]) == 0
     doc = json.loads((out / "result.json").read_text())
-    assert doc["controller"] == "fixed-tsmc-passivity"  # the default law on arms
+    assert doc["controller"] == "fixed-tsmc-metric"  # the default law on arms
     ref = doc["reference"]
     assert ref["type"] == "waypoints" and ref["source"] == str(csv)
     np.testing.assert_allclose(ref["positions"], PANDA_WAYPOINTS)

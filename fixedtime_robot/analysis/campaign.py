@@ -20,217 +20,28 @@ Tasks run in local processes (``concurrent.futures``) or on a Dask cluster (``sc
 
 from __future__ import annotations
 
-import csv
 import dataclasses
-import io
-import json
 import os
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
-from ..exceptions import InvalidArgumentError, UnknownNameError
-from ..files.outputs import atomic_write, atomic_write_text
+from ..controllers.controller_file import ControllerFile
+from ..controllers.smc import NominalInertiaSMC
+from ..design.common import FIXED_TIME_LAWS
+from ..exceptions import InvalidArgumentError
 from ..sim.batch import initial_conditions, simulate_batch
 from ..sim.build import build_run
 from ..sim.realism import resolve_realism
 from ..sim.scenarios import default_controllers
 from ..sim.simulator import check_memory, check_timing
 from ..sim.spec import RunSpec
+from .campaign_records import COLUMNS, PREMISE, CampaignResult, Cell, write_campaign
 from .executor import TasksInterrupted, map_tasks
 
-if TYPE_CHECKING:
-    from matplotlib.figure import Figure
-
-    from ..sim.results import SimulationResult
-    from ..viz.notebook import Playback
-
-__all__ = ["CampaignResult", "run_campaign", "Cell"]
-
-
-@dataclass
-class Cell:
-    """The settling times of one controller at one scale, with or without saturation.
-
-    Attributes:
-        controller: registry name.
-        saturation: whether torque limits were applied.
-        scale: ||e(0)|| of every initial condition [rad].
-        settling: settling times [s] ``(N,)``, nan for unsettled or diverged.
-        diverged: ``(N,)`` mask.
-        q0: the initial positions ``(N, n)`` (None when not kept).
-    """
-
-    controller: str
-    saturation: bool
-    scale: float
-    settling: np.ndarray
-    diverged: np.ndarray
-    q0: np.ndarray | None = None
-
-    @property
-    def samples(self) -> int:
-        return int(self.settling.size)
-
-    @property
-    def n_diverged(self) -> int:
-        return int(self.diverged.sum())
-
-    @property
-    def n_unsettled(self) -> int:
-        return int((np.isnan(self.settling) & ~self.diverged).sum())
-
-    @property
-    def settled(self) -> np.ndarray:
-        return self.settling[~np.isnan(self.settling)]
-
-    @property
-    def median(self) -> float:
-        s = self.settled
-        return float(np.median(s)) if s.size else float("nan")
-
-    @property
-    def max(self) -> float:
-        """Largest settling time; inf if any trajectory did not settle."""
-        if self.n_unsettled or self.n_diverged:
-            return float("inf")
-        return float(self.settling.max())
-
-
-@dataclass
-class CampaignResult:
-    """All cells of a campaign and what bounds them.
-
-    Attributes:
-        robot: robot name.
-        scenario: scenario name (the reference and the gains).
-        delta: the settling threshold [rad].
-        duration: horizon [s].
-        T: Theorem 1's bound of the first law that has one [s] (None without one).
-        cells: the cells.
-        files: what was written.
-        T_by_controller: Theorem 1's bound of every law that has one [s].
-        realism: the realism's one-line description, or None (ideal). With a realism the
-            runs are outside Theorem 1's setting (exact state, no delay, known-bounded
-            uncertainty), and the table says so.
-        spec: the run the campaign varied the initial state of (its robot a bundled name or a
-            URDF path), to replay a cell.
-        hold: the settled time that ended a batch [s].
-        tasks_done: tasks finished (all of them unless interrupted).
-        tasks_total: tasks planned.
-    """
-
-    robot: str
-    scenario: str
-    delta: float
-    duration: float
-    T: float | None
-    cells: list[Cell]
-    files: list[Path] = field(default_factory=list)
-    T_by_controller: dict[str, float] = field(default_factory=dict)
-    realism: str | None = None
-    spec: RunSpec | None = None
-    hold: float = 2.0
-    tasks_done: int = 0
-    tasks_total: int = 0
-
-    def __post_init__(self) -> None:
-        if not self.T_by_controller and self.T is not None:  # built with T alone: the paper's
-            self.T_by_controller = {"fixed-tsmc": self.T}    # law's bound, as before
-
-    @property
-    def interrupted(self) -> bool:
-        """True when Ctrl-C stopped the campaign: the cells hold the finished chunks only."""
-        return self.tasks_done < self.tasks_total
-
-    def cell(self, controller: str, scale: float, saturation: bool) -> Cell:
-        """The cell of one controller, scale and saturation setting."""
-        for c in self.cells:
-            if (c.controller, c.scale, c.saturation) == (controller, scale, saturation):
-                return c
-        raise UnknownNameError(f"no cell for controller {controller!r} at scale {scale:g} with "
-                               f"saturation {'on' if saturation else 'off'}")
-
-    def growth(self, controller: str, low: float, high: float, saturation: bool = False) -> float:
-        """Relative growth of the maximum settling time from scale ``low`` to ``high``."""
-        a, b = self.cell(controller, low, saturation).max, \
-            self.cell(controller, high, saturation).max
-        return float(b / a - 1.0)
-
-    def plot(self) -> Figure:
-        """Settling time against ||e(0)|| (:func:`~fixedtime_robot.viz.plotting.campaign_figure`),
-        a matplotlib Figure."""
-        from ..viz.plotting import campaign_figure
-
-        return campaign_figure(self)
-
-    def slowest(self, controller: str = "fixed-tsmc", scale: float | None = None,
-                saturation: bool = False) -> SimulationResult:
-        """Re-simulate the initial condition of one cell that settled last (or never).
-
-        Args:
-            controller: the law.
-            scale: the ||e(0)|| of the cell (default the largest).
-            saturation: the cell with or without torque limits.
-
-        Returns:
-            The full run, to plot or play.
-
-        Raises:
-            InvalidArgumentError: a campaign that did not keep its initial conditions.
-        """
-        scale = max(c.scale for c in self.cells) if scale is None else float(scale)
-        cell = self.cell(controller, scale, saturation)
-        if cell.q0 is None or self.spec is None:
-            raise InvalidArgumentError("this campaign did not keep its initial conditions")
-        late = np.where(np.isnan(cell.settling), np.inf, cell.settling)
-        k = int(np.argmax(late))
-        horizon = self.duration if not np.isfinite(late[k]) else \
-            min(self.duration, float(late[k]) + self.hold)
-        run = build_run(self.spec, law=controller, q0=cell.q0[k], duration=horizon)
-        kw: dict[str, Any] = {"v0": run.reference(0.0).v}
-        if not saturation:
-            kw["tau_max"] = np.full(run.robot.n, np.inf)
-        return run.simulate(**kw)
-
-    def play(self, controller: str = "fixed-tsmc", scale: float | None = None,
-             saturation: bool = False, **kw: Any) -> Playback:
-        """Inline playback of :meth:`slowest` (the cell's worst initial condition).
-
-        Args:
-            controller: the law.
-            scale: the ||e(0)|| of the cell (default the largest).
-            saturation: the cell with or without torque limits.
-            **kw: ``fps``, ``meshes``, ``ghost``, ``height``.
-
-        Returns:
-            The :class:`~fixedtime_robot.viz.notebook.Playback`.
-        """
-        return self.slowest(controller, scale, saturation).play(**kw)
-
-    def rows(self) -> list[dict[str, str]]:
-        """One formatted row per cell."""
-        out = []
-        for c in self.cells:
-            T = self.T_by_controller.get(c.controller)
-            within = "-" if T is None else (
-                "yes" if c.max <= T else
-                # unsettled only, at a horizon shorter than T: nothing could be measured
-                "horizon < T" if self.duration < T and not c.n_diverged else "NO")
-            if within != "-" and self.realism is not None:
-                within += " (outside Thm 1: realism)"
-            out.append({
-                "controller": c.controller, "saturation": "on" if c.saturation else "off",
-                "||e(0)|| [rad]": f"{c.scale:g}", "samples": str(c.samples),
-                "median [s]": f"{c.median:.3f}",
-                "max [s]": "unsettled" if not np.isfinite(c.max) else f"{c.max:.3f}",
-                "unsettled": str(c.n_unsettled), "diverged": str(c.n_diverged),
-                "max <= T": within,
-            })
-        return out
+__all__ = ["CampaignResult", "run_campaign", "Cell", "COLUMNS", "PREMISE", "write_campaign"]
 
 
 def _task(task: dict[str, Any]) -> dict[str, Any]:
@@ -245,7 +56,52 @@ def _task(task: dict[str, Any]) -> dict[str, Any]:
                          eps=(task["delta"],), threads=1, hold=task["hold"],
                          realism=run.realism)
     return {"key": task["key"], "settling": res.settling[:, 0], "diverged": res.diverged,
-            "t_end": res.t_end}
+            "t_end": res.t_end, "band": _layer_band(run.controller),
+            "last_saturated": res.last_saturated}
+
+
+def _layer_band(law: Any) -> float | None:
+    r"""The error a baseline's boundary layer holds at rest [rad], or None for the fixed-time
+    laws (their layer sits inside their own :math:`\delta`) and laws without a layer.
+
+    For TSMC and FTSMC :math:`s = e + \dots` at :math:`\dot e = 0`, so inside the layer
+    :math:`|s| \le \varphi` the error settles to about :math:`\varphi`: the narrowest layer
+    the run used (the auto layer's smallest width, or the fixed one).
+    """
+    if not isinstance(law, NominalInertiaSMC) or law.phi is None:
+        return None
+    used = law.diagnostics().get("phi_min_used")
+    return float(used) if used is not None else float(law.phi)
+
+
+def _baselines_for_the_target(law_spec: dict[str, RunSpec],
+                              cf: ControllerFile | None) -> dict[str, str]:
+    """With a controller file designed for a target T, give each baseline the gains
+    ``design --law`` gives it for the same T and covered error (in ``law_spec``, in place),
+    so that every law runs tuned for the same target.
+
+    Returns:
+        law -> ``"designed for T = ..."`` or why the baseline keeps its default gains.
+    """
+    from ..design.baselines import design_baseline
+    from ..design.common import BASELINE_LAWS, InfeasibleTargetError
+
+    out: dict[str, str] = {}
+    target = (cf.design or {}).get("target_T") if cf is not None else None
+    if target is None:
+        return out
+    E = float(cf.design.get("max_initial_error", 1.0))
+    for c, s in law_spec.items():
+        if c not in BASELINE_LAWS or c == cf.law:
+            continue
+        try:
+            d = design_baseline(s, float(target), max_initial_error=E)
+        except InfeasibleTargetError as exc:
+            out[c] = f"default gains: design refused T = {target:g} s ({exc})"
+            continue
+        law_spec[c] = s.replace(gains=d.controller_file.gains)
+        out[c] = f"designed for T = {target:g} s over {E:g} rad (predicted {d.T:.3g} s)"
+    return out
 
 
 def run_campaign(
@@ -255,7 +111,7 @@ def run_campaign(
     error_scales: Sequence[float] = (0.01, 0.1, 1.0, 10.0, 100.0),
     samples: int = 200,
     saturation: Sequence[bool] = (False, True),
-    duration: float = 40.0,
+    duration: float | None = None,
     hold: float = 2.0,
     chunk: int = 2000,
     workers: int | None = None,
@@ -275,7 +131,8 @@ def run_campaign(
         error_scales: magnitudes ||e(0)|| [rad].
         samples: initial conditions per scale (the same for every controller).
         saturation: which settings to run: False = no torque limits (Theorem 1's setting).
-        duration: longest horizon [s].
+        duration: longest horizon [s]; default the largest stated time (Theorem 1's T, or a
+            controller file's T_verified) plus ``hold`` (at least 1 s), 40 s without one.
         hold: a batch ends early once all its live trajectories have stayed within delta for
             this long [s]; settling is measured to that end.
         chunk: trajectories per batched task.
@@ -303,7 +160,7 @@ def run_campaign(
         controllers = default_controllers(spec.robot_name, campaign=True)
         if cf is not None:
             controllers = [cf.law, *[c for c in controllers
-                                     if c not in ("fixed-tsmc", "fixed-tsmc-passivity")]]
+                                     if c not in FIXED_TIME_LAWS]]
     if not controllers or not error_scales:
         raise InvalidArgumentError("give at least one controller and one error scale")
     if samples < 1 or chunk < 1:
@@ -311,7 +168,7 @@ def run_campaign(
     if not all(np.isfinite(s) and s > 0 for s in error_scales):
         raise InvalidArgumentError(f"error scales must be finite and > 0, got "
                                    f"{list(error_scales)}")
-    if not (np.isfinite(duration) and duration > 0):
+    if duration is not None and not (np.isfinite(duration) and duration > 0):
         raise InvalidArgumentError(f"duration must be a finite number > 0 s, got {duration}")
     if not (np.isfinite(hold) and hold >= 0):
         raise InvalidArgumentError(f"hold must be a finite number >= 0 s, got {hold}")
@@ -323,11 +180,12 @@ def run_campaign(
     probe = build_run(spec)
     source = probe.robot.name if probe.robot.source != "path" else str(probe.robot.urdf_path)
     spec = spec.replace(robot=source, bounds=probe.bounds)  # estimated once, for every law
-    check_memory(check_timing(duration, spec.dt, 1), probe.robot.n, 3, "each batch")
     delta = 0.01
     T_by: dict[str, float] = {}
+    T_kind: dict[str, str] = {}
     law_spec = {c: spec.replace(law=c, controller_file=cf if c == cf_law else None)
                 for c in controllers}
+    gains_from = _baselines_for_the_target(law_spec, cf)
     for c in controllers:
         law = probe.controller if c == controllers[0] else build_run(
             law_spec[c].replace(robot=probe.robot)).controller
@@ -335,7 +193,15 @@ def run_campaign(
             if not T_by:
                 delta = law.delta  # the threshold of the first law with a theorem
             T_by[c] = law.convergence_time().T
+            stated = cf.stated_time if c == cf_law and cf is not None else None
+            if stated is not None:  # the time the file stands for (T_cert or T_verified)
+                T_by[c], T_kind[c] = stated
     T = next(iter(T_by.values()), None)
+    if duration is None:  # long enough to see every law settle before the time it states
+        duration = 40.0 if T is None else float(max(T_by.values()) + max(hold, 1.0))
+    if not (np.isfinite(duration) and duration > 0):
+        raise InvalidArgumentError(f"duration must be a finite number > 0 s, got {duration}")
+    check_memory(check_timing(duration, spec.dt, 1), probe.robot.n, 3, "each batch")
     q_d0 = probe.reference(0.0).q
     tasks = []
     initial: dict[float, np.ndarray] = {}
@@ -383,63 +249,18 @@ def run_campaign(
                                                key=lambda x: x[0])]
                 if not chunks:  # interrupted before any chunk of this cell finished
                     continue
+                bands = [p["band"] for p in chunks if p.get("band") is not None]
                 cells.append(Cell(c, bool(sat), float(scale),
                                   np.concatenate([p["settling"] for p in chunks]),
                                   np.concatenate([p["diverged"] for p in chunks]),
-                                  initial[float(scale)]))
+                                  initial[float(scale)], min(bands) if bands else None,
+                                  np.concatenate([p["last_saturated"] for p in chunks])))
     result = CampaignResult(probe.robot.name, spec.scenario_name, delta, duration, T, cells,
-                            T_by_controller=T_by,
+                            T_by_controller=T_by, T_kind=T_kind,
                             realism=None if sensing is None else sensing.describe(),
                             spec=spec.replace(law=None, controller_file=None, bound_laws=None),
-                            hold=hold, tasks_done=len(parts), tasks_total=len(tasks))
+                            hold=hold, tuning=gains_from, tasks_done=len(parts),
+                            tasks_total=len(tasks))
     if out is not None:
         result.files = write_campaign(result, Path(out))
     return result
-
-
-COLUMNS = ("controller", "saturation", "||e(0)|| [rad]", "samples", "median [s]", "max [s]",
-           "unsettled", "diverged", "max <= T")
-
-
-def write_campaign(result: CampaignResult, out: Path) -> list[Path]:
-    """Write ``campaign.md``, ``campaign.csv``, ``settling.png`` and ``settling.npz``."""
-    from .tables import escape
-
-    out.mkdir(parents=True, exist_ok=True)
-    rows = result.rows()
-    head = "| " + " | ".join(escape(c) for c in COLUMNS) + " |\n|" + "---|" * len(COLUMNS)
-    body = "\n".join("| " + " | ".join(escape(r[c]) for c in COLUMNS) + " |" for r in rows)
-    T = ", ".join(f"{v:.3f} s ({c})" for c, v in result.T_by_controller.items()) or (
-        "none" if result.T is None else f"{result.T:.3f} s")
-    md = out / "campaign.md"
-    note = "" if result.realism is None else (
-        f"Realism {result.realism}. The controllers saw measured positions and estimated "
-        "velocities, with delay and unmodelled friction: this is outside Theorem 1's setting "
-        "(exact state, no delay), so 'max <= T' compares with T, it does not check the "
-        "theorem. Settling is on the true error. Without saturation there is no torque range "
-        "for the DAC, so its rounding is left out of those runs.\n\n")
-    stopped = (f"\n\n**Interrupted**: {result.tasks_done} of {result.tasks_total} tasks "
-               "finished; the table holds those only." if result.interrupted else "")
-    atomic_write_text(md, f"# Campaign: {result.robot} / {result.scenario}\n\nsettling to "
-                      f"||e|| <= {result.delta:g} within {result.duration:g} s; Theorem 1: "
-                      f"T = {T}{stopped}\n\n{note}{head}\n{body}\n")
-    csv_path = out / "campaign.csv"
-    buf = io.StringIO(newline="")
-    w = csv.DictWriter(buf, fieldnames=list(COLUMNS))
-    w.writeheader()
-    w.writerows(rows)
-    atomic_write_text(csv_path, buf.getvalue())
-    npz = out / "settling.npz"
-    atomic_write(npz, lambda fh: np.savez_compressed(
-        fh, **{f"{c.controller}|{c.scale:g}|{int(c.saturation)}": c.settling
-               for c in result.cells}))
-    atomic_write_text(out / "campaign.json", json.dumps(
-        {"robot": result.robot, "scenario": result.scenario, "delta": result.delta,
-         "duration": result.duration, "T": result.T, "realism": result.realism,
-         "tasks_done": result.tasks_done, "tasks_total": result.tasks_total}, indent=2) + "\n")
-    from ..viz.plotting import plot_campaign
-
-    plots = [plot_campaign(result, out / "settling.png")] if result.cells else []
-    return [md, csv_path, *plots, npz, out / "campaign.json"]
-
-

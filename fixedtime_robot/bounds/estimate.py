@@ -33,7 +33,7 @@ from .sampling import (
 __all__ = ["estimate_bounds", "verify_bounds", "with_passivity", "PASSIVITY_LAWS"]
 
 #: laws that need the passivity quantities
-PASSIVITY_LAWS = frozenset({"fixed-tsmc-passivity"})
+PASSIVITY_LAWS = frozenset({"fixed-tsmc-passivity", "fixed-tsmc-metric"})
 
 
 def estimate_bounds(

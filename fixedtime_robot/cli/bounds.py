@@ -24,6 +24,7 @@ __all__ = ["add_parser", "bounds", "THEOREM1_GAINS"]
 THEOREM1_GAINS = {
     "fixed-tsmc": ("k", "r", "K0", "K1", "K2", "alpha", "beta"),
     "fixed-tsmc-passivity": ("kappa0", "k", "r", "K1", "K2", "alpha", "beta", "delta"),
+    "fixed-tsmc-metric": ("kappa0", "k", "r", "K1", "K2", "alpha", "beta", "delta", "m_ref"),
 }
 
 

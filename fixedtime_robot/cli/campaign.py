@@ -29,8 +29,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="initial conditions per error scale (default 200)")
     p.add_argument("--saturation", choices=tuple(SATURATION), default="both",
                    help="off = no torque limits (Theorem 1's setting)")
-    common.add_duration(p, "(default 40; a batch ends early once settled, see --hold)",
-                        default=40.0)
+    common.add_duration(p, "(default: the largest time a law states, Theorem 1's T or a "
+                        "controller file's T_verified, plus --hold; 40 without one; a batch "
+                        "ends early once settled)")
     p.add_argument("--hold", type=common.NONNEG_FLOAT, default=2.0,
                    help="end a batch once all have stayed settled this long [s]")
     p.add_argument("--chunk", type=common.POS_INT, default=2000,
@@ -50,7 +51,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 def campaign(spec: RunSpec, laws: Sequence[str] | None, *, error_scales: Sequence[float],
              initial_conditions: int = 200, saturation: Sequence[bool] = (False, True),
-             duration: float = 40.0, hold: float = 2.0, chunk: int = 2000,
+             duration: float | None = None, hold: float = 2.0, chunk: int = 2000,
              workers: int | None = None, scheduler: str | None = None,
              out: str = "results/campaign", progress: bool = True) -> int:
     """Run the campaign, print its table and Theorem 1's T, write the files.
@@ -61,7 +62,7 @@ def campaign(spec: RunSpec, laws: Sequence[str] | None, *, error_scales: Sequenc
         error_scales: ``||e(0)||`` [rad].
         initial_conditions: initial conditions per scale.
         saturation: False: no torque limits; True: the URDF's.
-        duration: how long each run lasts [s].
+        duration: how long each run lasts [s] (None: derived from the laws' T).
         hold: end a batch once all have stayed settled this long [s].
         chunk: trajectories per batched task.
         workers: local processes (default: CPU count).
@@ -82,8 +83,10 @@ def campaign(spec: RunSpec, laws: Sequence[str] | None, *, error_scales: Sequenc
                        hold=hold, chunk=chunk, workers=workers, scheduler=scheduler, out=out,
                        progress=progress)
     print((Path(out) / "campaign.md").read_text())
-    if res.T is not None:
-        print(f"Theorem 1: T = {res.T:.4g} s")
+    for law, T in res.T_by_controller.items():
+        kind = res.T_kind.get(law, "T_cert")
+        print(f"{law}: {kind} = {T:.4g} s" + (" (Theorem 1)" if kind == "T_cert" else
+                                              " (the controller file's verified settling)"))
     print("wrote " + ", ".join(str(p) for p in res.files))
     if res.interrupted:
         print(f"{common.PROG}: interrupted: saved the {res.tasks_done} of {res.tasks_total} tasks "

@@ -140,7 +140,7 @@ HELP: dict[str, str] = {
               "samples and, in campaign, the initial conditions",
     "--scenario": "paper-A..E, paper-X or generic (default: paper-A on su2020_2dof, generic "
                   "elsewhere; a controller file's own)",
-    "--dt": "control period [s] (zero-order hold; default 1e-3)",
+    "--dt": "control period [s] (zero-order hold; default: a controller file's, else 1e-3)",
     "--bound-samples": "configurations sampled to estimate the bounds (default 4096)",
     "--bounds": "paper, auto (estimate by sampling) or a bounds JSON (default: the paper's on "
                 "its runs, estimated elsewhere)",
@@ -216,7 +216,7 @@ def add_model(p: argparse.ArgumentParser) -> None:
     add_robot(p)
     add_nominal(p)
     _add(p, "--scenario", type=NAME)
-    _add(p, "--dt", type=POS_FLOAT, default=1e-3)
+    _add(p, "--dt", type=POS_FLOAT)
     _add(p, "--bound-samples", type=POS_INT, default=4096, metavar="N")
     _add(p, "--controller-file", metavar="FILE.json")
     refuse_renamed(p, "--samples", "--bound-samples for the bound samples (and, in campaign, "
@@ -323,5 +323,5 @@ def run_spec(args: argparse.Namespace) -> RunSpec:
         disturbance=a.get("disturbance"), q0=None if q0 is None else floats(q0, "--q0"),
         duration=a.get("duration"), law=a.get("law"), gains=gains or None,
         controller_file=a.get("controller_file"), bounds=a.get("bounds"),
-        bound_samples=a.get("bound_samples", 4096), dt=a.get("dt", 1e-3),
+        bound_samples=a.get("bound_samples", 4096), dt=a.get("dt"),
         substeps=a.get("substeps", 1), realism=realism(args))

@@ -26,15 +26,24 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--margin-hold", type=common.POS_FLOAT, default=0.5, metavar="KAPPA",
                    help="stability margin: dt x slope <= KAPPA for the surface and the "
                    "reaching term (< 2; default 0.5)")
-    p.add_argument("--respect-torque-limits", action="store_true",
-                   help="also keep the effort estimate within the smallest effort limit")
+    p.add_argument("--no-torque-limits", action="store_true",
+                   help="verify without the URDF's torque limits (Theorem 1's setting); by "
+                   "default the design is verified with them on, as on the bench")
+    common.refuse_renamed(p, "--respect-torque-limits", "nothing: the torque limits are "
+                          "respected by default (the design is verified with them on); "
+                          "--no-torque-limits lifts them")
+    p.add_argument("--verify-samples", type=common.POS_INT, default=200, metavar="N",
+                   help="independent initial errors of the verification (default 200: a "
+                   "failure probability <= 0.035 at confidence 0.999 when none fails)")
     p.set_defaults(call=lambda a: design(
         common.run_spec(a), a.T, out=a.out, max_initial_error=a.max_initial_error,
-        margin_hold=a.margin_hold, respect_torque_limits=a.respect_torque_limits))
+        margin_hold=a.margin_hold, torque_limits=not a.no_torque_limits,
+        verify_samples=a.verify_samples))
 
 
 def design(spec: RunSpec, T: float, *, out: str, max_initial_error: float = 1.0,
-           margin_hold: float = 0.5, respect_torque_limits: bool = False) -> int:
+           margin_hold: float = 0.5, torque_limits: bool = True,
+           verify_samples: int = 200) -> int:
     """Design the spec's law for the target ``T`` and write the controller file.
 
     Args:
@@ -43,7 +52,8 @@ def design(spec: RunSpec, T: float, *, out: str, max_initial_error: float = 1.0,
         out: the controller file's path.
         max_initial_error: the largest initial error per joint [rad].
         margin_hold: the surface's hold margin :math:`\\kappa_h`.
-        respect_torque_limits: keep the effort estimate within the smallest effort limit.
+        torque_limits: verify with the URDF's torque limits on (else Theorem 1's setting).
+        verify_samples: independent initial errors of the verification.
 
     Returns:
         0.
@@ -52,7 +62,7 @@ def design(spec: RunSpec, T: float, *, out: str, max_initial_error: float = 1.0,
 
     path = check_output_file(out, "--out")
     d = design_run(spec, T, max_initial_error=max_initial_error, kappa_h=margin_hold,
-                   respect_torque_limits=respect_torque_limits)
+                   torque_limits=torque_limits, verify_samples=verify_samples)
     print(d.summary())
     d.controller_file.save(path)
     print(f"wrote {path}")

@@ -12,7 +12,7 @@ from . import common
 __all__ = ["add_parser", "info"]
 
 #: the laws whose Theorem-1 T ``info`` prints
-LAWS = ("fixed-tsmc", "fixed-tsmc-passivity")
+LAWS = ("fixed-tsmc", "fixed-tsmc-passivity", "fixed-tsmc-metric")
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:

@@ -116,4 +116,12 @@ def summary(result: Any) -> str:
         t1 = result.meta["theorem1"]
         lines.append(f"Theorem 1: T <= Ts + Te = {t1['Ts']:.3g} + {t1['Te']:.3g} = "
                      f"{t1['T']:.3g} s")
+        t_sat = getattr(m, "last_saturated", float("nan"))
+        if np.isfinite(t_sat):  # the premise (no torque at a limit) holds from there
+            lines.append(f"  its premise (no torque at a limit) held from t = {t_sat:.3g} s: "
+                         f"T applies from there, by {t_sat + t1['T']:.3g} s")
+    stated = result.meta.get("stated_time")
+    if stated and stated.get("kind") == "T_verified":
+        lines.append(f"the controller file states T_verified = {stated['T']:.3g} s "
+                     f"({result.meta.get('design_summary') or 'its design verification'})")
     return "\n".join(lines)

@@ -8,12 +8,13 @@ After each call, :attr:`Controller.s` holds the sliding variable it used, same s
 
 from __future__ import annotations
 
+import inspect
 from abc import ABC, abstractmethod
 from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 import pinocchio as pin
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from ..model.dynamics import Dynamics, shape_errors
 from ..trajectories import Reference
@@ -118,6 +119,34 @@ class Controller(ABC):
         """
         tau_cmd[:] = self.compute_torque(t, q, v, Reference(rq, rv, ra))
         s[:] = self.s
+
+    @classmethod
+    def gain_parameters(cls) -> list[inspect.Parameter]:
+        """The keywords the constructor takes (besides the model), in order; a constructor
+        that passes ``**gains`` on to its base's adds the base's (the registry's name check
+        and the ``--gain`` help read these)."""
+        out: list[inspect.Parameter] = []
+        for klass in cls.__mro__:
+            init = klass.__dict__.get("__init__")
+            if init is None:
+                continue
+            onward = False
+            for p in inspect.signature(init).parameters.values():
+                if p.kind is p.VAR_KEYWORD:
+                    onward = True
+                elif p.kind in (p.KEYWORD_ONLY, p.POSITIONAL_OR_KEYWORD) and p.name not in (
+                        "self", "nominal") and p.name not in {q.name for q in out}:
+                    out.append(p)
+            if not onward:
+                break
+        return out
+
+    def set_torque_limits(self, tau_max: ArrayLike) -> None:
+        """The limits [N m] ``(n,)`` the plant applies to this law's torque (inf: none). The
+        simulators and :class:`~fixedtime_robot.sim.loop.LoopController` call it before a run;
+        a law that allocates its torque under them (``fixed-tsmc-metric``) keeps them, and
+        this default ignores them: saturation lives in the simulator."""
+        return None
 
     def keep_rows(self, rows: NDArray[np.intp]) -> None:
         """A batch dropped its other rows: keep the run-time state of ``rows`` only, in that

@@ -116,6 +116,22 @@ class ControllerFile:
     source: str = ""
     format: str = FORMAT
 
+    @property
+    def stated_time(self) -> tuple[float, str] | None:
+        """The settling time the file stands for, and which one it is: Theorem 1's
+        ``("T_cert")`` where its premise (no saturation) held on every verified trajectory,
+        else the verified worst settling ``("T_verified")``; None for a file without either
+        (a baseline's, whose bound is ``design.predicted_T``).
+        """
+        d = self.design or {}
+        if "T_verified" in d and not d.get("T_cert_premise_held", True):
+            return float(d["T_verified"]), "T_verified"
+        if "T_verified" in d and d.get("target_met_by") == "T_verified":
+            return float(d["T_verified"]), "T_verified"
+        if "T" in (self.theorem1 or {}):
+            return float(self.theorem1["T"]), "T_cert"
+        return None
+
     def bounds_object(self) -> Bounds:
         """The file's bounds as a :class:`~fixedtime_robot.bounds.Bounds`."""
         known = set(Bounds.__dataclass_fields__)

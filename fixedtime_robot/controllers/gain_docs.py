@@ -73,9 +73,11 @@ def law_gains(name: str) -> list[tuple[str, object, str]]:
         KeyError: an unknown law.
     """
     cls = CONTROLLERS[name]
-    docs = _args_section(cls.__doc__ or "")
+    docs: dict[str, str] = {}
+    for klass in reversed(cls.__mro__):  # a subclass's Args override its base's
+        docs.update(_args_section(klass.__dict__.get("__doc__") or ""))
     out = []
-    for p in inspect.signature(cls.__init__).parameters.values():
+    for p in cls.gain_parameters():
         if p.name in ("self",) or p.name in NOT_GAINS or p.kind is not p.KEYWORD_ONLY:
             continue
         default = None if p.default is inspect.Parameter.empty else p.default

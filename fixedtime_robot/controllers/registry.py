@@ -8,6 +8,7 @@ module imports only the modules below it (:mod:`.base`, :mod:`.layer`, :mod:`.sm
 
 from __future__ import annotations
 
+import inspect
 from typing import TYPE_CHECKING, Any
 
 from ..exceptions import InvalidGainError, UnknownNameError
@@ -16,6 +17,7 @@ from .base import Controller
 from .computed_torque import ComputedTorque
 from .computed_torque_integral import ComputedTorqueIntegral
 from .fixed_tsmc import FixedTSMC
+from .fixed_tsmc_metric import FixedTSMCMetric
 from .fixed_tsmc_passivity import FixedTSMCPassivity
 from .ftsmc import FTSMC
 from .tsmc import TSMC
@@ -28,7 +30,8 @@ __all__ = ["CONTROLLERS", "register_controller", "make_controller", "make_contro
 #: name -> controller class, in listing order: the bundled laws, then any registered later
 CONTROLLERS: dict[str, type[Controller]] = {
     cls.name: cls
-    for cls in (ComputedTorque, ComputedTorqueIntegral, FixedTSMC, FixedTSMCPassivity, FTSMC, TSMC)
+    for cls in (ComputedTorque, ComputedTorqueIntegral, FixedTSMC, FixedTSMCMetric,
+                FixedTSMCPassivity, FTSMC, TSMC)
 }
 
 
@@ -68,7 +71,7 @@ def make_controller(name: str, nominal: Dynamics, **gains: Any) -> Controller:
         InvalidGainError: a gain out of range, or a gain the law does not take.
     """
     cls = _lookup(name)
-    _check_names(name, gains, cls.__init__)
+    _check_names(name, gains, cls.gain_parameters())
     try:
         return cls(nominal, **gains)
     except TypeError as exc:
@@ -95,25 +98,22 @@ def make_controller_from_bounds(name: str, nominal: Dynamics, bounds: Bounds, *,
         InvalidBoundError: bounds the law cannot use.
     """
     cls = _lookup(name)
-    _check_names(name, gains, cls.__init__, cls.from_bounds)
+    _check_names(name, gains, cls.gain_parameters(),
+                 inspect.signature(cls.from_bounds).parameters.values())
     try:
         return cls.from_bounds(nominal, bounds, dt=dt, **gains)
     except TypeError as exc:
         raise InvalidGainError(f"{name}: {exc}") from None
 
 
-def _check_names(name: str, gains: dict[str, Any], *functions: Any) -> None:
-    """InvalidGainError naming the law's gains when ``gains`` has one none of ``functions``
-    (the constructor, then ``from_bounds``) takes as a keyword."""
-    import inspect  # noqa: PLC0415
-
-    signatures = [inspect.signature(f).parameters.values() for f in functions]
-    if any(p.kind is p.VAR_KEYWORD for p in signatures[0]):
-        return  # the constructor takes any keyword: let it judge
+def _check_names(name: str, gains: dict[str, Any], *signatures: Any) -> None:
+    """InvalidGainError naming the law's gains when ``gains`` has one none of ``signatures``
+    (the constructor's :meth:`~.base.Controller.gain_parameters`, then ``from_bounds``'s)
+    takes as a keyword."""
     known = {p.name for params in signatures for p in params
              if p.kind in (p.KEYWORD_ONLY, p.POSITIONAL_OR_KEYWORD)}
     # from_bounds takes the model, the bounds and dt itself
-    known -= {"self", "cls", "nominal"} | ({"bounds", "dt"} if len(functions) > 1 else set())
+    known -= {"self", "cls", "nominal"} | ({"bounds", "dt"} if len(signatures) > 1 else set())
     bad = sorted(set(gains) - known)
     if bad:
         raise InvalidGainError(

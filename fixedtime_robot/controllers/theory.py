@@ -19,16 +19,17 @@ form (56) gives. The theorem assumes the discontinuous law and no torque saturat
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 
 from ..exceptions import InvalidBoundError
 from ..validation import in_range, positive_diagonal
 
 __all__ = ["ConvergenceTime", "convergence_time", "passivity_convergence_time", "sliding_time",
-           "PASSIVITY_SURFACE", "fixed_time_sliding_time"]
+           "PASSIVITY_SURFACE", "fixed_time_sliding_time", "comparison_time",
+           "metric_reaching_coefficients", "metric_convergence_time"]
 
 #: The passivity form's default surface (20): the defaults of its constructor's K1, K2, alpha and
 #: beta, and the surface the baselines' sliding phase is matched to.
@@ -195,3 +196,68 @@ def fixed_time_sliding_time(n: int) -> float:
     (:data:`PASSIVITY_SURFACE`) on ``n`` joints: what the baselines' surfaces are matched to
     (:meth:`~fixedtime_robot.controllers.smc.NominalInertiaSMC.from_bounds`)."""
     return sliding_time(n=n, **PASSIVITY_SURFACE)
+
+
+def comparison_time(a: ArrayLike, p: float, b: ArrayLike, q: float) -> NDArray[np.float64]:
+    r"""The time the comparison equation :math:`\dot W = -aW^p - bW^q` (:math:`0 < p < 1 <
+    q`) takes to reach 0 from any :math:`W(0)`: its exact integral, uniform in :math:`W(0)`,
+
+    .. math:: T^\ast = \int_0^\infty \frac{dW}{aW^p + bW^q}
+              = \frac{\pi}{(q - p)\sin(\pi(1 - p)/(q - p))}\,
+                a^{-(q-1)/(q-p)}\,b^{-(1-p)/(q-p)},
+
+    by :math:`W = (a/b)^{1/(q-p)}x` and :math:`\int_0^\infty x^{s-1}/(1 + x^w)\,dx =
+    \pi/(w\sin(\pi s/w))`. It is below Lemma 1's :math:`1/(a(1-p)) + 1/(b(q-1))`, which
+    bounds each term apart. By the comparison lemma, any V with :math:`\dot V \le -aV^p -
+    bV^q` reaches 0 by then.
+
+    Args:
+        a: coefficient > 0 (array or scalar).
+        p: exponent in (0, 1).
+        b: coefficient > 0 (array or scalar).
+        q: exponent > 1.
+
+    Returns:
+        :math:`T^\ast` [s], the broadcast shape of ``a`` and ``b``.
+    """
+    w = q - p
+    return (np.pi / (w * np.sin(np.pi * (1.0 - p) / w))
+            * np.asarray(a, float) ** (-(q - 1.0) / w) * np.asarray(b, float) ** (-(1.0 - p) / w))
+
+
+def metric_reaching_coefficients(*, k: ArrayLike, kappa0: ArrayLike, r: float, mu1: float,
+                                 m_ref: float) -> tuple[Any, Any]:
+    r"""The coefficients of :math:`\dot V \le -aV^{1/2} - bV^{(r+1)/2}` for ``fixed-tsmc-metric``
+    (``docs/passivity_form.md``, "the metric form", step 6):
+
+    .. math:: a = k\sqrt{2\mu_1}, \qquad b = \kappa_0\, m_{ref}^{(1-r)/2}\,(2\mu_1)^{(r+1)/2}.
+
+    Returns:
+        ``(a, b)``, the broadcast shapes of ``k`` and ``kappa0``.
+    """
+    a = np.asarray(k, float) * np.sqrt(2.0 * mu1)
+    b = np.asarray(kappa0, float) * m_ref ** ((1.0 - r) / 2.0) * (2.0 * mu1) ** ((r + 1.0) / 2.0)
+    return a, b
+
+
+def metric_convergence_time(*, n: int, k: float, r: float, kappa0: float, K1: ArrayLike,
+                            K2: ArrayLike, alpha: float, beta: float, mu1: float,
+                            m_ref: float) -> ConvergenceTime:
+    r"""Theorem 1's bound for ``fixed-tsmc-metric``: :math:`T_s` the exact comparison time
+    (:func:`comparison_time`) of :func:`metric_reaching_coefficients`, :math:`T_e` as Theorem 1
+    (:func:`sliding_time`). Premise: no torque at a limit and the reaching cap inactive
+    (``docs/passivity_form.md``).
+
+    Raises:
+        InvalidGainError: a gain out of range.
+        InvalidBoundError: mu1 <= 0 or m_ref <= 0.
+    """
+    if not (mu1 > 0 and m_ref > 0):
+        raise InvalidBoundError(f"need mu1 > 0 and m_ref > 0, got mu1 = {mu1}, m_ref = {m_ref}")
+    k = in_range("k", k, 0.0, np.inf)
+    r = in_range("r", r, 1.0, np.inf)
+    kappa0 = in_range("kappa0", kappa0, 0.0, np.inf)
+    a, b = metric_reaching_coefficients(k=k, kappa0=kappa0, r=r, mu1=mu1, m_ref=m_ref)
+    Ts = float(comparison_time(a, 0.5, b, (r + 1.0) / 2.0))
+    Te = sliding_time(n=n, K1=K1, K2=K2, alpha=alpha, beta=beta)
+    return ConvergenceTime(Ts, Te, Ts + Te)

@@ -41,7 +41,6 @@ hold and the limits allow.
 
 from __future__ import annotations
 
-import inspect
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -143,7 +142,7 @@ def _tolerance(robot_name: str, scenario: str | None) -> float:
     law = default_controllers(robot_name)[0]
     delta = sc.controllers.get(law, {}).get("delta")
     if delta is None:
-        delta = inspect.signature(CONTROLLERS[law].__init__).parameters["delta"].default
+        delta = next(p.default for p in CONTROLLERS[law].gain_parameters() if p.name == "delta")
     return float(delta)
 
 

@@ -9,7 +9,7 @@ from ..exceptions import FixedTimeRobotError, InvalidArgumentError
 __all__ = ["FIXED_TIME_LAWS", "BASELINE_LAWS", "InfeasibleTargetError", "check_law", "round_up"]
 
 #: the laws ``design`` tunes with Theorem 1 (:mod:`.fixed_time`)
-FIXED_TIME_LAWS = ("fixed-tsmc", "fixed-tsmc-passivity")
+FIXED_TIME_LAWS = ("fixed-tsmc", "fixed-tsmc-passivity", "fixed-tsmc-metric")
 #: the baselines ``design`` tunes with the bound of their own structure (:mod:`.baselines`)
 BASELINE_LAWS = ("tsmc", "ftsmc", "computed-torque", "computed-torque-integral")
 

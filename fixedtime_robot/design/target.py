@@ -25,8 +25,8 @@ __all__ = ["design"]
 
 
 def design(robot: RunSpec | Any, T: float, *, max_initial_error: float = 1.0,
-           kappa_h: float = 0.5, kappa_r: float = 1.8, respect_torque_limits: bool = False,
-           verify: bool = True, verify_samples: int = 4, search_exponents: bool = True,
+           kappa_h: float = 0.5, kappa_r: float = 1.8, torque_limits: bool = True,
+           verify: bool = True, verify_samples: int = 200, search_exponents: bool = True,
            **fields: Any) -> Design | BaselineDesign:
     """The gains of the spec's law (default: the arm's default law) for the target ``T``.
 
@@ -38,10 +38,10 @@ def design(robot: RunSpec | Any, T: float, *, max_initial_error: float = 1.0,
             stable under the hold.
         kappa_h: the surface's hold margin (fixed-time laws; :func:`.design_fixed_time`).
         kappa_r: the reaching term's hold limit (fixed-time laws).
-        respect_torque_limits: also keep the effort estimate within the smallest effort limit
-            (fixed-time laws).
+        torque_limits: verify with the URDF's torque limits on (the bench; default), else
+            without them (Theorem 1's setting) (fixed-time laws).
         verify: simulate the chosen gains (fixed-time laws).
-        verify_samples: random initial conditions per decade of the verification.
+        verify_samples: independent initial errors of the verification (fixed-time laws).
         search_exponents: also search the exponents r and beta (fixed-time laws).
         **fields: :class:`~fixedtime_robot.sim.spec.RunSpec` fields (``law``, ``dt``,
             ``mass_scale``, ``bound_samples``, ...), replacing a given spec's.
@@ -65,6 +65,6 @@ def design(robot: RunSpec | Any, T: float, *, max_initial_error: float = 1.0,
     if law in BASELINE_LAWS:  # no Theorem 1: each baseline's own bound
         return design_baseline(spec.replace(law=law), T, max_initial_error=max_initial_error)
     return design_fixed_time(spec.replace(law=law), T, max_initial_error=max_initial_error,
-                             kappa_h=kappa_h, kappa_r=kappa_r,
-                             respect_torque_limits=respect_torque_limits, verify=verify,
-                             verify_samples=verify_samples, search_exponents=search_exponents)
+                             kappa_h=kappa_h, kappa_r=kappa_r, torque_limits=torque_limits,
+                             verify=verify, verify_samples=verify_samples,
+                             search_exponents=search_exponents)

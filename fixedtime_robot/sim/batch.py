@@ -58,7 +58,7 @@ Array = NDArray[np.float64]
 
 @dataclass
 class BatchResult:
-    """Per-trajectory outcomes of a batch.
+    r"""Per-trajectory outcomes of a batch.
 
     Attributes:
         eps: settling thresholds ``(E,)``.
@@ -69,7 +69,12 @@ class BatchResult:
         initial_error: ||e(0)|| ``(B,)``.
         final_error: ||e|| at the last finite sample ``(B,)``.
         max_error: largest ||e|| ``(B,)``.
-        saturated: number of saturated samples ``(B,)``.
+        saturated: number of samples with a joint at its torque limit ``(B,)`` (clipped, or
+            put there by the law's allocation).
+        last_saturated: time [s] of the last such sample ``(B,)``, nan where none: Theorem 1's
+            premise (no saturation) holds from there on.
+        peak_torque: the largest requested torque :math:`\max_k|\tau^{cmd}_{k,i}|` [N m]
+            per trajectory and joint ``(B, n)`` (before the saturation).
         t_end: final time [s].
         dt: control period [s].
         q: full positions ``(N, B, n)`` when recorded, else None.
@@ -85,6 +90,8 @@ class BatchResult:
     final_error: Array
     max_error: Array
     saturated: NDArray[np.int64]
+    last_saturated: Array
+    peak_torque: Array
     t_end: float
     dt: float
     q: Array | None = None
@@ -185,10 +192,13 @@ def simulate_batch(
     max_err = np.zeros(B)
     final_err = np.full(B, np.nan)
     saturated = np.zeros(B, dtype=np.int64)
+    last_sat = np.full(B, -1, dtype=np.int64)
+    peak = np.zeros((B, n))
     initial = np.linalg.norm(q - ref_all.q[0], axis=1)
     q_rec = np.full((N, B, n), np.nan) if record else None
     tau_rec = np.full((N, B, n), np.nan) if record else None
     controller.reset()
+    controller.set_torque_limits(lim)  # a law that allocates under them (fixed-tsmc-metric)
     fwd = dyn.forward_dynamics
     # ---- realism hook (None: the ideal loop): true plant with payload and friction ----
     rs = start_realism(realism, n, dt, model=dyn.model, tau_max=lim, substeps=substeps, q0=q,
@@ -198,10 +208,10 @@ def simulate_batch(
     # ---- end realism hook ----
     if rs is None and dyn._identity:
         N = _fused(dyn, controller, ref_all, t, q, v, lim, bound, eps_a, h, substeps, d_all,
-                   hold, threads, last_out, diverged_at, max_err, final_err, saturated, active,
-                   q_rec, tau_rec)
+                   hold, threads, last_out, diverged_at, max_err, final_err, saturated,
+                   last_sat, peak, active, q_rec, tau_rec)
         return _result(N, t, dt, eps_a, last_out, active, diverged_at, initial, final_err,
-                       max_err, saturated, q_rec, tau_rec)
+                       max_err, saturated, last_sat, peak, q_rec, tau_rec)
     idx = np.arange(B)
     for k in range(N):
         if not idx.size:
@@ -215,7 +225,10 @@ def simulate_batch(
         tau = np.clip(tau_cmd, -lim, lim)
         if rs is not None:  # realism: delay, DAC, actuator lag, torque noise
             tau = rs.actuate(k, tau, idx)
-        saturated[idx] += np.any(np.abs(tau_cmd) > lim, axis=1)
+        at_limit = np.any(np.abs(tau_cmd) >= lim, axis=1)  # clipped, or put there by the law
+        saturated[idx] += at_limit
+        last_sat[idx[at_limit]] = k
+        peak[idx] = np.maximum(peak[idx], np.abs(tau_cmd))
         err = np.linalg.norm(qa - rq, axis=1)
         final_err[idx] = err
         max_err[idx] = np.maximum(max_err[idx], err)
@@ -244,13 +257,13 @@ def simulate_batch(
             diverged_at[bad] = t[k + 1]
             idx = idx[ok]
     return _result(N, t, dt, eps_a, last_out, active, diverged_at, initial, final_err, max_err,
-                   saturated, q_rec, tau_rec)
+                   saturated, last_sat, peak, q_rec, tau_rec)
 
 
 def _result(N: int, t: Array, dt: float, eps_a: Array, last_out: NDArray[np.int64],
             active: NDArray[np.bool_], diverged_at: Array, initial: Array, final_err: Array,
-            max_err: Array, saturated: NDArray[np.int64], q_rec: Array | None,
-            tau_rec: Array | None) -> BatchResult:
+            max_err: Array, saturated: NDArray[np.int64], last_sat: NDArray[np.int64],
+            peak: Array, q_rec: Array | None, tau_rec: Array | None) -> BatchResult:
     t = t[:N]
     settled_idx = last_out + 1
     settling = np.where(last_out >= N - 1, np.nan, t[np.minimum(settled_idx, N - 1)])
@@ -258,7 +271,9 @@ def _result(N: int, t: Array, dt: float, eps_a: Array, last_out: NDArray[np.int6
     settling[diverged] = np.nan
     return BatchResult(eps=eps_a, settling=settling, diverged=diverged, diverged_at=diverged_at,
                        initial_error=initial, final_error=final_err, max_error=max_err,
-                       saturated=saturated, t_end=float(t[-1]), dt=dt,
+                       saturated=saturated,
+                       last_saturated=np.where(last_sat >= 0, t[np.maximum(last_sat, 0)], np.nan),
+                       peak_torque=peak, t_end=float(t[-1]), dt=dt,
                        q=None if q_rec is None else q_rec[:N],
                        tau=None if tau_rec is None else tau_rec[:N])
 
@@ -266,12 +281,14 @@ def _result(N: int, t: Array, dt: float, eps_a: Array, last_out: NDArray[np.int6
 @kernel
 def sample_rows(k: int, q: Array, rq: Array, tau_cmd: Array, lim: Array, tau: Array,
                 idx: NDArray[np.int64], eps: Array, saturated: NDArray[np.int64],
-                final_err: Array, max_err: Array, last_out: NDArray[np.int64]) -> int:
+                last_sat: NDArray[np.int64], peak: Array, final_err: Array, max_err: Array,
+                last_out: NDArray[np.int64]) -> int:
     r"""One sample of every live row ``b`` (trajectory ``idx[b]``): the saturation
     :math:`\tau = \operatorname{clip}(\tau^{cmd}, -\tau_{max}, \tau_{max})` into ``tau``, the
-    count of saturated samples, :math:`\|e\| = \|q - q_d\|` as the final and the largest
-    error, and ``last_out[., j] = k`` while :math:`\|e\| > \varepsilon_j`. Serial (~30 ns a
-    row, less than a parallel region's start).
+    count of samples at a limit and the last one, the peak :math:`|\tau^{cmd}|` per joint,
+    :math:`\|e\| = \|q - q_d\|` as the final and the largest error, and ``last_out[., j] = k``
+    while :math:`\|e\| > \varepsilon_j`. Serial (~30 ns a row, less than a parallel region's
+    start).
 
     Returns:
         The latest sample at which a live row was outside a threshold (-1: none), for ``hold``.
@@ -284,11 +301,15 @@ def sample_rows(k: int, q: Array, rq: Array, tau_cmd: Array, lim: Array, tau: Ar
         e2 = 0.0
         for i in range(n):
             x = tau_cmd[b, i]
-            over |= abs(x) > lim[i]
+            over |= abs(x) >= lim[i]  # at a limit: clipped, or put there by the law
+            if not abs(x) <= peak[r, i]:  # np.maximum's rule: a nan is kept
+                peak[r, i] = abs(x)
             tau[b, i] = min(max(x, -lim[i]), lim[i])
             e = q[b, i] - rq[i]
             e2 += e * e
         saturated[r] += over
+        if over:
+            last_sat[r] = k
         err = math.sqrt(e2)
         final_err[r] = err
         if not err <= max_err[r]:  # np.maximum's rule: a nan is kept
@@ -304,7 +325,8 @@ def _fused(dyn: Dynamics, controller: Controller, ref_all: Reference, t: Array, 
            v0: Array, lim: Array, bound: Array, eps_a: Array, h: float, substeps: int,
            d_all: Array | None, hold: float | None, threads: int, last_out: NDArray[np.int64],
            diverged_at: Array, max_err: Array, final_err: Array, saturated: NDArray[np.int64],
-           active: NDArray[np.bool_], q_rec: Array | None, tau_rec: Array | None) -> int:
+           last_sat: NDArray[np.int64], peak: Array, active: NDArray[np.bool_],
+           q_rec: Array | None, tau_rec: Array | None) -> int:
     """The hot path of :func:`simulate_batch` (module docstring); fills the outputs in place and
     returns the number of samples run."""
     N = t.size
@@ -326,8 +348,8 @@ def _fused(dyn: Dynamics, controller: Controller, ref_all: Reference, t: Array, 
         shape = (m, n)
         law(t[k], q, v, np.broadcast_to(RQ[k], shape), np.broadcast_to(RV[k], shape),
             np.broadcast_to(RA[k], shape), TC[:m], SS[:m], T)
-        latest = sample_rows(k, q, RQ[k], TC[:m], lim, tau, idx, eps_a, saturated, final_err,
-                             max_err, last_out)
+        latest = sample_rows(k, q, RQ[k], TC[:m], lim, tau, idx, eps_a, saturated, last_sat,
+                             peak, final_err, max_err, last_out)
         if q_rec is not None and tau_rec is not None:
             q_rec[k, idx], tau_rec[k, idx] = q, tau
         if k == N - 1:

@@ -242,6 +242,9 @@ def build(spec: RunSpec) -> Run:
         "gravity": plant.gravity.tolist(),
         "disturbance_bound": d_M,
         **({"realism_layer": layer} if layer else {}),
+        **({"stated_time": dict(zip(("T", "kind"), cf.stated_time)),
+            "design_summary": (cf.design or {}).get("summary")}
+           if cf is not None and cf.stated_time is not None else {}),
         # what the user gave (--gain, a controller file) apart from what the law derived
         "gains_given": {k: v.tolist() if isinstance(v, np.ndarray) else v
                         for k, v in gains_given.items()},

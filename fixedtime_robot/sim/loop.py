@@ -81,6 +81,7 @@ class LoopController:
                                        f"{self.tau_max.shape}")
         self.dt = float(dt)
         self._saturate = saturate and self.tau_max is not None
+        controller.set_torque_limits(self.tau_max if self._saturate else np.inf)
         self.reset()
 
     def __call__(self, t: float, q: ArrayLike, v: ArrayLike, q_d: ArrayLike, v_d: ArrayLike,

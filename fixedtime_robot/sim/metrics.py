@@ -75,8 +75,11 @@ class Metrics:
         peak_torque_ratio: peak over the limit per joint (0 where there is no limit).
         chattering: total variation of tau per second [N m/s].
         chattering_after: the same after ``transient``.
-        saturated_fraction: fraction of samples with a saturated joint.
-        saturated_after: number of saturated samples after ``transient``.
+        saturated_fraction: fraction of samples with a joint at its torque limit (clipped by
+            the simulator, or put there by the law's allocation).
+        saturated_after: number of such samples after ``transient``.
+        last_saturated: time [s] of the last such sample, nan when none: Theorem 1's premise
+            (no saturation) holds from there on.
     """
 
     settling: dict[float, float]
@@ -90,6 +93,7 @@ class Metrics:
     chattering_after: float
     saturated_fraction: float
     saturated_after: int
+    last_saturated: float = float("nan")
     extra: dict[str, Any] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
@@ -104,8 +108,8 @@ class Metrics:
         d = dict(d)
         d["settling"] = {float(k): (np.nan if v is None else float(v))
                          for k, v in d["settling"].items()}
-        for key in ("rms_after", "max_after", "final_error"):
-            d[key] = np.nan if d[key] is None else d[key]
+        for key in ("rms_after", "max_after", "final_error", "last_saturated"):
+            d[key] = np.nan if d.get(key) is None else d[key]
         return cls(**d)
 
 
@@ -138,7 +142,8 @@ def compute_metrics(
     if transient is None:
         transient = min(2.0, 0.5 * float(t[-1] - t[0])) if t.size else 0.0
     after = t >= t[0] + transient if t.size else np.zeros(0, bool)
-    sat = np.any(np.abs(tau_cmd) > tau_max + 1e-12, axis=1)
+    # a sample at a limit: clipped by the simulator, or put there by the law's own allocation
+    sat = np.any(np.abs(tau_cmd) >= tau_max, axis=1)
     lim = np.where(np.isfinite(tau_max), tau_max, np.nan)
     peak = np.abs(tau).max(axis=0) if t.size else np.zeros(tau.shape[1])
     ratio = np.nan_to_num(peak / lim, nan=0.0)
@@ -154,4 +159,5 @@ def compute_metrics(
         chattering_after=chattering_index(t[after], tau[after]) if after.sum() > 1 else 0.0,
         saturated_fraction=float(sat.mean()) if sat.size else 0.0,
         saturated_after=int(sat[after].sum()),
+        last_saturated=float(t[np.flatnonzero(sat)[-1]]) if sat.any() else float("nan"),
     )

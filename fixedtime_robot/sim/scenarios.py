@@ -104,30 +104,30 @@ SCENARIOS: dict[str, Scenario] = {
                PaperStep65(), (1.0, 1.5),
                {"fixed-tsmc": _FIXED_SIM, "tsmc": _TSMC, "ftsmc": _FTSMC,
                 "computed-torque": _CT,
-                "fixed-tsmc-passivity": _PASSIVITY_A}),
+                "fixed-tsmc-passivity": _PASSIVITY_A, "fixed-tsmc-metric": _PASSIVITY_A}),
         _paper("paper-B", "run B (figs 5-6): reference (65), continuous Fixed TSMC (60)",
                PaperStep65(), (1.0, 1.5),
                {"fixed-tsmc": {**_FIXED_SIM, "phi": _C}, "tsmc": {**_TSMC, "phi": _C},
                 "ftsmc": {**_FTSMC, "phi": _C}, "computed-torque": _CT,
-                "fixed-tsmc-passivity": _PASSIVITY_C}),
+                "fixed-tsmc-passivity": _PASSIVITY_C, "fixed-tsmc-metric": _PASSIVITY_C}),
         _paper("paper-C", "run C (figs 7-8): reference (65) from [3, 2.5] with d1, continuous",
                PaperStep65(), (3.0, 2.5),
                {"fixed-tsmc": {**_FIXED_SIM, "phi": _C}, "ftsmc": {**_FTSMC, "phi": _C},
                 "tsmc": {**_TSMC, "phi": _C}, "computed-torque": _CT,
-                "fixed-tsmc-passivity": _PASSIVITY_C},
+                "fixed-tsmc-passivity": _PASSIVITY_C, "fixed-tsmc-metric": _PASSIVITY_C},
                disturbance=PaperD1()),
         _paper("paper-D", "run D (figs 9-10): as C with K0 = diag(5, 4)",
                PaperStep65(), (3.0, 2.5),
                {"fixed-tsmc": {**_FIXED_SIM, "K0": [5.0, 4.0], "phi": _C},
                 "ftsmc": {**_FTSMC, "phi": _C}, "tsmc": {**_TSMC, "phi": _C},
                 "computed-torque": _CT,
-                "fixed-tsmc-passivity": _PASSIVITY_C},
+                "fixed-tsmc-passivity": _PASSIVITY_C, "fixed-tsmc-metric": _PASSIVITY_C},
                disturbance=PaperD1()),
         _paper("paper-E", "run E (figs 11-13): reference (72) with d1, continuous",
                PaperSine72(), (1.0, 1.5),
                {"fixed-tsmc": {**_FIXED_SIM, "phi": _C}, "ftsmc": {**_FTSMC, "phi": _C},
                 "tsmc": {**_TSMC, "phi": _C}, "computed-torque": _CT,
-                "fixed-tsmc-passivity": _PASSIVITY_C},
+                "fixed-tsmc-passivity": _PASSIVITY_C, "fixed-tsmc-metric": _PASSIVITY_C},
                disturbance=PaperD1(), duration=10.0),
         _paper("paper-X", "experiment (figs 17-20) replayed: horizontal plane, tau_max = 30 N m",
                ExperimentX(), (0.0, 0.0),
@@ -135,13 +135,14 @@ SCENARIOS: dict[str, Scenario] = {
                                    K0=[4.0, 3.0], K1=2.0, K2=2.0, phi=_C),
                 "tsmc": {**_TSMC, "phi": _C}, "ftsmc": {**_FTSMC, "k2": 3.0, "phi": _C},
                 "computed-torque": _CT,
-                "fixed-tsmc-passivity": _PASSIVITY_C},
+                "fixed-tsmc-passivity": _PASSIVITY_C, "fixed-tsmc-metric": _PASSIVITY_C},
                duration=10.0, gravity=False, tau_max=(30.0, 30.0),
                bounds=Bounds.from_values(m1=0.09, m2=0.2, c=0.5, b0=15.0, b1=3.0, b2=4.0,
                                          robot=PAPER_ROBOT)),
         Scenario("generic", "any arm: sinusoids inside the joint limits, 0.1 rad initial offset",
                  _generic_reference, None, 5.0,
-                 {"fixed-tsmc-passivity": {"phi": "auto"},
+                 {"fixed-tsmc-metric": {"phi": "auto"},
+                  "fixed-tsmc-passivity": {"phi": "auto"},
                   "fixed-tsmc": {**_FIXED_ARMS, "phi": "auto"},
                   "tsmc": {**_TSMC, "tuning": "arm"}, "ftsmc": {**_FTSMC, "tuning": "arm"},
                   "computed-torque": {}},
@@ -158,9 +159,10 @@ def default_scenario(robot: str) -> str:
 def default_controllers(robot: str, *, campaign: bool = False) -> tuple[str, ...]:
     """The laws ``compare`` (or ``campaign``) runs by default, the default law first.
 
-    The paper's arm keeps the paper's law first; every other arm leads with the passivity form
-    (``docs/passivity_form.md``). ``compare`` shows both laws beside the baselines everywhere;
-    a campaign runs the default law and the baselines.
+    The paper's arm keeps the paper's law first; every other arm leads with the metric form of
+    the passivity form (``fixed-tsmc-metric``, ``docs/passivity_form.md``). ``compare`` shows
+    the default law and the paper's (on the paper's arm, the passivity form) beside the
+    baselines; a campaign runs the default law and the baselines.
 
     Args:
         robot: robot name (or URDF stem).
@@ -170,7 +172,7 @@ def default_controllers(robot: str, *, campaign: bool = False) -> tuple[str, ...
         Registry names.
     """
     first, second = (("fixed-tsmc", "fixed-tsmc-passivity") if robot == PAPER_ROBOT
-                     else ("fixed-tsmc-passivity", "fixed-tsmc"))
+                     else ("fixed-tsmc-metric", "fixed-tsmc"))
     return (first, "tsmc", "ftsmc") if campaign else (first, second, "tsmc", "ftsmc")
 
 

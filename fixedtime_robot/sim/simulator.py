@@ -335,6 +335,7 @@ def simulate(
     d_all = stage_disturbances(disturbance, N, dt, substeps)
     rec = {k: np.full((N, n), np.nan) for k in ("q", "v", "tau", "tau_cmd", "s")}
     controller.reset()
+    controller.set_torque_limits(lim)  # a law that allocates under them (fixed-tsmc-metric)
     fwd = dyn.forward_dynamics
     # ---- realism hook (None: the ideal loop): true plant with payload and friction ----
     rs = start_realism(realism, n, dt, model=dyn.model, tau_max=lim, substeps=substeps, q0=q,

@@ -15,6 +15,7 @@ take a :class:`RunSpec` (the command line fills it from one shared group of opti
 from __future__ import annotations
 
 import dataclasses
+import math
 import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -77,7 +78,8 @@ class RunSpec:
         bound_laws: the laws estimated bounds are for (default: this law).
         bound_options: keywords for :func:`~fixedtime_robot.bounds.estimate_bounds`
             (``margin``, ``holdout``, ``D``, ``refine``, ``disturbance_bound``).
-        dt: control period [s].
+        dt: control period [s] (default: the controller file's, else 1e-3); a period that
+            differs from the file's is refused (design again for it).
         substeps: RK4 steps per period.
         realism: ``None``/``"ideal"``, ``"lab"``, ``"industrial"``, a JSON/TOML path or a
             :class:`~fixedtime_robot.sim.realism.Realism`.
@@ -114,7 +116,7 @@ class RunSpec:
     bound_laws: Sequence[str] | None = None
     bound_options: Mapping[str, Any] | None = None
     # the loop
-    dt: float = 1e-3
+    dt: float | None = None
     substeps: int = 1
     realism: Any = None
 
@@ -134,6 +136,17 @@ class RunSpec:
             raise InvalidArgumentError(
                 "--uncertainty-set makes the URDF the nominal model; drop --mass-scale, "
                 "--mass-uncertainty and --controller-file")
+        if cf is not None and self.dt is not None and not math.isclose(self.dt, cf.dt,
+                                                                       rel_tol=1e-12):
+            raise InvalidArgumentError(
+                f"the controller file was designed for dt = {cf.dt:g} s, not {self.dt:g} s; drop "
+                f"--dt, or design again with --dt {self.dt:g}")
+        if self.dt is None:  # the controller file's period, else 1 kHz
+            object.__setattr__(self, "dt", 1e-3 if cf is None else float(cf.dt))
+        if not (isinstance(self.dt, (int, float)) and not isinstance(self.dt, bool)
+                and math.isfinite(self.dt) and self.dt > 0):
+            raise InvalidArgumentError(f"dt (the control period) must be a finite number > 0 "
+                                       f"s, got {self.dt!r}")
         if isinstance(self.bound_samples, bool) or not isinstance(self.bound_samples, int) \
                 or self.bound_samples < 1:
             raise InvalidArgumentError(f"bound_samples must be an integer >= 1, got "
