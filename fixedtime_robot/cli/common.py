@@ -141,7 +141,7 @@ HELP: dict[str, str] = {
               "samples and, in campaign, the initial conditions",
     "--scenario": "paper-A..E, paper-X or generic (default: paper-A on su2020_2dof, generic "
                   "elsewhere; a controller file's own)",
-    "--dt": "control period [s] (zero-order hold; default 1e-3, or the controller file's)",
+    "--dt": "control period [s] (zero-order hold; default: a controller file's, else 1e-3)",
     "--bound-samples": "configurations sampled to estimate the bounds (default 4096)",
     "--bounds": "paper, auto (estimate by sampling) or a bounds JSON (default: the paper's on "
                 "its runs, estimated elsewhere)",

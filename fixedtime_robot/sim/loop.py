@@ -110,6 +110,7 @@ class LoopController:
                                        f"none), got {self.tau_max.tolist()}")
         self.dt = float(dt)
         self._saturate = saturate and self.tau_max is not None
+        controller.set_torque_limits(self.tau_max if self._saturate else np.inf)
         self.reset()
 
     def __call__(self, t: float, q: ArrayLike, v: ArrayLike, q_d: ArrayLike, v_d: ArrayLike,
