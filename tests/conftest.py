@@ -1,6 +1,15 @@
-"""Shared fixtures: the paper's arm, its closed form (61)-(64), and a seeded generator."""
+"""Shared fixtures: the paper's arm, its closed form (61)-(64), and a seeded generator.
+
+The suite keeps its own cache directory (bounds, meshes): a fresh one per session, removed at
+its end, so it neither reads nor fills the user's ``~/.cache/fixedtime-robot``; set
+``FIXEDTIME_ROBOT_CACHE`` to keep one across sessions. Subprocesses inherit it.
+"""
 
 from __future__ import annotations
+
+import os
+import shutil
+import tempfile
 
 import numpy as np
 import pytest
@@ -9,6 +18,17 @@ from hypothesis import settings
 from fixedtime_robot.model.dynamics import Dynamics
 from fixedtime_robot.model.robots import load_robot
 from fixedtime_robot.model.uncertainty import perturb_model
+
+_OWN_CACHE = None
+if not os.environ.get("FIXEDTIME_ROBOT_CACHE"):
+    _OWN_CACHE = os.environ["FIXEDTIME_ROBOT_CACHE"] = tempfile.mkdtemp(
+        prefix="fixedtime-robot-tests-")
+
+
+def pytest_sessionfinish(session, exitstatus):
+    if _OWN_CACHE is not None:
+        shutil.rmtree(_OWN_CACHE, ignore_errors=True)
+
 
 # Seed every generator: hypothesis draws the same examples on every run.
 settings.register_profile("seeded", derandomize=True)

@@ -147,6 +147,7 @@ def test_bounds_simulate_and_campaign_report_the_same_T_from_one_file(robot, whi
     assert T_file <= 5.0
 
 
+@pytest.mark.slow
 def test_the_design_campaign_script_settles_every_trajectory_before_each_target():
     # the acceptance campaign (docs/design.md) with 5 instead of 250 initial errors a decade
     import subprocess

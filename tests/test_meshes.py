@@ -184,6 +184,7 @@ def test_a_urdfs_materials_colour_its_meshes_two_hues_on_screen(tmp_path):
     assert orange > 500 and green > 500, (orange, green)
 
 
+@pytest.mark.slow
 @pytest.mark.browser
 def test_panda_with_its_visual_meshes_shows_its_materials_in_chromium(tmp_path):
     """Panda's materials are white, light grey and dark grey (plus tiny LEDs): the dark parts

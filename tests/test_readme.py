@@ -21,11 +21,35 @@ def test_the_readme_python_example_prints_its_metric(tmp_path, monkeypatch):
     assert (tmp_path / "results" / "paper-A" / "result.json").is_file()
 
 
-def test_the_readme_two_setup_commands_are_the_ones_ci_runs():
+#: the README's two test commands: the quick part (<= 10 min on 2 cores), the at-scale checks
+TEST_COMMANDS = ('.venv/bin/python -m pytest -q -m "not slow"',
+                 ".venv/bin/python -m pytest -q -m slow")
+
+
+def test_the_readme_setup_and_test_commands_are_the_ones_ci_runs():
     text = README.read_text()
     ci = (README.parent / ".ci" / "run").read_text()
     assert '.venv/bin/pip install -e ".[test]"' in text and 'pip install -q -e ".[test]"' in ci
-    assert ".venv/bin/python -m pytest -q" in text and ".venv/bin/python -m pytest -q" in ci
+    ci_tests = [ln.strip() for ln in ci.splitlines() if "-m pytest" in ln]
+    assert ci_tests == list(TEST_COMMANDS)  # both parts, the quick one first
+    readme_tests = [ln.strip() for ln in text.splitlines() if "-m pytest" in ln]
+    assert readme_tests == list(TEST_COMMANDS)
+
+
+def test_the_slow_marker_is_declared_and_the_at_scale_checks_carry_it():
+    import tomllib
+
+    markers = tomllib.loads((README.parent / "pyproject.toml").read_text())["tool"]["pytest"][
+        "ini_options"]["markers"]
+    assert any(m.startswith("slow:") for m in markers)
+    tests = README.parent / "tests"
+    for path, name in (("test_batch.py", "ten_thousand_initial_conditions"),
+                       ("test_design.py", "the_design_campaign_script"),
+                       ("test_meshes.py", "panda_with_its_visual_meshes_shows_its_materials")):
+        text = (tests / path).read_text()
+        (start,) = [m.start() for m in re.finditer(rf"^def test_\w*{name}", text, re.M)]
+        head = text[:start].rstrip().splitlines()
+        assert "@pytest.mark.slow" in head[-2:], (path, name)
 
 
 def test_every_file_the_readme_links_exists():

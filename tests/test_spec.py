@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+
 from fixedtime_robot import RunSpec, build_run
 from fixedtime_robot.controllers.controller_file import ControllerFile
 from fixedtime_robot.exceptions import InvalidArgumentError

@@ -49,3 +49,19 @@ def test_the_tutorial_runs_from_its_own_markdown(tmp_path, monkeypatch):
     assert namespace["final_error"] < 1e-2
     assert json.loads(Path("controller.json").read_text())["armature"] == pytest.approx(
         [0.1, 0.1, 0.1])
+
+
+def test_the_tutorials_own_loop_runs_verbatim_on_kinova_with_pinocchios_q(tmp_path,
+                                                                          monkeypatch):
+    """The loop of section 6, as written, on an arm with continuous joints (nq = 9, nv = 6)."""
+    monkeypatch.chdir(tmp_path)
+    assert main(["design", "kinova", "--T", "5", "--bound-samples", "256", "--no-progress",
+                 "--out", "controller.json"]) == 0
+    lang, loop = blocks(TUTORIAL.read_text())[-1]
+    assert lang == "python" and "pin.aba(model, data, q, v, tau)" in loop
+    namespace: dict = {}
+    exec(compile(loop, str(TUTORIAL), "exec"), namespace)
+    model, ctrl = namespace["model"], namespace["ctrl"]
+    assert (model.nq, model.nv) == (9, 6) and namespace["q"].shape == (9,)
+    assert ctrl.diagnostics()["forms"]["q"].startswith("Pinocchio's configuration (nq = 9")
+    assert namespace["final_error"] < 1e-2

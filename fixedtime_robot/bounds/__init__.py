@@ -9,6 +9,8 @@ r"""Model bounds the controllers need, estimated by sampling.
 - :mod:`.container`: :class:`Bounds` (and :class:`PassivityBounds`), which save, load and
   print themselves.
 - :mod:`.estimate`: :func:`estimate_bounds` and :func:`verify_bounds` over all of them.
+- :mod:`.convergence`: :func:`shortfalls`, whether an estimate is a bound yet (hold-out
+  violations, rising running maxima) and the samples that would make it one.
 
 >>> laws = ("fixed-tsmc", "fixed-tsmc-passivity")
 >>> b = estimate_bounds(robot, nominal, laws=laws)  # doctest: +SKIP
@@ -17,6 +19,7 @@ r"""Model bounds the controllers need, estimated by sampling.
 from __future__ import annotations
 
 from .container import Bounds, PassivityBounds
+from .convergence import Shortfall, shortfalls
 from .estimate import PASSIVITY_LAWS, estimate_bounds, verify_bounds, with_passivity
 from .passivity import estimate_passivity, verify_passivity
 from .preconditioner import (
@@ -25,7 +28,9 @@ from .preconditioner import (
     inertia_spread,
     sample_inverse_inertia,
 )
+from .sampling import holdout_size
 
 __all__ = ["Bounds", "PassivityBounds", "estimate_bounds", "verify_bounds", "with_passivity",
            "estimate_passivity", "verify_passivity", "PASSIVITY_LAWS", "choose_preconditioner",
-           "sample_inverse_inertia", "InertiaSpread", "inertia_spread"]
+           "sample_inverse_inertia", "InertiaSpread", "inertia_spread", "Shortfall",
+           "shortfalls", "holdout_size"]

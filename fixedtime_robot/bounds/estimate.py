@@ -26,11 +26,13 @@ from .sampling import (
     evaluate_in_chunks,
     extremes,
     holdout,
+    holdout_size,
     plant_family,
     running_max,
 )
 
-__all__ = ["estimate_bounds", "verify_bounds", "with_passivity", "PASSIVITY_LAWS"]
+__all__ = ["estimate_bounds", "verify_bounds", "with_passivity", "resolve_holdout",
+           "PASSIVITY_LAWS"]
 
 #: laws that need the passivity quantities
 PASSIVITY_LAWS = frozenset({"fixed-tsmc-passivity"})
@@ -47,7 +49,7 @@ def estimate_bounds(
     seed: int = 0,
     margin: float = 0.05,
     refine: int = 4,
-    holdout: int = 20_000,
+    holdout: int | str = 20_000,
     threads: int = 2,
     laws: Sequence[str] = ("fixed-tsmc",),
 ) -> Bounds:
@@ -67,7 +69,8 @@ def estimate_bounds(
         seed: seed of the scrambled sequences; the hold-out uses ``seed + 1``.
         margin: relative safety margin on the b's (and the passivity quantities), >= 0.
         refine: local searches per quantity from its worst samples (0 = none).
-        holdout: fresh uniform samples for the violation check (0 = none).
+        holdout: fresh uniform samples for the violation check (0 = none; ``"auto"``: what
+            the estimate must show, :func:`~fixedtime_robot.bounds.sampling.holdout_size`).
         threads: threads for the batched Pinocchio calls.
         laws: the laws the bounds are for (registry names); the passivity quantities are
             estimated when one of :data:`PASSIVITY_LAWS` is among them.
@@ -80,8 +83,10 @@ def estimate_bounds(
         InvalidBoundError: c >= 1 for the chosen D.
     """
     check_estimation(samples, margin, disturbance_bound)
+    holdout = resolve_holdout(holdout, samples)
     family, nominal_dyn, mode = plant_family(plant, nominal, uncertainty, threads)
     n = plant.model.nv
+    label = f"bounds {plant.name}"
     lo, hi = plant.position_limits
     N = 1 << int(np.ceil(np.log2(samples)))
     sampler = Sampler(lo, hi, plant.effort_limit, family.size, uncertainty, seed)
@@ -99,10 +104,11 @@ def estimate_bounds(
             raise InvalidArgumentError(f"D must have {n} entries > 0, got {Dv.tolist()}")
 
     ev = PaperEvaluator(family, nominal_dyn, Dv, uncertainty)
-    r = evaluate_in_chunks(ev.evaluate, s)
+    r = evaluate_in_chunks(ev.evaluate, s, label=f"{label}: sampling")
     lam_min, lam_max = r["lam_min"], r["lam_max"]
     r["m1"], r["m2"] = lam_min, lam_max
-    raw, refine_gain = extremes(ev.all, sampler, s, r, {"m1": -1.0, "m2": 1.0}, refine)
+    raw, refine_gain = extremes(ev.all, sampler, s, r, {"m1": -1.0, "m2": 1.0}, refine,
+                                label=f"{label}: refining")
     m1, m2 = raw["m1"], raw["m2"]
     c = (m2 - m1) / (m1 + m2)
     if not c < 1:
@@ -111,7 +117,7 @@ def estimate_bounds(
     r.update(ev.fixed(r))
     more, gain = extremes(ev.all, sampler, s, r, dict.fromkeys(
         ("b2", "b0_gravity", "baseline_b2", "baseline_b0_torque", "baseline_b0_disturbance"),
-        1.0), refine)
+        1.0), refine, label=f"{label}: refining")
     raw.update(more)
     refine_gain.update(gain)
     raw["b0_disturbance"] = 2.0 / (m1 + m2) * m2 / np.sqrt(Dv.min()) * disturbance_bound
@@ -148,6 +154,20 @@ def estimate_bounds(
     return bounds
 
 
+def resolve_holdout(holdout: int | str, samples: int) -> int:
+    """A hold-out size: a count >= 0, or ``"auto"`` for
+    :func:`~fixedtime_robot.bounds.sampling.holdout_size` of ``samples``.
+
+    Raises:
+        InvalidArgumentError: anything else.
+    """
+    if holdout == "auto":
+        return holdout_size(samples)
+    if isinstance(holdout, bool) or not isinstance(holdout, (int, np.integer)) or holdout < 0:
+        raise InvalidArgumentError(f"holdout must be an integer >= 0 or 'auto', got {holdout!r}")
+    return int(holdout)
+
+
 def with_passivity(bounds: Bounds, plant: Robot, nominal: pin.Model | None, **kw: Any) -> Bounds:
     """``bounds`` with the passivity quantities added (a new object; ``bounds`` is unchanged).
 
@@ -168,7 +188,8 @@ def _paper_holdout(bounds: Bounds, ev: PaperEvaluator, sampler: Sampler, samples
     f = 1.0 + bounds.margin
     limits = {"m1": (bounds.m1, -1.0), "m2": (bounds.m2, 1.0),
               **{k: (bounds.raw[k] * f, 1.0) for k in PAPER_QUANTITIES[2:]}}
-    return holdout(ev.all, sampler, limits, samples, seed)
+    return holdout(ev.all, sampler, limits, samples, seed,
+                   label=f"bounds {bounds.robot}: hold-out")
 
 
 def verify_bounds(bounds: Bounds, plant: Robot, nominal: pin.Model | None = None, *,

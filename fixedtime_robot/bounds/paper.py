@@ -38,11 +38,13 @@ The norm of an affine function of :math:`\tau` peaks at a vertex of the torque b
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 from numpy.typing import NDArray
 
 from ..model.dynamics import Dynamics
-from .sampling import Family
+from .sampling import Family, Terms
 
 __all__ = ["PaperEvaluator", "PAPER_QUANTITIES"]
 
@@ -50,6 +52,11 @@ Array = NDArray[np.float64]
 
 #: sampled quantities (maxima, except m1) checked by the hold-out
 PAPER_QUANTITIES = ("m1", "m2", "b2", "b0_gravity", "baseline_b2", "baseline_b0_torque")
+
+
+#: what each quantity of :meth:`PaperEvaluator.all` is computed from (the evaluate() outputs)
+_INPUTS = {"m1": ("lam_min",), "m2": ("lam_max",), "b2": ("C0u", "Minv_Cu"),
+           "b0_gravity": ("g0", "Minv_g"), "b0_disturbance": ("lam_max",)}
 
 
 class PaperEvaluator:
@@ -63,53 +70,67 @@ class PaperEvaluator:
         self.sqrtD = np.sqrt(D)
         self.m0 = 1.0  # set once m1, m2 are known
 
-    def evaluate(self, s: dict[str, Array]) -> dict[str, Array]:
-        q, u, tau = s["q"], s["u"], s["tau"]
-        parts = self.family.components(q, u)
-        sigma = s.get("sigma", np.ones((q.shape[0], self.family.size)))
-        M, Cu, g = self.family.combine(parts, sigma)
-        Minv = np.linalg.inv(M)
+    def _lam(self, T: Terms) -> tuple[Array, Array]:
         sd = self.sqrtD
         W = 1.0 / sd
         if self.a is None:
-            lam = np.linalg.eigvalsh(Minv * sd[:, None] * sd[None, :])
-            lam_min, lam_max = lam[:, 0], lam[:, -1]
-        else:  # exact over the set: A + (1-a) sum M_b <= M <= A + (1+a) sum M_b
-            Mrb = parts[0].sum(axis=1)
-            A = np.diag(self.family.A)
-            lam_min = 1.0 / np.linalg.eigvalsh(((1 + self.a) * Mrb + A) * W[:, None] * W)[:, -1]
-            lam_max = 1.0 / np.linalg.eigvalsh(((1 - self.a) * Mrb + A) * W[:, None] * W)[:, 0]
-        nom = self.nominal
-        g0 = nom.gravity(q)
-        C0u = nom.nle(q, u) - g0
-        M0q = nom.mass_matrix(q)
-        dM = M - M0q
-        dM_Minv = dM @ Minv
-        Minv_Cu = np.einsum("bij,bj->bi", Minv, Cu)
-        Minv_g = np.einsum("bij,bj->bi", Minv, g)
-        return {
-            "lam_min": lam_min, "lam_max": lam_max,
-            "C0u": C0u, "g0": g0, "Minv_Cu": Minv_Cu, "Minv_g": Minv_g,
-            "baseline_b2": np.linalg.norm((Cu - C0u) - np.einsum("bij,bj->bi", dM, Minv_Cu),
-                                          axis=1),
-            "baseline_b0_torque": np.linalg.norm(
-                np.einsum("bij,bj->bi", dM_Minv, tau) + (g - g0)
-                - np.einsum("bij,bj->bi", dM, Minv_g), axis=1),
-            "baseline_b0_disturbance": np.linalg.norm(M0q @ Minv, ord=2, axis=(1, 2)),
+            lam = np.linalg.eigvalsh(T.get("Minv", lambda: np.linalg.inv(T.M))
+                                     * sd[:, None] * sd[None, :])
+            return lam[:, 0], lam[:, -1]
+        # exact over the set: A + (1-a) sum M_b <= M <= A + (1+a) sum M_b
+        A = np.diag(self.family.A)
+        Mrb = T.Mrb
+        return (1.0 / np.linalg.eigvalsh(((1 + self.a) * Mrb + A) * W[:, None] * W)[:, -1],
+                1.0 / np.linalg.eigvalsh(((1 - self.a) * Mrb + A) * W[:, None] * W)[:, 0])
+
+    def evaluate(self, s: dict[str, Array],
+                 keys: Sequence[str] | None = None) -> dict[str, Array]:
+        """The sampled terms (``lam_min``, ``lam_max``, ``C0u``, ``g0``, ``Minv_Cu``,
+        ``Minv_g``) and the baselines' quantities, ``(B,)`` or ``(B, n)`` each (``keys``: only
+        those)."""
+        T = Terms(self.family, self.nominal, s)
+        tau = s["tau"]
+        Minv = lambda: T.get("Minv", lambda: np.linalg.inv(T.M))  # noqa: E731
+        Minv_Cu = lambda: T.get("Minv_Cu", lambda: np.einsum(  # noqa: E731
+            "bij,bj->bi", Minv(), T.Cu))
+        Minv_g = lambda: T.get("Minv_g", lambda: np.einsum(  # noqa: E731
+            "bij,bj->bi", Minv(), T.g))
+        dM = lambda: T.get("dM", lambda: T.M - T.Mh)  # noqa: E731
+        terms = {
+            "lam_min": lambda: T.get("lam", lambda: self._lam(T))[0],
+            "lam_max": lambda: T.get("lam", lambda: self._lam(T))[1],
+            "C0u": lambda: T.Chu, "g0": lambda: T.gh, "Minv_Cu": Minv_Cu, "Minv_g": Minv_g,
+            "baseline_b2": lambda: np.linalg.norm(
+                (T.Cu - T.Chu) - np.einsum("bij,bj->bi", dM(), Minv_Cu()), axis=1),
+            "baseline_b0_torque": lambda: np.linalg.norm(
+                np.einsum("bij,bj->bi", dM() @ Minv(), tau) + (T.g - T.gh)
+                - np.einsum("bij,bj->bi", dM(), Minv_g()), axis=1),
+            "baseline_b0_disturbance": lambda: np.linalg.norm(T.Mh @ Minv(), ord=2,
+                                                              axis=(1, 2)),
         }
+        return {k: terms[k]() for k in (terms if keys is None else keys)}
 
     def fixed(self, r: dict[str, Array]) -> dict[str, Array]:
-        """The Fixed TSMC's quantities, with M0 = m0 D."""
+        """The Fixed TSMC's quantities, with M0 = m0 D (those ``r`` holds the terms of)."""
         W = 1.0 / self.sqrtD
         M0 = self.m0 * self.D
-        return {
-            "b2": np.linalg.norm(W * (r["C0u"] - M0 * r["Minv_Cu"]), axis=1),
-            "b0_gravity": np.linalg.norm(W * (r["g0"] - M0 * r["Minv_g"]), axis=1),
-            "b0_disturbance": self.m0 * r["lam_max"] / np.sqrt(self.D.min()),
-        }
+        out = {}
+        if "C0u" in r and "Minv_Cu" in r:
+            out["b2"] = np.linalg.norm(W * (r["C0u"] - M0 * r["Minv_Cu"]), axis=1)
+        if "g0" in r and "Minv_g" in r:
+            out["b0_gravity"] = np.linalg.norm(W * (r["g0"] - M0 * r["Minv_g"]), axis=1)
+        if "lam_max" in r:
+            out["b0_disturbance"] = self.m0 * r["lam_max"] / np.sqrt(self.D.min())
+        return out
 
-    def all(self, s: dict[str, Array]) -> dict[str, Array]:
-        r = self.evaluate(s)
+    def all(self, s: dict[str, Array], keys: Sequence[str] | None = None) -> dict[str, Array]:
+        """Every quantity (``keys``: only those, from only their terms)."""
+        need = None if keys is None else list(dict.fromkeys(
+            x for k in keys for x in _INPUTS.get(k, (k,))))
+        r = self.evaluate(s, need)
         r.update(self.fixed(r))
-        r["m1"], r["m2"] = r["lam_min"], r["lam_max"]
+        if "lam_min" in r:
+            r["m1"] = r["lam_min"]
+        if "lam_max" in r:
+            r["m2"] = r["lam_max"]
         return r

@@ -53,6 +53,7 @@ bounds must hold wherever the arm goes.
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -66,10 +67,12 @@ from .container import PassivityBounds
 from .sampling import (
     Family,
     Sampler,
+    Terms,
     check_estimation,
     evaluate_in_chunks,
     extremes,
     holdout,
+    holdout_size,
     plant_family,
     revolution_box,
     running_max,
@@ -110,47 +113,50 @@ class PassivityEvaluator:
             bits = (np.arange(2**K)[:, None] >> np.arange(K)) & 1
             self.vertices = 1.0 + uncertainty * (1.0 - 2.0 * bits)  # (V, K): 1 +- a
 
-    def __call__(self, s: dict[str, Array]) -> dict[str, Array]:
-        """Every quantity of :data:`PASSIVITY_SIGNS` (``beta_d`` per unit d_M), ``(B,)`` each."""
-        q, u = s["q"], s["u"]
-        parts = self.family.components(q, u)
-        sigma = s.get("sigma", np.ones((q.shape[0], self.family.size)))
-        M, Cu, g = self.family.combine(parts, sigma)
-        nom = self.nominal
-        Mh = nom.mass_matrix(q)
-        gh = nom.gravity(q)
-        Chu = nom.nle(q, u) - gh
-        L = np.linalg.cholesky(Mh)
-        F = np.linalg.inv(L)  # F^T F = M_hat^-1
-        if self.a is None:
-            M_lo = M_hi = M
-        else:
-            Mrb = parts[0].sum(axis=1)
+    def __call__(self, s: dict[str, Array],
+                 keys: Sequence[str] | None = None) -> dict[str, Array]:
+        """Every quantity of :data:`PASSIVITY_SIGNS` (``beta_d`` per unit d_M), ``(B,)`` each
+        (``keys``: only those, from only their terms)."""
+        T = Terms(self.family, self.nominal, s)
+        a = self.a
+
+        def F() -> Array:  # F^T F = M_hat^-1
+            return T.get("F", lambda: np.linalg.inv(np.linalg.cholesky(T.Mh)))
+
+        def Ft() -> Array:
+            return T.get("Ft", lambda: np.swapaxes(F(), -1, -2))
+
+        def bounds_M() -> tuple[Array, Array]:  # M_lo <= M <= M_hi over the set
+            if a is None:
+                return T.M, T.M
             A = np.diag(self.family.A)
-            M_lo, M_hi = A + (1 - self.a) * Mrb, A + (1 + self.a) * Mrb
-        Ft = np.swapaxes(F, -1, -2)
+            return T.get("M_lo_hi", lambda: (A + (1 - a) * T.Mrb, A + (1 + a) * T.Mrb))
+
+        def beta(hat: Callable[[], Array], true: Callable[[], Array],
+                 part: Callable[[], Array]) -> Array:
+            if self.vertices is None:
+                return np.linalg.norm(_mv(F(), hat() - true()), axis=1)
+            # every vertex: F (hat - sum_k sigma_vk X_k), (B, V, n); matmul, not einsum (8x)
+            return np.linalg.norm(np.matmul(hat()[:, None, :] - np.matmul(self.vertices, part()),
+                                            Ft()), axis=2).max(axis=1)
+
+        def nu() -> Array:
+            d = 1.0 / np.sqrt(np.diagonal(T.M, axis1=1, axis2=2))
+            return np.linalg.eigvalsh(T.M * d[:, :, None] * d[:, None, :])[:, -1]
+
         # eigenvalues of M_hat^-1 M are those of F M F^T; mu = 1 / them
-        mu1 = 1.0 / np.linalg.eigvalsh(F @ M_hi @ Ft)[:, -1]
-        mu2 = 1.0 / np.linalg.eigvalsh(F @ M_lo @ Ft)[:, 0]
-        d = 1.0 / np.sqrt(np.diagonal(M, axis1=1, axis2=2))
-        if self.vertices is None:
-            beta_C = np.linalg.norm(_mv(F, Chu - Cu), axis=1)
-            beta_g = np.linalg.norm(_mv(F, gh - g), axis=1)
-        else:  # every vertex: (B, V, n)
-            _, Cub, gb = parts
-            beta_C, beta_g = (np.linalg.norm(np.einsum(
-                "bij,bvj->bvi", F, hat[:, None, :] - np.einsum("vk,bki->bvi", self.vertices, X)),
-                axis=2).max(axis=1) for hat, X in ((Chu, Cub), (gh, gb)))
-        return {
-            "beta_M": np.linalg.norm(F @ (Mh - M), ord=2, axis=(1, 2)),
-            "beta_C": beta_C,
-            "beta_g": beta_g,
-            "beta_d": 1.0 / np.sqrt(np.linalg.eigvalsh(Mh)[:, 0]),
-            "mu1": mu1, "mu2": mu2,
-            "M_bar": np.linalg.eigvalsh(M_hi)[:, -1],
-            "M_d": np.diagonal(M_hi, axis1=1, axis2=2).max(axis=1),
-            "nu": np.linalg.eigvalsh(M * d[:, :, None] * d[:, None, :])[:, -1],
+        quantities: dict[str, Callable[[], Array]] = {
+            "beta_M": lambda: np.linalg.norm(F() @ (T.Mh - T.M), ord=2, axis=(1, 2)),
+            "beta_C": lambda: beta(lambda: T.Chu, lambda: T.Cu, lambda: T.Cub),
+            "beta_g": lambda: beta(lambda: T.gh, lambda: T.g, lambda: T.gb),
+            "beta_d": lambda: 1.0 / np.sqrt(np.linalg.eigvalsh(T.Mh)[:, 0]),
+            "mu1": lambda: 1.0 / np.linalg.eigvalsh(F() @ bounds_M()[1] @ Ft())[:, -1],
+            "mu2": lambda: 1.0 / np.linalg.eigvalsh(F() @ bounds_M()[0] @ Ft())[:, 0],
+            "M_bar": lambda: np.linalg.eigvalsh(bounds_M()[1])[:, -1],
+            "M_d": lambda: np.diagonal(bounds_M()[1], axis1=1, axis2=2).max(axis=1),
+            "nu": nu,
         }
+        return {k: quantities[k]() for k in (quantities if keys is None else keys)}
 
 
 def _sampler(plant: Robot, family: Family, uncertainty: float | None, domain: str,
@@ -174,7 +180,7 @@ def estimate_passivity(
     seed: int = 0,
     margin: float = 0.05,
     refine: int = 4,
-    holdout_samples: int = 20_000,
+    holdout_samples: int | str = 20_000,
     threads: int = 2,
     domain: str = "revolutions",
 ) -> PassivityBounds:
@@ -191,7 +197,8 @@ def estimate_passivity(
         margin: relative margin, applied to every quantity in its conservative direction
             (sups times ``1 + margin``, mu1 divided by it; nu capped at n).
         refine: local searches per quantity from its worst samples (0 = none).
-        holdout_samples: fresh uniform samples for the violation check (0 = none).
+        holdout_samples: fresh uniform samples for the violation check (0 = none; ``"auto"``:
+            :func:`~fixedtime_robot.bounds.sampling.holdout_size` of ``samples``).
         threads: threads for the batched Pinocchio calls.
         domain: ``"revolutions"`` (revolute joints over [-pi, pi]) or ``"limits"``.
 
@@ -202,13 +209,15 @@ def estimate_passivity(
         InvalidArgumentError: bad arguments.
     """
     check_estimation(samples, margin, disturbance_bound)
+    holdout_samples = holdout_size(samples) if holdout_samples == "auto" else holdout_samples
     family, nominal_dyn, _ = plant_family(plant, nominal, uncertainty, threads)
     sampler = _sampler(plant, family, uncertainty, domain, seed)
     ev = PassivityEvaluator(family, nominal_dyn, uncertainty)
     N = 1 << int(np.ceil(np.log2(samples)))
     s = sampler.sobol(N, seed)
-    r = evaluate_in_chunks(ev, s)
-    raw, gain = extremes(ev, sampler, s, r, PASSIVITY_SIGNS, refine)
+    label = f"bounds {plant.name}: passivity"
+    r = evaluate_in_chunks(ev, s, label=f"{label} sampling")
+    raw, gain = extremes(ev, sampler, s, r, PASSIVITY_SIGNS, refine, label=f"{label} refining")
     f = 1.0 + margin
     n = plant.n
     reported = {k: (v / f if PASSIVITY_SIGNS[k] < 0 else v * f) for k, v in raw.items()}
@@ -265,4 +274,5 @@ def verify_passivity(bounds: PassivityBounds, plant: Robot, nominal: pin.Model |
         del limits["beta_d"]
     if bounds.nu >= plant.n:  # capped at n, which always holds
         del limits["nu"]
-    return holdout(ev, sampler, limits, samples, seed)
+    return holdout(ev, sampler, limits, samples, seed,
+                   label=f"bounds {plant.name}: passivity hold-out")

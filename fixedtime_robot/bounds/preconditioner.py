@@ -13,9 +13,8 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
-from scipy.optimize import minimize
-from scipy.stats import qmc
 
+from ..files.progress import task
 from ..model.dynamics import Dynamics
 from ..model.robots import Robot
 
@@ -74,6 +73,8 @@ def inertia_spread(robot: Robot, *, samples: int = 2048, seed: int = 0) -> Inert
     Returns:
         The :class:`InertiaSpread`.
     """
+    from scipy.stats import qmc  # scipy.stats takes a second to import: only when sampling
+
     lo, hi = robot.position_limits
     q = lo + (hi - lo) * qmc.Sobol(robot.n, seed=seed).random(samples)
     M = Dynamics(robot.model).mass_matrix(q)
@@ -108,12 +109,16 @@ def choose_preconditioner(M: Array, *, iterations: int = 1500) -> tuple[Array, f
         lam = np.linalg.eigvalsh(M * s[:, None] * s[None, :])
         return float(np.log(lam[:, -1].max()) - np.log(lam[:, 0].min()))
 
+    from scipy.optimize import minimize
+
     M = M[:: max(1, len(M) // 256)]  # a subsample keeps each evaluation cheap
     x0 = np.log(np.mean(np.diagonal(M, axis1=1, axis2=2), axis=0))
     best = min((x0, np.zeros(n)), key=cond)
-    res = minimize(cond, best, method="Nelder-Mead",
-                   options={"maxiter": iterations, "xatol": 1e-4, "fatol": 1e-7,
-                            "adaptive": True})
+    with task("bounds: choosing the preconditioner D", total=iterations,
+              unit="iteration") as bar:
+        res = minimize(cond, best, method="Nelder-Mead", callback=lambda _: bar.update(),
+                       options={"maxiter": iterations, "xatol": 1e-4, "fatol": 1e-7,
+                                "adaptive": True})
     x = res.x if res.fun < cond(best) else best
     D = np.exp(x - x.max())
     kappa = np.exp(cond(x))

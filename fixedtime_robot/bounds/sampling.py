@@ -22,16 +22,11 @@ samples of each quantity seed a local search (``scipy.optimize.minimize``, L-BFG
 reported b's are the raw maxima times ``1 + margin``; m1, m2 are the refined extremes
 (refinement converges on this smooth problem, and the hold-out check guards it). The
 diagnostics hold each running maximum against the sample count and the violations found on
-fresh, independent samples.
+fresh, independent samples (:func:`holdout_size` sizes them).
 
-
-from __future__ import annotations
-
-import json
-import os
-
-The functions here take the quantity evaluator as a callable ``evaluate(samples) -> {name:
-values}``.
+The functions here take the quantity evaluator as a callable ``evaluate(samples, keys=None) ->
+{name: values}`` (``keys``: only those quantities, computed from only their terms,
+:class:`Terms`; None: every one).
 """
 
 from __future__ import annotations
@@ -42,16 +37,16 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
-from scipy.optimize import minimize
-from scipy.stats import qmc
 from threadpoolctl import threadpool_limits
 
 from ..exceptions import InvalidArgumentError
+from ..files.progress import task
 from ..model.dynamics import Dynamics
 from ..model.robots import Robot
 
-__all__ = ["Family", "body_models", "check_estimation", "plant_family", "Sampler", "running_max",
-           "refine", "extremes", "holdout", "revolution_box", "evaluate_in_chunks"]
+__all__ = ["Family", "Terms", "body_models", "check_estimation", "plant_family", "Sampler",
+           "running_max", "refine", "extremes", "holdout", "holdout_size", "revolution_box",
+           "evaluate_in_chunks"]
 
 Array = NDArray[np.float64]
 
@@ -72,15 +67,22 @@ class Family:
     def size(self) -> int:
         return len(self.parts)
 
-    def components(self, q: Array, u: Array) -> tuple[Array, Array, Array]:
-        """Per component: M_b (B, K, n, n), (C u)_b (B, K, n), g_b (B, K, n)."""
-        Ms, Cus, gs = [], [], []
+    def mass_parts(self, q: Array) -> Array:
+        """Per component: M_b, ``(B, K, n, n)``."""
+        return np.stack([part.mass_matrix(q) for part in self.parts], 1)
+
+    def force_parts(self, q: Array, u: Array) -> tuple[Array, Array]:
+        """Per component: (C u)_b and g_b, each ``(B, K, n)``."""
+        Cus, gs = [], []
         for part in self.parts:
             g = part.gravity(q)
             Cus.append(part.nle(q, u) - g)
-            Ms.append(part.mass_matrix(q))
             gs.append(g)
-        return np.stack(Ms, 1), np.stack(Cus, 1), np.stack(gs, 1)
+        return np.stack(Cus, 1), np.stack(gs, 1)
+
+    def components(self, q: Array, u: Array) -> tuple[Array, Array, Array]:
+        """Per component: M_b (B, K, n, n), (C u)_b (B, K, n), g_b (B, K, n)."""
+        return (self.mass_parts(q), *self.force_parts(q, u))
 
     def combine(self, parts: tuple[Array, Array, Array], sigma: Array
                 ) -> tuple[Array, Array, Array]:
@@ -88,6 +90,85 @@ class Family:
         Mb, Cub, gb = parts
         M = np.einsum("bk,bkij->bij", sigma, Mb) + np.diag(self.A)
         return M, np.einsum("bk,bki->bi", sigma, Cub), np.einsum("bk,bki->bi", sigma, gb)
+
+
+class Terms:
+    """The model terms at a batch of samples, each computed on first use, so that an evaluator
+    asked for one quantity (a local search refines one at a time) computes only its terms.
+
+    Args:
+        family: the true plant's family.
+        nominal: the nominal model.
+        s: the samples (``q``, ``u``, and ``sigma`` in uncertainty-set mode).
+
+    Attributes:
+        q: configurations ``(B, n)``.
+        u: unit velocity directions ``(B, n)``.
+        sigma: body factors ``(B, K)`` (ones in known-plant mode).
+    """
+
+    def __init__(self, family: Family, nominal: Dynamics, s: Mapping[str, Array]) -> None:
+        self.family, self.nominal = family, nominal
+        self.q, self.u = s["q"], s["u"]
+        self.sigma = s.get("sigma", np.ones((self.q.shape[0], family.size)))
+        self._memo: dict[str, Any] = {}
+
+    def get(self, name: str, compute: Callable[[], Any]) -> Any:
+        """``compute()`` once per batch under ``name`` (an evaluator's own intermediate)."""
+        if name not in self._memo:
+            self._memo[name] = compute()
+        return self._memo[name]
+
+    @property
+    def Mb(self) -> Array:
+        """M_b per component ``(B, K, n, n)``."""
+        return self.get("Mb", lambda: self.family.mass_parts(self.q))
+
+    @property
+    def Cub(self) -> Array:
+        """(C u)_b per component ``(B, K, n)``."""
+        return self.get("forces", lambda: self.family.force_parts(self.q, self.u))[0]
+
+    @property
+    def gb(self) -> Array:
+        """g_b per component ``(B, K, n)``."""
+        return self.get("forces", lambda: self.family.force_parts(self.q, self.u))[1]
+
+    @property
+    def M(self) -> Array:
+        """The true M at the factors ``(B, n, n)``."""
+        return self.get("M", lambda: np.einsum("bk,bkij->bij", self.sigma, self.Mb)
+                        + np.diag(self.family.A))
+
+    @property
+    def Cu(self) -> Array:
+        """The true C(q, u) u at the factors ``(B, n)``."""
+        return self.get("Cu", lambda: np.einsum("bk,bki->bi", self.sigma, self.Cub))
+
+    @property
+    def g(self) -> Array:
+        """The true g(q) at the factors ``(B, n)``."""
+        return self.get("g", lambda: np.einsum("bk,bki->bi", self.sigma, self.gb))
+
+    @property
+    def Mrb(self) -> Array:
+        """The sum of the components' M_b ``(B, n, n)`` (uncertainty set: M without A)."""
+        return self.get("Mrb", lambda: self.Mb.sum(axis=1))
+
+    @property
+    def Mh(self) -> Array:
+        """The nominal M ``(B, n, n)``."""
+        return self.get("Mh", lambda: self.nominal.mass_matrix(self.q))
+
+    @property
+    def gh(self) -> Array:
+        """The nominal g ``(B, n)``."""
+        return self.get("gh", lambda: self.nominal.gravity(self.q))
+
+    @property
+    def Chu(self) -> Array:
+        """The nominal C(q, u) u ``(B, n)``."""
+        return self.get("Chu", lambda: self.nominal.nle(self.q, self.u) - self.gh)
 
 
 def body_models(model: pin.Model) -> list[pin.Model]:
@@ -176,6 +257,8 @@ class Sampler:
         self.interior = interior
 
     def sobol(self, N: int, seed: int) -> dict[str, Array]:
+        from scipy.stats import qmc  # scipy.stats takes a second to import: only when sampling
+
         n = self.n
         dim = 3 * n + (self.K if self.a is not None else 0)
         eng = qmc.Sobol(d=dim, scramble=True, seed=seed)
@@ -220,6 +303,8 @@ def refine(evaluate: Callable[[dict[str, Array]], dict[str, Array]], sampler: Sa
     The search runs over (q, u) with the other sample coordinates held; the objective and its
     forward-difference gradient are evaluated in one batched call per iterate.
     """
+    from scipy.optimize import minimize
+
     n = sampler.n
     lo, hi = sampler.lo, sampler.hi
     order = np.argsort(-sign * values)[:starts]
@@ -235,7 +320,7 @@ def refine(evaluate: Callable[[dict[str, Array]], dict[str, Array]], sampler: Sa
             trial["q"] = np.clip(X[:, :n], lo, hi)
             uu = X[:, n:]
             trial["u"] = uu / np.maximum(np.linalg.norm(uu, axis=1, keepdims=True), 1e-12)
-            vals = -sign * evaluate(trial)[key]
+            vals = -sign * evaluate(trial, keys=(key,))[key]  # that quantity's terms only
             return float(vals[0]), (vals[1:] - vals[0]) / h
 
         x0 = np.concatenate([fixed["q"][0], fixed["u"][0]])
@@ -248,16 +333,33 @@ def refine(evaluate: Callable[[dict[str, Array]], dict[str, Array]], sampler: Sa
 
 
 def evaluate_in_chunks(evaluate: Callable[[dict[str, Array]], dict[str, Array]],
-                       s: dict[str, Array], chunk: int = 4096) -> dict[str, Array]:
-    """``evaluate`` over all samples, in chunks that keep memory bounded."""
+                       s: dict[str, Array], chunk: int = 1024,
+                       label: str = "bounds: sampling") -> dict[str, Array]:
+    """``evaluate`` over all samples, in chunks that keep memory bounded (each sample is
+    evaluated on its own, so the chunk size does not change the values).
+
+    Args:
+        evaluate: the quantity evaluator.
+        s: the samples.
+        chunk: samples per call.
+        label: the progress task's description.
+
+    Returns:
+        Every quantity at every sample.
+    """
     N = len(next(iter(s.values())))
-    parts = [evaluate({k: v[i:i + chunk] for k, v in s.items()}) for i in range(0, N, chunk)]
+    parts = []
+    with task(label, total=N, unit="sample") as bar:
+        for i in range(0, N, chunk):
+            parts.append(evaluate({k: v[i:i + chunk] for k, v in s.items()}))
+            bar.update(len(parts[-1][next(iter(parts[-1]))]))
     return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
 
 
 def extremes(evaluate: Callable[[dict[str, Array]], dict[str, Array]], sampler: Sampler,
              s: dict[str, Array], r: Mapping[str, Array], signs: Mapping[str, float],
-             starts: int) -> tuple[dict[str, float], dict[str, float]]:
+             starts: int, label: str = "bounds: refining") -> tuple[dict[str, float],
+                                                                    dict[str, float]]:
     """The sampled extreme of each quantity, refined from its worst samples.
 
     Args:
@@ -267,14 +369,18 @@ def extremes(evaluate: Callable[[dict[str, Array]], dict[str, Array]], sampler: 
         r: the quantities at the samples.
         signs: quantity -> 1 (a sup) or -1 (an inf).
         starts: local searches per quantity (0 = none).
+        label: the progress task's description.
 
     Returns:
         ``(raw, refine_gain)``: the extremes and the refined over the sampled extreme.
     """
     raw, gain = {}, {}
-    with threadpool_limits(limits=1):  # BLAS threads on 14-variable searches cost 7x
-        for key, sign in signs.items():
+    with threadpool_limits(limits=1), \
+            task(label, total=len(signs) if starts else None, unit="quantity") as bar:
+        for key, sign in signs.items():  # BLAS threads on 14-variable searches cost 7x
+            bar.describe(f"{label} {key}")
             raw[key], gain[key] = _extreme(evaluate, sampler, s, r[key], key, sign, starts)
+            bar.update()
     return raw, gain
 
 
@@ -289,9 +395,28 @@ def _extreme(evaluate: Callable[[dict[str, Array]], dict[str, Array]], sampler: 
     return best, (best / sampled if sampled != 0 else 1.0)
 
 
+def holdout_size(samples: int) -> int:
+    r"""The hold-out that shows what an estimate from ``samples`` Sobol samples can claim.
+
+    An extreme taken over :math:`N` samples is exceeded by a fresh sample with probability
+    about :math:`1/(N+1)` (before the margin). Zero violations in :math:`H` fresh samples show,
+    at 95 % confidence, that at most :math:`3/H` of the domain exceeds the bounds (the rule of
+    three, :math:`(1-p)^H \le 0.05`). :math:`H = 3N` therefore shows that fewer than one
+    configuration in :math:`N` does: as fine as the estimate itself resolves, and no finer. A
+    miss of that size (the estimate not converged yet) is found with 95 % probability.
+
+    Args:
+        samples: the estimate's sample count (rounded up to a power of 2, as it is).
+
+    Returns:
+        :math:`H = 3N`.
+    """
+    return 3 * (1 << int(np.ceil(np.log2(max(int(samples), 1)))))
+
+
 def holdout(evaluate: Callable[[dict[str, Array]], dict[str, Array]], sampler: Sampler,
-            limits: Mapping[str, tuple[float, float]], samples: int, seed: int
-            ) -> dict[str, Any]:
+            limits: Mapping[str, tuple[float, float]], samples: int, seed: int,
+            label: str = "bounds: hold-out") -> dict[str, Any]:
     """Count violations of reported bounds on fresh uniform samples.
 
     Args:
@@ -300,24 +425,29 @@ def holdout(evaluate: Callable[[dict[str, Array]], dict[str, Array]], sampler: S
         limits: quantity -> (reported bound, sign): sign 1 for an upper bound, -1 for a lower.
         samples: number of fresh samples.
         seed: seed of the generator.
+        label: the progress task's description.
 
     Returns:
         ``{"samples", "violations": {quantity: count}, "violations_total", "worst_ratio"}``
         where ``worst_ratio`` is the largest sampled value over its bound (for a lower bound:
-        the bound over the smallest value).
+        the bound over the smallest value). A value beyond its bound by less than 1e-9 of it
+        plus 1e-12 is rounding, not a violation (a quantity that is 0 for the pair, such as
+        the baselines' b2 of a nominal model scaled from the plant).
     """
     count = dict.fromkeys(limits, 0)
     worst = dict.fromkeys(limits, 0.0)
-    tol = 1e-9
-    for i in range(0, samples, 8192):
-        r = evaluate(sampler.uniform(min(8192, samples - i), seed + i))
-        for k, (lim, sign) in limits.items():
-            if sign < 0:
-                count[k] += int(np.sum(r[k] < lim * (1 - tol)))
-                worst[k] = max(worst[k], float(lim / r[k].min()))
-            else:
-                count[k] += int(np.sum(r[k] > lim * (1 + tol)))
-                worst[k] = max(worst[k], float(r[k].max() / max(lim, 1e-300)))
+    tol, atol = 1e-9, 1e-12  # relative; absolute: a quantity that is 0 up to rounding
+    with task(label, total=samples, unit="sample") as bar:
+        for i in range(0, samples, 8192):
+            r = evaluate(sampler.uniform(min(8192, samples - i), seed + i))
+            for k, (lim, sign) in limits.items():
+                if sign < 0:
+                    count[k] += int(np.sum(r[k] < lim * (1 - tol) - atol))
+                    worst[k] = max(worst[k], float(lim / r[k].min()))
+                else:
+                    count[k] += int(np.sum(r[k] > lim * (1 + tol) + atol))
+                    worst[k] = max(worst[k], float(r[k].max() / max(lim, 1e-300)))
+            bar.update(min(8192, samples - i))
     return {"samples": samples, "violations": count, "violations_total": sum(count.values()),
             "worst_ratio": worst}
 

@@ -11,8 +11,10 @@ from __future__ import annotations
 
 import argparse
 import json
+import warnings
 from typing import Any
 
+from ..bounds.convergence import shortfalls
 from ..exceptions import InvalidArgumentError, InvalidGainError
 from ..files.outputs import atomic_write_text, check_output_file
 from ..sim.spec import RunSpec
@@ -41,8 +43,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="d_M >= ||d(t)|| [N m] (default: the scenario's disturbance)")
     p.add_argument("--margin", type=common.NONNEG_FLOAT, default=0.05,
                    help="safety margin on the b's")
-    p.add_argument("--holdout", type=common.NONNEG_INT, default=100_000,
-                   help="fresh samples to check")
+    p.add_argument("--holdout", type=_holdout, default="auto", metavar="N|auto",
+                   help="fresh samples that check the estimate (default auto: 3 x the bound "
+                   "samples, which shows at 95%% confidence that fewer than 1 in N "
+                   "configurations exceed the bounds; 0: none)")
     p.add_argument("--preconditioner", choices=("scalar", "diagonal"),
                    help="scalar M0 (the paper's) or an optimised diagonal D, for the paper's law "
                    "(default: the scenario's, as in simulate: scalar on the paper's runs, "
@@ -55,17 +59,36 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         disturbance_bound=a.disturbance_bound))
 
 
+def _holdout(text: str) -> int | str:
+    """``--holdout``: an integer >= 0, or ``auto``."""
+    if text.strip().lower() == "auto":
+        return "auto"
+    try:
+        value = int(text)
+    except ValueError:
+        value = -1
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0 or auto, got {text!r}")
+    return value
+
+
 def bounds(spec: RunSpec, *, gains_given: bool = False, json_out: str | None = None,
-           margin: float = 0.05, holdout: int = 100_000, preconditioner: str | None = None,
-           disturbance_bound: float | None = None) -> int:
+           margin: float = 0.05, holdout: int | str = "auto",
+           preconditioner: str | None = None, disturbance_bound: float | None = None) -> int:
     """Estimate the bounds of the spec's run, print them and Theorem 1's T, write the JSON.
+
+    Ends with a warning (one line per part) when the estimate is not converged yet: hold-out
+    violations or a running maximum still rising
+    (:func:`~fixedtime_robot.bounds.convergence.shortfalls`), with the count, the worst excess
+    and the ``--bound-samples`` that would resolve it.
 
     Args:
         spec: the run (its law one of :data:`THEOREM1_GAINS`; its gains Theorem 1's).
         gains_given: ``--gain`` was given (refused beside a controller file).
         json_out: the JSON's path (default ``results/bounds-ROBOT.json``).
         margin: safety margin on the b's.
-        holdout: fresh samples that check the estimate.
+        holdout: fresh samples that check the estimate, or ``"auto"``
+            (:func:`~fixedtime_robot.bounds.sampling.holdout_size`).
         preconditioner: ``"scalar"``, ``"diagonal"`` or None (the scenario's).
         disturbance_bound: :math:`d_M` [N m], or None (the scenario's).
 
@@ -121,6 +144,8 @@ def bounds(spec: RunSpec, *, gains_given: bool = False, json_out: str | None = N
     doc["theorem1"] = {"law": law_name, "gains": gains, **T._asdict()}
     atomic_write_text(out, json.dumps(doc, indent=2) + "\n")
     print(f"wrote {out}")
+    for short in shortfalls(b):  # last: what the reader must not miss
+        warnings.warn(short.describe(), stacklevel=2)
     return 0
 
 

@@ -39,7 +39,6 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--scheduler", metavar="ADDRESS",
                    help="run on a Dask distributed scheduler, e.g. tcp://127.0.0.1:8786")
     p.add_argument("--out", default="results/campaign", help="output directory")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(call=lambda a: campaign(
         common.run_spec(a), common.names(a.laws),
         error_scales=common.floats(a.error_scales, "--error-scales"),

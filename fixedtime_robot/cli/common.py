@@ -20,7 +20,8 @@ from ..sim.spec import RunSpec
 __all__ = ["PROG", "POS_INT", "NONNEG_INT", "POS_FLOAT", "NONNEG_FLOAT", "BOUND", "NAME", "FPS",
            "floats", "parse_value", "parse_gains", "parse_armature", "names", "law_names",
            "add_robot", "add_nominal", "add_model", "add_run", "add_law", "add_laws", "add_bounds",
-           "add_motion", "add_duration", "add_realism", "add_html", "refuse_renamed",
+           "add_motion", "add_duration", "add_realism", "add_html", "add_progress",
+           "refuse_renamed",
            "run_spec", "realism",
            "HELP"]
 
@@ -167,6 +168,8 @@ HELP: dict[str, str] = {
                      "(repeatable; on top of --realism)",
     "--html": "also write a self-contained playback HTML file (default path: playback.html "
               "in the result directory)",
+    "--no-progress": "no progress bars (on stderr: shown when it is a terminal, and by "
+                     "campaign always)",
 }
 
 
@@ -219,6 +222,7 @@ def add_model(p: argparse.ArgumentParser) -> None:
     _add(p, "--dt", type=POS_FLOAT, default=1e-3)
     _add(p, "--bound-samples", type=POS_INT, default=4096, metavar="N")
     _add(p, "--controller-file", metavar="FILE.json")
+    add_progress(p)
     refuse_renamed(p, "--samples", "--bound-samples for the bound samples (and, in campaign, "
                    "--initial-conditions for the initial conditions per scale)")
 
@@ -282,6 +286,11 @@ def add_realism(p: argparse.ArgumentParser) -> None:
     """``--realism`` and ``--realism-set``."""
     _add(p, "--realism", metavar="PROFILE|FILE")
     _add(p, "--realism-set", action="append", metavar="NAME=VALUE")
+
+
+def add_progress(p: argparse.ArgumentParser) -> None:
+    """``--no-progress`` (every command that may run for seconds has it)."""
+    _add(p, "--no-progress", action="store_true")
 
 
 def add_html(p: argparse.ArgumentParser) -> None:

@@ -32,7 +32,7 @@ def info(spec: RunSpec) -> int:
     Returns:
         0.
     """
-    from ..bounds import inertia_spread
+    from ..sim.bounds_cache import cached_spread
     from ..sim.build import build_run
 
     robot = spec.load_robot()
@@ -52,7 +52,7 @@ def info(spec: RunSpec) -> int:
         print(f"{m.names[j]:<24} {jm.shortname():<22} {lo[i]:9.4g} {hi[i]:9.4g} "
               f"{'none' if not np.isfinite(eff) else f'{eff:g}':>8} {m.inertias[j].mass:10.4g} "
               f"{m.armature[i]:9.4g}")
-    sp = inertia_spread(robot, samples=spec.bound_samples, seed=spec.seed)
+    sp = cached_spread(robot, samples=spec.bound_samples, seed=spec.seed)
     print(f"lambda(M^-1) in [{sp.m1:.6g}, {sp.m2:.6g}] over {sp.samples} samples")
     print(f"c (scalar M0):   {sp.c_scalar:.6g}   switching gain 1/(1-c) = "
           f"{1 / (1 - sp.c_scalar):.4g}")

@@ -18,6 +18,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from ..exceptions import FixedTimeRobotError
+from ..files.progress import reporting
 from . import bounds, campaign, compare, design, info, play, reproduce, robots, simulate
 from .common import PROG
 
@@ -78,7 +79,9 @@ def _show_warning(message: Warning | str, category: type[Warning], filename: str
 def _run(args: argparse.Namespace) -> int:
     saved_term = _terminate_as_interrupt()
     try:
-        return int(args.call(args))
+        # progress bars on stderr when it is a terminal (none with --no-progress), notes always
+        with reporting(bars=False if getattr(args, "no_progress", False) else None, prog=PROG):
+            return int(args.call(args))
     except FixedTimeRobotError as exc:
         print(f"{PROG}: error: {' '.join(str(exc).split())}", file=sys.stderr)
         return 2

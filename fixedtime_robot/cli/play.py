@@ -4,6 +4,7 @@ on 127.0.0.1 or as one self-contained HTML file."""
 from __future__ import annotations
 
 import argparse
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -25,13 +26,17 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seconds", type=common.POS_FLOAT, help="stop serving after this long")
     p.add_argument("--controller-file", metavar="FILE.json",
                    help=common.HELP["--controller-file"] + "; the result must come from it")
+    p.add_argument("--package-dir", action="append", default=[], metavar="DIR",
+                   help=common.HELP["--package-dir"] + "; searched before the result's own")
+    common.add_progress(p)
     p.set_defaults(call=lambda a: play(a.result_dir, html=a.html, fps=a.fps, meshes=a.meshes,
-                                       seconds=a.seconds, controller_file=a.controller_file))
+                                       seconds=a.seconds, controller_file=a.controller_file,
+                                       package_dirs=a.package_dir))
 
 
 def play(result_dir: str, *, html: str | None = None, fps: float = 30.0,
          meshes: str = "visual", seconds: float | None = None,
-         controller_file: str | None = None) -> int:
+         controller_file: str | None = None, package_dirs: Sequence[str] = ()) -> int:
     """Play a saved result: live on 127.0.0.1, or as a self-contained HTML file.
 
     Args:
@@ -42,6 +47,7 @@ def play(result_dir: str, *, html: str | None = None, fps: float = 30.0,
         meshes: ``"visual"``, ``"collision"`` or ``"shapes"``.
         seconds: stop serving after this long (None: until Ctrl-C).
         controller_file: a controller file the result must come from.
+        package_dirs: directories for ``package://`` mesh URIs, before the result's own.
 
     Returns:
         0.
@@ -56,7 +62,7 @@ def play(result_dir: str, *, html: str | None = None, fps: float = 30.0,
     if controller_file:
         _check_result_file(result, controller_file)
     if page is not None:
-        path = write_html(result, page, fps=fps, meshes=meshes)
+        path = write_html(result, page, fps=fps, meshes=meshes, package_dirs=package_dirs)
         size = path.stat().st_size / 1e6
         print(f"wrote {path} ({size:.2f} MB, {result.t[-1]:.3g} s at {fps:g} fps)")
         return 0
@@ -64,7 +70,8 @@ def play(result_dir: str, *, html: str | None = None, fps: float = 30.0,
     def ready(url: str) -> None:
         print(f"playing {result_dir} at {url} (Ctrl-C to stop)", flush=True)
 
-    serve(result, fps=fps, meshes=meshes, seconds=seconds, ready=ready)
+    serve(result, fps=fps, meshes=meshes, seconds=seconds, ready=ready,
+          package_dirs=package_dirs)
     return 0
 
 

@@ -18,6 +18,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("reproduce", help="the paper's runs A-E and X, figures and report")
     p.add_argument("--out", default="results/reproduction", help="output directory")
     common.add_realism(p)
+    common.add_progress(p)
     p.set_defaults(call=lambda a: reproduce(a.out, realism=common.realism(a)))
 
 

@@ -77,6 +77,8 @@ def simulate(spec: RunSpec, *, out: str | None = None, plot: bool = True,
     arm = run.robot.armature
     print(f"rotor inertia: {np.round(arm, 6).tolist()} kg m^2 ({run.robot.armature_source}); "
           f"nominal model: {run.meta['nominal']}")
+    for given, form in run.meta.get("configuration_forms", {}).items():
+        print(f"{given}: read as {form}")
     print(summary(result))
     print("wrote " + ", ".join(str(p) for p in written))
     return 0 if result.ok else 1
@@ -86,7 +88,8 @@ def summary(result: Any) -> str:
     """Several lines for the terminal: status, settling, RMS, peaks, chattering, saturation,
     realism, the boundary layer's figure and Theorem 1's T."""
     m = result.metrics
-    lines = [f"{result.status}: {result.message}"]
+    said = result.message  # "completed 5001 samples ...": the status once
+    lines = [said if said.startswith(result.status) else f"{result.status}: {said}"]
     st = ", ".join(f"{k:g}: " + ("never" if np.isnan(v) else f"{v:.3f} s")
                    for k, v in m.settling.items())
     lines.append(f"time to stay in ||e|| <= eps   {st}")

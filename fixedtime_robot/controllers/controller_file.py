@@ -99,6 +99,8 @@ class ControllerFile:
         theorem1: ``{"Ts", "Te", "T"}`` of the law with these gains and bounds [s].
         design: what ``design`` chose and why (target, binding constraints, effort).
         source: how to load the arm again: the bundled name, or the URDF's path.
+        package_dirs: the directories ``package://`` mesh URIs were resolved against (a run
+            from the file uses them unless given others, so its playback finds the meshes).
     """
 
     law: str
@@ -114,6 +116,7 @@ class ControllerFile:
     theorem1: dict[str, float] = field(default_factory=dict)
     design: dict[str, Any] = field(default_factory=dict)
     source: str = ""
+    package_dirs: list[str] = field(default_factory=list)
     format: str = FORMAT
 
     def bounds_object(self) -> Bounds:

@@ -230,5 +230,6 @@ def design_baseline(spec: RunSpec, T: float, *, max_initial_error: float = 1.0
         design={"target_T": T, "max_initial_error": E, "predicted_T": total, "parts": parts,
                 "smallest_T": smallest, "effort_estimate": effort,
                 "bound_samples": spec.bound_samples},
-        source=robot_obj.name if robot_obj.source != "path" else str(robot_obj.urdf_path))
+        source=robot_obj.name if robot_obj.source != "path" else str(robot_obj.urdf_path),
+        package_dirs=list(robot_obj.package_dirs))
     return BaselineDesign(law, gains, total, T, parts, smallest, effort, cf, note)

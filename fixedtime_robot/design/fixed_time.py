@@ -491,6 +491,7 @@ def design_fixed_time(spec: RunSpec, T: float, *, max_initial_error: float = 1.0
                 "binding": binding, "usage": usage, "smallest_T": smallest,
                 "respect_torque_limits": respect_torque_limits,
                 "bound_samples": spec.bound_samples},
-        source=robot_obj.name if robot_obj.source != "path" else str(robot_obj.urdf_path))
+        source=robot_obj.name if robot_obj.source != "path" else str(robot_obj.urdf_path),
+        package_dirs=list(robot_obj.package_dirs))
     return Design(law, gains, t1.Ts, t1.Te, t1.T, T, eff_best, binding, usage, smallest, cf,
                   attempts[-1] if attempts else None)

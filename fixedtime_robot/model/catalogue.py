@@ -11,7 +11,7 @@ from pathlib import Path
 from ..exceptions import RobotNotFoundError
 
 __all__ = ["BundledRobot", "BUNDLED_ROBOTS", "list_robots", "example_robot_data_share",
-           "bundled_urdf", "find_example_robot"]
+           "bundled_urdf", "find_example_robot", "example_robot_names"]
 
 
 @dataclass(frozen=True)
@@ -105,6 +105,22 @@ def list_robots() -> list[BundledRobot]:
         The entries of :data:`BUNDLED_ROBOTS`.
     """
     return list(BUNDLED_ROBOTS.values())
+
+
+def example_robot_names() -> list[str]:
+    """Every name that loads by name from example-robot-data: the stems of its installed URDFs
+    (``robots/*/urdf/*.urdf`` and ``robots/*/robots/*.urdf``), sorted, each once (the first
+    file of a stem is the one :func:`find_example_robot` loads).
+
+    Returns:
+        The names; empty when example-robot-data is not installed.
+    """
+    try:
+        robots = example_robot_data_share() / "example-robot-data" / "robots"
+    except RobotNotFoundError:
+        return []
+    return sorted({p.stem for pattern in ("*/urdf/*.urdf", "*/robots/*.urdf")
+                   for p in robots.glob(pattern)})
 
 
 def find_example_robot(name: str) -> Path | None:

@@ -44,6 +44,7 @@ import pinocchio as pin
 
 from ..exceptions import InvalidArgumentError, RobotNotFoundError, URDFParseError
 from .catalogue import BUNDLED_ROBOTS, bundled_urdf, example_robot_data_share, find_example_robot
+from .configuration import configuration as pinocchio_configuration
 from .urdf_checks import (
     GRAVITY_TAG,
     call_capturing_fd2,
@@ -135,6 +136,11 @@ class Robot:
     def gravity(self) -> np.ndarray:
         """Gravity vector [m/s^2], shape ``(3,)``."""
         return np.array(self.model.gravity.linear, dtype=float)
+
+    def configuration(self, q: Any) -> np.ndarray:
+        """Pinocchio's configuration ``(nq,)`` of joint angles ``q`` ``(n,)`` (cos/sin pairs for
+        continuous joints; :func:`~fixedtime_robot.model.configuration.configuration`)."""
+        return pinocchio_configuration(self.model, q)
 
     def describe(self) -> dict[str, Any]:
         """A JSON-ready summary: name, source, DOF, joints, limits, armature and its source."""
@@ -228,12 +234,13 @@ def load_robot(
     if entry is not None:
         path, default_dirs = bundled_urdf(entry)
         source = entry.source
-        dirs = dirs + default_dirs
+        dirs = tuple(dict.fromkeys(dirs + default_dirs))  # a directory once
         lock = tuple(entry.lock_joints if lock_joints is None else lock_joints)
     else:
         path = Path(name).expanduser()
         source = "path"
-        if not path.suffix and not path.exists():
+        if path.suffix.lower() != ".urdf" and len(path.parts) == 1 and not path.exists():
+            # a name, not a path (a name may hold a dot: alexander_v1.lowerBodyOnly)
             found = find_example_robot(name)
             if found is None:
                 known = ", ".join(BUNDLED_ROBOTS)
@@ -242,7 +249,7 @@ def load_robot(
                     "(`fixedtime-robot robots` lists them)"
                 )
             path, source = found, "example-robot-data"
-            dirs = dirs + (str(example_robot_data_share()),)
+            dirs = tuple(dict.fromkeys(dirs + (str(example_robot_data_share()),)))
         name = path.stem
         lock = tuple(lock_joints or ())
     if path.is_dir():

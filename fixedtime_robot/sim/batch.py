@@ -35,6 +35,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..controllers.base import Controller
 from ..exceptions import InvalidArgumentError
+from ..files.progress import Task, task
 from ..jit import kernel
 from ..model.disturbances import Disturbance
 from ..model.dynamics import Dynamics
@@ -197,9 +198,10 @@ def simulate_batch(
         dyn, fwd = rs.plant(dyn)
     # ---- end realism hook ----
     if rs is None and dyn._identity:
-        N = _fused(dyn, controller, ref_all, t, q, v, lim, bound, eps_a, h, substeps, d_all,
-                   hold, threads, last_out, diverged_at, max_err, final_err, saturated, active,
-                   q_rec, tau_rec)
+        with task(f"simulate {B} runs of {controller.name}", total=N, unit="step") as bar:
+            N = _fused(dyn, controller, ref_all, t, q, v, lim, bound, eps_a, h, substeps,
+                       d_all, hold, threads, last_out, diverged_at, max_err, final_err,
+                       saturated, active, q_rec, tau_rec, bar=bar)
         return _result(N, t, dt, eps_a, last_out, active, diverged_at, initial, final_err,
                        max_err, saturated, q_rec, tau_rec)
     idx = np.arange(B)
@@ -304,9 +306,10 @@ def _fused(dyn: Dynamics, controller: Controller, ref_all: Reference, t: Array, 
            v0: Array, lim: Array, bound: Array, eps_a: Array, h: float, substeps: int,
            d_all: Array | None, hold: float | None, threads: int, last_out: NDArray[np.int64],
            diverged_at: Array, max_err: Array, final_err: Array, saturated: NDArray[np.int64],
-           active: NDArray[np.bool_], q_rec: Array | None, tau_rec: Array | None) -> int:
+           active: NDArray[np.bool_], q_rec: Array | None, tau_rec: Array | None, *,
+           bar: Task | None = None) -> int:
     """The hot path of :func:`simulate_batch` (module docstring); fills the outputs in place and
-    returns the number of samples run."""
+    returns the number of samples run (``bar``: the progress task, advanced every 1 %)."""
     N = t.size
     B, n = q0.shape
     dt = h * substeps
@@ -320,7 +323,10 @@ def _fused(dyn: Dynamics, controller: Controller, ref_all: Reference, t: Array, 
     law, aba, stage = controller.torque_rows, dyn.aba_rows, rk4_stage_rows
     hold_steps = None if hold is None else int(round(hold / dt))
     m = B
+    stride = max(1, N // 100)
     for k in range(N):
+        if bar is not None and not k % stride:
+            bar.update(min(stride, N - k))
         T = threads if m >= 512 else 1  # as Dynamics: small batches run on one thread
         q, v, tau = Q[:m], V[:m], TAU[:m]
         shape = (m, n)

@@ -12,15 +12,17 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from ..bounds import PASSIVITY_LAWS, Bounds, estimate_bounds, with_passivity
+from ..bounds import PASSIVITY_LAWS, Bounds
 from ..controllers import Controller
 from ..controllers.registry import CONTROLLERS, make_controller_from_bounds
 from ..exceptions import InvalidArgumentError, InvalidBoundError, UnknownNameError
+from ..model.configuration import to_angles, unwrap_path
 from ..model.disturbances import Disturbance, parse_disturbance
 from ..model.dynamics import Dynamics
 from ..model.robots import Robot
 from ..model.uncertainty import perturb_model
 from ..trajectories import Trajectory, Waypoints
+from .bounds_cache import cached_estimate, cached_passivity
 from .noise import sensing_layer
 from .realism import Realism, resolve_realism
 from .results import SimulationResult
@@ -194,9 +196,9 @@ def build(spec: RunSpec) -> Run:
         spec.disturbance if isinstance(spec.disturbance, Disturbance)
         else parse_disturbance(str(spec.disturbance), plant.n))
     d_M = dist.bound if dist is not None else 0.0
-    user_ref = None  # checked before any bound is estimated
+    user_ref, forms = None, {}  # checked before any bound is estimated
     if reference is not None:
-        user_ref = _user_reference(reference, plant)
+        user_ref, forms["reference"] = _user_reference(reference, plant)
         if duration is None and hasattr(user_ref, "t_end"):
             duration = float(user_ref.t_end)
         _check_inside_limits(user_ref, plant, sc.duration if duration is None else duration)
@@ -205,9 +207,9 @@ def build(spec: RunSpec) -> Run:
     b = _bounds(spec, bounds, sc, scenario, plant, nominal, laws, d_M, seed)
     arm_tuned = {**sc.controllers.get(controller, {}), **(gains or {})}.get("tuning") == "arm"
     if (PASSIVITY_LAWS.intersection(laws) or arm_tuned) and b.passivity is None:
-        b = with_passivity(b, plant, nominal if b.mode != "uncertainty-set" else None,
-                           uncertainty=b.uncertainty, disturbance_bound=d_M,
-                           samples=spec.bound_samples, seed=seed, holdout_samples=0, refine=2)
+        b = cached_passivity(b, plant, nominal if b.mode != "uncertainty-set" else None,
+                             uncertainty=b.uncertainty, disturbance_bound=d_M,
+                             samples=spec.bound_samples, seed=seed, holdout_samples=0, refine=2)
 
     params: dict[str, Any] = dict(sc.controllers.get(controller, {}))
     params.update(gains or {})
@@ -222,8 +224,10 @@ def build(spec: RunSpec) -> Run:
         raise InvalidArgumentError(
             f"scenario {scenario!r} has a {ref.n}-joint reference, {plant.name} has {plant.n} "
             f"movable joints{locked}; use --scenario generic")
-    if spec.q0 is not None:
-        q_init = np.asarray(spec.q0, dtype=float).reshape(-1)
+    if spec.q0 is not None:  # angles, or Pinocchio's q: a continuous joint near the reference
+        read = to_angles(plant.model, np.asarray(spec.q0, dtype=float).reshape(-1),
+                         near=ref(0.0).q, what="q0")
+        q_init, forms["q0"] = read.q, read.text
     elif sc.q0 is not None and reference is None:
         q_init = np.asarray(sc.q0, dtype=float)
     else:
@@ -242,6 +246,8 @@ def build(spec: RunSpec) -> Run:
         "gravity": plant.gravity.tolist(),
         "disturbance_bound": d_M,
         **({"realism_layer": layer} if layer else {}),
+        # what the given q0 and reference were read as (angles, or Pinocchio's configuration)
+        **({"configuration_forms": forms} if forms and plant.model.nq != plant.n else {}),
         # what the user gave (--gain, a controller file) apart from what the law derived
         "gains_given": {k: v.tolist() if isinstance(v, np.ndarray) else v
                         for k, v in gains_given.items()},
@@ -287,7 +293,7 @@ def _bounds(spec: RunSpec, bounds: Any, sc: Scenario, scenario: str, plant: Robo
                 f"scenario {scenario!r} has no paper bounds; use --bounds auto or a JSON file")
         return sc.bounds
     if bounds == "auto" and spec.uncertainty_set is not None:
-        return estimate_bounds(plant, None, uncertainty=spec.uncertainty_set,
+        return cached_estimate(plant, None, uncertainty=spec.uncertainty_set,
                                samples=spec.bound_samples, seed=seed, laws=laws,
                                **{"D": None, "disturbance_bound": d_M,
                                   **(spec.bound_options or {})})
@@ -295,7 +301,7 @@ def _bounds(spec: RunSpec, bounds: Any, sc: Scenario, scenario: str, plant: Robo
         opts = {"D": sc.preconditioner if "fixed-tsmc" in laws else None,
                 "disturbance_bound": d_M, "holdout": 0, "refine": 2,
                 **(spec.bound_options or {})}
-        return estimate_bounds(plant, nominal, samples=spec.bound_samples, seed=seed,
+        return cached_estimate(plant, nominal, samples=spec.bound_samples, seed=seed,
                                laws=laws, **opts)
     b = Bounds.load(Path(bounds))
     _check_bounds_nominal(b, nominal, str(bounds))
@@ -316,18 +322,28 @@ def _check_bounds_nominal(bounds: Bounds, nominal: pin.Model, source: str) -> No
             "--lock as this run, or drop --bounds")
 
 
-def _user_reference(reference: Trajectory | str | os.PathLike[str], plant: Robot) -> Trajectory:
-    """A given trajectory, or waypoints read from a CSV, with columns in the robot's order."""
+def _user_reference(reference: Trajectory | str | os.PathLike[str],
+                    plant: Robot) -> tuple[Trajectory, str]:
+    """A given trajectory, or waypoints read from a CSV, with columns in the robot's order;
+    waypoints of Pinocchio's configuration (nq columns, cos/sin pairs for continuous joints, in
+    Pinocchio's order) are read as angles, unwrapped along the path. Also what was read."""
     ref = reference if isinstance(reference, Trajectory) else Waypoints.from_csv(reference)
     names = getattr(ref, "names", None)
+    m = plant.model
     if isinstance(ref, Waypoints) and names and names != plant.joint_names \
             and sorted(names) == sorted(plant.joint_names):
         ref = ref.reordered(plant.joint_names)
+    if isinstance(ref, Waypoints) and ref.n == m.nq != plant.n and ref.velocities is None:
+        read = unwrap_path(m, ref.positions, what="the reference")
+        return Waypoints(ref.times, read.q, kind=ref.kind, names=plant.joint_names,
+                         source=ref.source), read.text
     if ref.n != plant.n:
+        pin_q = f" or Pinocchio's nq = {m.nq} configuration (positions only)" \
+            if m.nq != plant.n else ""
         raise InvalidArgumentError(
             f"the reference has {ref.n} joint columns, {plant.name} has {plant.n} movable "
-            f"joints ({', '.join(plant.joint_names)})")
-    return ref
+            f"joints ({', '.join(plant.joint_names)}){pin_q}")
+    return ref, f"joint angles (n = {plant.n})"
 
 
 def _check_inside_limits(ref: Trajectory, plant: Robot, duration: float) -> None:

@@ -14,6 +14,14 @@ is the helper the loop applies, element-wise :math:`\tau_i \mapsto
 \operatorname{clip}(\tau_i, -\tau_{\max,i}, \tau_{\max,i})`. Call the controller at the
 period the file was designed for (:attr:`LoopController.dt`): the sampling-aware layer and the
 hold limits ``design`` respects assume it.
+
+**Pinocchio's q.** ``q`` and ``q_d`` may be joint angles ``(n,)`` or Pinocchio's own
+configuration ``(nq,)`` (``pin.neutral(model)``, ``pin.integrate``: a continuous joint as its
+``(cos, sin)`` pair), so a loop written with Pinocchio's calls (``pin.aba(model, data, q, v,
+tau)``) passes its ``q`` as it is. A continuous joint's angle is then read on the branch nearest
+the other argument's, so its error is Pinocchio's ``difference(q_d, q)``, in
+:math:`(-\pi, \pi]` (:mod:`~fixedtime_robot.model.configuration`). ``v``, ``v_d``, ``a_d``
+have ``nv = n`` entries in both. :meth:`LoopController.diagnostics` says which form each had.
 """
 
 from __future__ import annotations
@@ -27,6 +35,7 @@ from numpy.typing import ArrayLike, NDArray
 from ..controllers import Controller
 from ..controllers.controller_file import ControllerFile
 from ..exceptions import InvalidArgumentError
+from ..model.configuration import PINOCCHIO, to_angles
 from ..trajectories import Reference
 from .simulator import saturate as clip_torque
 
@@ -63,18 +72,25 @@ class LoopController:
             request.
         dt: the control period the law was designed for [s].
         saturate: clip the torque to ``tau_max``.
+        robot: the arm the law runs on (the true plant :func:`load_controller` loaded), or
+            None.
 
     Attributes:
         controller: the law.
         n: number of joints.
         tau_max: the limits used.
         dt: the design period [s].
+        robot: the arm (its ``model`` is the one to integrate in a simulated loop), or None.
+        forms: what the last call's ``q`` and ``q_d`` were: ``{"q": text, "q_d": text}``
+            (joint angles, or Pinocchio's configuration; empty before the first call).
     """
 
     def __init__(self, controller: Controller, tau_max: ArrayLike | None, dt: float,
-                 saturate: bool = True) -> None:
+                 saturate: bool = True, robot: Any = None) -> None:
         self.controller = controller
+        self.robot = robot
         self.n = controller.n
+        self._model = controller.nominal.model  # its joints are the arm's: the forms of q
         self.tau_max = None if tau_max is None else np.asarray(tau_max, float).copy()
         if self.tau_max is not None and self.tau_max.shape != (self.n,):
             raise InvalidArgumentError(f"tau_max must have {self.n} entries, got "
@@ -89,9 +105,10 @@ class LoopController:
 
         Args:
             t: time [s].
-            q: measured positions [rad], ``(n,)``.
+            q: measured positions: joint angles [rad] ``(n,)`` or Pinocchio's configuration
+                ``(nq,)`` (module docstring).
             v: measured velocities [rad/s], ``(n,)``.
-            q_d: desired positions, ``(n,)``.
+            q_d: desired positions, ``(n,)`` or ``(nq,)``.
             v_d: desired velocities, ``(n,)``.
             a_d: desired accelerations, ``(n,)``.
 
@@ -99,10 +116,11 @@ class LoopController:
             Torque [N m] ``(n,)``, saturated to :attr:`tau_max` unless disabled.
 
         Raises:
-            InvalidArgumentError: wrong shapes.
+            InvalidArgumentError: wrong shapes (the message names both accepted sizes).
         """
-        q_, v_ = np.asarray(q, float), np.asarray(v, float)
-        ref = Reference(np.asarray(q_d, float), np.asarray(v_d, float), np.asarray(a_d, float))
+        q_, q_d_ = self._angles(q, q_d)
+        v_ = np.asarray(v, float)
+        ref = Reference(q_d_, np.asarray(v_d, float), np.asarray(a_d, float))
         tau = self.controller.compute_torque(float(t), q_, v_, ref)
         self._calls += 1
         if not np.all(np.isfinite(tau)):
@@ -115,6 +133,19 @@ class LoopController:
         self._last_tau = tau
         return tau
 
+    def _angles(self, q: ArrayLike, q_d: ArrayLike) -> tuple[Array, Array]:
+        """Both as joint angles: a continuous joint given as a (cos, sin) pair on the branch
+        nearest the other's angle (both pairs: q near q_d)."""
+        m = self._model
+        if m.nq == m.nv:  # one form: nothing to read (the hot case of most arms)
+            return np.asarray(q, float), np.asarray(q_d, float)
+        got_d = to_angles(m, q_d, what="q_d")
+        got = to_angles(m, q, near=got_d.q, what="q")
+        if got.form != PINOCCHIO and got_d.form == PINOCCHIO:
+            got_d = to_angles(m, q_d, near=got.q, what="q_d")
+        self.forms = {"q": got.text, "q_d": got_d.text}
+        return got.q, got_d.q
+
     def diagnostics(self) -> dict[str, Any]:
         """Calls so far, how many were saturated, the last sliding variable and torque, and
         the law's own figures (e.g. the sampled-data layer gain).
@@ -124,7 +155,7 @@ class LoopController:
         """
         out: dict[str, Any] = {"law": self.controller.name, "calls": self._calls,
                                "saturated_calls": self._saturated,
-                               "nonfinite_calls": self._nonfinite,
+                               "nonfinite_calls": self._nonfinite, "forms": dict(self.forms),
                                "s": np.asarray(self.controller.s).tolist(),
                                "tau": None if self._last_tau is None
                                else np.asarray(self._last_tau).tolist()}
@@ -138,6 +169,9 @@ class LoopController:
         self.controller.reset()
         self._calls = self._saturated = self._nonfinite = 0
         self._last_tau: Array | None = None
+        m = self._model
+        same = f"joint angles (n = nq = {m.nv})"
+        self.forms: dict[str, str] = {"q": same, "q_d": same} if m.nq == m.nv else {}
 
 
 def load_controller(path: str | os.PathLike[str] | ControllerFile, robot: Any = None, *,
@@ -154,12 +188,12 @@ def load_controller(path: str | os.PathLike[str] | ControllerFile, robot: Any = 
         path: the controller file.
         robot: the arm (bundled name, URDF path or loaded robot); default the file's.
         saturate: clip the torque to the URDF's effort limits.
-        package_dirs: directories for ``package://`` URIs.
+        package_dirs: directories for ``package://`` URIs (default: the file's).
         lock_joints: joints to lock.
         armature: rotor inertia replacing the URDF's (must match the file's).
 
     Returns:
-        The :class:`LoopController`.
+        The :class:`LoopController` (its ``robot`` is the arm loaded here).
 
     Raises:
         FingerprintMismatchError: the file was made for another arm or nominal model.
@@ -171,7 +205,8 @@ def load_controller(path: str | os.PathLike[str] | ControllerFile, robot: Any = 
     if robot is None:
         robot = cf.source or cf.robot
     if not hasattr(robot, "model"):
-        robot = load_robot(robot, package_dirs=package_dirs or (), lock_joints=lock_joints,
-                           armature=armature)
+        robot = load_robot(robot, package_dirs=cf.package_dirs if package_dirs is None
+                           else package_dirs, lock_joints=lock_joints, armature=armature)
     run = build_run(robot, controller_file=cf, dt=cf.dt)
-    return LoopController(run.controller, run.tau_max, cf.dt, saturate=saturate)
+    return LoopController(run.controller, run.tau_max, cf.dt, saturate=saturate,
+                          robot=run.robot)

@@ -105,6 +105,17 @@ class SimulationResult:
         if self.v_meas is None:
             self.v_meas = self.v
 
+    def __repr__(self) -> str:
+        """One line, as python-control's response objects: what ran, how it ended, its size
+        (the arrays are attributes, not printed)."""
+        robot = (self.meta.get("robot") or {}).get("name", "?")
+        what = " / ".join(str(x) for x in (robot, self.meta.get("controller"),
+                                            self.meta.get("scenario")) if x)
+        final = float(np.linalg.norm(self.e[-1])) if self.t.size else float("nan")
+        return (f"<SimulationResult {what}: {self.status}, {self.t.size} samples to t = "
+                f"{self.t[-1] if self.t.size else 0.0:.4g} s, n = {self.e.shape[1]}; "
+                f"final ||e|| = {final:.3g} rad>")
+
     @property
     def ok(self) -> bool:
         """True when the run reached its final time."""

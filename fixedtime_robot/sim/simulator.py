@@ -27,6 +27,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..controllers.base import Controller
 from ..exceptions import InvalidArgumentError
+from ..files.progress import open_task
 from ..jit import kernel
 from ..model.disturbances import Disturbance
 from ..model.dynamics import Dynamics
@@ -354,8 +355,12 @@ def simulate(
     check_error = bool(np.isfinite(error_bound))
     status, message, last, k = "completed", "", N - 1, 0
     started = time.perf_counter()
+    bar = open_task(f"simulate {controller.name}", total=N, unit="step")
+    stride = max(1, N // 200)  # progress: at most 200 updates, one modulo per step
     try:
         for k in range(N):
+            if not k % stride:
+                bar.update(min(stride, N - k))
             q, v, tau = Q[k], V[k], TAU[k]
             qm, vm = (q, v) if rs is None else rs.sense(k, q, v)  # realism: what the law sees
             controller.torque_into(t[k], qm, vm, RQ[k], RV[k], RA[k], TC[k], SS[k])
@@ -394,6 +399,8 @@ def simulate(
     except KeyboardInterrupt:  # keep what was computed; the caller saves it
         status, last = "interrupted", max(k - 1, 0)
         message = (f"interrupted at t = {t[last]:.4g} s; kept the {last + 1} samples before")
+    finally:
+        bar.close()
     wall = time.perf_counter() - started
     keep = slice(0, last + 1)
     if status == "completed":

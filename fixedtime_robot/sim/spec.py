@@ -164,7 +164,8 @@ class RunSpec:
 
     def load_robot(self) -> Robot:
         """The arm as a loaded :class:`~fixedtime_robot.model.robots.Robot` (itself when the
-        spec holds one), with the spec's rotor inertia, locked joints and package directories.
+        spec holds one), with the spec's rotor inertia, locked joints and package directories
+        (none given: the controller file's).
 
         Raises:
             FixedTimeRobotError: what :func:`~fixedtime_robot.model.robots.load_robot` rejects.
@@ -175,8 +176,10 @@ class RunSpec:
                                                             pin.Model):
             return robot_from_model(self.robot, lock_joints=self.lock_joints,
                                     armature=self.armature)
-        return load_robot(self.robot, package_dirs=self.package_dirs,
-                          lock_joints=self.lock_joints, armature=self.armature)
+        cf = self.controller_file
+        dirs = self.package_dirs or tuple(cf.package_dirs if cf is not None else ())
+        return load_robot(self.robot, package_dirs=dirs, lock_joints=self.lock_joints,
+                          armature=self.armature)
 
     def replace(self, **changes: Any) -> RunSpec:
         """A copy with ``changes`` (field names of :class:`RunSpec`).

@@ -5,9 +5,10 @@ Panda's visual DAE files hold 134 000 triangles in 2 MB-files each; embedded as 
 colour (the DAE's own materials; a mesh without colours takes the URDF ``<material>``'s), its
 pieces merged per colour, decimated (quadric error metric, ``fast_simplification``) to at most
 ``max_faces`` triangles per file, and written as small binary STL files with one colour each.
-The results are cached under ``$FIXEDTIME_ROBOT_CACHE`` (default
-``$XDG_CACHE_HOME/fixedtime-robot/meshes`` or ``~/.cache/fixedtime-robot/meshes``), keyed by the
-file's content hash and the settings, so a second playback does no mesh work.
+The results are cached in the package's cache directory
+(:func:`~fixedtime_robot.files.cache.cache_dir`: ``$FIXEDTIME_ROBOT_CACHE/meshes``, default
+``~/.cache/fixedtime-robot/meshes``), keyed by the file's content hash and the settings, so a
+second playback does no mesh work.
 
 Why yourdfpy: it parses the URDF's ``<visual>`` elements (origins, primitive shapes, mesh
 file names and scales, named and inline materials) without opening any mesh file. Pinocchio's
@@ -22,7 +23,6 @@ from __future__ import annotations
 import hashlib
 import json
 import logging
-import os
 import shutil
 import tempfile
 import warnings
@@ -34,10 +34,12 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
+from ..files.cache import cache_dir
+from ..files.progress import open_task
 from ..model.robots import Robot
 
-__all__ = ["MeshPart", "visual_geometry", "resolve_mesh", "simplified_mesh", "cache_dir",
-           "MAX_FACES", "DEFAULT_COLOR"]
+__all__ = ["MeshPart", "visual_geometry", "resolve_mesh", "simplified_mesh", "MAX_FACES",
+           "DEFAULT_COLOR"]
 
 #: triangles kept per visual mesh file (Panda: 11 files, about 30 000 triangles in all)
 MAX_FACES = 3000
@@ -59,20 +61,6 @@ class MeshPart:
     path: Path
     color: tuple[float, float, float, float] | None
     faces: int
-
-
-def cache_dir() -> Path:
-    """Where simplified meshes are cached (``$FIXEDTIME_ROBOT_CACHE`` overrides it)."""
-    env = os.environ.get("FIXEDTIME_ROBOT_CACHE")
-    if env:
-        return Path(env).expanduser() / "meshes"
-    base = os.environ.get("XDG_CACHE_HOME")
-    if not base:
-        try:
-            base = str(Path.home() / ".cache")
-        except RuntimeError:  # no home directory
-            base = tempfile.gettempdir()
-    return Path(base) / "fixedtime-robot" / "meshes"
 
 
 def resolve_mesh(filename: str, urdf_path: Path, package_dirs: tuple[str, ...]) -> Path | None:
@@ -144,7 +132,8 @@ def simplified_mesh(path: Path, *, scale: NDArray[np.float64] | None = None,
         scale: the URDF's ``scale`` (3,), baked into the vertices.
         max_faces: triangles kept for the whole file, shared by the colours by size (the
             decimation reaches its target to within a few percent).
-        cache: cache directory (default :func:`cache_dir`; the temporary directory if it
+        cache: cache directory (default :func:`~fixedtime_robot.files.cache.cache_dir`
+            ``("meshes")``; the temporary directory if it
             cannot be written).
 
     Returns:
@@ -159,7 +148,7 @@ def simplified_mesh(path: Path, *, scale: NDArray[np.float64] | None = None,
     digest = hashlib.sha256(path.read_bytes())
     digest.update(json.dumps([_FORMAT, max_faces, scale.round(9).tolist()]).encode())
     key = digest.hexdigest()[:24]
-    top = cache or cache_dir()
+    top = cache or cache_dir("meshes")
     try:
         top.mkdir(parents=True, exist_ok=True)
     except OSError:  # an unwritable cache: work in the temporary directory instead
@@ -236,7 +225,8 @@ def visual_geometry(robot: Robot, model: pin.Model, *, max_faces: int = MAX_FACE
         robot: the robot (its URDF and package directories).
         model: its Pinocchio model (locked joints removed): links are placed on its frames.
         max_faces: triangles kept per mesh file.
-        cache: cache directory (default :func:`cache_dir`).
+        cache: cache directory (default
+            :func:`~fixedtime_robot.files.cache.cache_dir` ``("meshes")``).
 
     Returns:
         A :class:`pinocchio.GeometryModel`: one object per primitive shape and per colour of
@@ -249,7 +239,9 @@ def visual_geometry(robot: Robot, model: pin.Model, *, max_faces: int = MAX_FACE
                               load_collision_meshes=False, build_collision_scene_graph=False)
     named = _material_colors(urdf)
     gm = pin.GeometryModel()
+    bar = open_task(f"meshes {robot.name}", total=len(urdf.robot.links), unit="link")
     for link in urdf.robot.links:
+        bar.update()
         if not link.visuals or not model.existFrame(link.name, pin.FrameType.BODY):
             continue
         frame = model.frames[model.getFrameId(link.name, pin.FrameType.BODY)]
@@ -290,6 +282,7 @@ def visual_geometry(robot: Robot, model: pin.Model, *, max_faces: int = MAX_FACE
                 obj = pin.GeometryObject(base, frame.parentJoint, placement, shape)
                 obj.meshColor = np.array(color, float)
                 gm.addGeometryObject(obj)
+    bar.close()
     return gm
 
 

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import os
 import warnings
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -24,6 +25,7 @@ import pinocchio as pin
 
 from ..exceptions import CorruptResultError, InvalidArgumentError
 from ..files.outputs import atomic_write_text
+from ..files.progress import open_task
 from ..model.dynamics import Dynamics
 from ..model.robots import load_robot, reduce_model, tool_frame
 from .meshcat_server import recording_visualizer, serve_scene
@@ -103,7 +105,8 @@ def shape_model(model: pin.Model, radius: float | None = None) -> pin.GeometryMo
     return gm
 
 
-def load_scene(result: Recording, *, meshes: str = "visual") -> Scene:
+def load_scene(result: Recording, *, meshes: str = "visual",
+               package_dirs: Sequence[str | os.PathLike[str]] = ()) -> Scene:
     """Rebuild the robot of a result with its geometry.
 
     Args:
@@ -111,6 +114,8 @@ def load_scene(result: Recording, *, meshes: str = "visual") -> Scene:
         meshes: ``"visual"`` (the URDF's visuals with their colours, simplified and cached by
             :mod:`~fixedtime_robot.viz.meshes`), ``"collision"`` (the collision meshes, one
             colour) or ``"shapes"`` (cylinders and spheres).
+        package_dirs: directories for ``package://`` mesh URIs, searched before the ones the
+            result recorded (``play --package-dir``).
 
     Returns:
         The :class:`Scene`.
@@ -129,9 +134,9 @@ def load_scene(result: Recording, *, meshes: str = "visual") -> Scene:
     if desc.get("source") == "model":
         raise InvalidArgumentError("the result ran on a pinocchio.Model without a URDF; "
                                    "playback needs the robot's URDF")
-    bundled = desc.get("source") != "path"  # by name: the loader knows its package dirs
+    bundled = desc.get("source") != "path"  # by name: the loader adds its package dirs
     robot = load_robot(desc["name"] if bundled else desc["urdf"],
-                       package_dirs=[] if bundled else desc.get("package_dirs", []),
+                       package_dirs=[*map(str, package_dirs), *desc.get("package_dirs", [])],
                        lock_joints=desc.get("locked_joints", []))
     model = robot.model
     geom = pin.GeometryModel()
@@ -231,13 +236,16 @@ def animate(scene: Scene, vis: Any, *, fps: float = 30.0, ghost: bool = True) ->
                                                           [off[0], off[2], -off[1]])
     anim = Animation(default_framerate=fps)
     saved = viz.viewer
+    bar = open_task("playback: frames", total=len(idx), unit="frame")
     for frame, k in enumerate(idx):
+        bar.update()
         with anim.at_frame(vis, frame) as f:
             viz.viewer = f
             viz.display(dyn.configuration(res.q[k]))
             if gviz is not None:
                 gviz.viewer = f
                 gviz.display(dyn.configuration(res.q_des[k]))
+    bar.close()
     viz.viewer = saved
     if gviz is not None:
         gviz.viewer = saved
@@ -251,7 +259,8 @@ def animate(scene: Scene, vis: Any, *, fps: float = 30.0, ghost: bool = True) ->
 
 
 def playback_html(result: Recording, *, fps: float = 30.0, meshes: str = "visual",
-                  ghost: bool = True) -> str:
+                  ghost: bool = True, package_dirs: Sequence[str | os.PathLike[str]] = ()
+                  ) -> str:
     """The self-contained HTML page of a playback (what :func:`write_html` writes).
 
     The scene is recorded in memory: no server is started and no port is opened.
@@ -261,18 +270,20 @@ def playback_html(result: Recording, *, fps: float = 30.0, meshes: str = "visual
         fps: frames per second (the animation plays at real time).
         meshes: see :func:`load_scene`.
         ghost: draw the desired motion too.
+        package_dirs: see :func:`load_scene`.
 
     Returns:
         The page: meshcat's viewer, the scene and the animation, with no external resource.
     """
-    scene = load_scene(result, meshes=meshes)
+    scene = load_scene(result, meshes=meshes, package_dirs=package_dirs)
     vis, recorder = recording_visualizer()  # in memory: no server, no port
     animate(scene, vis, fps=fps, ghost=ghost)
     return str(recorder.static_html())
 
 
 def write_html(result: Recording, path: str | os.PathLike[str], *, fps: float = 30.0,
-               meshes: str = "visual", ghost: bool = True) -> Path:
+               meshes: str = "visual", ghost: bool = True,
+               package_dirs: Sequence[str | os.PathLike[str]] = ()) -> Path:
     """Write a self-contained HTML playback (viewer, scene and animation embedded).
 
     Args:
@@ -281,16 +292,19 @@ def write_html(result: Recording, path: str | os.PathLike[str], *, fps: float = 
         fps: frames per second (the animation plays at real time).
         meshes: see :func:`load_scene`.
         ghost: draw the desired motion too.
+        package_dirs: see :func:`load_scene`.
 
     Returns:
         The path.
     """
-    html = playback_html(result, fps=fps, meshes=meshes, ghost=ghost)
+    html = playback_html(result, fps=fps, meshes=meshes, ghost=ghost,
+                         package_dirs=package_dirs)
     return atomic_write_text(path, html)
 
 
 def serve(result: Recording, *, fps: float = 30.0, meshes: str = "visual",
-          seconds: float | None = None, ready: Any = None) -> str:
+          seconds: float | None = None, ready: Any = None,
+          package_dirs: Sequence[str | os.PathLike[str]] = ()) -> str:
     """Play a result live from this process, on 127.0.0.1 only (see :mod:`.meshcat_local`).
 
     Args:
@@ -299,6 +313,7 @@ def serve(result: Recording, *, fps: float = 30.0, meshes: str = "visual",
         meshes: see :func:`load_scene`.
         seconds: keep serving this long (None: until interrupted).
         ready: called with the URL once the scene is loaded.
+        package_dirs: see :func:`load_scene`.
 
     Returns:
         The URL that was served.
@@ -306,7 +321,7 @@ def serve(result: Recording, *, fps: float = 30.0, meshes: str = "visual",
     Raises:
         KeyboardInterrupt: on Ctrl-C, after the server has stopped.
     """
-    scene = load_scene(result, meshes=meshes)
+    scene = load_scene(result, meshes=meshes, package_dirs=package_dirs)
     vis, recorder = recording_visualizer()
     animate(scene, vis, fps=fps)
     return serve_scene(recorder, seconds=seconds, ready=ready)

@@ -13,6 +13,7 @@ from __future__ import annotations
 import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from matplotlib.axes import Axes
@@ -22,7 +23,8 @@ from numpy.typing import ArrayLike
 from .recording import CampaignRecord, Recording
 
 __all__ = ["InlineFigure", "result_figure", "comparison_figure", "save_figure", "plot_result",
-           "plot_comparison", "joint_labels", "log_floor", "semilog_floored", "STYLES"]
+           "plot_comparison", "joint_labels", "log_floor", "semilog_floored", "STYLES",
+           "MARKERS"]
 
 #: line styles of overlaid runs, in order (drawn thick-under-thin so that equal lines show)
 STYLES = ("-", "--", "-.", ":")
@@ -76,16 +78,49 @@ def semilog_floored(ax: Axes, t: ArrayLike, y: ArrayLike, floor: float, **kw: ob
     ax.set_ylim(bottom=floor)
 
 
-def _run_style(k: int, runs: int) -> dict[str, object]:
-    """Run ``k`` of ``runs``: its own dash pattern, earlier runs wider and underneath."""
-    return dict(ls=STYLES[k % len(STYLES)], lw=1.0 + 1.2 * (runs - 1 - k) / max(runs - 1, 1),
-                zorder=2 + k, alpha=0.9)
+#: markers of overlaid runs, in order: at staggered samples, so runs that coincide stay apart
+MARKERS = ("o", "s", "^", "D", "v", "P", "X", "*")
 
 
-def _limit_lines(ax: Axes, limit: float, label: str | None) -> None:
-    if np.isfinite(limit):
-        ax.axhline(limit, label=label, **LIMIT_STYLE)  # type: ignore[arg-type]
-        ax.axhline(-limit, **LIMIT_STYLE)  # type: ignore[arg-type]
+def _run_style(k: int, runs: int, samples: int = 0) -> dict[str, object]:
+    """Run ``k`` of ``runs``: its own colour, dash pattern and marker, earlier runs wider and
+    underneath. Markers sit every ``samples // 12`` samples, run ``k``'s shifted by ``k / runs``
+    of that, so two runs that coincide still show two marker trails."""
+    style: dict[str, object] = dict(color=f"C{k % 10}", ls=STYLES[k % len(STYLES)],
+                                    lw=1.0 + 1.2 * (runs - 1 - k) / max(runs - 1, 1),
+                                    zorder=2 + k, alpha=0.9)
+    if runs > 1 and samples >= 24:
+        every = samples // 12
+        style.update(marker=MARKERS[k % len(MARKERS)], markersize=4, markerfacecolor="none",
+                     markevery=(int(every * k / runs), every))
+    return style
+
+
+def _limit_lines(ax: Axes, limit: float, label: str | None, peak: float = 0.0) -> Any:
+    """Dashed lines at +-limit, kept inside the view (the torques' ``peak`` too); the upper
+    line (None without a limit)."""
+    if not np.isfinite(limit):
+        return None
+    line = ax.axhline(limit, label=label, **LIMIT_STYLE)  # type: ignore[arg-type]
+    ax.axhline(-limit, **LIMIT_STYLE)  # type: ignore[arg-type]
+    span = 1.08 * max(limit, peak)
+    ax.set_ylim(-span, span)
+    return line
+
+
+def _panels(fig: Figure, count: int) -> list[Axes]:
+    """``count`` panels sharing the time axis: one column up to 4, else 2 (3 beyond 12)."""
+    cols = 1 if count <= 4 else 2 if count <= 12 else 3
+    rows = -(-count // cols)
+    grid = fig.subplots(rows, cols, sharex=True, squeeze=False)
+    axes = [grid[i % rows, i // rows] for i in range(count)]  # down the columns, in order
+    for i in range(count, rows * cols):
+        grid[i % rows, i // rows].set_visible(False)
+    for c in range(cols):  # the time label under the last panel of each column
+        last = [grid[r, c] for r in range(rows) if r * 1 + c * rows < count][-1]
+        last.set_xlabel("t [s]")
+        last.xaxis.set_tick_params(labelbottom=True)
+    return axes
 
 
 def result_figure(result: Recording, *, title: str | None = None) -> Figure:
@@ -116,8 +151,9 @@ def result_figure(result: Recording, *, title: str | None = None) -> Figure:
     ax[1].set_ylabel("||e|| [rad]")
     ax[1].grid(True, which="both", alpha=0.3)
     finite = result.tau_max[np.isfinite(result.tau_max)]
+    peak = float(np.nanmax(np.abs(result.tau), initial=0.0))
     if finite.size and np.allclose(finite, finite[0]) and finite.size == n:
-        _limit_lines(ax[2], float(finite[0]), f"limit ±{finite[0]:g} N m")
+        _limit_lines(ax[2], float(finite[0]), f"limit ±{finite[0]:g} N m", peak)
     else:  # one dashed pair per joint, in the joint's colour
         for i in range(n):
             if np.isfinite(result.tau_max[i]):
@@ -125,8 +161,7 @@ def result_figure(result: Recording, *, title: str | None = None) -> Figure:
                 ax[2].axhline(-result.tau_max[i], color=colors[i], lw=0.7, ls=(0, (6, 3)))
         if finite.size:
             ax[2].plot([], [], label="limits (dashed, joint colour)", **LIMIT_STYLE)
-            # frame the torques and the lowest limit; the others may lie outside
-            span = 1.15 * max(float(np.abs(result.tau).max(initial=0.0)), float(finite.min()))
+            span = 1.08 * max(peak, float(finite.max()))  # every limit in view
             ax[2].set_ylim(-span, span)
     ax[2].set_ylabel("tau [N m]")
     ax[2].set_xlabel("t [s]")
@@ -139,20 +174,25 @@ def result_figure(result: Recording, *, title: str | None = None) -> Figure:
 
 def comparison_figure(results: Mapping[str, Recording], *, quantity: str = "error",
                       title: str = "", joints: Sequence[int] | None = None) -> Figure:
-    """Overlay several runs, one panel per joint.
+    """Overlay several runs, one panel per joint (every joint unless ``joints`` picks some).
+
+    Overlaid runs differ in colour, dash pattern, width (earlier runs wider and underneath) and
+    marker (at staggered samples), so two runs that coincide both show. Torque panels keep their
+    effort limits in view. With more than four panels they are laid out in two columns (three
+    beyond twelve); when ``joints`` leaves some out, the figure's title says which are shown.
 
     Args:
         results: label -> run (on the same robot).
         quantity: ``"error"`` (||e|| log scale and e per joint) or ``"torque"`` (torque per
             joint with its limits).
         title: figure title.
-        joints: joint indices to show (default all, up to 4).
+        joints: joint indices to show (default: all of them).
 
     Returns:
         A new :class:`~matplotlib.figure.Figure`.
 
     Raises:
-        ValueError: an unknown ``quantity`` or no results.
+        ValueError: an unknown ``quantity``, no results, or a joint index out of range.
     """
     if quantity not in ("error", "torque"):
         raise ValueError(f"quantity must be 'error' or 'torque', got {quantity!r}")
@@ -160,35 +200,40 @@ def comparison_figure(results: Mapping[str, Recording], *, quantity: str = "erro
         raise ValueError("no results to plot")
     first = next(iter(results.values()))
     names = joint_labels(first)
-    joints = list(joints) if joints is not None else list(range(min(len(names), 4)))
-    rows = len(joints) + (1 if quantity == "error" else 0)
-    fig = InlineFigure(figsize=(8, 2.2 * rows + 0.6), layout="constrained")
-    ax = fig.subplots(rows, 1, sharex=True, squeeze=False)[:, 0]
+    shown = list(range(len(names))) if joints is None else [int(i) for i in joints]
+    if not shown or any(not 0 <= i < len(names) for i in shown):
+        raise ValueError(f"joints must be indices in [0, {len(names)}), got {joints!r}")
+    error = quantity == "error"
+    count = len(shown) + error
+    cols = 1 if count <= 4 else 2 if count <= 12 else 3
+    fig = InlineFigure(figsize=(8 if cols == 1 else 6 * cols, 2.1 * -(-count // cols) + 0.7),
+                       layout="constrained")
+    ax = _panels(fig, count)
     runs = len(results)
-    if quantity == "error":
+    styles = [_run_style(k, runs, r.t.size) for k, r in enumerate(results.values())]
+    if error:
         floor = log_floor(*(r.error_norm for r in results.values()))
-        for k, (label, res) in enumerate(results.items()):
-            semilog_floored(ax[0], res.t, res.error_norm, floor, label=label,
-                            **_run_style(k, runs))
-            for row, i in enumerate(joints, start=1):
-                ax[row].plot(res.t, res.e[:, i], label=label, **_run_style(k, runs))
+        for style, (label, res) in zip(styles, results.items()):
+            semilog_floored(ax[0], res.t, res.error_norm, floor, label=label, **style)
         ax[0].set_ylabel("||e|| [rad]")
         ax[0].grid(True, which="both", alpha=0.3)
-        for row, i in enumerate(joints, start=1):
+    for row, i in enumerate(shown, start=int(error)):
+        for style, (label, res) in zip(styles, results.items()):
+            ax[row].plot(res.t, (res.e if error else res.tau)[:, i], label=label, **style)
+        if error:
             ax[row].set_ylabel(f"e {names[i]} [rad]")
-    else:
-        for k, (label, res) in enumerate(results.items()):
-            for row, i in enumerate(joints):
-                ax[row].plot(res.t, res.tau[:, i], label=label, **_run_style(k, runs))
-        for row, i in enumerate(joints):
-            limit = float(first.tau_max[i])
-            _limit_lines(ax[row], limit, f"limit ±{limit:g} N m" if np.isfinite(limit) else None)
-            ax[row].set_ylabel(f"tau {names[i]} [N m]")
-            if np.isfinite(limit):
-                ax[row].legend(loc="upper right", fontsize=7)
+            continue
+        limit = float(first.tau_max[i])
+        peak = max(float(np.nanmax(np.abs(r.tau[:, i]), initial=0.0)) for r in results.values())
+        line = _limit_lines(ax[row], limit, f"limit ±{limit:g} N m", peak)
+        ax[row].set_ylabel(f"tau {names[i]} [N m]")
+        if line is not None and row > 0:  # the runs are named once, in the first panel
+            ax[row].legend(handles=[line], loc="upper right", fontsize=7)
     ax[0].legend(loc="upper right", fontsize=8)
-    ax[0].set_title(title)
-    ax[-1].set_xlabel("t [s]")
+    left_out = [names[i] for i in range(len(names)) if i not in shown]
+    fig.suptitle(title + (f"{' - ' if title else ''}joints {', '.join(names[i] for i in shown)}"
+                          f" of {len(names)} (chosen; not shown: {', '.join(left_out)})"
+                          if left_out else ""), fontsize=10)
     return fig
 
 
@@ -236,7 +281,7 @@ def plot_comparison(results: Mapping[str, Recording], path: str | os.PathLike[st
         path: the PNG to write.
         quantity: ``"error"`` or ``"torque"``.
         title: figure title.
-        joints: joints to show (default all, up to 4).
+        joints: joints to show (default: all of them).
 
     Returns:
         The PNG path.

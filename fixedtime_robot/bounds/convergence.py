@@ -1,0 +1,144 @@
+r"""Whether estimated bounds are bounds yet: the hold-out's violations and the running maxima.
+
+An estimate from :math:`N` samples is a sampled extreme, refined and widened by the margin. Two
+signs say it has not converged:
+
+- **hold-out violations**: fresh samples beyond the reported bounds (``diagnostics["holdout"]``,
+  sized by :func:`~fixedtime_robot.bounds.sampling.holdout_size`);
+- **a rising running maximum**: over the last doubling of the samples (:math:`N/2 \to N`) the
+  sampled extreme moved by more than the margin, so the margin is unlikely to cover the next
+  doubling.
+
+:func:`shortfalls` lists them, each with the worst excess and a sample count that would resolve
+it: with :math:`v` violations in :math:`H` fresh samples, about a fraction :math:`p = v/H` of the
+domain lies beyond the bounds, and :math:`N' \ge 3/p` samples catch it with 95 % probability
+(the rule of three); at least :math:`4N` (two doublings) either way.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .container import Bounds
+from .passivity import PASSIVITY_SIGNS
+
+__all__ = ["Shortfall", "shortfalls"]
+
+#: a running extreme this close to 0 is numerical noise (a quantity the pair has none of)
+_NOISE = 1e-9
+
+
+@dataclass(frozen=True)
+class Shortfall:
+    """Why one part of an estimate may not be a bound yet.
+
+    Attributes:
+        part: which bounds (``"the paper's law's and the baselines'"`` or ``"the passivity
+            form's"``).
+        samples: the estimate's sample count :math:`N`.
+        holdout: fresh samples checked (0: none).
+        violations: how many of them exceeded the reported bounds, per quantity.
+        excess: the worst excess per violated quantity, as a fraction (0.12: 12 % beyond).
+        rising: quantity -> how far its sampled extreme moved over the last doubling, as a
+            fraction, where that exceeds the margin.
+        suggested: a sample count that would resolve it (a power of 2).
+    """
+
+    part: str
+    samples: int
+    holdout: int
+    violations: dict[str, int] = field(default_factory=dict)
+    excess: dict[str, float] = field(default_factory=dict)
+    rising: dict[str, float] = field(default_factory=dict)
+    suggested: int = 0
+
+    @property
+    def total(self) -> int:
+        """All hold-out violations."""
+        return int(sum(self.violations.values()))
+
+    def describe(self, samples_flag: str = "--bound-samples") -> str:
+        """One line: the count, the worst excess, what still rises, and the fix.
+
+        Args:
+            samples_flag: how the reader sets the sample count.
+        """
+        said = []
+        if self.total:
+            worst = max(self.excess, key=lambda k: self.excess[k])
+            said.append(f"{self.total} of {self.holdout} hold-out samples exceed them ("
+                        + ", ".join(f"{k} {v}" for k, v in self.violations.items() if v)
+                        + f"; worst: {worst} by {_percent(self.excess[worst])})")
+        if self.rising:
+            said.append("the running maximum of " + ", ".join(
+                f"{k} rose {v:.1%}" for k, v in self.rising.items())
+                + f" over the last doubling to {self.samples} samples (more than the margin)")
+        return (f"{self.part} bounds are not converged: {'; '.join(said)}; estimate with "
+                f"{samples_flag} {self.suggested} (or more) before trusting them")
+
+
+def _percent(x: float) -> str:
+    """A fraction as a percentage with two significant digits (a tiny excess stays visible)."""
+    p = 100.0 * x
+    return "< 0.01%" if p < 0.01 else f"{p:.2g}%" if p < 10 else f"{p:.0f}%"
+
+
+def _rise(series: list[list[float]], sign: float) -> float:
+    """How far a running extreme moved over its last doubling, relative (0 if too short)."""
+    if len(series) < 2:
+        return 0.0
+    (n0, a), (n1, b) = series[-2], series[-1]
+    if n1 < 2 * n0 - 1 or max(abs(a), abs(b)) <= _NOISE:
+        return 0.0
+    return float(sign * (b - a) / max(abs(a), 1e-300))
+
+
+def _part(part: str, diag: dict[str, Any], samples: int, margin: float,
+          signs: dict[str, float]) -> Shortfall | None:
+    ho = diag.get("holdout") or {}
+    violations = {k: int(v) for k, v in (ho.get("violations") or {}).items() if v}
+    excess = {k: float(ho["worst_ratio"][k]) - 1.0 for k in violations
+              if k in (ho.get("worst_ratio") or {})}
+    rising = {}
+    for k, series in (diag.get("running_max") or {}).items():
+        r = _rise(series, signs.get(k, 1.0))
+        if r > margin:
+            rising[k] = r
+    if not violations and not rising:
+        return None
+    H = int(ho.get("samples", 0) or 0)
+    need = 4 * samples
+    if violations and H:
+        need = max(need, int(np.ceil(3.0 * H / sum(violations.values()))))
+    return Shortfall(part, samples, H, violations, excess, rising,
+                     1 << int(np.ceil(np.log2(need))))
+
+
+def shortfalls(bounds: Bounds) -> list[Shortfall]:
+    """What says the estimate is not converged yet, per part (empty: nothing does).
+
+    Args:
+        bounds: estimated bounds (given ones have nothing to check).
+
+    Returns:
+        One :class:`Shortfall` per part that has hold-out violations or a rising running
+        maximum.
+    """
+    if bounds.mode == "given":
+        return []
+    out = []
+    paper = _part("the paper's law's and the baselines'", bounds.diagnostics, bounds.samples,
+                  bounds.margin, {"m1": -1.0})
+    if paper is not None:
+        out.append(paper)
+    p = bounds.passivity
+    if p is not None:
+        d = p.diagnostics
+        found = _part("the passivity form's", d, int(d.get("samples", bounds.samples)),
+                      float(d.get("margin", bounds.margin)), PASSIVITY_SIGNS)
+        if found is not None:
+            out.append(found)
+    return out
