@@ -482,7 +482,8 @@ def design_fixed_time(spec: RunSpec, T: float, *, max_initial_error: float = 1.0
                 "effort_estimate": eff_best, "binding": binding, "usage": usage,
                 "smallest_T": smallest0, "torque_limits": torque_limits,
                 "bound_samples": spec.bound_samples},
-        source=robot_obj.name if robot_obj.source != "path" else str(robot_obj.urdf_path))
+        source=robot_obj.name if robot_obj.source != "path" else str(robot_obj.urdf_path),
+        package_dirs=list(robot_obj.package_dirs))
     d = Design(law, gains, t1.Ts, t1.Te, t1.T, T, eff_best, binding, usage, smallest0, cf, v,
                met_by)
     cf.design["summary"] = d.one_line()

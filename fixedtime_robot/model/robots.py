@@ -49,6 +49,7 @@ from ..exceptions import (
 )
 from ..files.inputs import MAX_URDF_BYTES, read_bytes
 from .catalogue import BUNDLED_ROBOTS, bundled_urdf, example_robot_data_share, find_example_robot
+from .configuration import configuration as pinocchio_configuration
 from .urdf_checks import (
     call_capturing_fd2,
     check_link_inertias,
@@ -139,6 +140,11 @@ class Robot:
     def gravity(self) -> np.ndarray:
         """Gravity vector [m/s^2], shape ``(3,)``."""
         return np.array(self.model.gravity.linear, dtype=float)
+
+    def configuration(self, q: Any) -> np.ndarray:
+        """Pinocchio's configuration ``(nq,)`` of joint angles ``q`` ``(n,)`` (cos/sin pairs for
+        continuous joints; :func:`~fixedtime_robot.model.configuration.configuration`)."""
+        return pinocchio_configuration(self.model, q)
 
     def describe(self) -> dict[str, Any]:
         """A JSON-ready summary: name, source, DOF, joints, limits, armature and its source."""
@@ -236,12 +242,14 @@ def load_robot(
     if entry is not None:
         path, default_dirs = bundled_urdf(entry)
         source = entry.source
-        dirs = dirs + default_dirs
+        dirs = tuple(dict.fromkeys(dirs + default_dirs))  # a directory once
         lock = tuple(entry.lock_joints if lock_joints is None else lock_joints)
     else:
         path = Path(name).expanduser()
         source = "path"
-        if not path.suffix and not os.path.lexists(path):
+        if path.suffix.lower() != ".urdf" and len(path.parts) == 1 \
+                and not os.path.lexists(path):
+            # a name, not a path (a name may hold a dot: alexander_v1.lowerBodyOnly)
             found = find_example_robot(name)
             if found is None:
                 known = ", ".join(BUNDLED_ROBOTS)
@@ -250,7 +258,7 @@ def load_robot(
                     "(`fixedtime-robot robots` lists them)"
                 )
             path, source = found, "example-robot-data"
-            dirs = dirs + (str(example_robot_data_share()),)
+            dirs = tuple(dict.fromkeys(dirs + (str(example_robot_data_share()),)))
         name = path.stem
         lock = tuple(lock_joints or ())
     if len(set(lock)) != len(lock):
@@ -392,13 +400,15 @@ def robot_from_model(
                  else "none")
 
 
-def described_robot(desc: Any, needs: str) -> Robot:
+def described_robot(desc: Any, needs: str, package_dirs: Any = ()) -> Robot:
     """The arm a record describes (:meth:`Robot.describe`, a result's ``meta["robot"]``), loaded
-    again: a bundled arm by name, another by its URDF, with the same locked joints.
+    again: a bundled arm by name, another by its URDF, with the same locked joints and the
+    package directories it records (after ``package_dirs``).
 
     Args:
         desc: the description.
         needs: what needs the arm (``"playback"``), for the message.
+        package_dirs: more directories for ``package://`` URIs (``play --package-dir``).
 
     Returns:
         The :class:`Robot`.
@@ -415,9 +425,9 @@ def described_robot(desc: Any, needs: str) -> Robot:
     if desc.get("source") == "model":
         raise InvalidArgumentError(f"the result ran on a pinocchio.Model without a URDF; "
                                    f"{needs} needs the robot's URDF")
-    bundled = desc.get("source") != "path"  # by name: the loader knows its package dirs
+    bundled = desc.get("source") != "path"  # by name: the loader adds its package dirs
     return load_robot(desc["name"] if bundled else desc["urdf"],
-                      package_dirs=[] if bundled else desc.get("package_dirs", []),
+                      package_dirs=[*map(str, package_dirs), *desc.get("package_dirs", [])],
                       lock_joints=desc.get("locked_joints", []))
 
 

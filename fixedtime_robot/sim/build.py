@@ -12,15 +12,17 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from ..bounds import PASSIVITY_LAWS, Bounds, estimate_bounds, with_passivity
+from ..bounds import PASSIVITY_LAWS, Bounds
 from ..controllers import Controller
 from ..controllers.registry import CONTROLLERS, make_controller_from_bounds
 from ..exceptions import InvalidArgumentError, InvalidBoundError, UnknownNameError
+from ..model.configuration import to_angles, unwrap_path
 from ..model.disturbances import Disturbance, parse_disturbance
 from ..model.dynamics import Dynamics
 from ..model.robots import Robot
 from ..model.uncertainty import perturb_model
 from ..trajectories import Trajectory, Waypoints
+from .bounds_cache import cached_estimate, cached_passivity
 from .noise import sensing_layer
 from .realism import Realism, resolve_realism
 from .results import SimulationResult
@@ -194,9 +196,10 @@ def build(spec: RunSpec) -> Run:
         spec.disturbance if isinstance(spec.disturbance, Disturbance)
         else parse_disturbance(str(spec.disturbance), plant.n))
     d_M = dist.bound if dist is not None else 0.0
-    user_ref = None  # checked before any bound is estimated
+    user_ref, forms = None, {}  # checked before any bound is estimated
     if reference is not None or spec.frame is not None or spec.retime:
-        user_ref = _user_reference(reference, plant, spec.frame, spec.q0, spec.retime)
+        user_ref, forms["reference"] = _user_reference(reference, plant, spec.frame, spec.q0,
+                                                       spec.retime)
         if duration is None and hasattr(user_ref, "t_end"):
             duration = float(user_ref.t_end)
         _check_inside_limits(user_ref, plant, sc.duration if duration is None else duration)
@@ -205,9 +208,9 @@ def build(spec: RunSpec) -> Run:
     b = _bounds(spec, bounds, sc, scenario, plant, nominal, laws, d_M, seed)
     arm_tuned = {**sc.controllers.get(controller, {}), **(gains or {})}.get("tuning") == "arm"
     if (PASSIVITY_LAWS.intersection(laws) or arm_tuned) and b.passivity is None:
-        b = with_passivity(b, plant, nominal if b.mode != "uncertainty-set" else None,
-                           uncertainty=b.uncertainty, disturbance_bound=d_M,
-                           samples=spec.bound_samples, seed=seed, holdout_samples=0, refine=2)
+        b = cached_passivity(b, plant, nominal if b.mode != "uncertainty-set" else None,
+                             uncertainty=b.uncertainty, disturbance_bound=d_M,
+                             samples=spec.bound_samples, seed=seed, holdout_samples=0, refine=2)
 
     params: dict[str, Any] = dict(sc.controllers.get(controller, {}))
     params.update(gains or {})
@@ -222,8 +225,10 @@ def build(spec: RunSpec) -> Run:
         raise InvalidArgumentError(
             f"scenario {scenario!r} has a {ref.n}-joint reference, {plant.name} has {plant.n} "
             f"movable joints{locked}; use --scenario generic")
-    if spec.q0 is not None:
-        q_init = np.asarray(spec.q0, dtype=float).reshape(-1)
+    if spec.q0 is not None:  # angles, or Pinocchio's q: a continuous joint near the reference
+        read = to_angles(plant.model, np.asarray(spec.q0, dtype=float).reshape(-1),
+                         near=ref(0.0).q, what="q0")
+        q_init, forms["q0"] = read.q, read.text
     elif sc.q0 is not None and reference is None:
         q_init = np.asarray(sc.q0, dtype=float)
     else:
@@ -245,6 +250,8 @@ def build(spec: RunSpec) -> Run:
         **({"stated_time": dict(zip(("T", "kind"), cf.stated_time)),
             "design_summary": (cf.design or {}).get("summary")}
            if cf is not None and cf.stated_time is not None else {}),
+        # what the given q0 and reference were read as (angles, or Pinocchio's configuration)
+        **({"configuration_forms": forms} if forms and plant.model.nq != plant.n else {}),
         # what the user gave (--gain, a controller file) apart from what the law derived
         "gains_given": {k: v.tolist() if isinstance(v, np.ndarray) else v
                         for k, v in gains_given.items()},
@@ -290,7 +297,7 @@ def _bounds(spec: RunSpec, bounds: Any, sc: Scenario, scenario: str, plant: Robo
                 f"scenario {scenario!r} has no paper bounds; use --bounds auto or a JSON file")
         return sc.bounds
     if bounds == "auto" and spec.uncertainty_set is not None:
-        return estimate_bounds(plant, None, uncertainty=spec.uncertainty_set,
+        return cached_estimate(plant, None, uncertainty=spec.uncertainty_set,
                                samples=spec.bound_samples, seed=seed, laws=laws,
                                **{"D": None, "disturbance_bound": d_M,
                                   **(spec.bound_options or {})})
@@ -301,7 +308,7 @@ def _bounds(spec: RunSpec, bounds: Any, sc: Scenario, scenario: str, plant: Robo
         opts = {"D": sc.preconditioner if "fixed-tsmc" in laws else None,
                 "disturbance_bound": d_M, "holdout": 0, "refine": 2,
                 **(spec.bound_options or {})}
-        return estimate_bounds(plant, nominal, samples=spec.bound_samples, seed=seed,
+        return cached_estimate(plant, nominal, samples=spec.bound_samples, seed=seed,
                                laws=laws, **opts)
     b = Bounds.load(Path(bounds))
     _check_bounds_nominal(b, nominal, str(bounds))
@@ -330,10 +337,13 @@ def _check_bounds_nominal(bounds: Bounds, nominal: pin.Model, source: str) -> No
 
 
 def _user_reference(reference: Any, plant: Robot, frame: str | None = None,
-                    q_init: Any = None, retime: bool = False) -> Trajectory:
-    """A given trajectory, or waypoints read from a CSV, with columns in the robot's order; or
-    poses of ``frame`` (TaskWaypoints, or a CSV with a pose header) turned into a joint
-    reference by IK (preferred posture ``q_init``; ``retime``: stretch too fast a timing)."""
+                    q_init: Any = None, retime: bool = False) -> tuple[Trajectory, str]:
+    """A given trajectory, or waypoints read from a CSV, with columns in the robot's order
+    (waypoints of Pinocchio's configuration, nq columns with cos/sin pairs for continuous
+    joints, are read as angles, unwrapped along the path); or poses of ``frame``
+    (TaskWaypoints, or a CSV with a pose header) turned into a joint reference by IK
+    (preferred posture ``q_init``; ``retime``: stretch too fast a timing). Also what was
+    read."""
     from ..model.ik import joint_reference
     from ..model.taskspace import TaskWaypoints, is_pose_csv
 
@@ -348,7 +358,8 @@ def _user_reference(reference: Any, plant: Robot, frame: str | None = None,
             raise InvalidArgumentError(f"q0 must be {plant.n} joint positions [rad] (also the "
                                        f"IK's preferred posture), got {posture.tolist()}")
         task = reference if frame is None else reference.with_frame(frame)
-        return joint_reference(plant, task, q_init=posture, retime=retime)
+        return (joint_reference(plant, task, q_init=posture, retime=retime),
+                f"poses of {task.frame or 'the tool frame'} (inverse kinematics)")
     if frame is not None or retime:
         said = (f"frame {frame!r} names the frame" if frame is not None
                 else "retime stretches the times")
@@ -361,14 +372,21 @@ def _user_reference(reference: Any, plant: Robot, frame: str | None = None,
                                    f"path, got {reference!r}")
     ref = reference if isinstance(reference, Trajectory) else Waypoints.from_csv(reference)
     names = getattr(ref, "names", None)
+    m = plant.model
     if isinstance(ref, Waypoints) and names and names != plant.joint_names \
             and sorted(names) == sorted(plant.joint_names):
         ref = ref.reordered(plant.joint_names)
+    if isinstance(ref, Waypoints) and ref.n == m.nq != plant.n and ref.velocities is None:
+        read = unwrap_path(m, ref.positions, what="the reference")
+        return Waypoints(ref.times, read.q, kind=ref.kind, names=plant.joint_names,
+                         source=ref.source), read.text
     if ref.n != plant.n:
+        pin_q = f" or Pinocchio's nq = {m.nq} configuration (positions only)" \
+            if m.nq != plant.n else ""
         raise InvalidArgumentError(
             f"the reference has {ref.n} joint columns, {plant.name} has {plant.n} movable "
-            f"joints ({', '.join(plant.joint_names)})")
-    return ref
+            f"joints ({', '.join(plant.joint_names)}){pin_q}")
+    return ref, f"joint angles (n = {plant.n})"
 
 
 def _check_inside_limits(ref: Trajectory, plant: Robot, duration: float) -> None:
