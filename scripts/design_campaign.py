@@ -27,7 +27,8 @@ ARMS = (("su2020_2dof", "fixed-tsmc", (2.0, 5.0, 10.0)),
 
 
 def check(robot: str, law: str, T: float, *, max_initial_error: float, samples: int,
-          bound_samples: int, workers: int, out: Path) -> dict[str, Any]:
+          bound_samples: int, workers: int, out: Path,
+          verify_samples: int = 200) -> dict[str, Any]:
     """``design ROBOT --T T``, then campaigns with its controller file, with the URDF's torque
     limits on (the bench) and off (Theorem 1's setting).
 
@@ -44,7 +45,7 @@ def check(robot: str, law: str, T: float, *, max_initial_error: float, samples: 
                            "covered": max_initial_error}
     try:
         d = design(robot, T, law=law, max_initial_error=max_initial_error,
-                   bound_samples=bound_samples)
+                   bound_samples=bound_samples, verify_samples=verify_samples)
     except InfeasibleTargetError as exc:
         row["refused"] = str(exc)
         if exc.largest_error is None:
@@ -52,7 +53,7 @@ def check(robot: str, law: str, T: float, *, max_initial_error: float, samples: 
         # the range this target does cover, as design names it: checked the same way
         max_initial_error = row["covered"] = exc.largest_error
         d = design(robot, T, law=law, max_initial_error=max_initial_error,
-                   bound_samples=bound_samples)
+                   bound_samples=bound_samples, verify_samples=verify_samples)
     path = d.controller_file.save(out / f"{robot}-{T:g}.json")
     scales = [max_initial_error * 10.0 ** -j for j in (3, 2, 1, 0)]
     v = d.verification or {}
@@ -121,7 +122,7 @@ def section(rows: list[dict[str, Any]], args: argparse.Namespace, wall: float) -
 this machine, {args.workers} worker(s); bound samples {args.bound_samples}). For each arm and
 target, `design ROBOT --T T --max-initial-error {args.max_initial_error:g}` chose the gains at
 dt = 1 ms and verified them on the bench's terms (the URDF's torque limits on, 2n corners and
-N = 200 independent draws; the file states T_cert and whether its premise held, T_verified, N
+N = {args.verify_samples} independent draws; the file states T_cert and whether its premise held, T_verified, N
 and epsilon, the failure probability that 0 failures in N draws bound at confidence 0.999).
 Then two campaigns with that controller file, one with the URDF's torque limits on and one
 without, drew {args.samples} initial errors on each of the spheres
@@ -152,6 +153,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--max-initial-error", type=float, default=1.0, help="E [rad]")
     p.add_argument("--bound-samples", type=int, default=4096)
     p.add_argument("--workers", type=int, default=1)
+    p.add_argument("--verify-samples", type=int, default=200,
+                   help="independent draws of each design's verification (design's default)")
     p.add_argument("--targets", help="comma list of targets [s] for every arm (default: each "
                    "arm's own, ARMS)")
     p.add_argument("--docs", action="store_true", help="write its section of docs/design.md")
@@ -164,7 +167,8 @@ def main(argv: list[str] | None = None) -> int:
             for T in (targets or arm_targets):
                 r = check(robot, law, T, max_initial_error=args.max_initial_error,
                           samples=args.samples, bound_samples=args.bound_samples,
-                          workers=args.workers, out=Path(tmp))
+                          workers=args.workers, out=Path(tmp),
+                          verify_samples=args.verify_samples)
                 rows.append(r)
                 note = f"refused: {r['refused']}; " if "refused" in r else ""
                 print(f"{robot} / {law} at T = {T:g} s: {note}" + (

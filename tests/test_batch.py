@@ -134,6 +134,7 @@ def campaign():
                         saturation=(False,), workers=2, chunk=12, seed=7)
 
 
+@pytest.mark.slow
 def test_fixed_tsmc_never_exceeds_theorem_1_over_four_decades(campaign):
     cells = [c for c in campaign.cells if c.controller == "fixed-tsmc"]
     assert max(c.scale for c in cells) / min(c.scale for c in cells) >= 1e4
@@ -155,6 +156,7 @@ def test_fixed_tsmc_never_exceeds_theorem_1_on_ten_thousand_initial_conditions()
     assert res.growth("fixed-tsmc", 10.0, 100.0) < 0.10
 
 
+@pytest.mark.slow
 def test_fixed_tsmc_settling_levels_off_while_finite_time_laws_grow(campaign):
     fixed = campaign.growth("fixed-tsmc", 10.0, 100.0)
     assert fixed < 0.10

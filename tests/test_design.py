@@ -29,6 +29,7 @@ def designs() -> dict[tuple[str, float], object]:
             for robot in TARGETS for T in TARGETS[robot]}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("robot, law", [("su2020_2dof", "fixed-tsmc"),
                                         ("panda", "fixed-tsmc-metric")])
 def test_design_meets_each_target_and_effort_rises_as_the_target_falls(designs, robot, law):
@@ -63,6 +64,7 @@ def test_designed_gains_are_verified_with_the_torque_limits_and_the_file_states_
         assert d.one_line() == file["summary"] and d.summary().endswith(d.one_line())
 
 
+@pytest.mark.slow
 def test_a_panda_design_is_met_by_t_cert_only_where_its_premise_held(designs):
     for T in TARGETS["panda"]:
         d, v = designs["panda", T], designs["panda", T].verification
@@ -90,6 +92,7 @@ def test_verification_catches_the_old_panda_gains_that_diverged_under_the_hold()
     assert not check["passed"] and check["diverged"] >= 4
 
 
+@pytest.mark.slow
 def test_a_target_theorem_1_cannot_certify_is_accepted_by_the_verified_time_and_says_so():
     # the passivity form's reaching limit allows no T_cert below ~3 s on Panda at 1 rad; its
     # fastest gains under the hold, verified with the torque limits, settle well within 2 s
@@ -137,6 +140,7 @@ def panda_file(designs, tmp_path_factory) -> str:
     return str(designs["panda", 5.0].controller_file.save(path))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("robot, which", [("su2020_2dof", "paper_file"),
                                           ("panda", "panda_file")])
 def test_bounds_simulate_and_campaign_report_the_same_T_from_one_file(robot, which, tmp_path,
@@ -165,13 +169,15 @@ def test_bounds_simulate_and_campaign_report_the_same_T_from_one_file(robot, whi
 @pytest.mark.slow
 def test_the_design_campaign_script_settles_every_trajectory_before_each_target():
     # the acceptance campaign (docs/design.md) with 5 instead of 250 initial errors a decade
+    # and 20 instead of 200 verification draws
     import subprocess
     import sys
     from pathlib import Path
 
     script = Path(__file__).resolve().parents[1] / "scripts" / "design_campaign.py"
     run = subprocess.run([sys.executable, str(script), "--initial-conditions", "5",
-                          "--bound-samples", str(SAMPLES)], capture_output=True, text=True,
+                          "--verify-samples", str(DRAWS), "--bound-samples", str(SAMPLES)],
+                         capture_output=True, text=True,
                          timeout=1200)
     assert run.returncode == 0, run.stdout + run.stderr
     lines = [ln for ln in run.stdout.splitlines() if " at T = " in ln]
@@ -187,7 +193,7 @@ def test_the_design_campaign_script_settles_every_trajectory_before_each_target(
         T_verified = float(re.search(r"T_verified = ([\d.]+) s", ln).group(1))
         met_by = re.search(r"met by (T_cert|T_verified)", ln).group(1)
         assert min(T_cert if met_by == "T_cert" else np.inf, T_verified) <= target
-        assert "N = 200, epsilon = 0.0345" in ln
+        assert f"N = {DRAWS}, epsilon = {np.log(1e3) / DRAWS:.3g}" in ln
 
 
 @pytest.mark.parametrize("argv, what", [

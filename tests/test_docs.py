@@ -32,6 +32,7 @@ def built(tmp_path_factory):
     return sphinx(src, out), out
 
 
+@pytest.mark.slow
 def test_the_api_docs_build_with_zero_warnings(built):
     proc, _ = built
     assert proc.returncode == 0 and proc.stderr.strip() == "", proc.stderr[-3000:]

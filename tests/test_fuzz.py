@@ -43,6 +43,9 @@ from fuzz_inputs import (
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+#: an at-scale check (about 2 minutes): left out of the README's quick command
+pytestmark = pytest.mark.slow
+
 WORKER = Path(__file__).with_name("fuzz_worker.py")
 CASE_TIMEOUT = 30.0  # [s] a case slower than this is a hang
 
@@ -267,7 +270,7 @@ def check_urdf_reply(reply: dict, text: str) -> None:
 
 
 URDF_CASES = 1000
-ARGV_CASES = 300
+ARGV_CASES = 500
 FILE_CASES = 260
 
 

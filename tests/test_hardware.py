@@ -102,7 +102,7 @@ def test_run_sim_at_1khz_tracks_as_simulate_does_and_prints_the_timing_report(pa
                                                                             tmp_path, capsys):
     duration = 4.0
     assert main(["run", "panda", "--backend", "sim", "--controller-file", panda_file,
-                 "--duration", str(duration), "--out", str(tmp_path / "r"), "--quiet",
+                 "--duration", str(duration), "--out", str(tmp_path / "r"), "--no-progress",
                  "--deadline", "0.5"]) == 0  # a shared machine: stalls of 20 ms happen
     out = capsys.readouterr().out
     assert "timing (4001 cycles at 1 ms, paced by the loop" in out

@@ -127,7 +127,11 @@ def fr3(franky_sim, tmp_path_factory):
 
     spec = RunSpec(urdf_path(), armature=list(FR3_ARMATURE))
     path = tmp_path_factory.mktemp("fr3") / "fr3.json"
-    design(spec, 5.0, bound_samples=128, verify=False).controller_file.save(path)
+    # the passivity form, as docs/hardware.md measured it: the default law since issue 20
+    # (fixed-tsmc-metric) rejects the doubled gravity of a backend that forgets it
+    # (9.6x the error, not > 10x)
+    design(spec, 5.0, law="fixed-tsmc-passivity", bound_samples=128,
+           verify=False).controller_file.save(path)
     return spec.replace(controller_file=str(path)), str(path)
 
 

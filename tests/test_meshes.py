@@ -147,6 +147,7 @@ def robot_pixels(img):
     return img[mask] / 255.0
 
 
+@pytest.mark.slow
 @pytest.mark.browser
 def test_a_urdfs_materials_colour_its_meshes_two_hues_on_screen(tmp_path):
     urdf = two_link_urdf(tmp_path)

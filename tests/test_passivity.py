@@ -112,6 +112,7 @@ def test_known_plant_passivity_bounds_have_no_holdout_violation(panda_known):
     assert 1.0 <= p.nu <= 7 and p.domain == "revolutions"
 
 
+@pytest.mark.slow
 def test_uncertainty_set_passivity_bounds_have_no_holdout_violation(panda_set):
     p = panda_set
     assert p.diagnostics["mode"] == "uncertainty-set"
@@ -121,6 +122,7 @@ def test_uncertainty_set_passivity_bounds_have_no_holdout_violation(panda_set):
     assert p.raw["mu2"] == pytest.approx(1 / 0.8, rel=1e-9)
 
 
+@pytest.mark.slow
 def test_passivity_bounds_survive_an_independent_check_of_fresh_samples(panda, panda_known,
                                                                        panda_set):
     p, nominal = panda_known
@@ -255,6 +257,7 @@ def test_twenty_unknown_true_plants_track_with_uncertainty_set_bounds(panda, pan
     assert max(rms) <= 3e-4, rms
 
 
+@pytest.mark.slow
 def test_the_passivity_form_settles_before_its_t_over_four_decades(panda):
     """CI-sized twin of docs/fixed_time.md's 10^4-condition campaign: same decades and setting
     (discontinuous law, no saturation, 0.1 ms hold), 200 initial conditions."""

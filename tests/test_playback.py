@@ -30,6 +30,7 @@ def paper_result(tmp_path_factory):
     return out
 
 
+@pytest.mark.slow
 @pytest.mark.browser
 def test_static_html_shows_the_robot_and_moves(paper_result, tmp_path):
     html = write_html(SimulationResult.load(paper_result), tmp_path / "play.html")

@@ -22,8 +22,8 @@ def test_the_readme_python_example_prints_its_metric(tmp_path, monkeypatch):
 
 
 #: the README's two test commands: the quick part (<= 10 min on 2 cores), the at-scale checks
-TEST_COMMANDS = ('.venv/bin/python -m pytest -q -m "not slow"',
-                 ".venv/bin/python -m pytest -q -m slow")
+TEST_COMMANDS = ('.venv/bin/python -m pytest -q -n auto -m "not slow"',
+                 ".venv/bin/python -m pytest -q -n auto -m slow")
 
 
 def test_the_readme_setup_and_test_commands_are_the_ones_ci_runs():

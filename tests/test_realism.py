@@ -35,6 +35,7 @@ def assert_identical(a, b):
 @pytest.mark.parametrize(("robot", "scenario", "duration"), [
     ("su2020_2dof", "paper-A", None), ("su2020_2dof", "paper-X", None),
     ("panda", "generic", 2.0)])
+@pytest.mark.slow
 def test_ideal_and_identity_realism_are_bit_for_bit_todays_simulator(robot, scenario, duration):
     run = build_run(robot, scenario, "fixed-tsmc", duration=duration)
     none = run.simulate()

@@ -123,7 +123,7 @@ def test_holding_the_exact_gravity_torque_keeps_the_arm_still(paper_robot):
 @pytest.mark.parametrize(("bad", "message"), [
     (dict(dt=0.0), r"dt \(control period\) must be > 0 s, got 0.0"),
     (dict(duration=1e-4), r"duration must be >= dt"),
-    (dict(substeps=0), r"substeps must be an integer >= 1"),
+    (dict(substeps=0), r"substeps must be an integer in \[1, 10000\]"),
     (dict(q0=[1.0]), r"q0 and v0 must have 2 entries"),
     (dict(tau_max=-1.0), r"torque limits must be > 0"),
 ])

@@ -63,8 +63,9 @@ def test_the_tutorials_own_loop_runs_verbatim_on_kinova_with_pinocchios_q(tmp_pa
     monkeypatch.chdir(tmp_path)
     assert main(["design", "kinova", "--T", "5", "--bound-samples", "256", "--no-progress",
                  "--out", "controller.json"]) == 0
-    lang, loop = blocks(TUTORIAL.read_text())[-1]
-    assert lang == "python" and "pin.aba(model, data, q, v, tau)" in loop
+    lang, loop = next(b for b in blocks(TUTORIAL.read_text())
+                      if "pin.aba(model, data, q, v, tau)" in b[1])  # section 6's loop
+    assert lang == "python"
     namespace: dict = {}
     exec(compile(loop, str(TUTORIAL), "exec"), namespace)
     model, ctrl = namespace["model"], namespace["ctrl"]

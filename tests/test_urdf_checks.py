@@ -103,7 +103,7 @@ def test_a_huge_mass_is_called_ill_conditioned_not_too_little_inertia(tmp_path):
 
 
 def test_a_directory_given_as_the_urdf_is_called_a_directory(tmp_path):
-    with pytest.raises(RobotNotFoundError, match="is a directory, not a URDF file"):
+    with pytest.raises(RobotNotFoundError, match="is a directory, not a regular file"):
         load_robot(tmp_path)
 
 

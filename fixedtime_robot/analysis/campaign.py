@@ -33,6 +33,7 @@ from ..controllers.smc import NominalInertiaSMC
 from ..design.common import FIXED_TIME_LAWS
 from ..exceptions import InvalidArgumentError
 from ..files.inputs import check_document, integer, number
+from ..model.taskspace import TaskReference
 from ..sim.batch import initial_conditions, simulate_batch
 from ..sim.build import build_run
 from ..sim.realism import resolve_realism
@@ -185,6 +186,8 @@ def run_campaign(
     probe = build_run(spec)
     source = probe.robot.name if probe.robot.source != "path" else str(probe.robot.urdf_path)
     spec = spec.replace(robot=source, bounds=probe.bounds)  # estimated once, for every law
+    if isinstance(probe.reference, TaskReference):  # poses: solved once, not per worker or
+        spec = spec.replace(reference=probe.reference, frame=None, retime=False)  # cell's q0
     delta = 0.01
     T_by: dict[str, float] = {}
     T_kind: dict[str, str] = {}

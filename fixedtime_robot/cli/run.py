@@ -63,12 +63,12 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="run the loop under SCHED_FIFO at priority P, 1-99 (needs root or "
                    "CAP_SYS_NICE; default 0: the ordinary scheduler)")
     p.add_argument("--out", help="result directory (default results/ROBOT-run-BACKEND)")
-    p.add_argument("--quiet", action="store_true", help="no live status line")
+    common.add_progress(p)  # here: no live status line
     p.set_defaults(call=lambda a: (dry if a.dry_run else run)(
         _spec(a), a.backend, host=a.host, relative=a.relative,
         safety={f: getattr(a, flag.lstrip("-").replace("-", "_")) for flag, (f, _, _) in
                 SAFETY.items()},
-        options=_options(a), **({} if a.dry_run else {"out": a.out, "quiet": a.quiet,
+        options=_options(a), **({} if a.dry_run else {"out": a.out, "quiet": a.no_progress,
                                                       "priority": a.rt_priority})))
 
 

@@ -95,6 +95,7 @@ CONTROLLER_FILE_SCHEMA = {
         "theorem1": {"type": "object", "description": "an object of times [s]",
                      "additionalProperties": nullable(number("a time >= 0 [s]", minimum=0))},
         "design": {"type": "object", "description": "an object"},
+        "package_dirs": array_of(_STRING, "a list of directories (strings)"),
     },
 }
 

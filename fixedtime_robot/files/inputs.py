@@ -331,7 +331,7 @@ def integer(desc: str, **ranges: int) -> dict[str, Any]:
 
 
 def array_of(item: Mapping[str, Any], desc: str, **more: Any) -> dict[str, Any]:
-    """A schema: an array of ``item``s."""
+    """A schema: an array, each of its items matching ``item``."""
     return {"type": "array", "items": dict(item), "description": desc, **more}
 
 

@@ -22,6 +22,7 @@ like any other; :func:`tool_error` measures a joint motion against the blended p
 from __future__ import annotations
 
 import csv
+import io
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -32,7 +33,8 @@ import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial.transform import Rotation
 
-from ..exceptions import InvalidArgumentError
+from ..exceptions import FixedTimeRobotError, InvalidArgumentError
+from ..files.inputs import MAX_TABLE_BYTES, decode_text, read_bytes
 from ..trajectories import Waypoints
 from .dynamics import Dynamics
 from .robots import tool_frame
@@ -72,13 +74,19 @@ def describe_time(times: Array, t: float) -> str:
     return f"t = {t:.4g} s, between waypoints {k - 1} and {k} ({times[k - 1]:g}, {times[k]:g} s)"
 
 
+def _rows(path: Path) -> list[list[str]]:
+    """The rows that are not comments, read by the one reader (a regular file of at most
+    :data:`~fixedtime_robot.files.inputs.MAX_TABLE_BYTES`; a FIFO or /dev/zero is refused at
+    once, a byte-order mark handled as in every CSV)."""
+    text = decode_text(read_bytes(path, "file", max_bytes=MAX_TABLE_BYTES), f"file {path}")
+    return [r for r in csv.reader(io.StringIO(text, newline=""))
+            if r and not r[0].lstrip().startswith("#")]
+
+
 def _header(path: Path) -> list[str]:
     """The first row that is not a comment, stripped and lower-cased ([] if none)."""
-    with path.open(newline="") as fh:
-        for row in csv.reader(fh):
-            if row and not row[0].lstrip().startswith("#"):
-                return [h.strip().lower() for h in row]
-    return []
+    rows = _rows(path)
+    return [h.strip().lower() for h in rows[0]] if rows else []
 
 
 def is_pose_csv(path: str | os.PathLike[str]) -> bool:
@@ -86,7 +94,7 @@ def is_pose_csv(path: str | os.PathLike[str]) -> bool:
     (a joint CSV, or a file that cannot be read: its own reader says why)."""
     try:
         return ",".join(_header(Path(path))) in POSE_HEADERS
-    except (OSError, UnicodeDecodeError, csv.Error):
+    except (FixedTimeRobotError, csv.Error):
         return False
 
 
@@ -177,11 +185,9 @@ class TaskWaypoints:
         """
         p = Path(path)
         try:
-            with p.open(newline="") as fh:
-                rows = [r for r in csv.reader(fh) if r and not r[0].lstrip().startswith("#")]
-        except (OSError, UnicodeDecodeError, csv.Error) as exc:
-            raise InvalidArgumentError(f"cannot read the pose file {p}: "
-                                       f"{getattr(exc, 'strerror', None) or exc}") from None
+            rows = _rows(p)
+        except (FixedTimeRobotError, csv.Error) as exc:
+            raise InvalidArgumentError(f"cannot read the pose file {p}: {exc}") from None
         head = [h.strip().lower() for h in rows[0]] if rows else []
         if ",".join(head) not in POSE_HEADERS:
             raise InvalidArgumentError(f"{p}: the header must be t,x,y,z[,qx,qy,qz,qw] or "
