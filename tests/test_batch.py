@@ -204,3 +204,15 @@ def test_campaign_progress_is_reported():
     run_campaign("su2020_2dof", controllers=("fixed-tsmc",), error_scales=(0.1,), samples=4,
                  chunk=2, saturation=(False,), workers=1, progress=lambda d, t: seen.append(d))
     assert seen == [1, 2]
+
+
+def test_with_the_torque_limits_the_default_horizon_leaves_room_for_the_saturated_phase():
+    """T_cert holds from a trajectory's last sample at a torque limit: the saturated runs get
+    3 T + hold (a batch still ends as soon as all have settled), the others T + hold."""
+    kw = dict(controllers=["fixed-tsmc"], error_scales=[0.1], samples=2, workers=1, hold=0.5)
+    off = run_campaign("su2020_2dof", saturation=(False,), **kw)
+    both = run_campaign("su2020_2dof", saturation=(False, True), **kw)
+    T = off.T_by_controller["fixed-tsmc"]
+    assert off.duration == pytest.approx(T + 1.0)
+    assert both.duration == pytest.approx(3 * T + 1.0)
+    assert all(c.n_unsettled == 0 and c.max < T for c in both.cells)

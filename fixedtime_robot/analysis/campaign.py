@@ -43,6 +43,8 @@ from ..sim.spec import RunSpec, law_list
 from .campaign_records import COLUMNS, PREMISE, CampaignResult, Cell, write_campaign
 from .executor import TasksInterrupted, check_workers, map_tasks
 
+#: the default horizon with the torque limits on, in units of the stated T_cert (plus the hold)
+SATURATED_HORIZON = 3.0
 #: the campaign's own arguments: types and ranges
 CAMPAIGN_SCHEMA = {"type": "object", "properties": {
     "samples": integer("an integer >= 1", minimum=1),
@@ -143,7 +145,10 @@ def run_campaign(
         samples: initial conditions per scale (the same for every controller).
         saturation: which settings to run: False = no torque limits (Theorem 1's setting).
         duration: longest horizon [s]; default the largest stated time (Theorem 1's T, or a
-            controller file's T_verified) plus ``hold`` (at least 1 s), 40 s without one.
+            controller file's T_verified) plus ``hold`` (at least 1 s), and
+            :data:`SATURATED_HORIZON` times a stated T_cert (plus the hold) when the torque
+            limits are on (T_cert holds from a trajectory's last sample at a limit); 40 s
+            without a stated time. A batch ends once all its trajectories have settled.
         hold: a batch ends early once all its live trajectories have stayed within delta for
             this long [s]; settling is measured to that end.
         chunk: trajectories per batched task.
@@ -206,7 +211,14 @@ def run_campaign(
                 T_by[c], T_kind[c] = stated
     T = next(iter(T_by.values()), None)
     if duration is None:  # long enough to see every law settle before the time it states
-        duration = 40.0 if T is None else float(max(T_by.values()) + max(hold, 1.0))
+        stated = max(T_by.values()) if T_by else None
+        # at a torque limit Theorem 1's premise fails: T_cert holds from each trajectory's
+        # last sample there, so the saturated runs get room for that first phase (a batch
+        # ends as soon as all of its trajectories have settled)
+        cert_saturated = any(saturation) and any(T_kind.get(c, "T_cert") == "T_cert"
+                                                 for c in T_by)
+        duration = 40.0 if stated is None else float(
+            (SATURATED_HORIZON if cert_saturated else 1.0) * stated + max(hold, 1.0))
     if not (np.isfinite(duration) and duration > 0):
         raise InvalidArgumentError(f"duration must be a finite number > 0 s, got {duration}")
     check_memory(check_timing(duration, spec.dt, 1), probe.robot.n, 3, "each batch")

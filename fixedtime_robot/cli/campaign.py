@@ -30,8 +30,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--saturation", choices=tuple(SATURATION), default="both",
                    help="off = no torque limits (Theorem 1's setting)")
     common.add_duration(p, "(default: the largest time a law states, Theorem 1's T or a "
-                        "controller file's T_verified, plus --hold; 40 without one; a batch "
-                        "ends early once settled)")
+                        "controller file's T_verified, plus --hold; 3 x Theorem 1's T plus "
+                        "--hold with the torque limits on; 40 without one; a batch ends early "
+                        "once settled)")
     p.add_argument("--hold", type=common.NONNEG_FLOAT, default=2.0,
                    help="end a batch once all have stayed settled this long [s]")
     p.add_argument("--chunk", type=common.POS_INT, default=2000,
