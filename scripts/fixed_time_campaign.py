@@ -145,7 +145,7 @@ all have stayed within it for {args.hold:g} s (at most {res.duration:g} s).
 
 {chr(10).join(rows)}
 
-With the limits on, nearly every trajectory from 1 rad up starts at a torque limit, so
+With the limits on, a trajectory from a large initial error starts at a torque limit, so
 Theorem 1's premise (no torque at a limit) fails there: "yes, from the last torque limit" says
 each trajectory settled within T_cert of its own last sample at a limit, where the premise
 holds again (`docs/passivity_form.md`, "the metric form").
