@@ -23,7 +23,7 @@ def test_the_readme_python_example_prints_its_metric(tmp_path, monkeypatch):
 
 #: the README's two test commands: the quick part (<= 10 min on 2 cores), the at-scale checks
 TEST_COMMANDS = ('.venv/bin/python -m pytest -q -n auto -m "not slow"',
-                 ".venv/bin/python -m pytest -q -n auto -m slow")
+                 ".venv/bin/python -m pytest -q -n 4 -m slow")
 
 
 def test_the_readme_setup_and_test_commands_are_the_ones_ci_runs():
@@ -45,7 +45,7 @@ def test_the_slow_marker_is_declared_and_the_at_scale_checks_carry_it():
     tests = README.parent / "tests"
     for path, name in (("test_batch.py", "ten_thousand_initial_conditions"),
                        ("test_design.py", "the_design_campaign_script"),
-                       ("test_meshes.py", "panda_with_its_visual_meshes_shows_its_materials")):
+                       ("test_meshes_panda_browser.py", "panda_with_its_visual_meshes_shows_its_materials")):
         text = (tests / path).read_text()
         (start,) = [m.start() for m in re.finditer(rf"^def test_\w*{name}", text, re.M)]
         head = text[:start].rstrip().splitlines()
