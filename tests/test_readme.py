@@ -45,7 +45,8 @@ def test_the_slow_marker_is_declared_and_the_at_scale_checks_carry_it():
     tests = README.parent / "tests"
     for path, name in (("test_batch.py", "ten_thousand_initial_conditions"),
                        ("test_design.py", "the_design_campaign_script"),
-                       ("test_meshes_panda_browser.py", "panda_with_its_visual_meshes_shows_its_materials")):
+                       ("test_meshes_panda_browser.py",
+                        "panda_with_its_visual_meshes_shows_its_materials")):
         text = (tests / path).read_text()
         (start,) = [m.start() for m in re.finditer(rf"^def test_\w*{name}", text, re.M)]
         head = text[:start].rstrip().splitlines()
