@@ -39,7 +39,6 @@ import math
 from typing import Any
 
 import numpy as np
-import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
 from ..jit import kernel, prange
@@ -47,8 +46,8 @@ from ..model.dynamics import Dynamics
 from ..validation import in_range
 from .allocation import project_box
 from .base import Array
-from .fixed_tsmc_passivity import FixedTSMCPassivity, passivity_phase1, passivity_phase1_rows
-from .layer import layer_width, merge_layer_state, zero_rows
+from .fixed_tsmc_passivity import FixedTSMCPassivity
+from .layer import layer_width, merge_layer_state
 from .theory import ConvergenceTime, metric_convergence_time
 
 __all__ = ["FixedTSMCMetric", "metric_phase2", "metric_phase2_rows"]
@@ -180,17 +179,7 @@ class FixedTSMCMetric(FixedTSMCPassivity):
 
     def torque_rows(self, t: float, q: Array, v: Array, rq: Array, rv: Array, ra: Array,
                     tau_cmd: Array, s: Array, threads: int = 1) -> None:
-        qr_dot, qr_ddot, x1, x2, nle1, nle2 = (np.empty_like(tau_cmd) for _ in range(6))
-        passivity_phase1_rows.variant(threads)(q, v, rq, rv, ra, self._G, self._S, s, qr_dot,
-                                               qr_ddot, x1, x2)
-        nom = self.nominal
-        M = nom.mass_matrix(q)  # (B, n, n)
-        if nom._identity:
-            z = zero_rows(q.shape)
-            nom.rnea_rows(q, x1, z, nle1, threads)
-            nom.rnea_rows(q, x2, z, nle2, threads)
-        else:
-            nle1[:], nle2[:] = nom.nle(q, x1), nom.nle(q, x2)
+        M, nle1, nle2, qr_dot, qr_ddot = self._phase1_rows(q, v, rq, rv, ra, s, threads)
         active = np.empty(q.shape[0], np.int64)
         metric_phase2_rows.variant(threads)(M, nle1, nle2, v, s, qr_dot, qr_ddot, self._S,
                                             self._L, self.layer.state, self.tau_max, tau_cmd,
@@ -199,16 +188,11 @@ class FixedTSMCMetric(FixedTSMCPassivity):
 
     def torque_into(self, t: float, q: Array, v: Array, rq: Array, rv: Array, ra: Array,
                     tau_cmd: Array, s: Array) -> None:
-        qr_dot, qr_ddot, x1, x2 = self._work
-        passivity_phase1(q, v, rq, rv, ra, self._G, self._S, s, qr_dot, qr_ddot, x1, x2)
-        nom = self.nominal
-        M = pin.crba(nom.model, nom.data, q) if nom._identity else nom.mass_matrix(q)
+        M, nle1, nle2, qr_dot, qr_ddot = self._phase1(q, v, rq, rv, ra, s)
         if self.active.shape != (1,):  # after a batched call
             self.active = np.zeros(1, np.int64)
-        self.active[0] = metric_phase2(M, self.rnea(q, x1, self._zero),
-                                       self.rnea(q, x2, self._zero), v, s, qr_dot, qr_ddot,
-                                       self._S, self._L, self.layer.state, self.tau_max,
-                                       tau_cmd)
+        self.active[0] = metric_phase2(M, nle1, nle2, v, s, qr_dot, qr_ddot, self._S, self._L,
+                                       self.layer.state, self.tau_max, tau_cmd)
         self.s = s
 
     def convergence_time(self) -> ConvergenceTime:

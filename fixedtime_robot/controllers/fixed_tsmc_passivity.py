@@ -282,9 +282,21 @@ class FixedTSMCPassivity(Controller):
         :func:`passivity_phase2`). See the class for arguments."""
         return self.kernel_torque(t, q, v, ref)
 
-    def torque_rows(self, t: float, q: Array, v: Array, rq: Array, rv: Array, ra: Array,
-                    tau_cmd: Array, s: Array, threads: int = 1) -> None:
-        qr_dot, qr_ddot, x1, x2, nle1, nle2 = (np.empty_like(tau_cmd) for _ in range(6))
+    def _phase1(self, q: Array, v: Array, rq: Array, rv: Array, ra: Array,
+                s: Array) -> tuple[Array, Array, Array, Array, Array]:
+        """What phase 2 of this law and of its subclasses needs at one state: phase 1
+        (:func:`passivity_phase1`: s into ``s``, q̇_r, q̈_r and the two RNEA arguments), then
+        M̂(q) and the two RNEA, as ``(M, nle1, nle2, qr_dot, qr_ddot)``."""
+        qr_dot, qr_ddot, x1, x2 = self._work
+        passivity_phase1(q, v, rq, rv, ra, self._G, self._S, s, qr_dot, qr_ddot, x1, x2)
+        nom = self.nominal
+        M = pin.crba(nom.model, nom.data, q) if nom._identity else nom.mass_matrix(q)
+        return M, self.rnea(q, x1, self._zero), self.rnea(q, x2, self._zero), qr_dot, qr_ddot
+
+    def _phase1_rows(self, q: Array, v: Array, rq: Array, rv: Array, ra: Array, s: Array,
+                     threads: int) -> tuple[Array, Array, Array, Array, Array]:
+        """:meth:`_phase1` for a batch ``(B, n)`` (``M`` is ``(B, n, n)``)."""
+        qr_dot, qr_ddot, x1, x2, nle1, nle2 = (np.empty_like(q) for _ in range(6))
         passivity_phase1_rows.variant(threads)(q, v, rq, rv, ra, self._G, self._S, s, qr_dot,
                                                qr_ddot, x1, x2)
         nom = self.nominal
@@ -295,6 +307,11 @@ class FixedTSMCPassivity(Controller):
             nom.rnea_rows(q, x2, z, nle2, threads)
         else:
             nle1[:], nle2[:] = nom.nle(q, x1), nom.nle(q, x2)
+        return M, nle1, nle2, qr_dot, qr_ddot
+
+    def torque_rows(self, t: float, q: Array, v: Array, rq: Array, rv: Array, ra: Array,
+                    tau_cmd: Array, s: Array, threads: int = 1) -> None:
+        M, nle1, nle2, qr_dot, qr_ddot = self._phase1_rows(q, v, rq, rv, ra, s, threads)
         u = np.empty(q.shape[0])
         passivity_phase2_rows.variant(threads)(M, nle1, nle2, v, s, qr_dot, qr_ddot, self._S,
                                                self._L, self.layer.state, tau_cmd, u, threads)
@@ -302,12 +319,9 @@ class FixedTSMCPassivity(Controller):
 
     def torque_into(self, t: float, q: Array, v: Array, rq: Array, rv: Array, ra: Array,
                     tau_cmd: Array, s: Array) -> None:
-        qr_dot, qr_ddot, x1, x2 = self._work
-        passivity_phase1(q, v, rq, rv, ra, self._G, self._S, s, qr_dot, qr_ddot, x1, x2)
-        nom = self.nominal
-        M = pin.crba(nom.model, nom.data, q) if nom._identity else nom.mass_matrix(q)
-        u = passivity_phase2(M, self.rnea(q, x1, self._zero), self.rnea(q, x2, self._zero), v,
-                             s, qr_dot, qr_ddot, self._S, self._L, self.layer.state, tau_cmd)
+        M, nle1, nle2, qr_dot, qr_ddot = self._phase1(q, v, rq, rv, ra, s)
+        u = passivity_phase2(M, nle1, nle2, v, s, qr_dot, qr_ddot, self._S, self._L,
+                             self.layer.state, tau_cmd)
         self.s = s
         if self.u.shape != (1,):  # after a batched call
             self.u = np.zeros(1)
