@@ -539,7 +539,11 @@ def main(argv: list[str] | None = None) -> int:
         "",
     ]
     out = Path(args.out)
-    out.write_text("\n".join(lines))
+    kept = ""  # the section scripts/profile_designs.py writes: kept across a re-run
+    if out.exists() and "<!-- profile-designs -->" in out.read_text():
+        text = out.read_text()
+        kept = "\n" + text[text.index("<!-- profile-designs -->"):].rstrip("\n") + "\n"
+    out.write_text("\n".join(lines) + kept)
     progress(f"wrote {out}")
     return 0
 

@@ -172,7 +172,9 @@ HELP: dict[str, str] = {
     "--max-error": "stop a run, as diverged, when ||e|| exceeds this [rad] (inf: never; "
                    "default 1e3)",
     "--realism": "sensing, delay, actuators and friction between plant and law: ideal "
-                 "(default), lab, industrial, or a JSON/TOML file (docs/realism.md)",
+                 "(default; with --controller-file, the profile it was designed for), lab, "
+                 "industrial, or a JSON/TOML file (docs/realism.md); in design: the profile "
+                 "to design and verify for",
     "--realism-set": "set one realism parameter, e.g. encoder_counts=40000 or delay=2 "
                      "(repeatable; on top of --realism)",
     "--html": "also write a self-contained playback HTML file (default path: playback.html "
@@ -311,7 +313,8 @@ def add_html(p: argparse.ArgumentParser) -> None:
 
 def realism(args: argparse.Namespace) -> Any:
     """The :class:`~fixedtime_robot.sim.realism.Realism` of ``--realism`` and
-    ``--realism-set``, or None."""
+    ``--realism-set``, ``"ideal"`` when that was said (a controller file's profile is then not
+    used), or None when neither was given."""
     from ..sim.realism import resolve_realism
 
     sets = {}
@@ -321,7 +324,10 @@ def realism(args: argparse.Namespace) -> Any:
                 f"--realism-set expects NAME=VALUE (e.g. delay=1), got {item!r}")
         key, value = item.split("=", 1)
         sets[key.strip()] = parse_value(value)
-    return resolve_realism(getattr(args, "realism", None), sets)
+    given = getattr(args, "realism", None)
+    if not sets and given is not None and str(given) in ("ideal", "none"):
+        return "ideal"  # said: not the controller file's profile either
+    return resolve_realism(given, sets)
 
 
 def run_spec(args: argparse.Namespace) -> RunSpec:

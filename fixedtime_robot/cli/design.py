@@ -32,6 +32,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     common.refuse_renamed(p, "--respect-torque-limits", "nothing: the torque limits are "
                           "respected by default (the design is verified with them on); "
                           "--no-torque-limits lifts them")
+    common.add_realism(p)
     p.add_argument("--verify-samples", type=common.POS_INT, default=200, metavar="N",
                    help="independent initial errors of the verification (default 200: a "
                    "failure probability <= 0.035 at confidence 0.999 when none fails)")

@@ -82,6 +82,7 @@ from ..model.dynamics import Dynamics
 from ..sim.build import build_run
 from ..sim.spec import RunSpec
 from .common import InfeasibleTargetError, round_up
+from .profile import compensation_of, hold_factor, prepare_law, profile_record, sensing_band
 from .verify import reaching_amplification, verify_gains
 
 __all__ = ["Design", "design_fixed_time"]
@@ -94,6 +95,7 @@ _R = (1.2, 1.3, 1.5, 2.0)
 _BETA = (1.2, 1.5, 2.0)
 _ATTEMPTS = 5                    # screenings, each with the hold limits shrunk by _SHRINK
 _SHRINK = 0.7
+_LADDER = 5                      # under a profile: T, T/2, ..., T/16 screened in turn
 
 
 def _surface(E: float, alpha: float, beta: float, delta: float) -> tuple[Any, Any, Any, Any]:
@@ -299,6 +301,11 @@ class Design:
                    f"its premise failed: {v['at_limit']} of {v['initial_conditions']} "
                    f"trajectories reached a torque limit, the last at {v['last_at_limit']:.3g} s")
         setting = "with the URDF's torque limits" if v["torque_limits"] else "without limits"
+        if v.get("realism"):
+            premise += (f"; Theorem 1 does not cover the {v['realism']} profile's sensing, "
+                        "delay and friction")
+            setting += (f", under the {v['realism']} profile, into the band ||e|| <= "
+                        f"{v['band']:.3g} rad")
         return (f"T_cert = {self.T:.4g} s ({premise}); T_verified = {v['max_settling']:.4g} s "
                 f"over {v['initial_conditions']} initial errors up to {E:g} rad at dt = "
                 f"{self.controller_file.dt:g} s {setting}, 0 diverged (N = {v['draws']} "
@@ -314,6 +321,12 @@ def design_fixed_time(spec: RunSpec, T: float, *, max_initial_error: float = 1.0
     docstring), for the run the spec builds (its arm, nominal model, bounds, scenario and
     control period ``spec.dt``), verified on the bench's terms
     (:func:`~fixedtime_robot.design.verify.verify_gains`).
+
+    Under ``spec.realism`` (a design for a profile, :mod:`.profile`; the caller has raised the
+    bounds' disturbance by the profile's) the hold limits shrink with the delay, the law gets
+    the profile's nominal friction and its sensing-fitted layer, and the verification runs
+    under the profile into its reachable band; Theorem 1 does not cover sensing, so the
+    target is then met by T_verified (under the profile) or not at all.
 
     Args:
         spec: the run (its ``law`` one of :data:`~fixedtime_robot.design.common.FIXED_TIME_LAWS`).
@@ -347,6 +360,10 @@ def design_fixed_time(spec: RunSpec, T: float, *, max_initial_error: float = 1.0
             raise InvalidArgumentError(f"{label} must be in (0, 2), got {v}")
     law, dt, seed = spec.law_name, spec.dt, spec.seed
     run = build_run(spec.replace(law=law))
+    profile = run.realism  # a design for a realism profile (.profile), or None
+    compensation = compensation_of(profile)
+    hold = hold_factor(profile)
+    kappa_h_eff, kappa_r_eff = kappa_h * hold, kappa_r * hold
     b, p, n = run.bounds, run.controller.params, run.robot.n
     alpha, delta = p["alpha"], p["delta"]
     exponents = [(p["r"], p["beta"])] + ([(r_, b_) for r_ in _R for b_ in _BETA
@@ -354,10 +371,10 @@ def design_fixed_time(spec: RunSpec, T: float, *, max_initial_error: float = 1.0
                                          if search_exponents else [])
     E = float(max_initial_error)
     # the metric form's limit is its own cap: inactive over the covered error
-    kappa_reach = p["kappa_r"] if law == "fixed-tsmc-metric" else kappa_r
+    kappa_reach = p["kappa_r"] if law == "fixed-tsmc-metric" else kappa_r_eff
     accel_of: dict[float, float] = {}
 
-    def screen(E_: float, shrink: float) -> tuple[list[Any], float, Any]:
+    def screen(E_: float, shrink: float, T_s: float = T) -> tuple[list[Any], float, Any]:
         """The least-effort point of each exponent pair meeting T (by effort), the smallest
         T_cert, and the point that has it, at covered error E_."""
         if E_ not in accel_of:
@@ -367,8 +384,8 @@ def design_fixed_time(spec: RunSpec, T: float, *, max_initial_error: float = 1.0
         found, smallest, fastest = [], np.inf, None
         for r_, beta_ in exponents:
             g = _Grid(law, b, n, E_, alpha, beta_, r_, delta, accel_of[E_])
-            best, sm, fast = _screen(T, g.Ts, g.Te, g.s0, g.surf, g.effort, g.reach_gain, r_,
-                                     dt, kappa_h * shrink, kappa_reach * shrink)
+            best, sm, fast = _screen(T_s, g.Ts, g.Te, g.s0, g.surf, g.effort, g.reach_gain, r_,
+                                     dt, kappa_h_eff * shrink, kappa_reach * shrink)
             if best is not None:
                 found.append((best[0], best[1], g))
             if sm < smallest:
@@ -378,9 +395,11 @@ def design_fixed_time(spec: RunSpec, T: float, *, max_initial_error: float = 1.0
     def check(point: Any, grid: _Grid, shrink: float) -> tuple[dict[str, Any], Any,
                                                                dict[str, Any]]:
         gains = grid.gains(*point)
-        ctrl = make_controller_from_bounds(law, Dynamics(run.nominal), b, dt=dt, **gains)
+        ctrl = prepare_law(make_controller_from_bounds(law, Dynamics(run.nominal), b, dt=dt,
+                                                       **gains), profile, compensation)
         v = verify_gains(run, ctrl, T, E, samples=verify_samples, seed=seed,
-                         torque_limits=torque_limits) if verify else None
+                         torque_limits=torque_limits, realism=profile,
+                         band=sensing_band(profile, ctrl)) if verify else None
         return gains, ctrl, {"limit_scale": shrink, "gains": {
             k_: gains[k_] for k_ in ("k", "K1", "K2", "kappa0", "K0", "r", "beta")
             if k_ in gains}, **(v or {})}
@@ -388,20 +407,27 @@ def design_fixed_time(spec: RunSpec, T: float, *, max_initial_error: float = 1.0
     attempts: list[dict[str, Any]] = []
     chosen = fastest_ctrl = None
     smallest0 = None
-    for attempt in range(_ATTEMPTS if verify else 1):
+    for attempt in range((_ATTEMPTS if profile is None else 2) if verify else 1):
         shrink = _SHRINK ** attempt
         found, smallest, fastest = screen(E, shrink)
         smallest0 = smallest if smallest0 is None else smallest0
         # Theorem 1 meets T: the least verified peak torque among the three least-effort pairs
         # (in effort order, until one keeps every torque inside its limit)
         passing = []
-        for eff, point, grid in found[:3]:
-            gains, ctrl, rec = check(point, grid, shrink)
-            attempts.append(rec)
-            if not verify or rec["passed"]:
-                passing.append((rec.get("peak_torque_ratio", 0.0), eff, point, grid, gains, ctrl,
-                                rec))
-            if not verify or (rec["passed"] and rec["premise_held"]):
+        # under a profile, stiffer gains when the least-effort ones do not settle into the
+        # band: Theorem 1's T halved, up to _LADDER times (the least-effort pair each time)
+        ladder = [T] if profile is None or not verify else [T / 2.0 ** i for i in range(_LADDER)]
+        for T_s in ladder:
+            rung = found[:3] if T_s == T else screen(E, shrink, T_s)[0][:1]
+            for eff, point, grid in rung:
+                gains, ctrl, rec = check(point, grid, shrink)
+                attempts.append(rec)
+                if not verify or rec["passed"]:
+                    passing.append((rec.get("peak_torque_ratio", 0.0), eff, point, grid, gains,
+                                    ctrl, rec))
+                if not verify or (rec["passed"] and rec["premise_held"]):
+                    break
+            if passing:
                 break
         if passing:
             chosen = min(passing, key=lambda x: (x[0], x[1]))
@@ -437,7 +463,8 @@ def design_fixed_time(spec: RunSpec, T: float, *, max_initial_error: float = 1.0
         feasible, horizon = None, max(8.0 * T, 4.0 * smallest0, 2.0)
         if fastest_ctrl is not None:  # how long the fastest gains do take, on the same draws
             longer = verify_gains(run, fastest_ctrl, horizon, E, samples=verify_samples,
-                                  seed=seed, torque_limits=torque_limits)
+                                  seed=seed, torque_limits=torque_limits, realism=profile,
+                                  band=sensing_band(profile, fastest_ctrl))
             if longer["passed"]:
                 feasible = max(smallest0, 1.05 * longer["max_settling"])
         named = (f"the smallest feasible T is {round_up(feasible)} s" if feasible is not None
@@ -454,11 +481,12 @@ def design_fixed_time(spec: RunSpec, T: float, *, max_initial_error: float = 1.0
     _, eff_best, (i, j, a, c), grid, gains, ctrl, rec = chosen
     t1 = ctrl.convergence_time()
     v = rec if verify else None
-    met_by = "T_cert" if t1.T <= T and (v is None or v["premise_held"]) else "T_verified"
+    met_by = "T_cert" if t1.T <= T and (v is None or v["premise_held"]) and profile is None \
+        else "T_verified"
     shrink = rec["limit_scale"]
     usage = {"target T": t1.T / T,
              **({"verified settling": v["max_settling"] / T} if v is not None else {}),
-             "surface under the hold": dt * float(grid.surf[i, j]) / (kappa_h * shrink),
+             "surface under the hold": dt * float(grid.surf[i, j]) / (kappa_h_eff * shrink),
              "reaching term under the hold": dt * float(grid.reach_gain[a, c])
              * float(grid.s0[i, j]) ** (grid.r - 1) / (kappa_reach * shrink)}
     if v is not None and v["torque_limits"]:
@@ -476,8 +504,9 @@ def design_fixed_time(spec: RunSpec, T: float, *, max_initial_error: float = 1.0
         scenario=run.meta["scenario"], armature=np.asarray(robot_obj.armature).tolist(),
         urdf_sha256=urdf_fingerprint(robot_obj.urdf_path),
         nominal_sha256=model_fingerprint(run.nominal), dt=dt, theorem1=t1._asdict(),
-        design={"target_T": T, "max_initial_error": E, "kappa_h": kappa_h,
+        design={"target_T": T, "max_initial_error": E, "kappa_h": kappa_h_eff,
                 "kappa_r": kappa_reach, "reaching_amplification": accel_of[E],
+                **profile_record(profile, compensation, sensing_band(profile, ctrl)),
                 **verified, "verification": v, "attempts": attempts,
                 "effort_estimate": eff_best, "binding": binding, "usage": usage,
                 "smallest_T": smallest0, "torque_limits": torque_limits,

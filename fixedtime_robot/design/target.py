@@ -16,10 +16,13 @@ from typing import Any
 import numpy as np
 
 from ..exceptions import InvalidArgumentError
+from ..sim.build import build_run
+from ..sim.realism import resolve_realism
 from ..sim.spec import RunSpec
 from .baselines import BaselineDesign, design_baseline
 from .common import BASELINE_LAWS, check_law
 from .fixed_time import Design, design_fixed_time
+from .profile import compensation_of, profile_disturbance, profile_record, sensing_band
 
 __all__ = ["design"]
 
@@ -28,6 +31,46 @@ def design(robot: RunSpec | Any, T: float, *, max_initial_error: float = 1.0,
            kappa_h: float = 0.5, kappa_r: float = 1.8, torque_limits: bool = True,
            verify: bool = True, verify_samples: int = 200, search_exponents: bool = True,
            **fields: Any) -> Design | BaselineDesign:
+    r"""The gains of the spec's law for the target ``T``, for the ideal plant or, with the
+    spec's ``realism``, for that profile (:mod:`.profile`).
+
+    For a profile, the bounds are estimated with :math:`d_M` raised by the profile's
+    :func:`~.profile.profile_disturbance`, the law runs with the profile's nominal friction
+    and a layer fitted to its sensing, and (fixed-time laws) the verification runs under the
+    profile into its reachable band. The controller file records the profile, the band, the
+    compensation and the disturbance, and a run from it uses that profile unless told
+    otherwise.
+
+    See :func:`_design` for the arguments.
+    """
+    spec = RunSpec.of(robot, "design", **fields)
+    realism = resolve_realism(spec.realism)
+    if realism is None:
+        return _design(spec.replace(realism=None), T, max_initial_error=max_initial_error,
+                       kappa_h=kappa_h, kappa_r=kappa_r, torque_limits=torque_limits,
+                       verify=verify, verify_samples=verify_samples,
+                       search_exponents=search_exponents)
+    base = build_run(spec.replace(realism=None))  # the reference, d(t)'s bound, the limits
+    pd = profile_disturbance(realism, base.robot.model, base.reference, base.duration,
+                             base.tau_max)
+    opts = {**(spec.bound_options or {}),
+            "disturbance_bound": float(base.meta["disturbance_bound"]) + pd.total}
+    d = _design(spec.replace(realism=realism, bound_options=opts), T,
+                max_initial_error=max_initial_error, kappa_h=kappa_h, kappa_r=kappa_r,
+                torque_limits=torque_limits, verify=verify, verify_samples=verify_samples,
+                search_exponents=search_exponents)
+    cf = d.controller_file
+    if "realism" not in cf.design:  # a baseline: no verification, the same record
+        cf.design.update(profile_record(realism, compensation_of(realism),
+                                        sensing_band(realism, None)))
+    cf.design["profile_disturbance"] = pd.to_dict()
+    return d
+
+
+def _design(robot: RunSpec | Any, T: float, *, max_initial_error: float = 1.0,
+            kappa_h: float = 0.5, kappa_r: float = 1.8, torque_limits: bool = True,
+            verify: bool = True, verify_samples: int = 200, search_exponents: bool = True,
+            **fields: Any) -> Design | BaselineDesign:
     """The gains of the spec's law (default: the arm's default law) for the target ``T``.
 
     Args:

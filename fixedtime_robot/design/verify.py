@@ -55,7 +55,8 @@ def verification_set(q_d0: np.ndarray, E: float, samples: int, seed: int) -> np.
 
 
 def verify_gains(run: Any, controller: Any, T: float, E: float, *, samples: int = 200,
-                 seed: int = 0, torque_limits: bool = True) -> dict[str, Any]:
+                 seed: int = 0, torque_limits: bool = True, realism: Any = None,
+                 band: float | None = None) -> dict[str, Any]:
     """Simulate the held loop from the verification set (module docstring).
 
     Args:
@@ -67,21 +68,26 @@ def verify_gains(run: Any, controller: Any, T: float, E: float, *, samples: int 
         seed: their seed.
         torque_limits: with the run's torque limits (the bench), else none (Theorem 1's
             setting).
+        realism: the profile the loop runs under (sensing, delay, actuators, friction), or
+            None for the exact loop.
+        band: the band [rad] every trajectory must settle into (default the law's delta).
 
     Returns:
         ``passed``, ``initial_conditions`` (all), ``draws`` (N), ``epsilon`` and ``beta`` (the
         scenario statement), ``diverged``, ``unsettled``, ``max_settling`` (T_verified [s], nan
         when none settled), ``at_limit`` (trajectories with a sample at a torque limit),
         ``premise_held`` (none), ``last_at_limit`` [s] (nan when none), ``peak_torque_ratio``
-        (the largest requested torque over its limit, 0 without limits) and ``torque_limits``.
+        (the largest requested torque over its limit, 0 without limits), ``torque_limits``,
+        ``band`` [rad] and ``realism`` (the profile's name, None for the exact loop).
     """
     ref0 = run.reference(0.0)
     q = verification_set(ref0.q, E, samples, seed)
     lim = np.asarray(run.tau_max, float) if torque_limits else np.full(run.robot.n, np.inf)
+    eps = float(controller.delta if band is None else band)
     res = simulate_batch(run.robot, controller, run.reference, duration=T, q0=q,
                          v0=np.broadcast_to(ref0.v, q.shape), dt=run.dt, tau_max=lim,
-                         error_bound=10.0 * (E + 1.0), eps=(controller.delta,),
-                         hold=min(0.25, T / 4))
+                         error_bound=10.0 * (E + 1.0), eps=(eps,),
+                         hold=min(0.25, T / 4), realism=realism)
     st = res.settling[:, 0]
     unsettled = int((np.isnan(st) & ~res.diverged).sum())
     worst = float(np.nanmax(st)) if np.isfinite(st).any() else float("nan")
@@ -95,7 +101,8 @@ def verify_gains(run: Any, controller: Any, T: float, E: float, *, samples: int 
             "diverged": int(res.diverged.sum()), "unsettled": unsettled,
             "max_settling": worst, "at_limit": at_limit, "premise_held": at_limit == 0,
             "last_at_limit": float(np.nanmax(last)) if np.isfinite(last).any() else float("nan"),
-            "peak_torque_ratio": ratio, "torque_limits": bool(torque_limits)}
+            "peak_torque_ratio": ratio, "torque_limits": bool(torque_limits), "band": eps,
+            "realism": None if realism is None else realism.name}
 
 
 def reaching_amplification(run: Any, E: float, *, samples: int = 256, seed: int = 0,

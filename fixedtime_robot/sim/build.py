@@ -14,6 +14,7 @@ import pinocchio as pin
 
 from ..bounds import PASSIVITY_LAWS, Bounds
 from ..controllers import Controller
+from ..controllers.friction_feedforward import FrictionFeedforward
 from ..controllers.registry import CONTROLLERS, make_controller_from_bounds
 from ..exceptions import InvalidArgumentError, InvalidBoundError, UnknownNameError
 from ..model.configuration import to_angles, unwrap_path
@@ -216,8 +217,16 @@ def build(spec: RunSpec) -> Run:
     params.update(gains or {})
     gains_given = dict(gains or {})
     ctrl = make_controller_from_bounds(controller, Dynamics(nominal), b, dt=spec.dt, **params)
-    sensing = resolve_realism(spec.realism)
+    designed = (cf.design or {}) if cf is not None and controller == cf.law else {}
+    # the profile: the one given (``"ideal"`` said), else the one the file was designed for
+    sensing = resolve_realism(spec.realism if spec.realism is not None
+                              else designed.get("realism"))
     layer = sensing_layer(ctrl, sensing)  # realism: phi="auto" knows the noise and the delay
+    comp = designed.get("friction_compensation")
+    if comp:  # the file's nominal friction model, in the law's feedforward
+        ctrl = FrictionFeedforward(ctrl, comp["viscous"], comp["coulomb"],
+                                   **({"velocity": comp["velocity"]} if "velocity" in comp
+                                      else {}))
 
     ref = sc.trajectory(plant) if user_ref is None else user_ref
     if ref.n != plant.n:
@@ -247,6 +256,12 @@ def build(spec: RunSpec) -> Run:
         "gravity": plant.gravity.tolist(),
         "disturbance_bound": d_M,
         **({"realism_layer": layer} if layer else {}),
+        **({"band": {"value": float(designed["band"]),
+                     "source": f"the controller file (designed for the "
+                     f"{(designed.get('realism') or {}).get('name', 'custom')} profile)"}}
+           if "band" in designed else {}),
+        **({"design_realism": designed["realism"]} if designed.get("realism") else {}),
+        **({"friction_compensation": ctrl.describe()} if comp else {}),
         **({"stated_time": dict(zip(("T", "kind"), cf.stated_time)),
             "design_summary": (cf.design or {}).get("summary")}
            if cf is not None and cf.stated_time is not None else {}),

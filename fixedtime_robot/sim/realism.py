@@ -84,6 +84,8 @@ LEVANT_GAINS = (1.5, 1.1)
 LEVANT_ACCURACY = 2.0
 PER_JOINT = ("encoder_counts", "position_noise", "levant_L", "torque_noise", "viscous",
               "coulomb", "coulomb_velocity")
+#: the nominal friction model a controller may be given (not the plant's: see Realism)
+NOMINAL_FRICTION = ("nominal_viscous", "nominal_coulomb")
 #: the longest computation delay [samples]
 MAX_DELAY = 1_000_000
 
@@ -95,7 +97,7 @@ _JOINTS = one_of("a number or a list of numbers, one per joint", _NUM,
 REALISM_SCHEMA = {
     "type": "object", "description": "a table of realism parameters",
     "properties": {
-        **{k: _JOINTS for k in PER_JOINT if k != "encoder_counts"},
+        **{k: _JOINTS for k in PER_JOINT + NOMINAL_FRICTION if k != "encoder_counts"},
         "encoder_counts": nullable(_JOINTS),
         "prismatic_step": nullable(_NUM), "velocity_cutoff": nullable(_NUM),
         "velocity": {"enum": list(VELOCITY_ESTIMATORS),
@@ -158,6 +160,12 @@ class Realism:
         payload: point mass at the tool frame [kg], in the true plant only.
         payload_frame: the frame carrying the payload; default the last frame on the last
             joint (the tool).
+        nominal_viscous: the identified viscous friction :math:`\hat B` [N m s/rad] a
+            controller designed for this profile is given (not the plant's; 0: nothing known).
+        nominal_coulomb: the identified Coulomb level :math:`\hat F_c` [N m] (0: nothing
+            known). ``design --realism`` puts both in the controller file, and the law built
+            from it adds :math:`\hat B\dot q_d + \hat F_c\tanh(\dot q_d/v_\varepsilon)` to its
+            feedforward (:mod:`~fixedtime_robot.controllers.friction_feedforward`).
         seed: seed of every random draw.
         name: the profile's name (for reports).
     """
@@ -178,6 +186,8 @@ class Realism:
     coulomb_velocity: PerJoint = 0.05
     payload: float = 0.0
     payload_frame: str | None = None
+    nominal_viscous: PerJoint = 0.0
+    nominal_coulomb: PerJoint = 0.0
     seed: int = 0
     name: str = field(default="custom", compare=False)
 
@@ -193,7 +203,7 @@ class Realism:
                 raise InvalidArgumentError(
                     f"realism: prismatic_step must be > 0 m or None, got {self.prismatic_step}")
             s(self, "prismatic_step", step)
-        for name in ("position_noise", "torque_noise", "viscous", "coulomb"):
+        for name in ("position_noise", "torque_noise", "viscous", "coulomb", *NOMINAL_FRICTION):
             s(self, name, _per_joint(name, getattr(self, name), 0.0))
         for name in ("levant_L", "coulomb_velocity"):
             s(self, name, _per_joint(name, getattr(self, name), 0.0, lo_open=True))
@@ -257,8 +267,21 @@ class Realism:
 
     @property
     def is_identity(self) -> bool:
-        """True when every parameter is at its identity value."""
-        return self == Realism()
+        """True when every parameter of the bench is at its identity value (the nominal
+        friction model is the controller's knowledge, not the bench's)."""
+        return self.plant_only() == Realism()
+
+    @property
+    def has_nominal_friction(self) -> bool:
+        """True when the profile gives a controller a nominal friction model."""
+        return any(np.any(np.asarray(getattr(self, k)) > 0) for k in NOMINAL_FRICTION)
+
+    def plant_only(self) -> Realism:
+        """The bench without the controller's nominal friction model (what the plant and the
+        sensors do; two profiles that differ only in what the controller knows are the same
+        bench)."""
+        return dataclasses.replace(self, nominal_viscous=0.0, nominal_coulomb=0.0,
+                                   name=self.name)
 
     def describe(self) -> str:
         """One line: the parameters that differ from the identity."""
@@ -278,12 +301,17 @@ PROFILES: dict[str, Realism] = {
     # DAC, a torque-mode amplifier (current loop ~1 kHz), modest friction.
     "lab": Realism(encoder_counts=10_000.0, velocity="difference", velocity_cutoff=100.0,
                    delay=1, dac_bits=16, actuator_lag=2e-4, viscous=0.5, coulomb=1.0,
-                   coulomb_velocity=0.05, name="lab"),
+                   coulomb_velocity=0.05, nominal_viscous=0.4, nominal_coulomb=0.8,
+                   name="lab"),
+    # Both give a controller an identified friction model at 0.8 of the true levels (an
+    # identification within 20 %, on the under-compensating side, as drives ship it); only a
+    # controller file designed for the profile uses it (docs/realism.md).
     # a modern servo arm: 20-bit absolute encoders on the joint side, drive velocity filtered
     # at 200 Hz, one-sample delay over the field bus, harmonic-drive friction.
     "industrial": Realism(encoder_counts=float(2**20), velocity="difference",
                           velocity_cutoff=200.0, delay=1, dac_bits=16, actuator_lag=2e-4,
-                          viscous=0.2, coulomb=0.5, coulomb_velocity=0.2, name="industrial"),
+                          viscous=0.2, coulomb=0.5, coulomb_velocity=0.2, nominal_viscous=0.16,
+                          nominal_coulomb=0.4, name="industrial"),
 }
 
 

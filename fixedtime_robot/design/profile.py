@@ -1,0 +1,201 @@
+r"""A design for a realism profile: what the bench's friction, actuators and sensors do to the
+bounds, the reachable band and the hold limits (``design ... --realism lab|industrial|FILE``).
+
+**Bounds.** What the profile adds to the plant and the nominal model does not hold enters the
+disturbance bound :math:`d_M` of every law's bounds (:math:`b_0` of the paper's law,
+:math:`\beta_d` of the passivity and metric forms), as the norm of a per-joint bound
+:math:`\bar d_i`, at the reference's speeds :math:`v_i = \max_t|\dot q_{d,i}(t)|`:
+
+.. math::
+
+    \bar d_i = \underbrace{|B_i - \hat B_i|\,v_i + |F_{c,i} - \hat F_{c,i}|}_{\text{friction
+    (residual)}} + \underbrace{3\sigma_{\tau,i}}_{\text{torque noise}}
+    + \underbrace{\tau_{\max,i}/2^{b}}_{\text{DAC}} + \underbrace{\max_t|\tau_{p,i}(t)|}_{
+    \text{payload}}, \qquad d_M \mathrel{+}= \|\bar d\|_2
+
+with :math:`\hat B, \hat F_c` the nominal friction model the profile gives the controller
+(0: nothing known, the whole friction is a disturbance) and :math:`\tau_p` the payload's torque
+along the reference (its RNEA with the payload minus without). The friction residual holds
+away from the reference's velocity reversals; at a reversal the compensation's smooth sign
+(:mod:`~fixedtime_robot.controllers.friction_feedforward`) and the plant's Coulomb sign
+disagree for a moment by up to :math:`F_c + \hat F_c`: not covered, and the run's verdict
+says so where it matters (the equivalent disturbance along the run).
+
+**Sensing.** The law sees :math:`e^m = e + \epsilon_q` and :math:`\dot e^m = \dot e +
+\epsilon_v` (:func:`~fixedtime_robot.sim.noise.sliding_noise_bound`); in the linear zone of
+:math:`S_\alpha` the surface is :math:`\dot e = -\lambda e + s` with
+:math:`\lambda_i = K_{1,i}\delta^{\alpha-1}`, so a sliding variable held to its sensing error
+:math:`\delta s` leaves :math:`|e_i| \le \epsilon_{q,i} + |\delta s_i|/\lambda_i`. The
+**reachable band** is
+
+.. math:: \varepsilon = \max\big(\delta,\ \|\epsilon_q + \delta s/\lambda\|_2\big)
+
+(:func:`sensing_band`): the run is verified to settle into it, and ``simulate`` judges a run
+from the file against it. A **delay** of :math:`d` samples shrinks the hold limits of the
+surface and the reaching term by :func:`~fixedtime_robot.sim.noise.delayed_kappa`'s factor
+:math:`\sin(\pi/(2(2d+1)))`, as it does the layer's.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+
+from ..controllers import Controller
+from ..controllers.friction_feedforward import FrictionFeedforward
+from ..model.dynamics import Dynamics
+from ..sim.noise import sensing_layer, sliding_noise_bound
+from ..sim.realism import Realism
+from ..sim.sensing import RealismState
+
+__all__ = ["DEFAULT_BAND", "ProfileDisturbance", "profile_disturbance", "sensing_band",
+           "hold_factor", "prepare_law", "compensation_of", "profile_record"]
+
+
+@dataclass(frozen=True)
+class ProfileDisturbance:
+    """The per-joint disturbance bound a profile adds (module docstring), [N m] each ``(n,)``.
+
+    Attributes:
+        friction: friction not covered by the nominal model, at the reference's speeds.
+        torque_noise: 3 sigma of the torque noise.
+        dac: half the DAC's step.
+        payload: the payload's largest torque along the reference.
+        speeds: the reference's largest speed per joint [rad/s].
+        total: :math:`\\|\\bar d\\|_2` [N m], what :math:`d_M` grows by.
+    """
+
+    friction: list[float]
+    torque_noise: list[float]
+    dac: list[float]
+    payload: list[float]
+    speeds: list[float]
+    total: float
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready."""
+        return asdict(self)
+
+
+def _joints(x: Any, n: int) -> np.ndarray:
+    return np.broadcast_to(np.asarray(x, dtype=float), (n,)).copy()
+
+
+def profile_disturbance(realism: Realism, model: Any, reference: Any, duration: float,
+                        tau_max: np.ndarray, *, samples: int = 2001) -> ProfileDisturbance:
+    r"""The bound :math:`\bar d` the profile adds, per joint (module docstring).
+
+    Args:
+        realism: the profile.
+        model: the true plant's Pinocchio model (the payload is added to a copy).
+        reference: the run's reference (a :class:`~fixedtime_robot.trajectories.Trajectory`).
+        duration: the run's length [s] (the reference is sampled over it).
+        tau_max: torque limits [N m] ``(n,)`` (the DAC spans them).
+        samples: reference samples.
+
+    Returns:
+        The :class:`ProfileDisturbance`.
+    """
+    n = model.nv
+    ref = reference(np.linspace(0.0, duration, samples))
+    speeds = np.abs(ref.v).max(axis=0)
+    fric = (np.abs(_joints(realism.viscous, n) - _joints(realism.nominal_viscous, n)) * speeds
+            + np.abs(_joints(realism.coulomb, n) - _joints(realism.nominal_coulomb, n)))
+    noise = 3.0 * _joints(realism.torque_noise, n)
+    lim = np.asarray(tau_max, dtype=float)
+    dac = np.zeros(n) if realism.dac_bits is None else np.where(
+        np.isfinite(lim), lim / 2.0 ** realism.dac_bits, 0.0)
+    payload = np.zeros(n)
+    if realism.payload > 0:
+        state = RealismState([Realism(payload=realism.payload,
+                                      payload_frame=realism.payload_frame)], n, 1e-3,
+                             model=model)
+        loaded, _ = state.plant(Dynamics(model))
+        plain = Dynamics(model)
+        payload = np.abs(loaded.inverse_dynamics(ref.q, ref.v, ref.a)
+                         - plain.inverse_dynamics(ref.q, ref.v, ref.a)).max(axis=0)
+    total = fric + noise + dac + payload
+    return ProfileDisturbance(fric.tolist(), noise.tolist(), dac.tolist(), payload.tolist(),
+                              speeds.tolist(), float(np.linalg.norm(total)))
+
+
+def hold_factor(realism: Realism | None) -> float:
+    r"""The factor a delay of :math:`d` samples puts on the hold limits:
+    :math:`\sin(\pi/(2(2d+1)))` (1 without delay)."""
+    d = 0 if realism is None else realism.delay
+    return float(np.sin(np.pi / (2 * (2 * d + 1))))
+
+
+#: the band [rad] of a law without the surface (20) (the baselines' default tolerance)
+DEFAULT_BAND = 1e-2
+
+
+def sensing_band(realism: Realism | None, controller: Controller | None) -> float:
+    r"""The reachable band :math:`\varepsilon = \max(\delta, \|\epsilon_q +
+    \delta s/\lambda\|_2)` [rad] of a law on the surface (20) under the profile's sensing
+    (module docstring); the law's :math:`\delta` without a profile, and :data:`DEFAULT_BAND`
+    for a law without the surface (or None).
+
+    Args:
+        realism: the profile, or None.
+        controller: the law (its K1, alpha, delta, dt).
+
+    Returns:
+        The band [rad].
+    """
+    delta = float(getattr(controller, "delta", DEFAULT_BAND))
+    if realism is None or not all(hasattr(controller, a) for a in ("K1", "alpha", "dt")):
+        return delta
+    n = controller.n
+    K1 = _joints(controller.K1 if np.ndim(controller.K1) < 2 else np.diagonal(controller.K1),
+                 n)
+    lam = K1 * delta ** (controller.alpha - 1.0)
+    ds = np.array([sliding_noise_bound(realism, controller.dt, K1=K1, alpha=controller.alpha,
+                                       delta=delta, D=np.eye(n)[i], n=n) for i in range(n)])
+    Dq = np.zeros(n) if realism.encoder_counts is None else \
+        2 * np.pi / _joints(realism.encoder_counts, n)
+    eps_q = Dq / 2 + 3 * _joints(realism.position_noise, n)
+    return float(max(delta, np.linalg.norm(eps_q + ds / lam)))
+
+
+def compensation_of(realism: Realism | None) -> dict[str, Any] | None:
+    """The nominal friction model a law designed for ``realism`` adds, or None."""
+    if realism is None or not realism.has_nominal_friction:
+        return None
+    as_list = (lambda x: list(x) if isinstance(x, tuple) else float(x))  # noqa: E731
+    return {"viscous": as_list(realism.nominal_viscous),
+            "coulomb": as_list(realism.nominal_coulomb)}
+
+
+def prepare_law(controller: Controller, realism: Realism | None,
+                compensation: dict[str, Any] | None) -> Controller:
+    """The law as it runs on the profile's bench: its auto layer fitted to the sensing
+    (:func:`~fixedtime_robot.sim.noise.sensing_layer`, in place), then the nominal friction
+    added to its feedforward (a :class:`FrictionFeedforward`) when there is one.
+
+    Args:
+        controller: the law just built.
+        realism: the profile, or None.
+        compensation: ``{"viscous", "coulomb"[, "velocity"]}`` or None.
+
+    Returns:
+        The law to run.
+    """
+    sensing_layer(controller, realism)
+    if not compensation:
+        return controller
+    return FrictionFeedforward(controller, compensation["viscous"], compensation["coulomb"],
+                               **({"velocity": compensation["velocity"]}
+                                  if "velocity" in compensation else {}))
+
+
+def profile_record(realism: Realism | None, compensation: dict[str, Any] | None,
+                   band: float) -> dict[str, Any]:
+    """What a controller file's ``design`` records of the profile it was designed for: the
+    profile's parameters, the band and the friction compensation (empty without a profile)."""
+    if realism is None:
+        return {}
+    return {"realism": realism.to_dict(), "band": float(band),
+            **({"friction_compensation": compensation} if compensation else {})}

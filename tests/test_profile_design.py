@@ -1,0 +1,130 @@
+"""Designs for a realism profile: the bounds, the band, the friction compensation and the
+controller file that carries them (fixedtime_robot/design/profile.py, issue 21)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from fixedtime_robot.controllers.friction_feedforward import FrictionFeedforward
+from fixedtime_robot.design.profile import (
+    DEFAULT_BAND,
+    profile_disturbance,
+    sensing_band,
+)
+from fixedtime_robot.design.target import design
+from fixedtime_robot.exceptions import InvalidArgumentError
+from fixedtime_robot.sim.build import build_run
+from fixedtime_robot.sim.realism import PROFILES, Realism, resolve_realism
+from fixedtime_robot.trajectories import Reference
+
+ARM = "su2020_2dof"
+
+
+@pytest.fixture(scope="module")
+def run():
+    return build_run(ARM, "generic", "fixed-tsmc-metric", duration=2.0)
+
+
+def test_the_profile_disturbance_is_the_residual_friction_at_the_references_speeds_plus_the_dac(
+        run):
+    r = Realism(viscous=0.5, coulomb=1.0, nominal_viscous=0.4, nominal_coulomb=0.8,
+                dac_bits=12)
+    pd = profile_disturbance(r, run.robot.model, run.reference, run.duration, run.tau_max)
+    v = np.abs(run.reference(np.linspace(0, run.duration, 2001)).v).max(axis=0)
+    assert np.allclose(pd.friction, 0.1 * v + 0.2)
+    assert np.allclose(pd.dac, run.tau_max / 2 ** 12)
+    assert pd.total == pytest.approx(np.linalg.norm(np.add(pd.friction, pd.dac)))
+    nothing_known = profile_disturbance(Realism(viscous=0.5, coulomb=1.0), run.robot.model,
+                                        run.reference, run.duration, run.tau_max)
+    assert np.allclose(nothing_known.friction, 0.5 * v + 1.0)
+
+
+def test_a_payload_enters_the_profile_disturbance_as_its_torque_along_the_reference(run):
+    pd = profile_disturbance(Realism(payload=2.0), run.robot.model, run.reference,
+                             run.duration, run.tau_max)
+    assert min(pd.payload) > 0.0
+    assert pd.total == pytest.approx(np.linalg.norm(pd.payload))
+
+
+def test_the_band_is_the_laws_delta_without_sensing_and_grows_with_a_coarser_encoder(run):
+    c = run.controller
+    assert sensing_band(None, c) == c.delta
+    assert sensing_band(PROFILES["ideal"], c) == c.delta
+    fine = sensing_band(Realism(encoder_counts=2.0 ** 20, velocity="difference"), c)
+    coarse = sensing_band(Realism(encoder_counts=2.0 ** 12, velocity="difference"), c)
+    assert c.delta <= fine < coarse
+    assert sensing_band(PROFILES["lab"], None) == DEFAULT_BAND
+
+
+def test_the_friction_feedforward_adds_the_nominal_model_at_the_references_velocity(run):
+    law = run.controller
+    ff = FrictionFeedforward(law, [0.3, 0.1], [0.5, 0.2], velocity=0.01)
+    rng = np.random.default_rng(0)
+    q, v = rng.normal(size=2), rng.normal(size=2)
+    ref = Reference(rng.normal(size=2), np.array([0.2, -0.004]), rng.normal(size=2))
+    extra = np.array([0.3, 0.1]) * ref.v + np.array([0.5, 0.2]) * np.tanh(ref.v / 0.01)
+    assert np.allclose(ff.compute_torque(0.0, q, v, ref) - law.compute_torque(0.0, q, v, ref),
+                       extra, atol=1e-12)
+    tau, s = np.empty(2), np.empty(2)
+    ff.torque_into(0.0, q, v, ref.q, ref.v, ref.a, tau, s)
+    assert np.allclose(tau, ff.compute_torque(0.0, q, v, ref), atol=1e-12)
+    Q, V = rng.normal(size=(3, 2)), rng.normal(size=(3, 2))
+    rows = ff.compute_torque(0.0, Q, V, ref)
+    assert np.allclose(rows[1], ff.compute_torque(0.0, Q[1], V[1], ref), atol=1e-12)
+    assert ff.delta == law.delta and ff.name == law.name
+
+
+def test_a_negative_nominal_friction_is_refused_in_one_line():
+    with pytest.raises(InvalidArgumentError, match="nominal_coulomb"):
+        Realism(nominal_coulomb=-1.0)
+    with pytest.raises(InvalidArgumentError, match="coulomb must be finite and >= 0"):
+        FrictionFeedforward(build_run(ARM, "generic").controller, 0.1, [-1.0, 0.0])
+
+
+def test_what_the_controller_knows_does_not_change_the_bench():
+    r = Realism(nominal_coulomb=0.5)
+    assert r.is_identity and r.has_nominal_friction
+    assert PROFILES["lab"].plant_only() == Realism.from_dict(
+        {"profile": "lab", "nominal_viscous": 0.0, "nominal_coulomb": 0.0})
+
+
+@pytest.fixture(scope="module")
+def profile_file(tmp_path_factory):
+    d = design(ARM, 5.0, scenario="generic", law="fixed-tsmc-metric", realism="lab",
+               verify_samples=20, bound_samples=512)
+    path = tmp_path_factory.mktemp("profile") / "c.json"
+    d.controller_file.save(path)
+    return d, path
+
+
+def test_a_design_for_a_profile_records_it_and_raises_the_disturbance_bound(profile_file):
+    d, path = profile_file
+    doc = json.loads(path.read_text())["design"]
+    assert doc["realism"]["name"] == "lab"
+    assert doc["friction_compensation"] == {"viscous": 0.4, "coulomb": 0.8}
+    assert doc["band"] >= d.gains["delta"]
+    assert d.verification["realism"] == "lab" and d.verification["band"] == doc["band"]
+    assert d.met_by == "T_verified"  # Theorem 1 does not cover sensing
+    assert d.verification["passed"] and d.verification["max_settling"] < 5.0
+    ideal = build_run(ARM, "generic", "fixed-tsmc-metric", bound_samples=512)
+    raised = d.controller_file.bounds["disturbance_bound"]
+    assert raised == pytest.approx(ideal.meta["disturbance_bound"]
+                                   + doc["profile_disturbance"]["total"])
+
+
+def test_a_run_from_the_file_uses_its_profile_and_compensation_unless_told_otherwise(
+        profile_file):
+    _, path = profile_file
+    run = build_run(ARM, controller_file=path)
+    assert run.realism == resolve_realism("lab")
+    assert isinstance(run.controller, FrictionFeedforward)
+    assert run.meta["band"]["value"] == json.loads(path.read_text())["design"]["band"]
+    assert run.meta["design_realism"]["name"] == "lab"
+    assert build_run(ARM, controller_file=path, realism="ideal").realism is None
+    industrial = build_run(ARM, controller_file=path, realism="industrial")
+    assert industrial.realism.name == "industrial"
+    res = run.simulate(duration=1.0)
+    assert res.meta["realism"]["name"] == "lab"
