@@ -15,6 +15,7 @@ from fixedtime_robot.model.catalogue import list_robots
 from fixedtime_robot.model.robots import load_robot
 from fixedtime_robot.sim.build import build_run
 from fixedtime_robot.sim.scenarios import PAPER_ROBOT, SCENARIOS
+from fixedtime_robot.sim.verdict import REACHED_END
 
 #: the default law on arms (the metric form) first
 DEFAULT = "fixed-tsmc-metric"
@@ -120,15 +121,17 @@ def summarize(rows: list[dict[str, str]]) -> str:
         "- Most arms reach their torque limits during the first 0.2 s (the 0.1 rad initial "
         f"offset is removed then); {sat_late} samples saturate after 1 s in the whole gallery"
         + (f", all in {', '.join(late)}." if late else "."),
-        f"- {sum(r['status'] == 'completed' for r in rows)} of {len(rows)} runs complete; "
-        f"{sum(r['status'] != 'completed' for r in rows)} diverge.",
+        f"- {sum(r['status'] in REACHED_END for r in rows)} of {len(rows)} runs reach their "
+        f"end ({sum(r['status'] == 'settled' for r in rows)} settled into their band, "
+        f"{sum(r['status'] == 'not-settled' for r in rows)} not); "
+        f"{sum(r['status'] not in REACHED_END for r in rows)} diverge.",
     ])
 
 
 def winners(rows: list[dict[str, str]]) -> str:
     """Per arm and rotor setting: the law with the least error and the least effort.
 
-    Only runs that completed without saturation after 1 s compete; the effort is the RMS
+    Only runs that reached their end without saturation after 1 s compete; the effort is the RMS
     torque (the chattering index beside it)."""
     head = ("| arm | rotor inertia | least error (RMS after 2 s) | runner-up | least RMS torque "
             "| least chattering |\n|---|---|---|---|---|---|")
@@ -136,7 +139,7 @@ def winners(rows: list[dict[str, str]]) -> str:
     keys = dict.fromkeys((r["arm"], r["rotor inertia"]) for r in rows)
     for arm, rotor in keys:
         rs = [r for r in rows if r["arm"] == arm and r["rotor inertia"] == rotor
-              and r["status"] == "completed" and r["saturated after 1 s"] == "0"]
+              and r["status"] in REACHED_END and r["saturated after 1 s"] == "0"]
         if not rs:
             continue
         by_err = sorted(rs, key=lambda r: float(r["RMS after 2 s"]))
@@ -245,7 +248,7 @@ the simulator, or put there by the metric form's allocation.
 
 ## Who wins
 
-Among the runs that completed without saturation after 1 s:
+Among the runs that reached their end without saturation after 1 s:
 
 {winners(rows)}
 

@@ -105,7 +105,7 @@ def test_an_open_loop_replay_of_a_closed_loop_torque_sequence_agrees_to_1e_9_rad
                                                                      mass_scale=0.8)))
     q0 = np.clip(ref(0.0).q + 0.1, lo, hi)
     res = simulate(robot, ctrl, ref, duration=duration, q0=q0, dt=dt)
-    assert res.status == "completed"
+    assert res.ok
     assert np.abs(np.diff(res.tau, axis=0)).max() > 1e-3  # a torque that really varies
     d = mujoco.MjData(m)
     d.qpos[:], d.qvel[:] = res.q[0], res.v[0]

@@ -53,7 +53,7 @@ def _saturated_after(res, t0: float) -> int:
 @pytest.mark.parametrize("arm", ["panda", "xarm7"])
 def test_the_integral_computed_torque_tracks_to_2e_3_rad_after_2_s(generic_runs, arm):
     _, res = generic_runs[arm, "computed-torque-integral"]
-    assert res.status == "completed"
+    assert res.ok  # it reached its end (settled into its band or not)
     assert _rms_after(res, 2.0) <= 2e-3  # measured 2.4e-4 (Panda), 7.0e-4 (xarm7) over 5 s
     assert _saturated_after(res, 1.0) == 0
 
@@ -62,7 +62,7 @@ def test_the_integral_computed_torque_tracks_to_2e_3_rad_after_2_s(generic_runs,
 @pytest.mark.parametrize("law", ["tsmc", "ftsmc"])
 def test_tsmc_and_ftsmc_do_not_chatter_nor_saturate_after_1_s(generic_runs, arm, law):
     run, res = generic_runs[arm, law]
-    assert res.status == "completed"
+    assert res.ok  # it reached its end (settled into its band or not)
     assert res.metrics.chattering <= 2000.0  # was 4.4e4 N m/s with phi = 0.05
     assert _saturated_after(res, 1.0) == 0
     assert _rms_after(res, 2.0) <= 0.03  # measured 1.1e-2 (Panda), 1.8e-2 (xarm7)

@@ -1,4 +1,4 @@
-"""The small things a newcomer meets first: a short repr, one "completed", and `robots --all`
+"""The small things a newcomer meets first: a short repr, the status said once, and `robots --all`
 listing every arm that loads by name from example-robot-data."""
 
 from __future__ import annotations
@@ -16,15 +16,17 @@ def test_a_result_prints_in_one_short_line_without_its_arrays():
     res = build_run("su2020_2dof", "paper-A", duration=0.5).simulate()
     text = repr(res)
     assert "\n" not in text and len(text) < 200 and "array" not in text
-    assert re.fullmatch(r"<SimulationResult su2020_2dof / fixed-tsmc / paper-A: completed, 501 "
+    assert re.fullmatch(r"<SimulationResult su2020_2dof / fixed-tsmc / paper-A: not-settled, 501 "
                         r"samples to t = 0\.5 s, n = 2; final \|\|e\|\| = [\d.e+-]+ rad>",
                         text), text
 
 
-def test_the_summary_says_completed_once():
+def test_the_summary_says_how_the_run_ended_once_and_leaves_the_verdict_to_its_own_line():
     res = build_run("su2020_2dof", "paper-A", duration=0.2).simulate()
-    first = summary(res).splitlines()[0]
-    assert first == "completed 201 samples to t = 0.2 s"
+    text = summary(res)
+    assert text.splitlines()[0] == "not-settled: ran 201 samples to t = 0.2 s"
+    assert "not settled:" not in text  # the verdict's line is the command's last line
+    assert res.message.startswith("ran 201 samples to t = 0.2 s; not settled: final ||e|| = ")
 
 
 def test_robots_all_lists_every_example_robot_data_arm_with_its_dof_and_checks(capsys):

@@ -53,6 +53,7 @@ def test_every_law_through_the_sim_backend_repeats_simulate_sample_for_sample(la
                                       limit_time=np.inf))
     r = rr.result
     assert rr.reason == "completed" and r.t.shape == sim.t.shape
+    assert r.status == sim.status and r.verdict.line() == sim.verdict.line()  # judged alike
     np.testing.assert_allclose(r.q, sim.q, rtol=0, atol=1e-12)
     np.testing.assert_allclose(r.tau, sim.tau, rtol=0, atol=1e-9)
     np.testing.assert_allclose(r.q_des, sim.q_des, rtol=0, atol=1e-12)
@@ -84,7 +85,8 @@ def test_a_robot_run_is_saved_in_simulates_format_and_play_plot_metrics_read_it(
     back = SimulationResult.load(tmp_path)
     stop = SimulationResult.load(tmp_path / "stop")
     np.testing.assert_array_equal(back.q, rr.result.q)
-    assert back.status == "completed" and back.meta["backend"]["name"] == "sim"
+    assert back.status == rr.result.status in ("settled", "not-settled")
+    assert back.verdict == rr.result.verdict and back.meta["backend"]["name"] == "sim"
     assert back.meta["timing"]["cycles"] == back.t.size == 1001
     assert back.meta["safety"]["reason"] == "completed"
     assert np.abs(stop.v[-1]).max() < 0.01 and stop.q_des[0] == pytest.approx(stop.q_des[-1])
@@ -302,3 +304,17 @@ def test_bad_safety_values_are_refused_naming_the_value_and_the_range():
                        ("stop_time", float("inf")), ("dtau_max", -1.0)):
         with pytest.raises(FixedTimeRobotError, match=field):
             SafetyLimits(**{field: bad})
+
+
+def test_run_prints_the_verdict_last_and_exits_1_when_not_settled_by_settle_by(panda_file,
+                                                                               tmp_path, capsys):
+    args = ["run", "panda", "--backend", "sim", "--controller-file", panda_file, "--duration",
+            "0.5", "--no-progress", "--deadline", "0.5"]
+    assert main([*args, "--out", str(tmp_path / "a"), "--settle-by", "auto"]) == 0
+    out = capsys.readouterr().out.strip().splitlines()
+    back = SimulationResult.load(tmp_path / "a")
+    assert back.status == "settled" and out[-1] == back.verdict.line()
+    assert out[-2].startswith(f"wrote {tmp_path / 'a'}/result.npz")
+    assert main([*args, "--out", str(tmp_path / "b"), "--settle-by", "0.01"]) == 1
+    err = capsys.readouterr().err
+    assert "not settled by 0.01 s (--settle-by 0.01): settled at " in err

@@ -52,7 +52,7 @@ def _case(key: str):
 def test_a_run_equals_the_pre_rewrite_run_to_1e_12(key):
     label, run, duration = _case(key)
     res = run.simulate(duration=duration)
-    assert res.status == "completed", label
+    assert res.ok, label
     for name in ("q", "tau", "s"):
         ref = DATA[f"{key}_{name}"]
         got = getattr(res, name)[::STRIDE]

@@ -64,7 +64,8 @@ def test_the_own_urdf_notebook_goes_from_bounds_to_playback(kernel, tmp_path):
     assert "three_link 3 DOF: ['yaw', 'shoulder', 'elbow']" in texts(cells[0])
     assert "m1" in texts(cells[1]) and "c " in texts(cells[1])
     assert "4 waypoints over [0, 3] s" in texts(cells[2])
-    assert texts(cells[3]).startswith("completed")
+    assert texts(cells[3]).startswith("settled final ||e||")
+    assert "\nsettled at 0.1 s into ||e|| <= 0.005 rad (the law's delta), before" in texts(cells[3])
     assert data(cells[4], "image/png")
     page = data(cells[5], "text/html")[0]
     assert page.startswith("<iframe srcdoc=") and len(page) > 0.5e6

@@ -266,7 +266,7 @@ def test_the_default_law_tracks_the_task_reference_to_a_millimetre(name):
         warnings.simplefilter("ignore")  # the start offset passes a velocity limit briefly
         run = build_run(name, reference=task, q0=None if name == "panda" else UR5_HOME + 0.1)
         res = run.simulate()
-    assert res.status == "completed" and res.meta["controller"] == law
+    assert res.ok and res.meta["controller"] == law
     err = independent_tool_error(robot, run.reference.task, res.t, res.q)
     np.testing.assert_allclose(res.tool_error.position, err, atol=1e-12)
     after = err[res.t >= 1.0]

@@ -81,6 +81,11 @@ class Cell:
         return int(self.diverged.sum())
 
     @property
+    def n_settled(self) -> int:
+        """Trajectories that settled into the band (by the horizon)."""
+        return self.samples - self.n_unsettled - self.n_diverged
+
+    @property
     def n_unsettled(self) -> int:
         return int((np.isnan(self.settling) & ~self.diverged).sum())
 
@@ -239,6 +244,7 @@ class CampaignResult:
                             "unsettled" if not np.isfinite(c.max) else f"{c.max:.3f}"),
                 "unsettled": str(c.n_unsettled), "diverged": str(c.n_diverged),
                 "max <= T": within,
+                VERDICT: f"{c.n_settled} / {c.n_unsettled} / {c.n_diverged}",
             })
         return out
 
@@ -248,8 +254,10 @@ PREMISE = ("'max <= T': every trajectory settled by the law's stated time. For T
            "(T_cert), whose premise is no torque at a limit, 'yes, from the last torque limit' "
            "means each trajectory settled by T after its own last sample at a limit, where the "
            "premise starts to hold. A controller file's T_verified is checked as it is.\n\n")
+#: the verdict column: how many of a cell's trajectories settled into the band, did not, diverged
+VERDICT = "verdict: settled / not settled / diverged"
 COLUMNS = ("controller", "saturation", "||e(0)|| [rad]", "samples", "median [s]", "max [s]",
-           "unsettled", "diverged", "max <= T")
+           "unsettled", "diverged", "max <= T", VERDICT)
 
 
 def write_campaign(result: CampaignResult, out: Path) -> list[Path]:

@@ -31,8 +31,9 @@ if TYPE_CHECKING:
 
 __all__ = ["Comparison", "compare", "metrics_rows", "realism_note", "COLUMNS"]
 
-COLUMNS = ("controller", "status", "t(1e-1) [s]", "t(1e-2) [s]", "t(1e-3) [s]", "RMS after",
-           "max after", "final ‖e‖", "peak τ / limit", "chattering [N m/s]", "saturated")
+COLUMNS = ("controller", "status", "verdict", "t(1e-1) [s]", "t(1e-2) [s]", "t(1e-3) [s]",
+           "RMS after", "max after", "final ‖e‖", "peak τ / limit", "chattering [N m/s]",
+           "saturated")
 
 
 def _fmt_t(x: float) -> str:
@@ -40,7 +41,8 @@ def _fmt_t(x: float) -> str:
 
 
 def metrics_rows(results: Mapping[str, SimulationResult]) -> list[dict[str, str]]:
-    """One row of formatted metrics per run.
+    """One row of formatted metrics per run, with its verdict (settled into its band by when,
+    not settled, diverged: :meth:`~fixedtime_robot.sim.verdict.Verdict.short`).
 
     Args:
         results: label -> run.
@@ -54,6 +56,7 @@ def metrics_rows(results: Mapping[str, SimulationResult]) -> list[dict[str, str]
         ratio = max(m.peak_torque_ratio) if m.peak_torque_ratio else 0.0
         rows.append({
             "controller": label, "status": r.status,
+            "verdict": "" if r.verdict is None else r.verdict.short(),
             "t(1e-1) [s]": _fmt_t(m.settling[0.1]), "t(1e-2) [s]": _fmt_t(m.settling[0.01]),
             "t(1e-3) [s]": _fmt_t(m.settling[0.001]),
             "RMS after": f"{m.rms_after:.2e}", "max after": f"{m.max_after:.2e}",

@@ -21,7 +21,7 @@ __all__ = ["PROG", "POS_INT", "NONNEG_INT", "POS_FLOAT", "NONNEG_FLOAT", "BOUND"
            "floats", "parse_value", "parse_gains", "parse_armature", "names", "law_names",
            "add_robot", "add_nominal", "add_model", "add_run", "add_law", "add_laws", "add_bounds",
            "add_motion", "add_duration", "add_realism", "add_html", "add_progress",
-           "refuse_renamed",
+           "add_settle_by", "SETTLE_BY", "settle_by_failure", "refuse_renamed",
            "run_spec", "realism",
            "HELP"]
 
@@ -53,6 +53,22 @@ BOUND = _number(float, lambda x: x > 0 and not math.isnan(x), "a number > 0 (inf
 NAME = _number(str, lambda x: bool(x.strip()), "a name")
 FPS = _number(float, lambda x: math.isfinite(x) and 0 < x <= 240, "frames/s in (0, 240]")
 SUBSTEPS = _number(int, lambda x: 1 <= x <= MAX_SUBSTEPS, f"an integer in [1, {MAX_SUBSTEPS}]")
+
+
+def SETTLE_BY(text: str) -> str | float:
+    """``--settle-by``: ``auto``, or a time [s], a finite number > 0."""
+    if text.strip().lower() == "auto":
+        return "auto"
+    try:
+        x = float(text)
+    except ValueError:
+        x = float("nan")
+    if not (math.isfinite(x) and x > 0):
+        raise argparse.ArgumentTypeError(f"expected auto or a time > 0 [s], got {text!r}")
+    return x
+
+
+SETTLE_BY.__name__ = "auto or a time > 0 [s]"
 
 
 def floats(text: str, what: str) -> list[float]:
@@ -177,6 +193,10 @@ HELP: dict[str, str] = {
                      "(repeatable; on top of --realism)",
     "--html": "also write a self-contained playback HTML file (default path: playback.html "
               "in the result directory)",
+    "--settle-by": "exit 1 (after saving) unless the run settled into its band by this time: "
+                   "auto (the time it states: a controller file's T_cert or T_verified, or "
+                   "Theorem 1's T; without one, the end of the run) or seconds (default: a "
+                   "run that did not settle still exits 0, and its verdict says so)",
     "--no-progress": "no progress bars (on stderr: shown when it is a terminal, and by "
                      "campaign always)",
 }
@@ -302,6 +322,32 @@ def add_realism(p: argparse.ArgumentParser) -> None:
 def add_progress(p: argparse.ArgumentParser) -> None:
     """``--no-progress`` (every command that may run for seconds has it)."""
     _add(p, "--no-progress", action="store_true")
+
+
+def add_settle_by(p: argparse.ArgumentParser) -> None:
+    """``--settle-by auto|SECONDS``."""
+    _add(p, "--settle-by", type=SETTLE_BY, metavar="auto|SECONDS")
+
+
+def settle_by_failure(verdict: Any, settle_by: str | float | None) -> str | None:
+    """The one line for stderr when a run did not settle by ``--settle-by``, else None.
+
+    Args:
+        verdict: the run's :class:`~fixedtime_robot.sim.verdict.Verdict`.
+        settle_by: ``"auto"``, a time [s], or None (no check).
+    """
+    if settle_by is None or verdict is None:
+        return None
+    if settle_by == "auto":
+        by = verdict.stated_time if verdict.stated_time is not None else verdict.end
+        said = (verdict.stated() if verdict.stated_time is not None
+                else f"the end of the run, {by:.4g} s")
+    else:
+        by, said = float(settle_by), f"{float(settle_by):g} s"
+    if verdict.settled_by(by):
+        return None
+    return (f"{PROG}: not settled by {said} (--settle-by {settle_by}): "
+            f"{verdict.line(reasons=False)}")
 
 
 def add_html(p: argparse.ArgumentParser) -> None:

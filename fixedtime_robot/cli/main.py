@@ -2,9 +2,10 @@
 
 Every subcommand lives in its own module of :mod:`fixedtime_robot.cli` (a commented parser
 block, ``add_parser``, and a plain function that never sees the argparse namespace) and returns
-an exit code (:data:`EXIT_CODES`): 0 on success, 1 when a run diverged or left its error bound,
-2 on bad input (a one-line message and no traceback), 130 when interrupted (Ctrl-C or SIGTERM;
-what was computed is saved first). Output paths are checked before any computation starts.
+an exit code (:data:`EXIT_CODES`): 0 on success, 1 when a run diverged or left its error bound
+(or, with ``--settle-by``, did not settle into its band by then), 2 on bad input (a one-line
+message and no traceback), 130 when interrupted (Ctrl-C or SIGTERM; what was computed is saved
+first). Output paths are checked before any computation starts.
 """
 
 from __future__ import annotations
@@ -26,7 +27,8 @@ __all__ = ["main", "EXIT_CODES", "PROG", "build_parser"]
 
 #: What each exit code means; printed by ``--help``.
 EXIT_CODES = {0: "success", 1: "the run diverged or left its error bound (run: or a safety "
-              "check stopped it, after the safe stop)",
+              "check stopped it, after the safe stop; with --settle-by: it did not settle into "
+              "its band by then)",
               2: "bad input (one-line message)", 130: "interrupted (Ctrl-C, SIGTERM); what was "
               "computed is saved"}
 EPILOG = "exit codes: " + "; ".join(f"{k} {v}" for k, v in EXIT_CODES.items())
@@ -62,7 +64,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     Returns:
         The exit code (:data:`EXIT_CODES`): 0 success, 1 a run that diverged or left its error
-        bound, 2 bad input, 130 interrupted (SIGINT or SIGTERM).
+        bound (or did not settle by ``--settle-by``), 2 bad input, 130 interrupted (SIGINT or
+        SIGTERM).
     """
     args = build_parser().parse_args(argv)
     with warnings.catch_warnings():  # restored on return: the caller's warning state is kept

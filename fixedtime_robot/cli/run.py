@@ -63,13 +63,15 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="run the loop under SCHED_FIFO at priority P, 1-99 (needs root or "
                    "CAP_SYS_NICE; default 0: the ordinary scheduler)")
     p.add_argument("--out", help="result directory (default results/ROBOT-run-BACKEND)")
+    common.add_settle_by(p)
     common.add_progress(p)  # here: no live status line
     p.set_defaults(call=lambda a: (dry if a.dry_run else run)(
         _spec(a), a.backend, host=a.host, relative=a.relative,
         safety={f: getattr(a, flag.lstrip("-").replace("-", "_")) for flag, (f, _, _) in
                 SAFETY.items()},
         options=_options(a), **({} if a.dry_run else {"out": a.out, "quiet": a.no_progress,
-                                                      "priority": a.rt_priority})))
+                                                      "priority": a.rt_priority,
+                                                      "settle_by": a.settle_by})))
 
 
 def _spec(a: argparse.Namespace) -> RunSpec:
@@ -97,8 +99,10 @@ def _limits(safety: dict[str, Any]) -> Any:
 
 def run(spec: RunSpec, backend: str, *, host: str | None = None, relative: bool = False,
         safety: dict[str, Any] | None = None, options: dict[str, Any] | None = None,
-        out: str | None = None, quiet: bool = False, priority: int = 0) -> int:
-    """Run, print the live status, the timing report and the summary, save the result.
+        out: str | None = None, quiet: bool = False, priority: int = 0,
+        settle_by: str | float | None = None) -> int:
+    """Run, print the live status, the timing report, the summary and, last, the verdict's
+    line; save the result.
 
     Args:
         spec: the arm, its controller file, optionally a reference and a duration.
@@ -110,9 +114,13 @@ def run(spec: RunSpec, backend: str, *, host: str | None = None, relative: bool 
         out: the result directory.
         quiet: no live status line.
         priority: ``SCHED_FIFO`` priority of the loop (0: none).
+        settle_by: ``"auto"`` (the stated time, else the end of the run) or a time [s]: a run
+            not settled into its band by then exits 1; None: no check.
 
     Returns:
-        0 completed, 1 a safety stop (the reason is printed and saved), 130 interrupted.
+        0 when it reached its end (settled, or not settled without ``settle_by``), 1 a safety
+        stop (the reason is printed and saved) or not settled by ``settle_by``, 130
+        interrupted.
     """
     from ..hardware.session import run_robot
     from .simulate import summary
@@ -144,10 +152,15 @@ def run(spec: RunSpec, backend: str, *, host: str | None = None, relative: bool 
               "rad/s")
     print(f"wrote {out_dir}/result.npz, result.json, timing.npz"
           + (", stop/" if rr.stop is not None else ""))
+    print(res.verdict.line())  # the last line: the verdict
     if rr.exit_code == 130:
         print(f"{common.PROG}: interrupted: {res.message}; saved in {out_dir}", file=sys.stderr)
     elif rr.exit_code:
         print(f"{common.PROG}: {res.message}", file=sys.stderr)
+    failed = None if rr.exit_code else common.settle_by_failure(res.verdict, settle_by)
+    if failed:
+        print(failed, file=sys.stderr)
+        return 1
     return rr.exit_code
 
 

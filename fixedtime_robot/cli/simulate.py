@@ -12,6 +12,7 @@ import numpy as np
 
 from ..files.outputs import check_output_dir, check_output_file
 from ..sim.spec import RunSpec
+from ..sim.verdict import REACHED_END
 from . import common
 
 __all__ = ["add_parser", "simulate", "summary"]
@@ -24,13 +25,17 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", help="result directory (default results/ROBOT-SCENARIO-LAW)")
     p.add_argument("--no-plot", action="store_true", help="skip the PNG")
     common.add_html(p)
+    common.add_settle_by(p)
     p.set_defaults(call=lambda a: simulate(common.run_spec(a), out=a.out, plot=not a.no_plot,
-                                           html=a.html, max_error=a.max_error))
+                                           html=a.html, max_error=a.max_error,
+                                           settle_by=a.settle_by))
 
 
 def simulate(spec: RunSpec, *, out: str | None = None, plot: bool = True,
-             html: str | None = None, max_error: float = 1e3) -> int:
-    """Run the spec, save the result (and a PNG, a playback page), print the metrics.
+             html: str | None = None, max_error: float = 1e3,
+             settle_by: str | float | None = None) -> int:
+    """Run the spec, save the result (and a PNG, a playback page), print the metrics and, last,
+    the verdict's line.
 
     Args:
         spec: the run.
@@ -39,9 +44,12 @@ def simulate(spec: RunSpec, *, out: str | None = None, plot: bool = True,
         html: a playback page's path, ``""`` for ``playback.html`` in the result directory, or
             None for none.
         max_error: stop, as diverged, once ``||e||`` exceeds this [rad].
+        settle_by: ``"auto"`` (the stated time, else the end of the run) or a time [s]: a run
+            not settled into its band by then exits 1; None: no check.
 
     Returns:
-        0 on success, 1 when the run diverged or left ``max_error``, 130 when interrupted.
+        0 on success (settled, or not settled without ``settle_by``), 1 when the run diverged,
+        left ``max_error`` or did not settle by ``settle_by``, 130 when interrupted.
     """
     from ..sim.build import build_run
     from ..viz.plotting import plot_result
@@ -81,14 +89,24 @@ def simulate(spec: RunSpec, *, out: str | None = None, plot: bool = True,
         print(f"{given}: read as {form}")
     print(summary(result))
     print("wrote " + ", ".join(str(p) for p in written))
-    return 0 if result.ok else 1
+    print(result.verdict.line())  # the last line: the verdict
+    if not result.ok:
+        return 1
+    failed = common.settle_by_failure(result.verdict, settle_by)
+    if failed:
+        print(failed, file=sys.stderr)
+        return 1
+    return 0
 
 
 def summary(result: Any) -> str:
-    """Several lines for the terminal: status, settling, RMS, peaks, chattering, saturation,
-    realism, the boundary layer's figure and Theorem 1's T."""
+    """Several lines for the terminal: how the run ended, settling, RMS, peaks, chattering,
+    saturation, realism, the boundary layer's figure and Theorem 1's T (the verdict's line is
+    the command's own last line)."""
     m = result.metrics
-    said = result.message  # "completed 5001 samples ...": the status once
+    said = result.message
+    if result.status in REACHED_END:  # the verdict has a line of its own: the samples here
+        said = f"ran {result.t.size} samples to t = {result.t[-1]:.4g} s"
     lines = [said if said.startswith(result.status) else f"{result.status}: {said}"]
     st = ", ".join(f"{k:g}: " + ("never" if np.isnan(v) else f"{v:.3f} s")
                    for k, v in m.settling.items())

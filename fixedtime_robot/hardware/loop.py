@@ -284,7 +284,7 @@ def run_loop(backend: Backend, controller: Controller, reference: Trajectory, *,
     timing = TimingReport(dt, np.diff(wall[:k]), work[:k], clock, load)
     rows = recorded_rows(rec, k, reference, T, grid, RQ, RV, RA)
     return robot_run(rows, T, k, reason, dog.detail, controller, reference, backend, safety,
-                   timing, stop, meta, duration, wall_time)
+                     timing, stop, meta, duration, wall_time, model=model)
 
 
 def _realtime(priority: int) -> Callable[[], None]:

@@ -7,7 +7,7 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -15,17 +15,22 @@ from numpy.typing import NDArray
 from ..controllers.base import Controller
 from ..files.outputs import atomic_write
 from ..sim.results import SimulationResult
+from ..sim.verdict import judge
 from ..trajectories import Trajectory
 from .backend import Backend
 from .safety import STATUS, SafetyLimits
 from .timing import TimingReport
 
+if TYPE_CHECKING:
+    import pinocchio as pin
+
 __all__ = ["RobotRun", "EXIT_CODE", "recorded_rows", "robot_run"]
 
 Array = NDArray[np.float64]
 
-#: the exit code of each result status (the command line's table)
-EXIT_CODE = {"completed": 0, "interrupted": 130}
+#: the exit code of each result status (the command line's table): a run that reached its end
+#: exits 0 whether it settled or not (``--settle-by`` makes not settling an exit 1)
+EXIT_CODE = {"settled": 0, "not-settled": 0, "completed": 0, "interrupted": 130}
 
 
 @dataclass
@@ -49,7 +54,8 @@ class RobotRun:
 
     @property
     def exit_code(self) -> int:
-        """0 completed, 130 interrupted, 1 any other stop (the README's table)."""
+        """0 reached its end (settled or not), 130 interrupted, 1 any other stop (the README's
+        table)."""
         return EXIT_CODE.get(self.result.status, 1)
 
     def save(self, directory: str | os.PathLike[str]) -> Path:
@@ -91,8 +97,11 @@ def recorded_rows(rec: dict[str, Array], k: int, reference: Trajectory, T: Array
 def robot_run(r: dict[str, Array], T: Array, k: int, reason: str, detail: str,
               controller: Controller, reference: Trajectory, backend: Backend,
               safety: SafetyLimits, timing: TimingReport, stop: dict[str, Any] | None,
-              meta: dict[str, Any] | None, duration: float, wall_time: float) -> RobotRun:
-    """The :class:`RobotRun` of a finished loop: both results in ``simulate``'s format.
+              meta: dict[str, Any] | None, duration: float, wall_time: float, *,
+              model: pin.Model | None = None) -> RobotRun:
+    """The :class:`RobotRun` of a finished loop: both results in ``simulate``'s format, judged
+    as ``simulate`` judges a run (:mod:`~fixedtime_robot.sim.verdict`): one that reached its end
+    is ``"settled"`` or ``"not-settled"``.
 
     Args:
         r: the records of :func:`recorded_rows`.
@@ -109,6 +118,8 @@ def robot_run(r: dict[str, Array], T: Array, k: int, reason: str, detail: str,
         meta: the run's metadata (robot, scenario, bounds...).
         duration: the duration asked for [s].
         wall_time: the loop's wall time [s].
+        model: the arm's URDF model, for the verdict's equivalent disturbance (None: loaded
+            again from ``meta["robot"]`` when needed).
 
     Returns:
         The record.
@@ -117,7 +128,7 @@ def robot_run(r: dict[str, Array], T: Array, k: int, reason: str, detail: str,
     status = STATUS[reason]
     t_end = float(T[k - 1]) if k else 0.0
     if reason == "completed":
-        message = f"completed {k} samples to t = {t_end:.4g} s"
+        message = f"ran {k} samples to t = {t_end:.4g} s"
     else:
         message = f"stopped ({reason}) at t = {t_end:.4g} s: {detail}; kept the {k} samples " \
                   "before"
@@ -141,6 +152,7 @@ def robot_run(r: dict[str, Array], T: Array, k: int, reason: str, detail: str,
                 status="completed", message=f"safe stop after {reason}: {stop['note']}",
                 meta={"controller": "safe-stop", "dt": backend.period, "backend":
                       backend.describe(), "safety": stop_info})
+            stop_res.status = stop_res.verdict.kind  # at rest in the held pose, or not
     info = {"controller": controller.name, "gains": controller.params, "dt": backend.period,
             "substeps": 1, "duration": duration,
             "tau_max": np.asarray(backend.limits.tau_max, float),
@@ -149,9 +161,15 @@ def robot_run(r: dict[str, Array], T: Array, k: int, reason: str, detail: str,
             "diagnostics": controller.diagnostics(), "wall_time": wall_time,
             **(meta or {}), "backend": backend.describe(), "safety": stop_info,
             "timing": timing.to_dict()}
+    tau_max = np.asarray(backend.limits.tau_max, float)
+    e = r["q"] - r["rq"]
+    verdict = judge(T[:k], e, tau_cmd=r["tc"], tau_max=tau_max, tau=r["tau"], q=r["q"],
+                    v=r["v"], status=status, message=message, meta=info,
+                    controller=controller, model=model)
+    if status == "completed":  # it reached its end: the verdict says how
+        status, message = verdict.kind, f"{message}; {verdict.line()}"
     result = SimulationResult(t=T[:k], q=r["q"], v=r["v"], q_des=r["rq"], v_des=r["rv"],
-                              a_des=r["ra"], tau=r["tau"], tau_cmd=r["tc"], e=r["q"] - r["rq"],
-                              s=r["s"], tau_max=np.asarray(backend.limits.tau_max, float),
-                              status=status, message=message, meta=info, q_meas=r["qm"],
-                              v_meas=r["vm"])
+                              a_des=r["ra"], tau=r["tau"], tau_cmd=r["tc"], e=e, s=r["s"],
+                              tau_max=tau_max, status=status, message=message, meta=info,
+                              q_meas=r["qm"], v_meas=r["vm"], verdict=verdict)
     return RobotRun(result, stop_res, timing, r["sent"], reason)

@@ -65,7 +65,8 @@ __all__ = ["SafetyLimits", "TorqueLimiter", "Watchdog", "SafeStop", "REASONS", "
 
 Array = NDArray[np.float64]
 
-#: every stop reason, in the watchdog's order, and the result status each one gives
+#: every stop reason, in the watchdog's order, and the result status each one gives (a run that
+#: reached its end, ``"completed"``, is then judged: ``"settled"`` or ``"not-settled"``)
 STATUS: dict[str, str] = {
     "completed": "completed", "deadline": "safety-stop", "stale-state": "safety-stop",
     "non-finite": "diverged", "joint-limit": "safety-stop", "velocity-limit": "safety-stop",

@@ -2,13 +2,14 @@ r"""External disturbances :math:`d(t)` of the plant (1), with a known bound
 :math:`\|d(t)\| \le d_M`.
 
 A disturbance is a callable ``d(t) -> (n,)`` (or ``(N, n)`` for an array of times).
+:func:`equivalent_disturbance` reads the one a recorded run's plant saw off its states.
 """
 
 from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -16,8 +17,12 @@ from numpy.typing import ArrayLike, NDArray
 from ..exceptions import InvalidArgumentError
 from ..files.inputs import read_table
 
+if TYPE_CHECKING:
+    import pinocchio as pin
+
 __all__ = ["Disturbance", "PaperD1", "ConstantDisturbance", "SineDisturbance",
-           "TabulatedDisturbance", "disturbance_from_dict", "parse_disturbance"]
+           "TabulatedDisturbance", "disturbance_from_dict", "parse_disturbance",
+           "equivalent_disturbance"]
 
 
 class Disturbance:
@@ -278,3 +283,49 @@ def disturbance_from_dict(d: dict[str, Any] | None) -> Disturbance | None:
     if d.get("type") == "table":
         return TabulatedDisturbance(d["times"], d["values"], d.get("source"))
     raise InvalidArgumentError(f"unknown disturbance type {d.get('type')!r}")
+
+
+def equivalent_disturbance(model: pin.Model, t: ArrayLike, q: ArrayLike, v: ArrayLike,
+                           tau: ArrayLike) -> NDArray[np.float64]:
+    r"""The :math:`d(t)` of the plant (1) that moves ``model`` as recorded: per period
+    :math:`d_k = \tau_k - \mathrm{RNEA}(\bar q_k, \bar v_k, a_k)`, the midpoint
+    :math:`\bar q_k = (q_k + q_{k+1})/2` (the same for :math:`\bar v_k`) and
+    :math:`a_k = (v_{k+1} - v_k)/(t_{k+1} - t_k)`.
+
+    Args:
+        model: the plant (a Pinocchio model; armature and gravity as it ran).
+        t: sample times [s], ``(N,)``.
+        q: positions ``(N, n)``.
+        v: velocities ``(N, n)``.
+        tau: the torque held over each period [N m], ``(N, n)`` (the last row unused).
+
+    Returns:
+        ``(N - 1, n)`` [N m] (nan after a repeated time); ``(0, n)`` for fewer than two
+        samples.
+
+    Its own error is :math:`O(dt^2)` (the midpoint rule on a smooth stretch between two
+    torque steps): the run's :math:`d(t)`, friction or a payload the model lacks show up above
+    it (:mod:`~fixedtime_robot.sim.verdict` measures it on ideal runs).
+
+    Raises:
+        InvalidArgumentError: shapes that do not match the model.
+    """
+    from .dynamics import Dynamics
+
+    t = np.asarray(t, dtype=float)
+    q, v, tau = (np.asarray(x, dtype=float) for x in (q, v, tau))
+    N = t.size
+    if q.ndim != 2 or q.shape[0] != N or v.shape != q.shape or tau.shape != q.shape \
+            or q.shape[1] != model.nv:
+        raise InvalidArgumentError(f"equivalent_disturbance: t (N,) and q, v, tau (N, "
+                                   f"{model.nv}), got {t.shape}, {q.shape}, {v.shape}, "
+                                   f"{tau.shape}")
+    if N < 2:
+        return np.zeros((0, q.shape[1]))
+    dt = np.diff(t)[:, None]
+    qm = np.ascontiguousarray(0.5 * (q[1:] + q[:-1]))
+    vm = np.ascontiguousarray(0.5 * (v[1:] + v[:-1]))
+    a = np.divide(v[1:] - v[:-1], dt, out=np.zeros_like(vm), where=dt > 0)
+    d = tau[:-1] - Dynamics(model).inverse_dynamics(qm, vm, a)
+    d[~(dt[:, 0] > 0)] = np.nan  # a repeated time (a robot's stale clock): no period
+    return d

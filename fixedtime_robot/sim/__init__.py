@@ -8,5 +8,7 @@
 - :mod:`~fixedtime_robot.sim.realism`, :mod:`~fixedtime_robot.sim.sensing`,
   :mod:`~fixedtime_robot.sim.noise`: the bench between plant and law;
 - :mod:`~fixedtime_robot.sim.results`, :mod:`~fixedtime_robot.sim.metrics`: the record;
+- :mod:`~fixedtime_robot.sim.verdict`: settled into its band, not settled, or diverged, and why
+  a stated time does not cover the run;
 - :mod:`~fixedtime_robot.sim.loop`: the law in your own loop.
 """

@@ -27,7 +27,8 @@ from ..files.serialization import to_jsonable
 if TYPE_CHECKING:
     from ..model.taskspace import ToolError
 
-__all__ = ["Metrics", "settling_time", "chattering_index", "compute_metrics", "DEFAULT_EPS"]
+__all__ = ["Metrics", "settling_time", "chattering_index", "compute_metrics", "DEFAULT_EPS",
+           "default_transient", "last_saturated"]
 
 DEFAULT_EPS: tuple[float, ...] = (1e-1, 1e-2, 1e-3)
 
@@ -51,6 +52,32 @@ def settling_time(t: NDArray[np.float64], err: NDArray[np.float64], eps: float) 
         return float("nan")
     idx = np.flatnonzero(outside)
     return float(t[0] if idx.size == 0 else t[idx[-1] + 1])
+
+
+def default_transient(t: NDArray[np.float64]) -> float:
+    """The default start of the steady-state window [s] after ``t[0]``: 2 s, or half the run if
+    shorter (0 for no samples).
+
+    Args:
+        t: times [s], ``(N,)``.
+    """
+    return min(2.0, 0.5 * float(t[-1] - t[0])) if t.size else 0.0
+
+
+def last_saturated(t: NDArray[np.float64], tau_cmd: NDArray[np.float64],
+                   tau_max: NDArray[np.float64]) -> float:
+    """Time [s] of the last sample with a joint at its torque limit, nan when none.
+
+    A sample is at a limit when a request reaches it: clipped by the simulator, or put there by
+    the law's own allocation (``|tau_cmd_i| >= tau_max_i``).
+
+    Args:
+        t: times [s], ``(N,)``.
+        tau_cmd: requested torques [N m], ``(N, n)``.
+        tau_max: limits [N m], ``(n,)`` (inf for none).
+    """
+    sat = np.any(np.abs(tau_cmd) >= tau_max, axis=1)
+    return float(t[np.flatnonzero(sat)[-1]]) if sat.any() else float("nan")
 
 
 def chattering_index(t: NDArray[np.float64], tau: NDArray[np.float64]) -> float:
@@ -168,7 +195,7 @@ def compute_metrics(
     """
     err = np.linalg.norm(e, axis=1)
     if transient is None:
-        transient = min(2.0, 0.5 * float(t[-1] - t[0])) if t.size else 0.0
+        transient = default_transient(t)
     after = t >= t[0] + transient if t.size else np.zeros(0, bool)
     # a sample at a limit: clipped by the simulator, or put there by the law's own allocation
     sat = np.any(np.abs(tau_cmd) >= tau_max, axis=1)
@@ -189,7 +216,7 @@ def compute_metrics(
         chattering_after=chattering_index(t[after], tau[after]) if after.sum() > 1 else 0.0,
         saturated_fraction=float(sat.mean()) if sat.size else 0.0,
         saturated_after=int(sat[after].sum()),
-        last_saturated=float(t[np.flatnonzero(sat)[-1]]) if sat.any() else float("nan"),
+        last_saturated=last_saturated(t, tau_cmd, tau_max),
         tool_frame=None if tool is None else tool.frame,
         tool_position_rms=pos[0], tool_position_max=pos[1],
         tool_angle_rms=ang[0], tool_angle_max=ang[1],

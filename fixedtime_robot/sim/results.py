@@ -3,8 +3,10 @@
 ``result.npz`` holds ``t`` ``(N,)`` and ``q, v, q_des, v_des, a_des, tau, tau_cmd, e, s``
 (each ``(N, n)``), ``tau_max`` ``(n,)``, and what the controller saw, ``q_meas, v_meas``
 ``(N, n)`` (the true ``q, v`` without a realism layer; older files without them load with
-``q_meas = q``, ``v_meas = v``). ``result.json`` holds the status, the robot, the controller
-and its gains, the bounds, the scenario, dt, the metrics and the package versions.
+``q_meas = q``, ``v_meas = v``). ``result.json`` holds the status, the verdict
+(:class:`~fixedtime_robot.sim.verdict.Verdict`), the robot, the controller and its gains, the
+bounds, the scenario, dt, the metrics and the package versions. A file saved before verdicts
+(status ``"completed"``) loads with its verdict computed.
 
 Saving is atomic: both files are written to temporary files in the directory first, then
 renamed over the old ones, so a full disk leaves the previous result whole. Both carry the same
@@ -28,10 +30,11 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..exceptions import CorruptResultError, ResultNotFoundError
+from ..exceptions import CorruptResultError, InvalidArgumentError, ResultNotFoundError
 from ..files.outputs import commit_temps, write_temp
 from ..files.serialization import to_jsonable
 from .metrics import Metrics, compute_metrics
+from .verdict import REACHED_END, Verdict, judge_result
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -73,12 +76,18 @@ class SimulationResult:
         e: tracking errors ``q - q_des`` ``(N, n)``.
         s: the controller's sliding variable ``(N, n)``.
         tau_max: torque limits [N m] ``(n,)``, inf for none.
-        status: ``"completed"``, ``"diverged"`` (non-finite state), ``"error-bound"`` or
-            ``"interrupted"`` (Ctrl-C: the samples up to then).
+        status: ``"settled"`` or ``"not-settled"`` (it reached its final time, inside its
+            band to the end or not: the :attr:`verdict`), ``"diverged"`` (non-finite state),
+            ``"error-bound"``, ``"interrupted"`` (Ctrl-C: the samples up to then), a robot
+            run's ``"safety-stop"``; ``"completed"`` in a file saved before verdicts (it
+            reached its final time).
         message: one line saying how the run ended.
         meta: robot, controller, gains, bounds, scenario, dt, diagnostics, versions.
         q_meas: the positions the controller saw ``(N, n)`` (default: the true ``q``).
         v_meas: the velocities the controller saw ``(N, n)`` (default: the true ``v``).
+        verdict: settled, not settled or diverged, against the run's band and stated time
+            (default: judged from the arrays and ``meta`` by
+            :func:`~fixedtime_robot.sim.verdict.judge_result`).
 
     The metrics are always on the true error ``e = q - q_des``.
     """
@@ -99,12 +108,15 @@ class SimulationResult:
     meta: dict[str, Any] = field(default_factory=dict)
     q_meas: NDArray[np.float64] | None = None
     v_meas: NDArray[np.float64] | None = None
+    verdict: Verdict | None = field(default=None, compare=False)
 
     def __post_init__(self) -> None:
         if self.q_meas is None:
             self.q_meas = self.q
         if self.v_meas is None:
             self.v_meas = self.v
+        if self.verdict is None:
+            self.verdict = judge_result(self)
 
     def __repr__(self) -> str:
         """One line, as python-control's response objects: what ran, how it ended, its size
@@ -119,8 +131,13 @@ class SimulationResult:
 
     @property
     def ok(self) -> bool:
-        """True when the run reached its final time."""
-        return self.status == "completed"
+        """True when the run reached its final time (settled or not: see :attr:`converged`)."""
+        return self.status in REACHED_END
+
+    @property
+    def converged(self) -> bool:
+        """True when the run settled into its band (:attr:`verdict`) by its end."""
+        return self.verdict is not None and self.verdict.converged
 
     @property
     def error_norm(self) -> NDArray[np.float64]:
@@ -193,9 +210,10 @@ class SimulationResult:
         arrays = {"tau_max": self.tau_max,
                   **{k: getattr(self, k) for k in (*ARRAYS, *MEASURED)},
                   "save_id": np.array(save_id)}
+        verdict = self.verdict if self.verdict is not None else judge_result(self)
         doc = {"status": self.status, "message": self.message, "samples": int(self.t.size),
-               **self.meta, "metrics": self.metrics.to_dict(), "versions": package_versions(),
-               "save_id": save_id}
+               **self.meta, "verdict": verdict.to_dict(), "metrics": self.metrics.to_dict(),
+               "versions": package_versions(), "save_id": save_id}
         text = json.dumps(to_jsonable(doc), indent=2) + "\n"
         npz_tmp = write_temp(out / NPZ, lambda fh: np.savez_compressed(fh, **arrays))
         try:
@@ -250,7 +268,12 @@ class SimulationResult:
         status, message = doc.pop("status", "completed"), doc.pop("message", "")
         for key in ("metrics", "versions", "samples"):
             doc.pop(key, None)
-        return cls(**arrays, status=str(status), message=str(message), meta=doc)
+        verdict = doc.pop("verdict", None)  # absent in a file saved before verdicts: judged
+        try:
+            return cls(**arrays, status=str(status), message=str(message), meta=doc,
+                       verdict=None if verdict is None else Verdict.from_dict(verdict))
+        except InvalidArgumentError as exc:
+            raise CorruptResultError(f"damaged result in {d}: {JSON}: {exc}") from None
 
 
 def _check_shapes(arrays: dict[str, np.ndarray], d: Path) -> None:

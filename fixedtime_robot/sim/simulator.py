@@ -289,6 +289,7 @@ def simulate(
     error_bound: float = np.inf,
     meta: dict[str, Any] | None = None,
     realism: Realism | str | None = None,
+    band: float | None = None,
 ) -> SimulationResult:
     """Run the closed loop.
 
@@ -310,10 +311,14 @@ def simulate(
             (:mod:`~fixedtime_robot.sim.realism`): a
             :class:`~fixedtime_robot.sim.realism.Realism` or a
             profile name; None or ``"ideal"`` is the exact loop above.
+        band: the error band [rad] the run is judged against (default: ``meta["band"]``, the
+            law's ``delta``, else 1e-2; :mod:`~fixedtime_robot.sim.verdict`).
 
     Returns:
-        The :class:`SimulationResult`; ``status`` says whether it completed. With ``realism``
-        it also holds what the law saw (``q_meas``, ``v_meas``); ``tau`` is the applied torque.
+        The :class:`SimulationResult` with its verdict: ``status`` is ``"settled"`` or
+        ``"not-settled"`` for a run that reached its final time (into the band to the end or
+        not), else ``"diverged"``, ``"error-bound"`` or ``"interrupted"``. With ``realism`` it
+        also holds what the law saw (``q_meas``, ``v_meas``); ``tau`` is the applied torque.
 
     Raises:
         InvalidArgumentError: bad timing, shapes, or limits.
@@ -414,8 +419,6 @@ def simulate(
         bar.close()
     wall = time.perf_counter() - started
     keep = slice(0, last + 1)
-    if status == "completed":
-        message = f"completed {N} samples to t = {t[-1]:.4g} s"
     q_des, v_des, a_des = (x[keep] for x in ref_all)
     _warn_velocity_limits(plant, t[keep], rec["v"][keep])
     info = {
@@ -434,9 +437,20 @@ def simulate(
         **({} if rs is None else {"realism": rs.to_dict()}),
         **(meta or {}),
     }
+    # the verdict: settled into the band or not, or diverged; why a stated T was not met
+    from .verdict import judge
+
+    e = rec["q"][keep] - q_des
+    verdict = judge(t[keep], e, tau_cmd=rec["tau_cmd"][keep], tau_max=lim, tau=rec["tau"][keep],
+                    q=rec["q"][keep], v=rec["v"][keep], status=status, message=message,
+                    meta=info, band=band, controller=controller, model=plant.model)
+    if status == "completed":  # it reached its final time: the verdict says how
+        status = verdict.kind
+        message = f"ran {N} samples to t = {t[-1]:.4g} s; {verdict.line()}"
     return SimulationResult(
         t=t[keep], q=rec["q"][keep], v=rec["v"][keep], q_des=q_des, v_des=v_des, a_des=a_des,
-        tau=rec["tau"][keep], tau_cmd=rec["tau_cmd"][keep], e=rec["q"][keep] - q_des,
+        tau=rec["tau"][keep], tau_cmd=rec["tau_cmd"][keep], e=e,
         s=rec["s"][keep], tau_max=lim, status=status, message=message, meta=info,
         **({} if rs is None else {"q_meas": rec["q_meas"][keep], "v_meas": rec["v_meas"][keep]}),
+        verdict=verdict,
     )

@@ -131,7 +131,8 @@ def result_figure(result: Recording, *, title: str | None = None) -> Figure:
 
     Args:
         result: the run.
-        title: figure title (default: robot, controller, scenario, status).
+        title: figure title (default: robot, controller, scenario, and the record's verdict
+            without its reasons, or its status when it has none).
 
     Returns:
         A new :class:`~matplotlib.figure.Figure` (shown inline in Jupyter; save it with
@@ -176,8 +177,11 @@ def result_figure(result: Recording, *, title: str | None = None) -> Figure:
         ax[3].set_ylabel(f"{tool.frame}\nposition error [mm]")
         ax[3].grid(True, which="both", alpha=0.3)
     robot = result.meta.get("robot", {}).get("name", "")
+    verdict = getattr(result, "verdict", None)  # settled, not settled, diverged: how and when
+    said = f"({result.status})" if verdict is None else "\n" + verdict.line(reasons=False)
     ax[0].set_title(title or f"{robot} - {result.meta.get('controller', '')} - "
-                    f"{result.meta.get('scenario', '')} ({result.status})")
+                    f"{result.meta.get('scenario', '')} {said}",
+                    **({} if title or verdict is None else {"fontsize": 9}))
     return fig
 
 

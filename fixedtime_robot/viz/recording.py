@@ -29,12 +29,13 @@ class Recording(Protocol):
         e: tracking error :math:`q - q_d` [rad], ``(N, n)``.
         tau: applied torque [N m], ``(N, n)``.
         tau_max: torque limits [N m], ``(n,)`` (``inf``: none).
-        status: how the run ended (``"completed"``, ``"diverged"``, ...).
+        status: how the run ended (``"settled"``, ``"not-settled"``, ``"diverged"``, ...).
         meta: what the run recorded: ``robot`` (its ``describe()``: name, source, urdf,
             package_dirs, joints, locked_joints, armature, gravity), ``controller``,
             ``scenario``, ...
 
-    A record may also have ``tool_error`` (a
+    A record may also have ``verdict`` (a :class:`~fixedtime_robot.sim.verdict.Verdict`: the
+    figure's title says it) and ``tool_error`` (a
     :class:`~fixedtime_robot.model.taskspace.ToolError` or None: the frame's position and
     orientation error of a task-space reference); the views read it with ``getattr``.
     """
