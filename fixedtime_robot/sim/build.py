@@ -264,7 +264,7 @@ def build(spec: RunSpec) -> Run:
         **({"friction_compensation": ctrl.describe()} if comp else {}),
         **({"stated_time": dict(zip(("T", "kind"), cf.stated_time)),
             "design_summary": (cf.design or {}).get("summary")}
-           if cf is not None and cf.stated_time is not None else {}),
+           if cf is not None and controller == cf.law and cf.stated_time is not None else {}),
         # what the given q0 and reference were read as (angles, or Pinocchio's configuration)
         **({"configuration_forms": forms} if forms and plant.model.nq != plant.n else {}),
         # what the user gave (--gain, a controller file) apart from what the law derived

@@ -197,7 +197,7 @@ class Verdict:
             return f"settled at {self.settled_at:.3g} s" + (
                 f", after {self.stated_kind}" if self.late else "")
         if self.kind == "not-settled":
-            return f"not settled into {self.band:g} rad"
+            return f"not settled into {self.band:.3g} rad"
         return f"diverged at {self.end:.3g} s"
 
     def line(self, *, reasons: bool = True) -> str:
@@ -205,7 +205,7 @@ class Verdict:
         ``settled at 0.42 s into ||e|| <= 0.005 rad (the law's delta), before T_verified = 1.03
         s`` or ``not settled: final ||e|| = 0.65 rad, ...; T_cert = 4.95 s does not cover this
         run: realism lab is outside Theorem 1's setting (exact state, no delay)``."""
-        band = f"{self.band:g} rad ({self.band_source})"
+        band = f"{self.band:.3g} rad ({self.band_source})"
         if self.kind == "settled":
             text = f"settled at {self.settled_at:.3g} s into ||e|| <= {band}"
             if self.stated_time is None:
