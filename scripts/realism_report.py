@@ -56,9 +56,13 @@ SOURCES = {
                 "RA-L 2019 (Panda), identified tau_f = phi1/(1 + exp(-phi2 (v + phi3))) - c "
                 "with phi1 = 0.30-1.28 N m, phi2 = 5.1-17 s/rad, i.e. F_c = phi1/2 = 0.15-0.64 "
                 "N m: 0.5 N m."),
-    "coulomb_velocity": ("lab: 0.05 rad/s (smooth enough for RK4 at 1 ms on the 5 kg m^2 "
-                         "rotors). industrial: v_s = 2/phi2 = 0.12-0.39 rad/s (Gaz et al.): "
-                         "0.2 rad/s."),
+    "friction_model": ("implicit (both profiles): F_c sgn(q-dot) with exact stiction, by "
+                       "backward Euler over each held period after the frictionless RK4, at "
+                       "any substeps. smooth: F_c tanh(q-dot/v_s) inside the RK4, refused when "
+                       "too stiff for the step."),
+    "coulomb_velocity": ("Used only with friction_model = smooth. lab: 0.05 rad/s (smooth "
+                         "enough for RK4 at 1 ms on the 5 kg m^2 rotors). industrial: v_s = "
+                         "2/phi2 = 0.12-0.39 rad/s (Gaz et al.): 0.2 rad/s."),
 }
 
 
@@ -342,9 +346,12 @@ def main(argv: list[str] | None = None) -> int:
         "- **timing:** a computation delay of d samples (the torque computed from sample k is "
         "applied from k + d, zero before);",
         "- **actuation:** DAC rounding over ±τ_max, first-order lag, torque noise;",
-        "- **unmodelled plant:** viscous and smooth Coulomb friction B q̇ + F_c tanh(q̇/v_s) "
-        "inside the true plant's RK4 (its stiffness is checked against the step), and a payload "
-        "at the tool frame in the true model only.",
+        "- **unmodelled plant:** viscous and Coulomb friction B q̇ + F_c sgn(q̇) with exact "
+        "stiction (`friction_model = \"implicit\"`, the default): the true plant's RK4 runs "
+        "without it, then backward Euler of the friction over the held period, "
+        "(M/h + B) q̇⁺ + F_c ∂|q̇⁺| ∋ (M/h) q̇_f, at any number of substeps "
+        "(`\"smooth\"` keeps B q̇ + F_c tanh(q̇/v_s) inside the RK4, its stiffness checked "
+        "against the step); and a payload at the tool frame in the true model only.",
         "",
         "```",
         "fixedtime-robot simulate su2020_2dof --scenario paper-X --realism lab",

@@ -174,10 +174,11 @@ def test_friction_dissipates_the_energy_of_a_moving_arm_with_zero_torque(frictio
     assert rubbed[-1] < 0.9 * rubbed[0]
 
 
-def test_a_too_stiff_friction_for_the_rk4_step_is_refused_with_the_fix():
+def test_a_too_stiff_smooth_friction_for_the_rk4_step_is_refused_with_the_fix():
     run = build_run("su2020_2dof", "paper-X", duration=0.1)
     with pytest.raises(InvalidArgumentError, match=r"friction too stiff .*substeps >= \d+"):
-        run.simulate(realism=Realism(coulomb=5.0, coulomb_velocity=1e-4))
+        run.simulate(realism=Realism(coulomb=5.0, coulomb_velocity=1e-4,
+                                     friction_model="smooth"))
 
 
 def test_a_payload_loads_the_true_plant_only():

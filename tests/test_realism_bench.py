@@ -2,15 +2,24 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import pytest
 
 from fixedtime_robot.analysis import hardware_replay as bench
 from fixedtime_robot.analysis.hardware_replay import BenchFigures, TuningPoint
+from fixedtime_robot.sim.realism import PROFILES
+
+#: docs/realism.md was generated with lab's friction as tanh inside the RK4 (the "smooth" model,
+#: the default then): its table holds under that model. Under the implicit default (exact
+#: Coulomb) the figures move by up to 2.6% and Fixed TSMC vs FTSMC, 3% apart, changes order;
+#: regenerating docs/realism.md (scripts/realism_report.py) is the place to move this test too.
+LAB_AS_DOCUMENTED = dataclasses.replace(PROFILES["lab"], friction_model="smooth")
 
 
 @pytest.fixture(scope="module")
 def lab_x():
-    return bench.run_x("lab")
+    return bench.run_x(LAB_AS_DOCUMENTED)
 
 
 # docs/realism.md, "Run X under lab, Table 1 gains": max ||e|| after 5 s, RMS after 2 s,

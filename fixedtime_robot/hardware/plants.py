@@ -109,11 +109,16 @@ class SimBackend(_Plant):
         self.rs = start_realism(self.realism, self.n, self.period, model=dyn.model,
                                 tau_max=self.limits.tau_max, substeps=self.substeps,
                                 q0=self.q0, v0=self.v0)
-        self.fwd = dyn.forward_dynamics if self.rs is None else self.rs.plant(dyn)[1]
+        if self.rs is not None:
+            dyn, self.fwd = self.rs.plant(dyn)  # payload; the smooth friction, if chosen
+        else:
+            self.fwd = dyn.forward_dynamics
         self.q, self.v, self.k = self.q0.copy(), self.v0.copy(), 0
         self.applied = np.zeros(self.n)
-        # simulate's lean RK4 (Pinocchio's ABA, the stage sums in one kernel: the same bits)
-        self.lean = self.rs is None and self.substeps == 1 and dyn._identity
+        # simulate's lean RK4 (Pinocchio's ABA, the stage sums in one kernel: the same bits),
+        # as simulate: also under a realism whose plant is frictionless in the RK4
+        self.lean = (self.rs is None or self.rs.frictionless_plant) and self.substeps == 1 \
+            and dyn._identity
         self._pin = (dyn.model, dyn.data, np.empty((4, self.n)))
         if self.lean:  # load the RK4 kernel now, not in the first cycle
             self._lean_step(np.zeros(self.n))
@@ -130,17 +135,22 @@ class SimBackend(_Plant):
         return self.q.copy(), self.v.copy()
 
     def write_torque(self, tau: Array) -> None:
-        """Hold ``tau`` over one period (through the realism's actuators), integrate by RK4."""
+        """Hold ``tau`` over one period (through the realism's actuators), integrate by RK4,
+        then the realism's implicit friction over the period."""
         if self.active:
             tau = np.asarray(tau, dtype=float)
             if self.rs is not None:
                 tau = self.rs.actuate(self.k, tau.copy())
             self.applied = tau
+            q, v = self.q, self.v
             if self.lean:
                 self._lean_step(np.ascontiguousarray(tau, dtype=float))
             else:
                 self.q, self.v = rk4_hold(self.fwd, self.q, self.v, tau,
                                           self.period / self.substeps, self.substeps)
+            if self.rs is not None and self.rs.implicit and \
+                    np.isfinite(self.q.sum() + self.v.sum()):
+                self.q, self.v = self.rs.friction_step(q, v, self.q, self.v)
         self.k += 1
 
     def applied_torque(self) -> Array:

@@ -18,7 +18,9 @@ error-bound check (:func:`~fixedtime_robot.sim.simulator.rk4_stage_rows`). On tw
 parallel too (:attr:`~fixedtime_robot.jit.Kernel.parallel`); the bookkeeping and the RK4 sums,
 a few ns per row, stay serial: a parallel region costs more than they do. Live rows stay
 at the front of the buffers: a trajectory that stops is dropped by compacting them. With
-``realism`` (or continuous joints) the loop is the generic one: the same steps in numpy.
+``realism`` (or continuous joints) the loop is the generic one: the same steps in numpy, and
+the realism's implicit friction after each period's RK4
+(:meth:`~fixedtime_robot.sim.sensing.RealismState.friction_step`, rows-aware).
 """
 
 from __future__ import annotations
@@ -249,6 +251,8 @@ def simulate_batch(
             break
         q_new, v_new = rk4_hold(fwd, qa, va, tau, h, substeps,
                                 None if d_all is None else d_all[k])
+        if rs is not None and rs.implicit:  # realism: the friction over the period
+            q_new, v_new = rs.friction_step(qa, va, q_new, v_new, idx)
         ok = np.all(np.isfinite(q_new), axis=1) & np.all(np.isfinite(v_new), axis=1)
         ok &= np.linalg.norm(q_new - ref_all.q[k + 1], axis=1) <= bound[idx]
         if full and ok.all():

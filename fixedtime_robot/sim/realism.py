@@ -41,11 +41,20 @@ is today's simulator, bit for bit). Given to :func:`~fixedtime_robot.sim.simulat
   :math:`2\tau_{max}/2^{bits}`; a first-order lag of time constant :math:`T_a` (discretised at
   the period, :math:`y_k = y_{k-1} + (1 - e^{-dt/T_a})(\tau_k - y_{k-1})`, from 0); Gaussian
   torque noise (then the amplifier's limit :math:`\pm\tau_{max}` again).
-- **Unmodelled plant effects** the nominal model does not know: friction
-  :math:`\tau_f = B\dot q + F_c \tanh(\dot q / v_s)` per joint inside the true plant's forward
-  dynamics (smooth, so RK4 keeps its order; its stiffness :math:`B + F_c/v_s` is checked
-  against the RK4 step), and a point payload mass at the tool frame added to the true plant's
-  model only.
+- **Unmodelled plant effects** the nominal model does not know: viscous + Coulomb friction
+  per joint, and a point payload mass at the tool frame added to the true plant's model only.
+  The friction (``friction_model``):
+
+  - ``"implicit"`` (default): :math:`\tau_f = B\dot q + F_c\operatorname{sgn}(\dot q)`, the
+    sign set-valued at rest (stiction up to :math:`F_c`), resolved inside each held period
+    (:mod:`.friction`): RK4 integrates the plant without friction to :math:`(q_f, v_f)`, then
+    backward Euler of the friction, :math:`(M(q_f)/h + B)\,v^+ + F_c\circ\partial|v^+| \ni
+    (M(q_f)/h)\,v_f`, and :math:`q^+ = q_f + \tfrac h2(v^+ - v_f)`. Unconditionally stable
+    and dissipative: any ``substeps``, exact stiction;
+  - ``"smooth"``: :math:`\tau_f = B\dot q + F_c \tanh(\dot q / v_s)` inside the true plant's
+    forward dynamics (smooth, so RK4 keeps its order; its stiffness :math:`B + F_c/v_s` is
+    checked against the RK4 step and a run too stiff for it is refused). ``coulomb_velocity``
+    is :math:`v_s`, used by this model only.
 
 Every random draw comes from one generator seeded by ``seed``. A state object
 (:class:`RealismState`, from :func:`start_realism`) carries the memories of one run (or one
@@ -67,14 +76,15 @@ from numpy.typing import NDArray
 from ..exceptions import InvalidArgumentError, UnknownNameError
 from ..files.inputs import check_document, integer, load_document, nullable, number, one_of
 
-__all__ = ["Realism", "PROFILES", "VELOCITY_ESTIMATORS", "LEVANT_ACCURACY", "LEVANT_GAINS",
-           "PER_JOINT",
-           "resolve_realism"]
+__all__ = ["Realism", "PROFILES", "VELOCITY_ESTIMATORS", "FRICTION_MODELS", "LEVANT_ACCURACY",
+           "LEVANT_GAINS", "PER_JOINT", "resolve_realism"]
 
 Array = NDArray[np.float64]
 PerJoint = float | tuple[float, ...]
 
 VELOCITY_ESTIMATORS = ("true", "difference", "levant")
+#: the friction models: backward Euler with exact stiction (default), or tanh inside the RK4
+FRICTION_MODELS = ("implicit", "smooth")
 #: Levant's first-order gains (lambda_1, lambda_0) of Levant (2003).
 LEVANT_GAINS = (1.5, 1.1)
 #: Accuracy of the discretised differentiator, ``|z1 - v| <= a ((eps L)^(1/2) + L tau)``, eps the
@@ -100,6 +110,8 @@ REALISM_SCHEMA = {
         "prismatic_step": nullable(_NUM), "velocity_cutoff": nullable(_NUM),
         "velocity": {"enum": list(VELOCITY_ESTIMATORS),
                      "description": "one of " + ", ".join(VELOCITY_ESTIMATORS)},
+        "friction_model": {"enum": list(FRICTION_MODELS),
+                           "description": "one of " + ", ".join(FRICTION_MODELS)},
         "delay": integer(f"an integer >= 0, at most {MAX_DELAY} [samples]", minimum=0,
                          maximum=MAX_DELAY),
         "dac_bits": nullable(integer("an integer in [2, 64]", minimum=2, maximum=64)),
@@ -154,7 +166,11 @@ class Realism:
         torque_noise: standard deviation of Gaussian torque noise [N m].
         viscous: viscous friction B [N m s/rad].
         coulomb: Coulomb friction level F_c [N m].
-        coulomb_velocity: v_s of the smooth Coulomb term F_c tanh(v / v_s) [rad/s], > 0.
+        friction_model: ``"implicit"`` (backward Euler over the period, exact stiction; any
+            ``substeps``) or ``"smooth"`` (``F_c tanh(v / v_s)`` inside the RK4; refused when
+            too stiff for the step).
+        coulomb_velocity: v_s of the smooth Coulomb term F_c tanh(v / v_s) [rad/s], > 0; used
+            only by ``friction_model="smooth"``.
         payload: point mass at the tool frame [kg], in the true plant only.
         payload_frame: the frame carrying the payload; default the last frame on the last
             joint (the tool).
@@ -175,6 +191,7 @@ class Realism:
     torque_noise: PerJoint = 0.0
     viscous: PerJoint = 0.0
     coulomb: PerJoint = 0.0
+    friction_model: str = "implicit"
     coulomb_velocity: PerJoint = 0.05
     payload: float = 0.0
     payload_frame: str | None = None
@@ -200,6 +217,10 @@ class Realism:
         if self.velocity not in VELOCITY_ESTIMATORS:
             raise InvalidArgumentError(f"realism: velocity must be one of "
                                        f"{', '.join(VELOCITY_ESTIMATORS)}, got {self.velocity!r}")
+        if self.friction_model not in FRICTION_MODELS:
+            raise InvalidArgumentError(f"realism: friction_model must be one of "
+                                       f"{', '.join(FRICTION_MODELS)}, got "
+                                       f"{self.friction_model!r}")
         if self.velocity_cutoff is not None:
             fc = float(self.velocity_cutoff)
             if not (fc > 0):
@@ -266,7 +287,8 @@ class Realism:
         parts = [f"{f.name}={getattr(self, f.name)}" for f in dataclasses.fields(self)
                  if f.name not in ("name", "seed")
                  and getattr(self, f.name) != getattr(ident, f.name)
-                 and not (f.name == "levant_L" and self.velocity != "levant")]
+                 and not (f.name == "levant_L" and self.velocity != "levant")
+                 and not (f.name == "coulomb_velocity" and self.friction_model != "smooth")]
         return f"{self.name}: " + (", ".join(parts) if parts else "ideal")
 
 

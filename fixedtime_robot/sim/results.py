@@ -3,7 +3,8 @@
 ``result.npz`` holds ``t`` ``(N,)`` and ``q, v, q_des, v_des, a_des, tau, tau_cmd, e, s``
 (each ``(N, n)``), ``tau_max`` ``(n,)``, and what the controller saw, ``q_meas, v_meas``
 ``(N, n)`` (the true ``q, v`` without a realism layer; older files without them load with
-``q_meas = q``, ``v_meas = v``). ``result.json`` holds the status, the robot, the controller
+``q_meas = q``, ``v_meas = v``), and under a realism's implicit friction ``tau_friction``
+``(N, n)``. ``result.json`` holds the status, the robot, the controller
 and its gains, the bounds, the scenario, dt, the metrics and the package versions.
 
 Saving is atomic: both files are written to temporary files in the directory first, then
@@ -79,6 +80,9 @@ class SimulationResult:
         meta: robot, controller, gains, bounds, scenario, dt, diagnostics, versions.
         q_meas: the positions the controller saw ``(N, n)`` (default: the true ``q``).
         v_meas: the velocities the controller saw ``(N, n)`` (default: the true ``v``).
+        tau_friction: the friction torque applied over the period after each sample [N m]
+            ``(N, n)`` (the implicit friction of a realism: its impulse over dt; nan at the
+            last sample), or None.
 
     The metrics are always on the true error ``e = q - q_des``.
     """
@@ -99,6 +103,7 @@ class SimulationResult:
     meta: dict[str, Any] = field(default_factory=dict)
     q_meas: NDArray[np.float64] | None = None
     v_meas: NDArray[np.float64] | None = None
+    tau_friction: NDArray[np.float64] | None = None
 
     def __post_init__(self) -> None:
         if self.q_meas is None:
@@ -192,6 +197,7 @@ class SimulationResult:
         save_id = uuid.uuid4().hex
         arrays = {"tau_max": self.tau_max,
                   **{k: getattr(self, k) for k in (*ARRAYS, *MEASURED)},
+                  **({} if self.tau_friction is None else {"tau_friction": self.tau_friction}),
                   "save_id": np.array(save_id)}
         doc = {"status": self.status, "message": self.message, "samples": int(self.t.size),
                **self.meta, "metrics": self.metrics.to_dict(), "versions": package_versions(),
@@ -231,7 +237,7 @@ class SimulationResult:
                 if missing:
                     raise CorruptResultError(f"damaged result in {d}: {NPZ} lacks {missing}")
                 arrays = {k: z[k] for k in (*ARRAYS, "tau_max")}
-                arrays.update({k: z[k] for k in MEASURED if k in z.files})
+                arrays.update({k: z[k] for k in (*MEASURED, "tau_friction") if k in z.files})
                 npz_id = str(z["save_id"]) if "save_id" in z.files else None
             doc = json.loads((d / JSON).read_text())
         except CorruptResultError:

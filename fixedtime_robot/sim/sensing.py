@@ -1,6 +1,11 @@
 r"""The run-time state of a realism profile (:mod:`.realism`): what the law is given at each
 sample (encoder rounding, noise, jitter, velocity estimation, delay) and what the plant receives
-(DAC, lag, torque noise), with the friction and payload of the true plant."""
+(DAC, lag, torque noise), with the friction and payload of the true plant.
+
+Friction: under ``friction_model="implicit"`` (the default) the plant's RK4 runs without it and
+:meth:`RealismState.friction_step` resolves it over each period after the RK4 (backward Euler,
+exact stiction: :mod:`.friction`); under ``"smooth"`` :math:`B\dot q + F_c\tanh(\dot q/v_s)`
+is inside the RK4's forward dynamics and a friction too stiff for the step is refused."""
 
 from __future__ import annotations
 
@@ -14,6 +19,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..exceptions import InvalidArgumentError
 from ..model.dynamics import Dynamics
+from . import friction
 from .realism import LEVANT_GAINS, PER_JOINT, VELOCITY_ESTIMATORS, Realism, resolve_realism
 
 __all__ = ["RealismState", "start_realism"]
@@ -32,9 +38,10 @@ def start_realism(realism: Realism | Sequence[Realism] | str | None, n: int, dt:
             one :class:`Realism` per trajectory.
         n: number of joints.
         dt: control period [s].
-        model: the true plant's model (joint types, payload, friction stiffness check).
+        model: the true plant's model (joint types, payload, the smooth friction's stiffness
+            check).
         tau_max: torque limits [N m] ``(n,)`` (needed by ``dac_bits``).
-        substeps: RK4 steps per period (friction stiffness check).
+        substeps: RK4 steps per period (the smooth friction's stiffness check).
         q0: initial positions ``(n,)`` or ``(B, n)`` (estimators start from them).
         v0: initial velocities, same shape (the estimators start at the true velocity).
         batch: the number of trajectories B of a batch (None: one run, ``(n,)`` arrays).
@@ -113,9 +120,10 @@ class RealismState:
     """The memories of one run (or one batch): filters, differentiator, delay line, lag, noise.
 
     The simulators call, per control sample ``k``: :meth:`sense` before the law, :meth:`actuate`
-    after the saturation; once before the loop :meth:`plant` for the true dynamics. In a batch
+    after the saturation, and :meth:`friction_step` after the period's RK4 when
+    :attr:`implicit`; once before the loop :meth:`plant` for the true dynamics. In a batch
     ``rows`` are the indices of the live trajectories (``q`` and ``tau`` hold only those); the
-    plant's friction acts on the rows of the last :meth:`sense`.
+    smooth friction inside the plant acts on the rows of the last :meth:`sense`.
 
     Args:
         rows: one :class:`Realism`, or one per trajectory of a batch.
@@ -124,7 +132,13 @@ class RealismState:
 
     Raises:
         InvalidArgumentError: parameters that do not fit the arm (lengths, a DAC without
-            finite torque limits, a friction too stiff for the RK4 step).
+            finite torque limits, a smooth friction too stiff for the RK4 step).
+
+    Attributes:
+        implicit: True when the friction is on and ``friction_model="implicit"``: the plant's
+            forward dynamics are frictionless and :meth:`friction_step` applies it.
+        tau_friction: the friction torque of the last :meth:`friction_step` [N m], the shape
+            of its ``v_f`` (None before).
     """
 
     def __init__(self, rows: Sequence[Realism], n: int, dt: float, *,
@@ -149,6 +163,8 @@ class RealismState:
                     prismatic[jm.idx_v:jm.idx_v + jm.nv] = True
         self.quantum = _rows_array([_quantum(r, prismatic) for r in rows])  # 0 = exact
         self.quantised = bool(np.any(self.quantum > 0))
+        self._q_mask = self.quantum > 0
+        self._q_safe = np.where(self._q_mask, self.quantum, 1.0)
         self.position_noise = P["position_noise"]
         self.noisy_position = bool(np.any(self.position_noise > 0))
         kinds = [VELOCITY_ESTIMATORS.index(r.velocity) for r in rows]
@@ -167,6 +183,7 @@ class RealismState:
         lim = np.full(n, np.inf) if tau_max is None else \
             np.broadcast_to(np.asarray(tau_max, float), (n,))
         self.lim = lim
+        self._neg_lim = -lim
         if self.dac_bits is not None:
             if not np.all(np.isfinite(lim)):
                 raise InvalidArgumentError("realism: dac_bits needs finite torque limits "
@@ -179,12 +196,17 @@ class RealismState:
         self.viscous, self.coulomb = P["viscous"], P["coulomb"]
         self.v_s = P["coulomb_velocity"]
         self.friction = bool(np.any(self.viscous > 0) or np.any(self.coulomb > 0))
+        self.friction_model = _uniform(rows, "friction_model")
+        self.implicit = self.friction and self.friction_model == "implicit"
+        self._friction = (np.ascontiguousarray(self.viscous), np.ascontiguousarray(self.coulomb))
+        self.tau_friction: Array | None = None
+        self._dyn: Dynamics | None = None
         self.payload = _uniform(rows, "payload")
         self.payload_frame = _uniform(rows, "payload_frame")
         seeds = [r.seed for r in rows]
         self.rng = np.random.default_rng(seeds[0] if len(set(seeds)) == 1 else seeds)
         self.substeps = int(substeps)
-        if self.friction and model is not None:
+        if self.friction and not self.implicit and model is not None:
             self._check_friction(model, q0)
         if self.payload > 0 and model is None:
             raise InvalidArgumentError("realism: a payload needs the plant's model")
@@ -222,13 +244,15 @@ class RealismState:
                 f"rad/s) or use substeps >= {need}")
 
     def plant(self, dyn: Dynamics) -> tuple[Dynamics, Callable[[Array, Array, Array], Array]]:
-        """The true plant: ``dyn`` with the payload, and its forward dynamics with friction.
+        """The true plant: ``dyn`` with the payload, and its forward dynamics: with the smooth
+        friction, or frictionless when :attr:`implicit` (:meth:`friction_step` applies it).
 
         Args:
             dyn: the plant's dynamics (not modified).
 
         Returns:
-            ``(dynamics, forward_dynamics)``.
+            ``(dynamics, forward_dynamics)``; ``forward_dynamics`` is ``dynamics``'s own
+            when :attr:`frictionless_plant`.
         """
         if self.payload > 0:
             model = pin.Model(dyn.model)
@@ -236,8 +260,9 @@ class RealismState:
             point = pin.Inertia(self.payload, np.zeros(3), np.zeros((3, 3)))
             model.inertias[f.parentJoint] = model.inertias[f.parentJoint] + f.placement.act(point)
             dyn = Dynamics(model, threads=dyn.threads)
+        self._dyn = dyn
         fwd = dyn.forward_dynamics
-        if not self.friction:
+        if self.frictionless_plant:
             return dyn, fwd
 
         def forward_with_friction(q: Array, v: Array, tau: Array) -> Array:
@@ -245,8 +270,52 @@ class RealismState:
 
         return dyn, forward_with_friction
 
+    @property
+    def frictionless_plant(self) -> bool:
+        """True when :meth:`plant`'s forward dynamics carry no friction (none, or implicit)."""
+        return not self.friction or self.implicit
+
+    def friction_step(self, q: Array, v: Array, q_f: Array, v_f: Array,
+                      rows: Any = None) -> tuple[Array, Array]:
+        r"""The end of a period with the implicit friction (:func:`.friction.implicit_friction`).
+
+        Backward Euler of :math:`B\dot q + F_c\operatorname{sgn}(\dot q)` over the period
+        ``dt``, with :math:`M(q_f)` of the true plant (payload included; :meth:`plant` first).
+        Sets :attr:`tau_friction`. Without friction (or under the smooth model) it returns
+        ``(q_f, v_f)`` as they are.
+
+        Args:
+            q: positions at the period's start ``(n,)`` or ``(len(rows), n)``.
+            v: velocities at the period's start, same shape.
+            q_f: positions at its end by the frictionless RK4, same shape.
+            v_f: velocities at its end by the frictionless RK4, same shape.
+            rows: the batch rows the arrays hold (None: all).
+
+        Returns:
+            ``(q, v)`` at the period's end, new arrays (the inputs are not modified).
+        """
+        if not self.implicit:
+            return q_f, v_f
+        if self._dyn is None:
+            raise InvalidArgumentError("realism: friction_step needs the plant; call plant() "
+                                       "first")
+        dyn = self._dyn
+        q_f, v_f = np.ascontiguousarray(q_f, float), np.ascontiguousarray(v_f, float)
+        if v_f.ndim == 1:  # one arm: CRBA's upper triangle is all the step reads
+            M = np.ascontiguousarray(pin.crba(dyn.model, dyn.data, dyn.configuration(q_f)))
+        else:
+            M = dyn.mass_matrix(q_f)
+        r = slice(None) if rows is None else rows
+        B, Fc = (p if p.ndim == v_f.ndim == 1 else np.ascontiguousarray(
+            np.broadcast_to(p if p.ndim == 1 else p[r], v_f.shape)) for p in self._friction)
+        out = friction.step(M, self.dt, B, Fc, np.ascontiguousarray(q, float),
+                            np.ascontiguousarray(v, float), q_f, v_f)
+        self.tau_friction = out.tau
+        return out.q, out.v
+
     def friction_torque(self, v: Array) -> Array:
-        r"""The unmodelled friction :math:`B\dot q + F_c\tanh(\dot q/v_s)` [N m], shape of ``v``.
+        r"""The smooth friction :math:`B\dot q + F_c\tanh(\dot q/v_s)` [N m], shape of ``v``
+        (``friction_model="smooth"``).
 
         In a batch, ``v`` holds the rows of the last :meth:`sense`.
         """
@@ -257,9 +326,10 @@ class RealismState:
         return p if p.ndim == 1 else p[self._rows]
 
     def _quantise(self, x: Array, rows: Any) -> Array:
-        Dq = self.quantum if self.quantum.ndim == 1 else self.quantum[rows]
-        safe = np.where(Dq > 0, Dq, 1.0)
-        return np.where(Dq > 0, np.round(x / safe) * safe, x)
+        mask, safe = self._q_mask, self._q_safe
+        if mask.ndim == 2:
+            mask, safe = mask[rows], safe[rows]
+        return np.where(mask, np.rint(x / safe) * safe, x)  # rint: np.round's decimals=0
 
     # ------------------------------------------------------------------ per sample
     def sense(self, k: int, q: Array, v: Array, rows: Any = None) -> tuple[Array, Array]:
@@ -336,8 +406,8 @@ class RealismState:
             idx = np.arange(self.B)[r]
             out = self._hist[(k - self.delay[idx]) % L, idx]
         if self.dac_bits is not None:
-            out = np.clip(np.round(out / self.dac_quantum) * self.dac_quantum, -self.lim,
-                          self.lim)
+            dq = self.dac_quantum  # np.clip's arithmetic, without its Python wrapper
+            out = np.minimum(np.maximum(np.rint(out / dq) * dq, self._neg_lim), self.lim)
         if self.lag_a is not None:
             y = self._lag[r] + self.lag_a * (out - self._lag[r])
             self._lag[r] = y

@@ -8,6 +8,9 @@ RK4 integrates the true plant (1)
 .. math:: \ddot q = M^{-1}(q)\,(\tau_k - d(t) - C(q,\dot q)\dot q - g(q))
 
 over :math:`[t_k, t_k + dt]` in ``substeps`` steps, with :math:`d(t)` evaluated at each stage.
+With a realism layer (:mod:`.realism`) the law sees the sensed state, the plant gets the
+actuated torque, and the implicit friction is applied after each period's RK4
+(:meth:`~fixedtime_robot.sim.sensing.RealismState.friction_step`).
 
 A non-finite state, or :math:`\|e\|` past ``error_bound``, stops the run: the samples computed so
 far are kept and the result says why it stopped.
@@ -313,7 +316,8 @@ def simulate(
 
     Returns:
         The :class:`SimulationResult`; ``status`` says whether it completed. With ``realism``
-        it also holds what the law saw (``q_meas``, ``v_meas``); ``tau`` is the applied torque.
+        it also holds what the law saw (``q_meas``, ``v_meas``); ``tau`` is the applied torque;
+        with the implicit friction, ``tau_friction`` the friction torque over each period.
 
     Raises:
         InvalidArgumentError: bad timing, shapes, or limits.
@@ -351,15 +355,19 @@ def simulate(
     # ---- realism hook (None: the ideal loop): true plant with payload and friction ----
     rs = start_realism(realism, n, dt, model=dyn.model, tau_max=lim, substeps=substeps, q0=q,
                        v0=v)
+    implicit = rs is not None and rs.implicit  # friction resolved after each period's RK4
     if rs is not None:
         dyn, fwd = rs.plant(dyn)
-        rec.update({key: np.full((N, n), np.nan) for key in ("q_meas", "v_meas")})
+        rec.update({key: np.full((N, n), np.nan) for key in
+                    ("q_meas", "v_meas", *(("tau_friction",) if implicit else ()))})
     # ---- end realism hook ----
     Q, V, TAU, TC, SS = (rec[key] for key in ("q", "v", "tau", "tau_cmd", "s"))
     RQ, RV, RA = (np.ascontiguousarray(x, dtype=float) for x in ref_all)
     Q[0], V[0] = q, v
-    # the lean RK4: Pinocchio's ABA on its own data, the stage sums in one kernel
-    lean = rs is None and d_all is None and substeps == 1 and dyn._identity
+    # the lean RK4: Pinocchio's ABA on its own data, the stage sums in one kernel (also under
+    # a realism whose plant's forward dynamics are ABA's: no friction, or the implicit one)
+    lean = d_all is None and substeps == 1 and dyn._identity and \
+        (rs is None or rs.frictionless_plant)
     if lean:
         model, data, aba = dyn.model, dyn.data, pin.aba
         qs, vs, aq, av = np.empty((4, n))
@@ -396,6 +404,9 @@ def simulate(
                 Q[k + 1], V[k + 1] = rk4_hold(fwd, q, v, tau, h, substeps,
                                               None if d_all is None else d_all[k])
                 finite = bool(np.isfinite(np.add.reduce(Q[k + 1]) + np.add.reduce(V[k + 1])))
+            if implicit and finite:  # realism: the friction over the period (backward Euler)
+                Q[k + 1], V[k + 1] = rs.friction_step(q, v, Q[k + 1], V[k + 1])
+                rec["tau_friction"][k] = rs.tau_friction
             if not finite:  # a nan or inf anywhere propagates
                 status, last = "diverged", k
                 message = (f"the state became non-finite between t = {t[k]:.4g} and "
@@ -439,4 +450,5 @@ def simulate(
         tau=rec["tau"][keep], tau_cmd=rec["tau_cmd"][keep], e=rec["q"][keep] - q_des,
         s=rec["s"][keep], tau_max=lim, status=status, message=message, meta=info,
         **({} if rs is None else {"q_meas": rec["q_meas"][keep], "v_meas": rec["v_meas"][keep]}),
+        **({"tau_friction": rec["tau_friction"][keep]} if implicit else {}),
     )
