@@ -8,8 +8,10 @@ do), the law adds it to its feedforward, at the reference's velocity:
 
 per joint, with :math:`v_\varepsilon` = :data:`COMPENSATION_VELOCITY`. The reference's velocity,
 not the measured one, keeps the sensing noise out of the Coulomb term's sign (a measured
-velocity near 0 flips it at the sample rate). The bounds then cover only the residual :math:`B\dot q - \hat B\dot q_d + F_c\operatorname{sgn}\dot q
-- \hat F_c\tanh(\dot q_d/v_\varepsilon)` (:func:`~fixedtime_robot.design.profile.profile_disturbance`). Without a nominal model
+velocity near 0 flips it at the sample rate). The bounds then cover only the residual
+:math:`B\dot q - \hat B\dot q_d + F_c\operatorname{sgn}\dot q
+- \hat F_c\tanh(\dot q_d/v_\varepsilon)`
+(:func:`~fixedtime_robot.design.profile.profile_disturbance`). Without a nominal model
 nothing is assumed and nothing is added.
 
 The wrapper keeps the law's interface (``compute_torque``, the hot paths ``torque_into`` and

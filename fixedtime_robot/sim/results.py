@@ -3,7 +3,8 @@
 ``result.npz`` holds ``t`` ``(N,)`` and ``q, v, q_des, v_des, a_des, tau, tau_cmd, e, s``
 (each ``(N, n)``), ``tau_max`` ``(n,)``, and what the controller saw, ``q_meas, v_meas``
 ``(N, n)`` (the true ``q, v`` without a realism layer; older files without them load with
-``q_meas = q``, ``v_meas = v``). ``result.json`` holds the status, the verdict
+``q_meas = q``, ``v_meas = v``), and under a realism's implicit friction ``tau_friction``
+``(N, n)``. ``result.json`` holds the status, the verdict
 (:class:`~fixedtime_robot.sim.verdict.Verdict`), the robot, the controller and its gains, the
 bounds, the scenario, dt, the metrics and the package versions. A file saved before verdicts
 (status ``"completed"``) loads with its verdict computed.
@@ -88,6 +89,9 @@ class SimulationResult:
         verdict: settled, not settled or diverged, against the run's band and stated time
             (default: judged from the arrays and ``meta`` by
             :func:`~fixedtime_robot.sim.verdict.judge_result`).
+        tau_friction: the friction torque applied over the period after each sample [N m]
+            ``(N, n)`` (the implicit friction of a realism: its impulse over dt; nan at the
+            last sample), or None.
 
     The metrics are always on the true error ``e = q - q_des``.
     """
@@ -109,6 +113,7 @@ class SimulationResult:
     q_meas: NDArray[np.float64] | None = None
     v_meas: NDArray[np.float64] | None = None
     verdict: Verdict | None = field(default=None, compare=False)
+    tau_friction: NDArray[np.float64] | None = None
 
     def __post_init__(self) -> None:
         if self.q_meas is None:
@@ -209,6 +214,7 @@ class SimulationResult:
         save_id = uuid.uuid4().hex
         arrays = {"tau_max": self.tau_max,
                   **{k: getattr(self, k) for k in (*ARRAYS, *MEASURED)},
+                  **({} if self.tau_friction is None else {"tau_friction": self.tau_friction}),
                   "save_id": np.array(save_id)}
         verdict = self.verdict if self.verdict is not None else judge_result(self)
         doc = {"status": self.status, "message": self.message, "samples": int(self.t.size),
@@ -249,7 +255,7 @@ class SimulationResult:
                 if missing:
                     raise CorruptResultError(f"damaged result in {d}: {NPZ} lacks {missing}")
                 arrays = {k: z[k] for k in (*ARRAYS, "tau_max")}
-                arrays.update({k: z[k] for k in MEASURED if k in z.files})
+                arrays.update({k: z[k] for k in (*MEASURED, "tau_friction") if k in z.files})
                 npz_id = str(z["save_id"]) if "save_id" in z.files else None
             doc = json.loads((d / JSON).read_text())
         except CorruptResultError:
