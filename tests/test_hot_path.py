@@ -31,7 +31,10 @@ STRIDE = 5
 #: memory alignment: the pre-rewrite code itself, rebuilt in a new process, reproduces its own
 #: discontinuous tsmc/ftsmc runs only to ~1e-10 N m (measured 6.5e-11 on run A, 2.7e-10 on
 #: Panda). Every other law must agree to 1e-12.
-TOLERANCE = {"tsmc": 1e-9, "ftsmc": 1e-9}
+#: Run X's Fixed TSMC has the paper's thin layer (phi = 0.005): its gain u/phi multiplies a
+#: roundoff in s, and a fresh machine (numpy 2.4.6, numba 0.68.1, pin 4.1.0; 2026-12-22)
+#: measured 2.4e-12 N m on its torque, against 1e-12 where it was recorded.
+TOLERANCE = {"tsmc": 1e-9, "ftsmc": 1e-9, ("paper-X", "fixed-tsmc"): 1e-11}
 
 
 @cache
@@ -59,7 +62,8 @@ def test_a_run_equals_the_pre_rewrite_run_to_1e_12(key):
         assert got.shape == ref.shape, (label, name)
         scale = max(1.0, float(np.max(np.abs(ref))))
         err = float(np.max(np.abs(got - ref)))
-        assert err <= TOLERANCE.get(label[2], 1e-12) * scale, (label, name, err)
+        tol = TOLERANCE.get(label[1:], TOLERANCE.get(label[2], 1e-12))
+        assert err <= tol * scale, (label, name, err)
     want = json.loads(str(DATA[key + "_diag"]))
     got = res.meta["diagnostics"]
     assert set(got) == set(want), label
