@@ -128,3 +128,41 @@ def test_a_run_from_the_file_uses_its_profile_and_compensation_unless_told_other
     assert industrial.realism.name == "industrial"
     res = run.simulate(duration=1.0)
     assert res.meta["realism"]["name"] == "lab"
+
+
+def test_the_velocity_filter_low_passes_per_row_and_keeps_the_rows_a_batch_keeps(run):
+    from fixedtime_robot.controllers.velocity_filter import VelocityFilter
+
+    vf = VelocityFilter(run.controller, 25.0, 1e-3)
+    a = 1 - np.exp(-2 * np.pi * 25.0 * 1e-3)
+    V0, V1 = np.zeros((3, 2)), np.ones((3, 2)) * np.array([[1.0], [2.0], [3.0]])
+    assert np.array_equal(vf.filtered(V0), V0)
+    assert np.allclose(vf.filtered(V1), a * V1)
+    vf.keep_rows(np.array([2, 0]))
+    assert np.allclose(vf.filtered(V1[[2, 0]]), (a + a * (1 - a)) * V1[[2, 0]])
+    vf.reset()
+    assert np.array_equal(vf.filtered(V1), V1)  # from the first sample: no transient
+
+
+def test_the_noise_bound_through_the_controllers_filter_is_the_firs_exact_bound():
+    from fixedtime_robot.sim.noise import velocity_noise_bound
+
+    lab = PROFILES["lab"]
+    alone = velocity_noise_bound(lab, 1e-3, 1)[0]
+    both = velocity_noise_bound(lab, 1e-3, 1, filter_cutoff=25.0)[0]
+    a1 = 1 - np.exp(-2 * np.pi * 100.0 * 1e-3)
+    assert alone == pytest.approx(a1 * 2 * np.pi / 1e4 / 1e-3)
+    # a unimodal impulse response h from h_0 = a1 a2: sum |g| = 2 max h / dt
+    a2 = 1 - np.exp(-2 * np.pi * 25.0 * 1e-3)
+    j = np.arange(4000)
+    h = np.convolve(a1 * (1 - a1) ** j, a2 * (1 - a2) ** j)[:4000]
+    assert both == pytest.approx(np.pi / 1e4 * 2 * h.max() / 1e-3, rel=1e-9)
+    assert both < alone / 3
+
+
+def test_a_design_filters_the_velocity_only_where_the_benchs_velocity_is_noisy():
+    from fixedtime_robot.design.profile import VELOCITY_FILTER, velocity_filter_for
+
+    assert velocity_filter_for(PROFILES["lab"], 1e-3, 7) == VELOCITY_FILTER
+    assert velocity_filter_for(PROFILES["industrial"], 1e-3, 7) is None
+    assert velocity_filter_for(None, 1e-3, 7) is None

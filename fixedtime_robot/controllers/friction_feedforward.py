@@ -29,6 +29,7 @@ from numpy.typing import ArrayLike
 from ..exceptions import InvalidArgumentError
 from ..trajectories import Reference
 from .base import Array, Controller
+from .wrapped import WrappedLaw
 
 __all__ = ["FrictionFeedforward", "COMPENSATION_VELOCITY"]
 
@@ -48,7 +49,7 @@ def _per_joint(name: str, x: ArrayLike, n: int) -> Array:
     return a
 
 
-class FrictionFeedforward(Controller):
+class FrictionFeedforward(WrappedLaw):
     r"""A law with the nominal friction :math:`\hat B\dot q_d + \hat F_c\tanh(\dot q_d/
     v_\varepsilon)` added to its torque (module docstring).
 
@@ -62,29 +63,17 @@ class FrictionFeedforward(Controller):
         InvalidArgumentError: a negative or non-finite level, or a velocity that is not > 0.
     """
 
+    key = "friction_compensation"
+
     def __init__(self, law: Controller, viscous: ArrayLike, coulomb: ArrayLike,
                  velocity: float = COMPENSATION_VELOCITY) -> None:
-        self.__dict__["law"] = law  # before anything: __getattr__ reads it
-        self.name = law.name
-        self.nominal, self.n = law.nominal, law.n
+        super().__init__(law)
         self.B_hat = _per_joint("viscous", viscous, self.n)    # (n,) [N m s/rad]
         self.Fc_hat = _per_joint("coulomb", coulomb, self.n)   # (n,) [N m]
         if not (np.isfinite(velocity) and velocity > 0):
             raise InvalidArgumentError(f"friction compensation: velocity must be > 0 rad/s, "
                                        f"got {velocity!r}")
         self.v_eps = float(velocity)
-
-    def __getattr__(self, name: str) -> Any:
-        return getattr(self.__dict__["law"], name)
-
-    @property
-    def s(self) -> Array:  # type: ignore[override]
-        """The law's sliding variable of the last call."""
-        return self.law.s
-
-    @s.setter
-    def s(self, value: Array) -> None:
-        self.law.s = value
 
     def friction(self, v_d: Array) -> Array:
         r""":math:`\hat B\dot q_d + \hat F_c\tanh(\dot q_d/v_\varepsilon)` [N m], ``v_d``'s shape
@@ -109,28 +98,7 @@ class FrictionFeedforward(Controller):
         self.law.torque_rows(t, q, v, rq, rv, ra, tau_cmd, s, threads)
         tau_cmd += self.friction(rv)
 
-    def set_torque_limits(self, tau_max: ArrayLike) -> None:
-        """The law's (saturation stays in the simulator)."""
-        self.law.set_torque_limits(tau_max)
-
-    def keep_rows(self, rows: Any) -> None:
-        """The law's."""
-        self.law.keep_rows(rows)
-
-    def reset(self) -> None:
-        """The law's."""
-        self.law.reset()
-
-    @property
-    def params(self) -> dict[str, Any]:
-        """The law's gains and the compensation."""
-        return {**self.law.params, "friction_compensation": self.describe()}
-
     def describe(self) -> dict[str, Any]:
         """The nominal friction model, JSON-ready."""
         return {"viscous": self.B_hat.tolist(), "coulomb": self.Fc_hat.tolist(),
                 "velocity": self.v_eps, "at": "the reference's velocity"}
-
-    def diagnostics(self) -> dict[str, Any]:
-        """The law's figures."""
-        return self.law.diagnostics()

@@ -82,7 +82,14 @@ from ..model.dynamics import Dynamics
 from ..sim.build import build_run
 from ..sim.spec import RunSpec
 from .common import InfeasibleTargetError, round_up
-from .profile import compensation_of, hold_factor, prepare_law, profile_record, sensing_band
+from .profile import (
+    compensation_of,
+    hold_factor,
+    prepare_law,
+    profile_record,
+    sensing_band,
+    velocity_filter_for,
+)
 from .verify import reaching_amplification, verify_gains
 
 __all__ = ["Design", "design_fixed_time"]
@@ -362,6 +369,7 @@ def design_fixed_time(spec: RunSpec, T: float, *, max_initial_error: float = 1.0
     run = build_run(spec.replace(law=law))
     profile = run.realism  # a design for a realism profile (.profile), or None
     compensation = compensation_of(profile)
+    vfilter = velocity_filter_for(profile, dt, run.robot.n)
     hold = hold_factor(profile)
     kappa_h_eff, kappa_r_eff = kappa_h * hold, kappa_r * hold
     b, p, n = run.bounds, run.controller.params, run.robot.n
@@ -396,7 +404,7 @@ def design_fixed_time(spec: RunSpec, T: float, *, max_initial_error: float = 1.0
                                                                dict[str, Any]]:
         gains = grid.gains(*point)
         ctrl = prepare_law(make_controller_from_bounds(law, Dynamics(run.nominal), b, dt=dt,
-                                                       **gains), profile, compensation)
+                                                       **gains), profile, compensation, vfilter)
         v = verify_gains(run, ctrl, T, E, samples=verify_samples, seed=seed,
                          torque_limits=torque_limits, realism=profile,
                          band=sensing_band(profile, ctrl)) if verify else None
@@ -506,7 +514,7 @@ def design_fixed_time(spec: RunSpec, T: float, *, max_initial_error: float = 1.0
         nominal_sha256=model_fingerprint(run.nominal), dt=dt, theorem1=t1._asdict(),
         design={"target_T": T, "max_initial_error": E, "kappa_h": kappa_h_eff,
                 "kappa_r": kappa_reach, "reaching_amplification": accel_of[E],
-                **profile_record(profile, compensation, sensing_band(profile, ctrl)),
+                **profile_record(profile, compensation, sensing_band(profile, ctrl), vfilter),
                 **verified, "verification": v, "attempts": attempts,
                 "effort_estimate": eff_best, "binding": binding, "usage": usage,
                 "smallest_T": smallest0, "torque_limits": torque_limits,

@@ -30,8 +30,14 @@ says so where it matters (the equivalent disturbance along the run).
 
 .. math:: \varepsilon = \max\big(\delta,\ \|\epsilon_q + \delta s/\lambda\|_2\big)
 
-(:func:`sensing_band`): the run is verified to settle into it, and ``simulate`` judges a run
-from the file against it. A **delay** of :math:`d` samples shrinks the hold limits of the
+(:func:`sensing_band`), with :math:`\epsilon_v` the bench's own velocity error: the band is
+the bench's, whatever the controller then does about the noise (its own velocity filter,
+below, shrinks :math:`\delta s`; the friction a stuck joint is left with is not in the
+formula). The run is verified to settle into it, and ``simulate`` judges a run from the file
+against it. Where the bench's velocity errs by more than :data:`VELOCITY_NOISE_LIMIT`, the
+design gives the law its own first-order velocity filter at :data:`VELOCITY_FILTER`
+(:class:`~fixedtime_robot.controllers.velocity_filter.VelocityFilter`) and fits the layer's
+noise floor to the filtered noise. A **delay** of :math:`d` samples shrinks the hold limits of the
 surface and the reaching term by :func:`~fixedtime_robot.sim.noise.delayed_kappa`'s factor
 :math:`\sin(\pi/(2(2d+1)))`, as it does the layer's.
 """
@@ -44,14 +50,14 @@ from typing import Any
 import numpy as np
 
 from ..controllers import Controller
-from ..controllers.friction_feedforward import FrictionFeedforward
 from ..model.dynamics import Dynamics
-from ..sim.noise import sensing_layer, sliding_noise_bound
+from ..sim.noise import fit_to_bench, sliding_noise_bound, velocity_noise_bound
 from ..sim.realism import Realism
 from ..sim.sensing import RealismState
 
 __all__ = ["DEFAULT_BAND", "ProfileDisturbance", "profile_disturbance", "sensing_band",
-           "hold_factor", "prepare_law", "compensation_of", "profile_record"]
+           "hold_factor", "prepare_law", "compensation_of", "profile_record",
+           "velocity_filter_for", "VELOCITY_FILTER"]
 
 
 @dataclass(frozen=True)
@@ -132,7 +138,8 @@ def hold_factor(realism: Realism | None) -> float:
 DEFAULT_BAND = 1e-2
 
 
-def sensing_band(realism: Realism | None, controller: Controller | None) -> float:
+def sensing_band(realism: Realism | None, controller: Controller | None,
+                 velocity_filter: float | None = None) -> float:
     r"""The reachable band :math:`\varepsilon = \max(\delta, \|\epsilon_q +
     \delta s/\lambda\|_2)` [rad] of a law on the surface (20) under the profile's sensing
     (module docstring); the law's :math:`\delta` without a profile, and :data:`DEFAULT_BAND`
@@ -141,6 +148,7 @@ def sensing_band(realism: Realism | None, controller: Controller | None) -> floa
     Args:
         realism: the profile, or None.
         controller: the law (its K1, alpha, delta, dt).
+        velocity_filter: the controller's velocity filter [Hz], or None.
 
     Returns:
         The band [rad].
@@ -153,7 +161,8 @@ def sensing_band(realism: Realism | None, controller: Controller | None) -> floa
                  n)
     lam = K1 * delta ** (controller.alpha - 1.0)
     ds = np.array([sliding_noise_bound(realism, controller.dt, K1=K1, alpha=controller.alpha,
-                                       delta=delta, D=np.eye(n)[i], n=n) for i in range(n)])
+                                       delta=delta, D=np.eye(n)[i], n=n,
+                                       filter_cutoff=velocity_filter) for i in range(n)])
     Dq = np.zeros(n) if realism.encoder_counts is None else \
         2 * np.pi / _joints(realism.encoder_counts, n)
     eps_q = Dq / 2 + 3 * _joints(realism.position_noise, n)
@@ -169,33 +178,53 @@ def compensation_of(realism: Realism | None) -> dict[str, Any] | None:
             "coulomb": as_list(realism.nominal_coulomb)}
 
 
+#: the controller's own velocity filter [Hz] a design adds when the bench's velocity errs by
+#: more than VELOCITY_NOISE_LIMIT: the best cutoff of the equal-tuning grid in
+#: docs/realism.md (10-25 Hz for all three laws on run X)
+VELOCITY_FILTER = 25.0
+#: the bench's velocity error bound [rad/s] above which a design filters the velocity
+VELOCITY_NOISE_LIMIT = 0.01
+
+
+def velocity_filter_for(realism: Realism | None, dt: float, n: int) -> float | None:
+    """The controller's velocity filter cutoff [Hz] for the profile: :data:`VELOCITY_FILTER`
+    when the bench's velocity error bound (:func:`~fixedtime_robot.sim.noise.
+    velocity_noise_bound`) passes :data:`VELOCITY_NOISE_LIMIT` on some joint and the bench's
+    own filter is not already below it, else None."""
+    if realism is None or realism.velocity != "difference":
+        return None
+    if float(np.max(velocity_noise_bound(realism, dt, n))) <= VELOCITY_NOISE_LIMIT:
+        return None
+    fc = realism.velocity_cutoff
+    return None if fc is not None and fc <= VELOCITY_FILTER else VELOCITY_FILTER
+
+
 def prepare_law(controller: Controller, realism: Realism | None,
-                compensation: dict[str, Any] | None) -> Controller:
-    """The law as it runs on the profile's bench: its auto layer fitted to the sensing
-    (:func:`~fixedtime_robot.sim.noise.sensing_layer`, in place), then the nominal friction
-    added to its feedforward (a :class:`FrictionFeedforward`) when there is one.
+                compensation: dict[str, Any] | None,
+                velocity_filter: float | None = None) -> Controller:
+    """The law as it runs on the profile's bench (:func:`~fixedtime_robot.sim.noise.
+    fit_to_bench`): its velocity filter, its auto layer fitted to the sensing through it, and
+    the nominal friction in its feedforward.
 
     Args:
         controller: the law just built.
         realism: the profile, or None.
         compensation: ``{"viscous", "coulomb"[, "velocity"]}`` or None.
+        velocity_filter: the controller's velocity filter [Hz], or None.
 
     Returns:
         The law to run.
     """
-    sensing_layer(controller, realism)
-    if not compensation:
-        return controller
-    return FrictionFeedforward(controller, compensation["viscous"], compensation["coulomb"],
-                               **({"velocity": compensation["velocity"]}
-                                  if "velocity" in compensation else {}))
+    return fit_to_bench(controller, realism, compensation, velocity_filter)
 
 
 def profile_record(realism: Realism | None, compensation: dict[str, Any] | None,
-                   band: float) -> dict[str, Any]:
+                   band: float, velocity_filter: float | None = None) -> dict[str, Any]:
     """What a controller file's ``design`` records of the profile it was designed for: the
-    profile's parameters, the band and the friction compensation (empty without a profile)."""
+    profile's parameters, the band, the friction compensation and the velocity filter (empty
+    without a profile)."""
     if realism is None:
         return {}
     return {"realism": realism.to_dict(), "band": float(band),
-            **({"friction_compensation": compensation} if compensation else {})}
+            **({"friction_compensation": compensation} if compensation else {}),
+            **({"velocity_filter": velocity_filter} if velocity_filter else {})}

@@ -22,7 +22,13 @@ from ..sim.spec import RunSpec
 from .baselines import BaselineDesign, design_baseline
 from .common import BASELINE_LAWS, check_law
 from .fixed_time import Design, design_fixed_time
-from .profile import compensation_of, profile_disturbance, profile_record, sensing_band
+from .profile import (
+    compensation_of,
+    profile_disturbance,
+    profile_record,
+    sensing_band,
+    velocity_filter_for,
+)
 
 __all__ = ["design"]
 
@@ -61,8 +67,9 @@ def design(robot: RunSpec | Any, T: float, *, max_initial_error: float = 1.0,
                 search_exponents=search_exponents)
     cf = d.controller_file
     if "realism" not in cf.design:  # a baseline: no verification, the same record
+        vfilter = velocity_filter_for(realism, cf.dt, len(cf.armature))
         cf.design.update(profile_record(realism, compensation_of(realism),
-                                        sensing_band(realism, None)))
+                                        sensing_band(realism, None), vfilter))
     cf.design["profile_disturbance"] = pd.to_dict()
     return d
 

@@ -14,7 +14,6 @@ import pinocchio as pin
 
 from ..bounds import PASSIVITY_LAWS, Bounds
 from ..controllers import Controller
-from ..controllers.friction_feedforward import FrictionFeedforward
 from ..controllers.registry import CONTROLLERS, make_controller_from_bounds
 from ..exceptions import InvalidArgumentError, InvalidBoundError, UnknownNameError
 from ..model.configuration import to_angles, unwrap_path
@@ -24,7 +23,7 @@ from ..model.robots import Robot
 from ..model.uncertainty import perturb_model
 from ..trajectories import Trajectory, Waypoints
 from .bounds_cache import cached_estimate, cached_passivity
-from .noise import sensing_layer
+from .noise import fit_to_bench, sensing_layer
 from .realism import Realism, resolve_realism
 from .results import SimulationResult
 from .scenarios import SCENARIOS, Scenario, default_scenario
@@ -221,12 +220,11 @@ def build(spec: RunSpec) -> Run:
     # the profile: the one given (``"ideal"`` said), else the one the file was designed for
     sensing = resolve_realism(spec.realism if spec.realism is not None
                               else designed.get("realism"))
-    layer = sensing_layer(ctrl, sensing)  # realism: phi="auto" knows the noise and the delay
-    comp = designed.get("friction_compensation")
-    if comp:  # the file's nominal friction model, in the law's feedforward
-        ctrl = FrictionFeedforward(ctrl, comp["viscous"], comp["coulomb"],
-                                   **({"velocity": comp["velocity"]} if "velocity" in comp
-                                      else {}))
+    # realism: phi="auto" knows the noise (through the file's velocity filter) and the delay;
+    # the file's nominal friction model goes into the law's feedforward
+    comp, vfilter = designed.get("friction_compensation"), designed.get("velocity_filter")
+    layer = sensing_layer(ctrl, sensing, filter_cutoff=vfilter)
+    ctrl = fit_to_bench(ctrl, None, comp, vfilter)
 
     ref = sc.trajectory(plant) if user_ref is None else user_ref
     if ref.n != plant.n:
@@ -261,7 +259,8 @@ def build(spec: RunSpec) -> Run:
                      f"{(designed.get('realism') or {}).get('name', 'custom')} profile)"}}
            if "band" in designed else {}),
         **({"design_realism": designed["realism"]} if designed.get("realism") else {}),
-        **({"friction_compensation": ctrl.describe()} if comp else {}),
+        **({"friction_compensation": comp} if comp else {}),
+        **({"velocity_filter": vfilter} if vfilter else {}),
         **({"stated_time": dict(zip(("T", "kind"), cf.stated_time)),
             "design_summary": (cf.design or {}).get("summary")}
            if cf is not None and controller == cf.law and cf.stated_time is not None else {}),

@@ -12,13 +12,20 @@ from numpy.typing import ArrayLike, NDArray
 from ..exceptions import InvalidArgumentError
 from .realism import LEVANT_ACCURACY, Realism
 
-__all__ = ["velocity_noise_bound", "sliding_noise_bound", "sensing_layer", "delayed_kappa"]
+__all__ = ["velocity_noise_bound", "sliding_noise_bound", "sensing_layer", "delayed_kappa",
+           "fit_to_bench"]
 
 Array = NDArray[np.float64]
 
 
 # ---------------------------------------------------------------------- noise bounds
-def velocity_noise_bound(realism: Realism, dt: float, n: int = 1) -> Array:
+def _filter_gain(cutoff: float | None, dt: float) -> float:
+    r"""The first-order low-pass's coefficient :math:`a = 1 - e^{-2\pi f_c dt}` (1: none)."""
+    return 1.0 if cutoff is None else 1.0 - float(np.exp(-2 * np.pi * cutoff * dt))
+
+
+def velocity_noise_bound(realism: Realism, dt: float, n: int = 1,
+                         filter_cutoff: float | None = None) -> Array:
     r"""A bound :math:`\varepsilon_v` [rad/s] per joint of the velocity estimate's sensing error.
 
     - ``"true"``: 0.
@@ -31,10 +38,18 @@ def velocity_noise_bound(realism: Realism, dt: float, n: int = 1) -> Array:
 
     Position noise adds :math:`3\sigma_q` to :math:`\Delta/2` (a 3-sigma bound).
 
+    A controller's own first-order filter of cutoff ``filter_cutoff`` on top
+    (:class:`~fixedtime_robot.controllers.velocity_filter.VelocityFilter`) makes the
+    estimator's response to the position error the FIR :math:`g = h' * h * (\delta_0 -
+    \delta_1)/dt`, and the bound is exact for it: :math:`\varepsilon \sum_j |g_j|`
+    (numerically over the taps until they vanish; the bench's filter alone gives
+    :math:`a\Delta/dt` again).
+
     Args:
         realism: the parameters.
         dt: control period [s].
         n: number of joints.
+        filter_cutoff: the controller's own low-pass on the estimate [Hz], or None.
 
     Returns:
         ``(n,)``.
@@ -45,15 +60,23 @@ def velocity_noise_bound(realism: Realism, dt: float, n: int = 1) -> Array:
     if realism.velocity == "true":
         return np.zeros(n)
     if realism.velocity == "difference":
-        fc = realism.velocity_cutoff
-        a = 1.0 if fc is None else 1.0 - np.exp(-2 * np.pi * fc * dt)
-        return 2 * a * eps / dt
+        a = _filter_gain(realism.velocity_cutoff, dt)
+        if filter_cutoff is None:
+            return 2 * a * eps / dt
+        a2 = _filter_gain(filter_cutoff, dt)
+        taps = int(np.ceil(40.0 / min(a, a2))) + 2  # (1 - a)^taps < e^-40
+        j = np.arange(taps)
+        h = np.convolve(a * (1 - a) ** j, a2 * (1 - a2) ** j)[:taps]
+        g = np.diff(np.concatenate([[0.0], h, [0.0]])) / dt
+        return eps * float(np.abs(g).sum())
     L = np.broadcast_to(np.asarray(realism.levant_L, float), (n,))
+    # a controller's low-pass (positive impulse response, unit gain) cannot raise it
     return LEVANT_ACCURACY * (np.sqrt(eps * L) + L * dt)
 
 
 def sliding_noise_bound(realism: Realism, dt: float, *, K1: ArrayLike, alpha: float,
-                        delta: float, D: ArrayLike | None = None, n: int = 1) -> float:
+                        delta: float, D: ArrayLike | None = None, n: int = 1,
+                        filter_cutoff: float | None = None) -> float:
     r"""A bound of :math:`\|\delta s\|_D`, the sensing error of the sliding variable (20).
 
     With the measured :math:`e^m = e + \epsilon_q`, :math:`\dot e^m = \dot e + \epsilon_v`:
@@ -72,6 +95,7 @@ def sliding_noise_bound(realism: Realism, dt: float, *, K1: ArrayLike, alpha: fl
         delta: the law's linear-zone width.
         D: the diagonal preconditioner (default ones).
         n: joints.
+        filter_cutoff: the controller's own low-pass on the velocity [Hz], or None.
 
     Returns:
         The bound.
@@ -79,7 +103,7 @@ def sliding_noise_bound(realism: Realism, dt: float, *, K1: ArrayLike, alpha: fl
     Dq = np.zeros(n) if realism.encoder_counts is None else \
         2 * np.pi / np.broadcast_to(np.asarray(realism.encoder_counts, float), (n,))
     eps_q = Dq / 2 + 3 * np.broadcast_to(np.asarray(realism.position_noise, float), (n,))
-    ds = velocity_noise_bound(realism, dt, n) + np.broadcast_to(
+    ds = velocity_noise_bound(realism, dt, n, filter_cutoff) + np.broadcast_to(
         np.asarray(K1, float), (n,)) * delta ** (alpha - 1.0) * eps_q
     w = np.ones(n) if D is None else np.broadcast_to(np.asarray(D, float), (n,))
     return float(np.sqrt(np.sum(w * ds * ds)))
@@ -105,7 +129,8 @@ def delayed_kappa(kappa: float, delay: int) -> float:
     return float(kappa * np.sin(np.pi / (2 * (2 * delay + 1))))
 
 
-def sensing_layer(controller: Any, realism: Realism | None, eta: float = 1.0) -> dict[str, float]:
+def sensing_layer(controller: Any, realism: Realism | None, eta: float = 1.0,
+                  filter_cutoff: float | None = None) -> dict[str, float]:
     r"""Make a sliding-mode law's ``phi="auto"`` account for the sensing: noise floor and delay.
 
     **Noise.** Inside the layer (60) the switching term is the linear gain
@@ -129,6 +154,8 @@ def sensing_layer(controller: Any, realism: Realism | None, eta: float = 1.0) ->
             :func:`~fixedtime_robot.sim.build.build_run` on the law it has just built).
         realism: the sensing, or None.
         eta: allowed noise-to-gain ratio, > 0.
+        filter_cutoff: the controller's own low-pass on the velocity [Hz] (its
+            :class:`~fixedtime_robot.controllers.velocity_filter.VelocityFilter`), or None.
 
     Returns:
         What was changed (``phi_min``, ``kappa``), empty when nothing was.
@@ -146,7 +173,7 @@ def sensing_layer(controller: Any, realism: Realism | None, eta: float = 1.0) ->
     changed: dict[str, float] = {}
     floor = sliding_noise_bound(realism, controller.dt, K1=controller.K1,
                                 alpha=controller.alpha, delta=controller.delta, D=D,
-                                n=controller.n) / eta
+                                n=controller.n, filter_cutoff=filter_cutoff) / eta
     if floor > target.phi_min:
         changed["phi_min"] = floor
     if realism.delay > 0:
@@ -158,3 +185,37 @@ def sensing_layer(controller: Any, realism: Realism | None, eta: float = 1.0) ->
     if hasattr(controller, "_params"):
         controller._params.update(changed)
     return changed
+
+
+def fit_to_bench(controller: Any, realism: Realism | None,
+                 compensation: dict[str, Any] | None = None,
+                 velocity_filter: float | None = None) -> Any:
+    """The law as it runs on a profile's bench: its own velocity filter, its auto layer fitted
+    to the sensing through that filter (:func:`sensing_layer`, on the law itself), and the
+    nominal friction in its feedforward.
+
+    Args:
+        controller: the law just built (its layer is changed in place).
+        realism: the profile, or None.
+        compensation: ``{"viscous", "coulomb"[, "velocity"]}`` (a
+            :class:`~fixedtime_robot.controllers.friction_feedforward.FrictionFeedforward`),
+            or None.
+        velocity_filter: the controller's low-pass cutoff [Hz] (a
+            :class:`~fixedtime_robot.controllers.velocity_filter.VelocityFilter` at the law's
+            period), or None.
+
+    Returns:
+        The law to run: ``controller``, or it wrapped.
+    """
+    from ..controllers.friction_feedforward import FrictionFeedforward
+    from ..controllers.velocity_filter import VelocityFilter
+
+    sensing_layer(controller, realism, filter_cutoff=velocity_filter)
+    law = controller
+    if velocity_filter is not None:
+        law = VelocityFilter(law, velocity_filter, controller.dt)
+    if compensation:
+        law = FrictionFeedforward(law, compensation["viscous"], compensation["coulomb"],
+                                  **({"velocity": compensation["velocity"]}
+                                     if "velocity" in compensation else {}))
+    return law
