@@ -14,7 +14,6 @@ import numpy as np
 from fixedtime_robot.design.common import BASELINE_LAWS, FIXED_TIME_LAWS
 from fixedtime_robot.exceptions import FixedTimeRobotError
 from fixedtime_robot.sim.build import build_run
-from fixedtime_robot.sim.realism import resolve_realism
 
 ARMS = ("panda", "kinova")
 LAWS = FIXED_TIME_LAWS + BASELINE_LAWS
@@ -24,31 +23,34 @@ DURATION = 10.0   # the run [s]; RMS of ||e|| after T
 START, END = "<!-- profile-designs -->", "<!-- /profile-designs -->"
 
 
-def one(arm: str, law: str, designed_for: str, profile: str) -> dict:
+def one(arm: str, law: str, designed_for: str) -> list[dict]:
     """Design ``law`` on ``arm`` for ``designed_for`` (``"ideal"`` or a profile) with the same
-    command, then run 10 s under ``profile``: RMS after T, the verdict, chattering."""
+    command, then run 10 s under each profile it is compared under (the ideal-plant design
+    under both): RMS of ||e|| after T, the verdict, chattering, saturated samples."""
     from fixedtime_robot.design.target import design
 
     started = time.perf_counter()
-    row = dict(arm=arm, law=law, designed_for=designed_for, profile=profile)
     try:
         d = design(arm, T, law=law, realism=None if designed_for == "ideal" else designed_for)
     except FixedTimeRobotError as exc:
-        return {**row, "refused": str(exc).split(";")[0], "wall": time.perf_counter() - started}
-    cf = d.controller_file
-    run = build_run(arm, controller_file=cf, duration=DURATION, realism=profile)
-    res = run.simulate()
-    err = np.linalg.norm(res.e, axis=1)
-    after = res.t >= T
-    verdict = getattr(res, "verdict", None)
-    return {**row, "rms_after_T": float(np.sqrt(np.mean(err[after] ** 2))),
-            "max_after_T": float(err[after].max()), "status": res.status,
-            "verdict": verdict.line() if verdict is not None else res.message,
-            "chattering": res.metrics.chattering,
-            "saturated": res.metrics.saturated_fraction,
-            "band": cf.design.get("band"), "stated": cf.stated_time,
-            "compensation": cf.design.get("friction_compensation"),
-            "wall": time.perf_counter() - started}
+        return [dict(arm=arm, law=law, designed_for=designed_for, profile=p,
+                     refused=str(exc).split(";")[0], wall=time.perf_counter() - started)
+                for p in (PROFILES if designed_for == "ideal" else (designed_for,))]
+    cf, design_wall, rows = d.controller_file, time.perf_counter() - started, []
+    for profile in PROFILES if designed_for == "ideal" else (designed_for,):
+        run = build_run(arm, controller_file=cf, duration=DURATION, realism=profile)
+        res = run.simulate()
+        err = np.linalg.norm(res.e, axis=1)
+        after = res.t >= T
+        rows.append(dict(
+            arm=arm, law=law, designed_for=designed_for, profile=profile,
+            rms_after_T=float(np.sqrt(np.mean(err[after] ** 2))),
+            max_after_T=float(err[after].max()), status=res.status,
+            verdict=res.verdict.line(), chattering=res.metrics.chattering,
+            saturated=res.metrics.saturated_fraction, band=cf.design.get("band"),
+            stated=cf.stated_time, compensation=cf.design.get("friction_compensation"),
+            velocity_filter=cf.design.get("velocity_filter"), design_wall=design_wall))
+    return rows
 
 
 def table(rows: list[dict]) -> list[str]:
@@ -92,6 +94,7 @@ def table(rows: list[dict]) -> list[str]:
                 ratio = (f"{a['rms_after_T'] / b['rms_after_T']:.3g}x"
                          if a and b and "refused" not in a and "refused" not in b else "-")
                 verdict = b.get("verdict", "-") if b and "refused" not in b else "-"
+                verdict = verdict.split(";")[0]  # the verdict, not its reasons
                 out.append(f"| {law} | {text[0]} | {text[1]} | {ratio} | {verdict} |")
             out.append("")
     out.append(END)
@@ -110,14 +113,14 @@ def main(argv: list[str] | None = None) -> int:
     if a.from_json:
         rows = json.loads(Path(a.json).read_text())
     else:
-        jobs = [(arm, law, df, prof) for arm in a.arms.split(",") for law in a.laws.split(",")
-                for prof in PROFILES for df in ("ideal", prof)]
-        resolve_realism("lab")  # fail early on a bad profile
+        jobs = [(arm, law, df) for arm in a.arms.split(",") for law in a.laws.split(",")
+                for df in ("ideal", *PROFILES)]
+        rows = []
         with ProcessPoolExecutor(a.jobs) as ex:
-            rows = []
-            for r in ex.map(one, *zip(*jobs)):
-                rows.append(r)
-                print(json.dumps(r), file=sys.stderr, flush=True)
+            for done in ex.map(one, *zip(*jobs)):
+                rows += done
+                for r in done:
+                    print(json.dumps(r), file=sys.stderr, flush=True)
         Path(a.json).write_text(json.dumps(rows, indent=1))
     text = "\n".join(table(rows))
     print(text)

@@ -292,6 +292,6 @@ def test_lab_and_industrial_start_with_substeps_1_and_a_half_second_run_stays_fi
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # URDF velocity limits passed on some arms
             res = run.simulate(**lim)
-        assert res.status == "completed", (robot, profile, res.message)
+        assert res.ok, (robot, profile, res.message)
         assert np.all(np.isfinite(res.q)) and np.all(np.isfinite(res.v))
         assert np.all(np.isfinite(res.tau_friction[:-1]))
