@@ -106,12 +106,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--arms", default=",".join(ARMS))
     p.add_argument("--laws", default=",".join(LAWS))
     p.add_argument("--jobs", type=int, default=2)
-    p.add_argument("--json", default="/tmp/profile_designs.json")
+    p.add_argument("--json", default="/tmp/profile_designs.json",
+                   help="the rows, written after each design (--from-json: a comma list)")
     p.add_argument("--from-json", action="store_true", help="rebuild the table only")
     p.add_argument("--docs", action="store_true", help="write the section in docs/realism.md")
     a = p.parse_args(argv)
     if a.from_json:
-        rows = json.loads(Path(a.json).read_text())
+        rows = [r for f in a.json.split(",") for r in json.loads(Path(f).read_text())]
     else:
         jobs = [(arm, law, df) for arm in a.arms.split(",") for law in a.laws.split(",")
                 for df in ("ideal", *PROFILES)]
@@ -121,7 +122,7 @@ def main(argv: list[str] | None = None) -> int:
                 rows += done
                 for r in done:
                     print(json.dumps(r), file=sys.stderr, flush=True)
-        Path(a.json).write_text(json.dumps(rows, indent=1))
+                Path(a.json).write_text(json.dumps(rows, indent=1))  # kept if stopped
     text = "\n".join(table(rows))
     print(text)
     if a.docs:
