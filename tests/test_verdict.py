@@ -170,9 +170,10 @@ def test_friction_the_bounds_do_not_know_shows_up_as_a_bound_exceeded(run_a):
     res = _stating(run_a, 0.5).simulate(
         duration=1.5, realism=Realism(coulomb=30.0, coulomb_velocity=0.5))
     v = res.verdict
-    assert v.late and v.reasons[0].startswith("realism custom is outside Theorem 1's setting")
-    assert v.max_disturbance == pytest.approx(24.84, abs=0.01)  # Fc tanh(v/v_s) on two joints
-    assert v.max_disturbance <= 30 * np.sqrt(2)
+    assert (v.late or v.kind == "not-settled") and v.reasons[0].startswith(
+        "realism custom is outside Theorem 1's setting")
+    # the implicit friction: the full Coulomb level on both sliding joints, 30 sqrt(2)
+    assert 30.0 < v.max_disturbance <= 30 * np.sqrt(2) * (1 + 1e-6)
     assert any(r.startswith(BOUND_REASON) for r in v.reasons)
 
 

@@ -76,12 +76,12 @@ import numpy as np
 
 from ..controllers.controller_file import ControllerFile, model_fingerprint, urdf_fingerprint
 from ..controllers.registry import make_controller_from_bounds
-from ..controllers.theory import comparison_time, metric_reaching_coefficients
 from ..exceptions import InvalidArgumentError
 from ..model.dynamics import Dynamics
 from ..sim.build import build_run
 from ..sim.spec import RunSpec
 from .common import InfeasibleTargetError, round_up
+from .grid import EXPONENTS_BETA, EXPONENTS_R, GainGrid, screen_grid
 from .profile import (
     compensation_of,
     hold_factor,
@@ -94,135 +94,9 @@ from .verify import reaching_amplification, verify_gains
 
 __all__ = ["Design", "design_fixed_time"]
 
-_K = np.logspace(-2, 3, 41)      # k
-_G = np.logspace(-3, 4, 57)      # g0 (paper's law: K0 = g0 M0) or kappa0
-_K12 = np.logspace(-2, 3, 41)    # K1, K2
-#: the exponents searched besides the scenario's: r of Sig^r(s), beta of Sig^beta(e)
-_R = (1.2, 1.3, 1.5, 2.0)
-_BETA = (1.2, 1.5, 2.0)
 _ATTEMPTS = 5                    # screenings, each with the hold limits shrunk by _SHRINK
 _SHRINK = 0.7
 _LADDER = 5                      # under a profile: T, T/2, ..., T/16 screened in turn
-
-
-def _surface(E: float, alpha: float, beta: float, delta: float) -> tuple[Any, Any, Any, Any]:
-    """Over the (K1, K2) grid: Te terms' factors, the surface slope factors and s0."""
-    K1, K2 = np.meshgrid(_K12, _K12, indexing="ij")
-    s_a = max(E, delta) ** alpha if E >= delta else delta ** (alpha - 1) * E
-    s0 = K1 * s_a + K2 * E ** beta
-    slope = K1 * delta ** (alpha - 1) + beta * K2 * max(E, delta) ** (beta - 1)
-    return K1, K2, s0, slope
-
-
-Point = tuple[int, int, int, int]
-
-
-def _screen(T: float, Ts: Any, Te: Any, s0: Any, surf: Any, effort: Callable[[Any], Any],
-            reach_gain: Any, r: float, dt: float, kappa_h: float, kappa_r: float
-            ) -> tuple[tuple[float, Point] | None, float, Point | None]:
-    """The least-effort grid point meeting ``T`` under the hold limits, the smallest T they
-    allow, and the point that has it.
-
-    Args:
-        T: the target [s].
-        Ts: Theorem 1's reaching time on the (k, g) grid [s].
-        Te: Theorem 1's sliding time on the (K1, K2) grid [s].
-        s0: the largest |s_i| from rest on the (K1, K2) grid.
-        surf: the surface slope on the (K1, K2) grid [1/s].
-        effort: the effort estimate on the (k, g) grid at one s0 [N m].
-        reach_gain: the reaching term's acceleration gain a g on the (k, g) grid.
-        r: the reaching exponent.
-        dt: control period [s].
-        kappa_h: limit of dt x surface slope.
-        kappa_r: limit of the reaching term's figure dt a g s0^(r-1).
-
-    Returns:
-        ``(effort, (i, j, a, c))`` of the chosen point (None when none meets T), the smallest
-        T over the points within the limits (inf when there is none) and that point (None).
-    """
-    best: tuple[float, Point] | None = None
-    smallest, fastest = np.inf, None
-    for i in range(s0.shape[0]):
-        for j in range(s0.shape[1]):
-            if dt * surf[i, j] > kappa_h:
-                continue
-            ok = dt * reach_gain * s0[i, j] ** (r - 1) <= kappa_r
-            if not ok.any():
-                continue
-            eff = effort(s0[i, j])
-            T_ij = Ts + Te[i, j]
-            T_ok = np.where(ok, T_ij, np.inf)
-            if T_ok.min() < smallest:
-                smallest = float(T_ok.min())
-                a, c = np.unravel_index(int(np.argmin(T_ok)), T_ok.shape)
-                fastest = (i, j, int(a), int(c))
-            meet = ok & (T_ij <= T)
-            if meet.any():
-                e_m = np.where(meet, eff, np.inf)
-                a, c = np.unravel_index(int(np.argmin(e_m)), e_m.shape)
-                if best is None or e_m[a, c] < best[0]:
-                    best = (float(e_m[a, c]), (i, j, int(a), int(c)))
-    return best, smallest, fastest
-
-
-class _Grid:
-    """Theorem 1's times, the hold figures and the effort over the gain grid, for one law,
-    one covered error E and one pair of exponents (r, beta)."""
-
-    def __init__(self, law: str, b: Any, n: int, E: float, alpha: float, beta: float,
-                 r: float, delta: float, accel: float) -> None:
-        self.law, self.alpha, self.beta, self.r, self.delta = law, alpha, beta, r, delta
-        K1, K2, self.s0, self.surf = _surface(E, alpha, beta, delta)
-        self.Te = (2.0 ** ((1 - alpha) / 2) / ((1 - alpha) * K1)
-                   + 2.0 ** ((1 - beta) / 2) * n ** ((beta - 1) / 2) / ((beta - 1) * K2))
-        kk, gg = np.meshgrid(_K, _G, indexing="ij")  # (k, g)
-        self.gg = gg
-        if law == "fixed-tsmc":
-            D = np.ones(n) if b.D is None else np.asarray(b.D, float)
-            msum = b.m1 + b.m2
-            self.K0_of_g = 2.0 / msum * D  # K0 = g M0
-            self.Ts = (2.0 / (kk * np.sqrt(msum)) + 2.0 * n ** ((r - 1) / 2)
-                       * D.max() ** ((r + 1) / 2) / ((r - 1) * gg * self.K0_of_g.min()
-                                                     * msum ** ((r + 1) / 2)))
-
-            def effort(s: Any) -> Any:
-                reach = gg * self.K0_of_g.max() * s ** r
-                return reach + np.sqrt(D.max()) * (kk + b.b0 + b.c * reach) / (1 - b.c)
-            self.reach_gain = accel * gg
-        elif law == "fixed-tsmc-passivity":
-            q = b.passivity
-            b_coef = q.mu1 * (n * q.M_d) ** ((1 - r) / 2) * (2.0 / q.nu) ** ((r + 1) / 2)
-            self.Ts = np.sqrt(2.0) / (kk * np.sqrt(q.mu1)) + 2.0 / ((r - 1) * gg * b_coef)
-            self.reach_gain = accel * gg
-
-            def effort(s: Any) -> Any:
-                return gg * q.M_d * s ** r + np.sqrt(q.M_bar) * (kk + q.beta_g + q.beta_d)
-        else:  # the metric form, m_ref = M_d: the cap stays inactive over the covered error
-            q = b.passivity
-            a_c, b_c = metric_reaching_coefficients(k=kk, kappa0=gg, r=r, mu1=q.mu1,
-                                                    m_ref=q.M_d)
-            self.Ts = comparison_time(a_c, 0.5, b_c, (r + 1) / 2)
-            # ||s||_M_hat / sqrt(m_ref) <= c_s max|s_i| (M_hat <= mu2 M_bar I), and it grows by
-            # at most sqrt(mu2/mu1) along the run: the cap's figure at the covered error
-            c_s = np.sqrt(q.mu2 * q.M_bar * n / q.M_d) * np.sqrt(q.mu2 / q.mu1)
-            self.reach_gain = q.mu2 * c_s ** (r - 1) * gg
-
-            def effort(s: Any) -> Any:
-                return (gg * q.mu2 * q.M_bar * np.sqrt(n) * s * (c_s * s) ** (r - 1)
-                        + np.sqrt(q.mu2 * q.M_bar) * (kk + q.beta_g + q.beta_d))
-        self.effort = effort
-
-    def gains(self, i: int, j: int, a: int, c: int) -> dict[str, Any]:
-        """The constructor keywords of grid point (K1[i], K2[j], k[a], g[c])."""
-        out: dict[str, Any] = {"k": float(_K[a]), "K1": float(_K12[i]), "K2": float(_K12[j]),
-                               "alpha": self.alpha, "beta": self.beta, "r": self.r,
-                               "delta": self.delta, "phi": "auto"}
-        g = float(_G[c])
-        if self.law == "fixed-tsmc":
-            out["K0"] = (g * self.K0_of_g).tolist()
-        else:
-            out["kappa0"] = g
-        return out
 
 
 def _largest_covered(feasible: Callable[[float], bool], E: float) -> float | None:
@@ -374,7 +248,7 @@ def design_fixed_time(spec: RunSpec, T: float, *, max_initial_error: float = 1.0
     kappa_h_eff, kappa_r_eff = kappa_h * hold, kappa_r * hold
     b, p, n = run.bounds, run.controller.params, run.robot.n
     alpha, delta = p["alpha"], p["delta"]
-    exponents = [(p["r"], p["beta"])] + ([(r_, b_) for r_ in _R for b_ in _BETA
+    exponents = [(p["r"], p["beta"])] + ([(r_, b_) for r_ in EXPONENTS_R for b_ in EXPONENTS_BETA
                                           if (r_, b_) != (p["r"], p["beta"])]
                                          if search_exponents else [])
     E = float(max_initial_error)
@@ -391,8 +265,8 @@ def design_fixed_time(spec: RunSpec, T: float, *, max_initial_error: float = 1.0
                             if law == "fixed-tsmc-passivity" else 1.0)
         found, smallest, fastest = [], np.inf, None
         for r_, beta_ in exponents:
-            g = _Grid(law, b, n, E_, alpha, beta_, r_, delta, accel_of[E_])
-            best, sm, fast = _screen(T_s, g.Ts, g.Te, g.s0, g.surf, g.effort, g.reach_gain, r_,
+            g = GainGrid(law, b, n, E_, alpha, beta_, r_, delta, accel_of[E_])
+            best, sm, fast = screen_grid(T_s, g.Ts, g.Te, g.s0, g.surf, g.effort, g.reach_gain, r_,
                                      dt, kappa_h_eff * shrink, kappa_reach * shrink)
             if best is not None:
                 found.append((best[0], best[1], g))
@@ -400,7 +274,7 @@ def design_fixed_time(spec: RunSpec, T: float, *, max_initial_error: float = 1.0
                 smallest, fastest = sm, (fast, g)
         return sorted(found, key=lambda x: x[0]), smallest, fastest
 
-    def check(point: Any, grid: _Grid, shrink: float) -> tuple[dict[str, Any], Any,
+    def check(point: Any, grid: GainGrid, shrink: float) -> tuple[dict[str, Any], Any,
                                                                dict[str, Any]]:
         gains = grid.gains(*point)
         ctrl = prepare_law(make_controller_from_bounds(law, Dynamics(run.nominal), b, dt=dt,
