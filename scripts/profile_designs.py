@@ -53,6 +53,17 @@ def one(arm: str, law: str, designed_for: str) -> list[dict]:
     return rows
 
 
+def law_rows(arm: str, law: str) -> list[dict]:
+    """The ideal-plant design, then the designs for each profile; where the ideal-plant design
+    is refused, the profiles' (whose bounds are larger) are not attempted."""
+    rows = one(arm, law, "ideal")
+    if all("refused" in r for r in rows):
+        return rows + [dict(arm=arm, law=law, designed_for=p, profile=p,
+                            refused="not attempted: the ideal-plant design was refused")
+                       for p in PROFILES]
+    return rows + [r for p in PROFILES for r in one(arm, law, p)]
+
+
 def table(rows: list[dict]) -> list[str]:
     """The markdown section."""
     out = [START, "", "## Designed for the profile vs designed for the ideal plant", "",
@@ -114,11 +125,10 @@ def main(argv: list[str] | None = None) -> int:
     if a.from_json:
         rows = [r for f in a.json.split(",") for r in json.loads(Path(f).read_text())]
     else:
-        jobs = [(arm, law, df) for arm in a.arms.split(",") for law in a.laws.split(",")
-                for df in ("ideal", *PROFILES)]
+        jobs = [(arm, law) for arm in a.arms.split(",") for law in a.laws.split(",")]
         rows = []
         with ProcessPoolExecutor(a.jobs) as ex:
-            for done in ex.map(one, *zip(*jobs)):
+            for done in ex.map(law_rows, *zip(*jobs)):
                 rows += done
                 for r in done:
                     print(json.dumps(r), file=sys.stderr, flush=True)

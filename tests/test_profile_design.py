@@ -160,9 +160,27 @@ def test_the_noise_bound_through_the_controllers_filter_is_the_firs_exact_bound(
     assert both < alone / 3
 
 
-def test_a_design_filters_the_velocity_only_where_the_benchs_velocity_is_noisy():
+def test_a_design_filters_the_velocity_only_on_joints_whose_noise_torque_would_matter():
     from fixedtime_robot.design.profile import VELOCITY_FILTER, velocity_filter_for
 
-    assert velocity_filter_for(PROFILES["lab"], 1e-3, 7) == VELOCITY_FILTER
-    assert velocity_filter_for(PROFILES["industrial"], 1e-3, 7) is None
-    assert velocity_filter_for(None, 1e-3, 7) is None
+    inertia, lim = np.array([1.0, 0.05, 3e-4]), np.array([80.0, 20.0, 20.0])
+    # lab: 0.3 rad/s of velocity error; at 400/s: 120, 6 and 0.04 N m of noise torque
+    assert velocity_filter_for(PROFILES["lab"], 1e-3, inertia, lim) == VELOCITY_FILTER
+    assert velocity_filter_for(PROFILES["lab"], 1e-3, inertia[2:], lim[2:]) is None
+    assert velocity_filter_for(PROFILES["industrial"], 1e-3, inertia, lim) is None
+    assert velocity_filter_for(None, 1e-3, inertia, lim) is None
+
+
+def test_a_velocity_filter_per_joint_leaves_an_unfiltered_joint_unchanged(run):
+    from fixedtime_robot.controllers.velocity_filter import VelocityFilter
+    from fixedtime_robot.sim.noise import velocity_noise_bound
+
+    vf = VelocityFilter(run.controller, [25.0, None], 1e-3)
+    vf.filtered(np.zeros(2))
+    out = vf.filtered(np.ones(2))
+    assert out[1] == 1.0 and 0 < out[0] < 0.2
+    lab = PROFILES["lab"]
+    both = velocity_noise_bound(lab, 1e-3, 2, filter_cutoff=[25.0, None])
+    assert both[1] == velocity_noise_bound(lab, 1e-3, 2)[1] and both[0] < both[1] / 3
+    with pytest.raises(InvalidArgumentError, match="cutoff"):
+        VelocityFilter(run.controller, [-1.0, None], 1e-3)

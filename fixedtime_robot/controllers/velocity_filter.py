@@ -7,6 +7,8 @@ controller filter it further; so does this wrapper, per joint and sample:
 
 .. math:: \hat v_k = \hat v_{k-1} + a\,(v_k - \hat v_{k-1}), \qquad a = 1 - e^{-2\pi f_c dt}
 
+per joint (a joint may be left unfiltered: :math:`a = 1`)
+
 from :math:`\hat v_0 = v_0` (no start-up transient), and the law gets :math:`\hat v_k`. Its
 lag :math:`1/(2\pi f_c)` acts like a delay on the layer's loop; a design for a realism profile
 chooses :math:`f_c` and verifies the loop under the profile with it
@@ -33,7 +35,8 @@ class VelocityFilter(WrappedLaw):
 
     Args:
         law: the law.
-        cutoff: :math:`f_c` [Hz], > 0.
+        cutoff: :math:`f_c` [Hz] > 0, one for every joint or one per joint (None for a joint
+            the filter passes unchanged: :math:`a_i = 1`).
         dt: the control period [s] the filter is stepped at (one call per sample), > 0.
 
     Raises:
@@ -44,12 +47,23 @@ class VelocityFilter(WrappedLaw):
 
     def __init__(self, law: Controller, cutoff: float, dt: float) -> None:
         super().__init__(law)
-        for name, x in (("cutoff", cutoff), ("dt", dt)):
-            if not (isinstance(x, (int, float)) and np.isfinite(x) and x > 0):
-                raise InvalidArgumentError(f"velocity filter: {name} must be a finite number "
-                                           f"> 0, got {x!r}")
-        self.cutoff, self.filter_dt = float(cutoff), float(dt)
-        self.a = 1.0 - float(np.exp(-2.0 * np.pi * self.cutoff * self.filter_dt))
+        if not (isinstance(dt, (int, float)) and np.isfinite(dt) and dt > 0):
+            raise InvalidArgumentError(f"velocity filter: dt must be a finite number > 0, got "
+                                       f"{dt!r}")
+        try:
+            raw = np.broadcast_to(np.asarray(cutoff, dtype=object), (self.n,))
+            fc = np.array([np.nan if x is None else float(x) for x in raw])
+        except (TypeError, ValueError):
+            raise InvalidArgumentError(f"velocity filter: cutoff must be one number or {self.n} "
+                                       f"(None for an unfiltered joint) [Hz], got {cutoff!r}"
+                                       ) from None
+        if np.any(~np.isnan(fc) & ~(np.isfinite(fc) & (fc > 0))):
+            raise InvalidArgumentError(f"velocity filter: a cutoff must be a finite number > 0 "
+                                       f"[Hz] (or None), got {cutoff!r}")
+        self.cutoff = fc                                    # (n,) [Hz], nan: unfiltered
+        self.filter_dt = float(dt)
+        self.a = np.where(np.isnan(fc), 1.0, 1.0 - np.exp(-2.0 * np.pi * np.nan_to_num(fc)
+                                                          * self.filter_dt))  # (n,)
         self._v_hat: Array | None = None  # (n,) or (B, n); None before the first call
 
     def filtered(self, v: Array) -> Array:
@@ -90,4 +104,5 @@ class VelocityFilter(WrappedLaw):
 
     def describe(self) -> dict[str, Any]:
         """The filter, JSON-ready."""
-        return {"cutoff": self.cutoff, "dt": self.filter_dt}
+        return {"cutoff": [None if np.isnan(x) else float(x) for x in self.cutoff],
+                "dt": self.filter_dt}

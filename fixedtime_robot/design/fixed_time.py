@@ -197,7 +197,7 @@ class Design:
 def design_fixed_time(spec: RunSpec, T: float, *, max_initial_error: float = 1.0,
                       kappa_h: float = 0.5, kappa_r: float = 1.8, torque_limits: bool = True,
                       verify: bool = True, verify_samples: int = 200,
-                      search_exponents: bool = True) -> Design:
+                      search_exponents: bool = True, velocity_filter: bool = True) -> Design:
     """The least-effort gains of the spec's fixed-time law that meet ``T`` (module
     docstring), for the run the spec builds (its arm, nominal model, bounds, scenario and
     control period ``spec.dt``), verified on the bench's terms
@@ -225,6 +225,8 @@ def design_fixed_time(spec: RunSpec, T: float, *, max_initial_error: float = 1.0
         verify_samples: independent draws of the verification (N of the scenario statement).
         search_exponents: also search r in (1.2, 1.3, 1.5, 2) and beta in (1.2, 1.5, 2); False
             keeps the scenario's.
+        velocity_filter: under a profile, give the law its own velocity filter where
+            :func:`~.profile.velocity_filter_for` says (False: never).
 
     Returns:
         The :class:`Design` (its ``controller_file`` is ready to save).
@@ -243,7 +245,8 @@ def design_fixed_time(spec: RunSpec, T: float, *, max_initial_error: float = 1.0
     run = build_run(spec.replace(law=law))
     profile = run.realism  # a design for a realism profile (.profile), or None
     compensation = compensation_of(profile)
-    vfilter = velocity_filter_for(profile, dt, run.robot.n)
+    vfilter = velocity_filter_for(profile, dt, np.diagonal(Dynamics(run.nominal).mass_matrix(
+        np.asarray(run.q0, float))), run.tau_max) if velocity_filter else None
     hold = hold_factor(profile)
     kappa_h_eff, kappa_r_eff = kappa_h * hold, kappa_r * hold
     b, p, n = run.bounds, run.controller.params, run.robot.n
@@ -281,7 +284,7 @@ def design_fixed_time(spec: RunSpec, T: float, *, max_initial_error: float = 1.0
                                                        **gains), profile, compensation, vfilter)
         v = verify_gains(run, ctrl, T, E, samples=verify_samples, seed=seed,
                          torque_limits=torque_limits, realism=profile,
-                         band=sensing_band(profile, ctrl)) if verify else None
+                         band=sensing_band(profile, ctrl, vfilter)) if verify else None
         return gains, ctrl, {"limit_scale": shrink, "gains": {
             k_: gains[k_] for k_ in ("k", "K1", "K2", "kappa0", "K0", "r", "beta")
             if k_ in gains}, **(v or {})}
@@ -346,7 +349,7 @@ def design_fixed_time(spec: RunSpec, T: float, *, max_initial_error: float = 1.0
         if fastest_ctrl is not None:  # how long the fastest gains do take, on the same draws
             longer = verify_gains(run, fastest_ctrl, horizon, E, samples=verify_samples,
                                   seed=seed, torque_limits=torque_limits, realism=profile,
-                                  band=sensing_band(profile, fastest_ctrl))
+                                  band=sensing_band(profile, fastest_ctrl, vfilter))
             if longer["passed"]:
                 feasible = max(smallest0, 1.05 * longer["max_settling"])
         named = (f"the smallest feasible T is {round_up(feasible)} s" if feasible is not None
@@ -388,7 +391,8 @@ def design_fixed_time(spec: RunSpec, T: float, *, max_initial_error: float = 1.0
         nominal_sha256=model_fingerprint(run.nominal), dt=dt, theorem1=t1._asdict(),
         design={"target_T": T, "max_initial_error": E, "kappa_h": kappa_h_eff,
                 "kappa_r": kappa_reach, "reaching_amplification": accel_of[E],
-                **profile_record(profile, compensation, sensing_band(profile, ctrl), vfilter),
+                **profile_record(profile, compensation, sensing_band(profile, ctrl, vfilter),
+                                 vfilter),
                 **verified, "verification": v, "attempts": attempts,
                 "effort_estimate": eff_best, "binding": binding, "usage": usage,
                 "smallest_T": smallest0, "torque_limits": torque_limits,

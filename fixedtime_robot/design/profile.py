@@ -30,15 +30,15 @@ says so where it matters (the equivalent disturbance along the run).
 
 .. math:: \varepsilon = \max\big(\delta,\ \|\epsilon_q + \delta s/\lambda\|_2\big)
 
-(:func:`sensing_band`), with :math:`\epsilon_v` the bench's own velocity error: the band is
-the bench's, whatever the controller then does about the noise (its own velocity filter,
-below, shrinks :math:`\delta s`; the friction a stuck joint is left with is not in the
-formula). The run is verified to settle into it, and ``simulate`` judges a run from the file
-against it. Where the bench's velocity errs by more than :data:`VELOCITY_NOISE_LIMIT`, the
-design gives the law its own first-order velocity filter at :data:`VELOCITY_FILTER`
+(:func:`sensing_band`), with :math:`\epsilon_v` the velocity error the law gets (through its
+own velocity filter where it has one, below; the friction a stuck joint is left with is not in
+the formula). The run is verified to settle into it, and ``simulate`` judges a run from the file
+against it. On a joint whose noise torque would pass :data:`NOISE_TORQUE_SHARE` of its limit
+(:func:`velocity_filter_for`), the design gives the law its own first-order velocity filter
+at :data:`VELOCITY_FILTER`
 (:class:`~fixedtime_robot.controllers.velocity_filter.VelocityFilter`) and fits the layer's
-noise floor to the filtered noise. A **delay** of :math:`d` samples shrinks the hold limits of the
-surface and the reaching term by :func:`~fixedtime_robot.sim.noise.delayed_kappa`'s factor
+noise floor to the filtered noise. A **delay** of :math:`d` samples shrinks the hold limits
+of the surface and the reaching term by :func:`~fixedtime_robot.sim.noise.delayed_kappa`'s factor
 :math:`\sin(\pi/(2(2d+1)))`, as it does the layer's.
 """
 
@@ -139,7 +139,7 @@ DEFAULT_BAND = 1e-2
 
 
 def sensing_band(realism: Realism | None, controller: Controller | None,
-                 velocity_filter: float | None = None) -> float:
+                 velocity_filter: Any = None) -> float:
     r"""The reachable band :math:`\varepsilon = \max(\delta, \|\epsilon_q +
     \delta s/\lambda\|_2)` [rad] of a law on the surface (20) under the profile's sensing
     (module docstring); the law's :math:`\delta` without a profile, and :data:`DEFAULT_BAND`
@@ -178,30 +178,47 @@ def compensation_of(realism: Realism | None) -> dict[str, Any] | None:
             "coulomb": as_list(realism.nominal_coulomb)}
 
 
-#: the controller's own velocity filter [Hz] a design adds when the bench's velocity errs by
-#: more than VELOCITY_NOISE_LIMIT: the best cutoff of the equal-tuning grid in
+#: the controller's own velocity filter [Hz] a design adds on a joint whose noise torque
+#: would pass NOISE_TORQUE_SHARE of its limit: the best cutoff of the equal-tuning grid in
 #: docs/realism.md (10-25 Hz for all three laws on run X)
 VELOCITY_FILTER = 25.0
-#: the bench's velocity error bound [rad/s] above which a design filters the velocity
-VELOCITY_NOISE_LIMIT = 0.01
+#: the share of a joint's torque limit its noise torque may take before it is filtered
+NOISE_TORQUE_SHARE = 0.1
 
 
-def velocity_filter_for(realism: Realism | None, dt: float, n: int) -> float | None:
-    """The controller's velocity filter cutoff [Hz] for the profile: :data:`VELOCITY_FILTER`
-    when the bench's velocity error bound (:func:`~fixedtime_robot.sim.noise.
-    velocity_noise_bound`) passes :data:`VELOCITY_NOISE_LIMIT` on some joint and the bench's
-    own filter is not already below it, else None."""
+def velocity_filter_for(realism: Realism | None, dt: float, inertia: np.ndarray,
+                        tau_max: np.ndarray) -> list[float | None] | None:
+    r"""The controller's velocity filter per joint [Hz] (None: that joint unfiltered), or None
+    for no filter at all.
+
+    A joint is filtered at :data:`VELOCITY_FILTER` where its noise torque at the layer's
+    largest gain, :math:`	au_{n,i} = (\kappa_d/dt)\,\hat M_{ii}\,arepsilon_{v,i}`
+    (:math:`\kappa_d` = 0.8 times :func:`hold_factor`, :math:`arepsilon_v` the bench's
+    velocity error bound), passes :data:`NOISE_TORQUE_SHARE` of its limit. A light joint (a
+    wrist) keeps the loop's bandwidth against its friction; a heavy one is spared the noise.
+
+    Args:
+        realism: the profile, or None.
+        dt: control period [s].
+        inertia: the nominal :math:`\hat M_{ii}` per joint [kg m^2] ``(n,)`` (at the start).
+        tau_max: torque limits [N m] ``(n,)`` (inf: none).
+    """
     if realism is None or realism.velocity != "difference":
         return None
-    if float(np.max(velocity_noise_bound(realism, dt, n))) <= VELOCITY_NOISE_LIMIT:
-        return None
     fc = realism.velocity_cutoff
-    return None if fc is not None and fc <= VELOCITY_FILTER else VELOCITY_FILTER
+    if fc is not None and fc <= VELOCITY_FILTER:
+        return None
+    n = len(inertia)
+    noise = 0.8 * hold_factor(realism) / dt * np.asarray(inertia, float) \
+        * velocity_noise_bound(realism, dt, n)
+    if not np.any(noise > NOISE_TORQUE_SHARE * np.asarray(tau_max, float)):
+        return None
+    return VELOCITY_FILTER
 
 
 def prepare_law(controller: Controller, realism: Realism | None,
                 compensation: dict[str, Any] | None,
-                velocity_filter: float | None = None) -> Controller:
+                velocity_filter: Any = None) -> Controller:
     """The law as it runs on the profile's bench (:func:`~fixedtime_robot.sim.noise.
     fit_to_bench`): its velocity filter, its auto layer fitted to the sensing through it, and
     the nominal friction in its feedforward.
@@ -210,7 +227,8 @@ def prepare_law(controller: Controller, realism: Realism | None,
         controller: the law just built.
         realism: the profile, or None.
         compensation: ``{"viscous", "coulomb"[, "velocity"]}`` or None.
-        velocity_filter: the controller's velocity filter [Hz], or None.
+        velocity_filter: the controller's velocity filter [Hz] (per joint, None where
+            unfiltered), or None.
 
     Returns:
         The law to run.
@@ -219,7 +237,7 @@ def prepare_law(controller: Controller, realism: Realism | None,
 
 
 def profile_record(realism: Realism | None, compensation: dict[str, Any] | None,
-                   band: float, velocity_filter: float | None = None) -> dict[str, Any]:
+                   band: float, velocity_filter: Any = None) -> dict[str, Any]:
     """What a controller file's ``design`` records of the profile it was designed for: the
     profile's parameters, the band, the friction compensation and the velocity filter (empty
     without a profile)."""

@@ -16,11 +16,12 @@ from typing import Any
 import numpy as np
 
 from ..exceptions import InvalidArgumentError
+from ..model.dynamics import Dynamics
 from ..sim.build import build_run
 from ..sim.realism import resolve_realism
 from ..sim.spec import RunSpec
 from .baselines import BaselineDesign, design_baseline
-from .common import BASELINE_LAWS, check_law
+from .common import BASELINE_LAWS, InfeasibleTargetError, check_law
 from .fixed_time import Design, design_fixed_time
 from .profile import (
     compensation_of,
@@ -61,13 +62,22 @@ def design(robot: RunSpec | Any, T: float, *, max_initial_error: float = 1.0,
                              base.tau_max)
     opts = {**(spec.bound_options or {}),
             "disturbance_bound": float(base.meta["disturbance_bound"]) + pd.total}
-    d = _design(spec.replace(realism=realism, bound_options=opts), T,
-                max_initial_error=max_initial_error, kappa_h=kappa_h, kappa_r=kappa_r,
-                torque_limits=torque_limits, verify=verify, verify_samples=verify_samples,
-                search_exponents=search_exponents)
+    profiled = spec.replace(realism=realism, bound_options=opts)
+    common = dict(max_initial_error=max_initial_error, kappa_h=kappa_h, kappa_r=kappa_r,
+                  torque_limits=torque_limits, verify=verify, verify_samples=verify_samples,
+                  search_exponents=search_exponents)
+    try:
+        d = _design(profiled, T, **common)
+    except InfeasibleTargetError:
+        # the law's own velocity filter slows the loop: a light joint's friction may then
+        # keep it out of the band; without the filter the layer fits the raw noise instead
+        if spec.law_name in BASELINE_LAWS:
+            raise
+        d = _design(profiled, T, velocity_filter=False, **common)
     cf = d.controller_file
     if "realism" not in cf.design:  # a baseline: no verification, the same record
-        vfilter = velocity_filter_for(realism, cf.dt, len(cf.armature))
+        vfilter = velocity_filter_for(realism, cf.dt, np.diagonal(Dynamics(base.nominal)
+                                      .mass_matrix(np.asarray(base.q0, float))), base.tau_max)
         cf.design.update(profile_record(realism, compensation_of(realism),
                                         sensing_band(realism, None), vfilter))
     cf.design["profile_disturbance"] = pd.to_dict()
@@ -77,7 +87,7 @@ def design(robot: RunSpec | Any, T: float, *, max_initial_error: float = 1.0,
 def _design(robot: RunSpec | Any, T: float, *, max_initial_error: float = 1.0,
             kappa_h: float = 0.5, kappa_r: float = 1.8, torque_limits: bool = True,
             verify: bool = True, verify_samples: int = 200, search_exponents: bool = True,
-            **fields: Any) -> Design | BaselineDesign:
+            velocity_filter: bool = True, **fields: Any) -> Design | BaselineDesign:
     """The gains of the spec's law (default: the arm's default law) for the target ``T``.
 
     Args:
@@ -117,4 +127,5 @@ def _design(robot: RunSpec | Any, T: float, *, max_initial_error: float = 1.0,
     return design_fixed_time(spec.replace(law=law), T, max_initial_error=max_initial_error,
                              kappa_h=kappa_h, kappa_r=kappa_r, torque_limits=torque_limits,
                              verify=verify, verify_samples=verify_samples,
-                             search_exponents=search_exponents)
+                             search_exponents=search_exponents,
+                             velocity_filter=velocity_filter)

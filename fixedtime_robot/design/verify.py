@@ -34,6 +34,8 @@ __all__ = ["verify_gains", "verification_set", "scenario_epsilon", "reaching_amp
 
 #: the confidence parameter of the scenario statement: confidence 1 - BETA
 BETA = 1e-3
+#: under a realism profile the verification runs this long past T [s], to its end
+PROFILE_TAIL = 1.0
 
 
 def scenario_epsilon(N: int, beta: float = BETA) -> float:
@@ -69,7 +71,8 @@ def verify_gains(run: Any, controller: Any, T: float, E: float, *, samples: int 
         torque_limits: with the run's torque limits (the bench), else none (Theorem 1's
             setting).
         realism: the profile the loop runs under (sensing, delay, actuators, friction), or
-            None for the exact loop.
+            None for the exact loop. Under a profile the batch runs to T + PROFILE_TAIL with
+            no early end: a trajectory must settle before T and stay in the band to the end.
         band: the band [rad] every trajectory must settle into (default the law's delta).
 
     Returns:
@@ -84,10 +87,13 @@ def verify_gains(run: Any, controller: Any, T: float, E: float, *, samples: int 
     q = verification_set(ref0.q, E, samples, seed)
     lim = np.asarray(run.tau_max, float) if torque_limits else np.full(run.robot.n, np.inf)
     eps = float(controller.delta if band is None else band)
-    res = simulate_batch(run.robot, controller, run.reference, duration=T, q0=q,
+    # under a profile, friction and sensing can push a settled error out again (a stuck joint
+    # at the reference's reversal): the whole horizon and a second beyond, no early end
+    res = simulate_batch(run.robot, controller, run.reference,
+                         duration=T if realism is None else T + PROFILE_TAIL, q0=q,
                          v0=np.broadcast_to(ref0.v, q.shape), dt=run.dt, tau_max=lim,
                          error_bound=10.0 * (E + 1.0), eps=(eps,),
-                         hold=min(0.25, T / 4), realism=realism)
+                         hold=min(0.25, T / 4) if realism is None else None, realism=realism)
     st = res.settling[:, 0]
     unsettled = int((np.isnan(st) & ~res.diverged).sum())
     worst = float(np.nanmax(st)) if np.isfinite(st).any() else float("nan")

@@ -12,8 +12,8 @@ from numpy.typing import ArrayLike, NDArray
 from ..exceptions import InvalidArgumentError
 from .realism import LEVANT_ACCURACY, Realism
 
-__all__ = ["velocity_noise_bound", "sliding_noise_bound", "sensing_layer", "delayed_kappa",
-           "fit_to_bench"]
+__all__ = ["cutoffs", "velocity_noise_bound", "sliding_noise_bound", "sensing_layer",
+           "delayed_kappa", "fit_to_bench"]
 
 Array = NDArray[np.float64]
 
@@ -24,8 +24,18 @@ def _filter_gain(cutoff: float | None, dt: float) -> float:
     return 1.0 if cutoff is None else 1.0 - float(np.exp(-2 * np.pi * cutoff * dt))
 
 
+def cutoffs(filter_cutoff: Any, n: int) -> Array:
+    """A controller's velocity filter cutoffs [Hz] per joint ``(n,)``, nan where a joint is not
+    filtered: one number for every joint, a list with None (or 0) for an unfiltered joint, or
+    None for no filter."""
+    if filter_cutoff is None:
+        return np.full(n, np.nan)
+    raw = np.broadcast_to(np.asarray(filter_cutoff, dtype=object), (n,))
+    return np.array([np.nan if x is None or not float(x) > 0 else float(x) for x in raw])
+
+
 def velocity_noise_bound(realism: Realism, dt: float, n: int = 1,
-                         filter_cutoff: float | None = None) -> Array:
+                         filter_cutoff: Any = None) -> Array:
     r"""A bound :math:`\varepsilon_v` [rad/s] per joint of the velocity estimate's sensing error.
 
     - ``"true"``: 0.
@@ -49,7 +59,8 @@ def velocity_noise_bound(realism: Realism, dt: float, n: int = 1,
         realism: the parameters.
         dt: control period [s].
         n: number of joints.
-        filter_cutoff: the controller's own low-pass on the estimate [Hz], or None.
+        filter_cutoff: the controller's own low-pass on the estimate [Hz] (one for every
+            joint, or per joint with None for an unfiltered one; :func:`cutoffs`), or None.
 
     Returns:
         ``(n,)``.
@@ -61,14 +72,16 @@ def velocity_noise_bound(realism: Realism, dt: float, n: int = 1,
         return np.zeros(n)
     if realism.velocity == "difference":
         a = _filter_gain(realism.velocity_cutoff, dt)
-        if filter_cutoff is None:
-            return 2 * a * eps / dt
-        a2 = _filter_gain(filter_cutoff, dt)
-        taps = int(np.ceil(40.0 / min(a, a2))) + 2  # (1 - a)^taps < e^-40
-        j = np.arange(taps)
-        h = np.convolve(a * (1 - a) ** j, a2 * (1 - a2) ** j)[:taps]
-        g = np.diff(np.concatenate([[0.0], h, [0.0]])) / dt
-        return eps * float(np.abs(g).sum())
+        cut = cutoffs(filter_cutoff, n)
+        out = 2 * a * eps / dt
+        for fc in set(cut[np.isfinite(cut)].tolist()):
+            a2 = _filter_gain(fc, dt)
+            taps = int(np.ceil(40.0 / min(a, a2))) + 2  # (1 - a)^taps < e^-40
+            j = np.arange(taps)
+            h = np.convolve(a * (1 - a) ** j, a2 * (1 - a2) ** j)[:taps]
+            g = np.diff(np.concatenate([[0.0], h, [0.0]])) / dt
+            out = np.where(cut == fc, eps * float(np.abs(g).sum()), out)
+        return out
     L = np.broadcast_to(np.asarray(realism.levant_L, float), (n,))
     # a controller's low-pass (positive impulse response, unit gain) cannot raise it
     return LEVANT_ACCURACY * (np.sqrt(eps * L) + L * dt)
@@ -76,7 +89,7 @@ def velocity_noise_bound(realism: Realism, dt: float, n: int = 1,
 
 def sliding_noise_bound(realism: Realism, dt: float, *, K1: ArrayLike, alpha: float,
                         delta: float, D: ArrayLike | None = None, n: int = 1,
-                        filter_cutoff: float | None = None) -> float:
+                        filter_cutoff: Any = None) -> float:
     r"""A bound of :math:`\|\delta s\|_D`, the sensing error of the sliding variable (20).
 
     With the measured :math:`e^m = e + \epsilon_q`, :math:`\dot e^m = \dot e + \epsilon_v`:
@@ -130,7 +143,7 @@ def delayed_kappa(kappa: float, delay: int) -> float:
 
 
 def sensing_layer(controller: Any, realism: Realism | None, eta: float = 1.0,
-                  filter_cutoff: float | None = None) -> dict[str, float]:
+                  filter_cutoff: Any = None) -> dict[str, float]:
     r"""Make a sliding-mode law's ``phi="auto"`` account for the sensing: noise floor and delay.
 
     **Noise.** Inside the layer (60) the switching term is the linear gain
@@ -189,7 +202,7 @@ def sensing_layer(controller: Any, realism: Realism | None, eta: float = 1.0,
 
 def fit_to_bench(controller: Any, realism: Realism | None,
                  compensation: dict[str, Any] | None = None,
-                 velocity_filter: float | None = None) -> Any:
+                 velocity_filter: Any = None) -> Any:
     """The law as it runs on a profile's bench: its own velocity filter, its auto layer fitted
     to the sensing through that filter (:func:`sensing_layer`, on the law itself), and the
     nominal friction in its feedforward.
@@ -200,9 +213,9 @@ def fit_to_bench(controller: Any, realism: Realism | None,
         compensation: ``{"viscous", "coulomb"[, "velocity"]}`` (a
             :class:`~fixedtime_robot.controllers.friction_feedforward.FrictionFeedforward`),
             or None.
-        velocity_filter: the controller's low-pass cutoff [Hz] (a
-            :class:`~fixedtime_robot.controllers.velocity_filter.VelocityFilter` at the law's
-            period), or None.
+        velocity_filter: the controller's low-pass cutoff [Hz], one or per joint (None for an
+            unfiltered joint; a :class:`~fixedtime_robot.controllers.velocity_filter.
+            VelocityFilter` at the law's period), or None.
 
     Returns:
         The law to run: ``controller``, or it wrapped.
@@ -212,7 +225,7 @@ def fit_to_bench(controller: Any, realism: Realism | None,
 
     sensing_layer(controller, realism, filter_cutoff=velocity_filter)
     law = controller
-    if velocity_filter is not None:
+    if np.isfinite(cutoffs(velocity_filter, controller.n)).any():
         law = VelocityFilter(law, velocity_filter, controller.dt)
     if compensation:
         law = FrictionFeedforward(law, compensation["viscous"], compensation["coulomb"],
