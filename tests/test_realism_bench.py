@@ -2,30 +2,22 @@
 
 from __future__ import annotations
 
-import dataclasses
-
 import pytest
 
 from fixedtime_robot.analysis import hardware_replay as bench
 from fixedtime_robot.analysis.hardware_replay import BenchFigures, TuningPoint
 from fixedtime_robot.sim.realism import PROFILES
 
-#: docs/realism.md was generated with lab's friction as tanh inside the RK4 (the "smooth" model,
-#: the default then): its table holds under that model. Under the implicit default (exact
-#: Coulomb) the figures move by up to 2.6% and Fixed TSMC vs FTSMC, 3% apart, changes order;
-#: regenerating docs/realism.md (scripts/realism_report.py) is the place to move this test too.
-LAB_AS_DOCUMENTED = dataclasses.replace(PROFILES["lab"], friction_model="smooth")
-
 
 @pytest.fixture(scope="module")
 def lab_x():
-    return bench.run_x(LAB_AS_DOCUMENTED)
+    return bench.run_x(PROFILES["lab"])
 
 
 # docs/realism.md, "Run X under lab, Table 1 gains": max ||e|| after 5 s, RMS after 2 s,
 # chattering [N m/s]; the true error, the laws seeing encoder counts and a filtered difference.
-TABLE = {"fixed-tsmc": (4.22e-3, 2.58e-3, 5.23e4), "tsmc": (4.80e-3, 3.22e-3, 4.68e4),
-         "ftsmc": (4.15e-3, 2.96e-3, 3.32e4)}
+TABLE = {"fixed-tsmc": (4.11e-3, 2.56e-3, 5.22e4), "tsmc": (4.82e-3, 3.16e-3, 4.66e4),
+         "ftsmc": (4.22e-3, 2.90e-3, 3.31e4)}
 
 
 def test_run_x_under_lab_all_three_laws_complete_with_the_documented_figures(lab_x):
@@ -41,9 +33,9 @@ def test_run_x_under_lab_all_three_laws_complete_with_the_documented_figures(lab
 
 def test_run_x_under_lab_the_hardware_claims_hold_or_fail_as_documented(lab_x):
     verdicts = [c.holds for c in bench.check_hardware_claims(lab_x)]
-    # tracking holds; beats FTSMC fails; beats TSMC holds; no saturation fails; least
-    # chattering fails
-    assert verdicts == [True, False, True, False, False]
+    # tracking holds; beats FTSMC holds (3% apart: it failed under the smooth friction of
+    # before issue 21); beats TSMC holds; no saturation fails; least chattering fails
+    assert verdicts == [True, True, True, False, False]
 
 
 def test_the_fair_tuning_picks_per_law_the_least_error_within_the_one_budget():
