@@ -1,6 +1,7 @@
-r"""The gain grid of the fixed-time designs (:mod:`.fixed_time`): Theorem 1's times, the hold
-figures and the effort estimate over :math:`k, K_0` (or :math:`\kappa_0`), :math:`K_1, K_2`,
-and the least-effort screening of it."""
+r"""The gain grid of the fixed-time designs, and its least-effort screening.
+
+Theorem 1's times, the hold figures and the effort estimate over :math:`k, K_0` (or
+:math:`\kappa_0`), :math:`K_1, K_2` (:mod:`.fixed_time` says which)."""
 
 from __future__ import annotations
 
@@ -43,7 +44,7 @@ def screen_grid(T: float, Ts: Any, Te: Any, s0: Any, surf: Any, effort: Callable
         T: the target [s].
         Ts: Theorem 1's reaching time on the (k, g) grid [s].
         Te: Theorem 1's sliding time on the (K1, K2) grid [s].
-        s0: the largest |s_i| from rest on the (K1, K2) grid.
+        s0: the largest :math:`|s_i|` from rest on the (K1, K2) grid.
         surf: the surface slope on the (K1, K2) grid [1/s].
         effort: the effort estimate on the (k, g) grid at one s0 [N m].
         reach_gain: the reaching term's acceleration gain a g on the (k, g) grid.

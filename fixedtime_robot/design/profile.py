@@ -1,5 +1,5 @@
 r"""A design for a realism profile: what the bench's friction, actuators and sensors do to the
-bounds, the reachable band and the hold limits (``design ... --realism lab|industrial|FILE``).
+bounds, the reachable band and the hold limits (``design ROBOT --realism lab|industrial|FILE``).
 
 **Bounds.** What the profile adds to the plant and the nominal model does not hold enters the
 disturbance bound :math:`d_M` of every law's bounds (:math:`b_0` of the paper's law,
@@ -187,15 +187,16 @@ NOISE_TORQUE_SHARE = 0.1
 
 
 def velocity_filter_for(realism: Realism | None, dt: float, inertia: np.ndarray,
-                        tau_max: np.ndarray) -> list[float | None] | None:
-    r"""The controller's velocity filter per joint [Hz] (None: that joint unfiltered), or None
-    for no filter at all.
+                        tau_max: np.ndarray) -> float | None:
+    r"""The controller's velocity filter [Hz] on every joint, or None for none.
 
-    A joint is filtered at :data:`VELOCITY_FILTER` where its noise torque at the layer's
-    largest gain, :math:`	au_{n,i} = (\kappa_d/dt)\,\hat M_{ii}\,arepsilon_{v,i}`
-    (:math:`\kappa_d` = 0.8 times :func:`hold_factor`, :math:`arepsilon_v` the bench's
-    velocity error bound), passes :data:`NOISE_TORQUE_SHARE` of its limit. A light joint (a
-    wrist) keeps the loop's bandwidth against its friction; a heavy one is spared the noise.
+    The velocity is filtered at :data:`VELOCITY_FILTER` when some joint's noise torque at the
+    layer's largest gain, :math:`\tau_{n,i} = (\kappa_d/dt)\,\hat M_{ii}\,\varepsilon_{v,i}`
+    (:math:`\kappa_d` = 0.8 times :func:`hold_factor`, :math:`\varepsilon_v` the bench's
+    velocity error bound), passes :data:`NOISE_TORQUE_SHARE` of its limit. Filtering only
+    those joints was tried on Panda under ``lab``: its unfiltered wrist then tracked worse
+    (RMS 1.1e-2 rad against 3.6e-3). A design whose verification fails with the filter is
+    tried again without it (:func:`~fixedtime_robot.design.target.design`).
 
     Args:
         realism: the profile, or None.
@@ -219,9 +220,9 @@ def velocity_filter_for(realism: Realism | None, dt: float, inertia: np.ndarray,
 def prepare_law(controller: Controller, realism: Realism | None,
                 compensation: dict[str, Any] | None,
                 velocity_filter: Any = None) -> Controller:
-    """The law as it runs on the profile's bench (:func:`~fixedtime_robot.sim.noise.
-    fit_to_bench`): its velocity filter, its auto layer fitted to the sensing through it, and
-    the nominal friction in its feedforward.
+    """The law as it runs on the profile's bench: its velocity filter, its auto layer fitted
+    to the sensing through it, and the nominal friction in its feedforward
+    (:func:`~fixedtime_robot.sim.noise.fit_to_bench`).
 
     Args:
         controller: the law just built.

@@ -214,8 +214,9 @@ def fit_to_bench(controller: Any, realism: Realism | None,
             :class:`~fixedtime_robot.controllers.friction_feedforward.FrictionFeedforward`),
             or None.
         velocity_filter: the controller's low-pass cutoff [Hz], one or per joint (None for an
-            unfiltered joint; a :class:`~fixedtime_robot.controllers.velocity_filter.
-            VelocityFilter` at the law's period), or None.
+            unfiltered joint; a
+            :class:`~fixedtime_robot.controllers.velocity_filter.VelocityFilter` at the law's
+            period), or None.
 
     Returns:
         The law to run: ``controller``, or it wrapped.
