@@ -184,3 +184,17 @@ def test_a_velocity_filter_per_joint_leaves_an_unfiltered_joint_unchanged(run):
     assert both[1] == velocity_noise_bound(lab, 1e-3, 2)[1] and both[0] < both[1] / 3
     with pytest.raises(InvalidArgumentError, match="cutoff"):
         VelocityFilter(run.controller, [-1.0, None], 1e-3)
+
+
+@pytest.mark.parametrize("law", ["computed-torque", "tsmc"])
+def test_a_baselines_design_for_a_profile_runs_from_its_file_with_the_same_additions(
+        law, tmp_path):
+    d = design(ARM, 5.0, scenario="generic", law=law, realism="lab", bound_samples=512)
+    doc = d.controller_file.design
+    assert doc["realism"]["name"] == "lab" and doc["velocity_filter"] == 25.0
+    assert doc["friction_compensation"] == {"viscous": 0.4, "coulomb": 0.8}
+    path = d.controller_file.save(tmp_path / "c.json")
+    run = build_run(ARM, controller_file=path)
+    assert isinstance(run.controller, FrictionFeedforward)
+    assert run.controller.law.key == "velocity_filter"  # the filter inside, the feedforward out
+    assert run.simulate(duration=0.5).ok

@@ -234,7 +234,8 @@ def prepare_law(controller: Controller, realism: Realism | None,
     Returns:
         The law to run.
     """
-    return fit_to_bench(controller, realism, compensation, velocity_filter)
+    return fit_to_bench(controller, realism, compensation, velocity_filter,
+                        dt=getattr(controller, "dt", None))
 
 
 def profile_record(realism: Realism | None, compensation: dict[str, Any] | None,

@@ -224,7 +224,7 @@ def build(spec: RunSpec) -> Run:
     # the file's nominal friction model goes into the law's feedforward
     comp, vfilter = designed.get("friction_compensation"), designed.get("velocity_filter")
     layer = sensing_layer(ctrl, sensing, filter_cutoff=vfilter)
-    ctrl = fit_to_bench(ctrl, None, comp, vfilter)
+    ctrl = fit_to_bench(ctrl, None, comp, vfilter, dt=spec.dt)
 
     ref = sc.trajectory(plant) if user_ref is None else user_ref
     if ref.n != plant.n:

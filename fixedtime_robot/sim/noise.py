@@ -202,7 +202,7 @@ def sensing_layer(controller: Any, realism: Realism | None, eta: float = 1.0,
 
 def fit_to_bench(controller: Any, realism: Realism | None,
                  compensation: dict[str, Any] | None = None,
-                 velocity_filter: Any = None) -> Any:
+                 velocity_filter: Any = None, dt: float | None = None) -> Any:
     """The law as it runs on a profile's bench: its own velocity filter, its auto layer fitted
     to the sensing through that filter (:func:`sensing_layer`, on the law itself), and the
     nominal friction in its feedforward.
@@ -217,6 +217,8 @@ def fit_to_bench(controller: Any, realism: Realism | None,
             unfiltered joint; a
             :class:`~fixedtime_robot.controllers.velocity_filter.VelocityFilter` at the law's
             period), or None.
+        dt: the control period [s] the filter is stepped at (default the law's ``dt``; a law
+            without one, e.g. computed torque, needs it given).
 
     Returns:
         The law to run: ``controller``, or it wrapped.
@@ -227,7 +229,7 @@ def fit_to_bench(controller: Any, realism: Realism | None,
     sensing_layer(controller, realism, filter_cutoff=velocity_filter)
     law = controller
     if np.isfinite(cutoffs(velocity_filter, controller.n)).any():
-        law = VelocityFilter(law, velocity_filter, controller.dt)
+        law = VelocityFilter(law, velocity_filter, controller.dt if dt is None else dt)
     if compensation:
         law = FrictionFeedforward(law, compensation["viscous"], compensation["coulomb"],
                                   **({"velocity": compensation["velocity"]}
