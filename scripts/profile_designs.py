@@ -97,7 +97,9 @@ def table(rows: list[dict]) -> list[str]:
                     if r is None:
                         text.append("not run")
                     elif "refused" in r:
-                        text.append(f"refused: {r['refused']}")
+                        why = r["refused"]
+                        text.append("refused: " + (why if len(why) <= 150 else
+                                                   why[:150].rsplit(" ", 1)[0] + " ..."))
                     else:
                         text.append(f"{r['rms_after_T']:.3g}; {r['chattering']:.3g}; "
                                     f"{r['saturated']:.1%}")
