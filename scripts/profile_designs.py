@@ -95,7 +95,8 @@ def table(rows: list[dict]) -> list[str]:
                 for df in ("ideal", profile):
                     r = cell[df]
                     if r is None:
-                        text.append("not run")
+                        text.append("not run in this round (a design of it takes over 30 "
+                                    "min here)")
                     elif "refused" in r:
                         why = r["refused"]
                         text.append("refused: " + (why if len(why) <= 150 else
@@ -110,7 +111,24 @@ def table(rows: list[dict]) -> list[str]:
                 verdict = verdict.split(";")[0]  # the verdict, not its reasons
                 out.append(f"| {law} | {text[0]} | {text[1]} | {ratio} | {verdict} |")
             out.append("")
-    out.append(END)
+    out += ["**Read across.** Per arm and profile, the least RMS after T among the designs for "
+            "the profile, and the default law's (fixed-tsmc-metric) against the 1e-2 rad mark:",
+            ""]
+    for arm in ARMS:
+        for profile in PROFILES:
+            got = [r for r in rows if r["arm"] == arm and r["designed_for"] == profile
+                   and r["profile"] == profile and "refused" not in r]
+            if not got:
+                continue
+            best = min(got, key=lambda r: r["rms_after_T"])
+            metric = next((r for r in got if r["law"] == "fixed-tsmc-metric"), None)
+            said = ("refused" if metric is None else
+                    f"{metric['rms_after_T']:.3g} rad, "
+                    f"{'within' if metric['rms_after_T'] <= 1e-2 else 'above'} 1e-2, "
+                    f"{metric['status']}")
+            out.append(f"- {arm} under `{profile}`: least {best['rms_after_T']:.3g} rad "
+                       f"({best['law']}); fixed-tsmc-metric {said}.")
+    out += ["", END]
     return out
 
 
