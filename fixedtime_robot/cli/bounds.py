@@ -60,17 +60,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         disturbance_bound=a.disturbance_bound))
 
 
-def _holdout(text: str) -> int | str:
-    """``--holdout``: an integer >= 0, or ``auto``."""
-    if text.strip().lower() == "auto":
-        return "auto"
-    try:
-        value = int(text)
-    except ValueError:
-        value = -1
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0 or auto, got {text!r}")
-    return value
+#: ``--holdout``: an integer >= 0, or ``auto``
+_holdout = common.auto_or(common._number(int, lambda x: x >= 0, "an integer >= 0 or auto"))
 
 
 def bounds(spec: RunSpec, *, json_out: str | None = None,

@@ -55,17 +55,18 @@ FPS = _number(float, lambda x: math.isfinite(x) and 0 < x <= 240, "frames/s in (
 SUBSTEPS = _number(int, lambda x: 1 <= x <= MAX_SUBSTEPS, f"an integer in [1, {MAX_SUBSTEPS}]")
 
 
-def SETTLE_BY(text: str) -> str | float:
-    """``--settle-by``: ``auto``, or a time [s], a finite number > 0."""
-    if text.strip().lower() == "auto":
-        return "auto"
-    try:
-        x = float(text)
-    except ValueError:
-        x = float("nan")
-    if not (math.isfinite(x) and x > 0):
-        raise argparse.ArgumentTypeError(f"expected auto or a time > 0 [s], got {text!r}")
-    return x
+def auto_or(parse: Callable[[str], Any]) -> Callable[[str], Any]:
+    """An argparse type: ``"auto"`` (any case), else what ``parse`` makes of the text."""
+    def parse_auto(text: str) -> Any:
+        return "auto" if text.strip().lower() == "auto" else parse(text)
+
+    parse_auto.__name__ = parse.__name__
+    return parse_auto
+
+
+#: ``--settle-by``: ``auto``, or a time [s], a finite number > 0
+SETTLE_BY = auto_or(_number(float, lambda x: math.isfinite(x) and x > 0,
+                            "auto or a time > 0 [s]"))
 
 
 SETTLE_BY.__name__ = "auto or a time > 0 [s]"
