@@ -79,16 +79,16 @@ from ..controllers.registry import make_controller_from_bounds
 from ..exceptions import InvalidArgumentError
 from ..model.dynamics import Dynamics
 from ..sim.build import build_run
+from ..sim.noise import fit_to_bench
 from ..sim.spec import RunSpec
 from .common import InfeasibleTargetError, round_up
 from .grid import EXPONENTS_BETA, EXPONENTS_R, GainGrid, screen_grid
 from .profile import (
     compensation_of,
     hold_factor,
-    prepare_law,
     profile_record,
     sensing_band,
-    velocity_filter_for,
+    velocity_filter_of_run,
 )
 from .verify import reaching_amplification, verify_gains
 
@@ -245,8 +245,7 @@ def design_fixed_time(spec: RunSpec, T: float, *, max_initial_error: float = 1.0
     run = build_run(spec.replace(law=law))
     profile = run.realism  # a design for a realism profile (.profile), or None
     compensation = compensation_of(profile)
-    vfilter = velocity_filter_for(profile, dt, np.diagonal(Dynamics(run.nominal).mass_matrix(
-        np.asarray(run.q0, float))), run.tau_max) if velocity_filter else None
+    vfilter = velocity_filter_of_run(profile, run) if velocity_filter else None
     hold = hold_factor(profile)
     kappa_h_eff, kappa_r_eff = kappa_h * hold, kappa_r * hold
     b, p, n = run.bounds, run.controller.params, run.robot.n
@@ -280,8 +279,8 @@ def design_fixed_time(spec: RunSpec, T: float, *, max_initial_error: float = 1.0
     def check(point: Any, grid: GainGrid, shrink: float) -> tuple[dict[str, Any], Any,
                                                                dict[str, Any]]:
         gains = grid.gains(*point)
-        ctrl = prepare_law(make_controller_from_bounds(law, Dynamics(run.nominal), b, dt=dt,
-                                                       **gains), profile, compensation, vfilter)
+        ctrl = fit_to_bench(make_controller_from_bounds(law, Dynamics(run.nominal), b, dt=dt,
+                                                        **gains), profile, compensation, vfilter)
         v = verify_gains(run, ctrl, T, E, samples=verify_samples, seed=seed,
                          torque_limits=torque_limits, realism=profile,
                          band=sensing_band(profile, ctrl, vfilter)) if verify else None

@@ -51,12 +51,16 @@ import numpy as np
 
 from ..controllers import Controller
 from ..model.dynamics import Dynamics
-from ..sim.noise import fit_to_bench, sliding_noise_bound, velocity_noise_bound
+from ..sim.noise import (
+    position_error_bound,
+    sliding_error_bounds,
+    velocity_noise_bound,
+)
 from ..sim.realism import Realism
 from ..sim.sensing import RealismState
 
 __all__ = ["DEFAULT_BAND", "ProfileDisturbance", "profile_disturbance", "sensing_band",
-           "hold_factor", "prepare_law", "compensation_of", "profile_record",
+           "hold_factor", "compensation_of", "profile_record", "velocity_filter_of_run",
            "velocity_filter_for", "VELOCITY_FILTER"]
 
 
@@ -160,13 +164,9 @@ def sensing_band(realism: Realism | None, controller: Controller | None,
     K1 = _joints(controller.K1 if np.ndim(controller.K1) < 2 else np.diagonal(controller.K1),
                  n)
     lam = K1 * delta ** (controller.alpha - 1.0)
-    ds = np.array([sliding_noise_bound(realism, controller.dt, K1=K1, alpha=controller.alpha,
-                                       delta=delta, D=np.eye(n)[i], n=n,
-                                       filter_cutoff=velocity_filter) for i in range(n)])
-    Dq = np.zeros(n) if realism.encoder_counts is None else \
-        2 * np.pi / _joints(realism.encoder_counts, n)
-    eps_q = Dq / 2 + 3 * _joints(realism.position_noise, n)
-    return float(max(delta, np.linalg.norm(eps_q + ds / lam)))
+    ds = sliding_error_bounds(realism, controller.dt, K1=K1, alpha=controller.alpha,
+                              delta=delta, n=n, filter_cutoff=velocity_filter)
+    return float(max(delta, np.linalg.norm(position_error_bound(realism, n) + ds / lam)))
 
 
 def compensation_of(realism: Realism | None) -> dict[str, Any] | None:
@@ -184,6 +184,13 @@ def compensation_of(realism: Realism | None) -> dict[str, Any] | None:
 VELOCITY_FILTER = 25.0
 #: the share of a joint's torque limit its noise torque may take before it is filtered
 NOISE_TORQUE_SHARE = 0.1
+
+
+def velocity_filter_of_run(realism: Realism | None, run: Any) -> float | None:
+    r""":func:`velocity_filter_for` of a :class:`~fixedtime_robot.sim.build.Run`: its period,
+    its nominal :math:`\hat M_{ii}` at its start and its torque limits."""
+    inertia = np.diagonal(Dynamics(run.nominal).mass_matrix(np.asarray(run.q0, float)))
+    return velocity_filter_for(realism, run.dt, inertia, run.tau_max)
 
 
 def velocity_filter_for(realism: Realism | None, dt: float, inertia: np.ndarray,
@@ -215,27 +222,6 @@ def velocity_filter_for(realism: Realism | None, dt: float, inertia: np.ndarray,
     if not np.any(noise > NOISE_TORQUE_SHARE * np.asarray(tau_max, float)):
         return None
     return VELOCITY_FILTER
-
-
-def prepare_law(controller: Controller, realism: Realism | None,
-                compensation: dict[str, Any] | None,
-                velocity_filter: Any = None) -> Controller:
-    """The law as it runs on the profile's bench: its velocity filter, its auto layer fitted
-    to the sensing through it, and the nominal friction in its feedforward
-    (:func:`~fixedtime_robot.sim.noise.fit_to_bench`).
-
-    Args:
-        controller: the law just built.
-        realism: the profile, or None.
-        compensation: ``{"viscous", "coulomb"[, "velocity"]}`` or None.
-        velocity_filter: the controller's velocity filter [Hz] (per joint, None where
-            unfiltered), or None.
-
-    Returns:
-        The law to run.
-    """
-    return fit_to_bench(controller, realism, compensation, velocity_filter,
-                        dt=getattr(controller, "dt", None))
 
 
 def profile_record(realism: Realism | None, compensation: dict[str, Any] | None,

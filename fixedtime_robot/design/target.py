@@ -16,7 +16,6 @@ from typing import Any
 import numpy as np
 
 from ..exceptions import InvalidArgumentError
-from ..model.dynamics import Dynamics
 from ..sim.build import build_run
 from ..sim.realism import resolve_realism
 from ..sim.spec import RunSpec
@@ -28,7 +27,7 @@ from .profile import (
     profile_disturbance,
     profile_record,
     sensing_band,
-    velocity_filter_for,
+    velocity_filter_of_run,
 )
 
 __all__ = ["design"]
@@ -52,34 +51,30 @@ def design(robot: RunSpec | Any, T: float, *, max_initial_error: float = 1.0,
     """
     spec = RunSpec.of(robot, "design", **fields)
     realism = resolve_realism(spec.realism)
+    how = dict(max_initial_error=max_initial_error, kappa_h=kappa_h, kappa_r=kappa_r,
+               torque_limits=torque_limits, verify=verify, verify_samples=verify_samples,
+               search_exponents=search_exponents)
     if realism is None:
-        return _design(spec.replace(realism=None), T, max_initial_error=max_initial_error,
-                       kappa_h=kappa_h, kappa_r=kappa_r, torque_limits=torque_limits,
-                       verify=verify, verify_samples=verify_samples,
-                       search_exponents=search_exponents)
+        return _design(spec.replace(realism=None), T, **how)
     base = build_run(spec.replace(realism=None))  # the reference, d(t)'s bound, the limits
     pd = profile_disturbance(realism, base.robot.model, base.reference, base.duration,
                              base.tau_max)
     opts = {**(spec.bound_options or {}),
             "disturbance_bound": float(base.meta["disturbance_bound"]) + pd.total}
     profiled = spec.replace(realism=realism, bound_options=opts)
-    common = dict(max_initial_error=max_initial_error, kappa_h=kappa_h, kappa_r=kappa_r,
-                  torque_limits=torque_limits, verify=verify, verify_samples=verify_samples,
-                  search_exponents=search_exponents)
     try:
-        d = _design(profiled, T, **common)
+        d = _design(profiled, T, **how)
     except InfeasibleTargetError:
         # the law's own velocity filter slows the loop: a light joint's friction may then
         # keep it out of the band; without the filter the layer fits the raw noise instead
         if spec.law_name in BASELINE_LAWS:
             raise
-        d = _design(profiled, T, velocity_filter=False, **common)
+        d = _design(profiled, T, velocity_filter=False, **how)
     cf = d.controller_file
     if "realism" not in cf.design:  # a baseline: no verification, the same record
-        vfilter = velocity_filter_for(realism, cf.dt, np.diagonal(Dynamics(base.nominal)
-                                      .mass_matrix(np.asarray(base.q0, float))), base.tau_max)
         cf.design.update(profile_record(realism, compensation_of(realism),
-                                        sensing_band(realism, None), vfilter))
+                                        sensing_band(realism, None),
+                                        velocity_filter_of_run(realism, base)))
     cf.design["profile_disturbance"] = pd.to_dict()
     return d
 

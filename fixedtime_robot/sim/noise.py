@@ -12,7 +12,8 @@ from numpy.typing import ArrayLike, NDArray
 from ..exceptions import InvalidArgumentError
 from .realism import LEVANT_ACCURACY, Realism
 
-__all__ = ["cutoffs", "velocity_noise_bound", "sliding_noise_bound", "sensing_layer",
+__all__ = ["cutoffs", "position_error_bound", "velocity_noise_bound", "sliding_error_bounds",
+           "sliding_noise_bound", "sensing_layer",
            "delayed_kappa", "fit_to_bench"]
 
 Array = NDArray[np.float64]
@@ -32,6 +33,22 @@ def cutoffs(filter_cutoff: Any, n: int) -> Array:
         return np.full(n, np.nan)
     raw = np.broadcast_to(np.asarray(filter_cutoff, dtype=object), (n,))
     return np.array([np.nan if x is None or not float(x) > 0 else float(x) for x in raw])
+
+
+def position_error_bound(realism: Realism, n: int) -> Array:
+    r"""A bound :math:`\epsilon_q` [rad or m] per joint ``(n,)`` of the measured position's
+    error: half the encoder's quantum :math:`\Delta/2` plus :math:`3\sigma_q` of the noise."""
+    Dq = np.zeros(n) if realism.encoder_counts is None else \
+        2 * np.pi / np.broadcast_to(np.asarray(realism.encoder_counts, float), (n,))
+    return Dq / 2 + 3 * np.broadcast_to(np.asarray(realism.position_noise, float), (n,))
+
+
+def sliding_error_bounds(realism: Realism, dt: float, *, K1: ArrayLike, alpha: float,
+                         delta: float, n: int = 1, filter_cutoff: Any = None) -> Array:
+    r"""Per joint ``(n,)``: :math:`|\delta s_i| \le \varepsilon_{v,i} + K_{1,i}\,
+    \delta^{\alpha-1}\epsilon_{q,i}` (:func:`sliding_noise_bound` is their weighted norm)."""
+    return velocity_noise_bound(realism, dt, n, filter_cutoff) + np.broadcast_to(
+        np.asarray(K1, float), (n,)) * delta ** (alpha - 1.0) * position_error_bound(realism, n)
 
 
 def velocity_noise_bound(realism: Realism, dt: float, n: int = 1,
@@ -65,9 +82,7 @@ def velocity_noise_bound(realism: Realism, dt: float, n: int = 1,
     Returns:
         ``(n,)``.
     """
-    Dq = np.zeros(n) if realism.encoder_counts is None else \
-        2 * np.pi / np.broadcast_to(np.asarray(realism.encoder_counts, float), (n,))
-    eps = Dq / 2 + 3 * np.broadcast_to(np.asarray(realism.position_noise, float), (n,))
+    eps = position_error_bound(realism, n)
     if realism.velocity == "true":
         return np.zeros(n)
     if realism.velocity == "difference":
@@ -113,11 +128,8 @@ def sliding_noise_bound(realism: Realism, dt: float, *, K1: ArrayLike, alpha: fl
     Returns:
         The bound.
     """
-    Dq = np.zeros(n) if realism.encoder_counts is None else \
-        2 * np.pi / np.broadcast_to(np.asarray(realism.encoder_counts, float), (n,))
-    eps_q = Dq / 2 + 3 * np.broadcast_to(np.asarray(realism.position_noise, float), (n,))
-    ds = velocity_noise_bound(realism, dt, n, filter_cutoff) + np.broadcast_to(
-        np.asarray(K1, float), (n,)) * delta ** (alpha - 1.0) * eps_q
+    ds = sliding_error_bounds(realism, dt, K1=K1, alpha=alpha, delta=delta, n=n,
+                              filter_cutoff=filter_cutoff)
     w = np.ones(n) if D is None else np.broadcast_to(np.asarray(D, float), (n,))
     return float(np.sqrt(np.sum(w * ds * ds)))
 
