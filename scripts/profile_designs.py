@@ -53,10 +53,11 @@ def one(arm: str, law: str, designed_for: str) -> list[dict]:
     return rows
 
 
-def law_rows(arm: str, law: str) -> list[dict]:
-    """The ideal-plant design, then the designs for each profile; where the ideal-plant design
-    is refused, the profiles' (whose bounds are larger) are not attempted."""
-    rows = one(arm, law, "ideal")
+def law_rows(arm: str, law: str, ideal: list[dict] | None = None) -> list[dict]:
+    """The ideal-plant design (or its rows ``ideal``, from an earlier run), then the designs
+    for each profile; where the ideal-plant design is refused, the profiles' (whose bounds
+    are larger) are not attempted."""
+    rows = ideal or one(arm, law, "ideal")
     if all("refused" in r for r in rows):
         return rows + [dict(arm=arm, law=law, designed_for=p, profile=p,
                             refused="not attempted: the ideal-plant design was refused")
@@ -74,7 +75,8 @@ def table(rows: list[dict]) -> list[str]:
            "search, nothing by hand); then `simulate --controller-file F --realism PROFILE "
            "--duration 10`. A design for a profile raises every law's disturbance bound by "
            "the profile's residual friction, DAC and noise, gives the law the profile's "
-           "nominal friction model (0.8 of the true levels) in its feedforward, fits its "
+           "nominal friction model (0.8 of the true levels) in its feedforward, adapted "
+           "online within ±50 % of it (the bounds cover that whole box), fits its "
            "layer and hold limits to the sensing and the delay, and (fixed-time laws) "
            "verifies it under the profile into its reachable band "
            "(`fixedtime_robot/design/profile.py`).", ""]
@@ -140,12 +142,18 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--json", default="/tmp/profile_designs.json",
                    help="the rows, written after each design (--from-json: a comma list)")
     p.add_argument("--from-json", action="store_true", help="rebuild the table only")
+    p.add_argument("--reuse-ideal", default="",
+                   help="rows files (a comma list) whose ideal-plant designs are reused (a "
+                        "change that touches only the profile designs)")
     p.add_argument("--docs", action="store_true", help="write the section in docs/realism.md")
     a = p.parse_args(argv)
     if a.from_json:
         rows = [r for f in a.json.split(",") for r in json.loads(Path(f).read_text())]
     else:
-        jobs = [(arm, law) for arm in a.arms.split(",") for law in a.laws.split(",")]
+        kept = [r for f in filter(None, a.reuse_ideal.split(","))
+                for r in json.loads(Path(f).read_text()) if r["designed_for"] == "ideal"]
+        jobs = [(arm, law, [r for r in kept if (r["arm"], r["law"]) == (arm, law)])
+                for arm in a.arms.split(",") for law in a.laws.split(",")]
         rows = []
         with ProcessPoolExecutor(a.jobs) as ex:
             for done in ex.map(law_rows, *zip(*jobs)):

@@ -8,10 +8,11 @@ import json
 import numpy as np
 import pytest
 
-from fixedtime_robot.controllers.friction_feedforward import FrictionFeedforward
+from fixedtime_robot.controllers.friction_feedforward import ADAPTATION, FrictionFeedforward
 from fixedtime_robot.design.profile import (
     DEFAULT_BAND,
     profile_disturbance,
+    reference_speeds,
     sensing_band,
 )
 from fixedtime_robot.design.target import design
@@ -40,6 +41,89 @@ def test_the_profile_disturbance_is_the_residual_friction_at_the_references_spee
     nothing_known = profile_disturbance(Realism(viscous=0.5, coulomb=1.0), run.robot.model,
                                         run.reference, run.duration, run.tau_max)
     assert np.allclose(nothing_known.friction, 0.5 * v + 1.0)
+
+
+def test_under_adaptation_the_profile_disturbance_covers_the_residual_over_the_whole_box(run):
+    r = Realism(viscous=0.5, coulomb=1.0, nominal_viscous=0.4, nominal_coulomb=0.8)
+    pd = profile_disturbance(r, run.robot.model, run.reference, run.duration, run.tau_max,
+                             adaptation_range=0.5)
+    v = reference_speeds(run.reference, run.duration)
+    # boxes [0.2, 0.6] and [0.4, 1.2]: the far ends are 0.3 and 0.6 from the truth
+    assert np.allclose(pd.friction, 0.3 * v + 0.6)
+    assert np.allclose(pd.speeds, v)
+
+
+def _adaptive(run, **adaptation):
+    return FrictionFeedforward(run.controller, [0.4, 0.2], [0.8, 0.5],
+                               adaptation={"speeds": [1.0, 2.0], **adaptation})
+
+
+def test_the_adaptation_is_one_clipped_gradient_step_per_call_on_the_position_error(run):
+    ff = _adaptive(run, time=0.5, error=5e-3, range=0.5)
+    ref = Reference(np.zeros(2), np.array([0.3, -0.2]), np.zeros(2))
+    q, v = np.array([2e-3, 1e-3]), np.zeros(2)
+    ff.compute_torque(0.0, q, v, ref)  # the first call: the identified model, no step
+    assert np.array_equal(ff._theta, [[0.4, 0.2], [0.8, 0.5]])
+    ff.compute_torque(1e-3, q, v, ref)
+    g = 0.5 / (0.5 * 5e-3) * np.array([[0.4 / 1.0, 0.2 / 2.0], [0.8, 0.5]])
+    Y = np.stack([ref.v, np.tanh(ref.v / 0.01)])
+    expected = np.array([[0.4, 0.2], [0.8, 0.5]]) - 1e-3 * g * Y * q
+    assert np.allclose(ff._theta, expected, rtol=1e-12)
+    # the joint ahead of a positive reference (e > 0, qdot_d > 0) was over-compensated
+    assert ff._theta[1, 0] < 0.8 and ff._theta[1, 1] > 0.5
+    tau = ff.compute_torque(1e-3, q, v, ref)  # the same time again: no step
+    assert np.allclose(ff._theta, expected, rtol=1e-12)
+    assert np.allclose(tau - run.controller.compute_torque(1e-3, q, v, ref),
+                       expected[0] * ref.v + expected[1] * np.tanh(ref.v / 0.01))
+    for k in range(2, 2000):  # a persistent error drives each estimate to its box's end
+        ff.compute_torque(k * 1e-3, 100 * q, v, ref)
+    assert np.allclose(ff._theta, [[0.2, 0.3], [0.4, 0.75]])
+    assert ff.diagnostics()["friction_estimate"]["coulomb"] == [0.4, 0.75]
+    ff.reset()
+    ff.compute_torque(0.0, q, v, ref)
+    assert np.array_equal(ff._theta, [[0.4, 0.2], [0.8, 0.5]])
+
+
+def test_each_row_of_a_batch_adapts_on_its_own_and_a_batch_keeps_the_rows_it_keeps(run):
+    ff, one = _adaptive(run), _adaptive(run)
+    rng = np.random.default_rng(3)
+    Q = rng.normal(scale=1e-2, size=(3, 2))
+    ref = Reference(np.zeros(2), np.array([0.3, -0.2]), np.zeros(2))
+    for k in range(5):
+        rows = ff.compute_torque(k * 1e-3, Q, np.zeros((3, 2)), ref)
+        alone = one.compute_torque(k * 1e-3, Q[2], np.zeros(2), ref)
+    assert np.allclose(rows[2], alone, atol=1e-12)
+    kept = ff._theta[:, [2, 0]].copy()
+    ff.keep_rows(np.array([2, 0]))
+    assert np.array_equal(ff._theta, kept)
+
+
+def test_a_bad_adaptation_setting_is_refused_in_one_line(run):
+    with pytest.raises(InvalidArgumentError, match="range must be a number"):
+        _adaptive(run, range=1.5)
+    with pytest.raises(InvalidArgumentError, match="unknown adaptation keys"):
+        _adaptive(run, gain=2.0)
+    with pytest.raises(InvalidArgumentError, match="needs the reference's speeds"):
+        FrictionFeedforward(run.controller, 0.4, 0.8, adaptation={})
+
+
+def test_with_friction_the_only_model_error_the_estimates_move_to_the_true_friction(run):
+    from dataclasses import replace
+
+    # exact masses: with a mass error the estimates also absorb the part of it that follows
+    # the reference's direction (the rule drives the tracking error, not an identification)
+    bench = build_run(ARM, "generic", "fixed-tsmc-metric", duration=6.0, mass_scale=1.0,
+                      realism=Realism(viscous=0.5, coulomb=1.0))
+    ff = FrictionFeedforward(bench.controller, 0.4, 0.8, adaptation={  # 0.8 of the truth
+        "speeds": reference_speeds(bench.reference, 6.0)})
+    res = replace(bench, controller=ff).simulate()
+    est = ff.diagnostics()["friction_estimate"]
+    assert np.all(np.abs(np.subtract(est["coulomb"], 1.0)) < 0.1), est
+    static = replace(bench, controller=FrictionFeedforward(bench.controller, 0.4, 0.8)
+                     ).simulate()
+    late = res.t >= 3.0
+    assert res.metrics.rms_after < static.metrics.rms_after
+    assert np.abs(res.e[late]).max() < np.abs(static.e[late]).max()
 
 
 def test_a_payload_enters_the_profile_disturbance_as_its_torque_along_the_reference(run):
@@ -104,7 +188,11 @@ def test_a_design_for_a_profile_records_it_and_raises_the_disturbance_bound(prof
     d, path = profile_file
     doc = json.loads(path.read_text())["design"]
     assert doc["realism"]["name"] == "lab"
-    assert doc["friction_compensation"] == {"viscous": 0.4, "coulomb": 0.8}
+    comp = doc["friction_compensation"]
+    assert (comp["viscous"], comp["coulomb"]) == (0.4, 0.8)
+    assert comp["adaptation"]["range"] == ADAPTATION["range"]
+    assert np.allclose(comp["adaptation"]["speeds"], reference_speeds(
+        build_run(ARM, "generic").reference, 5.0))
     assert doc["band"] >= d.gains["delta"]
     assert d.verification["realism"] == "lab" and d.verification["band"] == doc["band"]
     assert d.met_by == "T_verified"  # Theorem 1 does not cover sensing
@@ -192,7 +280,9 @@ def test_a_baselines_design_for_a_profile_runs_from_its_file_with_the_same_addit
     d = design(ARM, 5.0, scenario="generic", law=law, realism="lab", bound_samples=512)
     doc = d.controller_file.design
     assert doc["realism"]["name"] == "lab" and doc["velocity_filter"] == 25.0
-    assert doc["friction_compensation"] == {"viscous": 0.4, "coulomb": 0.8}
+    assert (doc["friction_compensation"]["viscous"], doc["friction_compensation"]["coulomb"],
+            doc["friction_compensation"]["adaptation"]["time"]) == (0.4, 0.8,
+                                                                    ADAPTATION["time"])
     path = d.controller_file.save(tmp_path / "c.json")
     run = build_run(ARM, controller_file=path)
     assert isinstance(run.controller, FrictionFeedforward)

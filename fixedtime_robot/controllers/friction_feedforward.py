@@ -17,6 +17,30 @@ nothing is assumed and nothing is added.
 The wrapper keeps the law's interface (``compute_torque``, the hot paths ``torque_into`` and
 ``torque_rows``, its gains, layer and Theorem 1): every attribute it does not define is the
 law's.
+
+**Adaptation** (optional, ``adaptation={...}``). An identified model is off by some share,
+and on a light joint a residual Coulomb torque of a few tenths of a N m is a stuck error the
+layer cannot close at 1 kHz with a delay. The law may then refine its model online, by the
+gradient rule of adaptive friction compensation (Slotine and Li's, on the position error so
+the velocity noise stays out), each joint on its own, inside a box around the identified
+values:
+
+.. math::
+
+    \dot{\hat B}_i = -\gamma_{B,i}\,\dot q_{d,i}\,e_i, \qquad
+    \dot{\hat F}_{c,i} = -\gamma_{F,i}\tanh(\dot q_{d,i}/v_\varepsilon)\,e_i, \qquad
+    \hat\theta_i \in [(1-\rho)\hat\theta_{0,i},\ (1+\rho)\hat\theta_{0,i}]
+
+(forward Euler over the time since the last call, then clipped to the box), with
+:math:`e = q - q_d` as measured. The rates are set so that an error :math:`\varepsilon_a`
+moves an estimate across :math:`\rho` of its identified value in :math:`\tau_a`:
+:math:`\gamma_{F,i} = \rho\hat F_{c0,i}/(\tau_a\varepsilon_a)`,
+:math:`\gamma_{B,i} = \rho\hat B_{0,i}/(\tau_a\varepsilon_a v_i)` at the reference's largest
+speed :math:`v_i`. The estimates stay in the box, so a bound that covers the residual over the
+whole box, :math:`\max(|B_i-(1-\rho)\hat B_{0,i}|, |(1+\rho)\hat B_{0,i}-B_i|)\,v_i` plus the
+same for :math:`F_c` (:func:`~fixedtime_robot.design.profile.profile_disturbance`), covers the
+adapted law too: Theorem 1's argument needs only the bound. Each trajectory of a batch has its
+own estimates.
 """
 
 from __future__ import annotations
@@ -31,10 +55,15 @@ from ..trajectories import Reference
 from .base import Array, Controller
 from .wrapped import WrappedLaw
 
-__all__ = ["FrictionFeedforward", "COMPENSATION_VELOCITY"]
+__all__ = ["FrictionFeedforward", "COMPENSATION_VELOCITY", "ADAPTATION"]
 
 #: :math:`v_\varepsilon` [rad/s]: the width of the compensation's smooth sign
 COMPENSATION_VELOCITY = 0.01
+
+#: the adaptation's defaults (module docstring): :math:`\tau_a` [s], :math:`\varepsilon_a`
+#: [rad], :math:`\rho`; tried on kinova under ``lab``: 0.3 s and 1 s gave the same RMS (1.7e-3
+#: and 1.9e-3 rad, from 1.1e-2 without adaptation)
+ADAPTATION = {"time": 0.5, "error": 5e-3, "range": 0.5}
 
 
 def _per_joint(name: str, x: ArrayLike, n: int) -> Array:
@@ -49,24 +78,62 @@ def _per_joint(name: str, x: ArrayLike, n: int) -> Array:
     return a
 
 
+def _adaptation(spec: Any, n: int, B0: Array, Fc0: Array) -> dict[str, Any] | None:
+    """The checked adaptation settings ``{"time", "error", "range", "speeds"}`` (defaults
+    :data:`ADAPTATION`; ``speeds`` (n,) [rad/s], needed for a viscous term), or None."""
+    if spec is None or spec is False:
+        return None
+    if spec is True:
+        spec = {}
+    if not isinstance(spec, dict):
+        raise InvalidArgumentError(f"friction compensation: adaptation must be a mapping with "
+                                   f"time, error, range and speeds, got {spec!r}")
+    unknown = set(spec) - {"time", "error", "range", "speeds"}
+    if unknown:
+        raise InvalidArgumentError(f"friction compensation: unknown adaptation keys "
+                                   f"{sorted(unknown)}; use time, error, range, speeds")
+    out: dict[str, Any] = {**ADAPTATION, **{k: v for k, v in spec.items() if k != "speeds"}}
+    for key, hi in (("time", np.inf), ("error", np.inf), ("range", 1.0)):
+        x = out[key]
+        if not (isinstance(x, (int, float)) and np.isfinite(x) and 0 < x <= hi):
+            rng = "(0, 1]" if hi == 1.0 else "> 0"
+            raise InvalidArgumentError(f"friction compensation: adaptation {key} must be a "
+                                       f"number {rng}, got {x!r}")
+        out[key] = float(x)
+    speeds = spec.get("speeds")
+    if speeds is None:
+        if np.any(B0 > 0):
+            raise InvalidArgumentError("friction compensation: adapting a viscous term needs "
+                                       "the reference's speeds (adaptation 'speeds', n values "
+                                       "[rad/s])")
+        speeds = np.zeros(n)
+    out["speeds"] = _per_joint("adaptation speeds", speeds, n)
+    return out
+
+
 class FrictionFeedforward(WrappedLaw):
     r"""A law with the nominal friction :math:`\hat B\dot q_d + \hat F_c\tanh(\dot q_d/
-    v_\varepsilon)` added to its torque (module docstring).
+    v_\varepsilon)` added to its torque, optionally adapted online (module docstring).
 
     Args:
         law: the law (its own feedforward, feedback and layer are unchanged).
-        viscous: :math:`\hat B` [N m s/rad], one number or ``(n,)``, >= 0.
-        coulomb: :math:`\hat F_c` [N m], one number or ``(n,)``, >= 0.
+        viscous: :math:`\hat B_0` [N m s/rad], one number or ``(n,)``, >= 0.
+        coulomb: :math:`\hat F_{c0}` [N m], one number or ``(n,)``, >= 0.
         velocity: :math:`v_\varepsilon` [rad/s], > 0.
+        adaptation: None (a fixed model), or ``{"time": tau_a [s], "error": eps_a [rad],
+            "range": rho in (0, 1], "speeds": (n,) [rad/s]}`` (missing keys: :data:`ADAPTATION`;
+            ``speeds`` is needed where a viscous level is > 0).
 
     Raises:
-        InvalidArgumentError: a negative or non-finite level, or a velocity that is not > 0.
+        InvalidArgumentError: a negative or non-finite level, a velocity that is not > 0, or
+            an adaptation setting out of its range.
     """
 
     key = "friction_compensation"
 
     def __init__(self, law: Controller, viscous: ArrayLike, coulomb: ArrayLike,
-                 velocity: float = COMPENSATION_VELOCITY) -> None:
+                 velocity: float = COMPENSATION_VELOCITY,
+                 adaptation: dict[str, Any] | None = None) -> None:
         super().__init__(law)
         self.B_hat = _per_joint("viscous", viscous, self.n)    # (n,) [N m s/rad]
         self.Fc_hat = _per_joint("coulomb", coulomb, self.n)   # (n,) [N m]
@@ -74,31 +141,96 @@ class FrictionFeedforward(WrappedLaw):
             raise InvalidArgumentError(f"friction compensation: velocity must be > 0 rad/s, "
                                        f"got {velocity!r}")
         self.v_eps = float(velocity)
+        self.adaptation = _adaptation(adaptation, self.n, self.B_hat, self.Fc_hat)
+        theta0 = np.stack([self.B_hat, self.Fc_hat])          # (2, n)
+        if self.adaptation is None:
+            self.gamma = np.zeros((2, self.n))
+            self.box = np.stack([theta0, theta0])              # (2, 2, n): lo, hi
+        else:
+            a = self.adaptation
+            v = a["speeds"]
+            scale = a["range"] / (a["time"] * a["error"])
+            self.gamma = np.stack([np.divide(scale * self.B_hat, v, out=np.zeros(self.n),
+                                             where=v > 0),
+                                   scale * self.Fc_hat])       # (2, n)
+            self.box = np.stack([(1.0 - a["range"]) * theta0, (1.0 + a["range"]) * theta0])
+        self._theta0 = theta0
+        self._theta: Array | None = None  # (2, n) or (2, B, n): the estimates of this run
+        self._t: float | None = None
 
-    def friction(self, v_d: Array) -> Array:
+    def _estimates(self, t: float, q: Array, rq: Array, rv: Array) -> Array:
+        r"""The model's :math:`[\hat B, \hat F_c]` for this call, ``(2,) + q.shape``: the
+        identified one, advanced by the adaptation over the time since the last call."""
+        if self._theta is None or self._theta.shape[1:] != np.shape(q):
+            shape = (2, *np.shape(q))
+            self._theta = np.ascontiguousarray(np.broadcast_to(
+                self._theta0.reshape((2,) + (1,) * (len(shape) - 2) + (self.n,)), shape))
+            self._t = None
+        if self.adaptation is not None:
+            dt = 0.0 if self._t is None or t <= self._t else t - self._t
+            if dt > 0.0:
+                e = np.asarray(q) - rq                          # q's shape
+                Y = np.stack(np.broadcast_arrays(rv, np.tanh(np.asarray(rv) / self.v_eps)))
+                g = self.gamma.reshape((2,) + (1,) * (self._theta.ndim - 2) + (self.n,))
+                lo, hi = (b.reshape(g.shape) for b in self.box)
+                self._theta = np.clip(self._theta - dt * g * Y * e, lo, hi)
+            self._t = float(t)
+        return self._theta
+
+    def friction(self, v_d: Array, theta: Array | None = None) -> Array:
         r""":math:`\hat B\dot q_d + \hat F_c\tanh(\dot q_d/v_\varepsilon)` [N m], ``v_d``'s shape
-        (``(n,)`` or ``(B, n)``)."""
-        return self.B_hat * v_d + self.Fc_hat * np.tanh(v_d / self.v_eps)
+        (``(n,)`` or ``(B, n)``), with the identified model or the estimates ``theta``
+        ``(2,) + v_d.shape``."""
+        B, Fc = (self.B_hat, self.Fc_hat) if theta is None else theta
+        return B * v_d + Fc * np.tanh(v_d / self.v_eps)
 
     def compute_torque(self, t: float, q: Array, v: Array, ref: Reference) -> Array:
-        """The law's torque plus the nominal friction at ``ref.v`` (same shape as ``q``)."""
+        """The law's torque plus the (adapted) nominal friction at ``ref.v`` (``q``'s
+        shape)."""
         tau = self.law.compute_torque(t, q, v, ref)
-        return tau + self.friction(np.broadcast_to(np.asarray(ref.v, float), np.shape(tau)))
+        shape = np.shape(tau)
+        rq = np.broadcast_to(np.asarray(ref.q, float), shape)
+        rv = np.broadcast_to(np.asarray(ref.v, float), shape)
+        return tau + self.friction(rv, self._estimates(t, np.asarray(q, float), rq, rv))
 
     def torque_into(self, t: float, q: Array, v: Array, rq: Array, rv: Array, ra: Array,
                     tau_cmd: Array, s: Array) -> None:
-        """The law's hot path, then the nominal friction added to ``tau_cmd`` ``(n,)``."""
+        """The law's hot path, then the (adapted) nominal friction added to ``tau_cmd``
+        ``(n,)``."""
         self.law.torque_into(t, q, v, rq, rv, ra, tau_cmd, s)
-        tau_cmd += self.friction(rv)
+        tau_cmd += self.friction(rv, self._estimates(t, q, rq, rv))
 
     def torque_rows(self, t: float, q: Array, v: Array, rq: Array, rv: Array, ra: Array,
                     tau_cmd: Array, s: Array, threads: int = 1) -> None:
-        """The law's batched hot path, then the nominal friction added to ``tau_cmd``
-        ``(B, n)``."""
+        """The law's batched hot path, then the (adapted) nominal friction added to
+        ``tau_cmd`` ``(B, n)``."""
         self.law.torque_rows(t, q, v, rq, rv, ra, tau_cmd, s, threads)
-        tau_cmd += self.friction(rv)
+        tau_cmd += self.friction(rv, self._estimates(t, q, rq, rv))
+
+    def keep_rows(self, rows: Any) -> None:
+        """The law's, and the estimates of ``rows``."""
+        self.law.keep_rows(rows)
+        if self._theta is not None and self._theta.ndim == 3:
+            self._theta = self._theta[:, rows]
+
+    def reset(self) -> None:
+        """The law's, and the estimates back to the identified model."""
+        self.law.reset()
+        self._theta, self._t = None, None
+
+    def diagnostics(self) -> dict[str, Any]:
+        """The law's figures, and the adapted model at the last call (one arm)."""
+        out = dict(self.law.diagnostics())
+        if self.adaptation is not None and self._theta is not None and self._theta.ndim == 2:
+            out["friction_estimate"] = {"viscous": self._theta[0].tolist(),
+                                        "coulomb": self._theta[1].tolist()}
+        return out
 
     def describe(self) -> dict[str, Any]:
-        """The nominal friction model, JSON-ready."""
-        return {"viscous": self.B_hat.tolist(), "coulomb": self.Fc_hat.tolist(),
-                "velocity": self.v_eps, "at": "the reference's velocity"}
+        """The nominal friction model (and its adaptation), JSON-ready."""
+        out: dict[str, Any] = {"viscous": self.B_hat.tolist(), "coulomb": self.Fc_hat.tolist(),
+                               "velocity": self.v_eps, "at": "the reference's velocity"}
+        if self.adaptation is not None:
+            out["adaptation"] = {**self.adaptation,
+                                 "speeds": self.adaptation["speeds"].tolist()}
+        return out

@@ -87,6 +87,7 @@ from .profile import (
     compensation_of,
     hold_factor,
     profile_record,
+    reference_speeds,
     sensing_band,
     velocity_filter_of_run,
 )
@@ -244,7 +245,7 @@ def design_fixed_time(spec: RunSpec, T: float, *, max_initial_error: float = 1.0
     law, dt, seed = spec.law_name, spec.dt, spec.seed
     run = build_run(spec.replace(law=law))
     profile = run.realism  # a design for a realism profile (.profile), or None
-    compensation = compensation_of(profile)
+    compensation = compensation_of(profile, reference_speeds(run.reference, run.duration))
     vfilter = velocity_filter_of_run(profile, run) if velocity_filter else None
     hold = hold_factor(profile)
     kappa_h_eff, kappa_r_eff = kappa_h * hold, kappa_r * hold

@@ -15,7 +15,13 @@ disturbance bound :math:`d_M` of every law's bounds (:math:`b_0` of the paper's 
 
 with :math:`\hat B, \hat F_c` the nominal friction model the profile gives the controller
 (0: nothing known, the whole friction is a disturbance) and :math:`\tau_p` the payload's torque
-along the reference (its RNEA with the payload minus without). The friction residual holds
+along the reference (its RNEA with the payload minus without). A design adapts that model
+online inside the box :math:`[(1-\rho)\hat\theta_0, (1+\rho)\hat\theta_0]`
+(:mod:`~fixedtime_robot.controllers.friction_feedforward`, :math:`\rho` =
+:data:`~fixedtime_robot.controllers.friction_feedforward.ADAPTATION`'s range), so the friction
+term is the residual's largest value over the box,
+:math:`\max(|B_i - (1-\rho)\hat B_i|, |(1+\rho)\hat B_i - B_i|)\,v_i` plus the same for
+:math:`F_c`: the bound holds wherever the estimates go. The friction residual holds
 away from the reference's velocity reversals; at a reversal the compensation's smooth sign
 (:mod:`~fixedtime_robot.controllers.friction_feedforward`) and the plant's Coulomb sign
 disagree for a moment by up to :math:`F_c + \hat F_c`: not covered, and the run's verdict
@@ -50,6 +56,7 @@ from typing import Any
 import numpy as np
 
 from ..controllers import Controller
+from ..controllers.friction_feedforward import ADAPTATION
 from ..model.dynamics import Dynamics
 from ..sim.noise import (
     position_error_bound,
@@ -60,8 +67,8 @@ from ..sim.realism import Realism
 from ..sim.sensing import RealismState
 
 __all__ = ["DEFAULT_BAND", "ProfileDisturbance", "profile_disturbance", "sensing_band",
-           "hold_factor", "compensation_of", "profile_record", "velocity_filter_of_run",
-           "velocity_filter_for", "VELOCITY_FILTER"]
+           "hold_factor", "compensation_of", "reference_speeds", "profile_record",
+           "velocity_filter_of_run", "velocity_filter_for", "VELOCITY_FILTER"]
 
 
 @dataclass(frozen=True)
@@ -93,8 +100,24 @@ def _joints(x: Any, n: int) -> np.ndarray:
     return np.broadcast_to(np.asarray(x, dtype=float), (n,)).copy()
 
 
+def _residual(true: Any, nominal: Any, rho: float | None, n: int) -> np.ndarray:
+    r"""The largest :math:`|\theta - \hat\theta|` per joint over the model the law may hold:
+    the identified :math:`\hat\theta_0`, or the adaptation's box
+    :math:`[(1-\rho)\hat\theta_0, (1+\rho)\hat\theta_0]`."""
+    theta, theta0 = _joints(true, n), _joints(nominal, n)
+    if not rho:
+        return np.abs(theta - theta0)
+    return np.maximum(np.abs(theta - (1.0 - rho) * theta0), np.abs((1.0 + rho) * theta0 - theta))
+
+
+def reference_speeds(reference: Any, duration: float, samples: int = 2001) -> np.ndarray:
+    """The reference's largest speed per joint over ``[0, duration]`` [rad/s] ``(n,)``."""
+    return np.abs(reference(np.linspace(0.0, duration, samples)).v).max(axis=0)
+
+
 def profile_disturbance(realism: Realism, model: Any, reference: Any, duration: float,
-                        tau_max: np.ndarray, *, samples: int = 2001) -> ProfileDisturbance:
+                        tau_max: np.ndarray, *, adaptation_range: float | None = None,
+                        samples: int = 2001) -> ProfileDisturbance:
     r"""The bound :math:`\bar d` the profile adds, per joint (module docstring).
 
     Args:
@@ -103,6 +126,8 @@ def profile_disturbance(realism: Realism, model: Any, reference: Any, duration: 
         reference: the run's reference (a :class:`~fixedtime_robot.trajectories.Trajectory`).
         duration: the run's length [s] (the reference is sampled over it).
         tau_max: torque limits [N m] ``(n,)`` (the DAC spans them).
+        adaptation_range: :math:`\rho` of the compensation's adaptation (the residual is
+            then the largest over its box), or None for the identified model as it is.
         samples: reference samples.
 
     Returns:
@@ -110,9 +135,9 @@ def profile_disturbance(realism: Realism, model: Any, reference: Any, duration: 
     """
     n = model.nv
     ref = reference(np.linspace(0.0, duration, samples))
-    speeds = np.abs(ref.v).max(axis=0)
-    fric = (np.abs(_joints(realism.viscous, n) - _joints(realism.nominal_viscous, n)) * speeds
-            + np.abs(_joints(realism.coulomb, n) - _joints(realism.nominal_coulomb, n)))
+    speeds = np.abs(ref.v).max(axis=0)  # reference_speeds, on the samples the payload needs
+    fric = (_residual(realism.viscous, realism.nominal_viscous, adaptation_range, n) * speeds
+            + _residual(realism.coulomb, realism.nominal_coulomb, adaptation_range, n))
     noise = 3.0 * _joints(realism.torque_noise, n)
     lim = np.asarray(tau_max, dtype=float)
     dac = np.zeros(n) if realism.dac_bits is None else np.where(
@@ -169,13 +194,18 @@ def sensing_band(realism: Realism | None, controller: Controller | None,
     return float(max(delta, np.linalg.norm(position_error_bound(realism, n) + ds / lam)))
 
 
-def compensation_of(realism: Realism | None) -> dict[str, Any] | None:
-    """The nominal friction model a law designed for ``realism`` adds, or None."""
+def compensation_of(realism: Realism | None, speeds: Any = None) -> dict[str, Any] | None:
+    """The nominal friction model a law designed for ``realism`` adds, adapted online
+    (:data:`~fixedtime_robot.controllers.friction_feedforward.ADAPTATION`, at the reference's
+    largest ``speeds`` (n,) [rad/s]) when the speeds are given; or None (no nominal model)."""
     if realism is None or not realism.has_nominal_friction:
         return None
     as_list = (lambda x: list(x) if isinstance(x, tuple) else float(x))  # noqa: E731
-    return {"viscous": as_list(realism.nominal_viscous),
-            "coulomb": as_list(realism.nominal_coulomb)}
+    out: dict[str, Any] = {"viscous": as_list(realism.nominal_viscous),
+                           "coulomb": as_list(realism.nominal_coulomb)}
+    if speeds is not None:
+        out["adaptation"] = {**ADAPTATION, "speeds": [float(x) for x in speeds]}
+    return out
 
 
 #: the controller's own velocity filter [Hz] a design adds on a joint whose noise torque

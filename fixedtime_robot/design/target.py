@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from ..controllers.friction_feedforward import ADAPTATION
 from ..exceptions import InvalidArgumentError
 from ..sim.build import build_run
 from ..sim.realism import resolve_realism
@@ -26,6 +27,7 @@ from .profile import (
     compensation_of,
     profile_disturbance,
     profile_record,
+    reference_speeds,
     sensing_band,
     velocity_filter_of_run,
 )
@@ -57,8 +59,10 @@ def design(robot: RunSpec | Any, T: float, *, max_initial_error: float = 1.0,
     if realism is None:
         return _design(spec.replace(realism=None), T, **how)
     base = build_run(spec.replace(realism=None))  # the reference, d(t)'s bound, the limits
+    compensation = compensation_of(realism, reference_speeds(base.reference, base.duration))
     pd = profile_disturbance(realism, base.robot.model, base.reference, base.duration,
-                             base.tau_max)
+                             base.tau_max, adaptation_range=ADAPTATION["range"]
+                             if compensation else None)
     opts = {**(spec.bound_options or {}),
             "disturbance_bound": float(base.meta["disturbance_bound"]) + pd.total}
     profiled = spec.replace(realism=realism, bound_options=opts)
@@ -72,7 +76,7 @@ def design(robot: RunSpec | Any, T: float, *, max_initial_error: float = 1.0,
         d = _design(profiled, T, velocity_filter=False, **how)
     cf = d.controller_file
     if "realism" not in cf.design:  # a baseline: no verification, the same record
-        cf.design.update(profile_record(realism, compensation_of(realism),
+        cf.design.update(profile_record(realism, compensation,
                                         sensing_band(realism, None),
                                         velocity_filter_of_run(realism, base)))
     cf.design["profile_disturbance"] = pd.to_dict()

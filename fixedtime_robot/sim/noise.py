@@ -222,7 +222,7 @@ def fit_to_bench(controller: Any, realism: Realism | None,
     Args:
         controller: the law just built (its layer is changed in place).
         realism: the profile, or None.
-        compensation: ``{"viscous", "coulomb"[, "velocity"]}`` (a
+        compensation: ``{"viscous", "coulomb"[, "velocity", "adaptation"]}`` (a
             :class:`~fixedtime_robot.controllers.friction_feedforward.FrictionFeedforward`),
             or None.
         velocity_filter: the controller's low-pass cutoff [Hz], one or per joint (None for an
@@ -244,6 +244,6 @@ def fit_to_bench(controller: Any, realism: Realism | None,
         law = VelocityFilter(law, velocity_filter, controller.dt if dt is None else dt)
     if compensation:
         law = FrictionFeedforward(law, compensation["viscous"], compensation["coulomb"],
-                                  **({"velocity": compensation["velocity"]}
-                                     if "velocity" in compensation else {}))
+                                  **{k: compensation[k] for k in ("velocity", "adaptation")
+                                     if k in compensation})
     return law
