@@ -288,3 +288,43 @@ def test_a_baselines_design_for_a_profile_runs_from_its_file_with_the_same_addit
     assert isinstance(run.controller, FrictionFeedforward)
     assert run.controller.law.key == "velocity_filter"  # the filter inside, the feedforward out
     assert run.simulate(duration=0.5).ok
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("arm", ["panda", "kinova"])
+def test_a_design_for_lab_settles_before_its_time_into_its_band_far_below_the_ideal_design(arm):
+    """Issue 21's acceptance: ``design ARM --T 5 --realism lab``, then ``simulate
+    --controller-file F --realism lab`` for 10 s (measured with 200 draws: Panda 1.4e-3 rad,
+    kinova 2.5e-3 rad; the ideal-plant designs 0.76 and 1.17 rad under lab)."""
+    T = 5.0
+    rms = {}
+    for designed_for in ("lab", None):
+        d = design(arm, T, realism=designed_for, verify_samples=20)
+        res = build_run(arm, controller_file=d.controller_file, realism="lab",
+                        duration=10.0).simulate()
+        err = np.linalg.norm(res.e, axis=1)
+        rms[designed_for] = float(np.sqrt(np.mean(err[res.t >= T] ** 2)))
+        if designed_for == "lab":
+            band = d.controller_file.design["band"]
+            assert res.verdict.kind == "settled" and not res.verdict.late, res.verdict.line()
+            assert res.verdict.band == pytest.approx(band)
+            assert res.verdict.settled_at < d.controller_file.stated_time[0] <= T
+    assert rms["lab"] <= 1e-2
+    assert rms[None] >= 3.0 * rms["lab"], rms
+
+
+def test_simulate_from_a_profile_file_prints_the_friction_model_it_adapted_to(profile_file,
+                                                                               tmp_path, capsys):
+    from fixedtime_robot.cli import main
+
+    _, path = profile_file
+    code = main(["simulate", ARM, "--controller-file", str(path), "--duration", "1",
+                 "--no-plot", "--no-progress", "--out", str(tmp_path / "out")])
+    out = capsys.readouterr().out
+    assert code == 0
+    line = next(x for x in out.splitlines() if x.startswith("friction compensation adapted"))
+    coulomb = [float(x) for x in line.split("Coulomb ")[1].split(" N m;")[0].split(", ")]
+    saved = json.loads((tmp_path / "out" / "result.json").read_text())
+    estimate = saved["diagnostics"]["friction_estimate"]
+    assert coulomb == pytest.approx(estimate["coulomb"], rel=1e-2)
+    assert all(0.4 <= c <= 1.2 for c in estimate["coulomb"])  # lab's 0.8 +- 50 %

@@ -140,6 +140,11 @@ def summary(result: Any) -> str:
                      + ("" if diag.get("layer_gain_stable", True) else
                         " (past 2 at times: the held layer loop was unstable then; "
                         "phi=auto keeps it at 0.8)"))
+    if "friction_estimate" in diag:
+        fe = diag["friction_estimate"]
+        lines.append("friction compensation adapted to: Coulomb "
+                     + ", ".join(f"{x:.3g}" for x in fe["coulomb"]) + " N m; viscous "
+                     + ", ".join(f"{x:.3g}" for x in fe["viscous"]) + " N m s/rad (at the end)")
     if "theorem1" in result.meta:
         t1 = result.meta["theorem1"]
         lines.append(f"Theorem 1: T <= Ts + Te = {t1['Ts']:.3g} + {t1['Te']:.3g} = "

@@ -61,8 +61,11 @@ __all__ = ["FrictionFeedforward", "COMPENSATION_VELOCITY", "ADAPTATION"]
 COMPENSATION_VELOCITY = 0.01
 
 #: the adaptation's defaults (module docstring): :math:`\tau_a` [s], :math:`\varepsilon_a`
-#: [rad], :math:`\rho`; tried on kinova under ``lab``: 0.3 s and 1 s gave the same RMS (1.7e-3
-#: and 1.9e-3 rad, from 1.1e-2 without adaptation)
+#: [rad], :math:`\rho`. On the ``design --T 5 --realism P`` files of kinova (lab, industrial)
+#: and Panda (lab), RMS of ||e|| after T over 10 s with tau_a = 0.125 / 0.5 / 2 s / no
+#: adaptation: 2.1e-3 / 2.5e-3 / 3.1e-3 / 0.13; 1.1e-3 / 1.4e-3 / 2.2e-3 / 7.3e-2;
+#: 1.0e-3 / 1.4e-3 / 2.2e-3 / 6.4e-3 rad (docs/realism.md); 0.5 s is a middle, not a tuned,
+#: choice
 ADAPTATION = {"time": 0.5, "error": 5e-3, "range": 0.5}
 
 

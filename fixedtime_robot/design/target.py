@@ -44,10 +44,10 @@ def design(robot: RunSpec | Any, T: float, *, max_initial_error: float = 1.0,
 
     For a profile, the bounds are estimated with :math:`d_M` raised by the profile's
     :func:`~.profile.profile_disturbance`, the law runs with the profile's nominal friction
-    and a layer fitted to its sensing, and (fixed-time laws) the verification runs under the
-    profile into its reachable band. The controller file records the profile, the band, the
-    compensation and the disturbance, and a run from it uses that profile unless told
-    otherwise.
+    (adapted online within the box the bound covers) and a layer fitted to its sensing, and
+    (fixed-time laws) the verification runs under the profile into its reachable band. The
+    controller file records the profile, the band, the compensation and the disturbance, and
+    a run from it uses that profile unless told otherwise.
 
     See :func:`_design` for the arguments.
     """
