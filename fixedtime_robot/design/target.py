@@ -15,7 +15,6 @@ from typing import Any
 
 import numpy as np
 
-from ..controllers.friction_feedforward import ADAPTATION
 from ..exceptions import InvalidArgumentError
 from ..sim.build import build_run
 from ..sim.realism import resolve_realism
@@ -61,7 +60,7 @@ def design(robot: RunSpec | Any, T: float, *, max_initial_error: float = 1.0,
     base = build_run(spec.replace(realism=None))  # the reference, d(t)'s bound, the limits
     compensation = compensation_of(realism, reference_speeds(base.reference, base.duration))
     pd = profile_disturbance(realism, base.robot.model, base.reference, base.duration,
-                             base.tau_max, adaptation_range=ADAPTATION["range"]
+                             base.tau_max, adaptation_range=compensation["adaptation"]["range"]
                              if compensation else None)
     opts = {**(spec.bound_options or {}),
             "disturbance_bound": float(base.meta["disturbance_bound"]) + pd.total}
