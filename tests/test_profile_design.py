@@ -93,7 +93,7 @@ def test_each_row_of_a_batch_adapts_on_its_own_and_a_batch_keeps_the_rows_it_kee
         rows = ff.compute_torque(k * 1e-3, Q, np.zeros((3, 2)), ref)
         alone = one.compute_torque(k * 1e-3, Q[2], np.zeros(2), ref)
     assert np.allclose(rows[2], alone, atol=1e-12)
-    kept = ff._theta[:, [2, 0]].copy()
+    kept = ff._theta[[2, 0]].copy()
     ff.keep_rows(np.array([2, 0]))
     assert np.array_equal(ff._theta, kept)
 

@@ -51,11 +51,13 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ..exceptions import InvalidArgumentError
+from ..jit import kernel, prange
 from ..trajectories import Reference
 from .base import Array, Controller
 from .wrapped import WrappedLaw
 
-__all__ = ["FrictionFeedforward", "COMPENSATION_VELOCITY", "ADAPTATION"]
+__all__ = ["FrictionFeedforward", "COMPENSATION_VELOCITY", "ADAPTATION", "friction_row",
+           "friction_rows"]
 
 #: :math:`v_\varepsilon` [rad/s]: the width of the compensation's smooth sign
 COMPENSATION_VELOCITY = 0.01
@@ -79,6 +81,41 @@ def _per_joint(name: str, x: ArrayLike, n: int) -> Array:
         raise InvalidArgumentError(f"friction compensation: {name} must be finite and >= 0, "
                                    f"got {a.tolist()}")
     return a
+
+
+@kernel
+def friction_row(q: Array, rq: Array, rv: Array, G: Array, box: Array, theta: Array, dt: float,
+                 v_eps: float, tau: Array) -> None:
+    r"""One arm: the adaptation's step over ``dt`` (module docstring; none for ``dt <= 0``),
+    then :math:`\hat B\dot q_d + \hat F_c\tanh(\dot q_d/v_\varepsilon)` added to ``tau``.
+
+    Args:
+        q, rq, rv: the measured positions and the reference's positions and velocities
+            ``(n,)``.
+        G: the rates :math:`[\gamma_B, \gamma_F]` ``(2, n)``.
+        box: the estimates' box ``[lo, hi]`` ``(2, 2, n)``.
+        theta: the estimates :math:`[\hat B, \hat F_c]` ``(2, n)``, updated in place.
+        dt: the time since the previous call [s].
+        v_eps: the smooth sign's width [rad/s].
+        tau: the torque ``(n,)`` [N m], added to in place.
+    """
+    for i in range(q.shape[0]):
+        y = np.tanh(rv[i] / v_eps)
+        if dt > 0.0:
+            e = q[i] - rq[i]
+            b = theta[0, i] - dt * G[0, i] * rv[i] * e
+            f = theta[1, i] - dt * G[1, i] * y * e
+            theta[0, i] = min(max(b, box[0, 0, i]), box[1, 0, i])
+            theta[1, i] = min(max(f, box[0, 1, i]), box[1, 1, i])
+        tau[i] += theta[0, i] * rv[i] + theta[1, i] * y
+
+
+@kernel
+def friction_rows(q: Array, rq: Array, rv: Array, G: Array, box: Array, theta: Array,
+                  dt: float, v_eps: float, tau: Array) -> None:
+    """:func:`friction_row` on each row of ``(B, n)`` arrays (``theta`` ``(B, 2, n)``)."""
+    for b in prange(q.shape[0]):
+        friction_row(q[b], rq[b], rv[b], G, box, theta[b], dt, v_eps, tau[b])
 
 
 def _adaptation(spec: Any, n: int, B0: Array, Fc0: Array) -> dict[str, Any] | None:
@@ -158,63 +195,67 @@ class FrictionFeedforward(WrappedLaw):
                                    scale * self.Fc_hat])       # (2, n)
             self.box = np.stack([(1.0 - a["range"]) * theta0, (1.0 + a["range"]) * theta0])
         self._theta0 = theta0
-        self._theta: Array | None = None  # (2, n) or (2, B, n): the estimates of this run
+        self._box = np.ascontiguousarray(self.box)
+        self._theta: Array | None = None  # (2, n) or (B, 2, n): the estimates of this run
         self._t: float | None = None
 
-    def _estimates(self, t: float, q: Array, rq: Array, rv: Array) -> Array:
-        r"""The model's :math:`[\hat B, \hat F_c]` for this call, ``(2,) + q.shape``: the
-        identified one, advanced by the adaptation over the time since the last call."""
-        if self._theta is None or self._theta.shape[1:] != np.shape(q):
-            shape = (2, *np.shape(q))
-            self._theta = np.ascontiguousarray(np.broadcast_to(
-                self._theta0.reshape((2,) + (1,) * (len(shape) - 2) + (self.n,)), shape))
+    def _advance(self, t: float, shape: tuple[int, ...]) -> float:
+        """The adaptation step of this call [s]: 0 on the first call of a run (or a new
+        shape, which starts from the identified model again) and without adaptation, else the
+        time since the previous call (if it advanced)."""
+        if self._theta is None or self._theta.shape[:-2] + self._theta.shape[-1:] != shape:
+            self._theta = np.broadcast_to(self._theta0, (*shape[:-1], 2, self.n)).copy()
             self._t = None
-        if self.adaptation is not None:
-            dt = 0.0 if self._t is None or t <= self._t else t - self._t
-            if dt > 0.0:
-                e = np.asarray(q) - rq                          # q's shape
-                Y = np.stack(np.broadcast_arrays(rv, np.tanh(np.asarray(rv) / self.v_eps)))
-                g = self.gamma.reshape((2,) + (1,) * (self._theta.ndim - 2) + (self.n,))
-                lo, hi = (b.reshape(g.shape) for b in self.box)
-                self._theta = np.clip(self._theta - dt * g * Y * e, lo, hi)
-            self._t = float(t)
-        return self._theta
+        dt = 0.0
+        if self.adaptation is not None and self._t is not None and t > self._t:
+            dt = t - self._t
+        self._t = float(t)
+        return dt
 
     def friction(self, v_d: Array, theta: Array | None = None) -> Array:
         r""":math:`\hat B\dot q_d + \hat F_c\tanh(\dot q_d/v_\varepsilon)` [N m], ``v_d``'s shape
         (``(n,)`` or ``(B, n)``), with the identified model or the estimates ``theta``
-        ``(2,) + v_d.shape``."""
-        B, Fc = (self.B_hat, self.Fc_hat) if theta is None else theta
+        (``(2, n)`` or ``(B, 2, n)``)."""
+        B, Fc = (self.B_hat, self.Fc_hat) if theta is None else (theta[..., 0, :],
+                                                                  theta[..., 1, :])
         return B * v_d + Fc * np.tanh(v_d / self.v_eps)
 
     def compute_torque(self, t: float, q: Array, v: Array, ref: Reference) -> Array:
         """The law's torque plus the (adapted) nominal friction at ``ref.v`` (``q``'s
         shape)."""
-        tau = self.law.compute_torque(t, q, v, ref)
-        shape = np.shape(tau)
-        rq = np.broadcast_to(np.asarray(ref.q, float), shape)
-        rv = np.broadcast_to(np.asarray(ref.v, float), shape)
-        return tau + self.friction(rv, self._estimates(t, np.asarray(q, float), rq, rv))
+        tau = np.array(self.law.compute_torque(t, q, v, ref), dtype=float)
+        q, v, rq, rv, _ = self.rows(q, v, ref)
+        self._add(t, q, rq, rv, tau, 1)
+        return tau
+
+    def _add(self, t: float, q: Array, rq: Array, rv: Array, tau: Array, threads: int) -> None:
+        """The adaptation step and the friction, added to ``tau`` in place (the kernels)."""
+        dt = self._advance(t, q.shape)
+        if q.ndim == 1:
+            friction_row(q, rq, rv, self.gamma, self._box, self._theta, dt, self.v_eps, tau)
+        else:
+            friction_rows.variant(threads)(q, rq, rv, self.gamma, self._box, self._theta, dt,
+                                           self.v_eps, tau)
 
     def torque_into(self, t: float, q: Array, v: Array, rq: Array, rv: Array, ra: Array,
                     tau_cmd: Array, s: Array) -> None:
         """The law's hot path, then the (adapted) nominal friction added to ``tau_cmd``
         ``(n,)``."""
         self.law.torque_into(t, q, v, rq, rv, ra, tau_cmd, s)
-        tau_cmd += self.friction(rv, self._estimates(t, q, rq, rv))
+        self._add(t, q, rq, rv, tau_cmd, 1)
 
     def torque_rows(self, t: float, q: Array, v: Array, rq: Array, rv: Array, ra: Array,
                     tau_cmd: Array, s: Array, threads: int = 1) -> None:
         """The law's batched hot path, then the (adapted) nominal friction added to
         ``tau_cmd`` ``(B, n)``."""
         self.law.torque_rows(t, q, v, rq, rv, ra, tau_cmd, s, threads)
-        tau_cmd += self.friction(rv, self._estimates(t, q, rq, rv))
+        self._add(t, q, rq, rv, tau_cmd, threads)
 
     def keep_rows(self, rows: Any) -> None:
         """The law's, and the estimates of ``rows``."""
         self.law.keep_rows(rows)
         if self._theta is not None and self._theta.ndim == 3:
-            self._theta = self._theta[:, rows]
+            self._theta = np.ascontiguousarray(self._theta[rows])
 
     def reset(self) -> None:
         """The law's, and the estimates back to the identified model."""
