@@ -2,9 +2,10 @@
 
 Run: ``python benchmarks/bench_loop.py [--seconds 10] [--hogs 2] [--controller-file F]``.
 
-The loop (``fixedtime_robot.hardware``) runs the passivity form on Panda through the ``sim``
-backend, paced by its own clock (absolute deadlines, sleep then spin), for ``--seconds`` of
-robot time in each of four configurations, interleaved:
+The loop (``fixedtime_robot.hardware``) runs the controller file's law (by default a ``design
+panda --T 5`` file: the metric form) on Panda through the ``sim`` backend, paced by its own
+clock (absolute deadlines, sleep then spin), for ``--seconds`` of robot time in each of four
+configurations, interleaved:
 
 - the ordinary scheduler, the machine as it is;
 - ``SCHED_FIFO`` priority 40 (``--rt-priority 40``), the machine as it is;
@@ -28,6 +29,7 @@ import sys
 import tempfile
 from pathlib import Path
 
+from fixedtime_robot.controllers.controller_file import ControllerFile
 from fixedtime_robot.design.target import design
 from fixedtime_robot.hardware.safety import SafetyLimits
 from fixedtime_robot.hardware.session import run_robot
@@ -70,11 +72,12 @@ def main() -> int:
         path = str(Path(tempfile.mkdtemp()) / "panda.json")
         design("panda", 5.0, bound_samples=128, verify=False).controller_file.save(path)
     spec = RunSpec("panda", controller_file=path)
+    law = ControllerFile.load(path).law
     rows = []
-    for hogs in (0, args.hogs):
+    for hogs in dict.fromkeys((0, args.hogs)):  # --hogs 0: the two configurations once
         for priority in (0, 40):
             rows.append((priority, hogs, one(spec, args.seconds, priority, hogs)))
-    print(f"sim backend, Panda, passivity form, 1 kHz, {args.seconds:g} s each "
+    print(f"sim backend, Panda, {law}, 1 kHz, {args.seconds:g} s each "
           f"({os.cpu_count()} cores)")
     print(f"{'scheduler':>12} {'hogs':>4} {'load':>5} | {'period p50':>10} {'p99':>7} "
           f"{'max':>7} | {'|err| p99':>9} {'max':>7} | {'overruns':>8} | {'work p50':>8} "
@@ -86,7 +89,7 @@ def main() -> int:
               f"{p['max']:7.3f} | {e['p99']:9.3f} {e['max']:7.3f} | {d['overruns']:8d} | "
               f"{w['p50']:8.3f} {w['p99']:6.3f}" + ("" if d["reason"] == "completed"
                                                     else f"  ({d['reason']})"))
-    for hogs in (0, args.hogs):
+    for hogs in dict.fromkeys((0, args.hogs)):  # --hogs 0: the two configurations once
         a, b = (d for pr, h, d in rows if h == hogs)
         ratio = a["period_error_ms"]["p99"] / b["period_error_ms"]["p99"]
         print(f"period error p99, ordinary / FIFO, {hogs} hogs: {ratio:.1f}x")

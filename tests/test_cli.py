@@ -80,6 +80,14 @@ def test_the_console_script_gives_no_traceback_on_a_malformed_urdf(tmp_path):
     assert "malformed XML" in proc.stderr
 
 
+@pytest.mark.parametrize("module", ["fixedtime_robot", "fixedtime_robot.cli"])
+def test_python_dash_m_runs_the_same_command_as_the_console_script(module):
+    proc = subprocess.run([sys.executable, "-m", module, "info", "nobot"], capture_output=True,
+                          text=True)
+    assert proc.returncode == 2
+    assert proc.stderr.startswith("fixedtime-robot: error: unknown robot 'nobot'")
+
+
 def test_robots_lists_every_bundled_arm_with_dof_and_limits(capsys):
     assert main(["robots"]) == 0
     out = capsys.readouterr().out

@@ -309,8 +309,10 @@ def test_a_pose_csv_reads_quaternions_and_rpy_as_the_same_rotations(tmp_path):
 
 @pytest.mark.parametrize("text, words", [
     ("t,q1,q2\n0,1,2\n1,2,3\n", "the header must be t,x,y,z"),
-    ("t,x,y,z\n0,1,2,3\n1,2,x,3\n", "row 3 must be 4 numbers"),
-    ("t,x,y,z\n0,1,2,3\n1,2,3\n", "row 3 must be 4 numbers"),
+    ("t,x,y,z\n0,1,2,3\n1,2,x,3\n", "row 3 must be 4 finite numbers"),
+    ("t,x,y,z\n0,1,2,3\n1,2,3\n", "row 3 must be 4 finite numbers"),
+    ("t,x,y,z\n0,1,2,3\n1,2,nan,3\n", "row 3 must be 4 finite numbers"),
+    ("t,x,y,z\n0,1,2,3\n1_000,2,3,inf\n", "row 3 must be 4 finite numbers"),
     ("t,x,y,z\n0,1,2,3\n", "k >= 2"),
 ])
 def test_a_pose_csv_with_another_header_or_a_bad_row_is_refused_naming_it(tmp_path, text,

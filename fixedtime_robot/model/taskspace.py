@@ -198,9 +198,11 @@ class TaskWaypoints:
                 if len(row) != len(head):
                     raise ValueError
                 data[i - 2] = [float(x) for x in row]
+                if "_" in "".join(row) or not np.all(np.isfinite(data[i - 2])):
+                    raise ValueError  # float() takes 1_000, nan and inf: a file does not
             except ValueError:
-                raise InvalidArgumentError(f"{p}: row {i} must be {len(head)} numbers, got "
-                                           f"{row}") from None
+                raise InvalidArgumentError(f"{p}: row {i} must be {len(head)} finite numbers, "
+                                           f"got {row}") from None
         try:
             return cls(data[:, 0], data[:, 1:4], data[:, 4:] if len(head) > 4 else None,
                        frame, str(p))
