@@ -27,7 +27,16 @@ from ..trajectories import Reference
 from .base import Array, Controller
 from .wrapped import WrappedLaw
 
-__all__ = ["VelocityFilter"]
+__all__ = ["VelocityFilter", "lowpass_coefficient"]
+
+
+def lowpass_coefficient(cutoff: Any, dt: float) -> Any:
+    r"""The coefficient :math:`a = 1 - e^{-2\pi f_c dt}` of a first-order low-pass stepped at
+    ``dt`` [s], per entry of ``cutoff`` [Hz] (a number or an array; None or nan: no filter,
+    :math:`a = 1`; inf: :math:`a = 1`), an array of ``cutoff``'s shape."""
+    fc = np.asarray(np.nan if cutoff is None else cutoff, dtype=float)
+    return np.where(np.isnan(fc), 1.0, 1.0 - np.exp(-2.0 * np.pi * np.where(np.isnan(fc), 0.0,
+                                                                            fc) * dt))
 
 
 class VelocityFilter(WrappedLaw):
@@ -62,8 +71,7 @@ class VelocityFilter(WrappedLaw):
                                        f"[Hz] (or None), got {cutoff!r}")
         self.cutoff = fc                                    # (n,) [Hz], nan: unfiltered
         self.filter_dt = float(dt)
-        self.a = np.where(np.isnan(fc), 1.0, 1.0 - np.exp(-2.0 * np.pi * np.nan_to_num(fc)
-                                                          * self.filter_dt))  # (n,)
+        self.a = lowpass_coefficient(fc, self.filter_dt)  # (n,)
         self._v_hat: Array | None = None  # (n,) or (B, n); None before the first call
 
     def filtered(self, v: Array) -> Array:

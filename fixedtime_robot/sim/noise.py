@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ..controllers.velocity_filter import lowpass_coefficient
 from ..exceptions import InvalidArgumentError
 from .realism import LEVANT_ACCURACY, Realism
 
@@ -20,11 +21,6 @@ Array = NDArray[np.float64]
 
 
 # ---------------------------------------------------------------------- noise bounds
-def _filter_gain(cutoff: float | None, dt: float) -> float:
-    r"""The first-order low-pass's coefficient :math:`a = 1 - e^{-2\pi f_c dt}` (1: none)."""
-    return 1.0 if cutoff is None else 1.0 - float(np.exp(-2 * np.pi * cutoff * dt))
-
-
 def cutoffs(filter_cutoff: Any, n: int) -> Array:
     """A controller's velocity filter cutoffs [Hz] per joint ``(n,)``, nan where a joint is not
     filtered: one number for every joint, a list with None (or 0) for an unfiltered joint, or
@@ -86,11 +82,11 @@ def velocity_noise_bound(realism: Realism, dt: float, n: int = 1,
     if realism.velocity == "true":
         return np.zeros(n)
     if realism.velocity == "difference":
-        a = _filter_gain(realism.velocity_cutoff, dt)
+        a = float(lowpass_coefficient(realism.velocity_cutoff, dt))
         cut = cutoffs(filter_cutoff, n)
         out = 2 * a * eps / dt
         for fc in set(cut[np.isfinite(cut)].tolist()):
-            a2 = _filter_gain(fc, dt)
+            a2 = float(lowpass_coefficient(fc, dt))
             taps = int(np.ceil(40.0 / min(a, a2))) + 2  # (1 - a)^taps < e^-40
             j = np.arange(taps)
             h = np.convolve(a * (1 - a) ** j, a2 * (1 - a2) ** j)[:taps]

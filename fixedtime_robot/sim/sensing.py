@@ -17,6 +17,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
+from ..controllers.velocity_filter import lowpass_coefficient
 from ..exceptions import InvalidArgumentError
 from ..model.dynamics import Dynamics
 from . import friction
@@ -171,7 +172,7 @@ class RealismState:
         self.kinds = np.array(kinds)
         self.kind = kinds[0] if len(set(kinds)) == 1 else None
         cut = [np.inf if r.velocity_cutoff is None else r.velocity_cutoff for r in rows]
-        self.a = _rows_array([1.0 - np.exp(-2.0 * np.pi * np.array([c]) * dt) for c in cut])
+        self.a = _rows_array([lowpass_coefficient(np.array([c]), dt) for c in cut])
         self.levant_L = P["levant_L"]
         self.jitter = _rows_array([np.array([r.jitter]) for r in rows])  # (1,) or (B, 1)
         self.jittered = bool(np.any(self.jitter > 0))
