@@ -246,6 +246,13 @@ class Controller(ABC):
         """Run-time figures the law kept (e.g. the largest sampled-data layer gain)."""
         return {}
 
+    def _elapsed(self, t: float) -> float:
+        """The time [s] since the previous call of a run, and ``t`` kept as that call's time:
+        0 on the first call (``self._t`` None, as a law with state that advances in time sets
+        it in :meth:`reset` or when its state restarts) or when ``t`` did not advance."""
+        last, self._t = self._t, float(t)
+        return t - last if last is not None and t > last else 0.0
+
     def reset(self) -> None:
         """Clear run-time state before a new run."""
         self.s = np.zeros(self.n)

@@ -160,13 +160,9 @@ class ComputedTorqueIntegral(Controller):
     def _advance(self, t: float, shape: tuple[int, ...]) -> float:
         """The integration step of this call: 0 on the first call (or a new shape, which
         restarts the integrator), else the time since the previous call (if it advanced)."""
-        dt = 0.0
         if self._z is None or self._z.shape != shape:
-            self._z, self._e = np.zeros(shape), np.zeros(shape)
-        elif self._t is not None and t > self._t:
-            dt = t - self._t
-        self._t = float(t)
-        return dt
+            self._z, self._e, self._t = np.zeros(shape), np.zeros(shape), None
+        return self._elapsed(t)
 
     def torque_into(self, t: float, q: Array, v: Array, rq: Array, rv: Array, ra: Array,
                     tau_cmd: Array, s: Array) -> None:

@@ -195,7 +195,6 @@ class FrictionFeedforward(WrappedLaw):
                                    scale * self.Fc_hat])       # (2, n)
             self.box = np.stack([(1.0 - a["range"]) * theta0, (1.0 + a["range"]) * theta0])
         self._theta0 = theta0
-        self._box = np.ascontiguousarray(self.box)
         self._theta: Array | None = None  # (2, n) or (B, 2, n): the estimates of this run
         self._t: float | None = None
 
@@ -206,19 +205,8 @@ class FrictionFeedforward(WrappedLaw):
         if self._theta is None or self._theta.shape[:-2] + self._theta.shape[-1:] != shape:
             self._theta = np.broadcast_to(self._theta0, (*shape[:-1], 2, self.n)).copy()
             self._t = None
-        dt = 0.0
-        if self.adaptation is not None and self._t is not None and t > self._t:
-            dt = t - self._t
-        self._t = float(t)
-        return dt
-
-    def friction(self, v_d: Array, theta: Array | None = None) -> Array:
-        r""":math:`\hat B\dot q_d + \hat F_c\tanh(\dot q_d/v_\varepsilon)` [N m], ``v_d``'s shape
-        (``(n,)`` or ``(B, n)``), with the identified model or the estimates ``theta``
-        (``(2, n)`` or ``(B, 2, n)``)."""
-        B, Fc = (self.B_hat, self.Fc_hat) if theta is None else (theta[..., 0, :],
-                                                                  theta[..., 1, :])
-        return B * v_d + Fc * np.tanh(v_d / self.v_eps)
+        dt = self._elapsed(t)
+        return dt if self.adaptation is not None else 0.0
 
     def compute_torque(self, t: float, q: Array, v: Array, ref: Reference) -> Array:
         """The law's torque plus the (adapted) nominal friction at ``ref.v`` (``q``'s
@@ -232,9 +220,9 @@ class FrictionFeedforward(WrappedLaw):
         """The adaptation step and the friction, added to ``tau`` in place (the kernels)."""
         dt = self._advance(t, q.shape)
         if q.ndim == 1:
-            friction_row(q, rq, rv, self.gamma, self._box, self._theta, dt, self.v_eps, tau)
+            friction_row(q, rq, rv, self.gamma, self.box, self._theta, dt, self.v_eps, tau)
         else:
-            friction_rows.variant(threads)(q, rq, rv, self.gamma, self._box, self._theta, dt,
+            friction_rows.variant(threads)(q, rq, rv, self.gamma, self.box, self._theta, dt,
                                            self.v_eps, tau)
 
     def torque_into(self, t: float, q: Array, v: Array, rq: Array, rv: Array, ra: Array,

@@ -247,7 +247,9 @@ class Verdict:
         fields = dataclasses.fields(cls)
         values = {k: v for k, v in d.items() if k != "line"}
         unknown = sorted(set(values) - {f.name for f in fields})
-        missing = [f.name for f in fields[:8] if f.name not in values]  # those without default
+        missing = [f.name for f in fields if f.name not in values
+                   and f.default is dataclasses.MISSING
+                   and f.default_factory is dataclasses.MISSING]
         if unknown or missing:
             raise InvalidArgumentError(f"verdict: unknown keys {unknown}, missing keys {missing}")
         for k in ("final_error", "stayed_within", "tail_from", "end"):
