@@ -19,6 +19,7 @@ __all__ = [
     "ResultNotFoundError",
     "CorruptResultError",
     "OutputPathError",
+    "InfeasibleReferenceError",
 ]
 
 
@@ -74,3 +75,8 @@ class OutputPathError(FixedTimeRobotError, OSError):
 
     def __str__(self) -> str:  # OSError would format (errno, strerror) pairs
         return str(self.args[0]) if self.args else ""
+
+
+class InfeasibleReferenceError(FixedTimeRobotError, ValueError):
+    """A reference the robot cannot follow: it needs more torque, torque rate, velocity or
+    range than the robot's envelope allows (:mod:`~fixedtime_robot.sim.feasibility`)."""

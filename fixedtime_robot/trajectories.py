@@ -59,6 +59,17 @@ class Trajectory(ABC):
     def to_dict(self) -> dict[str, Any]:
         """A JSON-ready description that :func:`trajectory_from_dict` reads back."""
 
+    @property
+    def period(self) -> float | None:
+        """The time [s] after which the motion repeats (its longest joint period; 0 for a
+        constant), or None for a motion that does not repeat."""
+        return None
+
+    @property
+    def end(self) -> float | None:
+        """The time [s] from which the reference is at rest, or None (it never is)."""
+        return None
+
 
 def _stack(*cols: Array) -> Array:
     return np.stack(np.broadcast_arrays(*cols), axis=-1)
@@ -170,6 +181,12 @@ class Sinusoid(Trajectory):
         if np.any(self.amplitude < 0) or np.any(self.frequency < 0):
             raise InvalidArgumentError("amplitude and frequency must be >= 0")
 
+    @property
+    def period(self) -> float:
+        """The longest period :math:`2\pi/\omega_i` [s] of a moving joint (0: none moves)."""
+        w = self.frequency[(self.frequency > 0) & (self.amplitude > 0)]
+        return float(2 * np.pi / w.min()) if w.size else 0.0
+
     @classmethod
     def inside_limits(cls, lower: ArrayLike, upper: ArrayLike, *, fraction: float = 0.3,
                       max_amplitude: float = 0.5, period: float = 4.0) -> Sinusoid:
@@ -227,6 +244,11 @@ class Constant(Trajectory):
 
     def to_dict(self) -> dict[str, Any]:
         return {"type": "constant", "q": self.q.tolist()}
+
+    @property
+    def period(self) -> float:
+        """0: a set point repeats at once."""
+        return 0.0
 
 
 class Waypoints(Trajectory):
@@ -400,6 +422,11 @@ class Waypoints(Trajectory):
         v = np.where(inside, self._v(tc), 0.0)
         a = np.where(inside, self._a(tc), 0.0)
         return Reference(q, v, a)
+
+    @property
+    def end(self) -> float:
+        """The last waypoint's time [s]: the reference holds it at rest from there."""
+        return float(self.times[-1])
 
     def to_dict(self) -> dict[str, Any]:
         return {"type": "waypoints", "kind": self.kind, "times": self.times.tolist(),

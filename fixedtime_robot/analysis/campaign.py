@@ -9,11 +9,17 @@ conditions :math:`q(0) = q_d(0) + \text{scale}\cdot u` (:math:`u` uniform on the
 setting) and once with it (practice), and measures the time to stay within
 :math:`\|e\| \le \delta`.
 
-A batch runs until every live trajectory has stayed within delta for ``hold`` seconds, or to
-``duration``; the settling time is the first time after which ||e|| <= delta holds to that end.
+A batch runs to ``duration``, with no early end (no trajectory is proven to stay settled
+before it): at least the stated time plus one period of the reference
+(:func:`~fixedtime_robot.design.verify.verification_horizon`). The settling time is the first
+time after which ||e|| <= delta holds to that end. With a controller file designed inside an
+envelope (``design --envelope``), the file's law runs inside it with the torque limits on:
+the run loop's watchdog and limiter, a trajectory it stops counted with the diverged.
 A trajectory still outside at the end counts as *unsettled*; one that becomes non-finite, or
 whose error grows past ``10 (scale + 1)``, counts as *diverged*. Neither is ever counted as
-settled.
+settled. Nor is any trajectory of a reference the arm cannot follow
+(:func:`~fixedtime_robot.sim.feasibility.check_run` on the campaign's horizon): its cells say
+``not settled: infeasible reference: ...``.
 
 Tasks run in local processes (``concurrent.futures``) or on a Dask cluster (``scheduler=``).
 """
@@ -22,6 +28,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -34,8 +41,11 @@ from ..design.common import FIXED_TIME_LAWS
 from ..exceptions import InvalidArgumentError
 from ..files.inputs import check_document, integer, number
 from ..model.taskspace import TaskReference
+from ..design.verify import verification_horizon
 from ..sim.batch import initial_conditions, simulate_batch
+from ..sim.envelope import Envelope
 from ..sim.build import build_run
+from ..sim.feasibility import check_run
 from ..sim.realism import resolve_realism
 from ..sim.scenarios import default_controllers
 from ..sim.simulator import check_memory, check_timing
@@ -62,13 +72,18 @@ def _task(task: dict[str, Any]) -> dict[str, Any]:
     run = build_run(task["spec"])
     q0 = np.asarray(task["q0"])
     ref0 = run.reference(0.0)
+    env = task.get("envelope")
     res = simulate_batch(run.robot, run.controller, run.reference, duration=task["duration"],
                          q0=q0, v0=np.broadcast_to(ref0.v, q0.shape), dt=run.dt,
                          tau_max=None if task["saturation"] else np.inf,
                          disturbance=run.disturbance, error_bound=10.0 * (task["scale"] + 1.0),
-                         eps=(task["delta"],), threads=1, hold=task["hold"],
-                         realism=run.realism)
-    return {"key": task["key"], "settling": res.settling[:, 0], "diverged": res.diverged,
+                         eps=(task["delta"],), threads=1, realism=run.realism,
+                         envelope=Envelope.from_dict(env) if env and task["saturation"]
+                         else None)
+    # no early end: a trajectory is settled only if it stays in its band to the horizon's end
+    # (the watchdog's stops count with the diverged: the robot would not have run them)
+    return {"key": task["key"], "settling": res.settling[:, 0],
+            "diverged": res.diverged | res.stopped,
             "t_end": res.t_end, "band": _layer_band(run.controller),
             "last_saturated": res.last_saturated}
 
@@ -147,10 +162,10 @@ def run_campaign(
         duration: longest horizon [s]; default the largest stated time (Theorem 1's T, or a
             controller file's T_verified) plus ``hold`` (at least 1 s), and
             :data:`SATURATED_HORIZON` times a stated T_cert (plus the hold) when the torque
-            limits are on (T_cert holds from a trajectory's last sample at a limit); 40 s
-            without a stated time. A batch ends once all its trajectories have settled.
-        hold: a batch ends early once all its live trajectories have stayed within delta for
-            this long [s]; settling is measured to that end.
+            limits are on (T_cert holds from a trajectory's last sample at a limit), and at
+            least the stated time plus one period of the reference; 40 s without a stated
+            time. A batch runs to its end.
+        hold: the least time past the stated time in the default horizon [s].
         chunk: trajectories per batched task.
         workers: local processes (default: CPU count); 1 runs in this process.
         scheduler: a Dask scheduler address (``tcp://127.0.0.1:8786``); overrides ``workers``.
@@ -217,11 +232,26 @@ def run_campaign(
         # ends as soon as all of its trajectories have settled)
         cert_saturated = any(saturation) and any(T_kind.get(c, "T_cert") == "T_cert"
                                                  for c in T_by)
-        duration = 40.0 if stated is None else float(
-            (SATURATED_HORIZON if cert_saturated else 1.0) * stated + max(hold, 1.0))
+        # and at least one period of the reference past the stated time (or its end)
+        duration = 40.0 if stated is None else float(max(
+            (SATURATED_HORIZON if cert_saturated else 1.0) * stated + max(hold, 1.0),
+            verification_horizon(probe.reference, stated, probe.duration)))
     if not (np.isfinite(duration) and duration > 0):
         raise InvalidArgumentError(f"duration must be a finite number > 0 s, got {duration}")
     check_memory(check_timing(duration, spec.dt, 1), probe.robot.n, 3, "each batch")
+    # a reference the arm cannot follow is never reported settled (the cells say why); without
+    # the torque limits only its velocity and range count
+    infeasible = {}
+    for sat in saturation:
+        f = check_run(probe, duration=duration,
+                      **({} if sat else {"tau_max": np.full(probe.robot.n, np.inf)}))
+        if not f.ok:
+            infeasible["on" if sat else "off"] = f.line()
+    if infeasible:
+        which = " and ".join(f"torque limits {k}" for k in infeasible)
+        warnings.warn(f"infeasible reference: {next(iter(infeasible.values()))}; the campaign "
+                      f"goes on, and no cell with the {which} is reported settled",
+                      UserWarning, stacklevel=2)
     q_d0 = probe.reference(0.0).q
     tasks = []
     initial: dict[float, np.ndarray] = {}
@@ -238,7 +268,8 @@ def run_campaign(
                                                                              dac_bits=None)),
                         "q0": q0[start:start + chunk], "duration": duration,
                         "saturation": bool(sat), "scale": float(scale), "delta": delta,
-                        "hold": hold})
+                        "envelope": (cf.design or {}).get("envelope") if cf is not None and
+                        c == cf_law else None})
     bar = None
     callback: Callable[[int, int], None] | None = None
     if progress is True:
@@ -280,7 +311,8 @@ def run_campaign(
                             realism=None if sensing is None else sensing.describe(),
                             spec=spec.replace(law=None, controller_file=None, bound_laws=None),
                             hold=hold, tuning=gains_from, tasks_done=len(parts),
-                            tasks_total=len(tasks))
+                            tasks_total=len(tasks),
+                            infeasible=infeasible)
     if out is not None:
         result.files = write_campaign(result, Path(out))
     return result

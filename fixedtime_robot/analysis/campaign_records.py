@@ -132,6 +132,11 @@ class CampaignResult:
             (the baselines designed for the same T, or why not).
         tasks_done: tasks finished (all of them unless interrupted).
         tasks_total: tasks planned.
+        infeasible: ``"on"``/``"off"`` (the torque limits) -> the feasibility check's line
+            where the reference needs more than the robot allows in that setting
+            (:mod:`~fixedtime_robot.sim.feasibility`; without the limits only its velocity
+            and range count): no cell of that setting is reported settled (``"max <= T"``
+            and the verdict say why).
     """
 
     robot: str
@@ -149,6 +154,7 @@ class CampaignResult:
     tuning: dict[str, str] = field(default_factory=dict)
     tasks_done: int = 0
     tasks_total: int = 0
+    infeasible: dict[str, str] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if not self.T_by_controller and self.T is not None:  # built with T alone: the paper's
@@ -235,6 +241,11 @@ class CampaignResult:
                 else c.within(T, self.T_kind.get(c.controller, "T_cert") == "T_cert"))
             if within != "-" and self.realism is not None:
                 within += " (outside Thm 1: realism)"
+            verdict = f"{c.n_settled} / {c.n_unsettled} / {c.n_diverged}"
+            if ("on" if c.saturation else "off") in self.infeasible:  # not tracking it
+                within = "NO: infeasible reference"
+                verdict = (f"0 / {c.n_settled + c.n_unsettled} / {c.n_diverged} (not settled: "
+                           "infeasible reference)")
             out.append({
                 "controller": c.controller, "saturation": "on" if c.saturation else "off",
                 "||e(0)|| [rad]": f"{c.scale:g}", "samples": str(c.samples),
@@ -244,7 +255,7 @@ class CampaignResult:
                             "unsettled" if not np.isfinite(c.max) else f"{c.max:.3f}"),
                 "unsettled": str(c.n_unsettled), "diverged": str(c.n_diverged),
                 "max <= T": within,
-                VERDICT: f"{c.n_settled} / {c.n_unsettled} / {c.n_diverged}",
+                VERDICT: verdict,
             })
         return out
 
@@ -278,6 +289,9 @@ def write_campaign(result: CampaignResult, out: Path) -> list[Path]:
         "(exact state, no delay), so 'max <= T' compares with T, it does not check the "
         "theorem. Settling is on the true error. Without saturation there is no torque range "
         "for the DAC, so its rounding is left out of those runs.\n\n")
+    for setting, line in result.infeasible.items():
+        note = (f"**Not settled** (torque limits {setting}): infeasible reference: {line}. No "
+                f"trajectory with the torque limits {setting} is reported settled.\n\n") + note
     tuned = "".join(f"- {c}: {how}\n" for c, how in result.tuning.items())
     note += f"Gains for the controller file's target:\n\n{tuned}\n" if tuned else ""
     stopped = (f"\n\n**Interrupted**: {result.tasks_done} of {result.tasks_total} tasks "
@@ -298,7 +312,8 @@ def write_campaign(result: CampaignResult, out: Path) -> list[Path]:
     atomic_write_text(out / "campaign.json", json.dumps(
         {"robot": result.robot, "scenario": result.scenario, "delta": result.delta,
          "duration": result.duration, "T": result.T, "realism": result.realism,
-         "tasks_done": result.tasks_done, "tasks_total": result.tasks_total}, indent=2) + "\n")
+         "tasks_done": result.tasks_done, "tasks_total": result.tasks_total,
+         "infeasible_reference": result.infeasible or None}, indent=2) + "\n")
     from ..viz.plotting import plot_campaign
 
     plots = [plot_campaign(result, out / "settling.png")] if result.cells else []

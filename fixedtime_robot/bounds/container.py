@@ -24,6 +24,7 @@ from ..files.inputs import (
 )
 from ..files.outputs import atomic_write_text
 from ..files.serialization import to_jsonable
+from ..model.payload import PAYLOAD_SCHEMA, PayloadRange
 
 __all__ = ["Bounds", "PassivityBounds", "BOUNDS_SCHEMA"]
 
@@ -65,6 +66,7 @@ BOUNDS_SCHEMA = {
         "robot": {"type": "string", "description": "a string"},
         "diagnostics": _FREE, "nominal_sha256": nullable(_SHA),
         "passivity": nullable(_PASSIVITY_SCHEMA),
+        "payload": nullable(PAYLOAD_SCHEMA),
     },
 }
 
@@ -175,6 +177,9 @@ class Bounds:
             another nominal model.
         passivity: the passivity form's quantities, when estimated (``laws=`` of
             :func:`~fixedtime_robot.bounds.estimate_bounds`), else None.
+        payload: the payload range the bounds hold over
+            (:class:`~fixedtime_robot.model.payload.PayloadRange`; its dict is read as one),
+            or None: no payload.
     """
 
     m1: float
@@ -197,10 +202,13 @@ class Bounds:
     diagnostics: dict[str, Any] = field(default_factory=dict)
     nominal_sha256: str | None = None
     passivity: PassivityBounds | None = None
+    payload: PayloadRange | None = None
 
     def __post_init__(self) -> None:
         if isinstance(self.passivity, dict):
             self.passivity = PassivityBounds(**self.passivity)
+        if isinstance(self.payload, dict):
+            self.payload = PayloadRange.from_dict(self.payload)
         if not (self.m1 > 0 and self.m2 >= self.m1):
             raise InvalidBoundError(f"need 0 < m1 <= m2, got m1 = {self.m1}, m2 = {self.m2}")
         if not 0 <= self.c < 1:
@@ -328,6 +336,9 @@ class Bounds:
                 f"mode {self.mode}, {self.samples} samples, seed {self.seed}, margin "
                 f"{self.margin:.0%} on the b's; hold-out: {ho.get('samples', 0)} fresh samples, "
                 f"{ho.get('violations_total', 'n/a')} violations")
+            if self.payload is not None:
+                lines.append(f"payload range: the bounds hold for every payload of "
+                             f"{self.payload.describe()}")
         else:
             lines.append("values given (the paper's or the user's), not estimated")
         if self.passivity is not None:

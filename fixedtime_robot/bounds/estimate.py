@@ -15,6 +15,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..exceptions import InvalidArgumentError, InvalidBoundError
+from ..model.payload import PayloadRange
 from ..model.robots import Robot
 from .container import Bounds
 from .cost import check_cost
@@ -53,6 +54,7 @@ def estimate_bounds(
     holdout: int | str = 20_000,
     threads: int = 2,
     laws: Sequence[str] = ("fixed-tsmc",),
+    payload: PayloadRange | None = None,
 ) -> Bounds:
     """Estimate m1, m2, c, b0, b2 (Fixed TSMC), b0, b1, b2 (baselines) and, if asked, the
     passivity form's quantities, by sampling.
@@ -75,6 +77,9 @@ def estimate_bounds(
         threads: threads for the batched Pinocchio calls.
         laws: the laws the bounds are for (registry names); the passivity quantities are
             estimated when one of :data:`PASSIVITY_LAWS` is among them.
+        payload: a payload range (a point mass anywhere in ``[low, high]`` kg at a frame of
+            ``plant``) every true plant may carry; the bounds hold for all of them
+            (:mod:`~fixedtime_robot.bounds.sampling`). None: no payload.
 
     Returns:
         The :class:`Bounds`.
@@ -86,7 +91,7 @@ def estimate_bounds(
     check_estimation(samples, margin, disturbance_bound)
     holdout = resolve_holdout(holdout, samples)
     check_cost(plant.model.nv, samples, holdout)
-    family, nominal_dyn, mode = plant_family(plant, nominal, uncertainty, threads)
+    family, nominal_dyn, mode = plant_family(plant, nominal, uncertainty, threads, payload)
     n = plant.model.nv
     label = f"bounds {plant.name}"
     lo, hi = plant.position_limits
@@ -132,13 +137,16 @@ def estimate_bounds(
         m1=m1, m2=m2, c=c, b0=raw["b0"] * f, b2=raw["b2"] * f, D=Dv.tolist(),
         baseline_b0=raw["baseline_b0"] * f, baseline_b1=0.0, baseline_b2=raw["baseline_b2"] * f,
         margin=margin, disturbance_bound=disturbance_bound, mode=mode, uncertainty=uncertainty,
-        raw=raw, samples=N, seed=seed, robot=plant.name,
+        raw=raw, samples=N, seed=seed, robot=plant.name, payload=payload,
     )
     bounds.diagnostics = {
         "domain": {"q_lower": lo.tolist(), "q_upper": hi.tolist(),
                    "velocity": "unit directions on the sphere",
                    "torque": "vertices of the effort-limit box",
-                   "factors": None if uncertainty is None else [1 - uncertainty, 1 + uncertainty]},
+                   "factors": None if uncertainty is None else [1 - uncertainty, 1 + uncertainty],
+                   "payload": None if payload is None else {
+                       **payload.to_dict(), "levels": family.payload_levels(),
+                       "inertia": "bracketed by the two ends"}},
         "running_max": {
             "m1": running_max(lam_min, -1.0), "m2": running_max(lam_max, 1.0),
             **{k: running_max(r[k], 1.0) for k in ("b2", "b0_gravity", "baseline_b2",
@@ -152,7 +160,7 @@ def estimate_bounds(
         bounds.passivity = estimate_passivity(
             plant, nominal, uncertainty=uncertainty, disturbance_bound=disturbance_bound,
             samples=samples, seed=seed, margin=margin, refine=refine, holdout_samples=holdout,
-            threads=threads)
+            threads=threads, payload=payload)
     return bounds
 
 
@@ -202,7 +210,7 @@ def verify_bounds(bounds: Bounds, plant: Robot, nominal: pin.Model | None = None
         bounds: the bounds to check (estimated ones: their raw maxima are needed).
         plant: the robot (true plant, or nominal in uncertainty-set mode).
         nominal: the nominal model (known-plant mode).
-        samples: number of fresh samples.
+        samples: number of fresh samples (with the payload range the bounds record).
         seed: seed of the generator.
         threads: threads for the batched calls.
 
@@ -218,7 +226,7 @@ def verify_bounds(bounds: Bounds, plant: Robot, nominal: pin.Model | None = None
     a = bounds.uncertainty
     if a is None and nominal is None:
         raise InvalidArgumentError("known-plant bounds need the nominal model to be verified")
-    family, nominal_dyn, _ = plant_family(plant, nominal, a, threads)
+    family, nominal_dyn, _ = plant_family(plant, nominal, a, threads, bounds.payload)
     ev = PaperEvaluator(family, nominal_dyn, np.asarray(bounds.D, dtype=float), a)
     ev.m0 = bounds.m0
     lo, hi = plant.position_limits
@@ -226,5 +234,6 @@ def verify_bounds(bounds: Bounds, plant: Robot, nominal: pin.Model | None = None
     out = _paper_holdout(bounds, ev, sampler, samples, seed)
     if bounds.passivity is not None:
         out["passivity"] = verify_passivity(bounds.passivity, plant, nominal, uncertainty=a,
-                                            samples=samples, seed=seed, threads=threads)
+                                            samples=samples, seed=seed, threads=threads,
+                                            payload=bounds.payload)
     return out

@@ -34,17 +34,24 @@ inside the effort limits :math:`|\tau_i| \le \tau_{max,i}`:
 (the position dependence is covered by sampling the whole joint range, so :math:`b_1 = 0`).
 The norm of an affine function of :math:`\tau` peaks at a vertex of the torque box, so
 :math:`\tau` is sampled on vertices.
+
+**Payload range** (:class:`~fixedtime_robot.model.payload.PayloadRange`): :math:`m_1, m_2` are
+exact over it (the inertia is bracketed by its ends, :meth:`~.sampling.Terms.bracket`); every
+other quantity involves :math:`M^{-1}` of the payload, not convex in it, and is the worst of
+:data:`~.sampling.PAYLOAD_LEVELS` levels from end to end at each sample. The terms ``Minv_Cu``
+and ``Minv_g`` are then ``(B, L, n)``, one row per level, and :meth:`PaperEvaluator.fixed`
+keeps the worst level once :math:`M_0` is known.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
 
 from ..model.dynamics import Dynamics
-from .sampling import Family, Terms
+from .sampling import Family, Terms, worst_level
 
 __all__ = ["PaperEvaluator", "PAPER_QUANTITIES"]
 
@@ -73,52 +80,76 @@ class PaperEvaluator:
     def _lam(self, T: Terms) -> tuple[Array, Array]:
         sd = self.sqrtD
         W = 1.0 / sd
-        if self.a is None:
+        if self.a is None and self.family.payload is None:
             lam = np.linalg.eigvalsh(T.get("Minv", lambda: np.linalg.inv(T.M))
                                      * sd[:, None] * sd[None, :])
             return lam[:, 0], lam[:, -1]
-        # exact over the set: A + (1-a) sum M_b <= M <= A + (1+a) sum M_b
-        A = np.diag(self.family.A)
-        Mrb = T.Mrb
-        return (1.0 / np.linalg.eigvalsh(((1 + self.a) * Mrb + A) * W[:, None] * W)[:, -1],
-                1.0 / np.linalg.eigvalsh(((1 - self.a) * Mrb + A) * W[:, None] * W)[:, 0])
+        # exact over the set: M_lo <= M <= M_hi (A + (1 -+ a) sum M_b + m_-+ M_p)
+        M_lo, M_hi = T.bracket(self.a)
+        return (1.0 / np.linalg.eigvalsh(M_hi * W[:, None] * W)[:, -1],
+                1.0 / np.linalg.eigvalsh(M_lo * W[:, None] * W)[:, 0])
 
     def evaluate(self, s: dict[str, Array],
                  keys: Sequence[str] | None = None) -> dict[str, Array]:
         """The sampled terms (``lam_min``, ``lam_max``, ``C0u``, ``g0``, ``Minv_Cu``,
         ``Minv_g``) and the baselines' quantities, ``(B,)`` or ``(B, n)`` each (``keys``: only
         those)."""
-        T = Terms(self.family, self.nominal, s)
+        T0 = Terms(self.family, self.nominal, s)
         tau = s["tau"]
-        Minv = lambda: T.get("Minv", lambda: np.linalg.inv(T.M))  # noqa: E731
-        Minv_Cu = lambda: T.get("Minv_Cu", lambda: np.einsum(  # noqa: E731
-            "bij,bj->bi", Minv(), T.Cu))
-        Minv_g = lambda: T.get("Minv_g", lambda: np.einsum(  # noqa: E731
-            "bij,bj->bi", Minv(), T.g))
-        dM = lambda: T.get("dM", lambda: T.M - T.Mh)  # noqa: E731
+        levels = self.family.payload_levels()
+
+        def Minv(T: Terms) -> Array:
+            return T.get("Minv", lambda: np.linalg.inv(T.M))
+
+        def Minv_Cu(T: Terms) -> Array:
+            return T.get("Minv_Cu", lambda: np.einsum("bij,bj->bi", Minv(T), T.Cu))
+
+        def Minv_g(T: Terms) -> Array:
+            return T.get("Minv_g", lambda: np.einsum("bij,bj->bi", Minv(T), T.g))
+
+        def dM(T: Terms) -> Array:
+            return T.get("dM", lambda: T.M - T.Mh)
+
+        def per_level(term: Callable[[Terms], Array]) -> Array:
+            """``(B, n)`` without a payload, else ``(B, L, n)``: one row per level."""
+            if self.family.payload is None:
+                return term(T0)
+            return np.stack([term(T0.at(m)) for m in levels], axis=1)
+
+        def worst(quantity: Callable[[Terms], Array]) -> Array:
+            return worst_level(T0, levels, quantity)
+
         terms = {
-            "lam_min": lambda: T.get("lam", lambda: self._lam(T))[0],
-            "lam_max": lambda: T.get("lam", lambda: self._lam(T))[1],
-            "C0u": lambda: T.Chu, "g0": lambda: T.gh, "Minv_Cu": Minv_Cu, "Minv_g": Minv_g,
-            "baseline_b2": lambda: np.linalg.norm(
-                (T.Cu - T.Chu) - np.einsum("bij,bj->bi", dM(), Minv_Cu()), axis=1),
-            "baseline_b0_torque": lambda: np.linalg.norm(
-                np.einsum("bij,bj->bi", dM() @ Minv(), tau) + (T.g - T.gh)
-                - np.einsum("bij,bj->bi", dM(), Minv_g()), axis=1),
-            "baseline_b0_disturbance": lambda: np.linalg.norm(T.Mh @ Minv(), ord=2,
-                                                              axis=(1, 2)),
+            "lam_min": lambda: T0.share("lam", lambda: self._lam(T0))[0],
+            "lam_max": lambda: T0.share("lam", lambda: self._lam(T0))[1],
+            "C0u": lambda: T0.Chu, "g0": lambda: T0.gh,
+            "Minv_Cu": lambda: per_level(Minv_Cu), "Minv_g": lambda: per_level(Minv_g),
+            "baseline_b2": lambda: worst(lambda T: np.linalg.norm(
+                (T.Cu - T.Chu) - np.einsum("bij,bj->bi", dM(T), Minv_Cu(T)), axis=1)),
+            "baseline_b0_torque": lambda: worst(lambda T: np.linalg.norm(
+                np.einsum("bij,bj->bi", dM(T) @ Minv(T), tau) + (T.g - T.gh)
+                - np.einsum("bij,bj->bi", dM(T), Minv_g(T)), axis=1)),
+            "baseline_b0_disturbance": lambda: worst(lambda T: np.linalg.norm(
+                T.Mh @ Minv(T), ord=2, axis=(1, 2))),
         }
         return {k: terms[k]() for k in (terms if keys is None else keys)}
 
     def fixed(self, r: dict[str, Array]) -> dict[str, Array]:
-        """The Fixed TSMC's quantities, with M0 = m0 D (those ``r`` holds the terms of)."""
+        """The Fixed TSMC's quantities, with M0 = m0 D (those ``r`` holds the terms of; with a
+        payload range the worst of the levels ``Minv_Cu`` and ``Minv_g`` hold)."""
         W = 1.0 / self.sqrtD
         M0 = self.m0 * self.D
         out = {}
+
+        def norm(hat: Array, minv_x: Array) -> Array:
+            if minv_x.ndim == 3:  # (B, L, n): the worst level
+                return np.linalg.norm(W * (hat[:, None, :] - M0 * minv_x), axis=2).max(axis=1)
+            return np.linalg.norm(W * (hat - M0 * minv_x), axis=1)
+
         if "C0u" in r and "Minv_Cu" in r:
-            out["b2"] = np.linalg.norm(W * (r["C0u"] - M0 * r["Minv_Cu"]), axis=1)
+            out["b2"] = norm(r["C0u"], r["Minv_Cu"])
         if "g0" in r and "Minv_g" in r:
-            out["b0_gravity"] = np.linalg.norm(W * (r["g0"] - M0 * r["Minv_g"]), axis=1)
+            out["b0_gravity"] = norm(r["g0"], r["Minv_g"])
         if "lam_max" in r:
             out["b0_disturbance"] = self.m0 * r["lam_max"] / np.sqrt(self.D.min())
         return out

@@ -46,6 +46,14 @@ functions of :math:`\sigma` (quasi-convex): their sup over the box is on a verte
 are sampled on vertices only; for up to 7 bodies :math:`\beta_C` and :math:`\beta_g` take the
 max over all :math:`2^K` vertices at each sample.
 
+**Payload range** (a point mass :math:`m \in [m_-, m_+]` at a frame,
+:mod:`~fixedtime_robot.model.payload`): the true terms gain :math:`m` times a unit point mass's,
+:math:`M = \dots + m M_p` with :math:`M_p \succeq 0`. The inertia is bracketed by the two ends,
+so :math:`\mu_1, \mu_2, \bar M, M_d` stay exact (:math:`M_-` at :math:`m_-`, :math:`M_+` at
+:math:`m_+`); :math:`\beta_M, \beta_C, \beta_g` are norms of affine functions of :math:`m`
+(convex) and :math:`\nu` is quasi-convex in it, so each is the larger of its values at the two
+ends; :math:`\beta_d` is the nominal model's alone.
+
 **Domain.** Revolute joints are sampled over whole revolutions :math:`[-\pi, \pi]` by default
 (M, C, g repeat with period :math:`2\pi`): a large initial error leaves the joint limits, and the
 bounds must hold wherever the arm goes.
@@ -62,6 +70,7 @@ from numpy.typing import NDArray
 
 from ..exceptions import InvalidArgumentError
 from ..model.dynamics import Dynamics
+from ..model.payload import PayloadRange
 from ..model.robots import Robot
 from .container import PassivityBounds
 from .cost import check_cost
@@ -77,6 +86,7 @@ from .sampling import (
     plant_family,
     revolution_box,
     running_max,
+    worst_level,
 )
 
 __all__ = ["PassivityEvaluator", "estimate_passivity", "PASSIVITY_SIGNS"]
@@ -118,44 +128,52 @@ class PassivityEvaluator:
                  keys: Sequence[str] | None = None) -> dict[str, Array]:
         """Every quantity of :data:`PASSIVITY_SIGNS` (``beta_d`` per unit d_M), ``(B,)`` each
         (``keys``: only those, from only their terms)."""
-        T = Terms(self.family, self.nominal, s)
+        T0 = Terms(self.family, self.nominal, s)
         a = self.a
+        ends = self.family.payload_levels(2)  # convex or quasi-convex in the payload
 
         def F() -> Array:  # F^T F = M_hat^-1
-            return T.get("F", lambda: np.linalg.inv(np.linalg.cholesky(T.Mh)))
+            return T0.share("F", lambda: np.linalg.inv(np.linalg.cholesky(T0.Mh)))
 
         def Ft() -> Array:
-            return T.get("Ft", lambda: np.swapaxes(F(), -1, -2))
+            return T0.share("Ft", lambda: np.swapaxes(F(), -1, -2))
 
         def bounds_M() -> tuple[Array, Array]:  # M_lo <= M <= M_hi over the set
-            if a is None:
-                return T.M, T.M
-            A = np.diag(self.family.A)
-            return T.get("M_lo_hi", lambda: (A + (1 - a) * T.Mrb, A + (1 + a) * T.Mrb))
+            if a is None and self.family.payload is None:
+                return T0.M, T0.M
+            return T0.bracket(a)
 
-        def beta(hat: Callable[[], Array], true: Callable[[], Array],
-                 part: Callable[[], Array]) -> Array:
-            if self.vertices is None:
-                return np.linalg.norm(_mv(F(), hat() - true()), axis=1)
-            # every vertex: F (hat - sum_k sigma_vk X_k), (B, V, n); matmul, not einsum (8x)
-            return np.linalg.norm(np.matmul(hat()[:, None, :] - np.matmul(self.vertices, part()),
-                                            Ft()), axis=2).max(axis=1)
+        def beta(hat: Callable[[Terms], Array], true: Callable[[Terms], Array],
+                 part: Callable[[Terms], Array], pay: Callable[[Terms], Array]) -> Array:
+            def at(T: Terms) -> Array:
+                if self.vertices is None:
+                    return np.linalg.norm(_mv(F(), hat(T) - true(T)), axis=1)
+                # every vertex: F (hat - sum_k sigma_vk X_k - m X_p), (B, V, n); matmul, not
+                # einsum (8x)
+                err = hat(T)[:, None, :] - np.matmul(self.vertices, part(T))
+                if T.mass:
+                    err = err - T.mass * pay(T)[:, None, :]
+                return np.linalg.norm(np.matmul(err, Ft()), axis=2).max(axis=1)
+            return worst_level(T0, ends, at)
 
-        def nu() -> Array:
+        def nu_at(T: Terms) -> Array:
             d = 1.0 / np.sqrt(np.diagonal(T.M, axis1=1, axis2=2))
             return np.linalg.eigvalsh(T.M * d[:, :, None] * d[:, None, :])[:, -1]
 
         # eigenvalues of M_hat^-1 M are those of F M F^T; mu = 1 / them
         quantities: dict[str, Callable[[], Array]] = {
-            "beta_M": lambda: np.linalg.norm(F() @ (T.Mh - T.M), ord=2, axis=(1, 2)),
-            "beta_C": lambda: beta(lambda: T.Chu, lambda: T.Cu, lambda: T.Cub),
-            "beta_g": lambda: beta(lambda: T.gh, lambda: T.g, lambda: T.gb),
-            "beta_d": lambda: 1.0 / np.sqrt(np.linalg.eigvalsh(T.Mh)[:, 0]),
+            "beta_M": lambda: worst_level(T0, ends, lambda T: np.linalg.norm(
+                F() @ (T.Mh - T.M), ord=2, axis=(1, 2))),
+            "beta_C": lambda: beta(lambda T: T.Chu, lambda T: T.Cu, lambda T: T.Cub,
+                                   lambda T: T.Cup),
+            "beta_g": lambda: beta(lambda T: T.gh, lambda T: T.g, lambda T: T.gb,
+                                   lambda T: T.gp),
+            "beta_d": lambda: 1.0 / np.sqrt(np.linalg.eigvalsh(T0.Mh)[:, 0]),
             "mu1": lambda: 1.0 / np.linalg.eigvalsh(F() @ bounds_M()[1] @ Ft())[:, -1],
             "mu2": lambda: 1.0 / np.linalg.eigvalsh(F() @ bounds_M()[0] @ Ft())[:, 0],
             "M_bar": lambda: np.linalg.eigvalsh(bounds_M()[1])[:, -1],
             "M_d": lambda: np.diagonal(bounds_M()[1], axis1=1, axis2=2).max(axis=1),
-            "nu": nu,
+            "nu": lambda: worst_level(T0, ends, nu_at),
         }
         return {k: quantities[k]() for k in (quantities if keys is None else keys)}
 
@@ -184,6 +202,7 @@ def estimate_passivity(
     holdout_samples: int | str = 20_000,
     threads: int = 2,
     domain: str = "revolutions",
+    payload: PayloadRange | None = None,
 ) -> PassivityBounds:
     """Estimate beta_M, beta_C, beta_g, beta_d, mu1, mu2, M_bar, M_d and nu by sampling.
 
@@ -202,6 +221,7 @@ def estimate_passivity(
             :func:`~fixedtime_robot.bounds.sampling.holdout_size` of ``samples``).
         threads: threads for the batched Pinocchio calls.
         domain: ``"revolutions"`` (revolute joints over [-pi, pi]) or ``"limits"``.
+        payload: a payload range the true plant may carry (module docstring), or None.
 
     Returns:
         The :class:`~fixedtime_robot.bounds.container.PassivityBounds`.
@@ -212,7 +232,7 @@ def estimate_passivity(
     check_estimation(samples, margin, disturbance_bound)
     holdout_samples = holdout_size(samples) if holdout_samples == "auto" else holdout_samples
     check_cost(plant.model.nv, samples, holdout_samples, "the passivity form's bounds")
-    family, nominal_dyn, _ = plant_family(plant, nominal, uncertainty, threads)
+    family, nominal_dyn, _ = plant_family(plant, nominal, uncertainty, threads, payload)
     sampler = _sampler(plant, family, uncertainty, domain, seed)
     ev = PassivityEvaluator(family, nominal_dyn, uncertainty)
     N = 1 << int(np.ceil(np.log2(samples)))
@@ -229,6 +249,7 @@ def estimate_passivity(
         "mode": "known-plant" if uncertainty is None else "uncertainty-set",
         "uncertainty": uncertainty, "samples": N, "seed": seed, "margin": margin,
         "disturbance_bound": disturbance_bound,
+        "payload": None if payload is None else payload.to_dict(),
         "q_lower": sampler.lo.tolist(), "q_upper": sampler.hi.tolist(),
         "running_max": {k: running_max(r[k], sign) for k, sign in PASSIVITY_SIGNS.items()},
         "refine_gain": gain,
@@ -239,14 +260,14 @@ def estimate_passivity(
     if holdout_samples:
         bounds.diagnostics["holdout"] = verify_passivity(
             bounds, plant, nominal, uncertainty=uncertainty, samples=holdout_samples,
-            seed=seed + 1, threads=threads, _prepared=(ev, sampler))
+            seed=seed + 1, threads=threads, payload=payload, _prepared=(ev, sampler))
     return bounds
 
 
 def verify_passivity(bounds: PassivityBounds, plant: Robot, nominal: pin.Model | None = None,
                      *, uncertainty: float | None = None, samples: int = 100_000, seed: int = 1,
-                     threads: int = 2, _prepared: tuple[Any, Sampler] | None = None
-                     ) -> dict[str, Any]:
+                     threads: int = 2, payload: PayloadRange | None = None,
+                     _prepared: tuple[Any, Sampler] | None = None) -> dict[str, Any]:
     """Check passivity bounds on fresh uniform samples (independent of the estimation's).
 
     Args:
@@ -257,13 +278,17 @@ def verify_passivity(bounds: PassivityBounds, plant: Robot, nominal: pin.Model |
         samples: fresh samples.
         seed: seed of the generator.
         threads: threads for the batched calls.
+        payload: the payload range the bounds cover (default: the one their diagnostics
+            record).
 
     Returns:
         ``{"samples", "violations": {quantity: count}, "violations_total", "worst_ratio"}``;
         ``beta_d`` is checked per unit d_M when d_M = 0.
     """
     if _prepared is None:
-        family, nominal_dyn, _ = plant_family(plant, nominal, uncertainty, threads)
+        if payload is None and bounds.diagnostics.get("payload"):
+            payload = PayloadRange.from_dict(bounds.diagnostics["payload"])
+        family, nominal_dyn, _ = plant_family(plant, nominal, uncertainty, threads, payload)
         ev: Any = PassivityEvaluator(family, nominal_dyn, uncertainty)
         sampler = _sampler(plant, family, uncertainty, bounds.domain, seed)
     else:

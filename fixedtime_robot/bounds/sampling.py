@@ -17,6 +17,15 @@ paired with factor vectors (vertices and interior points of the box). Because ev
 :math:`M_b \succeq 0`, the inertia bounds are exact:
 :math:`A + (1-a)\sum_b M_b \preceq M \preceq A + (1+a)\sum_b M_b`.
 
+**Payload range.** A payload :math:`m \in [m_-, m_+]` at a frame adds :math:`m` times the terms
+of a unit point mass there (:mod:`~fixedtime_robot.model.payload`): one more component of the
+family, :math:`M = A + \sum_b \sigma_b M_b + m M_p`, whose multiplier is not a body factor but
+the payload. :math:`M_p \succeq 0`, so the inertia is bracketed by the two ends exactly
+(:meth:`Terms.bracket`); the other quantities are evaluated at several payload levels per
+sample (:meth:`Family.payload_levels`, the two ends and evenly spaced interior levels, each a
+:meth:`Terms.at` sharing the level-free terms) and the worst level is kept
+(:func:`worst_level`).
+
 **Quality.** Bulk evaluation is batched (``rneaInParallel`` on a ``ModelPool``). The worst
 samples of each quantity seed a local search (``scipy.optimize.minimize``, L-BFGS-B). The
 reported b's are the raw maxima times ``1 + margin``; m1, m2 are the refined extremes
@@ -31,7 +40,7 @@ The functions here take the quantity evaluator as a callable ``evaluate(samples,
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -42,30 +51,49 @@ from threadpoolctl import threadpool_limits
 from ..exceptions import InvalidArgumentError
 from ..files.progress import task
 from ..model.dynamics import Dynamics
+from ..model.payload import PayloadRange, unit_payload_model
 from ..model.robots import Robot
 
-__all__ = ["Family", "Terms", "body_models", "check_estimation", "plant_family", "Sampler",
+__all__ = ["Family", "Terms", "body_models", "worst_level", "PAYLOAD_LEVELS", "check_estimation", "plant_family", "Sampler",
            "running_max", "refine", "extremes", "holdout", "holdout_size", "revolution_box",
            "evaluate_in_chunks"]
 
 Array = NDArray[np.float64]
 
+#: payload levels per sample for quantities not convex in the payload (the two ends and
+#: evenly spaced interior levels; the convex ones and the bracketed inertia take the ends)
+PAYLOAD_LEVELS = 5
+
 
 class Family:
-    """The true plant as A + sum_b sigma_b X_b, evaluated in batches.
+    """The true plant as A + sum_b sigma_b X_b (+ m X_p, a payload m at a frame), evaluated in
+    batches.
 
     Known plant: one component (the true model, armature included), sigma = 1.
     Uncertainty set: one component per body of the nominal model, A = nominal armature.
+    Payload range: the terms X_p of a unit point mass at the frame of ``model`` (the URDF the
+    components come from), with m anywhere in ``payload``; not counted in :attr:`size` (it has
+    no body factor).
     """
 
-    def __init__(self, models: list[pin.Model], armature: Array, threads: int) -> None:
+    def __init__(self, models: list[pin.Model], armature: Array, threads: int,
+                 payload: PayloadRange | None = None, model: pin.Model | None = None) -> None:
         self.parts = [Dynamics(m, threads=threads) for m in models]
         self.A = np.asarray(armature, dtype=float)
         self.n = self.parts[0].n
+        self.payload = payload
+        self.payload_part = None if payload is None else Dynamics(
+            unit_payload_model(models[0] if model is None else model, payload.frame),
+            threads=threads)
 
     @property
     def size(self) -> int:
         return len(self.parts)
+
+    def payload_levels(self, k: int = PAYLOAD_LEVELS) -> list[float]:
+        """The payload masses a quantity is evaluated at: ``k`` levels of the range, ends
+        included ([0.0] without a payload)."""
+        return [0.0] if self.payload is None else self.payload.levels(k)
 
     def mass_parts(self, q: Array) -> Array:
         """Per component: M_b, ``(B, K, n, n)``."""
@@ -86,7 +114,7 @@ class Family:
 
     def combine(self, parts: tuple[Array, Array, Array], sigma: Array
                 ) -> tuple[Array, Array, Array]:
-        """M, C u, g for factor vectors sigma (B, K)."""
+        """M, C u, g for factor vectors sigma (B, K), without the payload."""
         Mb, Cub, gb = parts
         M = np.einsum("bk,bkij->bij", sigma, Mb) + np.diag(self.A)
         return M, np.einsum("bk,bki->bi", sigma, Cub), np.einsum("bk,bki->bi", sigma, gb)
@@ -100,75 +128,164 @@ class Terms:
         family: the true plant's family.
         nominal: the nominal model.
         s: the samples (``q``, ``u``, and ``sigma`` in uncertainty-set mode).
+        mass: the payload [kg] the true terms (M, C u, g) are at (default: the range's low end,
+            0 without a payload); :meth:`at` gives the same batch at another.
 
     Attributes:
         q: configurations ``(B, n)``.
         u: unit velocity directions ``(B, n)``.
         sigma: body factors ``(B, K)`` (ones in known-plant mode).
+        mass: the payload [kg].
     """
 
-    def __init__(self, family: Family, nominal: Dynamics, s: Mapping[str, Array]) -> None:
-        self.family, self.nominal = family, nominal
+    def __init__(self, family: Family, nominal: Dynamics, s: Mapping[str, Array],
+                 mass: float | None = None, _shared: dict[str, Any] | None = None) -> None:
+        self.family, self.nominal, self._s = family, nominal, s
         self.q, self.u = s["q"], s["u"]
         self.sigma = s.get("sigma", np.ones((self.q.shape[0], family.size)))
+        payload = family.payload
+        self.mass = float(mass if mass is not None else (0.0 if payload is None
+                                                         else payload.low))
         self._memo: dict[str, Any] = {}
+        self._shared: dict[str, Any] = {} if _shared is None else _shared
+
+    def at(self, mass: float) -> Terms:
+        """The same batch with the payload ``mass`` [kg]: the terms that do not depend on it
+        (the components, the nominal model's, :meth:`share`'d ones) are computed once for
+        every level; each level's own terms once)."""
+        mass = float(mass)
+        if mass == self.mass:
+            return self
+        return self.share(f"level {mass!r}", lambda: Terms(self.family, self.nominal, self._s,
+                                                            mass, self._shared))
 
     def get(self, name: str, compute: Callable[[], Any]) -> Any:
-        """``compute()`` once per batch under ``name`` (an evaluator's own intermediate)."""
+        """``compute()`` once per batch and payload level under ``name`` (an evaluator's own
+        intermediate)."""
         if name not in self._memo:
             self._memo[name] = compute()
         return self._memo[name]
 
+    def share(self, name: str, compute: Callable[[], Any]) -> Any:
+        """``compute()`` once per batch under ``name``, shared by every payload level (a term
+        that does not depend on the payload)."""
+        if name not in self._shared:
+            self._shared[name] = compute()
+        return self._shared[name]
+
     @property
     def Mb(self) -> Array:
         """M_b per component ``(B, K, n, n)``."""
-        return self.get("Mb", lambda: self.family.mass_parts(self.q))
+        return self.share("Mb", lambda: self.family.mass_parts(self.q))
 
     @property
     def Cub(self) -> Array:
         """(C u)_b per component ``(B, K, n)``."""
-        return self.get("forces", lambda: self.family.force_parts(self.q, self.u))[0]
+        return self.share("forces", lambda: self.family.force_parts(self.q, self.u))[0]
 
     @property
     def gb(self) -> Array:
         """g_b per component ``(B, K, n)``."""
-        return self.get("forces", lambda: self.family.force_parts(self.q, self.u))[1]
+        return self.share("forces", lambda: self.family.force_parts(self.q, self.u))[1]
+
+    def _payload_terms(self) -> tuple[Array, Array, Array]:
+        part = self.family.payload_part
+        assert part is not None
+        g = part.gravity(self.q)
+        return part.mass_matrix(self.q), part.nle(self.q, self.u) - g, g
+
+    @property
+    def Mp(self) -> Array:
+        """The unit payload's M_p ``(B, n, n)`` (zeros without a payload)."""
+        if self.family.payload_part is None:
+            return np.zeros((self.q.shape[0], self.family.n, self.family.n))
+        return self.share("payload", self._payload_terms)[0]
+
+    @property
+    def Cup(self) -> Array:
+        """The unit payload's C_p(q, u) u ``(B, n)``."""
+        if self.family.payload_part is None:
+            return np.zeros((self.q.shape[0], self.family.n))
+        return self.share("payload", self._payload_terms)[1]
+
+    @property
+    def gp(self) -> Array:
+        """The unit payload's g_p(q) ``(B, n)``."""
+        if self.family.payload_part is None:
+            return np.zeros((self.q.shape[0], self.family.n))
+        return self.share("payload", self._payload_terms)[2]
 
     @property
     def M(self) -> Array:
-        """The true M at the factors ``(B, n, n)``."""
-        return self.get("M", lambda: np.einsum("bk,bkij->bij", self.sigma, self.Mb)
-                        + np.diag(self.family.A))
+        """The true M at the factors and the payload ``(B, n, n)``."""
+        def compute() -> Array:
+            M = np.einsum("bk,bkij->bij", self.sigma, self.Mb) + np.diag(self.family.A)
+            return M + self.mass * self.Mp if self.mass else M
+        return self.get("M", compute)
 
     @property
     def Cu(self) -> Array:
-        """The true C(q, u) u at the factors ``(B, n)``."""
-        return self.get("Cu", lambda: np.einsum("bk,bki->bi", self.sigma, self.Cub))
+        """The true C(q, u) u at the factors and the payload ``(B, n)``."""
+        def compute() -> Array:
+            Cu = np.einsum("bk,bki->bi", self.sigma, self.Cub)
+            return Cu + self.mass * self.Cup if self.mass else Cu
+        return self.get("Cu", compute)
 
     @property
     def g(self) -> Array:
-        """The true g(q) at the factors ``(B, n)``."""
-        return self.get("g", lambda: np.einsum("bk,bki->bi", self.sigma, self.gb))
+        """The true g(q) at the factors and the payload ``(B, n)``."""
+        def compute() -> Array:
+            g = np.einsum("bk,bki->bi", self.sigma, self.gb)
+            return g + self.mass * self.gp if self.mass else g
+        return self.get("g", compute)
 
     @property
     def Mrb(self) -> Array:
         """The sum of the components' M_b ``(B, n, n)`` (uncertainty set: M without A)."""
-        return self.get("Mrb", lambda: self.Mb.sum(axis=1))
+        return self.share("Mrb", lambda: self.Mb.sum(axis=1))
+
+    def bracket(self, a: float | None) -> tuple[Array, Array]:
+        """``(M_lo, M_hi)``, each ``(B, n, n)``: the lightest and the heaviest true inertia over
+        the set, exact (every M_b and M_p is positive semidefinite): known plant
+        ``M + m_- M_p, M + m_+ M_p``; uncertainty set ``A + (1 -+ a) sum M_b + m_-+ M_p``."""
+        def compute() -> tuple[Array, Array]:
+            p = self.family.payload
+            lo_m, hi_m = (0.0, 0.0) if p is None else (p.low, p.high)
+            if a is None:
+                base = np.einsum("bk,bkij->bij", self.sigma, self.Mb) + np.diag(self.family.A)
+                lo, hi = base, base
+            else:
+                A = np.diag(self.family.A)
+                lo, hi = A + (1 - a) * self.Mrb, A + (1 + a) * self.Mrb
+            if p is not None:
+                lo, hi = lo + lo_m * self.Mp, hi + hi_m * self.Mp
+            return lo, hi
+        return self.share(f"bracket {a}", compute)
 
     @property
     def Mh(self) -> Array:
         """The nominal M ``(B, n, n)``."""
-        return self.get("Mh", lambda: self.nominal.mass_matrix(self.q))
+        return self.share("Mh", lambda: self.nominal.mass_matrix(self.q))
 
     @property
     def gh(self) -> Array:
         """The nominal g ``(B, n)``."""
-        return self.get("gh", lambda: self.nominal.gravity(self.q))
+        return self.share("gh", lambda: self.nominal.gravity(self.q))
 
     @property
     def Chu(self) -> Array:
         """The nominal C(q, u) u ``(B, n)``."""
-        return self.get("Chu", lambda: self.nominal.nle(self.q, self.u) - self.gh)
+        return self.share("Chu", lambda: self.nominal.nle(self.q, self.u) - self.gh)
+
+
+def worst_level(T: Terms, levels: Sequence[float], compute: Callable[[Terms], Array],
+                sign: float = 1.0) -> Array:
+    """A quantity's worst value over payload levels, per sample: ``compute(T.at(m))`` for
+    every ``m`` in ``levels``, the largest (``sign`` 1) or the smallest (-1)."""
+    if len(levels) == 1:
+        return compute(T.at(levels[0]))
+    values = np.stack([compute(T.at(m)) for m in levels])
+    return values.max(axis=0) if sign > 0 else values.min(axis=0)
 
 
 def body_models(model: pin.Model) -> list[pin.Model]:
@@ -205,7 +322,8 @@ def check_estimation(samples: int, margin: float, disturbance_bound: float) -> N
 
 
 def plant_family(plant: Robot, nominal: pin.Model | None, uncertainty: float | None,
-                 threads: int) -> tuple[Family, Dynamics, str]:
+                 threads: int, payload: PayloadRange | None = None
+                 ) -> tuple[Family, Dynamics, str]:
     """The true plant's family, the nominal model and the mode's name.
 
     Args:
@@ -213,26 +331,30 @@ def plant_family(plant: Robot, nominal: pin.Model | None, uncertainty: float | N
         nominal: the nominal model (known-plant mode).
         uncertainty: the ``a`` of the uncertainty set, or None.
         threads: threads for the batched Pinocchio calls.
+        payload: a payload range the true plant may carry (at a frame of ``plant``), or None.
 
     Returns:
         ``(family, nominal dynamics, "known-plant" or "uncertainty-set")``.
 
     Raises:
-        InvalidArgumentError: ``a`` outside [0, 1), or known-plant mode without a nominal model.
+        InvalidArgumentError: ``a`` outside [0, 1), known-plant mode without a nominal model,
+            or a payload frame that is not one of ``plant``'s.
     """
     model = plant.model
+    if payload is not None and not isinstance(payload, PayloadRange):
+        raise InvalidArgumentError(f"payload must be a PayloadRange or None, got {payload!r}")
     if uncertainty is not None:
         if not 0 <= uncertainty < 1:
             raise InvalidArgumentError(f"mass uncertainty must be in [0, 1), got {uncertainty}")
-        return (Family(body_models(model), np.asarray(model.armature), threads),
-                Dynamics(model, threads=threads), "uncertainty-set")
+        return (Family(body_models(model), np.asarray(model.armature), threads, payload,
+                       model), Dynamics(model, threads=threads), "uncertainty-set")
     if nominal is None:
         raise InvalidArgumentError(
             "known-plant mode needs the nominal model; or give uncertainty=a for the "
             "uncertainty-set mode"
         )
-    return Family([model], np.zeros(model.nv), threads), Dynamics(nominal, threads=threads), \
-        "known-plant"
+    return (Family([model], np.zeros(model.nv), threads, payload, model),
+            Dynamics(nominal, threads=threads), "known-plant")
 
 
 class Sampler:

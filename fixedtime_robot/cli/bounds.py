@@ -34,6 +34,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     """``bounds``: the model group, a law and Theorem 1's gains, and the estimator's options."""
     p = sub.add_parser("bounds", help="estimate m1, m2, c, b0, b2 (and the baselines' b's)")
     common.add_model(p)
+    common.add_payload(p)
     p.add_argument("--law", choices=tuple(THEOREM1_GAINS), help=common.HELP["--law"].format(
         laws=", ".join(THEOREM1_GAINS)) + "; its bounds (the passivity form's add beta_M, "
         "beta_C, beta_g, beta_d, mu1, mu2, M_bar, M_d, nu) and Theorem 1")
@@ -113,7 +114,10 @@ def bounds(spec: RunSpec, *, json_out: str | None = None,
     run = build_run(spec, bounds="auto", bound_options=opts)
     b = run.bounds
     what = (f"masses within +-{spec.uncertainty_set:g} of the URDF's"
-            if spec.uncertainty_set is not None else f"nominal {run.meta['nominal']}")
+            if spec.uncertainty_set is not None else
+            f"nominal {({k: v for k, v in run.meta['nominal'].items() if k != 'payload'})}")
+    if b.payload is not None:
+        what += f"; every payload of {b.payload.describe()}"
     law = run.controller
     print(f"bounds for {robot.name} ({b.mode}, {what}; scenario {run.meta['scenario']})")
     print(b.table())
@@ -123,7 +127,8 @@ def bounds(spec: RunSpec, *, json_out: str | None = None,
                       for k, v in gains.items())
     print(f"Theorem 1 for {law_name} ({shown}): "
           f"Ts = {T.Ts:.4g} s, Te = {T.Te:.4g} s, T = {T.T:.4g} s")
-    if run.meta["scenario"] != "generic" and spec.uncertainty_set is None:
+    if run.meta["scenario"] != "generic" and spec.uncertainty_set is None \
+            and spec.payload is None:  # the paper's bounds hold for no payload
         given = build_run(spec.replace(scenario=run.meta["scenario"]))
         if given.bounds.mode == "given":
             print(f"(simulate and campaign use {run.meta['scenario']}'s given bounds unless "

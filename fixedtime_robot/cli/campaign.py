@@ -23,6 +23,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     common.add_model(p)
     common.add_laws(p)
     common.add_realism(p)
+    common.add_payload(p)
     p.add_argument("--error-scales", default="0.01,0.1,1,10,100",
                    help="||e(0)|| magnitudes [rad], comma list")
     p.add_argument("--initial-conditions", type=common.POS_INT, default=200, metavar="N",

@@ -22,7 +22,7 @@ __all__ = ["PROG", "POS_INT", "NONNEG_INT", "POS_FLOAT", "NONNEG_FLOAT", "BOUND"
            "add_robot", "add_nominal", "add_model", "add_run", "add_law", "add_laws", "add_bounds",
            "add_motion", "add_duration", "add_realism", "add_html", "add_progress",
            "add_settle_by", "SETTLE_BY", "settle_by_failure", "refuse_renamed",
-           "run_spec", "realism",
+           "run_spec", "realism", "add_payload", "payload", "PAYLOAD",
            "HELP"]
 
 
@@ -70,6 +70,21 @@ SETTLE_BY = auto_or(_number(float, lambda x: math.isfinite(x) and x > 0,
 
 
 SETTLE_BY.__name__ = "auto or a time > 0 [s]"
+
+
+def _payload_range(text: str) -> Any:
+    """``--payload``: ``MAX`` or ``MIN:MAX`` [kg], a one-line usage error otherwise."""
+    from ..model.payload import PayloadRange
+
+    try:
+        return PayloadRange.parse(text)
+    except InvalidArgumentError as exc:
+        raise argparse.ArgumentTypeError(str(exc).removeprefix("--payload ")) from None
+
+
+_payload_range.__name__ = "MAX or MIN:MAX [kg]"
+#: ``--payload``: a :class:`~fixedtime_robot.model.payload.PayloadRange` at the tool frame
+PAYLOAD = _payload_range
 
 
 def floats(text: str, what: str) -> list[float]:
@@ -200,6 +215,10 @@ HELP: dict[str, str] = {
                    "auto (the time it states: a controller file's T_cert or T_verified, or "
                    "Theorem 1's T; without one, the end of the run) or seconds (default: a "
                    "run that did not settle still exits 0, and its verdict says so)",
+    "--payload": "a payload range [kg] at the tool frame (or --payload-frame) that the bounds "
+                 "and the design's verification cover; one number is 0:MAX",
+    "--payload-frame": "the frame carrying --payload (default: the tool frame, the end of the "
+                       "chain)",
     "--no-progress": "no progress bars (on stderr: shown when it is a terminal, and by "
                      "campaign always)",
 }
@@ -322,6 +341,31 @@ def add_realism(p: argparse.ArgumentParser) -> None:
     _add(p, "--realism-set", action="append", metavar="NAME=VALUE")
 
 
+def add_payload(p: argparse.ArgumentParser) -> None:
+    """``--payload MIN:MAX`` and ``--payload-frame NAME``."""
+    _add(p, "--payload", type=PAYLOAD, metavar="MIN:MAX")
+    _add(p, "--payload-frame", type=NAME, metavar="NAME")
+
+
+def payload(args: argparse.Namespace) -> Any:
+    """The :class:`~fixedtime_robot.model.payload.PayloadRange` of ``--payload`` at
+    ``--payload-frame``, or None.
+
+    Raises:
+        InvalidArgumentError: ``--payload-frame`` without ``--payload``.
+    """
+    import dataclasses
+
+    a = vars(args)
+    given, frame = a.get("payload"), a.get("payload_frame")
+    if given is None:
+        if frame is not None:
+            raise InvalidArgumentError(f"--payload-frame {frame} names the frame of a payload "
+                                       "range; give --payload MIN:MAX [kg] too")
+        return None
+    return given if frame is None else dataclasses.replace(given, frame=frame)
+
+
 def add_progress(p: argparse.ArgumentParser) -> None:
     """``--no-progress`` (every command that may run for seconds has it)."""
     _add(p, "--no-progress", action="store_true")
@@ -398,7 +442,7 @@ def run_spec(args: argparse.Namespace) -> RunSpec:
         duration=a.get("duration"), law=a.get("law"), gains=gains or None,
         controller_file=a.get("controller_file"), bounds=a.get("bounds"),
         bound_samples=a.get("bound_samples", 4096), dt=a.get("dt"),
-        substeps=a.get("substeps", 1), realism=realism(args))
+        substeps=a.get("substeps", 1), realism=realism(args), payload=payload(args))
     _refuse_beside_file(spec, a)
     return spec
 

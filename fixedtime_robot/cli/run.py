@@ -53,6 +53,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--relative", action="store_true",
                    help="move the reference to start where the robot is")
     common.add_realism(p)
+    common.add_payload(p)
     p.add_argument("--no-realtime", dest="realtime", action="store_false",
                    help="franka: accept a kernel without real-time scheduling (simulators)")
     p.add_argument("--dry-run", action="store_true",
@@ -77,7 +78,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 def _spec(a: argparse.Namespace) -> RunSpec:
     return RunSpec(a.robot, armature=common.parse_armature(a.armature), lock_joints=a.lock,
                    package_dirs=tuple(a.package_dir or ()), reference=a.reference,
-                   duration=a.duration, controller_file=a.controller_file)
+                   duration=a.duration, controller_file=a.controller_file,
+                   payload=common.payload(a))
 
 
 def _options(a: argparse.Namespace) -> dict[str, Any]:
@@ -121,14 +123,23 @@ def run(spec: RunSpec, backend: str, *, host: str | None = None, relative: bool 
         0 when it reached its end (settled, or not settled without ``settle_by``), 1 a safety
         stop (the reason is printed and saved) or not settled by ``settle_by``, 130
         interrupted.
+
+    Raises:
+        InfeasibleReferenceError: the reference needs more than the envelope allows (checked
+            before any backend is made or connected; :func:`check_feasible`).
     """
     from ..hardware.session import run_robot
     from .simulate import summary
 
-    limits = _limits(safety or {})
+    limits = _file_rate(spec, _limits(safety or {}))
     files = ("result.npz", "result.json", "timing.npz", "stop")
     out_dir = Path(out or f"results/{spec.robot_name}-run-{backend}")
     check_output_dir(out_dir, "--out", files)
+    check_feasible(spec, backend, limits, (options or {}).get("realism"))
+    if spec.payload is not None and (options or {}).get("realism") is not None:
+        from ..sim.build import warn_payload_outside  # the payload the sim backend carries
+
+        warn_payload_outside(spec.payload, options["realism"])
     tty = sys.stderr.isatty()
 
     def status(s: Any) -> None:
@@ -162,6 +173,55 @@ def run(spec: RunSpec, backend: str, *, host: str | None = None, relative: bool 
         print(failed, file=sys.stderr)
         return 1
     return rr.exit_code
+
+
+def _file_rate(spec: RunSpec, limits: Any) -> Any:
+    """The limits, with the torque-rate limit of the envelope the controller file was
+    designed inside (``design --envelope``/``--torque-rate``) when ``--torque-rate`` is not
+    given: the run loop then enforces what the verification did (said in one line)."""
+    import dataclasses
+
+    cf = spec.controller_file
+    env = (getattr(cf, "design", None) or {}).get("envelope") if cf is not None else None
+    rate = (env or {}).get("torque_rate")
+    if limits.dtau_max is not None or rate is None:
+        return limits
+    rate = tuple(rate) if isinstance(rate, list) else float(rate)
+    print(f"{common.PROG}: the torque-rate limit of the controller file's {env['name']} "
+          f"envelope: {rate} N m/s (--torque-rate to change it)", file=sys.stderr)
+    return dataclasses.replace(limits, dtau_max=rate)
+
+
+def check_feasible(spec: RunSpec, backend: str, limits: Any, realism: Any = None) -> None:
+    """Refuse, before anything connects, a reference the robot cannot follow: the torque on the
+    controller file's nominal model (with the profile's friction and payload), the velocity
+    (``velocity_scale`` x the URDF's), the position limits less ``joint_margin`` and the
+    torque rate (``dtau_max``; on a Franka its 1000 N m/s by default), over the run's
+    duration (:func:`~fixedtime_robot.sim.feasibility.check_run`). With ``--relative`` the
+    reference is checked where it is given (the shift to the robot's pose comes later).
+
+    Raises:
+        InfeasibleReferenceError: in one line naming the joint, the time and needed/limit.
+    """
+    from ..exceptions import InfeasibleReferenceError
+    from ..sim.build import build_run
+    from ..sim.feasibility import check_run
+
+    cf = spec.controller_file
+    if cf is None:
+        return  # run_robot refuses it in its own words
+    run = build_run(spec.replace(dt=cf.dt))
+    rate = limits.dtau_max
+    if rate is None and backend == "franka":
+        from ..hardware.franka import FR3_DTAU_MAX
+
+        rate = FR3_DTAU_MAX if run.robot.n == FR3_DTAU_MAX.size else None
+    vlim = np.asarray(run.robot.model.velocityLimit, dtype=float) * limits.velocity_scale
+    f = check_run(run, torque_rate=rate, joint_margin=limits.joint_margin,
+                  realism=None if realism is None else realism, velocity_limit=vlim,
+                  duration=spec.duration, tau_max=run.tau_max * limits.tau_scale)
+    if not f.ok:
+        raise InfeasibleReferenceError(f"{f.line()}; refusing to run it on {backend}")
 
 
 def dry(spec: RunSpec, backend: str, *, host: str | None = None, relative: bool = False,

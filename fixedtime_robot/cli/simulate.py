@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -15,13 +16,14 @@ from ..sim.spec import RunSpec
 from ..sim.verdict import REACHED_END
 from . import common
 
-__all__ = ["add_parser", "simulate", "summary"]
+__all__ = ["add_parser", "simulate", "summary", "warn_infeasible"]
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     """``simulate``: the model group, the law, given bounds, the motion, the realism."""
     p = sub.add_parser("simulate", help="run a scenario and save the result")
     common.add_run(p)
+    common.add_payload(p)
     p.add_argument("--out", help="result directory (default results/ROBOT-SCENARIO-LAW)")
     p.add_argument("--no-plot", action="store_true", help="skip the PNG")
     common.add_html(p)
@@ -60,6 +62,7 @@ def simulate(spec: RunSpec, *, out: str | None = None, plot: bool = True,
     if html:
         check_output_file(html, "--html")
     run = build_run(spec.replace(scenario=scenario))  # may estimate bounds: paths checked
+    warn_infeasible(run)
     out_dir = Path(out or f"results/{run.robot.name}-{scenario}-{run.controller.name}")
     if not out:
         check_output_dir(out_dir, "--out", files)
@@ -97,6 +100,18 @@ def simulate(spec: RunSpec, *, out: str | None = None, plot: bool = True,
         print(failed, file=sys.stderr)
         return 1
     return 0
+
+
+def warn_infeasible(run: Any, duration: float | None = None) -> None:
+    """A one-line warning (``fixedtime-robot: warning: ...`` on stderr) when the run's
+    reference needs more than the robot allows
+    (:func:`~fixedtime_robot.sim.feasibility.check_run`); the run goes on."""
+    from ..sim.feasibility import check_run
+
+    f = check_run(run, duration=duration)
+    if not f.ok:
+        warnings.warn(f"infeasible reference: {f.line()}; the run goes on, but no law can "
+                      "track it there", UserWarning, stacklevel=2)
 
 
 def summary(result: Any) -> str:

@@ -148,6 +148,12 @@ class Controller(ABC):
         this default ignores them: saturation lives in the simulator."""
         return None
 
+    def set_offset(self, offset: Array | None) -> None:
+        """The torque [N m] (this law's output's shape) a wrapper adds after this law in the
+        next call, or None for none. A law that allocates its torque under the limits
+        (``fixed-tsmc-metric``) keeps the sum inside its box; this default ignores it."""
+        return None
+
     def keep_rows(self, rows: NDArray[np.intp]) -> None:
         """A batch dropped its other rows: keep the run-time state of ``rows`` only, in that
         order (a law with per-row state overrides it; the default has none)."""

@@ -6,7 +6,9 @@ A controller file (JSON, written by ``fixedtime-robot design``) holds
 - the bounds and how they were estimated (the :class:`~fixedtime_robot.bounds.Bounds` record:
   mode, samples, seed, margin);
 - the nominal model's description (``mass_scale``, or ``uncertainty`` and ``seed``) and the
-  rotor inertia the arm was loaded with;
+  rotor inertia the arm was loaded with; with it, the payload range the bounds hold over
+  (``nominal.payload``: ``low``, ``high`` [kg], ``frame``), when the design had one (the
+  payload is in the true plant, not in the nominal model: the fingerprint does not see it);
 - two fingerprints: the SHA-256 of the URDF's bytes, and the SHA-256 of the nominal model's
   inertias (mass, centre of mass, rotational inertia of every body) and armature.
 
@@ -44,6 +46,7 @@ from ..files.inputs import (
     one_of,
 )
 from ..files.serialization import to_jsonable
+from ..model.payload import PAYLOAD_SCHEMA, PayloadRange
 from .registry import CONTROLLERS
 
 __all__ = ["ControllerFile", "FingerprintMismatchError", "urdf_fingerprint",
@@ -81,11 +84,12 @@ CONTROLLER_FILE_SCHEMA = {
         "bounds": BOUNDS_SCHEMA,
         "nominal": {"type": "object", "additionalProperties": False,
                     "description": "an object of mass_scale, uncertainty, uncertainty_set, "
-                                   "seed",
+                                   "seed, payload",
                     "properties": {
                         "mass_scale": number("a finite number > 0", exclusiveMinimum=0),
                         "uncertainty": _FRACTION, "uncertainty_set": _FRACTION,
                         "seed": integer("an integer >= 0", minimum=0),
+                        "payload": PAYLOAD_SCHEMA,
                         "given": {"type": "boolean", "description": "true or false"}}},
         "robot": _STRING, "scenario": _STRING, "source": _STRING,
         "armature": array_of(number("a finite number >= 0 [kg m^2]", minimum=0),
@@ -147,7 +151,8 @@ class ControllerFile:
         bounds: the bounds the law is built from (:meth:`Bounds.to_dict`, which records the
             mode, samples, seed and margin of the estimate).
         nominal: the nominal model's description: ``{"mass_scale": f}`` or
-            ``{"uncertainty": a, "seed": s}``.
+            ``{"uncertainty": a, "seed": s}``, and ``"payload"``: the payload range the bounds
+            hold over (:meth:`PayloadRange.to_dict`), when there is one.
         robot: robot name, for the record.
         scenario: the scenario the file was designed on (its reference and initial offset).
         armature: rotor inertia [kg m^2] per joint the arm was loaded with.
@@ -192,6 +197,12 @@ class ControllerFile:
         if "T" in (self.theorem1 or {}):
             return float(self.theorem1["T"]), "T_cert"
         return None
+
+    @property
+    def payload_range(self) -> PayloadRange | None:
+        """The payload range the file was designed for (its bounds hold over it), or None."""
+        doc = (self.nominal or {}).get("payload")
+        return None if doc is None else PayloadRange.from_dict(doc)
 
     def bounds_object(self) -> Bounds:
         """The file's bounds as a :class:`~fixedtime_robot.bounds.Bounds`."""
@@ -286,4 +297,8 @@ class ControllerFile:
             cf.bounds_object()
         except FixedTimeRobotError as exc:
             raise InvalidArgumentError(f"controller file {p}: bounds: {exc}") from None
+        try:
+            cf.payload_range
+        except FixedTimeRobotError as exc:
+            raise InvalidArgumentError(f"controller file {p}: nominal.payload: {exc}") from None
         return cf

@@ -211,10 +211,20 @@ class FrictionFeedforward(WrappedLaw):
     def compute_torque(self, t: float, q: Array, v: Array, ref: Reference) -> Array:
         """The law's torque plus the (adapted) nominal friction at ``ref.v`` (``q``'s
         shape)."""
+        qc, _, rq, rv, _ = self.rows(q, v, ref)
+        f = self._friction(t, qc, rq, rv, 1)
         tau = np.array(self.law.compute_torque(t, q, v, ref), dtype=float)
-        q, v, rq, rv, _ = self.rows(q, v, ref)
-        self._add(t, q, rq, rv, tau, 1)
-        return tau
+        self.law.set_offset(None)
+        return tau + f
+
+    def _friction(self, t: float, q: Array, rq: Array, rv: Array, threads: int) -> Array:
+        """The adaptation step and the friction of this call [N m] (``q``'s shape), handed to
+        the law as the torque added after it (a law that allocates keeps the sum inside its
+        box: :meth:`~.base.Controller.set_offset`)."""
+        f = np.zeros(q.shape)
+        self._add(t, q, rq, rv, f, threads)
+        self.law.set_offset(f)
+        return f
 
     def _add(self, t: float, q: Array, rq: Array, rv: Array, tau: Array, threads: int) -> None:
         """The adaptation step and the friction, added to ``tau`` in place (the kernels)."""
@@ -229,15 +239,19 @@ class FrictionFeedforward(WrappedLaw):
                     tau_cmd: Array, s: Array) -> None:
         """The law's hot path, then the (adapted) nominal friction added to ``tau_cmd``
         ``(n,)``."""
+        f = self._friction(t, q, rq, rv, 1)
         self.law.torque_into(t, q, v, rq, rv, ra, tau_cmd, s)
-        self._add(t, q, rq, rv, tau_cmd, 1)
+        self.law.set_offset(None)
+        tau_cmd += f
 
     def torque_rows(self, t: float, q: Array, v: Array, rq: Array, rv: Array, ra: Array,
                     tau_cmd: Array, s: Array, threads: int = 1) -> None:
         """The law's batched hot path, then the (adapted) nominal friction added to
         ``tau_cmd`` ``(B, n)``."""
+        f = self._friction(t, q, rq, rv, threads)
         self.law.torque_rows(t, q, v, rq, rv, ra, tau_cmd, s, threads)
-        self._add(t, q, rq, rv, tau_cmd, threads)
+        self.law.set_offset(None)
+        tau_cmd += f
 
     def keep_rows(self, rows: Any) -> None:
         """The law's, and the estimates of ``rows``."""

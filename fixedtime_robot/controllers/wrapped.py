@@ -51,6 +51,10 @@ class WrappedLaw(Controller):
         """The law's."""
         self.law.keep_rows(rows)
 
+    def set_offset(self, offset: Any) -> None:
+        """The law's."""
+        self.law.set_offset(offset)
+
     def reset(self) -> None:
         """The law's."""
         self.law.reset()

@@ -79,6 +79,7 @@ from ..controllers.registry import make_controller_from_bounds
 from ..exceptions import InvalidArgumentError
 from ..model.dynamics import Dynamics
 from ..sim.build import build_run
+from ..sim.envelope import Envelope
 from ..sim.noise import fit_to_bench
 from ..sim.spec import RunSpec
 from .common import InfeasibleTargetError, round_up
@@ -91,13 +92,47 @@ from .profile import (
     sensing_band,
     velocity_filter_of_run,
 )
-from .verify import reaching_amplification, verify_gains
+from .verify import reaching_amplification, scenario_epsilon, verify_gains
 
 __all__ = ["Design", "design_fixed_time"]
 
 _ATTEMPTS = 5                    # screenings, each with the hold limits shrunk by _SHRINK
 _SHRINK = 0.7
 _LADDER = 5                      # under a profile: T, T/2, ..., T/16 screened in turn
+
+
+def _failures(v: dict[str, Any]) -> str:
+    """A verification's failures in words: diverged, stopped (with the reasons), unsettled,
+    over the chattering budget."""
+    stops = ", ".join(f"{k} {c}" for k, c in (v.get("stop_reasons") or {}).items())
+    return (f"{v['diverged']} diverged, {v.get('stopped', 0)} stopped by the watchdog"
+            + (f" ({stops})" if stops else "") + f", {v['unsettled']} unsettled, "
+            f"{v.get('over_budget', 0)} over the chattering budget")
+
+
+#: the share of a joint's velocity limit the surface may ask for from rest (the rest is the
+#: reference's own speed, then the overshoot while s reaches 0)
+VELOCITY_SHARE = 0.75
+#: with a torque-rate limit, the effort estimate stays within the torque the rate swings in
+#: this long [s] (or the watchdog's limit_time, when shorter)
+RATE_TIME = 0.05
+
+
+def _surface_speed_limit(run: Any, envelope: Envelope | None) -> float:
+    r"""The largest :math:`s_0 = K_1 S_\alpha(E) + K_2 E^\beta` [rad/s] the envelope's
+    velocity limits allow: :math:`\min_i(\rho\,\dot q_{max,i} - \max_t|\dot q_{d,i}|)`
+    with :math:`\rho` = :data:`VELOCITY_SHARE` (inf without an envelope or limits)."""
+    if envelope is None or not np.isfinite(envelope.velocity_scale):
+        return float("inf")
+    vlim = np.asarray(run.robot.model.velocityLimit, float) * envelope.velocity_scale
+    room = VELOCITY_SHARE * vlim - reference_speeds(run.reference, run.duration)
+    room = room[vlim > 0]
+    return float(max(room.min(), 0.0)) if room.size else float("inf")
+
+
+def _rate_text(rate: Any) -> str:
+    """A torque-rate limit [N m/s] as text: one value, or the list."""
+    return f"{rate:g}" if not isinstance(rate, list) else "/".join(f"{x:g}" for x in rate)
 
 
 def _largest_covered(feasible: Callable[[float], bool], E: float) -> float | None:
@@ -182,23 +217,42 @@ class Design:
                    if v["premise_held"] else
                    f"its premise failed: {v['at_limit']} of {v['initial_conditions']} "
                    f"trajectories reached a torque limit, the last at {v['last_at_limit']:.3g} s")
-        setting = "with the URDF's torque limits" if v["torque_limits"] else "without limits"
+        env = v.get("envelope")
+        setting = ("without limits" if not v["torque_limits"] else
+                   "with the URDF's torque limits" if env is None else
+                   f"inside the {env['name']} envelope (the run loop's watchdog and limiter"
+                   + (f", torque rate <= {_rate_text(env['torque_rate'])} N m/s"
+                      if env.get("torque_rate") else "") + ")")
         if v.get("realism"):
             premise += (f"; Theorem 1 does not cover the {v['realism']} profile's sensing, "
                         "delay and friction")
             setting += (f", under the {v['realism']} profile, into the band ||e|| <= "
                         f"{v['band']:.3g} rad")
+        st = v.get("set") or {}
+        pay = st.get("payload")
+        where = (f"{v['initial_conditions']} initial errors in the box |e_i(0)| <= {E:g} rad "
+                 f"(its corners, each joint alone at +-{E:g} and {v['draws']} uniform draws"
+                 + (f"; payload {pay['low']:g}:{pay['high']:g} kg in {pay['levels']} levels"
+                    if pay else "") + ")")
+        chat = v.get("chattering")
+        figures = ("" if chat is None else
+                   f"; chattering after T <= {chat:.3g} N m/s"
+                   + (f" (budget {v['chattering_budget']:.3g})" if v.get("chattering_budget")
+                      else "") + f", peak rate {v['peak_rate']:.3g} N m/s")
         return (f"T_cert = {self.T:.4g} s ({premise}); T_verified = {v['max_settling']:.4g} s "
-                f"over {v['initial_conditions']} initial errors up to {E:g} rad at dt = "
-                f"{self.controller_file.dt:g} s {setting}, 0 diverged (N = {v['draws']} "
-                f"independent draws: failure probability <= {v['epsilon']:.3g} at confidence "
-                f"{1 - v['beta']:g}); the target {self.target:g} s is met by {self.met_by}")
+                f"over {where} at dt = {self.controller_file.dt:g} s {setting}, to a horizon "
+                f"of {v.get('horizon', self.target):.3g} s, 0 failed (N = {v['draws']} "
+                f"independent draws, {v.get('candidates', 1)} candidates: failure probability "
+                f"<= {v['epsilon']:.3g} at confidence {1 - v['beta']:g}){figures}; the target "
+                f"{self.target:g} s is met by {self.met_by}")
 
 
 def design_fixed_time(spec: RunSpec, T: float, *, max_initial_error: float = 1.0,
                       kappa_h: float = 0.5, kappa_r: float = 1.8, torque_limits: bool = True,
                       verify: bool = True, verify_samples: int = 200,
-                      search_exponents: bool = True, velocity_filter: bool = True) -> Design:
+                      search_exponents: bool = True, velocity_filter: bool = True,
+                      envelope: Envelope | None = None, chattering: float | None = None,
+                      payload: Any = None) -> Design:
     """The least-effort gains of the spec's fixed-time law that meet ``T`` (module
     docstring), for the run the spec builds (its arm, nominal model, bounds, scenario and
     control period ``spec.dt``), verified on the bench's terms
@@ -228,6 +282,13 @@ def design_fixed_time(spec: RunSpec, T: float, *, max_initial_error: float = 1.0
             keeps the scenario's.
         velocity_filter: under a profile, give the law its own velocity filter where
             :func:`~.profile.velocity_filter_for` says (False: never).
+        envelope: the robot's envelope the verification runs inside (the run loop's watchdog
+            and limiter, :mod:`~fixedtime_robot.sim.envelope`); its torque-rate limit also
+            becomes the metric form's rate box (gain ``torque_rate``). None: the URDF's
+            torque limits only.
+        chattering: the budget [N m/s] on each verified trajectory's torque variation per
+            second after T (None: reported, not a condition).
+        payload: ``(low, high, frame)``: the payload range [kg] the verification draws over.
 
     Returns:
         The :class:`Design` (its ``controller_file`` is ready to save).
@@ -270,21 +331,33 @@ def design_fixed_time(spec: RunSpec, T: float, *, max_initial_error: float = 1.0
         for r_, beta_ in exponents:
             g = GainGrid(law, b, n, E_, alpha, beta_, r_, delta, accel_of[E_])
             best, sm, fast = screen_grid(T_s, g.Ts, g.Te, g.s0, g.surf, g.effort, g.reach_gain, r_,
-                                     dt, kappa_h_eff * shrink, kappa_reach * shrink)
+                                         dt, kappa_h_eff * shrink, kappa_reach * shrink,
+                                         s_max, effort_max, g.floor)
             if best is not None:
                 found.append((best[0], best[1], g))
             if sm < smallest:
                 smallest, fastest = sm, (fast, g)
         return sorted(found, key=lambda x: x[0]), smallest, fastest
 
+    rate = None if envelope is None or not torque_limits else envelope.torque_rate
+    s_max = _surface_speed_limit(run, envelope if torque_limits else None)
+    # the torque the rate limit lets swing within the watchdog's time: the switching term's
+    # reversal must not outlast it (else the arm overshoots its velocity limits)
+    effort_max = (float("inf") if rate is None else
+                  float(np.min(rate)) * min(envelope.limit_time, RATE_TIME))
+
     def check(point: Any, grid: GainGrid, shrink: float) -> tuple[dict[str, Any], Any,
                                                                dict[str, Any]]:
         gains = grid.gains(*point)
+        if rate is not None and law == "fixed-tsmc-metric":  # the law stays inside the rate
+            gains["torque_rate"] = list(rate) if isinstance(rate, tuple) else rate
         ctrl = fit_to_bench(make_controller_from_bounds(law, Dynamics(run.nominal), b, dt=dt,
                                                         **gains), profile, compensation, vfilter)
         v = verify_gains(run, ctrl, T, E, samples=verify_samples, seed=seed,
                          torque_limits=torque_limits, realism=profile,
-                         band=sensing_band(profile, ctrl, vfilter)) if verify else None
+                         band=sensing_band(profile, ctrl, vfilter), envelope=envelope,
+                         chattering=chattering, payload=payload,
+                         candidates=len(attempts) + 1) if verify else None
         return gains, ctrl, {"limit_scale": shrink, "gains": {
             k_: gains[k_] for k_ in ("k", "K1", "K2", "kappa0", "K0", "r", "beta")
             if k_ in gains}, **(v or {})}
@@ -349,7 +422,8 @@ def design_fixed_time(spec: RunSpec, T: float, *, max_initial_error: float = 1.0
         if fastest_ctrl is not None:  # how long the fastest gains do take, on the same draws
             longer = verify_gains(run, fastest_ctrl, horizon, E, samples=verify_samples,
                                   seed=seed, torque_limits=torque_limits, realism=profile,
-                                  band=sensing_band(profile, fastest_ctrl, vfilter))
+                                  band=sensing_band(profile, fastest_ctrl, vfilter),
+                                  envelope=envelope, chattering=chattering, payload=payload)
             if longer["passed"]:
                 feasible = max(smallest0, 1.05 * longer["max_settling"])
         named = (f"the smallest feasible T is {round_up(feasible)} s" if feasible is not None
@@ -359,13 +433,16 @@ def design_fixed_time(spec: RunSpec, T: float, *, max_initial_error: float = 1.0
             f"{' with the torque limits' if torque_limits else ''} for initial errors up to "
             f"{E:g} rad: {named} (the smallest T_cert the hold allows is "
             f"{round_up(smallest0)} s; the last of {len(attempts)} verified candidates: "
-            f"{last['diverged']} diverged, {last['unsettled']} unsettled of "
-            f"{last['initial_conditions']} within {T:g} s); try a larger T or a smaller "
+            f"{_failures(last)} of {last['initial_conditions']} within {T:g} s); try a larger "
+            f"T or a smaller "
             f"--max-initial-error{', or --no-torque-limits' if torque_limits else ''}",
             smallest_T=smallest0 if feasible is None else feasible)
     _, eff_best, (i, j, a, c), grid, gains, ctrl, rec = chosen
     t1 = ctrl.convergence_time()
     v = rec if verify else None
+    if v is not None:  # the union bound over every candidate verified on the same draws
+        v = {**v, "candidates": len(attempts),
+             "epsilon": scenario_epsilon(v["draws"], v["beta"], len(attempts))}
     met_by = "T_cert" if t1.T <= T and (v is None or v["premise_held"]) and profile is None \
         else "T_verified"
     shrink = rec["limit_scale"]
@@ -383,7 +460,10 @@ def design_fixed_time(spec: RunSpec, T: float, *, max_initial_error: float = 1.0
         "T_cert": t1.T, "T_cert_premise_held": v["premise_held"],
         "T_verified": v["max_settling"], "verified_initial_conditions": v["initial_conditions"],
         "verified_draws": v["draws"], "epsilon": v["epsilon"], "beta": v["beta"],
-        "verified_with_torque_limits": v["torque_limits"], "target_met_by": met_by}
+        "verified_with_torque_limits": v["torque_limits"], "target_met_by": met_by,
+        "verified_set": v["set"], "envelope": v["envelope"], "horizon": v["horizon"],
+        "chattering": v["chattering"], "chattering_budget": v["chattering_budget"],
+        "peak_rate": v["peak_rate"]}
     cf = ControllerFile(
         law=law, gains=gains, bounds=b.to_dict(), nominal=desc, robot=robot_obj.name,
         scenario=run.meta["scenario"], armature=np.asarray(robot_obj.armature).tolist(),

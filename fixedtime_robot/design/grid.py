@@ -35,9 +35,10 @@ Point = tuple[int, int, int, int]
 
 
 def screen_grid(T: float, Ts: Any, Te: Any, s0: Any, surf: Any, effort: Callable[[Any], Any],
-            reach_gain: Any, r: float, dt: float, kappa_h: float, kappa_r: float
+            reach_gain: Any, r: float, dt: float, kappa_h: float, kappa_r: float,
+            s_max: float = np.inf, effort_max: float = np.inf, floor: float = 0.0
             ) -> tuple[tuple[float, Point] | None, float, Point | None]:
-    """The least-effort grid point meeting ``T`` under the hold limits, the smallest T they
+    r"""The least-effort grid point meeting ``T`` under the hold limits, the smallest T they
     allow, and the point that has it.
 
     Args:
@@ -52,6 +53,11 @@ def screen_grid(T: float, Ts: Any, Te: Any, s0: Any, surf: Any, effort: Callable
         dt: control period [s].
         kappa_h: limit of dt x surface slope.
         kappa_r: limit of the reaching term's figure dt a g s0^(r-1).
+        s_max: the largest s0 [rad/s]: the surface's velocity :math:`|\dot q_r - \dot q_d|`
+            from rest at the covered error stays within the envelope's velocity limits.
+        effort_max: the largest gain-dependent effort, the estimate less ``floor`` [N m]:
+            the torque a torque-rate limit lets swing within the watchdog's time.
+        floor: the part of the effort estimate the bounds set, whatever the gains [N m].
 
     Returns:
         ``(effort, (i, j, a, c))`` of the chosen point (None when none meets T), the smallest
@@ -61,12 +67,12 @@ def screen_grid(T: float, Ts: Any, Te: Any, s0: Any, surf: Any, effort: Callable
     smallest, fastest = np.inf, None
     for i in range(s0.shape[0]):
         for j in range(s0.shape[1]):
-            if dt * surf[i, j] > kappa_h:
-                continue
-            ok = dt * reach_gain * s0[i, j] ** (r - 1) <= kappa_r
-            if not ok.any():
+            if dt * surf[i, j] > kappa_h or s0[i, j] > s_max:
                 continue
             eff = effort(s0[i, j])
+            ok = (dt * reach_gain * s0[i, j] ** (r - 1) <= kappa_r) & (eff - floor <= effort_max)
+            if not ok.any():
+                continue
             T_ij = Ts + Te[i, j]
             T_ok = np.where(ok, T_ij, np.inf)
             if T_ok.min() < smallest:
@@ -101,6 +107,7 @@ class GainGrid:
             self.Ts = (2.0 / (kk * np.sqrt(msum)) + 2.0 * n ** ((r - 1) / 2)
                        * D.max() ** ((r + 1) / 2) / ((r - 1) * gg * self.K0_of_g.min()
                                                      * msum ** ((r + 1) / 2)))
+            self.floor = float(np.sqrt(D.max()) * b.b0 / (1 - b.c))
 
             def effort(s: Any) -> Any:
                 reach = gg * self.K0_of_g.max() * s ** r
@@ -111,6 +118,7 @@ class GainGrid:
             b_coef = q.mu1 * (n * q.M_d) ** ((1 - r) / 2) * (2.0 / q.nu) ** ((r + 1) / 2)
             self.Ts = np.sqrt(2.0) / (kk * np.sqrt(q.mu1)) + 2.0 / ((r - 1) * gg * b_coef)
             self.reach_gain = accel * gg
+            self.floor = float(np.sqrt(q.M_bar) * (q.beta_g + q.beta_d))
 
             def effort(s: Any) -> Any:
                 return gg * q.M_d * s ** r + np.sqrt(q.M_bar) * (kk + q.beta_g + q.beta_d)
@@ -123,6 +131,7 @@ class GainGrid:
             # at most sqrt(mu2/mu1) along the run: the cap's figure at the covered error
             c_s = np.sqrt(q.mu2 * q.M_bar * n / q.M_d) * np.sqrt(q.mu2 / q.mu1)
             self.reach_gain = q.mu2 * c_s ** (r - 1) * gg
+            self.floor = float(np.sqrt(q.mu2 * q.M_bar) * (q.beta_g + q.beta_d))
 
             def effort(s: Any) -> Any:
                 return (gg * q.mu2 * q.M_bar * np.sqrt(n) * s * (c_s * s) ** (r - 1)

@@ -15,8 +15,9 @@ from typing import Any
 
 import numpy as np
 
-from ..exceptions import InvalidArgumentError
-from ..sim.build import build_run
+from ..exceptions import InfeasibleReferenceError, InvalidArgumentError
+from ..sim.build import Run, build_run
+from ..sim.feasibility import Feasibility, check_run
 from ..sim.realism import resolve_realism
 from ..sim.spec import RunSpec
 from .baselines import BaselineDesign, design_baseline
@@ -37,6 +38,7 @@ __all__ = ["design"]
 def design(robot: RunSpec | Any, T: float, *, max_initial_error: float = 1.0,
            kappa_h: float = 0.5, kappa_r: float = 1.8, torque_limits: bool = True,
            verify: bool = True, verify_samples: int = 200, search_exponents: bool = True,
+           envelope: Any = None, chattering: float | None = None,
            **fields: Any) -> Design | BaselineDesign:
     r"""The gains of the spec's law for the target ``T``, for the ideal plant or, with the
     spec's ``realism``, for that profile (:mod:`.profile`).
@@ -48,16 +50,27 @@ def design(robot: RunSpec | Any, T: float, *, max_initial_error: float = 1.0,
     controller file records the profile, the band, the compensation and the disturbance, and
     a run from it uses that profile unless told otherwise.
 
+    Before any design, the reference the run will follow (the spec's ``reference``, else the
+    scenario's) is checked against the robot's envelope on the nominal model, with the
+    profile's friction and payload (:func:`~fixedtime_robot.sim.feasibility.check_run`); the
+    controller file records the reference (``design["reference"]``) and the check
+    (``design["feasibility"]``).
+
     See :func:`_design` for the arguments.
+
+    Raises:
+        InfeasibleReferenceError: the reference needs more torque, velocity or range than the
+            robot has (the message is :meth:`~fixedtime_robot.sim.feasibility.Feasibility.line`).
     """
     spec = RunSpec.of(robot, "design", **fields)
     realism = resolve_realism(spec.realism)
     how = dict(max_initial_error=max_initial_error, kappa_h=kappa_h, kappa_r=kappa_r,
                torque_limits=torque_limits, verify=verify, verify_samples=verify_samples,
-               search_exponents=search_exponents)
-    if realism is None:
-        return _design(spec.replace(realism=None), T, **how)
+               search_exponents=search_exponents, envelope=envelope, chattering=chattering)
     base = build_run(spec.replace(realism=None))  # the reference, d(t)'s bound, the limits
+    feasibility = _feasible(base, realism)
+    if realism is None:
+        return _record(_design(spec.replace(realism=None), T, **how), spec, feasibility)
     compensation = compensation_of(realism, reference_speeds(base.reference, base.duration))
     pd = profile_disturbance(realism, base.robot.model, base.reference, base.duration,
                              base.tau_max, adaptation_range=compensation["adaptation"]["range"]
@@ -79,13 +92,36 @@ def design(robot: RunSpec | Any, T: float, *, max_initial_error: float = 1.0,
                                         sensing_band(realism, None),
                                         velocity_filter_of_run(realism, base)))
     cf.design["profile_disturbance"] = pd.to_dict()
+    return _record(d, spec, feasibility)
+
+
+def _feasible(base: Run, realism: Any) -> Feasibility:
+    """The feasibility of the run's reference (with ``realism``'s friction and payload), or
+    InfeasibleReferenceError in its one line."""
+    f = check_run(base, realism=realism)
+    if not f.ok:
+        raise InfeasibleReferenceError(f"{f.line()}; no gains can track it: slow the "
+                                       "reference down, keep it where gravity needs less, or "
+                                       "lighten the payload")
+    return f
+
+
+def _record(d: Design | BaselineDesign, spec: RunSpec,
+            feasibility: Feasibility) -> Design | BaselineDesign:
+    """Record in the controller file the reference designed for and its feasibility."""
+    ref = spec.reference
+    cf = d.controller_file
+    cf.design["reference"] = ("scenario" if ref is None else
+                              str(ref) if not hasattr(ref, "to_dict") else ref.to_dict())
+    cf.design["feasibility"] = feasibility.to_dict()
     return d
 
 
 def _design(robot: RunSpec | Any, T: float, *, max_initial_error: float = 1.0,
             kappa_h: float = 0.5, kappa_r: float = 1.8, torque_limits: bool = True,
             verify: bool = True, verify_samples: int = 200, search_exponents: bool = True,
-            velocity_filter: bool = True, **fields: Any) -> Design | BaselineDesign:
+            velocity_filter: bool = True, envelope: Any = None,
+            chattering: float | None = None, **fields: Any) -> Design | BaselineDesign:
     """The gains of the spec's law (default: the arm's default law) for the target ``T``.
 
     Args:
@@ -101,6 +137,9 @@ def _design(robot: RunSpec | Any, T: float, *, max_initial_error: float = 1.0,
         verify: simulate the chosen gains (fixed-time laws).
         verify_samples: independent initial errors of the verification (fixed-time laws).
         search_exponents: also search the exponents r and beta (fixed-time laws).
+        envelope: the robot's :class:`~fixedtime_robot.sim.envelope.Envelope` the
+            verification runs inside (fixed-time laws; None: the URDF's torque limits only).
+        chattering: the verification's chattering budget [N m/s] (fixed-time laws).
         **fields: :class:`~fixedtime_robot.sim.spec.RunSpec` fields (``law``, ``dt``,
             ``mass_scale``, ``bound_samples``, ...), replacing a given spec's.
 
@@ -126,4 +165,13 @@ def _design(robot: RunSpec | Any, T: float, *, max_initial_error: float = 1.0,
                              kappa_h=kappa_h, kappa_r=kappa_r, torque_limits=torque_limits,
                              verify=verify, verify_samples=verify_samples,
                              search_exponents=search_exponents,
-                             velocity_filter=velocity_filter)
+                             velocity_filter=velocity_filter, envelope=envelope,
+                             chattering=chattering, payload=_payload_of(spec))
+
+
+def _payload_of(spec: RunSpec) -> Any:
+    """The spec's payload range as ``(low, high, frame)`` [kg], or None."""
+    p = getattr(spec, "payload", None)
+    if p is None or p.high <= 0:
+        return None
+    return (p.low, p.high, p.frame)

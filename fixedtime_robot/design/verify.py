@@ -1,114 +1,244 @@
-r"""A design verified on the bench's terms: the held loop at the file's control period, with the
-URDF's torque limits on, from initial errors over the covered range.
+r"""A design verified on the bench's terms: the held loop at the file's control period, inside
+the robot's envelope, on the reference the user will run, over a stated set of initial errors
+(and payloads).
 
-The verification set is the reference's start plus
+**The set.** The initial errors cover the per-joint box :math:`|e_i(0)| \le E` (at rest
+relative to the reference; each :math:`q_i(0)` clipped to the joint limits less the
+envelope's margin, so no draw starts where the watchdog would stop it):
 
-- each joint alone at :math:`\pm E` (the largest :math:`|s_i|` from rest), and
-- ``samples`` independent draws :math:`e(0) = \rho u`, :math:`u` uniform on the unit sphere and
-  :math:`\log_{10}\rho` uniform on :math:`[\log_{10}(E/100), \log_{10}E]`,
+- its corners :math:`E\sigma`, :math:`\sigma \in \{-1, 1\}^n` (all :math:`2^n` up to
+  :data:`MAX_CORNERS`, else that many drawn), and each joint alone at :math:`\pm E`;
+- ``samples`` independent draws uniform on the box (:func:`verification_set`).
 
-at rest relative to the reference. Every trajectory must settle to the law's :math:`\delta`
-before the target T. Its worst settling time is :math:`T_{verified}`. By the scenario approach
-(Campi and Garatti), 0 failures in N independent draws bound the probability that a draw from
-the same distribution fails by :math:`\varepsilon = \ln(1/\beta)/N` at confidence
-:math:`1 - \beta` (:func:`scenario_epsilon`; :math:`\beta = 10^{-3}` gives
-:math:`\varepsilon = 6.9/N`).
+With a payload range, draw :math:`j` carries the payload level :math:`j \bmod L` of
+:math:`L` levels evenly spaced over the range, ends included (a batch has one plant), and
+every corner runs at both ends of the range.
+
+**The envelope.** Every sample goes through the run loop's watchdog and limiter
+(:mod:`~fixedtime_robot.sim.envelope`): torque limits, the torque-rate limit, the joint
+position and velocity limits with the watchdog's margins, the error bound. A trajectory the
+watchdog stops has failed.
+
+**The horizon** is :math:`T` plus one period of the reference (its longest joint period), or
+the reference's end plus :data:`PROFILE_TAIL` when it comes to rest, with no early end: a
+trajectory passes when it settles into the band before :math:`T` and stays in it to the
+horizon's end, and, with a chattering budget, when its sent torque's total variation per second
+after :math:`T` is within it. Its worst settling time is :math:`T_{verified}`.
+
+**The statement.** By the scenario approach (Campi and Garatti), 0 failures in N independent
+draws bound the probability that a draw from the same distribution fails by
+:math:`\varepsilon = \ln(1/\beta)/N` at confidence :math:`1 - \beta`; when K candidates
+were verified on the same draws and one kept, the union bound gives
+:math:`\varepsilon = \ln(K/\beta)/N` (:func:`scenario_epsilon`; :math:`\beta = 10^{-3}`).
 
 Theorem 1 assumes no torque at a limit. The verification records, per trajectory, the last
-sample at a limit (clipped by the simulator, or put there by the law's own allocation): where
-there is none on every trajectory, the premise of :math:`T_{cert}` held.
+sample at a limit (clipped by the simulator, or put at a bound of its torque or rate box by
+the law's own allocation): where there is none on every trajectory, the premise of
+:math:`T_{cert}` held.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
+import os
 from typing import Any
 
 import numpy as np
 
 from ..model.dynamics import Dynamics
-from ..sim.batch import simulate_batch
+from ..model.payload import with_payload
+from ..sim.batch import BatchResult, simulate_batch
+from ..sim.envelope import Envelope, bounded_limits
 
-__all__ = ["verify_gains", "verification_set", "scenario_epsilon", "reaching_amplification",
-           "BETA"]
+__all__ = ["verify_gains", "verification_set", "verification_horizon", "scenario_epsilon",
+           "reaching_amplification", "stated_set", "BETA", "MAX_CORNERS", "PAYLOAD_LEVELS"]
 
 #: the confidence parameter of the scenario statement: confidence 1 - BETA
 BETA = 1e-3
-#: under a realism profile the verification runs this long past T [s], to its end
+#: past the reference's end (a reference that comes to rest) the horizon runs this long [s]
 PROFILE_TAIL = 1.0
+#: the most corners of the box verified (all 2^n up to this; else this many drawn)
+MAX_CORNERS = 128
+#: payload levels over a payload range (the draws cycle through them)
+PAYLOAD_LEVELS = 4
+#: threads of the verification's batched Pinocchio calls (two cores: 1.9x on Panda)
+THREADS = max(1, min(2, os.cpu_count() or 1))
 
 
-def scenario_epsilon(N: int, beta: float = BETA) -> float:
+def scenario_epsilon(N: int, beta: float = BETA, candidates: int = 1) -> float:
     r"""The failure probability that 0 failures in ``N`` independent draws bound at confidence
-    :math:`1 - \beta`: :math:`\varepsilon = \ln(1/\beta)/N` (from :math:`(1-\varepsilon)^N
-    \le e^{-\varepsilon N} = \beta`)."""
-    return math.log(1.0 / beta) / N
+    :math:`1 - \beta`, for the one kept of ``candidates`` verified on the same draws:
+    :math:`\varepsilon = \ln(K/\beta)/N` (from :math:`(1-\varepsilon)^N \le
+    e^{-\varepsilon N} = \beta/K` and the union bound over the K candidates)."""
+    return math.log(max(int(candidates), 1) / beta) / N
 
 
-def verification_set(q_d0: np.ndarray, E: float, samples: int, seed: int) -> np.ndarray:
-    """The initial positions of :func:`verify_gains`: ``2n`` corners, then ``samples`` draws
-    (module docstring), ``(2n + samples, n)``."""
+def _corners(n: int, rng: np.random.Generator) -> np.ndarray:
+    """The sign vectors of the box's corners ``(C, n)`` (all, or MAX_CORNERS drawn)."""
+    if 2 ** n <= MAX_CORNERS:
+        return np.array([[1.0 if (c >> i) & 1 else -1.0 for i in range(n)]
+                         for c in range(2 ** n)])
+    return rng.choice([-1.0, 1.0], size=(MAX_CORNERS, n))
+
+
+def verification_set(q_d0: np.ndarray, E: float, samples: int, seed: int,
+                     lo: np.ndarray | None = None,
+                     hi: np.ndarray | None = None) -> tuple[np.ndarray, int]:
+    """The initial positions of :func:`verify_gains` (module docstring): the corners and each
+    joint alone at +-E, then ``samples`` uniform draws on the box, clipped to ``[lo, hi]``
+    [rad] ``(n,)`` when given; ``((C + 2n + samples, n), C + 2n)``."""
     n = q_d0.size
     rng = np.random.default_rng(seed)
-    u = rng.normal(size=(samples, n))
-    u /= np.linalg.norm(u, axis=1, keepdims=True)
-    rho = E * 10.0 ** rng.uniform(-2.0, 0.0, size=(samples, 1))
-    return np.vstack([q_d0 + E * np.vstack([np.eye(n), -np.eye(n)]), q_d0 + rho * u])
+    fixed = np.vstack([_corners(n, rng), np.eye(n), -np.eye(n)])
+    draws = rng.uniform(-1.0, 1.0, size=(samples, n))
+    q = q_d0 + E * np.vstack([fixed, draws])
+    if lo is not None and hi is not None:
+        q = np.clip(q, lo, hi)
+    return q, fixed.shape[0]
+
+
+def stated_set(E: float, samples: int, fixed: int, payload: Any = None,
+               levels: int = 0) -> dict[str, Any]:
+    """What a verification covers, JSON-ready: the box, its radius, the draws and the payloads."""
+    out: dict[str, Any] = {
+        "shape": "box", "radius": float(E), "norm": "per joint |e_i(0)| <= radius [rad]",
+        "velocity": "at rest relative to the reference (e_dot(0) = 0)",
+        "clipped": "to the joint limits less the envelope's joint margin",
+        "draws": int(samples), "distribution": "uniform on the box", "fixed_points": int(fixed),
+        "fixed": "the box's corners and each joint alone at +-radius"}
+    if payload is not None:
+        out["payload"] = {"low": float(payload[0]), "high": float(payload[1]),
+                          "levels": int(levels), "frame": payload[2],
+                          "distribution": f"the draws cycle through {levels} levels evenly "
+                          "spaced over the range; the fixed points run at both ends"}
+    return out
+
+
+def verification_horizon(reference: Any, T: float, duration: float) -> float:
+    """The verification's horizon [s] (module docstring): T plus one period of the reference,
+    else its end plus PROFILE_TAIL, else T plus the run's duration."""
+    period = getattr(reference, "period", None)
+    if period is not None:
+        return float(T + max(period, PROFILE_TAIL))
+    end = getattr(reference, "end", None)
+    if end is not None:
+        return float(max(T, end) + PROFILE_TAIL)
+    return float(T + duration)
 
 
 def verify_gains(run: Any, controller: Any, T: float, E: float, *, samples: int = 200,
                  seed: int = 0, torque_limits: bool = True, realism: Any = None,
-                 band: float | None = None) -> dict[str, Any]:
+                 band: float | None = None, envelope: Envelope | None = None,
+                 chattering: float | None = None, payload: Any = None,
+                 candidates: int = 1) -> dict[str, Any]:
     """Simulate the held loop from the verification set (module docstring).
 
     Args:
         run: the :class:`~fixedtime_robot.sim.build.Run` (plant, reference, period).
         controller: the law with the gains to check.
-        T: the target [s]: every trajectory must settle to the law's delta before it.
-        E: the largest initial error [rad].
-        samples: independent draws (besides the 2n corners).
+        T: the target [s]: every trajectory must settle to the band before it.
+        E: the half-width of the box of initial errors [rad].
+        samples: independent draws (besides the fixed points).
         seed: their seed.
         torque_limits: with the run's torque limits (the bench), else none (Theorem 1's
-            setting).
+            setting; the envelope is then left out too).
         realism: the profile the loop runs under (sensing, delay, actuators, friction), or
-            None for the exact loop. Under a profile the batch runs to T + PROFILE_TAIL with
-            no early end: a trajectory must settle before T and stay in the band to the end.
+            None for the exact loop.
         band: the band [rad] every trajectory must settle into (default the law's delta).
+        envelope: the robot's envelope (None: the URDF's torque limits only).
+        chattering: the budget [N m/s] on the sent torque's total variation per second after
+            T (None: not a condition; it is reported either way).
+        payload: ``(low, high, frame)`` [kg]: the payload range the draws cover, or None.
+        candidates: the candidates verified on the same draws so far, this one included (the
+            union bound of epsilon).
 
     Returns:
         ``passed``, ``initial_conditions`` (all), ``draws`` (N), ``epsilon`` and ``beta`` (the
-        scenario statement), ``diverged``, ``unsettled``, ``max_settling`` (T_verified [s], nan
-        when none settled), ``at_limit`` (trajectories with a sample at a torque limit),
-        ``premise_held`` (none), ``last_at_limit`` [s] (nan when none), ``peak_torque_ratio``
-        (the largest requested torque over its limit, 0 without limits), ``torque_limits``,
-        ``band`` [rad] and ``realism`` (the profile's name, None for the exact loop).
+        scenario statement), ``diverged``, ``stopped`` (by the watchdog) and ``stop_reasons``,
+        ``unsettled``, ``over_budget`` (past the chattering budget), ``max_settling``
+        (T_verified [s], nan when none settled), ``at_limit`` (trajectories with a sample at a
+        torque limit or a bound of the law's box), ``premise_held`` (none), ``last_at_limit``
+        [s] (nan when none), ``peak_torque_ratio`` (the largest requested torque over its
+        limit, 0 without limits), ``peak_rate`` [N m/s] and ``chattering`` [N m/s] (the
+        largest over the trajectories), ``chattering_budget``, ``horizon`` [s],
+        ``torque_limits``, ``band`` [rad], ``realism`` (the profile's name, None for the
+        exact loop), ``envelope`` and ``set`` (the stated set, :func:`stated_set`).
     """
     ref0 = run.reference(0.0)
-    q = verification_set(ref0.q, E, samples, seed)
+    lo, hi = bounded_limits(run.robot.model)
+    margin = 0.0 if envelope is None else envelope.joint_margin
+    q, fixed = verification_set(ref0.q, E, samples, seed, lo + margin, hi - margin)
     lim = np.asarray(run.tau_max, float) if torque_limits else np.full(run.robot.n, np.inf)
+    env = envelope if torque_limits else None
     eps = float(controller.delta if band is None else band)
-    # under a profile, friction and sensing can push a settled error out again (a stuck joint
-    # at the reference's reversal): the whole horizon and a second beyond, no early end
-    res = simulate_batch(run.robot, controller, run.reference,
-                         duration=T if realism is None else T + PROFILE_TAIL, q0=q,
-                         v0=np.broadcast_to(ref0.v, q.shape), dt=run.dt, tau_max=lim,
-                         error_bound=10.0 * (E + 1.0), eps=(eps,),
-                         hold=min(0.25, T / 4) if realism is None else None, realism=realism)
+    horizon = verification_horizon(run.reference, T, run.duration)
+    levels = [0.0] if payload is None else list(np.linspace(payload[0], payload[1],
+                                                            PAYLOAD_LEVELS))
+    parts = []
+    for j, m in enumerate(levels):
+        rows = np.arange(fixed, q.shape[0])[(np.arange(q.shape[0] - fixed) % len(levels)) == j]
+        if payload is None or j in (0, len(levels) - 1):  # the fixed points at both ends
+            rows = np.concatenate([np.arange(fixed), rows])
+        plant, prof = run.robot, realism
+        if m > 0 and realism is not None:
+            prof = dataclasses.replace(realism, payload=float(m), payload_frame=payload[2])
+        elif m > 0:
+            plant = Dynamics(with_payload(run.robot.model, m, payload[2]))
+        parts.append(simulate_batch(plant, controller, run.reference, duration=horizon,
+                                    q0=q[rows], v0=np.broadcast_to(ref0.v, (rows.size, ref0.v.size)),
+                                    dt=run.dt, tau_max=lim, error_bound=10.0 * (E + 1.0),
+                                    eps=(eps,), realism=prof, envelope=env, transient=T,
+                                    threads=THREADS))
+    res = _merge(parts)
+    return _verdict(res, T, lim, eps, chattering, samples, candidates, horizon, torque_limits,
+                    realism, env, stated_set(E, samples, fixed, payload, len(levels)
+                                             if payload is not None else 0))
+
+
+def _merge(parts: list[BatchResult]) -> BatchResult:
+    """One result of the batches of a verification (their rows in order)."""
+    if len(parts) == 1:
+        return parts[0]
+    first = parts[0]
+    cat = {k: np.concatenate([getattr(p, k) for p in parts])
+           for k, v in first.__dict__.items() if isinstance(v, np.ndarray) and k != "eps"
+           and getattr(v, "ndim", 0) >= 1 and k not in ("q", "tau")}
+    return BatchResult(eps=first.eps, t_end=first.t_end, dt=first.dt,
+                       transient=first.transient, **cat)
+
+
+def _verdict(res: BatchResult, T: float, lim: np.ndarray, eps: float,
+             budget: float | None, samples: int, candidates: int, horizon: float,
+             torque_limits: bool, realism: Any, env: Envelope | None,
+             stated: dict[str, Any]) -> dict[str, Any]:
+    """The record of :func:`verify_gains` from the merged batch."""
     st = res.settling[:, 0]
-    unsettled = int((np.isnan(st) & ~res.diverged).sum())
+    failed = res.diverged | res.stopped
+    unsettled = int((np.isnan(st) & ~failed).sum())
     worst = float(np.nanmax(st)) if np.isfinite(st).any() else float("nan")
     finite = np.isfinite(lim)
     ratio = float(np.max(res.peak_torque[:, finite] / lim[finite])) if finite.any() else 0.0
+    chat = res.chattering[~failed]
+    chat_max = float(np.nanmax(chat)) if np.isfinite(chat).any() else float("nan")
+    over = int((chat > budget).sum()) if budget is not None else 0
     at_limit = int((res.saturated > 0).sum())
     last = res.last_saturated
-    return {"passed": bool(not res.diverged.any() and not unsettled and worst < T),
-            "initial_conditions": int(q.shape[0]), "draws": samples,
-            "epsilon": scenario_epsilon(samples), "beta": BETA,
-            "diverged": int(res.diverged.sum()), "unsettled": unsettled,
+    passed = bool(not failed.any() and not unsettled and worst < T and not over)
+    return {"passed": passed, "initial_conditions": int(res.size), "draws": samples,
+            "candidates": int(candidates), "epsilon": scenario_epsilon(samples, BETA,
+                                                                       candidates),
+            "beta": BETA, "diverged": int(res.diverged.sum()), "stopped": int(res.stopped.sum()),
+            "stop_reasons": res.stop_reasons(), "unsettled": unsettled, "over_budget": over,
             "max_settling": worst, "at_limit": at_limit, "premise_held": at_limit == 0,
             "last_at_limit": float(np.nanmax(last)) if np.isfinite(last).any() else float("nan"),
-            "peak_torque_ratio": ratio, "torque_limits": bool(torque_limits), "band": eps,
-            "realism": None if realism is None else realism.name}
+            "peak_torque_ratio": ratio,
+            "peak_rate": float(np.max(res.peak_rate[~failed])) if (~failed).any() else
+            float("nan"),
+            "chattering": chat_max, "chattering_budget": budget, "horizon": horizon,
+            "torque_limits": bool(torque_limits), "band": eps,
+            "realism": None if realism is None else realism.name,
+            "envelope": None if env is None else env.to_dict(), "set": stated}
 
 
 def reaching_amplification(run: Any, E: float, *, samples: int = 256, seed: int = 0,

@@ -57,8 +57,20 @@ import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
 from ..exceptions import InvalidArgumentError
-from ..jit import kernel
 from ..model.dynamics import Dynamics
+from ..sim.envelope import (
+    LIMIT_NONFINITE,
+    LIMIT_RATE,
+    LIMIT_TORQUE,
+    STATE_ERROR,
+    STATE_JOINT,
+    STATE_NONFINITE,
+    STATE_OK,
+    STATE_VELOCITY,
+    bounded_limits,
+    check_state,
+    limit_torque,
+)
 
 __all__ = ["SafetyLimits", "TorqueLimiter", "Watchdog", "SafeStop", "REASONS", "STATUS",
            "bounded_limits", "check_state", "limit_torque"]
@@ -157,77 +169,6 @@ class SafetyLimits:
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready (tuples as lists)."""
         return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
-
-
-def bounded_limits(model: pin.Model) -> tuple[Array, Array]:
-    """The URDF's position limits per velocity coordinate, ``(-inf, inf)`` where a joint has
-    none (continuous joints, empty ranges)."""
-    lo, hi = np.full(model.nv, -np.inf), np.full(model.nv, np.inf)
-    for j in range(1, model.njoints):
-        jm = model.joints[j]
-        if jm.nq == jm.nv == 1:
-            a, b = model.lowerPositionLimit[jm.idx_q], model.upperPositionLimit[jm.idx_q]
-            if np.isfinite(a) and np.isfinite(b) and b > a:
-                lo[jm.idx_v], hi[jm.idx_v] = a, b
-    return lo, hi
-
-
-#: what :func:`check_state` returns
-STATE_OK, STATE_NONFINITE, STATE_JOINT, STATE_VELOCITY, STATE_ERROR = range(5)
-#: the bits :func:`limit_torque` returns
-LIMIT_NONFINITE, LIMIT_RATE, LIMIT_TORQUE = 1, 2, 4
-
-
-@kernel
-def check_state(q: Array, v: Array, rq: Array, lo: Array, hi: Array, v_max: Array,
-                e_max: float) -> int:
-    r"""The state checks of one cycle, in the watchdog's order: finite, then
-    :math:`lo \le q \le hi`, then :math:`|\dot q| \le \dot q_{max}`, then
-    :math:`\|q - q_d\| \le e_{max}`; returns the first that fails (``STATE_*``)."""
-    n = q.shape[0]
-    total = 0.0
-    for i in range(n):
-        total += q[i] + v[i]
-    if not math.isfinite(total):
-        return 1
-    for i in range(n):
-        if q[i] < lo[i] or q[i] > hi[i]:
-            return 2
-    for i in range(n):
-        if abs(v[i]) > v_max[i]:
-            return 3
-    e2 = 0.0
-    for i in range(n):
-        e2 += (q[i] - rq[i]) ** 2
-    return 4 if math.sqrt(e2) > e_max else 0
-
-
-@kernel
-def limit_torque(req: Array, last: Array, step: Array, tau_max: Array, out: Array) -> int:
-    r"""The limiters of the module docstring into ``out`` (and ``last``): the rate limit
-    :math:`|\tau_k - \tau_{k-1}| \le` ``step``, then the clip to :math:`\pm\tau_{max}`.
-
-    Returns the bits ``LIMIT_RATE`` (the rate limit acted) and ``LIMIT_TORQUE`` (the request
-    is past :math:`\tau_{max}`), or ``LIMIT_NONFINITE`` alone, leaving ``out`` and ``last``
-    unchanged, when ``req`` is not finite.
-    """
-    n = req.shape[0]
-    total = 0.0
-    for i in range(n):
-        total += req[i]
-    if not math.isfinite(total):
-        return 1
-    flags = 0
-    for i in range(n):
-        x = min(max(req[i], last[i] - step[i]), last[i] + step[i])
-        if x != req[i]:
-            flags |= 2
-        if abs(req[i]) > tau_max[i]:
-            flags |= 4
-        x = min(max(x, -tau_max[i]), tau_max[i])
-        out[i] = x
-        last[i] = x
-    return flags
 
 
 class TorqueLimiter:

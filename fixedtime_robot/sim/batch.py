@@ -44,6 +44,7 @@ from ..model.disturbances import Disturbance
 from ..model.dynamics import Dynamics
 from ..model.robots import Robot
 from ..trajectories import Reference, Trajectory
+from .envelope import STOP_REASONS, Envelope, envelope_rows
 from .realism import Realism
 from .sensing import start_realism
 from .simulator import (
@@ -79,6 +80,18 @@ class BatchResult:
             premise (no saturation) holds from there on.
         peak_torque: the largest requested torque :math:`\max_k|\tau^{cmd}_{k,i}|` [N m]
             per trajectory and joint ``(B, n)`` (before the saturation).
+        stopped: ``(B,)`` True where the envelope's watchdog stopped the trajectory (not
+            counted as diverged).
+        stop_reason: the watchdog's code per trajectory ``(B,)``, an index of
+            :data:`~fixedtime_robot.sim.envelope.STOP_REASONS` (0: none).
+        stopped_at: time [s] of the stop ``(B,)``, nan where none.
+        peak_rate: the largest torque rate sent, :math:`\max_k|\tau_{k,i} -
+            \tau_{k-1,i}|/dt` [N m/s] per trajectory and joint ``(B, n)`` (the first sample
+            against the torque the arm held before it).
+        chattering: the sent torque's total variation per second after the transient,
+            :math:`\sum_{k \ge k_{tr}}\sum_i|\tau_{k,i} - \tau_{k-1,i}| / (t_{end} -
+            t_{tr})` [N m/s] ``(B,)`` (nan where the trajectory stopped before the end).
+        transient: :math:`t_{tr}` [s], the start of the chattering's window.
         t_end: final time [s].
         dt: control period [s].
         q: full positions ``(N, B, n)`` when recorded, else None.
@@ -98,6 +111,12 @@ class BatchResult:
     peak_torque: Array
     t_end: float
     dt: float
+    stopped: NDArray[np.bool_] = field(default_factory=lambda: np.zeros(0, bool))
+    stop_reason: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, np.int64))
+    stopped_at: Array = field(default_factory=lambda: np.zeros(0))
+    peak_rate: Array = field(default_factory=lambda: np.zeros((0, 0)))
+    chattering: Array = field(default_factory=lambda: np.zeros(0))
+    transient: float = 0.0
     q: Array | None = None
     tau: Array | None = None
     meta: dict[str, Any] = field(default_factory=dict)
@@ -107,12 +126,18 @@ class BatchResult:
         """Number of trajectories B."""
         return int(self.diverged.size)
 
+    def stop_reasons(self) -> dict[str, int]:
+        """How many trajectories the watchdog stopped, per reason (none: empty)."""
+        codes = np.asarray(self.stop_reason, dtype=np.int64)
+        return {STOP_REASONS[c]: int((codes == c).sum()) for c in np.unique(codes) if c}
+
     def save(self, path: str | os.PathLike[str]) -> Path:
         """Write the arrays to an ``.npz`` file (meta is not kept)."""
         p = Path(path)
         p = p if p.suffix == ".npz" else p.with_name(p.name + ".npz")  # as numpy names it
         arrays = {k: v for k, v in self.__dict__.items() if isinstance(v, np.ndarray)}
         return atomic_write(p, lambda fh: np.savez_compressed(fh, t_end=self.t_end, dt=self.dt,
+                                                              transient=self.transient,
                                                               **arrays))
 
     @classmethod
@@ -120,7 +145,8 @@ class BatchResult:
         """Read a file written by :meth:`save`."""
         with np.load(path) as z:
             d = {k: z[k] for k in z.files}
-        return cls(**{k: (float(v) if k in ("t_end", "dt") else v) for k, v in d.items()})
+        return cls(**{k: (float(v) if k in ("t_end", "dt", "transient") else v)
+                      for k, v in d.items()})
 
 
 def simulate_batch(
@@ -141,8 +167,10 @@ def simulate_batch(
     threads: int = 1,
     hold: float | None = None,
     realism: Realism | Sequence[Realism] | str | None = None,
+    envelope: Envelope | None = None,
+    transient: float | None = None,
 ) -> BatchResult:
-    """Run B closed loops in lockstep.
+    r"""Run B closed loops in lockstep.
 
     Args:
         plant: the true plant (a :class:`Robot` also gives the torque limits).
@@ -167,6 +195,14 @@ def simulate_batch(
             (:mod:`~fixedtime_robot.sim.realism`): one :class:`~fixedtime_robot.sim.realism.Realism`
             for all, one per trajectory (the same payload), or a profile name; None or
             ``"ideal"`` is the exact loop. ``tau`` then records the applied torque.
+        envelope: the robot's envelope (:mod:`~fixedtime_robot.sim.envelope`): every sample
+            goes through the run loop's watchdog and limiter (its torque limits replace
+            ``tau_max`` where lower; the error bound is per trajectory the larger of the
+            envelope's and 1.5 x its initial error, and ``error_bound`` still freezes a
+            trajectory as diverged); a trajectory the watchdog stops is frozen and marked
+            ``stopped``. The rate limit starts from the nominal gravity
+            :math:`\hat g(q_0)`, as the run loop's. None: the torque limits only.
+        transient: the start of the chattering's window [s] (default half the duration).
 
     Returns:
         The :class:`BatchResult`.
@@ -187,6 +223,11 @@ def simulate_batch(
     bound = np.broadcast_to(np.asarray(error_bound, dtype=float), (B,)).copy()
     eps_a = np.asarray(eps, dtype=float)
     t = np.arange(N) * dt
+    ref0 = reference(np.zeros(1)).q[0]
+    watch = _Watch(envelope, dyn.model, dt, lim, q, ref0, controller,
+                   int(math.ceil((0.5 * duration if transient is None else transient) / dt
+                                 - 1e-9)), threads)
+    lim = watch.tau_max
     h = dt / substeps
     ref_all = reference(t)
     d_all = stage_disturbances(disturbance, N, dt, substeps)
@@ -215,11 +256,33 @@ def simulate_batch(
         with task(f"simulate {B} runs of {controller.name}", total=N, unit="step") as bar:
             N = _fused(dyn, controller, ref_all, t, q, v, lim, bound, eps_a, h, substeps,
                        d_all, hold, threads, last_out, diverged_at, max_err, final_err,
-                       saturated, last_sat, peak, active, q_rec, tau_rec, bar=bar)
+                       saturated, last_sat, peak, active, q_rec, tau_rec, watch, bar=bar)
         return _result(N, t, dt, eps_a, last_out, active, diverged_at, initial, final_err,
-                       max_err, saturated, last_sat, peak, q_rec, tau_rec)
+                       max_err, saturated, last_sat, peak, q_rec, tau_rec, watch)
     idx = np.arange(B)
+    under = "" if rs is None else f" under {rs.name}"
+    with task(f"simulate {B} runs of {controller.name}{under}", total=N, unit="step") as bar:
+        N = _generic(N, t, dt, h, substeps, controller, ref_all, d_all, lim, bound, eps_a,
+                     hold, record, q, v, idx, rs, fwd, watch, last_out, active, diverged_at,
+                     max_err, final_err, saturated, last_sat, peak, q_rec, tau_rec, bar)
+    return _result(N, t, dt, eps_a, last_out, active, diverged_at, initial, final_err, max_err,
+                   saturated, last_sat, peak, q_rec, tau_rec, watch)
+
+
+def _generic(N: int, t: Array, dt: float, h: float, substeps: int, controller: Controller,
+             ref_all: Reference, d_all: Array | None, lim: Array, bound: Array, eps_a: Array,
+             hold: float | None, record: bool, q: Array, v: Array, idx: NDArray[np.int64],
+             rs: Any, fwd: Any, watch: _Watch, last_out: NDArray[np.int64],
+             active: NDArray[np.bool_], diverged_at: Array, max_err: Array, final_err: Array,
+             saturated: NDArray[np.int64], last_sat: NDArray[np.int64], peak: Array,
+             q_rec: Array | None, tau_rec: Array | None, bar: Task | None) -> int:
+    """The generic loop of :func:`simulate_batch` (realism, continuous joints): fills the
+    outputs in place and returns the number of samples run."""
+    B = q.shape[0]
+    stride = max(1, N // 100)
     for k in range(N):
+        if bar is not None and not k % stride:
+            bar.update(min(stride, N - k))
         if not idx.size:
             break
         full = idx.size == B  # no trajectory has stopped: whole arrays, no fancy indexing
@@ -227,11 +290,13 @@ def simulate_batch(
         rq = ref_all.q[k]
         ref = Reference(rq, ref_all.v[k], ref_all.a[k])
         qm, vm = (qa, va) if rs is None else rs.sense(k, qa, va, idx)  # realism: law's view
-        tau_cmd = controller.compute_torque(t[k], qm, vm, ref)
-        tau = np.clip(tau_cmd, -lim, lim)
+        tau_cmd = np.ascontiguousarray(controller.compute_torque(t[k], qm, vm, ref), float)
+        tau = np.empty_like(tau_cmd)
+        halt = watch.rows(k, qa, va, rq, tau_cmd, tau, idx)  # the watchdog, the limiters
         if rs is not None:  # realism: delay, DAC, actuator lag, torque noise
             tau = rs.actuate(k, tau, idx)
-        at_limit = np.any(np.abs(tau_cmd) >= lim, axis=1)  # clipped, or put there by the law
+        # at a limit: clipped, or put there by the law's allocation (its torque or rate box)
+        at_limit = np.any(np.abs(tau_cmd) >= lim, axis=1) | watch.allocated(tau_cmd.shape[0])
         saturated[idx] += at_limit
         last_sat[idx[at_limit]] = k
         peak[idx] = np.maximum(peak[idx], np.abs(tau_cmd))
@@ -255,6 +320,8 @@ def simulate_batch(
             q_new, v_new = rs.friction_step(qa, va, q_new, v_new, idx)
         ok = np.all(np.isfinite(q_new), axis=1) & np.all(np.isfinite(v_new), axis=1)
         ok &= np.linalg.norm(q_new - ref_all.q[k + 1], axis=1) <= bound[idx]
+        if halt:
+            ok &= watch.code[:idx.size] == 0
         if full and ok.all():
             q, v = q_new, v_new  # fresh arrays from rk4_hold
         else:
@@ -264,38 +331,101 @@ def simulate_batch(
             active[bad] = False
             diverged_at[bad] = t[k + 1]
             idx = idx[ok]
-    return _result(N, t, dt, eps_a, last_out, active, diverged_at, initial, final_err, max_err,
-                   saturated, last_sat, peak, q_rec, tau_rec)
+            controller.keep_rows(np.flatnonzero(ok))  # the law's per-row state, as the fused
+    return N
+
+
+class _Watch:
+    """The envelope of one batch (:func:`~fixedtime_robot.sim.envelope.envelope_rows`): its
+    arrays, each trajectory's previous torque, counters and figures, and the stops."""
+
+    def __init__(self, envelope: Envelope | None, model: Any, dt: float, lim: Array,
+                 q0: Array, ref0: Array, controller: Controller, k_tr: int,
+                 threads: int) -> None:
+        B, n = q0.shape
+        self.controller, self.k_tr, self.dt = controller, k_tr, dt
+        e0 = np.linalg.norm(q0 - ref0, axis=1)
+        if envelope is None:  # the torque limits only: no rate limit, no state checks
+            self.tau_max, self.step = lim, np.full(n, np.inf)
+            self.lo, self.hi, self.v_max = (np.full(n, -np.inf), np.full(n, np.inf),
+                                            np.full(n, np.inf))
+            self.bound, self.cycles = np.full(B, np.inf), 2**62
+        else:
+            a = envelope.arrays(model, dt, lim)
+            self.tau_max, self.step, self.lo, self.hi, self.v_max = (a.tau_max, a.step, a.lo,
+                                                                     a.hi, a.v_max)
+            self.bound, self.cycles = np.maximum(a.error_bound, 1.5 * e0), a.limit_cycles
+        nominal = getattr(controller, "nominal", None)
+        hold = nominal.gravity(np.ascontiguousarray(q0)) if isinstance(nominal, Dynamics) \
+            else np.zeros((B, n))
+        self.last = np.array(hold, dtype=float, order="C")  # what holds the arm at the start
+        self.rate_n, self.clip_n = np.zeros(B, np.int64), np.zeros(B, np.int64)
+        self.tv, self.rate_peak = np.zeros(B), np.zeros((B, n))
+        self.reason, self.at = np.zeros(B, np.int64), np.full(B, np.nan)
+        self.code = np.zeros(B, np.int64)
+        self.stopped = np.zeros(B, bool)
+
+    def rows(self, k: int, q: Array, v: Array, rq: Array, tau_cmd: Array, tau: Array,
+             idx: NDArray[np.int64]) -> int:
+        """The watchdog and the limiters on the live rows of sample ``k`` (``tau`` out);
+        the number of rows stopped (their codes in ``code[:m]``, marked stopped)."""
+        m = q.shape[0]
+        halted = envelope_rows(k, self.k_tr, np.ascontiguousarray(q), np.ascontiguousarray(v),
+                               np.ascontiguousarray(rq, dtype=float), tau_cmd, tau, self.last,
+                               self.step, self.tau_max, self.lo, self.hi, self.v_max,
+                               self.bound, self.cycles, idx, self.rate_n, self.clip_n, self.tv,
+                               self.rate_peak, self.code[:m])
+        if halted:
+            rows = idx[self.code[:m] != 0]
+            self.stopped[rows] = True
+            self.reason[rows] = self.code[:m][self.code[:m] != 0]
+            self.at[rows] = k * self.dt
+        return int(halted)
+
+    def allocated(self, m: int) -> NDArray[np.bool_]:
+        """Rows whose law put a joint at a bound of its own allocation box (torque or rate)
+        in its last call ``(m,)``."""
+        act = getattr(self.controller, "active", None)
+        if isinstance(act, np.ndarray) and act.shape == (m,):
+            return act > 0
+        return np.zeros(m, bool)
 
 
 def _result(N: int, t: Array, dt: float, eps_a: Array, last_out: NDArray[np.int64],
             active: NDArray[np.bool_], diverged_at: Array, initial: Array, final_err: Array,
             max_err: Array, saturated: NDArray[np.int64], last_sat: NDArray[np.int64],
-            peak: Array, q_rec: Array | None, tau_rec: Array | None) -> BatchResult:
+            peak: Array, q_rec: Array | None, tau_rec: Array | None,
+            watch: _Watch) -> BatchResult:
     t = t[:N]
     settled_idx = last_out + 1
     settling = np.where(last_out >= N - 1, np.nan, t[np.minimum(settled_idx, N - 1)])
-    diverged = ~active
-    settling[diverged] = np.nan
+    diverged = ~active & ~watch.stopped
+    settling[~active] = np.nan
+    diverged_at = np.where(watch.stopped, np.nan, diverged_at)
+    t_tr = min(watch.k_tr, N - 1) * dt
+    span = float(t[-1]) - t_tr
+    chat = np.where(active, watch.tv / span if span > 0 else np.nan, np.nan)
     return BatchResult(eps=eps_a, settling=settling, diverged=diverged, diverged_at=diverged_at,
                        initial_error=initial, final_error=final_err, max_error=max_err,
                        saturated=saturated,
                        last_saturated=np.where(last_sat >= 0, t[np.maximum(last_sat, 0)], np.nan),
                        peak_torque=peak, t_end=float(t[-1]), dt=dt,
                        q=None if q_rec is None else q_rec[:N],
-                       tau=None if tau_rec is None else tau_rec[:N])
+                       tau=None if tau_rec is None else tau_rec[:N],
+                       stopped=watch.stopped, stop_reason=watch.reason, stopped_at=watch.at,
+                       peak_rate=watch.rate_peak / dt, chattering=chat, transient=t_tr)
 
 
 @kernel
 def sample_rows(k: int, q: Array, rq: Array, tau_cmd: Array, lim: Array, tau: Array,
                 idx: NDArray[np.int64], eps: Array, saturated: NDArray[np.int64],
                 last_sat: NDArray[np.int64], peak: Array, final_err: Array, max_err: Array,
-                last_out: NDArray[np.int64]) -> int:
+                last_out: NDArray[np.int64], allocated: NDArray[np.bool_]) -> int:
     r"""One sample of every live row ``b`` (trajectory ``idx[b]``): the saturation
     :math:`\tau = \operatorname{clip}(\tau^{cmd}, -\tau_{max}, \tau_{max})` into ``tau``, the
     count of samples at a limit and the last one, the peak :math:`|\tau^{cmd}|` per joint,
     :math:`\|e\| = \|q - q_d\|` as the final and the largest error, and ``last_out[., j] = k``
-    while :math:`\|e\| > \varepsilon_j`. Serial (~30 ns a row, less than a parallel region's
+    while :math:`\|e\| > \varepsilon_j`; a row with ``allocated[b]`` counts as at a limit. Serial (~30 ns a row, less than a parallel region's
     start).
 
     Returns:
@@ -305,7 +435,7 @@ def sample_rows(k: int, q: Array, rq: Array, tau_cmd: Array, lim: Array, tau: Ar
     latest = -1
     for b in range(q.shape[0]):
         r = idx[b]
-        over = False
+        over = allocated[b]  # the law's allocation put a joint at its box
         e2 = 0.0
         for i in range(n):
             x = tau_cmd[b, i]
@@ -334,7 +464,8 @@ def _fused(dyn: Dynamics, controller: Controller, ref_all: Reference, t: Array, 
            d_all: Array | None, hold: float | None, threads: int, last_out: NDArray[np.int64],
            diverged_at: Array, max_err: Array, final_err: Array, saturated: NDArray[np.int64],
            last_sat: NDArray[np.int64], peak: Array, active: NDArray[np.bool_],
-           q_rec: Array | None, tau_rec: Array | None, *, bar: Task | None = None) -> int:
+           q_rec: Array | None, tau_rec: Array | None, watch: _Watch, *,
+           bar: Task | None = None) -> int:
     """The hot path of :func:`simulate_batch` (module docstring); fills the outputs in place and
     returns the number of samples run (``bar``: the progress task, advanced every 1 %)."""
     N = t.size
@@ -360,7 +491,8 @@ def _fused(dyn: Dynamics, controller: Controller, ref_all: Reference, t: Array, 
         law(t[k], q, v, np.broadcast_to(RQ[k], shape), np.broadcast_to(RV[k], shape),
             np.broadcast_to(RA[k], shape), TC[:m], SS[:m], T)
         latest = sample_rows(k, q, RQ[k], TC[:m], lim, tau, idx, eps_a, saturated, last_sat,
-                             peak, final_err, max_err, last_out)
+                             peak, final_err, max_err, last_out, watch.allocated(m))
+        halt = watch.rows(k, q, v, RQ[k], TC[:m], tau, idx)  # the watchdog, the limiters
         if q_rec is not None and tau_rec is not None:
             q_rec[k, idx], tau_rec[k, idx] = q, tau
         if k == N - 1:
@@ -383,6 +515,8 @@ def _fused(dyn: Dynamics, controller: Controller, ref_all: Reference, t: Array, 
             stage(2, h, q, v, a, qs, vs, aq, av, RQ[k + 1], bound, idx, okm, last)
             aba(qs, vs, u2, a, T)
             stage(3, h, q, v, a, qs, vs, aq, av, RQ[k + 1], bound, idx, okm, last)
+        if halt:
+            okm &= watch.code[:m] == 0
         if not okm.all():  # drop the rows that stopped: compact the live ones to the front
             keep = np.flatnonzero(okm)
             bad = idx[~okm]

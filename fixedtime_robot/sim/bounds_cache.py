@@ -12,7 +12,9 @@ estimate is stored under ``cache_dir("bounds")`` (:func:`~fixedtime_robot.files.
   (:func:`~fixedtime_robot.controllers.controller_file.model_fingerprint`) and its model as the
   plant's, or none in uncertainty-set mode;
 - every option of the estimate (samples, seed, margin, refinement, hold-out, D, d_M, the
-  uncertainty set, whether the passivity quantities are needed);
+  uncertainty set, the payload range (low, high, frame; ``None`` without one, so an estimate
+  without a payload is never reused for one with), whether the passivity quantities are
+  needed);
 - the package's version and the SHA-256 of the estimator's own source (``bounds/``,
   ``model/dynamics.py``), so a changed estimator never reads an old estimate.
 
@@ -49,6 +51,7 @@ from ..controllers.controller_file import model_fingerprint, urdf_fingerprint
 from ..files.cache import read_cached, write_cached
 from ..files.progress import note
 from ..files.serialization import to_jsonable
+from ..model.payload import PayloadRange
 from ..model.robots import Robot
 
 __all__ = ["cached_estimate", "cached_passivity", "cached_spread", "cached", "model_key",
@@ -139,6 +142,12 @@ def cached(what: str, plant: Robot, nominal: pin.Model | None, options: Mapping[
     return (stored.doc if stored is not None else _roundtrip(doc))["value"]
 
 
+def _payload_key(payload: PayloadRange | None) -> dict[str, Any] | None:
+    """The payload range as the key holds it: its dict, None without one."""
+    return None if payload is None else PayloadRange.from_dict(payload).to_dict() \
+        if isinstance(payload, Mapping) else payload.to_dict()
+
+
 def _roundtrip(doc: dict[str, Any]) -> dict[str, Any]:
     return json.loads(json.dumps(to_jsonable(doc)))
 
@@ -152,7 +161,8 @@ def cached_estimate(plant: Robot, nominal: pin.Model | None = None, **options: A
     """
     threads = options.pop("threads", 2)
     laws = tuple(options.pop("laws", ("fixed-tsmc",)))
-    key = {**options, "passivity": bool(PASSIVITY_LAWS.intersection(laws))}
+    key = {**options, "payload": _payload_key(options.get("payload")),
+           "passivity": bool(PASSIVITY_LAWS.intersection(laws))}
     doc = cached("bounds", plant, nominal, key, lambda: estimate_bounds(
         plant, nominal, threads=threads, laws=laws, **options).to_dict())
     return Bounds(**doc)
@@ -165,7 +175,8 @@ def cached_passivity(bounds: Bounds, plant: Robot, nominal: pin.Model | None,
     Returns:
         A new :class:`~fixedtime_robot.bounds.Bounds` with the passivity quantities.
     """
-    doc = cached("passivity bounds", plant, nominal, options, lambda: dataclasses.asdict(
+    key = {**options, "payload": _payload_key(options.get("payload"))}
+    doc = cached("passivity bounds", plant, nominal, key, lambda: dataclasses.asdict(
         with_passivity(bounds, plant, nominal, **options).passivity))
     return dataclasses.replace(bounds, passivity=PassivityBounds(**doc))
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -19,6 +20,7 @@ from ..exceptions import InvalidArgumentError, InvalidBoundError, UnknownNameErr
 from ..model.configuration import to_angles, unwrap_path
 from ..model.disturbances import Disturbance, parse_disturbance
 from ..model.dynamics import Dynamics
+from ..model.payload import PayloadRange, payload_frame
 from ..model.robots import Robot
 from ..model.uncertainty import perturb_model
 from ..trajectories import Trajectory, Waypoints
@@ -30,7 +32,7 @@ from .scenarios import SCENARIOS, Scenario, default_scenario
 from .simulator import simulate
 from .spec import RunSpec
 
-__all__ = ["Run", "build_run", "build"]
+__all__ = ["Run", "build_run", "build", "warn_payload_outside"]
 
 
 @dataclass
@@ -118,7 +120,10 @@ def build_run(robot: RunSpec | str | os.PathLike[str] | Robot, scenario: str | N
     controller file fixes the nominal model (its ``mass_scale`` or ``uncertainty`` and seed),
     the bounds, the scenario and the law with its gains (``law``, ``scenario``, ``bounds`` and
     ``gains`` given still override), and the URDF's and the rebuilt nominal model's
-    fingerprints must match the file's. A user's reference must stay inside the joint limits;
+    fingerprints must match the file's. A payload range (the spec's ``payload``, or the file's)
+    makes estimated bounds hold for every payload in it (the paper's values hold for none);
+    a run whose true payload (the realism's) is outside a controller file's range is warned
+    of. A user's reference must stay inside the joint limits;
     the run starts at its start plus the scenario's offset and lasts to its last waypoint
     unless ``duration`` or ``q0`` say otherwise. With a realism profile, a Fixed TSMC with
     ``phi="auto"`` fits its layer to the sensing noise and delay
@@ -187,8 +192,13 @@ def build(spec: RunSpec) -> Run:
         raise UnknownNameError(
             f"unknown controller {controller!r}; choose one of {', '.join(sorted(CONTROLLERS))}")
 
+    payload = spec.payload  # the controller file's, when there is one (RunSpec checks)
+    if payload is not None:
+        payload_frame(plant.model, payload.frame, "--payload-frame")
     nominal, nominal_desc = _nominal(spec, plant, sc, mass_scale, uncertainty,
                                      uncertainty_set, seed)
+    if payload is not None:
+        nominal_desc = {**nominal_desc, "payload": payload.to_dict()}
     if cf is not None:
         cf.check(plant.urdf_path, nominal)
         nominal_desc = {**nominal_desc, "controller_file": cf.nominal_sha256}
@@ -205,12 +215,13 @@ def build(spec: RunSpec) -> Run:
         _check_inside_limits(user_ref, plant, sc.duration if duration is None else duration)
 
     laws = tuple(spec.bound_laws or (controller,))
-    b = _bounds(spec, bounds, sc, scenario, plant, nominal, laws, d_M, seed)
+    b = _bounds(spec, bounds, sc, scenario, plant, nominal, laws, d_M, seed, payload)
     arm_tuned = {**sc.controllers.get(controller, {}), **(gains or {})}.get("tuning") == "arm"
     if (PASSIVITY_LAWS.intersection(laws) or arm_tuned) and b.passivity is None:
         b = cached_passivity(b, plant, nominal if b.mode != "uncertainty-set" else None,
                              uncertainty=b.uncertainty, disturbance_bound=d_M,
-                             samples=spec.bound_samples, seed=seed, holdout_samples=0, refine=2)
+                             samples=spec.bound_samples, seed=seed, holdout_samples=0, refine=2,
+                             payload=b.payload if b.mode != "given" else payload)
 
     params: dict[str, Any] = dict(sc.controllers.get(controller, {}))
     params.update(gains or {})
@@ -220,6 +231,8 @@ def build(spec: RunSpec) -> Run:
     # the profile: the one given (``"ideal"`` said), else the one the file was designed for
     sensing = resolve_realism(spec.realism if spec.realism is not None
                               else designed.get("realism"))
+    if cf is not None and payload is not None:
+        warn_payload_outside(payload, sensing)
     # realism: phi="auto" knows the noise (through the file's velocity filter) and the delay;
     # the file's nominal friction model goes into the law's feedforward
     comp, vfilter = designed.get("friction_compensation"), designed.get("velocity_filter")
@@ -295,38 +308,82 @@ def _nominal(spec: RunSpec, plant: Robot, sc: Scenario, mass_scale: float | None
     return perturb_model(plant.model, mass_scale=scale), {"mass_scale": scale}
 
 
+def warn_payload_outside(payload: PayloadRange, sensing: Realism | None) -> None:
+    """One line when the payload the run carries (the realism's) is not in the controller
+    file's range: its bounds, and so its times, do not cover it.
+
+    Args:
+        payload: the controller file's range.
+        sensing: the run's realism (None or ``"ideal"``: no payload).
+    """
+    if not isinstance(sensing, Realism):
+        sensing = None
+    mass = 0.0 if sensing is None else float(sensing.payload)
+    frame = None if sensing is None or mass == 0.0 else sensing.payload_frame
+    if payload.contains(mass) and (mass == 0.0 or frame == payload.frame):
+        return
+    where = "" if frame == payload.frame else \
+        f" at {'the tool frame' if frame is None else repr(frame)}"
+    warnings.warn(f"the run carries a payload of {mass:g} kg{where}, outside the "
+                  f"{payload.describe()} the controller file was designed for: its bounds and "
+                  "stated times do not cover it", stacklevel=3)
+
+
 def _bounds(spec: RunSpec, bounds: Any, sc: Scenario, scenario: str, plant: Robot,
-            nominal: pin.Model, laws: tuple[str, ...], d_M: float, seed: int) -> Bounds:
+            nominal: pin.Model, laws: tuple[str, ...], d_M: float, seed: int,
+            payload: PayloadRange | None = None) -> Bounds:
     """The bounds as given (an object, values, ``"paper"``, a JSON path) or estimated
-    (``"auto"``, the default off the paper's runs) for ``laws``."""
+    (``"auto"``, the default off the paper's runs and with a payload range) for ``laws``,
+    over ``payload``."""
     if bounds is None:
-        bounds = "paper" if sc.bounds is not None and spec.uncertainty_set is None else "auto"
+        bounds = "paper" if sc.bounds is not None and spec.uncertainty_set is None \
+            and payload is None else "auto"
     if isinstance(bounds, Bounds):
-        return bounds
+        return _check_bounds_payload(bounds, payload, "the bounds given")
     if isinstance(bounds, dict):
         return Bounds.from_values(**bounds)
     if bounds == "paper":
         if sc.bounds is None:
             raise InvalidArgumentError(
                 f"scenario {scenario!r} has no paper bounds; use --bounds auto or a JSON file")
+        if payload is not None:
+            raise InvalidArgumentError(
+                f"the paper's bounds hold for no payload, not {payload.describe()}; use "
+                "--bounds auto (estimated over the range) or drop --payload")
         return sc.bounds
     if bounds == "auto" and spec.uncertainty_set is not None:
         return cached_estimate(plant, None, uncertainty=spec.uncertainty_set,
                                samples=spec.bound_samples, seed=seed, laws=laws,
-                               **{"D": None, "disturbance_bound": d_M,
+                               **{"D": None, "disturbance_bound": d_M, "payload": payload,
                                   **(spec.bound_options or {})})
     if not isinstance(bounds, (str, os.PathLike)):
         raise InvalidBoundError(f"bounds must be None, 'paper', 'auto', a Bounds, a dict of "
                                 f"values or a bounds JSON path, got {bounds!r}")
     if bounds == "auto":
         opts = {"D": sc.preconditioner if "fixed-tsmc" in laws else None,
-                "disturbance_bound": d_M, "holdout": 0, "refine": 2,
+                "disturbance_bound": d_M, "holdout": 0, "refine": 2, "payload": payload,
                 **(spec.bound_options or {})}
         return cached_estimate(plant, nominal, samples=spec.bound_samples, seed=seed,
                                laws=laws, **opts)
     b = Bounds.load(Path(bounds))
     _check_bounds_nominal(b, nominal, str(bounds))
-    return b
+    return _check_bounds_payload(b, payload, str(bounds))
+
+
+def _check_bounds_payload(bounds: Bounds, payload: PayloadRange | None,
+                          source: str) -> Bounds:
+    """Estimated bounds must hold over the run's payload range: their own range must hold it
+    (values given, ``"given"``, are the user's word)."""
+    if payload is None or bounds.mode == "given":
+        return bounds
+    have = bounds.payload
+    if have is None or have.frame != payload.frame or not (
+            have.contains(payload.low) and have.contains(payload.high)):
+        said = "no payload" if have is None else have.describe()
+        raise InvalidBoundError(
+            f"{source} hold for {said}, not every payload of {payload.describe()}; estimate "
+            "them with the same --payload (or drop --bounds)")
+    return bounds
 
 
 def _check_bounds_nominal(bounds: Bounds, nominal: pin.Model, source: str) -> None:

@@ -15,6 +15,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
+
 from ..bounds import Bounds
 from ..model.disturbances import Disturbance, PaperD1
 from ..model.robots import Robot
@@ -86,8 +88,15 @@ class Scenario:
 
 
 def _generic_reference(robot: Robot) -> Trajectory:
+    """Sinusoids inside the joint limits, each at most 90 % of its joint's URDF velocity limit
+    (kinova's 0.63 rad/s joints: the envelope's feasibility check would refuse more)."""
     lo, hi = robot.position_limits
-    return Sinusoid.inside_limits(lo, hi, fraction=0.3, max_amplitude=0.4, period=4.0)
+    ref = Sinusoid.inside_limits(lo, hi, fraction=0.3, max_amplitude=0.4, period=4.0)
+    vlim = np.asarray(robot.model.velocityLimit, dtype=float)
+    cap = np.where((vlim > 0) & np.isfinite(vlim), 0.9 * vlim / ref.frequency, np.inf)
+    if np.all(ref.amplitude <= cap):
+        return ref
+    return Sinusoid(ref.home, np.minimum(ref.amplitude, cap), ref.frequency, ref.phase)
 
 
 def _paper(name: str, description: str, reference: Trajectory, q0: tuple[float, ...],

@@ -20,6 +20,7 @@ from numpy.typing import ArrayLike, NDArray
 from ..controllers.velocity_filter import lowpass_coefficient
 from ..exceptions import InvalidArgumentError
 from ..model.dynamics import Dynamics
+from ..model.payload import with_payload
 from . import friction
 from .realism import LEVANT_GAINS, PER_JOINT, VELOCITY_ESTIMATORS, Realism, resolve_realism
 
@@ -104,17 +105,6 @@ def _uniform(rows: Sequence[Realism], name: str) -> Any:
         raise InvalidArgumentError(f"realism: every trajectory of a batch must have the same "
                                    f"{name}, got {sorted(set(map(str, vals)))}")
     return vals[0]
-
-
-def _tool_frame(model: pin.Model, name: str | None) -> int:
-    if name is not None:
-        if not model.existFrame(name):
-            raise InvalidArgumentError(f"realism: payload_frame {name!r} is not a frame of "
-                                       f"{model.name}")
-        return int(model.getFrameId(name))
-    last = model.njoints - 1
-    ids = [i for i, f in enumerate(model.frames) if f.parentJoint == last]
-    return ids[-1]
 
 
 class RealismState:
@@ -256,10 +246,8 @@ class RealismState:
             when :attr:`frictionless_plant`.
         """
         if self.payload > 0:
-            model = pin.Model(dyn.model)
-            f = model.frames[_tool_frame(model, self.payload_frame)]
-            point = pin.Inertia(self.payload, np.zeros(3), np.zeros((3, 3)))
-            model.inertias[f.parentJoint] = model.inertias[f.parentJoint] + f.placement.act(point)
+            model = with_payload(dyn.model, self.payload, self.payload_frame,
+                                 what="realism: payload_frame")
             dyn = Dynamics(model, threads=dyn.threads)
         self._dyn = dyn
         fwd = dyn.forward_dynamics

@@ -26,6 +26,7 @@ import pinocchio as pin
 from ..controllers.controller_file import GAINS_SCHEMA, ControllerFile
 from ..exceptions import InvalidArgumentError
 from ..files.inputs import check_document, integer, nullable, number, one_of
+from ..model.payload import PAYLOAD_SCHEMA, PayloadRange
 from ..model.robots import Robot, load_robot, robot_from_model
 from .scenarios import default_controllers, default_scenario
 from .simulator import MAX_SUBSTEPS
@@ -60,6 +61,7 @@ RUN_SPEC_SCHEMA = {
             "a rotor inertia >= 0 [kg m^2], or a list of them, one per joint",
             number("a number >= 0 [kg m^2]", minimum=0),
             {"type": "array", "items": number("a number >= 0 [kg m^2]", minimum=0)})),
+        "payload": nullable(PAYLOAD_SCHEMA),
     },
 }
 
@@ -116,6 +118,11 @@ class RunSpec:
         bound_laws: the laws estimated bounds are for (default: this law).
         bound_options: keywords for :func:`~fixedtime_robot.bounds.estimate_bounds`
             (``margin``, ``holdout``, ``D``, ``refine``, ``disturbance_bound``).
+        payload: a payload range the estimated bounds hold over (a point mass anywhere in
+            ``[low, high]`` kg at a frame, default the tool frame): a
+            :class:`~fixedtime_robot.model.payload.PayloadRange`, its dict, or its text
+            (``"MAX"``, ``"MIN:MAX"``). Beside a controller file: the file's (another is
+            refused). The payload a run carries is the realism's ``payload``.
         dt: control period [s] (default: the controller file's, else 1e-3; beside a controller
             file it must be the file's).
         substeps: RK4 steps per period, at most :data:`MAX_SUBSTEPS`.
@@ -157,6 +164,7 @@ class RunSpec:
     bound_samples: int = 4096
     bound_laws: Sequence[str] | None = None
     bound_options: Mapping[str, Any] | None = None
+    payload: PayloadRange | None = None
     # the loop
     dt: float | None = None
     substeps: int = 1
@@ -187,8 +195,10 @@ class RunSpec:
                 os.fspath(d) if isinstance(d, (str, os.PathLike)) else d
                 for d in self.package_dirs))
         object.__setattr__(self, "dt", _period(self.dt, cf))
-        check_document({k: getattr(self, k) for k in RUN_SPEC_SCHEMA["properties"]},
-                       RUN_SPEC_SCHEMA, "RunSpec")
+        object.__setattr__(self, "payload", _payload(self.payload, cf))
+        doc = {k: getattr(self, k) for k in RUN_SPEC_SCHEMA["properties"]}
+        doc["payload"] = None if self.payload is None else self.payload.to_dict()
+        check_document(doc, RUN_SPEC_SCHEMA, "RunSpec")
 
     @property
     def robot_name(self) -> str:
@@ -289,6 +299,30 @@ def _period(dt: Any, cf: ControllerFile | None) -> Any:
             f"the controller file was designed for dt = {cf.dt:g} s, not {dt!r}: drop --dt (the "
             "file's period is used) or run `fixedtime-robot design --dt` for the new period")
     return cf.dt
+
+
+def _payload(payload: Any, cf: ControllerFile | None) -> PayloadRange | None:
+    """The run's payload range: the given one (a PayloadRange, its dict or its text), else the
+    controller file's; a given one beside a file must be the file's (its bounds hold over
+    it)."""
+    if payload is None or isinstance(payload, PayloadRange):
+        given = payload
+    elif isinstance(payload, Mapping):
+        given = PayloadRange.from_dict(payload)
+    elif isinstance(payload, str):
+        given = PayloadRange.parse(payload)
+    else:
+        raise InvalidArgumentError(f"payload must be a PayloadRange, its dict or MIN:MAX text "
+                                   f"[kg], got {payload!r}")
+    if cf is None:
+        return given
+    recorded = cf.payload_range
+    if given is not None and given != recorded:
+        said = "no payload" if recorded is None else f"a payload of {recorded.describe()}"
+        raise InvalidArgumentError(
+            f"the controller file was designed for {said}, not {given.describe()}: drop "
+            "--payload (the file's range is used) or run `fixedtime-robot design --payload`")
+    return recorded
 
 
 def check_fields(fields: Mapping[str, Any], what: str) -> None:
