@@ -109,12 +109,17 @@ class PaperSine72(Trajectory):
 
     def __call__(self, t: float | ArrayLike) -> Reference:
         t = np.asarray(t, dtype=float)
-        s, c = np.sin(2 * t + np.pi / 4), np.cos(2 * t + np.pi / 4)
+        s, c = np.sin(2 * t + np.pi / 4), np.cos(2 * t + np.pi / 4)  # period pi
         A = np.pi / 3
         q = _stack(1.25 + A * s, 0.5 * s)
         v = _stack(2 * A * c, 1.0 * c)
         acc = _stack(-4 * A * s, -2.0 * s)
         return Reference(q, v, acc)
+
+    @property
+    def period(self) -> float:
+        r""":math:`\pi` [s]: both joints move at 2 rad/s."""
+        return float(np.pi)
 
     def to_dict(self) -> dict[str, Any]:
         return {"type": "paper-72"}
@@ -183,7 +188,7 @@ class Sinusoid(Trajectory):
 
     @property
     def period(self) -> float:
-        """The longest period :math:`2\pi/\omega_i` [s] of a moving joint (0: none moves)."""
+        r"""The longest period :math:`2\pi/\omega_i` [s] of a moving joint (0: none moves)."""
         w = self.frequency[(self.frequency > 0) & (self.amplitude > 0)]
         return float(2 * np.pi / w.min()) if w.size else 0.0
 

@@ -208,11 +208,18 @@ def test_campaign_progress_is_reported():
 
 def test_with_the_torque_limits_the_default_horizon_leaves_room_for_the_saturated_phase():
     """T_cert holds from a trajectory's last sample at a torque limit: the saturated runs get
-    3 T + hold (a batch still ends as soon as all have settled), the others T + hold."""
+    3 T + hold, the others T + hold, and each at least T plus one period of the reference (the
+    batch runs out its horizon: no early end)."""
     kw = dict(controllers=["fixed-tsmc"], error_scales=[0.1], samples=2, workers=1, hold=0.5)
     off = run_campaign("su2020_2dof", saturation=(False,), **kw)
     both = run_campaign("su2020_2dof", saturation=(False, True), **kw)
     T = off.T_by_controller["fixed-tsmc"]
-    assert off.duration == pytest.approx(T + 1.0)
-    assert both.duration == pytest.approx(3 * T + 1.0)
+    from fixedtime_robot.design.verify import verification_horizon
+    from fixedtime_robot.sim.build import build_run
+
+    run = build_run("su2020_2dof")
+    seen = verification_horizon(run.reference, T, run.duration)
+    assert seen >= T + 1.0
+    assert off.duration == pytest.approx(max(T + 1.0, seen))
+    assert both.duration == pytest.approx(max(3 * T + 1.0, seen))
     assert all(c.n_unsettled == 0 and c.max < T for c in both.cells)

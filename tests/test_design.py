@@ -54,10 +54,15 @@ def test_designed_gains_are_verified_with_the_torque_limits_and_the_file_states_
         v, file = d.verification, d.controller_file.design
         assert file["verification"] == v and v["passed"] and v["torque_limits"]
         assert v["diverged"] == 0 and v["unsettled"] == 0 and v["max_settling"] < T
-        assert v["initial_conditions"] == 2 * len(d.controller_file.armature) + DRAWS
+        n = len(d.controller_file.armature)
+        corners = min(2**n, 128)  # the box's corners, each joint alone at +-E, the draws
+        assert v["initial_conditions"] == corners + 2 * n + DRAWS
+        assert file["verified_set"]["shape"] == "box" and file["verified_set"]["draws"] == DRAWS
         assert file["T_cert"] == d.T and file["T_verified"] == v["max_settling"]
         assert file["T_cert_premise_held"] == (v["at_limit"] == 0)
-        assert file["epsilon"] == pytest.approx(np.log(1e3) / DRAWS)
+        # the union bound over every candidate verified on the same draws
+        K = len(file["attempts"])
+        assert file["epsilon"] == pytest.approx(np.log(K / 1e-3) / DRAWS)
         assert file["target_met_by"] == d.met_by == (
             "T_cert" if v["premise_held"] else "T_verified")
         assert f"T_cert = {d.T:.4g} s" in d.one_line() and "T_verified = " in d.one_line()

@@ -192,3 +192,42 @@ def test_a_verification_states_its_set_envelope_horizon_and_figures(panda):
 def test_envelopes_are_registered_by_name():
     assert set(ENVELOPES) >= {"urdf", "franka"}
     assert ENVELOPES["urdf"].torque_rate is None
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--envelope", "kuka"], "--envelope must be one of urdf, franka"),
+    (["--torque-rate", "-5"], "expected a finite number > 0"),
+    (["--torque-rate", "1000,1000,1000"], "torque_rate must be one value or 2"),
+])
+def test_design_refuses_a_bad_envelope_in_one_line(tmp_path, capsys, argv, message):
+    from fixedtime_robot.cli import main
+
+    try:
+        rc = main(["design", "su2020_2dof", "--T", "3", "--out", str(tmp_path / "c.json"),
+                   "--bound-samples", "64", "--no-progress", *argv])
+    except SystemExit as exc:  # argparse's own refusal: one usage line and the error
+        rc = exc.code
+    err = [x for x in capsys.readouterr().err.strip().splitlines()
+           if "warning" not in x.lower()]
+    assert rc == 2 and message in err[-1]
+    assert len([x for x in err if not x.startswith("usage:") and x.strip()
+                and not x.startswith(" ")]) == 1
+    assert not (tmp_path / "c.json").exists()
+
+
+def test_a_design_inside_an_envelope_covers_the_start_tolerance_box_and_says_so(tmp_path,
+                                                                                 capsys):
+    """Inside an envelope the default covered set is the run loop's start tolerance (0.2 rad):
+    the file states it, and `run` takes the file's torque-rate limit."""
+    from fixedtime_robot.cli import main
+    from fixedtime_robot.controllers.controller_file import ControllerFile
+
+    out = tmp_path / "c.json"
+    assert main(["design", "su2020_2dof", "--law", "fixed-tsmc-metric", "--T", "3", "--out",
+                 str(out), "--bound-samples", "64", "--no-progress", "--torque-rate", "2000",
+                 "--verify-samples", "20"]) == 0
+    d = ControllerFile.load(out).design
+    assert d["verified_set"]["radius"] == 0.2 and d["max_initial_error"] == 0.2
+    assert d["envelope"]["torque_rate"] == 2000.0
+    assert d["peak_rate"] <= 2000.0 + 1e-6  # the limiter let nothing faster through
+    assert "|e_i(0)| <= 0.2 rad" in d["summary"] and "torque rate <= 2000 N m/s" in d["summary"]

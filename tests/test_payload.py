@@ -9,7 +9,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from fixedtime_robot.bounds import estimate_bounds, verify_bounds
+from fixedtime_robot.bounds import estimate_bounds
 from fixedtime_robot.cli import main
 from fixedtime_robot.controllers.controller_file import (
     ControllerFile,
@@ -28,8 +28,8 @@ from fixedtime_robot.model.payload import (
 from fixedtime_robot.model.robots import load_robot
 from fixedtime_robot.model.uncertainty import perturb_model
 from fixedtime_robot.sim.bounds_cache import cached_estimate
-from fixedtime_robot.sim.realism import Realism
 from fixedtime_robot.sim.build import build_run
+from fixedtime_robot.sim.realism import Realism
 from fixedtime_robot.sim.spec import RunSpec
 
 SAMPLES = 256

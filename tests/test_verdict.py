@@ -137,12 +137,15 @@ def test_realisms_are_the_same_setting_when_their_parameters_are():
 def test_the_torque_at_a_limit_is_a_reason_with_the_time_it_was_last_there(late_a):
     v = late_a.verdict
     assert late_a.status == "settled" and v.late and v.stated_kind == "T_cert"
-    assert late_a.metrics.last_saturated == pytest.approx(0.809, abs=1e-9)
-    assert v.reasons == ["torque at a limit until t = 0.809 s (Theorem 1's premise is none; T "
-                         "from there ends at 1.31 s)"]
-    assert v.line() == ("settled at 0.884 s into ||e|| <= 0.01 rad (the law's delta), after "
-                        "T_cert = 0.5 s: " + v.reasons[0])
-    assert v.short() == "settled at 0.884 s, after T_cert"
+    # a sliding-mode instant: to a few samples (it moved by 6 samples between CPUs and builds)
+    last = late_a.metrics.last_saturated
+    assert last == pytest.approx(0.809, abs=0.01)
+    assert v.reasons == [f"torque at a limit until t = {last:.3g} s (Theorem 1's premise is "
+                         f"none; T from there ends at {last + 0.5:.3g} s)"]
+    assert v.line().startswith("settled at ") and v.line().endswith(
+        "into ||e|| <= 0.01 rad (the law's delta), after T_cert = 0.5 s: " + v.reasons[0])
+    assert v.short() == f"settled at {late_a.metrics.settling[1e-2]:.3g} s, after T_cert"
+    assert late_a.metrics.settling[1e-2] == pytest.approx(0.884, abs=0.01)
 
 
 def test_a_constant_disturbance_past_the_bounds_d_M_is_a_reason_with_its_size(run_a):

@@ -38,13 +38,13 @@ import numpy as np
 from ..controllers.controller_file import ControllerFile
 from ..controllers.smc import NominalInertiaSMC
 from ..design.common import FIXED_TIME_LAWS
+from ..design.verify import verification_horizon
 from ..exceptions import InvalidArgumentError
 from ..files.inputs import check_document, integer, number
 from ..model.taskspace import TaskReference
-from ..design.verify import verification_horizon
 from ..sim.batch import initial_conditions, simulate_batch
-from ..sim.envelope import Envelope
 from ..sim.build import build_run
+from ..sim.envelope import Envelope
 from ..sim.feasibility import check_run
 from ..sim.realism import resolve_realism
 from ..sim.scenarios import default_controllers

@@ -51,6 +51,15 @@ POS_FLOAT = _number(float, lambda x: math.isfinite(x) and x > 0, "a finite numbe
 NONNEG_FLOAT = _number(float, lambda x: math.isfinite(x) and x >= 0, "a finite number >= 0")
 BOUND = _number(float, lambda x: x > 0 and not math.isnan(x), "a number > 0 (inf for none)")
 NAME = _number(str, lambda x: bool(x.strip()), "a name")
+
+
+def rates(text: str) -> float | tuple[float, ...]:
+    """A torque-rate limit [N m/s]: one number > 0, or a comma list of them (one per joint)."""
+    parts = [POS_FLOAT(x.strip()) for x in text.split(",")]
+    return parts[0] if len(parts) == 1 else tuple(parts)
+
+
+rates.__name__ = "a number > 0 [N m/s], or a comma list of them, one per joint"
 FPS = _number(float, lambda x: math.isfinite(x) and 0 < x <= 240, "frames/s in (0, 240]")
 SUBSTEPS = _number(int, lambda x: 1 <= x <= MAX_SUBSTEPS, f"an integer in [1, {MAX_SUBSTEPS}]")
 

@@ -42,11 +42,13 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="the robot's envelope the verification runs inside, with the run "
                    "loop's watchdog and limiter (torque and torque-rate limits, joint and "
                    "velocity limits less the watchdog's margins, the error bound): urdf (the "
-                   "URDF's torque limits, no rate limit; default) or franka (the FCI's torque "
-                   "limits and 1000 N m/s)")
-    p.add_argument("--torque-rate", type=common.POS_FLOAT, default=None, metavar="NM_PER_S",
-                   help="torque-rate limit [N m/s] replacing the envelope's (one value for "
-                   "every joint); the metric form's allocation then stays inside it")
+                   "URDF's limits, no rate limit) or franka (the FCI's torque limits and 1000 "
+                   "N m/s); default: none, the URDF's torque limits alone without the "
+                   "watchdog")
+    p.add_argument("--torque-rate", type=common.rates, default=None, metavar="NM_PER_S",
+                   help="torque-rate limit [N m/s] replacing the envelope's: one value, or "
+                   "one per joint as a comma list; the metric form's allocation then stays "
+                   "inside it")
     p.add_argument("--chattering", type=common.POS_FLOAT, default=1e4, metavar="NM_PER_S",
                    help="chattering budget: each verified trajectory's torque total variation "
                    "per second after T, summed over joints [N m/s] (default 1e4)")
@@ -77,9 +79,11 @@ def _covered(a: argparse.Namespace) -> float:
 
 def _envelope(a: argparse.Namespace) -> Any:
     """The :class:`~fixedtime_robot.sim.envelope.Envelope` of ``--envelope`` and
-    ``--torque-rate``."""
+    ``--torque-rate``, or None when neither is given."""
     from ..sim.envelope import envelope_of
 
+    if a.envelope is None and a.torque_rate is None:
+        return None  # the URDF's torque limits alone, as before envelopes
     return envelope_of(a.envelope, a.torque_rate)
 
 

@@ -298,7 +298,7 @@ class ControllerFile:
         except FixedTimeRobotError as exc:
             raise InvalidArgumentError(f"controller file {p}: bounds: {exc}") from None
         try:
-            cf.payload_range
+            _ = cf.payload_range  # validated on reading
         except FixedTimeRobotError as exc:
             raise InvalidArgumentError(f"controller file {p}: nominal.payload: {exc}") from None
         return cf

@@ -20,7 +20,9 @@ position and velocity limits with the watchdog's margins, the error bound. A tra
 watchdog stops has failed.
 
 **The horizon** is :math:`T` plus one period of the reference (its longest joint period), or
-the reference's end plus :data:`PROFILE_TAIL` when it comes to rest, with no early end: a
+the reference's end plus :data:`PROFILE_TAIL` when it comes to rest (T plus
+:data:`PROFILE_TAIL` for one that does neither, as the paper's (65), which converges to rest),
+with no early end: a
 trajectory passes when it settles into the band before :math:`T` and stays in it to the
 horizon's end, and, with a chattering budget, when its sent torque's total variation per second
 after :math:`T` is within it. Its worst settling time is :math:`T_{verified}`.
@@ -117,14 +119,16 @@ def stated_set(E: float, samples: int, fixed: int, payload: Any = None,
 
 def verification_horizon(reference: Any, T: float, duration: float) -> float:
     """The verification's horizon [s] (module docstring): T plus one period of the reference,
-    else its end plus PROFILE_TAIL, else T plus the run's duration."""
+    else its end (at least T) plus PROFILE_TAIL, else T plus PROFILE_TAIL (``duration``, the
+    run's, is not used: a reference that neither repeats nor ends, as the paper's (65),
+    converges to rest)."""
     period = getattr(reference, "period", None)
     if period is not None:
         return float(T + max(period, PROFILE_TAIL))
     end = getattr(reference, "end", None)
     if end is not None:
         return float(max(T, end) + PROFILE_TAIL)
-    return float(T + duration)
+    return float(T + PROFILE_TAIL)
 
 
 def verify_gains(run: Any, controller: Any, T: float, E: float, *, samples: int = 200,
@@ -185,8 +189,9 @@ def verify_gains(run: Any, controller: Any, T: float, E: float, *, samples: int 
             prof = dataclasses.replace(realism, payload=float(m), payload_frame=payload[2])
         elif m > 0:
             plant = Dynamics(with_payload(run.robot.model, m, payload[2]))
+        v0 = np.broadcast_to(ref0.v, (rows.size, ref0.v.size))
         parts.append(simulate_batch(plant, controller, run.reference, duration=horizon,
-                                    q0=q[rows], v0=np.broadcast_to(ref0.v, (rows.size, ref0.v.size)),
+                                    q0=q[rows], v0=v0,
                                     dt=run.dt, tau_max=lim, error_bound=10.0 * (E + 1.0),
                                     eps=(eps,), realism=prof, envelope=env, transient=T,
                                     threads=THREADS))

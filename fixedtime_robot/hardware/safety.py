@@ -62,7 +62,6 @@ from ..sim.envelope import (
     LIMIT_NONFINITE,
     LIMIT_RATE,
     LIMIT_TORQUE,
-    STATE_ERROR,
     STATE_JOINT,
     STATE_NONFINITE,
     STATE_OK,

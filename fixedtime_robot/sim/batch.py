@@ -44,7 +44,7 @@ from ..model.disturbances import Disturbance
 from ..model.dynamics import Dynamics
 from ..model.robots import Robot
 from ..trajectories import Reference, Trajectory
-from .envelope import STOP_REASONS, Envelope, envelope_rows
+from .envelope import STOP_REASONS, Envelope, EnvelopeWatch
 from .realism import Realism
 from .sensing import start_realism
 from .simulator import (
@@ -224,9 +224,8 @@ def simulate_batch(
     eps_a = np.asarray(eps, dtype=float)
     t = np.arange(N) * dt
     ref0 = reference(np.zeros(1)).q[0]
-    watch = _Watch(envelope, dyn.model, dt, lim, q, ref0, controller,
-                   int(math.ceil((0.5 * duration if transient is None else transient) / dt
-                                 - 1e-9)), threads)
+    k_tr = int(math.ceil((0.5 * duration if transient is None else transient) / dt - 1e-9))
+    watch = EnvelopeWatch(envelope, dyn.model, dt, lim, q, ref0, controller, k_tr)
     lim = watch.tau_max
     h = dt / substeps
     ref_all = reference(t)
@@ -272,7 +271,7 @@ def simulate_batch(
 def _generic(N: int, t: Array, dt: float, h: float, substeps: int, controller: Controller,
              ref_all: Reference, d_all: Array | None, lim: Array, bound: Array, eps_a: Array,
              hold: float | None, record: bool, q: Array, v: Array, idx: NDArray[np.int64],
-             rs: Any, fwd: Any, watch: _Watch, last_out: NDArray[np.int64],
+             rs: Any, fwd: Any, watch: EnvelopeWatch, last_out: NDArray[np.int64],
              active: NDArray[np.bool_], diverged_at: Array, max_err: Array, final_err: Array,
              saturated: NDArray[np.int64], last_sat: NDArray[np.int64], peak: Array,
              q_rec: Array | None, tau_rec: Array | None, bar: Task | None) -> int:
@@ -335,67 +334,11 @@ def _generic(N: int, t: Array, dt: float, h: float, substeps: int, controller: C
     return N
 
 
-class _Watch:
-    """The envelope of one batch (:func:`~fixedtime_robot.sim.envelope.envelope_rows`): its
-    arrays, each trajectory's previous torque, counters and figures, and the stops."""
-
-    def __init__(self, envelope: Envelope | None, model: Any, dt: float, lim: Array,
-                 q0: Array, ref0: Array, controller: Controller, k_tr: int,
-                 threads: int) -> None:
-        B, n = q0.shape
-        self.controller, self.k_tr, self.dt = controller, k_tr, dt
-        e0 = np.linalg.norm(q0 - ref0, axis=1)
-        if envelope is None:  # the torque limits only: no rate limit, no state checks
-            self.tau_max, self.step = lim, np.full(n, np.inf)
-            self.lo, self.hi, self.v_max = (np.full(n, -np.inf), np.full(n, np.inf),
-                                            np.full(n, np.inf))
-            self.bound, self.cycles = np.full(B, np.inf), 2**62
-        else:
-            a = envelope.arrays(model, dt, lim)
-            self.tau_max, self.step, self.lo, self.hi, self.v_max = (a.tau_max, a.step, a.lo,
-                                                                     a.hi, a.v_max)
-            self.bound, self.cycles = np.maximum(a.error_bound, 1.5 * e0), a.limit_cycles
-        nominal = getattr(controller, "nominal", None)
-        hold = nominal.gravity(np.ascontiguousarray(q0)) if isinstance(nominal, Dynamics) \
-            else np.zeros((B, n))
-        self.last = np.array(hold, dtype=float, order="C")  # what holds the arm at the start
-        self.rate_n, self.clip_n = np.zeros(B, np.int64), np.zeros(B, np.int64)
-        self.tv, self.rate_peak = np.zeros(B), np.zeros((B, n))
-        self.reason, self.at = np.zeros(B, np.int64), np.full(B, np.nan)
-        self.code = np.zeros(B, np.int64)
-        self.stopped = np.zeros(B, bool)
-
-    def rows(self, k: int, q: Array, v: Array, rq: Array, tau_cmd: Array, tau: Array,
-             idx: NDArray[np.int64]) -> int:
-        """The watchdog and the limiters on the live rows of sample ``k`` (``tau`` out);
-        the number of rows stopped (their codes in ``code[:m]``, marked stopped)."""
-        m = q.shape[0]
-        halted = envelope_rows(k, self.k_tr, np.ascontiguousarray(q), np.ascontiguousarray(v),
-                               np.ascontiguousarray(rq, dtype=float), tau_cmd, tau, self.last,
-                               self.step, self.tau_max, self.lo, self.hi, self.v_max,
-                               self.bound, self.cycles, idx, self.rate_n, self.clip_n, self.tv,
-                               self.rate_peak, self.code[:m])
-        if halted:
-            rows = idx[self.code[:m] != 0]
-            self.stopped[rows] = True
-            self.reason[rows] = self.code[:m][self.code[:m] != 0]
-            self.at[rows] = k * self.dt
-        return int(halted)
-
-    def allocated(self, m: int) -> NDArray[np.bool_]:
-        """Rows whose law put a joint at a bound of its own allocation box (torque or rate)
-        in its last call ``(m,)``."""
-        act = getattr(self.controller, "active", None)
-        if isinstance(act, np.ndarray) and act.shape == (m,):
-            return act > 0
-        return np.zeros(m, bool)
-
-
 def _result(N: int, t: Array, dt: float, eps_a: Array, last_out: NDArray[np.int64],
             active: NDArray[np.bool_], diverged_at: Array, initial: Array, final_err: Array,
             max_err: Array, saturated: NDArray[np.int64], last_sat: NDArray[np.int64],
             peak: Array, q_rec: Array | None, tau_rec: Array | None,
-            watch: _Watch) -> BatchResult:
+            watch: EnvelopeWatch) -> BatchResult:
     t = t[:N]
     settled_idx = last_out + 1
     settling = np.where(last_out >= N - 1, np.nan, t[np.minimum(settled_idx, N - 1)])
@@ -425,8 +368,8 @@ def sample_rows(k: int, q: Array, rq: Array, tau_cmd: Array, lim: Array, tau: Ar
     :math:`\tau = \operatorname{clip}(\tau^{cmd}, -\tau_{max}, \tau_{max})` into ``tau``, the
     count of samples at a limit and the last one, the peak :math:`|\tau^{cmd}|` per joint,
     :math:`\|e\| = \|q - q_d\|` as the final and the largest error, and ``last_out[., j] = k``
-    while :math:`\|e\| > \varepsilon_j`; a row with ``allocated[b]`` counts as at a limit. Serial (~30 ns a row, less than a parallel region's
-    start).
+    while :math:`\|e\| > \varepsilon_j`; a row with ``allocated[b]`` counts as at a limit.
+    Serial (~30 ns a row, less than a parallel region's start).
 
     Returns:
         The latest sample at which a live row was outside a threshold (-1: none), for ``hold``.
@@ -464,7 +407,7 @@ def _fused(dyn: Dynamics, controller: Controller, ref_all: Reference, t: Array, 
            d_all: Array | None, hold: float | None, threads: int, last_out: NDArray[np.int64],
            diverged_at: Array, max_err: Array, final_err: Array, saturated: NDArray[np.int64],
            last_sat: NDArray[np.int64], peak: Array, active: NDArray[np.bool_],
-           q_rec: Array | None, tau_rec: Array | None, watch: _Watch, *,
+           q_rec: Array | None, tau_rec: Array | None, watch: EnvelopeWatch, *,
            bar: Task | None = None) -> int:
     """The hot path of :func:`simulate_batch` (module docstring); fills the outputs in place and
     returns the number of samples run (``bar``: the progress task, advanced every 1 %)."""

@@ -32,9 +32,10 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..exceptions import InvalidArgumentError
 from ..jit import kernel
+from ..model.dynamics import Dynamics
 
-__all__ = ["Envelope", "EnvelopeArrays", "ENVELOPES", "STOP_REASONS", "envelope_of",
-           "bounded_limits", "check_state", "limit_torque", "envelope_rows"]
+__all__ = ["Envelope", "EnvelopeArrays", "EnvelopeWatch", "ENVELOPES", "STOP_REASONS",
+           "envelope_of", "bounded_limits", "check_state", "limit_torque", "envelope_rows"]
 
 Array = NDArray[np.float64]
 
@@ -317,3 +318,71 @@ def envelope_rows(k: int, k_tr: int, q: Array, v: Array, rq: Array, tau_cmd: Arr
         if c != 0:
             stopped += 1
     return stopped
+
+
+class EnvelopeWatch:
+    """The envelope of one batch (:func:`envelope_rows`): its arrays, each trajectory's
+    previous torque, its counters and figures, and the stops.
+
+    Args:
+        envelope: the envelope, or None (the torque limits ``lim`` alone: no rate limit, no
+            state checks).
+        model: the plant's model (position and velocity limits).
+        dt: control period [s].
+        lim: the batch's torque limits [N m] ``(n,)``.
+        q0: the initial positions ``(B, n)`` (the error bound per trajectory; the nominal
+            gravity the rate limit starts from).
+        ref0: the reference's start ``(n,)``.
+        controller: the law (its nominal model; its allocation's ``active``).
+        k_tr: the first sample of the chattering's window.
+    """
+
+    def __init__(self, envelope: Envelope | None, model: Any, dt: float, lim: Array,
+                 q0: Array, ref0: Array, controller: Any, k_tr: int) -> None:
+        B, n = q0.shape
+        self.controller, self.k_tr, self.dt = controller, k_tr, dt
+        e0 = np.linalg.norm(q0 - ref0, axis=1)
+        if envelope is None:  # the torque limits only: no rate limit, no state checks
+            self.tau_max, self.step = lim, np.full(n, np.inf)
+            self.lo, self.hi, self.v_max = (np.full(n, -np.inf), np.full(n, np.inf),
+                                            np.full(n, np.inf))
+            self.bound, self.cycles = np.full(B, np.inf), 2**62
+        else:
+            a = envelope.arrays(model, dt, lim)
+            self.tau_max, self.step, self.lo, self.hi, self.v_max = (a.tau_max, a.step, a.lo,
+                                                                     a.hi, a.v_max)
+            self.bound, self.cycles = np.maximum(a.error_bound, 1.5 * e0), a.limit_cycles
+        nominal = getattr(controller, "nominal", None)
+        hold = nominal.gravity(np.ascontiguousarray(q0)) if isinstance(nominal, Dynamics) \
+            else np.zeros((B, n))
+        self.last = np.array(hold, dtype=float, order="C")  # what holds the arm at the start
+        self.rate_n, self.clip_n = np.zeros(B, np.int64), np.zeros(B, np.int64)
+        self.tv, self.rate_peak = np.zeros(B), np.zeros((B, n))
+        self.reason, self.at = np.zeros(B, np.int64), np.full(B, np.nan)
+        self.code = np.zeros(B, np.int64)
+        self.stopped = np.zeros(B, bool)
+
+    def rows(self, k: int, q: Array, v: Array, rq: Array, tau_cmd: Array, tau: Array,
+             idx: NDArray[np.int64]) -> int:
+        """The watchdog and the limiters on the live rows of sample ``k`` (``tau`` out);
+        the number of rows stopped (their codes in ``code[:m]``, marked stopped)."""
+        m = q.shape[0]
+        halted = envelope_rows(k, self.k_tr, np.ascontiguousarray(q), np.ascontiguousarray(v),
+                               np.ascontiguousarray(rq, dtype=float), tau_cmd, tau, self.last,
+                               self.step, self.tau_max, self.lo, self.hi, self.v_max,
+                               self.bound, self.cycles, idx, self.rate_n, self.clip_n, self.tv,
+                               self.rate_peak, self.code[:m])
+        if halted:
+            rows = idx[self.code[:m] != 0]
+            self.stopped[rows] = True
+            self.reason[rows] = self.code[:m][self.code[:m] != 0]
+            self.at[rows] = k * self.dt
+        return int(halted)
+
+    def allocated(self, m: int) -> NDArray[np.bool_]:
+        """Rows whose law put a joint at a bound of its own allocation box (torque or rate)
+        in its last call ``(m,)``."""
+        act = getattr(self.controller, "active", None)
+        if isinstance(act, np.ndarray) and act.shape == (m,):
+            return act > 0
+        return np.zeros(m, bool)

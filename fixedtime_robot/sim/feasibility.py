@@ -63,7 +63,8 @@ Array = NDArray[np.float64]
 
 #: the quantities checked, in the order a refusal names them
 QUANTITIES = ("torque", "velocity", "position", "torque-rate")
-#: the most samples one check evaluates (a 100 s reference at 1 ms)
+#: the most samples one check evaluates (a 100 s reference at 1 ms; a longer one is sampled
+#: this many times, evenly)
 MAX_SAMPLES = 100_001
 _PRISMATIC = ("JointModelPX", "JointModelPY", "JointModelPZ", "JointModelPrismaticUnaligned")
 
@@ -376,9 +377,8 @@ def check_reference(model: pin.Model, reference: Trajectory, duration: float, *,
     if not (math.isfinite(samples_dt) and samples_dt > 0):
         raise InvalidArgumentError(f"feasibility: samples_dt must be > 0 s, got {samples_dt}")
     K = int(math.ceil(duration / samples_dt - 1e-9)) + 1
-    if K > MAX_SAMPLES:
-        raise InvalidArgumentError(f"feasibility: {K} samples of {samples_dt:g} s over "
-                                   f"{duration:g} s; at most {MAX_SAMPLES} (raise samples_dt)")
+    if K > MAX_SAMPLES:  # a long run: MAX_SAMPLES evenly spaced samples (the rate is coarser)
+        K = MAX_SAMPLES
     pr = _payload(payload, payload_frame)
     names = list(joint_names) if joint_names is not None else \
         [str(model.names[j]) for j in range(1, model.njoints)][:n]
