@@ -430,7 +430,7 @@ class Waypoints(Trajectory):
 
     @property
     def end(self) -> float:
-        """The last waypoint's time [s]: the reference holds it at rest from there."""
+        """The time [s] of the last waypoint, where the reference comes to rest."""
         return float(self.times[-1])
 
     def to_dict(self) -> dict[str, Any]:

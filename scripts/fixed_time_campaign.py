@@ -202,16 +202,17 @@ def main() -> None:
     args.hold = 2.0 if paper else 0.2
     out = Path(tempfile.mkdtemp())
     started = time.perf_counter()
+    # Theorem 1's setting over four decades: initial errors past the joint range, not clipped
     if paper:
         res = run_campaign(args.robot, samples=args.samples, error_scales=args.scales,
                            workers=args.workers, scheduler=args.scheduler, out=out,
-                           progress=True, dt=args.dt, hold=args.hold)
+                           progress=True, dt=args.dt, hold=args.hold, inside_limits=False)
     else:
         res = run_campaign(args.robot, controllers=(args.law,), samples=args.samples,
                            error_scales=args.scales, saturation=(False,), dt=args.dt,
                            hold=args.hold, duration=6.0, chunk=1000, workers=args.workers,
                            scheduler=args.scheduler, gains={"phi": None}, out=out,
-                           progress=True)
+                           progress=True, inside_limits=False)
     wall = time.perf_counter() - started
     text = paper_section(res, args, wall) if paper else passivity_section(res, args, wall)
     if args.docs:

@@ -241,7 +241,10 @@ paper's law used (from its estimated bounds); 1/(1 - c) multiplies its switching
 "Theorem 1 T" is each law's a-priori convergence time. "phi" is the range the sampling-aware
 layer took. "peak / limit" is the largest ratio of peak applied torque to the effort limit.
 "saturated after 1 s" counts the samples with a joint at its torque limit after 1 s: clipped by
-the simulator, or put there by the metric form's allocation.
+the simulator, or put there by the metric form's allocation. "status" is the run's verdict
+(`fixedtime_robot/sim/verdict.py`): `settled` (inside its band, the law's delta or else 1e-2 rad,
+from some time to its end), `not-settled` (it reached its end outside the band), `diverged` or
+`error-bound`.
 
 {head}
 {body}

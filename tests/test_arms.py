@@ -1,6 +1,7 @@
 """Arms beyond 2-DOF: rotor inertia, the diagonal preconditioner, the sampling-aware layer.
 
-The paper's law on arms (the passivity form, the default there, is tested in test_passivity).
+The paper's law on arms (the metric form `fixed-tsmc-metric`, the default there, is tested in
+test_passivity).
 """
 
 from __future__ import annotations

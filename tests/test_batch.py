@@ -129,9 +129,11 @@ def test_hold_ends_the_batch_early_without_changing_the_settling_times(rng):
 
 @pytest.fixture(scope="module")
 def campaign():
+    # Theorem 1's setting: any initial error, no joint stops (not clipped to the limits)
     return run_campaign("su2020_2dof", controllers=("fixed-tsmc", "tsmc", "ftsmc"),
                         error_scales=(0.01, 0.1, 1.0, 10.0, 100.0), samples=24,
-                        saturation=(False,), workers=2, chunk=12, seed=7)
+                        saturation=(False,), workers=2, chunk=12, seed=7, inside_limits=False,
+                        duration=10.0)  # runs out: long enough for the finite-time laws
 
 
 @pytest.mark.slow
@@ -149,7 +151,8 @@ def test_fixed_tsmc_never_exceeds_theorem_1_on_ten_thousand_initial_conditions()
     """Issue 7's acceptance as stated: 10^4 initial conditions over four decades, no saturation."""
     res = run_campaign("su2020_2dof", controllers=("fixed-tsmc",),
                        error_scales=(0.01, 0.1, 1.0, 10.0, 100.0), samples=2000,
-                       saturation=(False,), workers=2, chunk=1000, seed=11)
+                       saturation=(False,), workers=2, chunk=1000, seed=11,
+                       inside_limits=False, duration=4.0)  # runs out: settled = stays to 4 s
     assert sum(c.samples for c in res.cells) == 10_000
     assert all(c.n_diverged == 0 and c.n_unsettled == 0 for c in res.cells)
     assert max(c.max for c in res.cells) <= res.T
@@ -169,7 +172,8 @@ def test_fixed_tsmc_settling_levels_off_while_finite_time_laws_grow(campaign):
 
 def test_a_campaign_past_the_holds_stability_reports_divergence():
     res = run_campaign("su2020_2dof", controllers=("fixed-tsmc",), error_scales=(1000.0,),
-                       samples=6, saturation=(False,), workers=1, duration=3.0)
+                       samples=6, saturation=(False,), workers=1, duration=3.0,
+                       inside_limits=False)  # past the joint range: Theorem 1's setting
     cell = res.cell("fixed-tsmc", 1000.0, False)
     assert cell.n_diverged + cell.n_unsettled == 6
     assert not np.isfinite(cell.max) and np.all(np.isnan(cell.settling))

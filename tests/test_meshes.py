@@ -121,7 +121,8 @@ def test_a_missing_mesh_is_drawn_as_a_shape_with_a_one_line_warning(tmp_path):
     (w,) = [w for w in caught if "gone.stl" in str(w.message)]
     assert "\n" not in str(w.message)
     assert str(w.message) == "two_link: visual mesh meshes/gone.stl of link l2 not found; " \
-                             "drawn as a sphere"
+                             "drawn as a sphere (looked for relative to the URDF's directory; " \
+                             "--package-dir adds directories for package:// names only)"
     kinds = {g.name: type(g.geometry) for g in gm.geometryObjects}
     assert kinds["l2_0"] is coal.Sphere and any(k.startswith("l1_0") for k in kinds)
 
@@ -136,7 +137,8 @@ def test_play_with_a_missing_mesh_still_writes_the_page_after_one_warning_line(t
     assert proc.returncode == 0, proc.stderr
     assert proc.stderr.splitlines() == [
         "fixedtime-robot: warning: two_link: visual mesh meshes/gone.stl of link l2 not found; "
-        "drawn as a sphere"]
+        "drawn as a sphere (looked for relative to the URDF's directory; --package-dir adds "
+        "directories for package:// names only)"]
     assert (tmp_path / "p.html").stat().st_size > 0.5e6
 
 

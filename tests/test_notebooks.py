@@ -62,9 +62,12 @@ def test_the_paper_notebook_runs_a_against_tsmc_with_figures_and_playback(kernel
 def test_the_own_urdf_notebook_goes_from_bounds_to_playback(kernel, tmp_path):
     cells = execute("your_own_urdf.ipynb", kernel, tmp_path)
     assert "three_link 3 DOF: ['yaw', 'shoulder', 'elbow']" in texts(cells[0])
-    assert "m1" in texts(cells[1]) and "c " in texts(cells[1])
+    # the bounds of the law it runs (the metric form, the default on arms), not the paper's
+    assert texts(cells[1]).startswith("the bounds fixed-tsmc-metric uses:\n")
+    assert "beta_M" in texts(cells[1]) and "mu1" in texts(cells[1])
+    assert "m1" not in texts(cells[1]) and "b0" not in texts(cells[1])
     assert "4 waypoints over [0, 3] s" in texts(cells[2])
-    assert texts(cells[3]).startswith("settled final ||e||")
+    assert texts(cells[3]).startswith("law: fixed-tsmc-metric\nsettled final ||e||")
     assert "\nsettled at 0.1 s into ||e|| <= 0.005 rad (the law's delta), before" in texts(cells[3])
     assert data(cells[4], "image/png")
     page = data(cells[5], "text/html")[0]

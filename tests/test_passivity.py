@@ -264,7 +264,8 @@ def test_the_passivity_form_settles_before_its_t_over_four_decades(panda):
     res = run_campaign("panda", controllers=("fixed-tsmc-passivity",),
                        error_scales=(0.003, 0.03, 0.3, 3.0, 30.0), samples=40,
                        saturation=(False,), dt=1e-4, hold=0.2, duration=6.0, chunk=40,
-                       workers=2, seed=21, gains={"phi": None})
+                       workers=2, seed=21, gains={"phi": None},
+                       inside_limits=False)  # Theorem 1's setting: not clipped to the limits
     T = res.T_by_controller["fixed-tsmc-passivity"]
     assert T <= 10.0 and res.delta == 0.005
     assert sum(c.samples for c in res.cells) == 200

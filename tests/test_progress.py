@@ -33,7 +33,7 @@ def subcommands() -> dict:
 
 def test_every_command_has_no_progress():
     names = [c.__name__.rsplit(".", 1)[-1] for c in COMMANDS]
-    assert len(names) == 10  # run's --no-progress: no live status line
+    assert len(names) == 11  # run's --no-progress: no live status line
     for name, parser in subcommands().items():
         assert any("--no-progress" in a.option_strings for a in parser._actions), name
 

@@ -44,13 +44,14 @@ from ..files.inputs import check_document, integer, number
 from ..model.taskspace import TaskReference
 from ..sim.batch import initial_conditions, simulate_batch
 from ..sim.build import build_run
-from ..sim.envelope import Envelope
+from ..sim.envelope import Envelope, bounded_limits
 from ..sim.feasibility import check_run
 from ..sim.realism import resolve_realism
 from ..sim.scenarios import default_controllers
 from ..sim.simulator import check_memory, check_timing
 from ..sim.spec import RunSpec, law_list
 from .campaign_records import COLUMNS, PREMISE, CampaignResult, Cell, write_campaign
+from .comparison import one_set_of_conditions
 from .executor import TasksInterrupted, check_workers, map_tasks
 
 #: the default horizon with the torque limits on, in units of the stated T_cert (plus the hold)
@@ -64,7 +65,103 @@ CAMPAIGN_SCHEMA = {"type": "object", "properties": {
     "duration": number("a finite number > 0 [s]", exclusiveMinimum=0),
     "hold": number("a finite number >= 0 [s]", minimum=0)}}
 
-__all__ = ["CampaignResult", "run_campaign", "Cell", "COLUMNS", "PREMISE", "write_campaign"]
+__all__ = ["CampaignResult", "run_campaign", "Cell", "COLUMNS", "PREMISE", "write_campaign",
+           "default_error_scales", "campaign_initial_conditions", "SCALE_LADDER"]
+
+#: the decades of ||e(0)|| a default campaign runs, cut to the arm's joint ranges
+SCALE_LADDER = (0.01, 0.1, 1.0, 10.0, 100.0)
+
+
+def _prismatic(model: Any) -> np.ndarray:
+    """``(nv,)``: True at the velocity coordinate of a prismatic joint (metres, not radians)."""
+    out = np.zeros(model.nv, bool)
+    for j in range(1, model.njoints):
+        jm = model.joints[j]
+        kind = jm.shortname()
+        if kind.startswith("JointModelP"):  # PX, PY, PZ, PrismaticUnaligned
+            out[jm.idx_v:jm.idx_v + jm.nv] = True
+    return out
+
+
+def _error_joints(model: Any) -> np.ndarray:
+    """The coordinates a campaign's initial error is drawn over: the revolute ones [rad]
+    (prismatic joints start on their reference, so radians and metres are never added), or
+    every joint of an arm with prismatic joints only [m]."""
+    pris = _prismatic(model)
+    return ~pris if not pris.all() else pris
+
+
+def default_error_scales(model: Any) -> tuple[float, ...]:
+    """The default ``error_scales`` of a campaign on this arm [rad]: the decades of
+    :data:`SCALE_LADDER` up to half the smallest range of its bounded joints (those the error
+    is drawn over), and that half range itself (rounded down to 2 significant digits) when
+    it lies well past the last decade; the whole ladder when no such joint has a range
+    (continuous joints). So every default scale is at most the smallest joint range.
+
+    Args:
+        model: the arm's Pinocchio model.
+
+    Returns:
+        Increasing scales.
+    """
+    lo, hi = bounded_limits(model)
+    span = (hi - lo)[_error_joints(model)]
+    span = span[np.isfinite(span)]
+    if span.size == 0:
+        return SCALE_LADDER
+    cap = 0.5 * float(span.min())
+    unit = 10.0 ** (np.floor(np.log10(cap)) - 1)  # 2 significant digits, rounded down
+    top = float(np.round(np.floor(cap / unit + 1e-9) * unit, 12))
+    out = [x for x in SCALE_LADDER if x <= cap]
+    if not out or top >= 1.2 * out[-1]:
+        out.append(top)
+    return tuple(out)
+
+
+def campaign_initial_conditions(q_d0: np.ndarray, scale: float, samples: int, seed: int,
+                                model: Any, *, inside_limits: bool = True,
+                                margin: float = 0.0) -> tuple[np.ndarray, dict[str, Any]]:
+    r"""A campaign's initial positions at one scale: :math:`q_d(0) + 	ext{scale}\cdot u`,
+    :math:`u` uniform on the unit sphere of the revolute joints
+    (:func:`~fixedtime_robot.sim.batch.initial_conditions`, the same draw), prismatic joints
+    on their reference (of an arm with prismatic joints only: the sphere of those, [m]);
+    then clipped to the URDF's joint limits less ``margin`` (continuous joints have none).
+
+    Args:
+        q_d0: the reference's start ``(n,)``.
+        scale: ||e(0)|| before clipping.
+        samples: how many.
+        seed: the draw's seed.
+        model: the arm's Pinocchio model (limits and joint kinds).
+        inside_limits: False keeps the draw as it is (Theorem 1's setting: no joint stops).
+        margin: distance kept inside the limits (the envelope's ``joint_margin``).
+
+    Returns:
+        ``(samples, n)`` positions, and what was done: ``clipped`` (how many rows), the
+        smallest and largest ||e(0)|| after clipping, ``prismatic`` (joints held on the
+        reference).
+    """
+    idx = _error_joints(model)
+    q0 = np.tile(np.asarray(q_d0, dtype=float), (samples, 1))
+    if idx.all():
+        q0 = initial_conditions(q_d0, scale, samples, seed)
+    else:
+        q0[:, idx] = initial_conditions(np.asarray(q_d0, float)[idx], scale, samples, seed)
+    clipped = 0
+    if inside_limits:
+        lo, hi = bounded_limits(model)
+        lo, hi = lo + margin, hi - margin
+        lo, hi = np.minimum(lo, q_d0), np.maximum(hi, q_d0)  # a start at a limit stays put
+        inside = np.clip(q0, lo, hi)
+        clipped = int(np.any(inside != q0, axis=1).sum())
+        q0 = inside
+    e0 = np.linalg.norm(q0 - q_d0, axis=1)
+    names = [str(model.names[j]) for j in range(1, model.njoints)
+             if model.joints[j].shortname().startswith("JointModelP")]
+    return q0, {"clipped": clipped, "samples": samples,
+                "e0_min": float(e0.min()) if e0.size else 0.0,
+                "e0_max": float(e0.max()) if e0.size else 0.0,
+                "prismatic": names if not idx.all() or not names else []}
 
 
 def _task(task: dict[str, Any]) -> dict[str, Any]:
@@ -85,6 +182,7 @@ def _task(task: dict[str, Any]) -> dict[str, Any]:
     return {"key": task["key"], "settling": res.settling[:, 0],
             "diverged": res.diverged | res.stopped,
             "t_end": res.t_end, "band": _layer_band(run.controller),
+            "realism": "ideal" if run.realism is None else run.realism.describe(),
             "last_saturated": res.last_saturated}
 
 
@@ -132,11 +230,45 @@ def _baselines_for_the_target(law_spec: dict[str, RunSpec],
     return out
 
 
+def _conditions(probe: Any, sensing: Any, spec: RunSpec, envelope: dict[str, Any] | None,
+                drawn: dict[float, dict[str, Any]], inside_limits: bool,
+                margin: float) -> dict[str, str]:
+    """The conditions every law of the campaign ran under, one line each (the header's)."""
+    carried = 0.0 if sensing is None else float(sensing.payload)
+    payload = (f"{carried:g} kg at {sensing.payload_frame or 'the tool frame'}" if carried
+               else "none carried") + (f"; bounds over {spec.payload.describe()}"
+                                       if spec.payload is not None else "")
+    clipped = {s: d for s, d in drawn.items() if d["clipped"]}
+    first = next(iter(drawn.values()), {})
+    how = ("q_d(0) + scale u, u uniform on the unit sphere" + (
+        f" of the revolute joints (prismatic {', '.join(first['prismatic'])} start on the "
+        "reference: radians and metres are not added)" if first.get("prismatic") else "")
+        + ", the same draws for every law; ")
+    if not inside_limits:
+        how += "not clipped to the joint limits (Theorem 1's setting)"
+    elif not clipped:
+        how += "all inside the joint limits" + (f" less {margin:g} rad" if margin else "")
+    else:
+        how += "clipped to the joint limits" + (f" less {margin:g} rad" if margin else "") + \
+            ": " + "; ".join(f"at {s:g}, {d['clipped']} of {d['samples']} clipped "
+                             f"(||e(0)|| {d['e0_min']:.3g} to {d['e0_max']:.3g})"
+                             for s, d in clipped.items())
+    return {
+        "realism": "ideal" if sensing is None else sensing.describe(),
+        "payload": payload,
+        "reference": str(probe.meta.get("scenario_description") or spec.scenario_name),
+        "envelope": (f"{envelope.get('name', 'given')} (the controller file's), every law, "
+                     "with the torque limits on" if envelope else
+                     "none (the torque limits alone, where on)"),
+        "initial conditions": how,
+    }
+
+
 def run_campaign(
     robot: RunSpec | Any = "su2020_2dof",
     *,
     controllers: Sequence[str] | None = None,
-    error_scales: Sequence[float] = (0.01, 0.1, 1.0, 10.0, 100.0),
+    error_scales: Sequence[float] | None = None,
     samples: int = 200,
     saturation: Sequence[bool] = (False, True),
     duration: float | None = None,
@@ -146,6 +278,7 @@ def run_campaign(
     scheduler: str | None = None,
     out: str | os.PathLike[str] | None = None,
     progress: bool | Callable[[int, int], None] = False,
+    inside_limits: bool = True,
     **fields: Any,
 ) -> CampaignResult:
     """Settling time against initial error for several controllers.
@@ -156,7 +289,9 @@ def run_campaign(
         controllers: registry names; default the paper's law and the baselines on the paper's
             arm, the passivity form and the baselines elsewhere (a controller file's law
             first).
-        error_scales: magnitudes ||e(0)|| [rad].
+        error_scales: magnitudes ||e(0)|| [rad] (over the revolute joints; prismatic joints
+            start on their reference); default :func:`default_error_scales`: the decades
+            0.01, 0.1, 1, ... up to half the arm's smallest joint range, and that half range.
         samples: initial conditions per scale (the same for every controller).
         saturation: which settings to run: False = no torque limits (Theorem 1's setting).
         duration: longest horizon [s]; default the largest stated time (Theorem 1's T, or a
@@ -171,12 +306,17 @@ def run_campaign(
         scheduler: a Dask scheduler address (``tcp://127.0.0.1:8786``); overrides ``workers``.
         out: directory for the table, plot and raw times (None writes nothing).
         progress: True for a tqdm bar, or a callback ``(done, total)``.
+        inside_limits: clip every initial condition to the URDF's joint limits (less the
+            envelope's margin when one applies); False draws them as they are, past the
+            limits if the scale says so (Theorem 1's setting: a plant with no joint stops).
         **fields: :class:`~fixedtime_robot.sim.spec.RunSpec` fields: the run whose initial
             state the campaign varies (``scenario``, ``dt``, ``gains`` for every law,
             ``mass_scale``, ...). Its ``seed`` also seeds the initial conditions (``seed + i``
             at the i-th scale); its ``realism`` is the same for every law (runs without
             saturation leave out the DAC: it has no range there); a ``controller_file``'s law
-            runs with its gains, bounds and nominal model.
+            runs with its gains, bounds and nominal model, and its realism profile (when none
+            is given) and envelope apply to every law
+            (:func:`~fixedtime_robot.analysis.comparison.one_set_of_conditions`).
 
     Returns:
         The :class:`CampaignResult`.
@@ -184,7 +324,7 @@ def run_campaign(
     Raises:
         InvalidArgumentError: empty lists or bad sizes.
     """
-    spec = RunSpec.of(robot, "run_campaign", **fields)
+    spec = one_set_of_conditions(RunSpec.of(robot, "run_campaign", **fields))
     cf = spec.controller_file
     cf_law = None if cf is None else cf.law
     controllers = law_list(controllers)
@@ -195,6 +335,8 @@ def run_campaign(
                                      if c not in FIXED_TIME_LAWS]]
     if not controllers:
         raise InvalidArgumentError("give at least one controller")
+    if error_scales is None:
+        error_scales = default_error_scales(spec.load_robot().model)
     given = {"samples": samples, "chunk": chunk, "error_scales": error_scales,
              "duration": duration, "hold": hold}
     check_document({k: v for k, v in given.items() if v is not None}, CAMPAIGN_SCHEMA,
@@ -253,23 +395,30 @@ def run_campaign(
                       f"goes on, and no cell with the {which} is reported settled",
                       UserWarning, stacklevel=2)
     q_d0 = probe.reference(0.0).q
+    # one envelope for every law (the controller file's, with the torque limits on)
+    envelope = (cf.design or {}).get("envelope") if cf is not None else None
+    margin = float(Envelope.from_dict(envelope).joint_margin) if envelope else 0.0
     tasks = []
     initial: dict[float, np.ndarray] = {}
+    drawn: dict[float, dict[str, Any]] = {}
     for si, scale in enumerate(error_scales):
-        q0 = initial_conditions(q_d0, float(scale), samples, spec.seed + si)
+        q0, drawn[float(scale)] = campaign_initial_conditions(
+            q_d0, float(scale), samples, spec.seed + si, probe.robot.model,
+            inside_limits=inside_limits, margin=margin)
         initial[float(scale)] = q0
         for c in controllers:
             for sat in saturation:
                 for start in range(0, samples, chunk):
                     tasks.append({
                         "key": (c, float(scale), bool(sat), start),
-                        "spec": law_spec[c].replace(realism=sensing if sat or sensing is None
-                                                    else dataclasses.replace(sensing,
-                                                                             dac_bits=None)),
+                        # "ideal" said: None would let the file's law take its profile
+                        "spec": law_spec[c].replace(realism="ideal" if sensing is None else
+                                                    sensing if sat else
+                                                    dataclasses.replace(sensing,
+                                                                        dac_bits=None)),
                         "q0": q0[start:start + chunk], "duration": duration,
                         "saturation": bool(sat), "scale": float(scale), "delta": delta,
-                        "envelope": (cf.design or {}).get("envelope") if cf is not None and
-                        c == cf_law else None})
+                        "envelope": envelope})
     bar = None
     callback: Callable[[int, int], None] | None = None
     if progress is True:
@@ -289,9 +438,11 @@ def run_campaign(
         if bar is not None:
             bar.close()
     grouped: dict[tuple[str, float, bool], list[tuple[int, dict[str, Any]]]] = {}
+    realism_by: dict[str, dict[str, str]] = {}  # setting -> law -> the realism it ran under
     for p in parts:
         c, scale, sat, start = p["key"]
         grouped.setdefault((c, scale, sat), []).append((start, p))
+        realism_by.setdefault("on" if sat else "off", {})[c] = p.get("realism", "ideal")
     cells = []
     for c in controllers:
         for sat in saturation:
@@ -312,7 +463,10 @@ def run_campaign(
                             spec=spec.replace(law=None, controller_file=None, bound_laws=None),
                             hold=hold, tuning=gains_from, tasks_done=len(parts),
                             tasks_total=len(tasks),
-                            infeasible=infeasible)
+                            infeasible=infeasible,
+                            conditions=_conditions(probe, sensing, spec, envelope, drawn,
+                                                   inside_limits, margin),
+                            realism_by_law=realism_by)
     if out is not None:
         result.files = write_campaign(result, Path(out))
     return result

@@ -137,6 +137,11 @@ class CampaignResult:
             (:mod:`~fixedtime_robot.sim.feasibility`; without the limits only its velocity
             and range count): no cell of that setting is reported settled (``"max <= T"``
             and the verdict say why).
+        conditions: what every law ran under, stated once in the table's header
+            (``realism``, ``payload``, ``reference``, ``envelope``, ``initial conditions``).
+        realism_by_law: ``"on"``/``"off"`` (the torque limits) -> law -> the realism its
+            runs recorded; where a law's differs from the others' of its setting, the table
+            has a ``conditions`` column saying so.
     """
 
     robot: str
@@ -155,6 +160,8 @@ class CampaignResult:
     tasks_done: int = 0
     tasks_total: int = 0
     infeasible: dict[str, str] = field(default_factory=dict)
+    conditions: dict[str, str] = field(default_factory=dict)
+    realism_by_law: dict[str, dict[str, str]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if not self.T_by_controller and self.T is not None:  # built with T alone: the paper's
@@ -230,9 +237,29 @@ class CampaignResult:
         """
         return self.slowest(controller, scale, saturation).play(**kw)
 
+    def differing_conditions(self) -> dict[tuple[str, bool], str]:
+        """(law, saturation) -> how its realism differs from the other laws' of the same
+        setting (only those that differ; none when every law ran alike)."""
+        from collections import Counter
+
+        out = {}
+        for setting, by_law in self.realism_by_law.items():
+            if len(set(by_law.values())) < 2:
+                continue
+            common = Counter(by_law.values()).most_common(1)[0][0]
+            for law, text in by_law.items():
+                if text != common:
+                    out[(law, setting == "on")] = f"realism: {text}"
+        return out
+
+    def columns(self) -> tuple[str, ...]:
+        """:data:`COLUMNS`, and ``conditions`` when a law ran under other conditions."""
+        return (*COLUMNS, "conditions") if self.differing_conditions() else COLUMNS
+
     def rows(self) -> list[dict[str, str]]:
         """One formatted row per cell."""
         out = []
+        differ = self.differing_conditions()
         for c in self.cells:
             T = self.T_by_controller.get(c.controller)
             within = "-" if T is None else (
@@ -256,6 +283,8 @@ class CampaignResult:
                 "unsettled": str(c.n_unsettled), "diverged": str(c.n_diverged),
                 "max <= T": within,
                 VERDICT: verdict,
+                **({"conditions": differ.get((c.controller, c.saturation), "as stated")}
+                   if differ else {}),
             })
         return out
 
@@ -277,8 +306,9 @@ def write_campaign(result: CampaignResult, out: Path) -> list[Path]:
 
     out.mkdir(parents=True, exist_ok=True)
     rows = result.rows()
-    head = "| " + " | ".join(escape(c) for c in COLUMNS) + " |\n|" + "---|" * len(COLUMNS)
-    body = "\n".join("| " + " | ".join(escape(r[c]) for c in COLUMNS) + " |" for r in rows)
+    columns = result.columns()
+    head = "| " + " | ".join(escape(c) for c in columns) + " |\n|" + "---|" * len(columns)
+    body = "\n".join("| " + " | ".join(escape(r[c]) for c in columns) + " |" for r in rows)
     T = ", ".join(f"{result.T_kind.get(c, 'T_cert')} = {v:.3f} s ({c})"
                   for c, v in result.T_by_controller.items()) or (
         "none" if result.T is None else f"{result.T:.3f} s")
@@ -294,6 +324,13 @@ def write_campaign(result: CampaignResult, out: Path) -> list[Path]:
                 f"trajectory with the torque limits {setting} is reported settled.\n\n") + note
     tuned = "".join(f"- {c}: {how}\n" for c, how in result.tuning.items())
     note += f"Gains for the controller file's target:\n\n{tuned}\n" if tuned else ""
+    if result.conditions:  # stated once, for every law
+        differ = result.differing_conditions()
+        note = ("Conditions:\n\n" + "".join(f"- {k}: {v}\n" for k, v in
+                                             result.conditions.items())
+                + ("\nEvery law ran under these conditions.\n\n" if not differ else
+                   "\n**Not every law ran under these conditions** (the conditions column "
+                   "says how).\n\n") + note)
     stopped = (f"\n\n**Interrupted**: {result.tasks_done} of {result.tasks_total} tasks "
                "finished; the table holds those only." if result.interrupted else "")
     atomic_write_text(md, f"# Campaign: {result.robot} / {result.scenario}\n\nsettling to "
@@ -301,7 +338,7 @@ def write_campaign(result: CampaignResult, out: Path) -> list[Path]:
                       f"the laws state: {T}{stopped}\n\n{note}{PREMISE}{head}\n{body}\n")
     csv_path = out / "campaign.csv"
     buf = io.StringIO(newline="")
-    w = csv.DictWriter(buf, fieldnames=list(COLUMNS))
+    w = csv.DictWriter(buf, fieldnames=list(columns))
     w.writeheader()
     w.writerows(rows)
     atomic_write_text(csv_path, buf.getvalue())
@@ -313,7 +350,9 @@ def write_campaign(result: CampaignResult, out: Path) -> list[Path]:
         {"robot": result.robot, "scenario": result.scenario, "delta": result.delta,
          "duration": result.duration, "T": result.T, "realism": result.realism,
          "tasks_done": result.tasks_done, "tasks_total": result.tasks_total,
-         "infeasible_reference": result.infeasible or None}, indent=2) + "\n")
+         "infeasible_reference": result.infeasible or None,
+         "conditions": result.conditions or None,
+         "realism_by_law": result.realism_by_law or None}, indent=2) + "\n")
     from ..viz.plotting import plot_campaign
 
     plots = [plot_campaign(result, out / "settling.png")] if result.cells else []

@@ -29,7 +29,8 @@ if TYPE_CHECKING:
 
     from ..viz.notebook import Playback
 
-__all__ = ["Comparison", "compare", "metrics_rows", "realism_note", "COLUMNS"]
+__all__ = ["Comparison", "compare", "metrics_rows", "realism_note", "COLUMNS", "CONDITIONS",
+           "one_set_of_conditions", "conditions", "conditions_header", "condition_differences"]
 
 COLUMNS = ("controller", "status", "verdict", "t(1e-1) [s]", "t(1e-2) [s]", "t(1e-3) [s]",
            "RMS after", "max after", "final ‖e‖", "peak τ / limit", "chattering [N m/s]",
@@ -69,10 +70,129 @@ def metrics_rows(results: Mapping[str, SimulationResult]) -> list[dict[str, str]
     return rows
 
 
+def one_set_of_conditions(spec: RunSpec) -> RunSpec:
+    """The spec every law of a ``compare`` or ``campaign`` runs: with a controller file and no
+    realism given, the file's profile (its ``design["realism"]``, which ``simulate`` runs the
+    file's law under by default) for every law, not for the file's law alone.
+
+    A realism given (``"ideal"`` included) already applies to every law, and is kept.
+
+    Args:
+        spec: the comparison's run.
+
+    Returns:
+        The spec, its ``realism`` the one all the laws run under.
+    """
+    cf = spec.controller_file
+    designed = (getattr(cf, "design", None) or {}).get("realism") if cf is not None else None
+    if spec.realism is not None or not designed:
+        return spec
+    from ..sim.realism import resolve_realism
+
+    return spec.replace(realism=resolve_realism(designed))
+
+
+#: the conditions a comparison holds equal for every law, in the header's order
+CONDITIONS = ("realism", "payload", "reference", "disturbance", "initial state")
+
+
+def _realism_text(meta: Mapping[str, Any]) -> str:
+    r = meta.get("realism")
+    if not r:
+        return "ideal"
+    if "rows" in r:
+        return "one per trajectory"
+    from ..sim.realism import Realism
+
+    return Realism.from_dict(r).describe()
+
+
+def conditions(result: SimulationResult) -> dict[str, str]:
+    """The conditions one run had, from what it recorded (its ``meta``): keyed by
+    :data:`CONDITIONS`, each one line."""
+    import json
+
+    meta = result.meta
+    r = meta.get("realism") or {}
+    carried = float(r.get("payload", 0.0) or 0.0)
+    where = r.get("payload_frame") or "the tool frame"
+    rng = (meta.get("nominal") or {}).get("payload")
+    payload = (f"{carried:g} kg at {where}" if carried else "none carried") + (
+        f"; bounds over {rng.get('low', 0):g}-{rng.get('high', 0):g} kg" if rng else "")
+    ref = meta.get("reference")
+    dist = meta.get("disturbance")
+    q0 = np.asarray(meta.get("q0", result.q[0] if len(result.q) else []), dtype=float)
+    return {
+        "realism": _realism_text(meta),
+        "payload": payload,
+        "reference": json.dumps(ref, sort_keys=True, default=str) if ref is not None else "-",
+        "disturbance": "none" if dist is None else json.dumps(dist, sort_keys=True,
+                                                              default=str),
+        "initial state": "q0 = [" + ", ".join(f"{x:.6g}" for x in q0) + "], v0 = " + (
+            "0" if not np.any(meta.get("v0", 0.0)) else
+            "[" + ", ".join(f"{x:.6g}" for x in np.asarray(meta["v0"], float)) + "]"),
+    }
+
+
+def _common(results: Mapping[str, SimulationResult]) -> dict[str, str]:
+    """Each condition's value shared by most of the laws (the first law's on a tie)."""
+    from collections import Counter
+
+    per = [conditions(r) for r in results.values()]
+    return {k: Counter(c[k] for c in per).most_common(1)[0][0] for k in CONDITIONS} if per \
+        else {}
+
+
+def condition_differences(results: Mapping[str, SimulationResult]) -> dict[str, str]:
+    """law -> how its conditions differ from the header's (only the laws that differ)."""
+    common = _common(results)
+    out = {}
+    for label, r in results.items():
+        c = conditions(r)
+        diff = [f"{k}: {_short(k, c[k])}" for k in CONDITIONS if c[k] != common[k]]
+        if diff:
+            out[label] = "; ".join(diff)
+    return out
+
+
+def _short(key: str, value: str) -> str:
+    return value if key not in ("reference", "disturbance") else \
+        ("differs" if value not in ("-", "none") else value)
+
+
+def conditions_header(results: Mapping[str, SimulationResult], *,
+                      scenario: str | None = None, envelope: str | None = None) -> str:
+    """The comparison's conditions, stated once: realism, payload, reference (the scenario's
+    description), disturbance, initial state and envelope; and which laws, if any, ran
+    otherwise (the table's ``conditions`` column says how)."""
+    if not results:
+        return ""
+    common = _common(results)
+    first = next(iter(results.values()))
+    ref = first.meta.get("scenario_description") or scenario or "the scenario's"
+    lines = [f"- realism: {common['realism']}", f"- payload: {common['payload']}",
+             f"- reference: {ref}",
+             "- disturbance: " + ("none" if common["disturbance"] == "none" else
+                                  str(first.meta.get("disturbance", {}).get("type", "given"))),
+             f"- initial state: {common['initial state']}",
+             f"- envelope: {envelope or 'none (the torque limits alone)'}"]
+    differ = condition_differences(results)
+    tail = ("Every law ran under these conditions." if not differ else
+            f"**Not every law ran under these conditions**: {', '.join(differ)} (the "
+            "conditions column says how).")
+    return "Conditions:\n\n" + "\n".join(lines) + f"\n\n{tail}\n\n"
+
+
 def realism_note(results: Mapping[str, SimulationResult]) -> str:
-    """A paragraph saying which realism the runs had (empty for the ideal simulator)."""
+    """A paragraph saying which realism the runs had (empty for the ideal simulator), or that
+    they did not all have the same one."""
     first = next(iter(results.values()), None)
-    if first is None or "realism" not in first.meta:
+    if first is None:
+        return ""
+    if len({_realism_text(r.meta) for r in results.values()}) > 1:
+        return ("Realism differs by law (the conditions column says which); every metric is "
+                "on the true error q - q_d.\n\n")
+    if "realism" not in first.meta:
         return ""
     from ..sim.realism import Realism
 
@@ -93,6 +213,7 @@ class Comparison:
         files: paths written.
         interrupted: Ctrl-C stopped the comparison; ``results`` holds the runs finished and
             the interrupted one (partial), and they were written like a finished comparison.
+        envelope: what the header says of the envelope (None: the torque limits alone).
     """
 
     robot: str
@@ -100,10 +221,16 @@ class Comparison:
     results: dict[str, SimulationResult]
     files: list[Path]
     interrupted: bool = False
+    envelope: str | None = None
 
     def table(self) -> str:
-        """The metrics as a Markdown table."""
-        return markdown_table(metrics_rows(self.results), COLUMNS)
+        """The metrics as a Markdown table (with a ``conditions`` column when a law ran under
+        other conditions than the rest)."""
+        return markdown_table(*_rows_and_columns(self.results))
+
+    def conditions(self) -> str:
+        """The conditions every law ran under, stated once (:func:`conditions_header`)."""
+        return conditions_header(self.results, scenario=self.scenario, envelope=self.envelope)
 
     def _repr_markdown_(self) -> str:
         return f"**{self.robot} / {self.scenario}**\n\n{self.table()}"
@@ -147,6 +274,30 @@ class Comparison:
         return playback({c: self.results[c] for c in names}, **kw)
 
 
+def _rows_and_columns(results: Mapping[str, SimulationResult]
+                      ) -> tuple[list[dict[str, str]], tuple[str, ...]]:
+    """The metrics rows and their columns: :data:`COLUMNS`, plus ``conditions`` where a law's
+    conditions differ from the header's."""
+    rows = metrics_rows(results)
+    differ = condition_differences(results)
+    if not differ:
+        return rows, COLUMNS
+    for row in rows:
+        row["conditions"] = differ.get(row["controller"], "as stated")
+    return rows, (*COLUMNS, "conditions")
+
+
+def _envelope_note(spec: RunSpec) -> str | None:
+    """The controller file's envelope, which ``compare`` (the simulator, with the torque limits
+    alone) does not apply to any law; None without one."""
+    cf = spec.controller_file
+    env = (getattr(cf, "design", None) or {}).get("envelope") if cf is not None else None
+    if not env:
+        return None
+    return (f"none applied to any law (the controller file was verified inside the "
+            f"{env.get('name', 'given')} envelope; `run --backend sim` applies it)")
+
+
 def compare(robot: RunSpec | Any, controllers: Sequence[str] | None = None,
             scenario: str | None = None, *, out: str | os.PathLike[str] | None = None,
             error_bound: float = np.inf, **fields: Any) -> Comparison:
@@ -157,12 +308,16 @@ def compare(robot: RunSpec | Any, controllers: Sequence[str] | None = None,
             ``controllers`` runs), or the arm (name or URDF path).
         controllers: registry names; default
             :func:`~fixedtime_robot.sim.scenarios.default_controllers` (both Fixed TSMC laws and
-            the baselines).
+            the baselines; on arms other than the paper's, computed torque with integral
+            action too).
         scenario: scenario name (default per robot).
         out: directory for results, tables and figures (None writes nothing).
         error_bound: stop a run, as diverged, once its ||e|| exceeds this [rad].
         **fields: :class:`~fixedtime_robot.sim.spec.RunSpec` fields (``dt``, ``duration``,
-            ``mass_scale``, ``bounds``, ...). ``gains`` apply to every law.
+            ``mass_scale``, ``bounds``, ...). ``gains`` apply to every law. Every law runs
+            under one realism (the one given, else a controller file's profile:
+            :func:`one_set_of_conditions`), payload, reference and initial state; the
+            ``metrics.md`` header states them once.
 
     Returns:
         The :class:`Comparison`.
@@ -172,7 +327,7 @@ def compare(robot: RunSpec | Any, controllers: Sequence[str] | None = None,
     """
     if scenario is not None:
         fields["scenario"] = scenario
-    spec = RunSpec.of(robot, "compare", **fields)
+    spec = one_set_of_conditions(RunSpec.of(robot, "compare", **fields))
     controllers = law_list(controllers)
     if controllers is None:
         controllers = default_controllers(spec.robot_name)
@@ -196,12 +351,14 @@ def compare(robot: RunSpec | Any, controllers: Sequence[str] | None = None,
         d.mkdir(parents=True, exist_ok=True)
         for name, res in results.items():
             res.save(d / name)
-        rows = metrics_rows(results)
+        rows, columns = _rows_and_columns(results)
         title = f"{plant.name if plant else spec.robot_name} - {sc}"
-        atomic_write_text(d / "metrics.md", f"# {title}\n\n{realism_note(results)}"
-                          f"{markdown_table(rows, COLUMNS)}\n")
-        files += [d / "metrics.md", write_csv(rows, d / "metrics.csv", COLUMNS),
+        header = conditions_header(results, scenario=sc, envelope=_envelope_note(spec))
+        atomic_write_text(d / "metrics.md", f"# {title}\n\n{header}{realism_note(results)}"
+                          f"{markdown_table(rows, columns)}\n")
+        files += [d / "metrics.md", write_csv(rows, d / "metrics.csv", columns),
                   plot_comparison(results, d / "errors.png", quantity="error", title=title),
                   plot_comparison(results, d / "torques.png", quantity="torque", title=title)]
     return Comparison(plant.name if plant else spec.robot_name, sc, results, files,
-                      interrupted=results[name].status == "interrupted")
+                      interrupted=results[name].status == "interrupted",
+                      envelope=_envelope_note(spec))

@@ -24,8 +24,16 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     common.add_laws(p)
     common.add_realism(p)
     common.add_payload(p)
-    p.add_argument("--error-scales", default="0.01,0.1,1,10,100",
-                   help="||e(0)|| magnitudes [rad], comma list")
+    p.add_argument("--error-scales", default=None, metavar="A,B,...",
+                   help="||e(0)|| magnitudes [rad], comma list, over the revolute joints "
+                   "(prismatic joints start on their reference: radians and metres are not "
+                   "added). Default: 0.01,0.1,1 and half the arm's smallest joint range "
+                   "(the decades up to it; 0.01,0.1,1,1.5 on panda, 0.01,0.1,1,3.1 on "
+                   "su2020_2dof; 0.01,...,100 on continuous joints). Every initial condition "
+                   "is clipped to the joint limits (see --beyond-limits)")
+    p.add_argument("--beyond-limits", action="store_true",
+                   help="do not clip the initial conditions to the joint limits (Theorem 1's "
+                   "setting: a plant with no joint stops, any initial error)")
     p.add_argument("--initial-conditions", type=common.POS_INT, default=200, metavar="N",
                    help="initial conditions per error scale (default 200)")
     p.add_argument("--saturation", choices=tuple(SATURATION), default="both",
@@ -45,13 +53,15 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", default="results/campaign", help="output directory")
     p.set_defaults(call=lambda a: campaign(
         common.run_spec(a), common.names(a.laws),
-        error_scales=common.floats(a.error_scales, "--error-scales"),
+        error_scales=None if a.error_scales is None else
+        common.floats(a.error_scales, "--error-scales"), inside_limits=not a.beyond_limits,
         initial_conditions=a.initial_conditions, saturation=SATURATION[a.saturation],
         duration=a.duration, hold=a.hold, chunk=a.chunk, workers=a.workers,
         scheduler=a.scheduler, out=a.out, progress=not a.no_progress))
 
 
-def campaign(spec: RunSpec, laws: Sequence[str] | None, *, error_scales: Sequence[float],
+def campaign(spec: RunSpec, laws: Sequence[str] | None, *,
+             error_scales: Sequence[float] | None = None, inside_limits: bool = True,
              initial_conditions: int = 200, saturation: Sequence[bool] = (False, True),
              duration: float | None = None, hold: float = 2.0, chunk: int = 2000,
              workers: int | None = None, scheduler: str | None = None,
@@ -61,7 +71,9 @@ def campaign(spec: RunSpec, laws: Sequence[str] | None, *, error_scales: Sequenc
     Args:
         spec: the run whose initial state is varied (its law is ignored: ``laws`` run).
         laws: registry names (default: the arm's default law and the baselines).
-        error_scales: ``||e(0)||`` [rad].
+        error_scales: ``||e(0)||`` [rad] (None: inside the joint ranges,
+            :func:`~fixedtime_robot.analysis.campaign.default_error_scales`).
+        inside_limits: clip the initial conditions to the joint limits.
         initial_conditions: initial conditions per scale.
         saturation: False: no torque limits; True: the URDF's.
         duration: how long each run lasts [s] (None: derived from the laws' T).
@@ -81,6 +93,7 @@ def campaign(spec: RunSpec, laws: Sequence[str] | None, *, error_scales: Sequenc
     if scheduler is not None:
         check_scheduler(scheduler)
     res = run_campaign(spec, controllers=laws, error_scales=error_scales,
+                       inside_limits=inside_limits,
                        samples=initial_conditions, saturation=saturation, duration=duration,
                        hold=hold, chunk=chunk, workers=workers, scheduler=scheduler, out=out,
                        progress=progress)

@@ -190,7 +190,7 @@ HELP: dict[str, str] = {
     "--controller-file": "a controller file written by `design`: law, gains, bounds and "
                          "nominal model (checked against this arm's fingerprints)",
     "--law": "the law (default: a controller file's, else fixed-tsmc on the paper's arm and "
-             "fixed-tsmc-passivity elsewhere); one of {laws}",
+             "fixed-tsmc-metric elsewhere); one of {laws}",
     "--laws": "comma list of laws (default: the arm's default law and the baselines); from "
               "{laws}",
     "--phi": "boundary layer of the law: none, a width, or auto",

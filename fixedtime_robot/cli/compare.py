@@ -29,7 +29,9 @@ def compare(spec: RunSpec, laws: Sequence[str] | None = None, *, out: str | None
 
     Args:
         spec: the run (its law is ignored).
-        laws: registry names (default: both Fixed TSMC laws and the baselines).
+        laws: registry names (default: both Fixed TSMC laws and the baselines, and on arms
+            other than the paper's computed torque with integral action). Every law runs
+            under the same realism: the one given, else the controller file's profile.
         out: output directory (default ``results/compare-ROBOT-SCENARIO``).
         max_error: stop a run, as diverged, once ``||e||`` exceeds this [rad].
 
@@ -45,6 +47,7 @@ def compare(spec: RunSpec, laws: Sequence[str] | None = None, *, out: str | None
               f"({', '.join(cmp_.results)}) in {out_dir}", file=sys.stderr)
         return 130
     print(f"{cmp_.robot} / {cmp_.scenario}")
+    print(cmp_.conditions().rstrip())
     print(cmp_.table())
     print("wrote " + ", ".join(str(p) for p in cmp_.files))
     return 0 if all(r.ok for r in cmp_.results.values()) else 1

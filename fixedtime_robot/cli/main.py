@@ -20,7 +20,7 @@ from typing import Any
 
 from ..exceptions import FixedTimeRobotError
 from ..files.progress import reporting
-from . import bounds, campaign, compare, design, info, play, reproduce, robots, run, simulate
+from . import bounds, campaign, compare, design, info, laws, play, reproduce, robots, run, simulate
 from .common import PROG
 
 __all__ = ["main", "EXIT_CODES", "PROG", "build_parser"]
@@ -33,7 +33,8 @@ EXIT_CODES = {0: "success", 1: "the run diverged or left its error bound (run: o
               "computed is saved"}
 EPILOG = "exit codes: " + "; ".join(f"{k} {v}" for k, v in EXIT_CODES.items())
 #: the commands, in the order ``--help`` lists them
-COMMANDS = (robots, info, bounds, design, simulate, compare, play, campaign, reproduce, run)
+COMMANDS = (robots, info, laws, bounds, design, simulate, compare, play, campaign, reproduce,
+            run)
 
 
 class _Parser(argparse.ArgumentParser):

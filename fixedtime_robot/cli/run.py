@@ -163,7 +163,7 @@ def run(spec: RunSpec, backend: str, *, host: str | None = None, relative: bool 
               "rad/s")
     print(f"wrote {out_dir}/result.npz, result.json, timing.npz"
           + (", stop/" if rr.stop is not None else ""))
-    print(res.verdict.line())  # the last line: the verdict
+    sys.stdout.flush()  # what was printed, then the stop line, then the verdict
     if rr.exit_code == 130:
         print(f"{common.PROG}: interrupted: {res.message}; saved in {out_dir}", file=sys.stderr)
     elif rr.exit_code:
@@ -171,8 +171,9 @@ def run(spec: RunSpec, backend: str, *, host: str | None = None, relative: bool 
     failed = None if rr.exit_code else common.settle_by_failure(res.verdict, settle_by)
     if failed:
         print(failed, file=sys.stderr)
-        return 1
-    return rr.exit_code
+    sys.stderr.flush()
+    print(res.verdict.line(), flush=True)  # the last line: the verdict, stop or not
+    return 1 if failed else rr.exit_code
 
 
 def _file_rate(spec: RunSpec, limits: Any) -> Any:

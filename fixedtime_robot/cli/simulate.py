@@ -91,15 +91,31 @@ def simulate(spec: RunSpec, *, out: str | None = None, plot: bool = True,
     for given, form in run.meta.get("configuration_forms", {}).items():
         print(f"{given}: read as {form}")
     print(summary(result))
+    envelope = envelope_note(spec)
+    if envelope:
+        print(envelope)
     print("wrote " + ", ".join(str(p) for p in written))
-    print(result.verdict.line())  # the last line: the verdict
-    if not result.ok:
-        return 1
-    failed = common.settle_by_failure(result.verdict, settle_by)
+    failed = None if not result.ok else common.settle_by_failure(result.verdict, settle_by)
     if failed:
-        print(failed, file=sys.stderr)
-        return 1
-    return 0
+        sys.stdout.flush()
+        print(failed, file=sys.stderr, flush=True)
+    print(result.verdict.line(), flush=True)  # the last line: the verdict
+    return 1 if failed or not result.ok else 0
+
+
+def envelope_note(spec: RunSpec) -> str | None:
+    """One line when the controller file was verified inside an envelope that ``simulate``
+    does not apply (its watchdog and rate limiter are ``run``'s and the verification's), else
+    None."""
+    cf = spec.controller_file
+    env = (getattr(cf, "design", None) or {}).get("envelope") if cf is not None else None
+    if not env:
+        return None
+    rate = env.get("torque_rate")
+    return (f"note: the controller file was verified inside the {env['name']} envelope"
+            + (f" (torque rate <= {rate} N m/s)" if rate else "") + "; simulate applies its "
+            "torque limits only: `run --backend sim` runs it with the watchdog and the "
+            "limiter")
 
 
 def warn_infeasible(run: Any, duration: float | None = None) -> None:

@@ -1,14 +1,14 @@
 """Each registered law's gains, their units and ranges, read from the classes themselves.
 
-The ``--gain`` help of the command line is generated from here, so it lists every law's
-gains as its constructor documents them (Google-style ``Args:``) and cannot drift.
+``fixedtime-robot laws [LAW]`` prints them from here, so it lists every law's gains as its
+constructor documents them (Google-style ``Args:``) and cannot drift; the ``--gain`` help is
+one line that points at it.
 
 >>> print(gain_help())                                 # doctest: +SKIP
 """
 
 from __future__ import annotations
 
-import functools
 import inspect
 import re
 
@@ -52,7 +52,7 @@ def _args_section(doc: str) -> dict[str, str]:
 
 def _plain(text: str) -> str:
     """Strip reStructuredText math and literals to plain text."""
-    text = re.sub(r":math:`([^`]*)`", r"\1", text)
+    text = re.sub(r":(?:math|data|attr|class|func|meth):`~?([^`]*)`", r"\1", text)
     text = text.replace("``", "").replace("\\", "")
     for a, b in (("operatorname{diag}", "diag "), ("operatorname{Sig}", "Sig"),
                  ("varphi", "phi"), (" le ", " <= "), ("hat M", "M_hat")):
@@ -100,22 +100,12 @@ def law_gains(name: str) -> list[tuple[str, object, str]]:
 
 
 def gain_help() -> str:
-    """The ``--gain`` help: every law's gain names, defaults, units and ranges, one law a
-    paragraph.
+    """The ``--gain`` help: one line, pointing at ``fixedtime-robot laws LAW`` for each law's
+    gains, defaults, units and ranges (:func:`law_gains`).
 
     Returns:
         Text (``%`` escaped for argparse).
     """
-    return _gain_help(tuple(CONTROLLERS.items()))
-
-
-@functools.lru_cache(maxsize=4)
-def _gain_help(laws: tuple[tuple[str, type], ...]) -> str:
-    """:func:`gain_help` of these registered laws (read once: every parser asks for it)."""
-    parts = ["override a gain, e.g. K0=5,4 or phi=auto (repeatable); diagonal gains take "
-             "one value or a comma list per joint. Gains per law:"]
-    for name, _ in laws:
-        items = "; ".join(f"{g} (default {d!r}): {doc.rstrip('.')}" for g, d, doc in
-                          law_gains(name))
-        parts.append(f"[{name}] {items}.")
-    return " ".join(parts).replace("%", "%%")
+    return ("override a gain: NAME=VALUE, repeatable (e.g. K0=5,4 or phi=auto; a diagonal gain "
+            "takes one value or a comma list per joint); `fixedtime-robot laws LAW` lists each "
+            "law's gains and defaults").replace("%", "%%")

@@ -118,7 +118,8 @@ def _check_names(name: str, gains: dict[str, Any], *signatures: Any) -> None:
     if bad:
         raise InvalidGainError(
             f"{name} has no gain {', '.join(map(repr, bad))}; its gains are "
-            f"{', '.join(sorted(known))} (see --help for units and ranges)")
+            f"{', '.join(sorted(known))} (`fixedtime-robot laws {name}` lists their defaults, "
+            "units and ranges)")
 
 
 def _lookup(name: str) -> type[Controller]:

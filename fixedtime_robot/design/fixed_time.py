@@ -107,7 +107,8 @@ def _failures(v: dict[str, Any]) -> str:
     stops = ", ".join(f"{k} {c}" for k, c in (v.get("stop_reasons") or {}).items())
     return (f"{v['diverged']} diverged, {v.get('stopped', 0)} stopped by the watchdog"
             + (f" ({stops})" if stops else "") + f", {v['unsettled']} unsettled, "
-            f"{v.get('over_budget', 0)} over the chattering budget")
+            f"{v.get('over_budget', 0)} over the chattering budget, the worst settling "
+            f"{v['max_settling']:.3g} s")
 
 
 #: the share of a joint's velocity limit the surface may ask for from rest (the rest is the
@@ -216,7 +217,9 @@ class Design:
         premise = ("its premise (no torque at a limit) held on every verified trajectory"
                    if v["premise_held"] else
                    f"its premise failed: {v['at_limit']} of {v['initial_conditions']} "
-                   f"trajectories reached a torque limit, the last at {v['last_at_limit']:.3g} s")
+                   f"trajectories reached a torque limit"
+                   + (" or their rate box" if (v.get("envelope") or {}).get("torque_rate")
+                      else "") + f", the last at {v['last_at_limit']:.3g} s")
         env = v.get("envelope")
         setting = ("without limits" if not v["torque_limits"] else
                    "with the URDF's torque limits" if env is None else
@@ -404,6 +407,11 @@ def design_fixed_time(spec: RunSpec, T: float, *, max_initial_error: float = 1.0
         if not found and not verify:
             break
     why = "the 1 ms hold" if dt == 1e-3 else f"the {dt:g} s hold"
+    if np.isfinite(s_max) or np.isfinite(effort_max):
+        why += (f" and the {envelope.name} envelope (surface speed from rest <= {s_max:.3g} "
+                f"rad/s for the velocity limits"
+                + (f", gain-dependent effort <= {effort_max:.3g} N m for the rate limit"
+                   if np.isfinite(effort_max) else "") + ")")
     if chosen is None and not attempts:
         covered = _largest_covered(lambda E_: bool(screen(E_, 1.0)[0]), E)
         alt = ("" if covered is None else

@@ -60,7 +60,7 @@ __all__ = ["verify_gains", "verification_set", "verification_horizon", "scenario
 BETA = 1e-3
 #: past the reference's end (a reference that comes to rest) the horizon runs this long [s]
 PROFILE_TAIL = 1.0
-#: the most corners of the box verified (all 2^n up to this; else this many drawn)
+#: the most corners of the box verified (all 2^n up to this, n <= 7; else this many drawn)
 MAX_CORNERS = 128
 #: payload levels over a payload range (the draws cycle through them)
 PAYLOAD_LEVELS = 4

@@ -48,6 +48,7 @@ from .safety import (
     Watchdog,
     bounded_limits,
     check_state,
+    joint_labels,
 )
 from .timing import OVERRUN_TOLERANCE, Pacer, TimingReport
 
@@ -122,16 +123,17 @@ def check_start(reference: Trajectory, q0: Array, model: pin.Model, limits: Safe
         if bad.any():
             i = int(np.flatnonzero(bad)[0])
             raise InvalidArgumentError(
-                f"the reference moved to start at the robot's pose leaves the limits of joint "
-                f"{i + 1} ([{lo[i]:.4g}, {hi[i]:.4g}] rad); move the robot nearer the "
-                f"reference's start {np.round(r0, 4).tolist()}")
+                f"the reference moved to start at the robot's pose leaves the limits of "
+                f"{joint_labels(model)[i]} ([{lo[i]:.4g}, {hi[i]:.4g}] rad); move the robot "
+                f"nearer the reference's start {np.round(r0, 4).tolist()}")
         return moved
     worst = float(np.max(np.abs(gap)))
     if worst > limits.start_tolerance:
         i = int(np.argmax(np.abs(gap)))
         raise InvalidArgumentError(
-            f"the robot is {worst:.3g} rad from the reference's start at joint {i + 1} (more "
-            f"than the start tolerance {limits.start_tolerance:g} rad): q = "
+            f"the robot is {worst:.3g} rad from the reference's start at "
+            f"{joint_labels(model)[i]} (more than the start tolerance "
+            f"{limits.start_tolerance:g} rad): q = "
             f"{np.round(q0, 4).tolist()}, q_d(0) = {np.round(r0, 4).tolist()}; move the robot "
             "there first, or pass --relative to start the reference where the robot is")
     return reference

@@ -72,7 +72,7 @@ from ..sim.envelope import (
 )
 
 __all__ = ["SafetyLimits", "TorqueLimiter", "Watchdog", "SafeStop", "REASONS", "STATUS",
-           "bounded_limits", "check_state", "limit_torque"]
+           "bounded_limits", "check_state", "limit_torque", "joint_labels"]
 
 Array = NDArray[np.float64]
 
@@ -200,6 +200,17 @@ class TorqueLimiter:
         return True
 
 
+def joint_labels(model: pin.Model) -> list[str]:
+    """``"joint 4 (panda_joint4)"`` per velocity coordinate: its number, and the name of the
+    URDF joint it belongs to (as every other message names a joint)."""
+    labels = [f"joint {i + 1}" for i in range(model.nv)]
+    for j in range(1, model.njoints):
+        jm = model.joints[j]
+        for i in range(jm.idx_v, jm.idx_v + jm.nv):
+            labels[i] = f"joint {i + 1} ({model.names[j]})"
+    return labels
+
+
 class Watchdog:
     """The checks of one run (module docstring); each returns the reason that trips, or None,
     and leaves a one-line :attr:`detail`.
@@ -224,6 +235,7 @@ class Watchdog:
         self._t_last = -math.inf
         self._stale = 0
         self.detail = ""
+        self.joints = joint_labels(model)
 
     def state(self, period: float, t: float, q: Array, v: Array, rq: Array) -> str | None:
         """The checks on a new state: deadline, stale, finite, joint and velocity limits, error
@@ -260,13 +272,14 @@ class Watchdog:
             return "non-finite"
         if code == STATE_JOINT:
             i = int(np.flatnonzero((q < self.lo) | (q > self.hi))[0])
-            self.detail = (f"joint {i + 1} at {q[i]:.4g} rad, outside [{self.lo[i]:.4g}, "
+            self.detail = (f"{self.joints[i]} at {q[i]:.4g} rad, outside [{self.lo[i]:.4g}, "
                            f"{self.hi[i]:.4g}] (the URDF's limits less "
                            f"{self.limits.joint_margin:g} rad)")
             return "joint-limit"
         if code == STATE_VELOCITY:
             i = int(np.flatnonzero(np.abs(v) > self.v_max)[0])
-            self.detail = f"joint {i + 1} at {v[i]:.4g} rad/s, past {self.v_max[i]:.4g} rad/s"
+            self.detail = (f"{self.joints[i]} at {v[i]:.4g} rad/s, past {self.v_max[i]:.4g} "
+                           "rad/s")
             return "velocity-limit"
         self.detail = (f"||e|| = {np.linalg.norm(q - rq):.3g} rad, past the error bound "
                        f"{self.e_max:g} rad")

@@ -3,15 +3,18 @@
 from __future__ import annotations
 
 import sys
+import warnings
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cache
 from importlib import resources
 from pathlib import Path
 
-from ..exceptions import RobotNotFoundError
+from ..exceptions import FixedTimeRobotError, RobotNotFoundError
 
 __all__ = ["BundledRobot", "BUNDLED_ROBOTS", "list_robots", "example_robot_data_share",
-           "bundled_urdf", "find_example_robot", "example_robot_names"]
+           "bundled_urdf", "find_example_robot", "example_robot_names", "similar_robot_names",
+           "loadable_alternative"]
 
 
 @dataclass(frozen=True)
@@ -131,3 +134,39 @@ def find_example_robot(name: str) -> Path | None:
         return None
     hits = sorted(robots.glob(f"*/urdf/{name}.urdf")) + sorted(robots.glob(f"*/robots/{name}.urdf"))
     return hits[0] if hits else None
+
+
+def similar_robot_names(name: str, limit: int = 3) -> list[str]:
+    """Other example-robot-data names a user who typed ``name`` may have meant, the names that
+    start with ``name_``: ``name_robot`` first (``ur3`` is a bare description, ``ur3_robot``
+    the arm), then the others ending in ``_robot``, then the rest.
+
+    Args:
+        name: the name given.
+        limit: at most this many.
+
+    Returns:
+        The names, best first; empty when none (or example-robot-data is not installed).
+    """
+    names = [n for n in example_robot_names() if n.startswith(f"{name}_")]
+    return sorted(names, key=lambda n: (n != f"{name}_robot", not n.endswith("_robot"),
+                                        n))[:limit]
+
+
+def loadable_alternative(name: str, load: Callable[[str], object]) -> str | None:
+    """The first of :func:`similar_robot_names` that loads (``ur3``: ``ur3_robot``), or None.
+
+    Args:
+        name: the name that did not load.
+        load: loads a name, raising :class:`~fixedtime_robot.exceptions.FixedTimeRobotError`
+            when it cannot (its warnings are not shown).
+    """
+    for other in similar_robot_names(name):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            try:
+                load(other)
+                return other
+            except FixedTimeRobotError:
+                continue
+    return None

@@ -44,11 +44,19 @@ import pinocchio as pin
 from ..exceptions import (
     CorruptResultError,
     InvalidArgumentError,
+    NonPhysicalInertiaError,
     RobotNotFoundError,
+    UnsupportedRobotError,
     URDFParseError,
 )
 from ..files.inputs import MAX_URDF_BYTES, read_bytes
-from .catalogue import BUNDLED_ROBOTS, bundled_urdf, example_robot_data_share, find_example_robot
+from .catalogue import (
+    BUNDLED_ROBOTS,
+    bundled_urdf,
+    example_robot_data_share,
+    find_example_robot,
+    loadable_alternative,
+)
 from .configuration import configuration as pinocchio_configuration
 from .urdf_checks import (
     call_capturing_fd2,
@@ -210,9 +218,12 @@ def load_robot(
 ) -> Robot:
     """Load a fixed-base arm by bundled name or URDF path, and check it.
 
+    An example-robot-data name whose URDF does not load (``ur3``: a bare description) names
+    the ones that do (``ur3_robot``) in the message.
+
     Args:
         robot: a bundled name (see :func:`list_robots`), any URDF stem in example-robot-data
-            (e.g. ``"ur3"``), or a path to a URDF file.
+            (e.g. ``"ur3_robot"``), or a path to a URDF file.
         package_dirs: directories that ``package://`` mesh URIs resolve against (meshes are only
             needed for playback).
         lock_joints: joint names locked at their neutral position. ``None`` keeps the bundled
@@ -232,6 +243,25 @@ def load_robot(
         NonPhysicalInertiaError: a link inertia no rigid body can have.
         InvalidArgumentError: a lock name that is not a joint, or a bad armature shape.
     """
+    try:
+        return _load_robot(robot, package_dirs=package_dirs, lock_joints=lock_joints,
+                           armature=armature, gravity=gravity)
+    except (URDFParseError, UnsupportedRobotError, NonPhysicalInertiaError) as exc:
+        name = str(robot)  # a bundled arm or a path: no other name meant
+        other = None if name in BUNDLED_ROBOTS or os.path.lexists(name) \
+            else loadable_alternative(name, _load_robot)
+        if other is None:
+            raise
+        raise type(exc)(f"{str(exc).rstrip('.')}; did you mean {other}? (`fixedtime-robot "
+                        "robots --all` lists the names that load)") from exc
+
+
+def _load_robot(robot: str | os.PathLike[str], *,
+                package_dirs: Sequence[str | os.PathLike[str]] = (),
+                lock_joints: Sequence[str] | None = None,
+                armature: float | Sequence[float] | None = None,
+                gravity: Sequence[float] | None = None) -> Robot:
+    """:func:`load_robot` without the hint of another name."""
     name = str(robot)
     if lock_joints is not None and (isinstance(lock_joints, str) or not all(
             isinstance(j, str) for j in _iterable(lock_joints, "lock_joints"))):

@@ -88,12 +88,13 @@ class Scenario:
 
 
 def _generic_reference(robot: Robot) -> Trajectory:
-    """Sinusoids inside the joint limits, each at most 90 % of its joint's URDF velocity limit
-    (kinova's 0.63 rad/s joints: the envelope's feasibility check would refuse more)."""
+    """Sinusoids inside the joint limits, each at most half its joint's URDF velocity limit
+    (kinova's 0.63 rad/s joints; the other half is the room a law needs to correct an error
+    inside the velocity watchdog, ``design --envelope``)."""
     lo, hi = robot.position_limits
     ref = Sinusoid.inside_limits(lo, hi, fraction=0.3, max_amplitude=0.4, period=4.0)
     vlim = np.asarray(robot.model.velocityLimit, dtype=float)
-    cap = np.where((vlim > 0) & np.isfinite(vlim), 0.9 * vlim / ref.frequency, np.inf)
+    cap = np.where((vlim > 0) & np.isfinite(vlim), 0.5 * vlim / ref.frequency, np.inf)
     if np.all(ref.amplitude <= cap):
         return ref
     return Sinusoid(ref.home, np.minimum(ref.amplitude, cap), ref.frequency, ref.phase)
@@ -171,7 +172,10 @@ def default_controllers(robot: str, *, campaign: bool = False) -> tuple[str, ...
     The paper's arm keeps the paper's law first; every other arm leads with the metric form of
     the passivity form (``fixed-tsmc-metric``, ``docs/passivity_form.md``). ``compare`` shows
     the default law and the paper's (on the paper's arm, the passivity form) beside the
-    baselines; a campaign runs the default law and the baselines.
+    baselines, and on every arm but the paper's also computed torque with integral action
+    (``computed-torque-integral``: the model-based baseline a reviewer asks for); a campaign
+    runs the default law and the baselines. The paper's arm keeps the paper's set (its runs,
+    ``reproduce``, have their own fixed lists and do not read this).
 
     Args:
         robot: robot name (or URDF stem).
@@ -182,6 +186,9 @@ def default_controllers(robot: str, *, campaign: bool = False) -> tuple[str, ...
     """
     first, second = (("fixed-tsmc", "fixed-tsmc-passivity") if robot == PAPER_ROBOT
                      else ("fixed-tsmc-metric", "fixed-tsmc"))
-    return (first, "tsmc", "ftsmc") if campaign else (first, second, "tsmc", "ftsmc")
+    if campaign:
+        return (first, "tsmc", "ftsmc")
+    extra = () if robot == PAPER_ROBOT else ("computed-torque-integral",)
+    return (first, second, "tsmc", "ftsmc", *extra)
 
 

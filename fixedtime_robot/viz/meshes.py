@@ -286,13 +286,23 @@ def visual_geometry(robot: Robot, model: pin.Model, *, max_faces: int = MAX_FACE
     return gm
 
 
+def _mesh_hint(filename: str) -> str:
+    """Where a missing mesh was looked for, and the option that adds places to look."""
+    if filename.startswith("package://"):
+        pkg = filename[len("package://"):].partition("/")[0]
+        return (f"give --package-dir DIR, a directory holding {pkg}/ or {pkg} itself; "
+                "package_dirs= in Python")
+    return ("looked for relative to the URDF's directory; --package-dir adds directories for "
+            "package:// names only")
+
+
 def _mesh_parts(robot: Robot, link: str, mesh: Any, max_faces: int,
                 cache: Path | None) -> list[MeshPart] | None:
     """The simplified parts of one ``<mesh>``, or None (after a one-line warning)."""
     path = resolve_mesh(mesh.filename, robot.urdf_path, robot.package_dirs)
     if path is None:
         warnings.warn(f"{robot.name}: visual mesh {mesh.filename} of link {link} not found; "
-                      "drawn as a sphere", stacklevel=3)
+                      f"drawn as a sphere ({_mesh_hint(mesh.filename)})", stacklevel=3)
         return None
     scale = None if mesh.scale is None else np.broadcast_to(
         np.asarray(mesh.scale, float), (3,))

@@ -303,7 +303,9 @@ def plot_comparison(results: Mapping[str, Recording], path: str | os.PathLike[st
 
 
 def campaign_figure(result: CampaignRecord) -> Figure:
-    """Median and maximum settling time against ||e(0)||, one panel per saturation setting.
+    """Median and maximum settling time against ||e(0)||, one panel per saturation setting;
+    a cell with a trajectory that diverged or did not settle (no maximum) is an ``x`` at the
+    top of its panel, in its law's colour (legend entry ``diverged/unsettled``), with how many.
 
     Args:
         result: the campaign.
@@ -317,7 +319,8 @@ def campaign_figure(result: CampaignRecord) -> Figure:
     fig = InlineFigure(figsize=(6 * len(sats), 4), layout="constrained")
     axes = fig.subplots(1, len(sats), squeeze=False, sharey=True)
     for ax, sat in zip(axes[0], sats):
-        for ctrl in dict.fromkeys(c.controller for c in result.cells):
+        marked = False
+        for i, ctrl in enumerate(dict.fromkeys(c.controller for c in result.cells)):
             cells = [c for c in result.cells if c.controller == ctrl and c.saturation == sat]
             x = [c.scale for c in cells]
             line, = ax.semilogx(x, [c.max if np.isfinite(c.max) else np.nan for c in cells],
@@ -325,9 +328,19 @@ def campaign_figure(result: CampaignRecord) -> Figure:
             ax.semilogx(x, [c.median for c in cells], "s--", color=line.get_color(), alpha=0.6,
                         label=f"{ctrl} median")
             bad = [c for c in cells if not np.isfinite(c.max)]
+            if bad:  # a diverged or unsettled cell has no max: marked at the top, not dropped
+                y = 0.97 - 0.05 * i  # axes fraction, one row per law
+                ax.plot([c.scale for c in bad], [y] * len(bad), "x", ms=8, mew=2,
+                        color=line.get_color(), transform=ax.get_xaxis_transform(),
+                        label="diverged/unsettled" if not marked else "_nolegend_",
+                        gid=f"unsettled:{ctrl}")
+                marked = True
             for c in bad:
-                ax.annotate(f"{c.n_unsettled + c.n_diverged} not settled", (c.scale, 0),
-                            fontsize=7, color=line.get_color())
+                ax.annotate(f"{c.n_unsettled + c.n_diverged} not settled"
+                            + (f" ({c.n_diverged} diverged)" if c.n_diverged else ""),
+                            (c.scale, 0.97 - 0.05 * i), xycoords=ax.get_xaxis_transform(),
+                            xytext=(4, -3), textcoords="offset points", fontsize=7,
+                            color=line.get_color(), va="top")
         if result.T is not None:
             ax.axhline(result.T, color="k", ls=":", label=f"Theorem 1 T = {result.T:.1f} s")
         ax.set_xlabel("||e(0)|| [rad]")
