@@ -40,10 +40,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="off = no torque limits (Theorem 1's setting)")
     common.add_duration(p, "(default: the largest time a law states, Theorem 1's T or a "
                         "controller file's T_verified, plus --hold; 3 x Theorem 1's T plus "
-                        "--hold with the torque limits on; 40 without one; a batch ends early "
-                        "once settled)")
+                        "--hold with the torque limits on; at least that time plus one "
+                        "period of the reference; 40 without one; every batch runs to it)")
     p.add_argument("--hold", type=common.NONNEG_FLOAT, default=2.0,
-                   help="end a batch once all have stayed settled this long [s]")
+                   help="the least time past the stated time in the default --duration [s] "
+                   "(default 2)")
     p.add_argument("--chunk", type=common.POS_INT, default=2000,
                    help="trajectories per batched task")
     p.add_argument("--workers", type=common.POS_INT,
@@ -77,7 +78,7 @@ def campaign(spec: RunSpec, laws: Sequence[str] | None, *,
         initial_conditions: initial conditions per scale.
         saturation: False: no torque limits; True: the URDF's.
         duration: how long each run lasts [s] (None: derived from the laws' T).
-        hold: end a batch once all have stayed settled this long [s].
+        hold: the least time past the stated time in the default horizon [s].
         chunk: trajectories per batched task.
         workers: local processes (default: CPU count).
         scheduler: a Dask scheduler address, or None.

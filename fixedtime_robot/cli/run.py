@@ -126,7 +126,8 @@ def run(spec: RunSpec, backend: str, *, host: str | None = None, relative: bool 
 
     Raises:
         InfeasibleReferenceError: the reference needs more than the envelope allows (checked
-            before any backend is made or connected; :func:`check_feasible`).
+            before the backend connects;
+            :func:`~fixedtime_robot.hardware.session.check_feasible`).
     """
     from ..hardware.session import run_robot
     from .simulate import summary
@@ -135,7 +136,6 @@ def run(spec: RunSpec, backend: str, *, host: str | None = None, relative: bool 
     files = ("result.npz", "result.json", "timing.npz", "stop")
     out_dir = Path(out or f"results/{spec.robot_name}-run-{backend}")
     check_output_dir(out_dir, "--out", files)
-    check_feasible(spec, backend, limits, (options or {}).get("realism"))
     if spec.payload is not None and (options or {}).get("realism") is not None:
         from ..sim.build import warn_payload_outside  # the payload the sim backend carries
 
@@ -147,7 +147,8 @@ def run(spec: RunSpec, backend: str, *, host: str | None = None, relative: bool 
               flush=True)
 
     rr = run_robot(spec, backend, host=host, safety=limits, relative=relative,
-                   on_status=None if quiet else status, priority=priority, **(options or {}))
+                   on_status=None if quiet else status, priority=priority, feasible=True,
+                   **(options or {}))
     if tty and not quiet:
         print(file=sys.stderr)
     rr.save(out_dir)
@@ -191,38 +192,6 @@ def _file_rate(spec: RunSpec, limits: Any) -> Any:
     print(f"{common.PROG}: the torque-rate limit of the controller file's {env['name']} "
           f"envelope: {rate} N m/s (--torque-rate to change it)", file=sys.stderr)
     return dataclasses.replace(limits, dtau_max=rate)
-
-
-def check_feasible(spec: RunSpec, backend: str, limits: Any, realism: Any = None) -> None:
-    """Refuse, before anything connects, a reference the robot cannot follow: the torque on the
-    controller file's nominal model (with the profile's friction and payload), the velocity
-    (``velocity_scale`` x the URDF's), the position limits less ``joint_margin`` and the
-    torque rate (``dtau_max``; on a Franka its 1000 N m/s by default), over the run's
-    duration (:func:`~fixedtime_robot.sim.feasibility.check_run`). With ``--relative`` the
-    reference is checked where it is given (the shift to the robot's pose comes later).
-
-    Raises:
-        InfeasibleReferenceError: in one line naming the joint, the time and needed/limit.
-    """
-    from ..exceptions import InfeasibleReferenceError
-    from ..sim.build import build_run
-    from ..sim.feasibility import check_run
-
-    cf = spec.controller_file
-    if cf is None:
-        return  # run_robot refuses it in its own words
-    run = build_run(spec.replace(dt=cf.dt))
-    rate = limits.dtau_max
-    if rate is None and backend == "franka":
-        from ..hardware.franka import FR3_DTAU_MAX
-
-        rate = FR3_DTAU_MAX if run.robot.n == FR3_DTAU_MAX.size else None
-    vlim = np.asarray(run.robot.model.velocityLimit, dtype=float) * limits.velocity_scale
-    f = check_run(run, torque_rate=rate, joint_margin=limits.joint_margin,
-                  realism=None if realism is None else realism, velocity_limit=vlim,
-                  duration=spec.duration, tau_max=run.tau_max * limits.tau_scale)
-    if not f.ok:
-        raise InfeasibleReferenceError(f"{f.line()}; refusing to run it on {backend}")
 
 
 def dry(spec: RunSpec, backend: str, *, host: str | None = None, relative: bool = False,

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..exceptions import InvalidArgumentError
+from ..exceptions import InfeasibleReferenceError, InvalidArgumentError
 from ..sim.build import Run, build_run
 from ..sim.spec import RunSpec
 from .backend import Backend
@@ -107,11 +107,38 @@ def dry_run(spec: RunSpec, backend: str, *, host: str | None = None, reads: int 
     return DryRun(be.describe(), t, q, v, r0, ok, msg)
 
 
+def check_feasible(run: Run, be: Backend, safety: SafetyLimits, duration: float,
+                   realism: Any = None) -> None:
+    """Refuse, before the backend connects, a reference the robot cannot follow, against the
+    limits the run loop will apply: the torque (the backend's limits x ``tau_scale``) on the
+    controller file's nominal model with the profile's friction and payload, the velocity
+    (``velocity_scale`` x the URDF's), the position limits less ``joint_margin`` and the torque
+    rate (``dtau_max``, else the backend's: a Franka's 1000 N m/s), over ``duration`` [s]
+    (:func:`~fixedtime_robot.sim.feasibility.check_run`). With ``relative`` the reference is
+    checked where it is given (the shift to the robot's pose comes later).
+
+    Raises:
+        InfeasibleReferenceError: in one line naming the joint, the time and needed/limit.
+    """
+    from ..sim.feasibility import check_run
+
+    n = run.robot.n
+    rate = np.broadcast_to(np.asarray(be.limits.dtau_max if safety.dtau_max is None
+                                      else safety.dtau_max, dtype=float), (n,))
+    vlim = np.asarray(run.robot.model.velocityLimit, dtype=float) * safety.velocity_scale
+    f = check_run(run, torque_rate=rate if np.isfinite(rate).any() else None,
+                  joint_margin=safety.joint_margin, realism=realism, velocity_limit=vlim,
+                  duration=duration,
+                  tau_max=np.asarray(be.limits.tau_max, dtype=float) * safety.tau_scale)
+    if not f.ok:
+        raise InfeasibleReferenceError(f"{f.line()}; refusing to run it on {be.name}")
+
+
 def run_robot(spec: RunSpec, backend: str = "sim", *, host: str | None = None,
               duration: float | None = None, safety: SafetyLimits | None = None,
               relative: bool = False, on_status: Callable[[LiveStatus], None] | None = None,
               status_every: float = 0.5, pace: bool = True, priority: int = 0,
-              **options: Any) -> RobotRun:
+              feasible: bool = False, **options: Any) -> RobotRun:
     """Run a controller file's law on a backend, then hold.
 
     Args:
@@ -125,6 +152,8 @@ def run_robot(spec: RunSpec, backend: str = "sim", *, host: str | None = None,
         status_every: its interval [s].
         pace: pace unpaced backends to the wall clock.
         priority: ``SCHED_FIFO`` priority of the loop (0: the ordinary scheduler).
+        feasible: refuse, before connecting, a reference the robot cannot follow
+            (:func:`check_feasible`; the command line does); False leaves it to the watchdog.
         **options: the backend's own options (``realism`` for ``sim``, ``realtime`` for
             ``franka``, ``interfaces`` for ``ur``).
 
@@ -138,6 +167,8 @@ def run_robot(spec: RunSpec, backend: str = "sim", *, host: str | None = None,
     safety = safety or SafetyLimits()
     run, be = prepare(spec, backend, host=host, **options)
     duration = float(duration or spec.duration or run.duration)
+    if feasible:
+        check_feasible(run, be, safety, duration, options.get("realism"))
     be.connect()
     try:
         first = be.read_state()

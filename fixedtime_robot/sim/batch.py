@@ -223,12 +223,12 @@ def simulate_batch(
     bound = np.broadcast_to(np.asarray(error_bound, dtype=float), (B,)).copy()
     eps_a = np.asarray(eps, dtype=float)
     t = np.arange(N) * dt
-    ref0 = reference(np.zeros(1)).q[0]
-    k_tr = int(math.ceil((0.5 * duration if transient is None else transient) / dt - 1e-9))
-    watch = EnvelopeWatch(envelope, dyn.model, dt, lim, q, ref0, controller, k_tr)
-    lim = watch.tau_max
     h = dt / substeps
     ref_all = reference(t)
+    initial = np.linalg.norm(q - ref_all.q[0], axis=1)
+    k_tr = int(math.ceil((0.5 * duration if transient is None else transient) / dt - 1e-9))
+    watch = EnvelopeWatch(envelope, dyn.model, dt, lim, q, initial, controller, k_tr)
+    lim = watch.tau_max
     d_all = stage_disturbances(disturbance, N, dt, substeps)
 
     active = np.ones(B, dtype=bool)
@@ -239,7 +239,6 @@ def simulate_batch(
     saturated = np.zeros(B, dtype=np.int64)
     last_sat = np.full(B, -1, dtype=np.int64)
     peak = np.zeros((B, n))
-    initial = np.linalg.norm(q - ref_all.q[0], axis=1)
     q_rec = np.full((N, B, n), np.nan) if record else None
     tau_rec = np.full((N, B, n), np.nan) if record else None
     controller.reset()
@@ -360,15 +359,16 @@ def _result(N: int, t: Array, dt: float, eps_a: Array, last_out: NDArray[np.int6
 
 
 @kernel
-def sample_rows(k: int, q: Array, rq: Array, tau_cmd: Array, lim: Array, tau: Array,
+def sample_rows(k: int, q: Array, rq: Array, tau_cmd: Array, lim: Array,
                 idx: NDArray[np.int64], eps: Array, saturated: NDArray[np.int64],
                 last_sat: NDArray[np.int64], peak: Array, final_err: Array, max_err: Array,
                 last_out: NDArray[np.int64], allocated: NDArray[np.bool_]) -> int:
-    r"""One sample of every live row ``b`` (trajectory ``idx[b]``): the saturation
-    :math:`\tau = \operatorname{clip}(\tau^{cmd}, -\tau_{max}, \tau_{max})` into ``tau``, the
-    count of samples at a limit and the last one, the peak :math:`|\tau^{cmd}|` per joint,
-    :math:`\|e\| = \|q - q_d\|` as the final and the largest error, and ``last_out[., j] = k``
-    while :math:`\|e\| > \varepsilon_j`; a row with ``allocated[b]`` counts as at a limit.
+    r"""One sample's bookkeeping of every live row ``b`` (trajectory ``idx[b]``; the torque
+    sent is :func:`~.envelope.envelope_rows`'): the count of samples at a limit
+    (:math:`|\tau^{cmd}_i| \ge \tau_{max,i}`) and the last one, the peak
+    :math:`|\tau^{cmd}|` per joint, :math:`\|e\| = \|q - q_d\|` as the final and the
+    largest error, and ``last_out[., j] = k`` while :math:`\|e\| > \varepsilon_j`; a row
+    with ``allocated[b]`` counts as at a limit.
     Serial (~30 ns a row, less than a parallel region's start).
 
     Returns:
@@ -385,7 +385,6 @@ def sample_rows(k: int, q: Array, rq: Array, tau_cmd: Array, lim: Array, tau: Ar
             over |= abs(x) >= lim[i]  # at a limit: clipped, or put there by the law
             if not abs(x) <= peak[r, i]:  # np.maximum's rule: a nan is kept
                 peak[r, i] = abs(x)
-            tau[b, i] = min(max(x, -lim[i]), lim[i])
             e = q[b, i] - rq[i]
             e2 += e * e
         saturated[r] += over
@@ -433,7 +432,7 @@ def _fused(dyn: Dynamics, controller: Controller, ref_all: Reference, t: Array, 
         shape = (m, n)
         law(t[k], q, v, np.broadcast_to(RQ[k], shape), np.broadcast_to(RV[k], shape),
             np.broadcast_to(RA[k], shape), TC[:m], SS[:m], T)
-        latest = sample_rows(k, q, RQ[k], TC[:m], lim, tau, idx, eps_a, saturated, last_sat,
+        latest = sample_rows(k, q, RQ[k], TC[:m], lim, idx, eps_a, saturated, last_sat,
                              peak, final_err, max_err, last_out, watch.allocated(m))
         halt = watch.rows(k, q, v, RQ[k], TC[:m], tau, idx)  # the watchdog, the limiters
         if q_rec is not None and tau_rec is not None:

@@ -281,6 +281,7 @@ def envelope_rows(k: int, k_tr: int, q: Array, v: Array, rq: Array, tau_cmd: Arr
     row's previous torque ``last[idx[b]]``, counting the periods in a row each limiter acted;
     the torque's total variation :math:`\sum_i|\tau_{k,i} - \tau_{k-1,i}|` is added to
     ``tv`` from sample ``k_tr`` on, and its largest step per joint kept in ``rate_peak`` [N m].
+    A row the watchdog stops gets its previous torque in ``tau[b]``.
 
     Returns:
         The number of rows the watchdog stops, each with its code in ``code[b]`` (an index
@@ -296,10 +297,8 @@ def envelope_rows(k: int, k_tr: int, q: Array, v: Array, rq: Array, tau_cmd: Arr
             for i in range(n):
                 old[i] = last[r, i]
             flags = limit_torque(tau_cmd[b], last[r], step, tau_max, tau[b])
-            if flags & 1:
+            if flags & 1:  # a non-finite request: last[r] is left as it was
                 c = 1
-                for i in range(n):
-                    tau[b, i] = old[i]
             else:
                 rate_n[r] = rate_n[r] + 1 if flags & 2 else 0
                 clip_n[r] = clip_n[r] + 1 if flags & 4 else 0
@@ -314,14 +313,16 @@ def envelope_rows(k: int, k_tr: int, q: Array, v: Array, rq: Array, tau_cmd: Arr
                             rate_peak[r, i] = d
                         if k >= k_tr:
                             tv[r] += d
-        code[b] = c
-        if c != 0:
+        if c != 0:  # stopped: the arm holds the torque it had (the run loop sends no more)
+            for i in range(n):
+                tau[b, i] = last[r, i]
             stopped += 1
+        code[b] = c
     return stopped
 
 
 class EnvelopeWatch:
-    """The envelope of one batch (:func:`envelope_rows`): its arrays, each trajectory's
+    r"""The envelope of one batch (:func:`envelope_rows`): its arrays, each trajectory's
     previous torque, its counters and figures, and the stops.
 
     Args:
@@ -330,18 +331,18 @@ class EnvelopeWatch:
         model: the plant's model (position and velocity limits).
         dt: control period [s].
         lim: the batch's torque limits [N m] ``(n,)``.
-        q0: the initial positions ``(B, n)`` (the error bound per trajectory; the nominal
-            gravity the rate limit starts from).
-        ref0: the reference's start ``(n,)``.
+        q0: the initial positions ``(B, n)`` (the nominal gravity the rate limit starts
+            from).
+        e0: the initial errors :math:`\|e(0)\|` [rad] ``(B,)`` (the error bound per
+            trajectory).
         controller: the law (its nominal model; its allocation's ``active``).
         k_tr: the first sample of the chattering's window.
     """
 
     def __init__(self, envelope: Envelope | None, model: Any, dt: float, lim: Array,
-                 q0: Array, ref0: Array, controller: Any, k_tr: int) -> None:
+                 q0: Array, e0: Array, controller: Any, k_tr: int) -> None:
         B, n = q0.shape
         self.controller, self.k_tr, self.dt = controller, k_tr, dt
-        e0 = np.linalg.norm(q0 - ref0, axis=1)
         if envelope is None:  # the torque limits only: no rate limit, no state checks
             self.tau_max, self.step = lim, np.full(n, np.inf)
             self.lo, self.hi, self.v_max = (np.full(n, -np.inf), np.full(n, np.inf),
