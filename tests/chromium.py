@@ -33,7 +33,8 @@ def screenshot(html: Path, png: Path, budget_ms: int) -> np.ndarray:
 
     Output is discarded rather than piped (a lingering child must not hold a pipe); a stalled
     browser is killed with its process group and retried. ``--disable-dev-shm-usage`` keeps a
-    container's small /dev/shm from stalling the renderer on a large page.
+    container's small /dev/shm from stalling the renderer on a large page. Every compositor stage
+    runs before a draw, so under load the shot is still the frame at the end of the budget.
     """
     import matplotlib.image as mpimg
 
@@ -42,6 +43,7 @@ def screenshot(html: Path, png: Path, budget_ms: int) -> np.ndarray:
         cmd = [browser(), "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
                "--disable-dev-shm-usage", "--no-first-run", "--disable-background-networking",
                "--disable-component-update", "--disable-sync",
+               "--run-all-compositor-stages-before-draw",  # the shot is of the budget's frame
                f"--user-data-dir={tempfile.mkdtemp()}", "--window-size=800,600",
                f"--virtual-time-budget={budget_ms}", f"--screenshot={png}", html.as_uri()]
         proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,

@@ -32,8 +32,11 @@ def paper_result(tmp_path_factory):
 
 @pytest.mark.slow
 @pytest.mark.browser
-def test_static_html_shows_the_robot_and_moves(paper_result, tmp_path):
-    html = write_html(SimulationResult.load(paper_result), tmp_path / "play.html")
+def test_static_html_shows_the_robot_and_moves(tmp_path):
+    # A 20 s run: on a loaded machine Chromium may take seconds of real time to load the page, and
+    # a 3 s animation (played once) would then be at its last frame in both shots.
+    res = build_run("su2020_2dof", "paper-B", duration=20.0).simulate()
+    html = write_html(res, tmp_path / "play.html")
     empty = tmp_path / "empty.html"
     from fixedtime_robot.viz.meshcat_server import recording_visualizer
 
@@ -45,6 +48,9 @@ def test_static_html_shows_the_robot_and_moves(paper_result, tmp_path):
     late = screenshot(html, tmp_path / "late.png", 2500)
     assert foreground(early) > base + 2000, (foreground(early), base)
     changed = int((np.abs(early - late).sum(axis=-1) > 30).sum())
+    if changed <= 2000:  # one more shot, later: the two may have caught the same phase of the sine
+        late = screenshot(html, tmp_path / "later.png", 4100)
+        changed = int((np.abs(early - late).sum(axis=-1) > 30).sum())
     assert changed > 2000, changed
 
 
