@@ -67,7 +67,12 @@ def base_documents() -> dict[str, bytes]:
         "fixed-tsmc"]), bounds=bounds, nominal=dict(run.meta["nominal"]), robot="su2020_2dof",
         scenario="paper-A", armature=run.robot.armature.tolist(),
         urdf_sha256=urdf_fingerprint(run.robot.urdf_path),
-        nominal_sha256=bounds["nominal_sha256"], dt=1e-3, source="su2020_2dof")
+        nominal_sha256=bounds["nominal_sha256"], dt=1e-3, source="su2020_2dof",
+        design={"target_T": 5.0, "max_initial_error": 1.0, "band": 0.01, "T_verified": 1.4,
+                "T_cert": 4.98, "T_cert_premise_held": False, "target_met_by": "T_verified",
+                "velocity_filter": 25.0,  # every section a design writes, for the mutations
+                "friction_compensation": {"viscous": 0.4, "coulomb": 0.8, "adaptation": {
+                    "time": 0.5, "error": 0.005, "range": 0.5, "speeds": [0.66, 0.47]}}})
     lab = {k: v for k, v in PROFILES["lab"].to_dict().items() if v is not None}
     toml = "\n".join(f"{k} = {json.dumps(v)}" for k, v in lab.items()) + "\n"
     return {"controller.json": json.dumps(cf.to_dict()).encode(),

@@ -33,7 +33,9 @@ def test_the_papers_law_on_arms_uses_the_diagonal_form_and_the_auto_layer(rotor_
     assert isinstance(run.controller, FixedTSMC)
     assert run.controller.phi == "auto"
     assert not np.allclose(run.controller.D, 1.0)
-    assert run.meta["nominal"] == {"mass_scale": 0.8}
+    nominal = dict(run.meta["nominal"])
+    assert nominal.pop("arm")["armature_source"] == "argument"  # the arm as built: armature=0.1
+    assert nominal == {"mass_scale": 0.8}
     assert run.meta["scenario"] == "generic"
 
 

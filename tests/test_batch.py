@@ -8,7 +8,8 @@ import pytest
 from fixedtime_robot.analysis.campaign import run_campaign
 from fixedtime_robot.cli import main
 from fixedtime_robot.controllers.registry import CONTROLLERS
-from fixedtime_robot.sim.batch import BatchResult, initial_conditions, simulate_batch
+from fixedtime_robot.sim.batch import initial_conditions, simulate_batch
+from fixedtime_robot.sim.batch_result import BatchResult
 from fixedtime_robot.sim.build import build_run
 from fixedtime_robot.sim.simulator import simulate
 
@@ -125,6 +126,38 @@ def test_hold_ends_the_batch_early_without_changing_the_settling_times(rng):
                            hold=1.0)
     assert early.t_end < full.t_end
     np.testing.assert_array_equal(early.settling, full.settling)
+
+
+@pytest.mark.parametrize("realism", [None, "lab"])  # the fused loop and the generic one
+def test_a_batch_that_must_all_pass_ends_at_its_first_failure_and_not_before(realism, rng,
+                                                                             tmp_path):
+    run = build_run("su2020_2dof", "paper-A")
+    q0 = initial_conditions(run.reference(0.0).q, 1.0, 6, 3)
+    full = simulate_batch(run.robot, run.controller, run.reference, duration=4.0, q0=q0,
+                          realism=realism)
+    settled = full.settling[:, 0]
+    assert np.all(np.isfinite(settled))
+    T_pass, T_fail = float(settled.max()) + 0.1, float(np.median(settled))
+    passing = simulate_batch(run.robot, run.controller, run.reference, duration=4.0, q0=q0,
+                             realism=realism, fail_after=T_pass)
+    assert np.isnan(passing.failed_at) and passing.t_end == full.t_end
+    np.testing.assert_array_equal(passing.settling, full.settling)
+    failing = simulate_batch(run.robot, run.controller, run.reference, duration=4.0, q0=q0,
+                             realism=realism, fail_after=T_fail)
+    # it ends at the first sample at or after T_fail with a trajectory outside the band
+    assert failing.failed_at == failing.t_end
+    assert T_fail - 1e-9 <= failing.t_end <= T_fail + 2 * full.dt
+    assert np.isnan(failing.settling[:, 0]).sum() == (settled > failing.t_end).sum() > 0
+    assert BatchResult.load(failing.save(tmp_path / "b.npz")).failed_at == failing.failed_at
+
+
+def test_a_batch_that_must_all_pass_ends_at_the_first_divergence():
+    run = build_run("su2020_2dof", "paper-A", "fixed-tsmc")
+    q0 = np.vstack([run.reference(0.0).q + 0.5, run.reference(0.0).q + [400.0, -400.0]])
+    res = simulate_batch(run.robot, run.controller, run.reference, duration=3.0, q0=q0,
+                         tau_max=np.inf, error_bound=5000.0, fail_after=2.0)
+    assert res.diverged.tolist() == [False, True]
+    assert res.t_end == res.failed_at and res.t_end < res.diverged_at[1] + 2 * res.dt < 2.0
 
 
 @pytest.fixture(scope="module")

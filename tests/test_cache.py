@@ -131,13 +131,16 @@ def test_a_damaged_or_foreign_cache_file_is_estimated_again(own_cache, estimates
     build_run(path, "generic", bound_samples=64)
     (stored,) = (own_cache / "bounds").glob("*.json")
     stored.write_text("{ not json")
-    build_run(path, "generic", bound_samples=64)
+    with pytest.warns(UserWarning, match=r"cache entry .* is not valid JSON"):
+        build_run(path, "generic", bound_samples=64)
     assert len(estimates) == 2
     key = {"what": "x"}
-    write_cached("bounds", key, {"value": 1})
-    (doc,) = [p for p in (own_cache / "bounds").glob("*.json") if p != stored]
-    doc.write_text(json.dumps({"key": {"what": "y"}, "doc": {"value": 2}}))
-    assert read_cached("bounds", key) is None  # stored under another key: not this one
+    entry = write_cached("bounds", key, {"value": 1})
+    assert read_cached("bounds", key).doc == {"value": 1}
+    stored = json.loads(entry.path.read_text())
+    entry.path.write_text(json.dumps({**stored, "key": {"what": "y"}}))
+    with pytest.warns(UserWarning, match="stored under another key"):
+        assert read_cached("bounds", key) is None  # stored under another key: not this one
 
 
 def test_meshes_and_bounds_share_the_package_cache_directory(own_cache, tmp_path):

@@ -57,7 +57,8 @@ def test_simulate_accepts_gain_and_timing_overrides(tmp_path):
     (["simulate", "su2020_2dof", "--scenario", "paper-Z"], "unknown scenario 'paper-Z'"),
     (["simulate", "su2020_2dof", "--gain", "c=1.2"], r"c must be in \[0, 1\)"),
     (["simulate", "su2020_2dof", "--gain", "K0"], "--gain expects NAME=VALUE"),
-    (["simulate", "su2020_2dof", "--dt", "-1"], r"--dt: expected a finite number > 0, got '-1'"),
+    (["simulate", "su2020_2dof", "--dt", "-1"],
+     r"--dt: expected a finite number >= 1e-06 and <= 1 \[s\], got '-1'"),
     (["simulate", "panda", "--scenario", "paper-A"], "is written for su2020_2dof"),
     (["bounds", "su2020_2dof", "--mass-uncertainty", "1.5"], r"must be in \[0, 1\)"),
     (["info", "nobot"], "unknown robot"),
@@ -133,4 +134,5 @@ def test_a_usage_error_is_one_line_with_exit_code_2(capsys):
         main(["simulate", "su2020_2dof", "--dt", "fast"])
     assert exc.value.code == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "argument --dt: expected a finite number > 0, got 'fast'" in err[0]
+    assert len(err) == 1 and ("argument --dt: expected a finite number >= 1e-06 and <= 1 [s], "
+                              "got 'fast'") in err[0]

@@ -114,9 +114,10 @@ def test_a_bounds_json_that_is_not_an_object_is_a_one_line_error(tmp_path, capsy
 
 
 def test_a_huge_duration_is_refused_before_allocating(tmp_path, capsys):
-    assert main(["simulate", "su2020_2dof", "--duration", "1e9", "--out", str(tmp_path)]) == 2
-    assert re.search(r"would record 1000000000001 samples x 2 joints .* GiB",
-                     one_line_error(capsys))
+    assert run_main(["simulate", "su2020_2dof", "--duration", "1e9", "--out",
+                     str(tmp_path)]) == 2  # the option's stated range (issue 34)
+    assert re.search(r"--duration: expected a finite number > 0 and <= 1e\+06 \[s\], got "
+                     r"'1e9'", one_line_error(capsys))
 
 
 def test_a_non_numeric_mass_in_a_urdf_is_a_one_line_error(tmp_path, capsys):

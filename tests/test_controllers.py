@@ -17,16 +17,17 @@ BASE = dict(b0=12.0, b1=2.2, b2=2.8)
 PASSIVITY = dict(beta_M=0.3, beta_C=0.3, beta_g=3.0, mu1=0.8, mu2=0.8, M_d=8.0)
 DEFAULTS = {"fixed-tsmc": BOUNDS, "tsmc": BASE, "ftsmc": BASE, "computed-torque": {},
             "fixed-tsmc-passivity": PASSIVITY, "fixed-tsmc-metric": PASSIVITY,
-            "computed-torque-integral": {}}
+            "computed-torque-integral": {}, "tsmc-metric": PASSIVITY, "ftsmc-metric": PASSIVITY}
 
 
 def make(name, nominal, **kw):
     return make_controller(name, nominal, **{**DEFAULTS[name], **kw})
 
 
-def test_the_registry_holds_the_seven_laws():
+def test_the_registry_holds_the_nine_laws():
     assert set(CONTROLLERS) == {"fixed-tsmc", "fixed-tsmc-passivity", "fixed-tsmc-metric",
-                                "tsmc", "ftsmc", "computed-torque", "computed-torque-integral"}
+                                "tsmc", "ftsmc", "computed-torque", "computed-torque-integral",
+                                "tsmc-metric", "ftsmc-metric"}
 
 
 @pytest.mark.parametrize("name", sorted(CONTROLLERS))
@@ -85,7 +86,8 @@ def test_bad_gains_are_rejected_with_the_value_and_the_range(name, gains, messag
 def test_every_controller_rejects_a_negative_gain(name, paper_nominal_dyn):
     key = {"fixed-tsmc": "K0", "tsmc": "k1", "ftsmc": "k2", "computed-torque": "Kp",
            "fixed-tsmc-passivity": "kappa0", "fixed-tsmc-metric": "kappa0",
-           "computed-torque-integral": "Ki"}[name]
+           "computed-torque-integral": "Ki", "tsmc-metric": "kappa0",
+           "ftsmc-metric": "kappa0"}[name]
     with pytest.raises(InvalidGainError, match=key):
         make(name, paper_nominal_dyn, **{key: -1.0})
 

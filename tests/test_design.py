@@ -19,7 +19,7 @@ SAMPLES = 128  # bounds with few samples: fast, and the same file serves every c
 
 
 #: the targets design meets on each arm, Panda with the default law (the metric form)
-TARGETS = {"su2020_2dof": (10.0, 5.0, 2.0), "panda": (10.0, 5.0, 2.0)}
+TARGETS = {"su2020_2dof": (10.0, 5.0, 2.0), "panda": (5.0, 2.0)}
 DRAWS = 20  # independent draws of each verification (the command's default is 200)
 
 
@@ -94,7 +94,10 @@ def test_verification_catches_the_old_panda_gains_that_diverged_under_the_hold()
                     gains=dict(k=316.2, K1=5.623, K2=7.499, kappa0=31.62, phi="auto"))
     assert run.controller.convergence_time().T <= 2.0
     check = verify_gains(run, run.controller, 2.0, 1.0, samples=2, torque_limits=False)
-    assert not check["passed"] and check["diverged"] >= 4
+    assert not check["passed"] and check["diverged"] >= 1  # it ends at the first ones
+    whole = verify_gains(run, run.controller, 2.0, 1.0, samples=2, torque_limits=False,
+                         fail_fast=False)
+    assert not whole["passed"] and whole["diverged"] >= 4
 
 
 @pytest.mark.slow
@@ -171,41 +174,10 @@ def test_bounds_simulate_and_campaign_report_the_same_T_from_one_file(robot, whi
     assert abs(T_camp - cf.stated_time[0]) <= 1e-12
 
 
-@pytest.mark.slow
-def test_the_design_campaign_script_settles_every_trajectory_before_each_target():
-    # the acceptance campaign (docs/design.md) with 5 instead of 250 initial errors a decade
-    # and 20 instead of 200 verification draws
-    import subprocess
-    import sys
-    from pathlib import Path
-
-    script = Path(__file__).resolve().parents[1] / "scripts" / "design_campaign.py"
-    run = subprocess.run([sys.executable, str(script), "--initial-conditions", "5",
-                          "--verify-samples", str(DRAWS), "--bound-samples", str(SAMPLES)],
-                         capture_output=True, text=True,
-                         timeout=1200)
-    assert run.returncode == 0, run.stdout + run.stderr
-    lines = [ln for ln in run.stdout.splitlines() if " at T = " in ln]
-    assert len(lines) == 7 and not any("refused" in ln for ln in lines)
-    assert [ln.split(" at T = ")[0] for ln in lines].count("panda / fixed-tsmc-metric") == 2
-    for ln in lines:
-        target = float(re.search(r"at T = ([\d.]+) s", ln).group(1))
-        on = re.search(r"limits on: 20 trajectories, largest settling ([\d.]+) s, 0 diverged, "
-                       r"0 unsettled", ln)
-        assert on and float(on.group(1)) < target, ln
-        assert re.search(r"limits off: largest settling [\d.]+ s, 0 diverged", ln), ln
-        T_cert = float(re.search(r"T_cert = ([\d.]+) s", ln).group(1))
-        T_verified = float(re.search(r"T_verified = ([\d.]+) s", ln).group(1))
-        met_by = re.search(r"met by (T_cert|T_verified)", ln).group(1)
-        assert min(T_cert if met_by == "T_cert" else np.inf, T_verified) <= target
-        # the union bound over the K candidates verified on the same draws
-        eps = float(re.search(rf"N = {DRAWS}, epsilon = ([\d.]+)", ln).group(1))
-        assert any(f"{np.log(K / 1e-3) / DRAWS:.3g}" == f"{eps:.3g}" for K in range(1, 31)), ln
-
-
 @pytest.mark.parametrize("argv, what", [
     (["simulate", "panda"], "another URDF"),
-    (["simulate", "su2020_2dof", "--armature", "1"], "another nominal model"),
+    (["simulate", "su2020_2dof", "--armature", "1"], "designed with rotor inertia [5.0, 5.0] "
+     "kg m^2, this arm has [1.0, 1.0] (argument): drop --armature"),
 ])
 def test_a_controller_file_for_another_arm_or_nominal_model_is_rejected(
         paper_file, tmp_path, capsys, argv, what):

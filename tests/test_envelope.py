@@ -189,6 +189,29 @@ def test_a_verification_states_its_set_envelope_horizon_and_figures(panda):
     assert 0 < v["chattering"] < 1e4
 
 
+def test_a_failing_verification_ends_at_its_probes_first_sample_past_T(panda):
+    law = _metric(panda, torque_rate=1000.0, K1=1.0, K2=0.5)
+    v = verify.verify_gains(panda, law, 0.05, 0.05, samples=4, envelope=envelope_of("franka"))
+    assert not v["passed"] and v["unsettled"] > 0
+    assert v["initial_conditions"] == verify.PROBE  # the probe: corners only
+    assert 0.05 <= v["ended_at"] <= 0.05 + 2 * panda.dt < v["horizon"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("T", [2.0, 0.05])  # passes; fails at its first sample past T
+def test_a_verification_that_ends_at_its_first_failure_gives_the_same_verdict(panda, T):
+    law = _metric(panda, torque_rate=1000.0, K1=1.0, K2=0.5)
+    kw = dict(samples=4, envelope=envelope_of("franka"))
+    fast = verify.verify_gains(panda, law, T, 0.05, **kw)
+    full = verify.verify_gains(panda, law, T, 0.05, fail_fast=False, **kw)
+    assert fast["passed"] == full["passed"] == (T == 2.0)
+    assert np.isnan(full["ended_at"])
+    if fast["passed"]:
+        assert np.isnan(fast["ended_at"]) and fast["max_settling"] == full["max_settling"]
+    else:  # ended at the first sample at or after T with a trajectory outside the band
+        assert T <= fast["ended_at"] <= T + 2 * panda.dt < full["horizon"]
+
+
 def test_envelopes_are_registered_by_name():
     assert set(ENVELOPES) >= {"urdf", "franka"}
     assert ENVELOPES["urdf"].torque_rate is None

@@ -19,6 +19,13 @@ exception, or a dead interpreter such as a segfault) or a hang fails. The cases 
 worker subprocess (tests/fuzz_worker.py), restarted after a crash or a hang. The suite's size
 (URDF_CASES, ARGV_CASES, FILE_CASES) is what runs in about 3 minutes here; the last test
 asserts the counts.
+
+Issue 34's surfaces (tests/fuzz_surfaces.py; about 40 s): numbers outside the one grammar or
+an option's stated range (numeric options, ``--disturbance`` specs, ``--realism-set`` values,
+CSV cells), Dask addresses (other schemes, malformed ports, TCP servers that are not Dask), each
+60 cases ending in exit code 2 and one line; and 120 requests to a live ``play`` server (foreign
+``Host:`` and ``Origin``, websocket messages that are not JSON, oversized, abrupt closes), each
+answered with its expected status while the server's stderr holds no traceback.
 """
 
 from __future__ import annotations
@@ -31,6 +38,7 @@ import tempfile
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
+import fuzz_surfaces
 import pytest
 from fuzz_inputs import (
     READERS,
@@ -466,3 +474,124 @@ def test_the_fuzz_ran_1000_urdfs_and_500_argument_lists_and_input_files(worker):
         pytest.skip("selected without the fuzz tests above")
     assert worker.kinds.get("urdf", 0) >= 1000, worker.kinds
     assert worker.kinds.get("cli", 0) >= 500 and worker.files >= 250, worker.kinds
+
+
+# ----------------------------------------------------------------------------- issue 34's surfaces
+# numbers outside the one grammar or a stated range, Dask addresses, playback's server: each at
+# least 50 generated cases (tests/fuzz_surfaces.py), exit code 2 and one line for every one
+NUMBER_CASES = 60  # per surface: options, disturbance specs, realism settings, CSV cells
+DASK_CASES = 60
+PLAYBACK_CASES = 120
+SURFACES: dict[str, int] = {}  # surface -> cases run
+
+
+def _surface_argv(d: Path, argv: list[str]) -> list[str]:
+    return [str(d / a[1:]) if a.startswith("@") and a != "@@F" else a for a in argv]
+
+
+def _one_surface_case(worker, fixtures, surface: str, argv: list[str],
+                      file: tuple[str, str] | None = None) -> None:
+    SURFACES[surface] = SURFACES.get(surface, 0) + 1
+    argv = _surface_argv(fixtures, argv)
+    case = {"kind": "cli", "argv": argv}
+    if file is not None:  # utf-8 bytes, carried as latin-1 text
+        case.update(file=[file[0], file[1].encode("utf-8").decode("latin-1")], sort="file")
+    check_cli_reply(worker.run(case), argv)
+    assert not nodes_replaced(fixtures, MADE), (argv, "a special file was replaced")
+
+
+_SURFACE_SETTINGS = settings(max_examples=NUMBER_CASES, deadline=None, suppress_health_check=[
+    HealthCheck.too_slow, HealthCheck.function_scoped_fixture, HealthCheck.filter_too_much])
+
+
+@_SURFACE_SETTINGS
+@given(argv=fuzz_surfaces.numeric_option_argv())
+def test_numeric_options_off_the_grammar_or_their_range_are_one_line(worker, fixtures, argv):
+    _one_surface_case(worker, fixtures, "numeric options", argv)
+
+
+@_SURFACE_SETTINGS
+@given(argv=fuzz_surfaces.disturbance_argv())
+def test_disturbance_specs_with_bad_numbers_are_one_line(worker, fixtures, argv):
+    _one_surface_case(worker, fixtures, "disturbance specs", argv)
+
+
+@_SURFACE_SETTINGS
+@given(argv=fuzz_surfaces.realism_argv())
+def test_realism_settings_with_bad_numbers_are_one_line(worker, fixtures, argv):
+    _one_surface_case(worker, fixtures, "realism settings", argv)
+
+
+@_SURFACE_SETTINGS
+@given(case=fuzz_surfaces.csv_case())
+def test_csv_cells_off_the_grammar_are_one_line(worker, fixtures, case):
+    argv, text = case
+    _one_surface_case(worker, fixtures, "CSV cells", argv, ("ref.csv", text))
+
+
+@pytest.fixture(scope="module")
+def fake_dask():
+    servers = fuzz_surfaces.FakeServers()
+    yield servers
+    servers.close()
+
+
+@settings(max_examples=DASK_CASES, deadline=None,
+          suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+@given(data=st.data())
+def test_dask_addresses_that_are_not_a_tcp_scheduler_are_one_line(worker, fixtures, fake_dask,
+                                                                 data):
+    address = data.draw(fuzz_surfaces.dask_address(fake_dask.ports))
+    _one_surface_case(worker, fixtures, "Dask addresses", fuzz_surfaces.dask_argv(address))
+
+
+@pytest.fixture(scope="module")
+def play_server(tmp_path_factory):
+    """``fixedtime-robot play RESULT`` serving live in its own process (stderr to a file)."""
+    import os
+    import signal
+
+    from fixedtime_robot.cli import main
+
+    d = tmp_path_factory.mktemp("fuzzplay")
+    assert main(["simulate", "su2020_2dof", "--duration", "0.2", "--no-plot", "--out",
+                 str(d / "res")]) in (0, 1)
+    err = open(d / "stderr", "w+")
+    proc = subprocess.Popen([sys.executable, "-m", "fixedtime_robot.cli", "play", str(d / "res"),
+                             "--seconds", "600"], stdout=subprocess.PIPE, stderr=err, text=True)
+    sel = selectors.DefaultSelector()
+    sel.register(proc.stdout, selectors.EVENT_READ)
+    assert sel.select(120), "play did not start"
+    line = proc.stdout.readline()
+    port = int(line.split("127.0.0.1:")[1].split("/")[0])
+    yield proc, port, err
+    if proc.poll() is None:
+        os.kill(proc.pid, signal.SIGINT)
+    proc.wait(timeout=30)
+    err.close()
+
+
+@settings(max_examples=PLAYBACK_CASES, deadline=None,
+          suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+@given(data=st.data())
+def test_playback_server_requests_get_their_status_and_no_traceback(play_server, data):
+    proc, port, err = play_server
+    req = data.draw(fuzz_surfaces.playback_request(port))
+    SURFACES["playback requests"] = SURFACES.get("playback requests", 0) + 1
+    code = fuzz_surfaces.send_request(req)  # a socket timeout (a hang) fails the case
+    assert code in fuzz_surfaces.expected_status(req), (code, req)
+    assert proc.poll() is None, "the server died"
+    err.seek(0)
+    text = err.read()
+    assert "Traceback" not in text and all(ln.startswith("fixedtime-robot: ")
+                                           for ln in text.splitlines() if ln.strip()), text[-2000:]
+
+
+def test_the_fuzz_ran_50_cases_or_more_on_each_of_issue_34s_surfaces():
+    # runs last in this module: counts the cases of the tests above, 0 tracebacks and hangs
+    if not SURFACES:
+        pytest.skip("selected without the surface fuzz tests above")
+    print(f"cases per surface: {SURFACES}")  # shown with -s / -rP
+    for surface in ("numeric options", "disturbance specs", "realism settings", "CSV cells",
+                    "Dask addresses", "playback requests"):
+        assert SURFACES.get(surface, 0) >= 50, SURFACES

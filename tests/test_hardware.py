@@ -78,6 +78,14 @@ def test_the_sim_backend_with_a_realism_profile_repeats_simulate_with_it(realism
     assert np.abs(r.q_meas - r.q).max() > 0  # the law saw the encoders, not the truth
 
 
+def test_a_paced_sim_run_under_a_profile_is_not_stopped_at_its_first_cycle(panda_file):
+    """The simulated robot loads its realism's kernels at connect (~60 ms, past the 20 ms
+    deadline when the first cycle did it)."""
+    rr = run_robot(_spec(panda_file, 0.3, realism="lab"), "sim")
+    assert rr.reason != "deadline"
+    assert rr.result.t[-1] > 0.25  # it ran (the law under lab may still be stopped later)
+
+
 def test_a_robot_run_is_saved_in_simulates_format_and_play_plot_metrics_read_it(panda_file,
                                                                                tmp_path):
     rr = run_robot(_spec(panda_file), "sim", pace=False)
@@ -296,7 +304,7 @@ def test_the_base_install_imports_no_driver_and_the_extras_pin_them():
     assert any(d.startswith("pylibfranka==") for d in extras["franka"])
     assert any(d.startswith("ur-rtde==") for d in extras["ur"])
     assert any(d.startswith("franky-sim==") for d in extras["franka-sim"])
-    assert set(BACKENDS) == {"sim", "mujoco", "franka", "ur"}
+    assert set(BACKENDS) == {"sim", "mujoco", "franka", "ur", "ros2"}
 
 
 def test_bad_safety_values_are_refused_naming_the_value_and_the_range():

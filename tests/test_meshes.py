@@ -57,15 +57,18 @@ def test_simplified_meshes_are_cached_by_content_and_settings(tmp_path):
     assert sum(p.faces for p in small) <= 1.15 * 600 < sum(p.faces for p in first)
     assert sum(p.faces for p in first) <= 1.15 * MAX_FACES
     (first[0].path.parent / "parts.json").write_text("{broken")
-    rebuilt = simplified_mesh(dae, cache=tmp_path)
+    with pytest.warns(UserWarning, match=r"mesh cache entry .* ignored .*not valid JSON"):
+        rebuilt = simplified_mesh(dae, cache=tmp_path)
     assert [p.faces for p in rebuilt] == [p.faces for p in first]
 
 
-def test_an_unwritable_cache_falls_back_to_the_temporary_directory():
+def test_an_unwritable_cache_falls_back_to_a_private_directory_of_the_temporary_directory():
     dae = example_robot_data_share() / PANDA_VISUAL / "finger.dae"
     parts = simplified_mesh(dae, cache=Path("/proc/no-cache-here"))
     assert parts and all(p.path.is_file() for p in parts)
     assert Path(tempfile.gettempdir()) in parts[0].path.parents
+    own = next(d for d in parts[0].path.parents if d.parent == Path(tempfile.gettempdir()))
+    assert own.name == f"fixedtime-robot-{os.getuid()}" and own.stat().st_mode & 0o077 == 0
 
 
 def test_mesh_names_resolve_by_package_relative_or_absolute_path(tmp_path):

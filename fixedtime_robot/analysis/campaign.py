@@ -48,14 +48,17 @@ from ..sim.envelope import Envelope, bounded_limits
 from ..sim.feasibility import check_run
 from ..sim.realism import resolve_realism
 from ..sim.scenarios import default_controllers
-from ..sim.simulator import check_memory, check_timing
+from ..sim.simulator import MAX_BATCH_STEPS, check_memory, check_timing, check_work
 from ..sim.spec import RunSpec, law_list
 from .campaign_records import COLUMNS, PREMISE, CampaignResult, Cell, write_campaign
-from .comparison import one_set_of_conditions
+from .comparison import gains_text, one_set_of_conditions, siblings_for_the_target, with_siblings
 from .executor import TasksInterrupted, check_workers, map_tasks
 
 #: the default horizon with the torque limits on, in units of the stated T_cert (plus the hold)
 SATURATED_HORIZON = 3.0
+#: the most row-steps (trajectories x control periods) a campaign may take: 24 times the default
+#: campaign on su2020_2dof (200 initial conditions, 3 scales, 4 laws, both saturations, 86 s)
+MAX_CAMPAIGN_STEPS = MAX_BATCH_STEPS
 #: the campaign's own arguments: types and ranges
 CAMPAIGN_SCHEMA = {"type": "object", "properties": {
     "samples": integer("an integer >= 1", minimum=1),
@@ -288,7 +291,9 @@ def run_campaign(
             ``controllers`` runs), or the arm (name or URDF path).
         controllers: registry names; default the paper's law and the baselines on the paper's
             arm, the passivity form and the baselines elsewhere (a controller file's law
-            first).
+            first; with a file of the default law, its TSMC and FTSMC siblings designed for
+            the file's T in place of the paper's constant-M0 ones:
+            :func:`~fixedtime_robot.analysis.comparison.siblings_for_the_target`).
         error_scales: magnitudes ||e(0)|| [rad] (over the revolute joints; prismatic joints
             start on their reference); default :func:`default_error_scales`: the decades
             0.01, 0.1, 1, ... up to half the arm's smallest joint range, and that half range.
@@ -331,8 +336,8 @@ def run_campaign(
     if controllers is None:
         controllers = default_controllers(spec.robot_name, campaign=True)
         if cf is not None:
-            controllers = [cf.law, *[c for c in controllers
-                                     if c not in FIXED_TIME_LAWS]]
+            controllers = with_siblings([cf.law, *[c for c in controllers
+                                                   if c not in FIXED_TIME_LAWS]], cf)
     if not controllers:
         raise InvalidArgumentError("give at least one controller")
     if error_scales is None:
@@ -347,7 +352,10 @@ def run_campaign(
     sensing = resolve_realism(spec.realism)
     probe = build_run(spec)
     source = probe.robot.name if probe.robot.source != "path" else str(probe.robot.urdf_path)
-    spec = spec.replace(robot=source, bounds=probe.bounds)  # estimated once, for every law
+    rotor = probe.robot.armature.tolist() if probe.robot.armature_source == "argument" else None
+    # the bounds estimated once, and the arm as built (a controller file's too), for every law
+    spec = spec.replace(robot=source, bounds=probe.bounds,
+                        lock_joints=list(probe.robot.locked_joints), armature=rotor)
     if isinstance(probe.reference, TaskReference):  # poses: solved once, not per worker or
         spec = spec.replace(reference=probe.reference, frame=None, retime=False)  # cell's q0
     delta = 0.01
@@ -356,9 +364,14 @@ def run_campaign(
     law_spec = {c: spec.replace(law=c, controller_file=cf if c == cf_law else None)
                 for c in controllers}
     gains_from = _baselines_for_the_target(law_spec, cf)
+    gains_from.update(siblings_for_the_target(law_spec, cf))  # their own controller files
+    if cf_law in law_spec:
+        gains_from = {cf_law: f"the controller file's: {gains_text(cf.gains)}", **gains_from}
+    built = []
     for c in controllers:
         law = probe.controller if c == controllers[0] else build_run(
             law_spec[c].replace(robot=probe.robot)).controller
+        built.append(law)
         if hasattr(law, "convergence_time"):
             if not T_by:
                 delta = law.delta  # the threshold of the first law with a theorem
@@ -366,6 +379,11 @@ def run_campaign(
             stated = cf.stated_time if c == cf_law and cf is not None else None
             if stated is not None:  # the time the file stands for (T_cert or T_verified)
                 T_by[c], T_kind[c] = stated
+        elif (own := law_spec[c].controller_file) is not None and own.law == c \
+                and own.stated_time is not None:  # a sibling's design: T_verified only
+            T_by[c], T_kind[c] = own.stated_time
+    if not any(hasattr(law_, "convergence_time") for law_ in built):  # no theorem: the band
+        delta = float(getattr(built[0], "delta", delta))  # a sibling carries the default law's
     T = next(iter(T_by.values()), None)
     if duration is None:  # long enough to see every law settle before the time it states
         stated = max(T_by.values()) if T_by else None
@@ -380,6 +398,8 @@ def run_campaign(
             verification_horizon(probe.reference, stated, probe.duration)))
     if not (np.isfinite(duration) and duration > 0):
         raise InvalidArgumentError(f"duration must be a finite number > 0 s, got {duration}")
+    check_work(duration, spec.dt, rows=samples * len(error_scales) * len(controllers)
+               * len(saturation), cap=MAX_CAMPAIGN_STEPS, what="the campaign")
     check_memory(check_timing(duration, spec.dt, 1), probe.robot.n, 3, "each batch")
     # a reference the arm cannot follow is never reported settled (the cells say why); without
     # the torque limits only its velocity and range count

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -30,7 +30,11 @@ if TYPE_CHECKING:
     from ..viz.notebook import Playback
 
 __all__ = ["Comparison", "compare", "metrics_rows", "realism_note", "COLUMNS", "CONDITIONS",
-           "one_set_of_conditions", "conditions", "conditions_header", "condition_differences"]
+           "one_set_of_conditions", "conditions", "conditions_header", "condition_differences",
+           "SIBLING_OF", "with_siblings", "siblings_for_the_target", "gains_text"]
+
+#: the paper's constant-M0 baselines -> their siblings on the default law's chassis (issue 31)
+SIBLING_OF = {"tsmc": "tsmc-metric", "ftsmc": "ftsmc-metric"}
 
 COLUMNS = ("controller", "status", "verdict", "t(1e-1) [s]", "t(1e-2) [s]", "t(1e-3) [s]",
            "RMS after", "max after", "final ‖e‖", "peak τ / limit", "chattering [N m/s]",
@@ -214,6 +218,8 @@ class Comparison:
         interrupted: Ctrl-C stopped the comparison; ``results`` holds the runs finished and
             the interrupted one (partial), and they were written like a finished comparison.
         envelope: what the header says of the envelope (None: the torque limits alone).
+        tuning: law -> how its gains were chosen and which they were (``metrics.md``'s
+            "Gains" list).
     """
 
     robot: str
@@ -222,6 +228,7 @@ class Comparison:
     files: list[Path]
     interrupted: bool = False
     envelope: str | None = None
+    tuning: dict[str, str] = field(default_factory=dict)
 
     def table(self) -> str:
         """The metrics as a Markdown table (with a ``conditions`` column when a law ran under
@@ -287,6 +294,73 @@ def _rows_and_columns(results: Mapping[str, SimulationResult]
     return rows, (*COLUMNS, "conditions")
 
 
+def with_siblings(controllers: Sequence[str], cf: Any) -> list[str]:
+    """A default set of laws for a controller file of the default law (``fixed-tsmc-metric``):
+    the TSMC and FTSMC on its chassis (:data:`SIBLING_OF`) in place of the paper's
+    constant-:math:`M_0` ones, so that the laws differ by their surface only; unchanged
+    otherwise (the paper's runs keep the paper's baselines)."""
+    if cf is None or cf.law != "fixed-tsmc-metric":
+        return list(controllers)
+    return list(dict.fromkeys(SIBLING_OF.get(c, c) for c in controllers))
+
+
+def siblings_for_the_target(law_spec: dict[str, RunSpec], cf: Any) -> dict[str, str]:
+    """With a controller file designed for a target T, design each sibling in ``law_spec``
+    (``design --law tsmc-metric|ftsmc-metric``, :mod:`~fixedtime_robot.design.siblings`) for
+    the same T, covered error, envelope, torque limits, chattering budget and draws, under the
+    spec's realism and payload, and run it from that design's controller file (in
+    ``law_spec``, in place).
+
+    Returns:
+        law -> ``"designed for T = ...: the gains"`` or why it keeps its default gains.
+    """
+    from ..design.common import SIBLING_LAWS, InfeasibleTargetError
+    from ..design.target import design
+    from ..sim.envelope import Envelope
+
+    out: dict[str, str] = {}
+    made = (cf.design or {}) if cf is not None else {}
+    target = made.get("target_T")
+    if target is None:
+        return out
+    E = float(made.get("max_initial_error", 1.0))
+    env = made.get("envelope")
+    for c, s in law_spec.items():
+        if c not in SIBLING_LAWS or c == cf.law:
+            continue
+        try:
+            d = design(s.replace(controller_file=None, law=c), float(target), max_initial_error=E,
+                       envelope=Envelope.from_dict(env) if env else None,
+                       torque_limits=bool(made.get("torque_limits", True)),
+                       verify_samples=int(made.get("verified_draws", 200)),
+                       chattering=made.get("chattering_budget"))
+        except InfeasibleTargetError as exc:
+            out[c] = f"default gains: design refused T = {target:g} s ({exc})"
+            continue
+        law_spec[c] = s.replace(controller_file=d.controller_file, gains=None)
+        g = d.controller_file.gains
+        shown = ", ".join(f"{k}={g[k]:.4g}" if isinstance(g[k], float) else f"{k}={g[k]}"
+                          for k in ("m", "n", "Gamma1", "Gamma2", "lam", "edot_max", "k",
+                                    "kappa0", "r", "phi") if k in g)
+        out[c] = (f"designed for T = {target:g} s over {E:g} rad on the default law's chassis "
+                  f"(T_verified {d.T_verified:.3g} s; no Theorem 1): {shown}")
+    return out
+
+
+def gains_text(gains: Mapping[str, Any]) -> str:
+    """A law's gains in one line (the bounds and the period left out)."""
+    g = dict(gains or {})
+    skip = {"beta_M", "beta_C", "beta_g", "beta_d", "mu1", "mu2", "M_d", "nu", "m1", "m2", "b0",
+            "b1", "b2", "c", "D", "dt", "lam_inv", "m_ref"}
+
+    def fmt(v: Any) -> str:
+        if isinstance(v, list) and v and len(set(map(str, v))) == 1:
+            v = v[0]
+        return f"{v:.4g}" if isinstance(v, float) else str(v)
+
+    return ", ".join(f"{k}={fmt(v)}" for k, v in g.items() if k not in skip)
+
+
 def _envelope_note(spec: RunSpec) -> str | None:
     """The controller file's envelope, which ``compare`` (the simulator, with the torque limits
     alone) does not apply to any law; None without one."""
@@ -309,7 +383,10 @@ def compare(robot: RunSpec | Any, controllers: Sequence[str] | None = None,
         controllers: registry names; default
             :func:`~fixedtime_robot.sim.scenarios.default_controllers` (both Fixed TSMC laws and
             the baselines; on arms other than the paper's, computed torque with integral
-            action too).
+            action too), a controller file's law first; with a file of the default law
+            (``fixed-tsmc-metric``) its TSMC and FTSMC siblings, each designed for the file's
+            T (:func:`siblings_for_the_target`), in place of the paper's constant-M0 ones
+            (:func:`with_siblings`). ``metrics.md`` lists the gains each law ran with.
         scenario: scenario name (default per robot).
         out: directory for results, tables and figures (None writes nothing).
         error_bound: stop a run, as diverged, once its ||e|| exceeds this [rad].
@@ -329,19 +406,30 @@ def compare(robot: RunSpec | Any, controllers: Sequence[str] | None = None,
         fields["scenario"] = scenario
     spec = one_set_of_conditions(RunSpec.of(robot, "compare", **fields))
     controllers = law_list(controllers)
-    if controllers is None:
-        controllers = default_controllers(spec.robot_name)
+    cf = spec.controller_file
+    if controllers is None:  # a controller file's law first, as in a campaign
+        controllers = with_siblings(([] if cf is None else [cf.law]) + [
+            c for c in default_controllers(spec.robot_name) if cf is None or c != cf.law], cf)
     if not controllers:
         raise InvalidArgumentError("give at least one controller, e.g. fixed-tsmc,tsmc")
     results: dict[str, SimulationResult] = {}
     plant = None
     spec = spec.replace(bound_laws=tuple(controllers))
+    law_spec: dict[str, RunSpec] = {}
+    tuning: dict[str, str] = {}
     for name in controllers:
-        run = build_run(spec, law=name)
+        run = build_run(law_spec.get(name, spec), law=name)
         if plant is None:  # loaded once, and the bounds estimated once, for every law
             plant = run.robot
             spec = spec.replace(robot=plant, bounds=run.bounds)
+            law_spec = {c: spec for c in controllers}
+            tuning = siblings_for_the_target(law_spec, cf)  # the siblings for the file's T
         results[name] = run.simulate(error_bound=error_bound)
+        ran = gains_text(results[name].meta.get("gains") or {})
+        if cf is not None and name == cf.law:
+            tuning[name] = f"the controller file's: {ran}"
+        elif name not in tuning:
+            tuning[name] = f"the scenario's defaults: {ran}"
         if results[name].status == "interrupted":  # Ctrl-C: keep what ran, skip the others
             break
     sc = next(iter(results.values())).meta["scenario"]
@@ -354,11 +442,12 @@ def compare(robot: RunSpec | Any, controllers: Sequence[str] | None = None,
         rows, columns = _rows_and_columns(results)
         title = f"{plant.name if plant else spec.robot_name} - {sc}"
         header = conditions_header(results, scenario=sc, envelope=_envelope_note(spec))
+        gains = "".join(f"- {c}: {tuning[c]}\n" for c in results if c in tuning)
         atomic_write_text(d / "metrics.md", f"# {title}\n\n{header}{realism_note(results)}"
-                          f"{markdown_table(rows, columns)}\n")
+                          f"{markdown_table(rows, columns)}\n\nGains:\n\n{gains}")
         files += [d / "metrics.md", write_csv(rows, d / "metrics.csv", columns),
                   plot_comparison(results, d / "errors.png", quantity="error", title=title),
                   plot_comparison(results, d / "torques.png", quantity="torque", title=title)]
     return Comparison(plant.name if plant else spec.robot_name, sc, results, files,
                       interrupted=results[name].status == "interrupted",
-                      envelope=_envelope_note(spec))
+                      envelope=_envelope_note(spec), tuning=tuning)

@@ -5,7 +5,10 @@ Local workers die with their parent: each asks the kernel for SIGKILL when its p
 (``prctl(PR_SET_PDEATHSIG)`` on Linux) and watches its parent's id from a thread as well, so a
 ``kill -9`` of a campaign leaves no worker computing on. A scheduler address is checked by a
 Dask handshake with a timeout before any work is sent (:func:`check_scheduler`): a port that
-answers with something else than Dask is refused in one line.
+answers with something else than Dask is refused in one line, and so is any scheme but
+``tcp://`` (:data:`SCHEMES`). The client's connection after the handshake is bounded by
+:data:`CONNECT_TIMEOUT`, and the wait for a first worker by :data:`WORKER_WAIT`: a scheduler
+that stalls, or has no workers, ends in one line.
 """
 
 from __future__ import annotations
@@ -23,7 +26,7 @@ from typing import Any
 from ..exceptions import InvalidArgumentError
 
 __all__ = ["check_scheduler", "map_tasks", "TasksInterrupted", "MAX_WORKERS",
-           "check_workers", "die_with_parent"]
+           "check_workers", "die_with_parent", "SCHEMES", "CONNECT_TIMEOUT", "WORKER_WAIT"]
 
 Task = dict[str, Any]
 
@@ -31,6 +34,13 @@ Task = dict[str, Any]
 MAX_WORKERS = 4 * (os.cpu_count() or 1)
 #: the largest first message [bytes] a Dask scheduler's handshake may have
 _HANDSHAKE_BYTES = 2**20
+#: the one address scheme a scheduler may have (Dask's tls://, ws://, inproc://, ucx:// are
+#: refused: this package checks a plain TCP handshake only)
+SCHEMES = ("tcp",)
+#: the longest wait [s] for the scheduler's handshake, and for the client's connection after it
+CONNECT_TIMEOUT = 10.0
+#: the longest wait [s] for a first worker to join the scheduler
+WORKER_WAIT = 60.0
 
 
 def check_workers(workers: int | None) -> None:
@@ -73,9 +83,14 @@ def _dask_handshake(host: str, port: int, timeout: float) -> None:
         (nbytes,) = struct.unpack("<Q", _recv_exactly(sock, 8, deadline))
         if not 0 < nbytes <= _HANDSHAKE_BYTES:
             raise ValueError(f"a first message of {nbytes} bytes")
-        frames, missing = unpack_frames(_recv_exactly(sock, nbytes, deadline), partial=True)
-        frames += [memoryview(_recv_exactly(sock, k, deadline)) for k in missing
-                   if k <= _HANDSHAKE_BYTES]
+        body = _recv_exactly(sock, nbytes, deadline)
+        try:
+            frames, missing = unpack_frames(body, partial=True)
+        except Exception as exc:  # noqa: BLE001 - any framing failure: not Dask
+            raise ValueError(f"unreadable frames ({type(exc).__name__})") from None
+        if sum(missing) > _HANDSHAKE_BYTES:
+            raise ValueError(f"a first message of more than {_HANDSHAKE_BYTES} bytes")
+        frames += [memoryview(_recv_exactly(sock, k, deadline)) for k in missing]
         try:
             msg = loads(frames, deserialize=False)
         except Exception as exc:  # noqa: BLE001 - any decoding failure: not Dask
@@ -97,10 +112,18 @@ def check_scheduler(address: str, timeout: float = 5.0) -> None:
     except ImportError:
         raise InvalidArgumentError(
             "--scheduler needs Dask: pip install 'fixedtime-robot[dask]'") from None
-    rest = address.split("://", 1)[-1]
+    scheme, sep, rest = str(address).strip().partition("://")
+    if not sep:
+        scheme, rest = "tcp", scheme
+    if scheme not in SCHEMES:
+        raise InvalidArgumentError(f"--scheduler {address!r}: the scheme {scheme + '://'!r} is "
+                                   "not accepted; give tcp://HOST:PORT (only tcp:// is "
+                                   "supported)")
     host, _, port = rest.rpartition(":")
-    if not host or not port.isdigit():
-        raise InvalidArgumentError(f"--scheduler expects tcp://HOST:PORT, got {address!r}")
+    if (not host or not (port.isascii() and port.isdigit()) or len(port) > 5
+            or not 0 < int(port) < 65536):
+        raise InvalidArgumentError(f"--scheduler expects tcp://HOST:PORT (a port in [1, "
+                                   f"65535]), got {address!r}")
     try:
         _dask_handshake(host.strip("[]"), int(port), timeout)
     except (OSError, ValueError, OverflowError) as exc:
@@ -110,6 +133,37 @@ def check_scheduler(address: str, timeout: float = 5.0) -> None:
                else (getattr(exc, "strerror", None) or str(exc)))
         raise InvalidArgumentError(f"no Dask scheduler at {address}: {why}; start one with "
                                    "`dask scheduler` or drop --scheduler") from None
+
+
+def _dask_client(address: str) -> Any:
+    """A Dask client of the scheduler at ``address``, connected within
+    :data:`CONNECT_TIMEOUT` and with a worker within :data:`WORKER_WAIT`.
+
+    Raises:
+        InvalidArgumentError: a scheduler that stalls after its handshake, or has no worker in
+            time; the client is closed first.
+    """
+    from distributed import Client
+
+    try:
+        client = Client(address, timeout=CONNECT_TIMEOUT)
+    except (OSError, TimeoutError, ValueError, TypeError) as exc:
+        raise InvalidArgumentError(
+            f"the Dask scheduler at {address} did not complete the connection within "
+            f"{CONNECT_TIMEOUT:g} s ({type(exc).__name__}); check that it is a running "
+            "`dask scheduler`, or drop --scheduler") from None
+    try:
+        client.wait_for_workers(1, timeout=WORKER_WAIT)
+    except (OSError, TimeoutError) as exc:
+        client.close(timeout=2)
+        raise InvalidArgumentError(
+            f"no Dask worker joined the scheduler at {address} within {WORKER_WAIT:g} s "
+            f"({type(exc).__name__}); start one with `dask worker {address}`, or drop "
+            "--scheduler") from None
+    except BaseException:
+        client.close(timeout=2)
+        raise
+    return client
 
 
 class TasksInterrupted(Exception):  # noqa: N818 (a signal, not an error)
@@ -125,9 +179,13 @@ class TasksInterrupted(Exception):  # noqa: N818 (a signal, not an error)
 
 
 def _worker_init() -> None:
-    """Workers leave Ctrl-C to the parent, die at once when it terminates them (a forked
-    worker would otherwise inherit the CLI's SIGTERM-as-Ctrl-C handler), and die with it."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    """Workers leave Ctrl-C, SIGHUP and SIGQUIT to the parent (a closed terminal sends SIGHUP
+    to every process of its group: a worker that died of it would break the pool before the
+    parent writes the finished tasks), die at once when it terminates them (a forked worker
+    would otherwise inherit the CLI's SIGTERM-as-Ctrl-C handler), and die with it."""
+    for name in ("SIGINT", "SIGHUP", "SIGQUIT"):
+        if hasattr(signal, name):
+            signal.signal(getattr(signal, name), signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
     die_with_parent()
 
@@ -190,10 +248,10 @@ def _run_tasks(fn: Callable[[Task], Task], tasks: list[Task], workers: int,
                scheduler: str | None, progress: Callable[[int, int], None] | None,
                done: list[Task]) -> None:
     if scheduler is not None:
-        check_scheduler(scheduler)
-        from distributed import Client, as_completed
+        check_scheduler(scheduler, timeout=CONNECT_TIMEOUT)
+        with _dask_client(scheduler) as client:
+            from distributed import as_completed
 
-        with Client(scheduler, timeout=10) as client:
             futures = client.map(fn, tasks, pure=False)
             for fut in as_completed(futures):
                 done.append(fut.result())

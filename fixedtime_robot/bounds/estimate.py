@@ -37,7 +37,8 @@ __all__ = ["estimate_bounds", "verify_bounds", "with_passivity", "resolve_holdou
            "PASSIVITY_LAWS"]
 
 #: laws that need the passivity quantities
-PASSIVITY_LAWS = frozenset({"fixed-tsmc-passivity", "fixed-tsmc-metric"})
+PASSIVITY_LAWS = frozenset({"fixed-tsmc-passivity", "fixed-tsmc-metric", "tsmc-metric",
+                            "ftsmc-metric"})
 
 
 def estimate_bounds(

@@ -41,9 +41,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     common.refuse_renamed(p, "--controller", "--law")
     p.add_argument("--gain", action="append", metavar="NAME=VALUE",
                    help="gains for Theorem 1 (k, r, K0 or kappa0, K1, K2, alpha, beta)")
-    p.add_argument("--disturbance-bound", type=common.NONNEG_FLOAT, metavar="DM",
+    p.add_argument("--disturbance-bound", type=common.TORQUE, metavar="DM",
                    help="d_M >= ||d(t)|| [N m] (default: the scenario's disturbance)")
-    p.add_argument("--margin", type=common.NONNEG_FLOAT, default=0.05,
+    p.add_argument("--margin", type=common.MARGIN, default=0.05,
                    help="safety margin on the b's")
     p.add_argument("--holdout", type=_holdout, default="auto", metavar="N|auto",
                    help="fresh samples that check the estimate (default auto: 3 x the bound "
@@ -62,7 +62,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 #: ``--holdout``: an integer >= 0, or ``auto``
-_holdout = common.auto_or(common._number(int, lambda x: x >= 0, "an integer >= 0 or auto"))
+_holdout = common.auto_or(common._number(int, lambda x: 0 <= x <= common.MAX_SAMPLES,
+                                         f"an integer >= 0 and <= {common.MAX_SAMPLES}, or auto"))
 
 
 def bounds(spec: RunSpec, *, json_out: str | None = None,

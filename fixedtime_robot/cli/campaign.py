@@ -8,6 +8,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+from ..files.manifest import replace_result, touched
 from ..files.outputs import check_output_dir
 from ..sim.spec import RunSpec
 from . import common
@@ -15,6 +16,8 @@ from . import common
 __all__ = ["add_parser", "campaign"]
 
 SATURATION = {"both": (False, True), "off": (False,), "on": (True,)}
+#: the files a campaign writes in its directory
+FILES = ("campaign.md", "campaign.csv", "settling.png", "settling.npz", "campaign.json")
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -34,7 +37,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--beyond-limits", action="store_true",
                    help="do not clip the initial conditions to the joint limits (Theorem 1's "
                    "setting: a plant with no joint stops, any initial error)")
-    p.add_argument("--initial-conditions", type=common.POS_INT, default=200, metavar="N",
+    p.add_argument("--initial-conditions", type=common.INITIAL_CONDITIONS, default=200, metavar="N",
                    help="initial conditions per error scale (default 200)")
     p.add_argument("--saturation", choices=tuple(SATURATION), default="both",
                    help="off = no torque limits (Theorem 1's setting)")
@@ -42,10 +45,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                         "controller file's T_verified, plus --hold; 3 x Theorem 1's T plus "
                         "--hold with the torque limits on; at least that time plus one "
                         "period of the reference; 40 without one; every batch runs to it)")
-    p.add_argument("--hold", type=common.NONNEG_FLOAT, default=2.0,
+    p.add_argument("--hold", type=common.HOLD, default=2.0,
                    help="the least time past the stated time in the default --duration [s] "
                    "(default 2)")
-    p.add_argument("--chunk", type=common.POS_INT, default=2000,
+    p.add_argument("--chunk", type=common.CHUNK, default=2000,
                    help="trajectories per batched task")
     p.add_argument("--workers", type=common.POS_INT,
                    help="local processes (default: CPU count; at most 4 per CPU)")
@@ -55,7 +58,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(call=lambda a: campaign(
         common.run_spec(a), common.names(a.laws),
         error_scales=None if a.error_scales is None else
-        common.floats(a.error_scales, "--error-scales"), inside_limits=not a.beyond_limits,
+        common.error_scales(a.error_scales), inside_limits=not a.beyond_limits,
         initial_conditions=a.initial_conditions, saturation=SATURATION[a.saturation],
         duration=a.duration, hold=a.hold, chunk=a.chunk, workers=a.workers,
         scheduler=a.scheduler, out=a.out, progress=not a.no_progress))
@@ -90,7 +93,7 @@ def campaign(spec: RunSpec, laws: Sequence[str] | None, *,
     """
     from ..analysis.campaign import run_campaign
     from ..analysis.executor import check_scheduler
-    check_output_dir(out, "--out")
+    check_output_dir(out, "--out", touched(out, FILES))
     if scheduler is not None:
         check_scheduler(scheduler)
     res = run_campaign(spec, controllers=laws, error_scales=error_scales,
@@ -98,6 +101,7 @@ def campaign(spec: RunSpec, laws: Sequence[str] | None, *,
                        samples=initial_conditions, saturation=saturation, duration=duration,
                        hold=hold, chunk=chunk, workers=workers, scheduler=scheduler, out=out,
                        progress=progress)
+    replace_result(out, res.files, "campaign", legacy=FILES)  # no plot of another campaign
     print((Path(out) / "campaign.md").read_text())
     for law, T in res.T_by_controller.items():
         kind = res.T_kind.get(law, "T_cert")

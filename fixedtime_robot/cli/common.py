@@ -10,12 +10,50 @@ line that names the new spelling (:func:`refuse_renamed`).
 from __future__ import annotations
 
 import argparse
-import math
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from typing import Any
 
 from ..exceptions import InvalidArgumentError, InvalidGainError
+from ..sim.simulator import check_work
 from ..sim.spec import MAX_SUBSTEPS, RunSpec
+from ..validation import (  # noqa: F401 - the numeric types, used as common.X by the commands
+    BOUND,
+    CHUNK,
+    DT,
+    DURATION,
+    ERROR,
+    FLOAT,
+    FPS,
+    HOLD,
+    INITIAL_CONDITIONS,
+    KAPPA,
+    MARGIN,
+    MASS_SCALE,
+    MAX_ARMATURE,
+    MAX_ERROR_SCALE,
+    MAX_SAMPLES,
+    MAX_SECONDS,
+    NAME,
+    NONNEG_FLOAT,
+    NONNEG_INT,
+    POS_FLOAT,
+    POS_INT,
+    PRIORITY,
+    RATE,
+    SAMPLES,
+    SEED,
+    SETTLE_BY,
+    TIME,
+    TORQUE,
+    VERIFY_SAMPLES,
+    _number,
+    auto_or,
+    error_scales,
+    floats,
+    parse_float,
+    ranged,
+    rates,
+)
 
 __all__ = ["PROG", "POS_INT", "NONNEG_INT", "POS_FLOAT", "NONNEG_FLOAT", "BOUND", "NAME", "FPS",
            "floats", "parse_value", "parse_gains", "parse_armature", "names", "law_names",
@@ -28,57 +66,8 @@ __all__ = ["PROG", "POS_INT", "NONNEG_INT", "POS_FLOAT", "NONNEG_FLOAT", "BOUND"
 
 #: the command's name, as it prints itself
 PROG = "fixedtime-robot"
-
-
-def _number(kind: type, test: Callable[[Any], bool], what: str) -> Callable[[str], Any]:
-    """An argparse type: ``kind(text)`` that passes ``test``, else a one-line usage error."""
-    def parse(text: str) -> Any:
-        try:
-            x = kind(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}") from None
-        if not test(x):
-            raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}")
-        return x
-
-    parse.__name__ = what
-    return parse
-
-
-POS_INT = _number(int, lambda x: x >= 1, "an integer >= 1")
-NONNEG_INT = _number(int, lambda x: x >= 0, "an integer >= 0")
-POS_FLOAT = _number(float, lambda x: math.isfinite(x) and x > 0, "a finite number > 0")
-NONNEG_FLOAT = _number(float, lambda x: math.isfinite(x) and x >= 0, "a finite number >= 0")
-BOUND = _number(float, lambda x: x > 0 and not math.isnan(x), "a number > 0 (inf for none)")
-NAME = _number(str, lambda x: bool(x.strip()), "a name")
-
-
-def rates(text: str) -> float | tuple[float, ...]:
-    """A torque-rate limit [N m/s]: one number > 0, or a comma list of them (one per joint)."""
-    parts = [POS_FLOAT(x.strip()) for x in text.split(",")]
-    return parts[0] if len(parts) == 1 else tuple(parts)
-
-
-rates.__name__ = "a number > 0 [N m/s], or a comma list of them, one per joint"
-FPS = _number(float, lambda x: math.isfinite(x) and 0 < x <= 240, "frames/s in (0, 240]")
+#: ``--substeps``: RK4 steps of the plant per control period
 SUBSTEPS = _number(int, lambda x: 1 <= x <= MAX_SUBSTEPS, f"an integer in [1, {MAX_SUBSTEPS}]")
-
-
-def auto_or(parse: Callable[[str], Any]) -> Callable[[str], Any]:
-    """An argparse type: ``"auto"`` (any case), else what ``parse`` makes of the text."""
-    def parse_auto(text: str) -> Any:
-        return "auto" if text.strip().lower() == "auto" else parse(text)
-
-    parse_auto.__name__ = parse.__name__
-    return parse_auto
-
-
-#: ``--settle-by``: ``auto``, or a time [s], a finite number > 0
-SETTLE_BY = auto_or(_number(float, lambda x: math.isfinite(x) and x > 0,
-                            "auto or a time > 0 [s]"))
-
-
-SETTLE_BY.__name__ = "auto or a time > 0 [s]"
 
 
 def _payload_range(text: str) -> Any:
@@ -96,18 +85,6 @@ _payload_range.__name__ = "MAX or MIN:MAX [kg]"
 PAYLOAD = _payload_range
 
 
-def floats(text: str, what: str) -> list[float]:
-    """A comma list of finite numbers, or InvalidArgumentError naming ``what``."""
-    try:
-        values = [float(x) for x in text.split(",") if x.strip()]
-    except ValueError:
-        raise InvalidArgumentError(f"{what} expects a comma list of numbers, got {text!r}") \
-            from None
-    if not values or not all(math.isfinite(x) for x in values):
-        raise InvalidArgumentError(f"{what} expects finite numbers, got {text!r}")
-    return values
-
-
 def parse_value(text: str) -> Any:
     """``none``/``null`` -> None, ``auto``, one number, a comma list of numbers, else the text."""
     low = text.strip().lower()
@@ -117,7 +94,7 @@ def parse_value(text: str) -> Any:
         return "auto"
     parts = [p for p in text.split(",") if p.strip()]
     try:
-        nums = [float(p) for p in parts]
+        nums = [parse_float(p) for p in parts]
     except ValueError:
         return text
     return nums[0] if len(nums) == 1 and "," not in text else nums
@@ -151,6 +128,9 @@ def parse_armature(text: str | None) -> float | list[float] | None:
     if text is None:
         return None
     values = floats(text, "--armature")
+    if not all(0 <= x <= MAX_ARMATURE for x in values):
+        raise InvalidArgumentError(f"--armature expects rotor inertias >= 0 and <= "
+                                   f"{MAX_ARMATURE:g} [kg m^2], got {text!r}")
     return values[0] if len(values) == 1 and "," not in text else values
 
 
@@ -267,10 +247,10 @@ def add_nominal(p: argparse.ArgumentParser) -> None:
     """The nominal model the law knows: ``--mass-scale | --mass-uncertainty |
     --uncertainty-set``, ``--seed``."""
     g = p.add_mutually_exclusive_group()
-    _add(g, "--mass-scale", type=POS_FLOAT)
-    _add(g, "--mass-uncertainty", type=float, metavar="A")
-    _add(g, "--uncertainty-set", type=float, metavar="A")
-    _add(p, "--seed", type=NONNEG_INT, default=0)
+    _add(g, "--mass-scale", type=MASS_SCALE)
+    _add(g, "--mass-uncertainty", type=FLOAT, metavar="A")
+    _add(g, "--uncertainty-set", type=FLOAT, metavar="A")
+    _add(p, "--seed", type=SEED, default=0)
 
 
 def add_model(p: argparse.ArgumentParser) -> None:
@@ -279,8 +259,8 @@ def add_model(p: argparse.ArgumentParser) -> None:
     add_robot(p)
     add_nominal(p)
     _add(p, "--scenario", type=NAME)
-    _add(p, "--dt", type=POS_FLOAT)
-    _add(p, "--bound-samples", type=POS_INT, default=4096, metavar="N")
+    _add(p, "--dt", type=DT)
+    _add(p, "--bound-samples", type=SAMPLES, default=4096, metavar="N")
     _add(p, "--controller-file", metavar="FILE.json")
     add_progress(p)
     refuse_renamed(p, "--samples", "--bound-samples for the bound samples (and, in campaign, "
@@ -341,7 +321,7 @@ def add_motion(p: argparse.ArgumentParser, *, q0: bool = True,
 
 def add_duration(p: argparse.ArgumentParser, said: str, **kw: Any) -> None:
     """``--duration``, with the command's default said after the shared help."""
-    p.add_argument("--duration", type=POS_FLOAT, help=f"{HELP['--duration']} {said}", **kw)
+    p.add_argument("--duration", type=DURATION, help=f"{HELP['--duration']} {said}", **kw)
 
 
 def add_realism(p: argparse.ArgumentParser) -> None:
@@ -453,16 +433,25 @@ def run_spec(args: argparse.Namespace) -> RunSpec:
         bound_samples=a.get("bound_samples", 4096), dt=a.get("dt"),
         substeps=a.get("substeps", 1), realism=realism(args), payload=payload(args))
     _refuse_beside_file(spec, a)
+    if spec.duration is not None:  # before any work (the bounds, the reference's check)
+        check_work(spec.duration, spec.dt, spec.substeps)
     return spec
 
 
 def _refuse_beside_file(spec: RunSpec, a: dict[str, Any]) -> None:
     """A controller file fixes the law and its gains (and its dt, checked by the spec):
     ``--law`` (another than the file's), ``--gain`` and ``--phi`` beside it are refused in one
-    line, never silently overriding the file."""
+    line, never silently overriding the file; so are ``--bounds`` (the file's bounds are the
+    ones its gains and stated times were made for)."""
     cf = spec.controller_file
     if cf is None:
         return
+    if a.get("bounds") is not None:
+        raise InvalidArgumentError(
+            f"--controller-file {a['controller_file']} fixes the bounds (b0 = "
+            f"{cf.bounds.get('b0', float('nan')):.4g}, {cf.bounds.get('mode', 'given')}) its "
+            f"gains and stated times were made for; drop --bounds {a['bounds']} (or run "
+            "`fixedtime-robot design` again on other bounds)")
     given = [flag for flag, key in (("--gain", "gain"), ("--phi", "phi"))
              if a.get(key) is not None]
     if a.get("law") not in (None, cf.law):

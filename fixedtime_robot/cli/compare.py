@@ -6,12 +6,18 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 
+from ..files.manifest import replace_result, touched
 from ..files.outputs import check_output_dir
 from ..sim.spec import RunSpec
 from . import common
 
 __all__ = ["add_parser", "compare"]
+
+#: the tables and figures of a comparison, and each law's result in its own folder
+TABLES = ("metrics.md", "metrics.csv", "errors.png", "torques.png")
+RESULT = ("result.npz", "result.json")
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -39,9 +45,19 @@ def compare(spec: RunSpec, laws: Sequence[str] | None = None, *, out: str | None
         0 when every run succeeded, 1 when one diverged, 130 when interrupted.
     """
     from ..analysis.comparison import compare as compare_laws
-    out_dir = check_output_dir(out or f"results/compare-{spec.robot_name}-"
-                               f"{spec.scenario or 'default'}", "--out")
+    from ..controllers.registry import CONTROLLERS
+    from ..sim.scenarios import default_controllers
+
+    out_dir = Path(out or f"results/compare-{spec.robot_name}-{spec.scenario or 'default'}")
+    # the laws' folders, and (in a directory written before manifests) any registered law's
+    legacy = (*TABLES, *(f"{law}/{name}" for law in CONTROLLERS for name in RESULT))
+    check_output_dir(out_dir, "--out", touched(out_dir, (
+        *TABLES, *(f"{law}/{name}" for law in (laws or default_controllers(spec.robot_name))
+                   for name in RESULT), *legacy)))
     cmp_ = compare_laws(spec, laws, out=out_dir, error_bound=max_error)
+    # the whole comparison: a law folder of a previous one that this one did not run goes
+    replace_result(out_dir, [*(out_dir / law / name for law in cmp_.results for name in RESULT),
+                             *cmp_.files], "compare", legacy=legacy)
     if cmp_.interrupted:
         print(f"{common.PROG}: interrupted: saved the runs computed so far "
               f"({', '.join(cmp_.results)}) in {out_dir}", file=sys.stderr)
@@ -49,6 +65,7 @@ def compare(spec: RunSpec, laws: Sequence[str] | None = None, *, out: str | None
     print(f"{cmp_.robot} / {cmp_.scenario}")
     print(cmp_.conditions().rstrip())
     print(cmp_.table())
+    print("gains:\n" + "".join(f"- {law}: {how}\n" for law, how in cmp_.tuning.items()).rstrip())
     print("wrote " + ", ".join(str(p) for p in cmp_.files))
     return 0 if all(r.ok for r in cmp_.results.values()) else 1
 

@@ -18,16 +18,16 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("design", help="gains from a target time T: write a controller file")
     common.add_model(p)
     common.add_law(p, gains=False)
-    p.add_argument("--T", type=common.POS_FLOAT, required=True, metavar="SECONDS",
+    p.add_argument("--T", type=common.TIME, required=True, metavar="SECONDS",
                    help="target of Theorem 1's bound T = Ts + Te [s]")
     p.add_argument("--out", required=True, metavar="FILE.json", help="the controller file")
-    p.add_argument("--max-initial-error", type=common.POS_FLOAT, default=None, metavar="RAD",
+    p.add_argument("--max-initial-error", type=common.ERROR, default=None, metavar="RAD",
                    help="the set verified: the per-joint box |e_i(0)| <= RAD at rest relative "
                    "to the reference, clipped to the joint limits less the envelope's margin "
                    "(its corners, each joint alone at +-RAD, and --verify-samples uniform "
                    "draws; default 1 rad, and with --envelope or --torque-rate 0.2 rad: the "
                    "farthest `run` starts from the reference, its --start-tolerance)")
-    p.add_argument("--margin-hold", type=common.POS_FLOAT, default=0.5, metavar="KAPPA",
+    p.add_argument("--margin-hold", type=common.KAPPA, default=0.5, metavar="KAPPA",
                    help="stability margin: dt x slope <= KAPPA for the surface and the "
                    "reaching term (< 2; default 0.5)")
     p.add_argument("--no-torque-limits", action="store_true",
@@ -49,14 +49,14 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="torque-rate limit [N m/s] replacing the envelope's: one value, or "
                    "one per joint as a comma list; the metric form's allocation then stays "
                    "inside it")
-    p.add_argument("--chattering", type=common.POS_FLOAT, default=1e4, metavar="NM_PER_S",
+    p.add_argument("--chattering", type=common.RATE, default=1e4, metavar="NM_PER_S",
                    help="chattering budget: each verified trajectory's torque total variation "
                    "per second after T, summed over joints [N m/s] (default 1e4)")
     # the reference the user will run (default the scenario's), checked against the envelope
     common._add(p, "--reference", metavar="FILE.csv")
     common._add(p, "--frame", type=common.NAME)
     common._add(p, "--retime", action="store_true")
-    p.add_argument("--verify-samples", type=common.POS_INT, default=200, metavar="N",
+    p.add_argument("--verify-samples", type=common.VERIFY_SAMPLES, default=200, metavar="N",
                    help="independent uniform draws of the verification (default 200: a "
                    "failure probability <= ln(K/0.001)/200 at confidence 0.999 when none of "
                    "them fails, for the K candidates verified on them: 0.035 for one)")

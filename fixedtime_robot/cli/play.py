@@ -8,7 +8,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from ..files.outputs import check_output_file
+from ..files.manifest import include
+from ..files.outputs import check_output_file, reading
 from . import common
 
 __all__ = ["add_parser", "play"]
@@ -19,11 +20,12 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("play", help="3D playback of a result in the browser (meshcat)")
     p.add_argument("result_dir", help="a directory written by simulate --out")
     common.add_html(p)
-    p.add_argument("--fps", type=common.FPS, default=30.0, help="animation frames per second")
+    p.add_argument("--fps", type=common.FPS, default=30.0, help="animation frames per second "
+                   "(lowered, with a warning, so that a playback has at most 6000 frames)")
     p.add_argument("--meshes", choices=("visual", "collision", "shapes"), default="visual",
                    help="robot geometry: the URDF's visual meshes with their colours, "
                    "simplified and cached (default), its collision meshes, or simple shapes")
-    p.add_argument("--seconds", type=common.POS_FLOAT, help="stop serving after this long")
+    p.add_argument("--seconds", type=common.TIME, help="stop serving after this long")
     p.add_argument("--controller-file", metavar="FILE.json",
                    help=common.HELP["--controller-file"] + "; the result must come from it")
     p.add_argument("--package-dir", action="append", default=[], metavar="DIR",
@@ -53,7 +55,7 @@ def play(result_dir: str, *, html: str | None = None, fps: float = 30.0,
         0.
     """
     from ..sim.results import SimulationResult
-    from ..viz.playback import serve, write_html
+    from ..viz.playback import frame_rate, serve, write_html
 
     page = None if html is None else Path(html or Path(result_dir) / "playback.html")
     if page is not None:
@@ -62,9 +64,15 @@ def play(result_dir: str, *, html: str | None = None, fps: float = 30.0,
     if controller_file:
         _check_result_file(result, controller_file)
     if page is not None:
-        path = write_html(result, page, fps=fps, meshes=meshes, package_dirs=package_dirs)
+        robot = result.meta.get("robot") or {}
+        urdf = robot.get("urdf") if isinstance(robot, dict) else None
+        with reading([("URDF of the result", urdf if isinstance(urdf, str) else None)]):
+            check_output_file(page, "--html")  # the page must not replace the arm
+            path = write_html(result, page, fps=fps, meshes=meshes, package_dirs=package_dirs)
+        include(result_dir, path)  # the result's page: a re-run into that directory replaces it
         size = path.stat().st_size / 1e6
-        print(f"wrote {path} ({size:.2f} MB, {result.t[-1]:.3g} s at {fps:g} fps)")
+        print(f"wrote {path} ({size:.2f} MB, {result.t[-1]:.3g} s at "
+              f"{frame_rate(result, fps):.3g} fps)")
         return 0
 
     def ready(url: str) -> None:

@@ -5,13 +5,17 @@ timing report and a safe stop; the result is saved in ``simulate``'s format."""
 from __future__ import annotations
 
 import argparse
+import contextlib
+import signal
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from ..files.outputs import check_output_dir
+from ..files.manifest import touched
+from ..files.outputs import check_output_dir, write_error
 from ..sim.spec import RunSpec
 from . import common
 
@@ -56,11 +60,12 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     common.add_payload(p)
     p.add_argument("--no-realtime", dest="realtime", action="store_false",
                    help="franka: accept a kernel without real-time scheduling (simulators)")
+    _add_ros2(p)
     p.add_argument("--dry-run", action="store_true",
                    help="connect and read the state, command nothing")
     for flag, (_, kind, text) in SAFETY.items():
         p.add_argument(flag, type=kind, help=text)
-    p.add_argument("--rt-priority", type=common.NONNEG_INT, default=0, metavar="P",
+    p.add_argument("--rt-priority", type=common.PRIORITY, default=0, metavar="P",
                    help="run the loop under SCHED_FIFO at priority P, 1-99 (needs root or "
                    "CAP_SYS_NICE; default 0: the ordinary scheduler)")
     p.add_argument("--out", help="result directory (default results/ROBOT-run-BACKEND)")
@@ -75,14 +80,49 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                                                       "settle_by": a.settle_by})))
 
 
+def _add_ros2(p: argparse.ArgumentParser) -> None:
+    """The ros2 backend's options (docs/hardware.md, ROS 2)."""
+    p.add_argument("--state-topic", help="ros2: the sensor_msgs/JointState topic (default "
+                   "/joint_states)")
+    p.add_argument("--command-topic", help="ros2: the JointGroupEffortController's "
+                   "Float64MultiArray topic (default /effort_controller/commands)")
+    p.add_argument("--command-joints", metavar="J1,J2,...", help="ros2: the effort "
+                   "controller's joint order (default the URDF's)")
+    p.add_argument("--robot-adds-gravity", action="store_true", default=None,
+                   help="ros2: the hardware interface adds g(q) itself (the loop then sends "
+                   "tau - g0(q)); default: it applies the effort as it is")
+    p.add_argument("--reference-topic", metavar="TOPIC", help="take the reference from one "
+                   "trajectory_msgs/JointTrajectory on this topic (ros2 extra; checked as a CSV)")
+
+
 def _spec(a: argparse.Namespace) -> RunSpec:
-    return RunSpec(a.robot, armature=common.parse_armature(a.armature), lock_joints=a.lock,
+    spec = RunSpec(a.robot, armature=common.parse_armature(a.armature), lock_joints=a.lock,
                    package_dirs=tuple(a.package_dir or ()), reference=a.reference,
                    duration=a.duration, controller_file=a.controller_file,
                    payload=common.payload(a))
+    if a.reference_topic is None:
+        return spec
+    from ..exceptions import InvalidArgumentError
+    from ..hardware.ros2_io import reference_from_topic
+
+    if a.reference is not None:
+        raise InvalidArgumentError("give --reference or --reference-topic, not both")
+    return spec.replace(reference=reference_from_topic(a.reference_topic,
+                                                       spec.load_robot().joint_names))
 
 
 def _options(a: argparse.Namespace) -> dict[str, Any]:
+    ros2 = {"state_topic": a.state_topic, "command_topic": a.command_topic,
+            "adds_gravity": a.robot_adds_gravity,
+            "joints": a.command_joints.split(",") if a.command_joints else None}
+    given = [k for k, v in ros2.items() if v is not None]
+    if given and a.backend != "ros2":
+        from ..exceptions import InvalidArgumentError
+
+        flag = {"adds_gravity": "robot_adds_gravity", "joints": "command_joints"}.get(
+            given[0], given[0])
+        raise InvalidArgumentError(f"--{flag.replace('_', '-')} is for the ros2 backend, not "
+                                   f"{a.backend}")
     if a.backend == "sim":
         return {"realism": common.realism(a)}
     if a.realism or a.realism_set:
@@ -90,6 +130,8 @@ def _options(a: argparse.Namespace) -> dict[str, Any]:
 
         raise InvalidArgumentError(f"--realism is for the sim backend; the {a.backend} "
                                    "backend is real")
+    if a.backend == "ros2":
+        return {**ros2, "state_timeout": a.deadline}
     return {"realtime": a.realtime} if a.backend == "franka" else {}
 
 
@@ -122,20 +164,26 @@ def run(spec: RunSpec, backend: str, *, host: str | None = None, relative: bool 
     Returns:
         0 when it reached its end (settled, or not settled without ``settle_by``), 1 a safety
         stop (the reason is printed and saved) or not settled by ``settle_by``, 130
-        interrupted.
+        interrupted (SIGINT, SIGTERM, SIGHUP or SIGQUIT: the first one is a safe stop, any
+        later one is counted, not obeyed, until the record is written), 2 when ``out`` could
+        not be written (a full disk, ...): the record, kept in memory, is then written to a
+        fresh directory in the temporary directory (else the home or working directory),
+        named on stderr.
 
     Raises:
+        OutputPathError: the record could be written nowhere (the line says where it was
+            tried).
         InfeasibleReferenceError: the reference needs more than the envelope allows (checked
             before the backend connects;
             :func:`~fixedtime_robot.hardware.session.check_feasible`).
     """
+    from ..hardware.record import RUN_FILES
     from ..hardware.session import run_robot
     from .simulate import summary
 
     limits = _file_rate(spec, _limits(safety or {}))
-    files = ("result.npz", "result.json", "timing.npz", "stop")
     out_dir = Path(out or f"results/{spec.robot_name}-run-{backend}")
-    check_output_dir(out_dir, "--out", files)
+    check_output_dir(out_dir, "--out", touched(out_dir, RUN_FILES))
     if spec.payload is not None and (options or {}).get("realism") is not None:
         from ..sim.build import warn_payload_outside  # the payload the sim backend carries
 
@@ -143,15 +191,19 @@ def run(spec: RunSpec, backend: str, *, host: str | None = None, relative: bool 
     tty = sys.stderr.isatty()
 
     def status(s: Any) -> None:
-        print(("\r" if tty else "") + s.line(), end="" if tty else "\n", file=sys.stderr,
-              flush=True)
+        try:
+            print(("\r" if tty else "") + s.line(), end="" if tty else "\n", file=sys.stderr,
+                  flush=True)
+        except OSError:  # the terminal went away (SIGHUP follows): the loop goes on to its stop
+            pass
 
-    rr = run_robot(spec, backend, host=host, safety=limits, relative=relative,
-                   on_status=None if quiet else status, priority=priority, feasible=True,
-                   **(options or {}))
+    with _one_interrupt():  # the first signal stops the robot safely; the record is saved
+        rr = run_robot(spec, backend, host=host, safety=limits, relative=relative,
+                       on_status=None if quiet else status, priority=priority, feasible=True,
+                       **(options or {}))
+        saved, failed_write = _save(rr, out_dir)  # before any print: the terminal may be gone
     if tty and not quiet:
         print(file=sys.stderr)
-    rr.save(out_dir)
     res = rr.result
     print(f"{res.meta['robot']['name']} / {backend} / {res.meta['controller']} "
           f"({len(res.meta['tau_max'])} DOF, dt = {res.meta['dt']:g} s)")
@@ -162,11 +214,14 @@ def run(spec: RunSpec, backend: str, *, host: str | None = None, relative: bool 
         print(f"safe stop: {st.get('note')}; {st.get('duration', 0.0):.3g} s from "
               f"{st.get('v_start', float('nan')):.3g} to {st.get('v_end', float('nan')):.3g} "
               "rad/s")
-    print(f"wrote {out_dir}/result.npz, result.json, timing.npz"
+    print(f"wrote {saved}/result.npz, result.json, timing.npz"
           + (", stop/" if rr.stop is not None else ""))
     sys.stdout.flush()  # what was printed, then the stop line, then the verdict
+    if failed_write is not None:
+        print(f"{common.PROG}: error: {failed_write}; the record was saved in {saved} "
+              "instead", file=sys.stderr)
     if rr.exit_code == 130:
-        print(f"{common.PROG}: interrupted: {res.message}; saved in {out_dir}", file=sys.stderr)
+        print(f"{common.PROG}: interrupted: {res.message}; saved in {saved}", file=sys.stderr)
     elif rr.exit_code:
         print(f"{common.PROG}: {res.message}", file=sys.stderr)
     failed = None if rr.exit_code else common.settle_by_failure(res.verdict, settle_by)
@@ -174,7 +229,88 @@ def run(spec: RunSpec, backend: str, *, host: str | None = None, relative: bool 
         print(failed, file=sys.stderr)
     sys.stderr.flush()
     print(res.verdict.line(), flush=True)  # the last line: the verdict, stop or not
+    if failed_write is not None:
+        return 2
     return 1 if failed else rr.exit_code
+
+
+#: the signals that end a command (the command line raises KeyboardInterrupt on each)
+_STOP_SIGNALS = tuple(getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP", "SIGQUIT")
+                      if hasattr(signal, n))
+
+
+@contextlib.contextmanager
+def _one_interrupt() -> Iterator[list[int]]:
+    """The first signal that ends the command raises KeyboardInterrupt (the loop's safe stop);
+    any after it is counted, not raised: the stop, the record and its writing are not cut
+    short (SIGKILL still ends the process).
+
+    Yields:
+        The signals received, in order.
+    """
+    came: list[int] = []
+    saved: dict[int, Any] = {}
+
+    def later(signum: int, frame: Any) -> None:
+        came.append(signum)
+
+    def first(signum: int, frame: Any) -> None:
+        came.append(signum)
+        for other in saved:
+            signal.signal(other, later)
+        raise KeyboardInterrupt("Ctrl-C" if signum == signal.SIGINT else
+                                signal.Signals(signum).name)
+
+    try:
+        for signum in _STOP_SIGNALS:
+            if signal.getsignal(signum) is not signal.SIG_IGN:  # nohup's SIGHUP stays ignored
+                saved[signum] = signal.signal(signum, first)
+    except ValueError:  # not the main thread: the caller's handlers stay
+        pass
+    try:
+        yield came
+    finally:
+        for signum, handler in saved.items():
+            signal.signal(signum, handler)
+
+
+def _fallbacks() -> list[Path]:
+    """Where a record goes when its ``--out`` cannot be written: the temporary directory (often
+    another file system), the home directory, the working directory."""
+    import tempfile
+
+    return [Path(tempfile.gettempdir()), Path.home(), Path.cwd()]
+
+
+def _save(rr: Any, out_dir: Path) -> tuple[Path, str | None]:
+    """Write the record (kept in memory until now) in ``out_dir``, else in a fresh directory of
+    a fallback place (:func:`_fallbacks`), named.
+
+    Returns:
+        Where it was saved, and the one line of the failed write (None when ``out_dir`` took
+        it).
+
+    Raises:
+        OutputPathError: it could be written nowhere (the record is lost; the line says where
+            it was tried).
+    """
+    import tempfile
+
+    from ..exceptions import OutputPathError
+
+    try:
+        return rr.save(out_dir), None
+    except OSError as exc:
+        why = str(write_error(out_dir, exc))
+    tried = []
+    for base in _fallbacks():
+        try:
+            fallback = Path(tempfile.mkdtemp(prefix=f"{out_dir.name}-", dir=base))
+            return rr.save(fallback), why
+        except OSError as exc:
+            tried.append(f"{base} ({getattr(exc, 'strerror', None) or exc})")
+    raise OutputPathError(f"{why}; no fallback could be written either: "
+                          f"{'; '.join(tried)}; the record is lost")
 
 
 def _file_rate(spec: RunSpec, limits: Any) -> Any:

@@ -11,12 +11,16 @@ from typing import Any
 
 import numpy as np
 
+from ..files.manifest import replace_result, touched
 from ..files.outputs import check_output_dir, check_output_file
 from ..sim.spec import RunSpec
 from ..sim.verdict import REACHED_END
 from . import common
 
-__all__ = ["add_parser", "simulate", "summary", "warn_infeasible"]
+__all__ = ["add_parser", "simulate", "summary", "warn_infeasible", "FILES"]
+
+#: the files ``simulate`` writes in its result directory (the plot and the page: when asked)
+FILES = ("result.npz", "result.json", "result.png", "playback.html")
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -56,16 +60,15 @@ def simulate(spec: RunSpec, *, out: str | None = None, plot: bool = True,
     from ..sim.build import build_run
     from ..viz.plotting import plot_result
     scenario = spec.scenario_name
-    files = ("result.npz", "result.json", "result.png", "playback.html")
     if out:
-        check_output_dir(out, "--out", files)
+        check_output_dir(out, "--out", touched(out, FILES))
     if html:
         check_output_file(html, "--html")
     run = build_run(spec.replace(scenario=scenario))  # may estimate bounds: paths checked
     warn_infeasible(run)
     out_dir = Path(out or f"results/{run.robot.name}-{scenario}-{run.controller.name}")
     if not out:
-        check_output_dir(out_dir, "--out", files)
+        check_output_dir(out_dir, "--out", touched(out_dir, FILES))
     c = run.controller
     if hasattr(c, "convergence_time"):
         run.meta["theorem1"] = c.convergence_time()._asdict()
@@ -73,6 +76,7 @@ def simulate(spec: RunSpec, *, out: str | None = None, plot: bool = True,
     result.save(out_dir)
     written = [out_dir / "result.npz", out_dir / "result.json"]
     if result.status == "interrupted":
+        replace_result(out_dir, written, "simulate", legacy=FILES)  # no other run's plot
         print(f"{common.PROG}: interrupted: {result.message}; saved the partial result in "
               f"{out_dir}",
               file=sys.stderr)
@@ -83,6 +87,7 @@ def simulate(spec: RunSpec, *, out: str | None = None, plot: bool = True,
         from ..viz.playback import write_html
 
         written.append(write_html(result, html or out_dir / "playback.html"))
+    replace_result(out_dir, written, "simulate", legacy=FILES)  # the first run's plot goes
     print(f"{run.robot.name} / {scenario} / {run.controller.name} ({run.robot.n} DOF, "
           f"dt = {run.dt:g} s)")
     arm = run.robot.armature

@@ -50,7 +50,8 @@ from ..model.payload import PAYLOAD_SCHEMA, PayloadRange
 from .registry import CONTROLLERS
 
 __all__ = ["ControllerFile", "FingerprintMismatchError", "urdf_fingerprint",
-           "model_fingerprint", "FORMAT", "CONTROLLER_FILE_SCHEMA", "GAINS_SCHEMA"]
+           "model_fingerprint", "FORMAT", "CONTROLLER_FILE_SCHEMA", "GAINS_SCHEMA",
+           "DESIGN_SCHEMA", "FRICTION_SCHEMA", "ARM_SCHEMA"]
 
 #: the ``format`` field of a controller file
 FORMAT = "fixedtime-robot controller v1"
@@ -70,10 +71,98 @@ GAINS_SCHEMA = {"type": "object", "description": "an object of gains",
                                "tuning": {"enum": ["given", "arm"],
                                           "description": "'given' or 'arm'"}},
                 "additionalProperties": _GAIN}
+_POS = number("a finite number > 0", exclusiveMinimum=0)
+_NONNEG = number("a finite number >= 0", minimum=0)
+_MAYBE = nullable(_NONNEG, "a finite number >= 0 or null (none, or infinite)")
+_BOOL = {"type": "boolean", "description": "true or false"}
+_OBJECT = {"type": "object", "description": "an object"}
+_PER_JOINT = one_of("a finite number >= 0, or a list of them, one per joint", _NONNEG,
+                    array_of(_NONNEG, "a list of finite numbers >= 0", minItems=1))
+#: the friction compensation a design adds (``{"viscous", "coulomb"[, "velocity",
+#: "adaptation"]}``): numbers >= 0 [N m s/rad, N m], one or one per joint
+FRICTION_SCHEMA = {
+    "type": "object", "additionalProperties": False, "required": ["viscous", "coulomb"],
+    "description": "an object of viscous, coulomb [, velocity, adaptation]",
+    "properties": {
+        "viscous": _PER_JOINT, "coulomb": _PER_JOINT,
+        "velocity": number("the smooth sign's width, a finite number > 0 [rad/s]",
+                           exclusiveMinimum=0),
+        "adaptation": one_of("null, false or an object of time, error, range, speeds",
+                             {"enum": [None, False]},
+                             {"type": "object", "additionalProperties": False,
+                              "description": "an object of time, error, range, speeds",
+                              "properties": {
+                                  "time": _POS, "error": _POS,
+                                  "range": number("a number in (0, 1]", exclusiveMinimum=0,
+                                                  maximum=1),
+                                  "speeds": array_of(_NONNEG, "a list of speeds >= 0 [rad/s], "
+                                                     "one per joint")}})}}
+_LIMITS = nullable(one_of("a number > 0, or a list of them, one per joint", _POS,
+                          array_of(_POS, "a list of numbers > 0", minItems=1)),
+                   "null, a number > 0, or a list of them, one per joint")
+_MAYBE_POS = nullable(_POS, "a finite number > 0 or null (none)")
+#: the envelope a design was verified inside (:class:`~fixedtime_robot.sim.envelope.Envelope`)
+ENVELOPE_SCHEMA = {
+    "type": "object", "additionalProperties": False,
+    "description": "an envelope (an object of name, tau_max, torque_rate, ...)",
+    "properties": {"name": _STRING, "tau_max": _LIMITS, "torque_rate": _LIMITS,
+                   "joint_margin": _NONNEG, "velocity_scale": _MAYBE_POS,
+                   "error_bound": _MAYBE_POS, "limit_time": _MAYBE_POS}}
+#: Every key ``design`` writes in a controller file's ``design`` (an unknown one is refused).
+DESIGN_SCHEMA = {
+    "type": "object", "additionalProperties": False,
+    "description": "an object (what `fixedtime-robot design` chose and why)",
+    "properties": {
+        "target_T": _POS, "max_initial_error": _POS, "kappa_h": _POS, "kappa_r": _POS,
+        "reaching_amplification": _POS, "T_cert": _MAYBE, "T_cert_premise_held": _BOOL,
+        "T_verified": number("a finite time > 0 [s] (or no key)", exclusiveMinimum=0),
+        "verified_initial_conditions": integer("an integer >= 0", minimum=0),
+        "verified_draws": integer("an integer >= 0", minimum=0),
+        "epsilon": number("a number in [0, 1]", minimum=0, maximum=1),
+        "beta": number("a number in (0, 1)", exclusiveMinimum=0, exclusiveMaximum=1),
+        "verified_with_torque_limits": _BOOL, "torque_limits": _BOOL,
+        "target_met_by": {"enum": ["T_cert", "T_verified"],
+                          "description": "'T_cert' or 'T_verified'"},
+        "verified_set": _OBJECT,
+        "envelope": nullable(ENVELOPE_SCHEMA, "an envelope (an object) or null"),
+        "horizon": _POS, "chattering": _MAYBE, "chattering_budget": _MAYBE,
+        "peak_rate": _MAYBE, "verification": nullable(_OBJECT, "an object or null"),
+        "attempts": array_of(_OBJECT, "a list of objects"), "effort_estimate": _MAYBE,
+        "binding": array_of(_STRING, "a list of strings"),
+        "usage": {"type": "object", "additionalProperties": _MAYBE,
+                  "description": "an object of finite numbers >= 0"},
+        "smallest_T": _MAYBE, "predicted_T": _MAYBE,
+        "parts": {"type": "object", "additionalProperties": _MAYBE,
+                  "description": "an object of times >= 0 [s]"},
+        "bound_samples": integer("an integer >= 1", minimum=1), "summary": _STRING,
+        "reference": one_of("a string or an object", _STRING, _OBJECT),
+        "feasibility": _OBJECT, "realism": _OBJECT, "profile_disturbance": _OBJECT,
+        "band": number("a band > 0 [rad]", exclusiveMinimum=0),
+        "friction_compensation": FRICTION_SCHEMA,
+        "velocity_filter": one_of(
+            "a cut-off > 0 [Hz], or a list of them (null: unfiltered), one per joint", _POS,
+            array_of(nullable(_POS), "a list of cut-offs > 0 [Hz] or null", minItems=1)),
+    },
+}
+#: How the arm was built (issue 32): a later command rebuilds it the same way unasked.
+ARM_SCHEMA = {
+    "type": "object", "additionalProperties": False,
+    "description": "an object of source, joints, locked_joints, armature_source",
+    "required": ["source", "joints", "locked_joints", "armature_source"],
+    "properties": {
+        "source": {"enum": ["fixedtime-robot", "example-robot-data", "path", "model"],
+                   "description": "'fixedtime-robot', 'example-robot-data', 'path' or "
+                                  "'model'"},
+        "joints": array_of(_STRING, "the movable joints' names", minItems=1),
+        "locked_joints": array_of(_STRING, "the locked joints' names", uniqueItems=True),
+        "armature_source": {"enum": ["urdf", "argument", "none"],
+                            "description": "'urdf', 'argument' or 'none'"}}}
 #: The JSON Schema of a controller file: every key's type and range (the gains' ranges are the
-#: law's, the bounds' relations the :class:`~fixedtime_robot.bounds.Bounds`').
+#: law's, the bounds' relations the :class:`~fixedtime_robot.bounds.Bounds`'); an unknown key
+#: is refused by name. Relations between keys (lengths per joint, the band within the error
+#: bound, cut-offs below Nyquist) are checked by :meth:`ControllerFile.load`.
 CONTROLLER_FILE_SCHEMA = {
-    "type": "object",
+    "type": "object", "additionalProperties": False,
     "description": "an object (a controller file written by `fixedtime-robot design`)",
     "required": ["format", "law", "gains", "bounds", "nominal", "robot", "scenario", "armature",
                  "urdf_sha256", "nominal_sha256"],
@@ -81,7 +170,7 @@ CONTROLLER_FILE_SCHEMA = {
         "format": {"const": FORMAT, "description": f"{FORMAT!r}"},
         "law": {"type": "string", "description": "a registered law's name"},
         "gains": GAINS_SCHEMA,
-        "bounds": BOUNDS_SCHEMA,
+        "bounds": {**BOUNDS_SCHEMA, "additionalProperties": False},
         "nominal": {"type": "object", "additionalProperties": False,
                     "description": "an object of mass_scale, uncertainty, uncertainty_set, "
                                    "seed, payload",
@@ -93,15 +182,60 @@ CONTROLLER_FILE_SCHEMA = {
                         "given": {"type": "boolean", "description": "true or false"}}},
         "robot": _STRING, "scenario": _STRING, "source": _STRING,
         "armature": array_of(number("a finite number >= 0 [kg m^2]", minimum=0),
-                             "a list of rotor inertias >= 0 [kg m^2], one per joint"),
-        "urdf_sha256": nullable(_SHA), "nominal_sha256": _SHA,
+                             "a list of rotor inertias >= 0 [kg m^2], one per joint",
+                             minItems=1),
+        "urdf_sha256": nullable(_SHA, f"{_SHA['description']} (null only for an arm built "
+                                "from a Pinocchio model)"),
+        "nominal_sha256": _SHA,
         "dt": number("the control period, a finite number > 0 [s]", exclusiveMinimum=0),
-        "theorem1": {"type": "object", "description": "an object of times [s]",
-                     "additionalProperties": nullable(number("a time >= 0 [s]", minimum=0))},
-        "design": {"type": "object", "description": "an object"},
+        "theorem1": {"type": "object", "description": "an object of Ts, Te, T [s]",
+                     "additionalProperties": False,
+                     "properties": {k: nullable(number("a time >= 0 [s]", minimum=0))
+                                    for k in ("Ts", "Te", "T")}},
+        "design": DESIGN_SCHEMA,
         "package_dirs": array_of(_STRING, "a list of directories (strings)"),
+        "arm": ARM_SCHEMA,
     },
 }
+
+
+def _relations(doc: dict[str, Any], where: str) -> None:
+    """What the schema cannot say: one length per joint, the band within the design's error
+    bound, the velocity filter below Nyquist, a null URDF fingerprint only for a model."""
+    n = len(doc["armature"])
+    arm, d = doc.get("arm") or {}, doc.get("design") or {}
+    comp = d.get("friction_compensation") or {}
+    lists = {"arm.joints": arm.get("joints"), "bounds.D": doc["bounds"].get("D"),
+             "design.friction_compensation.viscous": comp.get("viscous"),
+             "design.friction_compensation.coulomb": comp.get("coulomb"),
+             "design.friction_compensation.adaptation.speeds":
+                 (comp.get("adaptation") or {}).get("speeds"),
+             "design.velocity_filter": d.get("velocity_filter")}
+    for key, x in lists.items():
+        if isinstance(x, list) and len(x) != n:
+            raise InvalidArgumentError(f"{where}: {key} has {len(x)} values, armature {n} (one "
+                                       "per joint); the lengths must agree")
+    if doc["urdf_sha256"] is None and arm.get("source") != "model":
+        raise InvalidArgumentError(f"{where}: urdf_sha256 must be the URDF's SHA-256 (64 hex "
+                                   "digits), got null; a null fingerprint would skip the URDF "
+                                   "check (it is for an arm built from a Pinocchio model)")
+    if "band" in d:
+        limits = {k: v for k, v in (("design.max_initial_error", d.get("max_initial_error")),
+                                    ("design.envelope.error_bound",
+                                     (d.get("envelope") or {}).get("error_bound")))
+                  if isinstance(v, (int, float)) and not isinstance(v, bool)}
+        if limits and d["band"] > min(limits.values()):
+            name = min(limits, key=limits.__getitem__)
+            raise InvalidArgumentError(f"{where}: design.band must be in (0, {limits[name]:g}] "
+                                       f"rad (the error bound, {name}), got {d['band']:g}")
+    nyquist = 0.5 / float(doc.get("dt", 1e-3))
+    cut = d.get("velocity_filter")
+    high = [c for c in (cut if isinstance(cut, list) else [cut]) if c is not None
+            and c >= nyquist]
+    if high:
+        raise InvalidArgumentError(f"{where}: design.velocity_filter must be below Nyquist, "
+                                   f"{nyquist:g} Hz at dt = {doc.get('dt', 1e-3):g} s, got "
+                                   f"{high[0]:g} Hz")
 
 
 class FingerprintMismatchError(FixedTimeRobotError, ValueError):
@@ -164,6 +298,11 @@ class ControllerFile:
         source: how to load the arm again: the bundled name, or the URDF's path.
         package_dirs: the directories ``package://`` mesh URIs were resolved against (a run
             from the file uses them unless given others, so its playback finds the meshes).
+        arm: how the arm was built (:data:`ARM_SCHEMA`: its source, movable joints, locked
+            joints and where its rotor inertia came from), so a later command rebuilds it the
+            same way without ``--lock`` or ``--armature`` repeated (empty in a file written
+            before it was kept). A ``nominal`` holding ``"arm"`` (the record
+            :func:`~fixedtime_robot.sim.build.build_run` adds) gives it.
     """
 
     law: str
@@ -180,7 +319,28 @@ class ControllerFile:
     design: dict[str, Any] = field(default_factory=dict)
     source: str = ""
     package_dirs: list[str] = field(default_factory=list)
+    arm: dict[str, Any] = field(default_factory=dict)
     format: str = FORMAT
+
+    def __post_init__(self) -> None:
+        if isinstance(self.nominal, dict) and "arm" in self.nominal:  # the run's record
+            arm = self.nominal["arm"]
+            self.nominal = {k: v for k, v in self.nominal.items() if k != "arm"}
+            if not self.arm and isinstance(arm, dict):
+                self.arm = {k: arm[k] for k in ARM_SCHEMA["properties"] if k in arm}
+
+    @property
+    def locked_joints(self) -> tuple[str, ...] | None:
+        """The joints the design locked, or None for a file that does not say."""
+        locks = (self.arm or {}).get("locked_joints")
+        return None if locks is None else tuple(locks)
+
+    @property
+    def armature_given(self) -> list[float] | None:
+        """The rotor inertia the design was given (``--armature``) [kg m^2], to give again;
+        None when it was the URDF's own (or the file does not say)."""
+        return list(self.armature) if (self.arm or {}).get("armature_source") == "argument" \
+            else None
 
     @property
     def stated_time(self) -> tuple[float, str] | None:
@@ -225,8 +385,10 @@ class ControllerFile:
             raise FingerprintMismatchError(
                 f"this controller file was designed for another nominal model (nominal "
                 f"{self.nominal}, rotor inertia {self.armature}; fingerprint "
-                f"{self.nominal_sha256[:12]}..., this arm's {got[:12]}...); check --armature "
-                "and the URDF's rotor inertia, or run `fixedtime-robot design` again")
+                f"{self.nominal_sha256[:12]}..., this arm's {got[:12]}...): the URDF, the "
+                "joints and the rotor inertia are the file's, so the file's nominal or "
+                "nominal_sha256 was edited, or this version builds the model otherwise; run "
+                "`fixedtime-robot design` again")
 
     def check_urdf(self, urdf_path: str | os.PathLike[str]) -> None:
         """Refuse a URDF other than the file's.
@@ -245,8 +407,11 @@ class ControllerFile:
                 f"{(urdf or 'none')[:12]}...); run `fixedtime-robot design` for this arm")
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON-ready dictionary."""
-        return to_jsonable(asdict(self))
+        """JSON-ready dictionary (without ``arm`` when the file does not know it)."""
+        doc = to_jsonable(asdict(self))
+        if not doc.get("arm"):
+            doc.pop("arm", None)
+        return doc
 
     def save(self, path: str | os.PathLike[str]) -> Path:
         """Write the file atomically as JSON.
@@ -288,6 +453,7 @@ class ControllerFile:
             raise InvalidArgumentError(f"{p}: not a controller file (written by "
                                        "`fixedtime-robot design`)")
         check_document(doc, CONTROLLER_FILE_SCHEMA, f"controller file {p}")
+        _relations(doc, f"controller file {p}")
         if doc["law"] not in CONTROLLERS:  # read now: laws may be registered at run time
             raise InvalidArgumentError(f"controller file {p}: law must be one of "
                                        f"{', '.join(CONTROLLERS)}, got {doc['law']!r}")

@@ -40,6 +40,12 @@ V^{(r+1)/2}` while no torque is at a limit and the cap is inactive. Under the ho
 every sample whatever :math:`\kappa_0`. :math:`\Pi` is the identity without limits; the
 simulators give the law the limits they apply (:meth:`set_torque_limits`).
 
+**The surface is a hook** (issue 31): phase 1 (:attr:`surface_row`, :attr:`surface_rows`,
+the passivity form's by default) writes s and the feedforward's :math:`\dot q_r, \ddot q_r`,
+and :meth:`surface_slope` bounds :math:`\partial s/\partial\dot e`; everything above (the
+feedforward, u, :math:`\gamma`, the layer, :math:`\Pi` and its rate box) is this chassis.
+The TSMC and FTSMC siblings (:mod:`.terminal_metric`) override only these.
+
 Cost of one call: the passivity form's (one CRBA, two RNEA); the allocation is one comparison per
 joint when the torque is inside the box (:func:`~.allocation.project_box`).
 """
@@ -206,8 +212,11 @@ class FixedTSMCMetric(FixedTSMCPassivity):
         self.kappa_r = in_range("kappa_r", kappa_r, 0.0, 2.0 - self.kappa)
         self.eps_M = max(1.0 / self.mu1 - 1.0, 1.0 - 1.0 / self.mu2)
         dt = 1e-3 if self.dt is None else self.dt
-        #: the reaching term's cap on ||s||_M_hat / sqrt(m_ref) [rad/s]
-        self.S_star = (self.kappa_r / (dt * self.mu2 * self.kappa0)) ** (1.0 / (self.r - 1.0))
+        # the surface's amplification: s moves by P q_ddot, |P| <= surface_slope() (1 here)
+        amp = self.mu2 * self.surface_slope()
+        self._S[10] = amp  # the auto layer's figure: dt (u/phi) mu2 P <= kappa
+        #: the reaching term's cap on ||s||_M_hat / sqrt(m_ref) [units of s]
+        self.S_star = (self.kappa_r / (dt * amp * self.kappa0)) ** (1.0 / (self.r - 1.0))
         self._S = np.concatenate([self._S, [self.eps_M, 1.0 / math.sqrt(self.m_ref),
                                             self.S_star]])
         self.tau_max: Array = np.full(self.n, np.inf)
@@ -221,6 +230,19 @@ class FixedTSMCMetric(FixedTSMCPassivity):
         self._offset: Array | None = None  # what a wrapper adds after this law
         self._record(**self.params, m_ref=self.m_ref, kappa_r=self.kappa_r,
                      **({} if torque_rate is None else {"torque_rate": self.torque_rate}))
+
+    def surface_slope(self) -> float:
+        r"""The surface hook's second half: a bound :math:`\bar P` of
+        :math:`\|\partial s/\partial\dot e\|` over the covered motion, by which the feedback's
+        hold figures scale: the auto layer keeps :math:`dt\,(u/\varphi)\,\mu_2\bar P \le
+        \kappa` and the cap :math:`dt\,\mu_2\bar P\,\gamma_r \le \kappa_r`. The surface (20)
+        has :math:`\partial s/\partial\dot e = I`: 1. The first half is phase 1
+        (:attr:`surface_row`, :attr:`surface_rows`: s, :math:`\dot q_r`, :math:`\ddot q_r`).
+
+        Returns:
+            :math:`\bar P` [units of s per rad/s], > 0.
+        """
+        return 1.0
 
     def set_torque_limits(self, tau_max: ArrayLike) -> None:
         """The limits the allocation keeps the torque within [N m] ``(n,)`` (inf: none)."""

@@ -34,14 +34,14 @@ so s speeds up by at most :math:`(u/\varphi)\mu_2` with
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike
 
 from ..exceptions import InvalidBoundError
-from ..jit import kernel, prange
+from ..jit import Kernel, kernel, prange
 from ..model.dynamics import Dynamics
 from ..trajectories import Reference
 from ..validation import in_range
@@ -192,6 +192,11 @@ class FixedTSMCPassivity(Controller):
     """
 
     name = "fixed-tsmc-passivity"
+    #: the surface hook: phase 1's kernels on one arm and on rows (:func:`passivity_phase1`'s
+    #: arguments, ``G`` = :attr:`_G`): s, q̇_r, q̈_r and the two RNEA velocities. A law on
+    #: another surface with this chassis overrides them (``controllers/terminal_metric.py``)
+    surface_row: ClassVar[Kernel] = passivity_phase1
+    surface_rows: ClassVar[Kernel] = passivity_phase1_rows
 
     def __init__(
         self,
@@ -285,10 +290,11 @@ class FixedTSMCPassivity(Controller):
     def _phase1(self, q: Array, v: Array, rq: Array, rv: Array, ra: Array,
                 s: Array) -> tuple[Array, Array, Array, Array, Array]:
         """What phase 2 of this law and of its subclasses needs at one state: phase 1
-        (:func:`passivity_phase1`: s into ``s``, q̇_r, q̈_r and the two RNEA arguments), then
+        (the surface hook :attr:`surface_row`, :func:`passivity_phase1` here: s into ``s``,
+        q̇_r, q̈_r and the two RNEA arguments), then
         M̂(q) and the two RNEA, as ``(M, nle1, nle2, qr_dot, qr_ddot)``."""
         qr_dot, qr_ddot, x1, x2 = self._work
-        passivity_phase1(q, v, rq, rv, ra, self._G, self._S, s, qr_dot, qr_ddot, x1, x2)
+        self.surface_row(q, v, rq, rv, ra, self._G, self._S, s, qr_dot, qr_ddot, x1, x2)
         nom = self.nominal
         M = pin.crba(nom.model, nom.data, q) if nom._identity else nom.mass_matrix(q)
         return M, self.rnea(q, x1, self._zero), self.rnea(q, x2, self._zero), qr_dot, qr_ddot
@@ -297,8 +303,8 @@ class FixedTSMCPassivity(Controller):
                      threads: int) -> tuple[Array, Array, Array, Array, Array]:
         """:meth:`_phase1` for a batch ``(B, n)`` (``M`` is ``(B, n, n)``)."""
         qr_dot, qr_ddot, x1, x2, nle1, nle2 = (np.empty_like(q) for _ in range(6))
-        passivity_phase1_rows.variant(threads)(q, v, rq, rv, ra, self._G, self._S, s, qr_dot,
-                                               qr_ddot, x1, x2)
+        self.surface_rows.variant(threads)(q, v, rq, rv, ra, self._G, self._S, s, qr_dot,
+                                           qr_ddot, x1, x2)
         nom = self.nominal
         M = nom.mass_matrix(q)  # (B, n, n)
         if nom._identity:

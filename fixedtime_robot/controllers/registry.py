@@ -20,6 +20,7 @@ from .fixed_tsmc import FixedTSMC
 from .fixed_tsmc_metric import FixedTSMCMetric
 from .fixed_tsmc_passivity import FixedTSMCPassivity
 from .ftsmc import FTSMC
+from .terminal_metric import FTSMCMetric, TSMCMetric
 from .tsmc import TSMC
 
 if TYPE_CHECKING:
@@ -31,7 +32,7 @@ __all__ = ["CONTROLLERS", "register_controller", "make_controller", "make_contro
 CONTROLLERS: dict[str, type[Controller]] = {
     cls.name: cls
     for cls in (ComputedTorque, ComputedTorqueIntegral, FixedTSMC, FixedTSMCMetric,
-                FixedTSMCPassivity, FTSMC, TSMC)
+                FixedTSMCPassivity, FTSMC, FTSMCMetric, TSMC, TSMCMetric)
 }
 
 

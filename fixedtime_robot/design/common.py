@@ -1,17 +1,23 @@
-"""What every design shares: the laws it tunes, its refusal, and the rounding of the T it names."""
+"""What every design shares: the laws it tunes, its refusal (with a failed verification in
+words), and the rounding of the T it names."""
 
 from __future__ import annotations
+
+from typing import Any
 
 import numpy as np
 
 from ..exceptions import FixedTimeRobotError, InvalidArgumentError
 
-__all__ = ["FIXED_TIME_LAWS", "BASELINE_LAWS", "InfeasibleTargetError", "check_law", "round_up"]
+__all__ = ["FIXED_TIME_LAWS", "BASELINE_LAWS", "SIBLING_LAWS", "InfeasibleTargetError",
+           "check_law", "round_up", "verification_failures"]
 
 #: the laws ``design`` tunes with Theorem 1 (:mod:`.fixed_time`)
 FIXED_TIME_LAWS = ("fixed-tsmc", "fixed-tsmc-passivity", "fixed-tsmc-metric")
 #: the baselines ``design`` tunes with the bound of their own structure (:mod:`.baselines`)
 BASELINE_LAWS = ("tsmc", "ftsmc", "computed-torque", "computed-torque-integral")
+#: the metric form's TSMC and FTSMC siblings, designed by the verification (:mod:`.siblings`)
+SIBLING_LAWS = ("tsmc-metric", "ftsmc-metric")
 
 
 def round_up(x: float, digits: int = 4) -> str:
@@ -44,6 +50,23 @@ def check_law(law: str) -> None:
     Raises:
         InvalidArgumentError: neither a fixed-time law nor a baseline.
     """
-    if law not in FIXED_TIME_LAWS + BASELINE_LAWS:
-        raise InvalidArgumentError(
-            f"design tunes {', '.join(FIXED_TIME_LAWS + BASELINE_LAWS)}, got {law!r}")
+    tuned = FIXED_TIME_LAWS + SIBLING_LAWS + BASELINE_LAWS
+    if law not in tuned:
+        raise InvalidArgumentError(f"design tunes {', '.join(tuned)}, got {law!r}")
+
+
+def verification_failures(v: dict[str, Any], T: float) -> str:
+    """A verification's (:func:`~.verify.verify_gains`) failures in words: diverged, stopped
+    (with the reasons), unsettled, over the chattering budget; for one that ended at its first
+    failure, what had failed by then (``T``: its target [s])."""
+    stops = ", ".join(f"{k} {c}" for k, c in (v.get("stop_reasons") or {}).items())
+    failed = (f"{v['diverged']} diverged, {v.get('stopped', 0)} stopped by the watchdog"
+              + (f" ({stops})" if stops else ""))
+    end = v.get("ended_at", np.nan)
+    if np.isfinite(end):  # what had failed when it ended
+        what = (failed if v["diverged"] + v.get("stopped", 0) else
+                f"{v['unsettled']} of {v['initial_conditions']} outside the band")
+        return f"{what} at t = {end:.3g} s, where it ended at its first failure (T = {T:g} s)"
+    return (f"{failed}, {v['unsettled']} unsettled, {v.get('over_budget', 0)} over the "
+            f"chattering budget, the worst settling {v['max_settling']:.3g} s, of "
+            f"{v['initial_conditions']} within {T:g} s")

@@ -82,7 +82,7 @@ from ..sim.build import build_run
 from ..sim.envelope import Envelope
 from ..sim.noise import fit_to_bench
 from ..sim.spec import RunSpec
-from .common import InfeasibleTargetError, round_up
+from .common import InfeasibleTargetError, round_up, verification_failures
 from .grid import EXPONENTS_BETA, EXPONENTS_R, GainGrid, screen_grid
 from .profile import (
     compensation_of,
@@ -99,16 +99,6 @@ __all__ = ["Design", "design_fixed_time"]
 _ATTEMPTS = 5                    # screenings, each with the hold limits shrunk by _SHRINK
 _SHRINK = 0.7
 _LADDER = 5                      # under a profile: T, T/2, ..., T/16 screened in turn
-
-
-def _failures(v: dict[str, Any]) -> str:
-    """A verification's failures in words: diverged, stopped (with the reasons), unsettled,
-    over the chattering budget."""
-    stops = ", ".join(f"{k} {c}" for k, c in (v.get("stop_reasons") or {}).items())
-    return (f"{v['diverged']} diverged, {v.get('stopped', 0)} stopped by the watchdog"
-            + (f" ({stops})" if stops else "") + f", {v['unsettled']} unsettled, "
-            f"{v.get('over_budget', 0)} over the chattering budget, the worst settling "
-            f"{v['max_settling']:.3g} s")
 
 
 #: the share of a joint's velocity limit the surface may ask for from rest (the rest is the
@@ -441,7 +431,7 @@ def design_fixed_time(spec: RunSpec, T: float, *, max_initial_error: float = 1.0
             f"{' with the torque limits' if torque_limits else ''} for initial errors up to "
             f"{E:g} rad: {named} (the smallest T_cert the hold allows is "
             f"{round_up(smallest0)} s; the last of {len(attempts)} verified candidates: "
-            f"{_failures(last)} of {last['initial_conditions']} within {T:g} s); try a larger "
+            f"{verification_failures(last, T)}); try a larger "
             f"T or a smaller "
             f"--max-initial-error{', or --no-torque-limits' if torque_limits else ''}",
             smallest_T=smallest0 if feasible is None else feasible)

@@ -2,8 +2,9 @@
 
 The fixed-time laws get the least-effort gains whose Theorem-1 bound meets T
 (:mod:`.fixed_time`); the baselines, which have no Theorem 1, the bound of their own structure
-(:mod:`.baselines`). Both design the run a :class:`~fixedtime_robot.sim.spec.RunSpec`
-describes, and write a controller file.
+(:mod:`.baselines`); the metric form's TSMC and FTSMC siblings, which have none either, the
+first candidate their verification passes (:mod:`.siblings`: T_verified only). All design
+the run a :class:`~fixedtime_robot.sim.spec.RunSpec` describes, and write a controller file.
 
 >>> d = design("panda", 5.0)                                # doctest: +SKIP
 >>> d.controller_file.save("controller.json")               # doctest: +SKIP
@@ -21,7 +22,7 @@ from ..sim.feasibility import Feasibility, check_run
 from ..sim.realism import resolve_realism
 from ..sim.spec import RunSpec
 from .baselines import BaselineDesign, design_baseline
-from .common import BASELINE_LAWS, InfeasibleTargetError, check_law
+from .common import BASELINE_LAWS, SIBLING_LAWS, InfeasibleTargetError, check_law
 from .fixed_time import Design, design_fixed_time
 from .profile import (
     compensation_of,
@@ -31,6 +32,7 @@ from .profile import (
     sensing_band,
     velocity_filter_of_run,
 )
+from .siblings import SiblingDesign, design_sibling
 
 __all__ = ["design"]
 
@@ -39,7 +41,7 @@ def design(robot: RunSpec | Any, T: float, *, max_initial_error: float = 1.0,
            kappa_h: float = 0.5, kappa_r: float = 1.8, torque_limits: bool = True,
            verify: bool = True, verify_samples: int = 200, search_exponents: bool = True,
            envelope: Any = None, chattering: float | None = None,
-           **fields: Any) -> Design | BaselineDesign:
+           **fields: Any) -> Design | BaselineDesign | SiblingDesign:
     r"""The gains of the spec's law for the target ``T``, for the ideal plant or, with the
     spec's ``realism``, for that profile (:mod:`.profile`).
 
@@ -106,8 +108,8 @@ def _feasible(base: Run, realism: Any) -> Feasibility:
     return f
 
 
-def _record(d: Design | BaselineDesign, spec: RunSpec,
-            feasibility: Feasibility) -> Design | BaselineDesign:
+def _record(d: Design | BaselineDesign | SiblingDesign, spec: RunSpec,
+            feasibility: Feasibility) -> Design | BaselineDesign | SiblingDesign:
     """Record in the controller file the reference designed for and its feasibility."""
     ref = spec.reference
     cf = d.controller_file
@@ -121,7 +123,8 @@ def _design(robot: RunSpec | Any, T: float, *, max_initial_error: float = 1.0,
             kappa_h: float = 0.5, kappa_r: float = 1.8, torque_limits: bool = True,
             verify: bool = True, verify_samples: int = 200, search_exponents: bool = True,
             velocity_filter: bool = True, envelope: Any = None,
-            chattering: float | None = None, **fields: Any) -> Design | BaselineDesign:
+            chattering: float | None = None,
+            **fields: Any) -> Design | BaselineDesign | SiblingDesign:
     """The gains of the spec's law (default: the arm's default law) for the target ``T``.
 
     Args:
@@ -158,6 +161,14 @@ def _design(robot: RunSpec | Any, T: float, *, max_initial_error: float = 1.0,
         raise InvalidArgumentError(f"--max-initial-error must be > 0 rad, got "
                                    f"{max_initial_error}")
     law = spec.law_name
+    if law in SIBLING_LAWS:  # no Theorem 1: designed by the default law's verification
+        if not verify:
+            raise InvalidArgumentError(f"{law} has no Theorem 1: its design is its "
+                                       "verification; drop --no-verify")
+        return design_sibling(spec.replace(law=law), T, max_initial_error=max_initial_error,
+                              torque_limits=torque_limits, verify_samples=verify_samples,
+                              velocity_filter=velocity_filter, envelope=envelope,
+                              chattering=chattering, payload=_payload_of(spec))
     check_law(law)
     if law in BASELINE_LAWS:  # no Theorem 1: each baseline's own bound
         return design_baseline(spec.replace(law=law), T, max_initial_error=max_initial_error)

@@ -22,10 +22,13 @@ watchdog stops has failed.
 **The horizon** is :math:`T` plus one period of the reference (its longest joint period), or
 the reference's end plus :data:`PROFILE_TAIL` when it comes to rest (T plus
 :data:`PROFILE_TAIL` for one that does neither, as the paper's (65), which converges to rest),
-with no early end: a
-trajectory passes when it settles into the band before :math:`T` and stays in it to the
-horizon's end, and, with a chattering budget, when its sent torque's total variation per second
-after :math:`T` is within it. Its worst settling time is :math:`T_{verified}`.
+with no early end for a candidate that passes: a trajectory passes when it settles into the
+band before :math:`T` and stays in it to the horizon's end, and, with a chattering budget, when
+its sent torque's total variation per second after :math:`T` is within it. Its worst settling
+time is :math:`T_{verified}`. Every trajectory must pass, so a verification ends at its first
+proven failure (a trajectory diverged, stopped, or outside the band at a sample at or after
+:math:`T`), after a probe of :data:`PROBE` corners over the whole horizon: a failing
+candidate costs a fraction of a passing one (``design`` under a profile screens up to a dozen).
 
 **The statement.** By the scenario approach (Campi and Garatti), 0 failures in N independent
 draws bound the probability that a draw from the same distribution fails by
@@ -50,8 +53,10 @@ import numpy as np
 
 from ..model.dynamics import Dynamics
 from ..model.payload import with_payload
-from ..sim.batch import BatchResult, simulate_batch
+from ..sim.batch import simulate_batch
+from ..sim.batch_result import BatchResult
 from ..sim.envelope import Envelope, bounded_limits
+from ..sim.simulator import MAX_BATCH_STEPS, check_work
 
 __all__ = ["verify_gains", "verification_set", "verification_horizon", "scenario_epsilon",
            "reaching_amplification", "stated_set", "BETA", "MAX_CORNERS", "PAYLOAD_LEVELS"]
@@ -64,6 +69,9 @@ PROFILE_TAIL = 1.0
 MAX_CORNERS = 128
 #: payload levels over a payload range (the draws cycle through them)
 PAYLOAD_LEVELS = 4
+#: corners the probe of a verification that ends at its first failure runs first (at the
+#: payload range's ends), over the whole horizon: a failing candidate fails there for less
+PROBE = 16
 #: threads of the verification's batched Pinocchio calls (two cores: 1.9x on Panda)
 THREADS = max(1, min(2, os.cpu_count() or 1))
 
@@ -135,7 +143,7 @@ def verify_gains(run: Any, controller: Any, T: float, E: float, *, samples: int 
                  seed: int = 0, torque_limits: bool = True, realism: Any = None,
                  band: float | None = None, envelope: Envelope | None = None,
                  chattering: float | None = None, payload: Any = None,
-                 candidates: int = 1) -> dict[str, Any]:
+                 candidates: int = 1, fail_fast: bool = True) -> dict[str, Any]:
     """Simulate the held loop from the verification set (module docstring).
 
     Args:
@@ -156,6 +164,11 @@ def verify_gains(run: Any, controller: Any, T: float, E: float, *, samples: int 
         payload: ``(low, high, frame)`` [kg]: the payload range the draws cover, or None.
         candidates: the candidates verified on the same draws so far, this one included (the
             union bound of epsilon).
+        fail_fast: first run a probe of :data:`PROBE` corners (at the payload range's ends),
+            and end each batch at its first proven failure (a trajectory diverged, stopped,
+            or outside the band at or after T): the verdict is then known to be a failure and
+            the counts are those of the rows run up to ``ended_at``. False runs every batch
+            of the whole set out.
 
     Returns:
         ``passed``, ``initial_conditions`` (all), ``draws`` (N), ``epsilon`` and ``beta`` (the
@@ -167,7 +180,9 @@ def verify_gains(run: Any, controller: Any, T: float, E: float, *, samples: int 
         limit, 0 without limits), ``peak_rate`` [N m/s] and ``chattering`` [N m/s] (the
         largest over the trajectories), ``chattering_budget``, ``horizon`` [s],
         ``torque_limits``, ``band`` [rad], ``realism`` (the profile's name, None for the
-        exact loop), ``envelope`` and ``set`` (the stated set, :func:`stated_set`).
+        exact loop), ``envelope``, ``set`` (the stated set, :func:`stated_set`) and
+        ``ended_at`` [s] (the first proven failure that ended the verification, nan when it
+        ran out).
     """
     ref0 = run.reference(0.0)
     lo, hi = bounded_limits(run.robot.model)
@@ -179,22 +194,36 @@ def verify_gains(run: Any, controller: Any, T: float, E: float, *, samples: int 
     horizon = verification_horizon(run.reference, T, run.duration)
     levels = [0.0] if payload is None else list(np.linspace(payload[0], payload[1],
                                                             PAYLOAD_LEVELS))
-    parts = []
-    for j, m in enumerate(levels):
-        rows = np.arange(fixed, q.shape[0])[(np.arange(q.shape[0] - fixed) % len(levels)) == j]
-        if payload is None or j in (0, len(levels) - 1):  # the fixed points at both ends
-            rows = np.concatenate([np.arange(fixed), rows])
+    check_work(horizon, run.dt, rows=q.shape[0] * max(1, candidates), cap=MAX_BATCH_STEPS,
+               what="the verification")  # before any run: samples x horizon / dt, bounded
+
+    def batch(rows: np.ndarray, m: float) -> BatchResult:
+        """The rows ``rows`` of the set, with the payload ``m`` [kg]."""
         plant, prof = run.robot, realism
         if m > 0 and realism is not None:
             prof = dataclasses.replace(realism, payload=float(m), payload_frame=payload[2])
         elif m > 0:
             plant = Dynamics(with_payload(run.robot.model, m, payload[2]))
         v0 = np.broadcast_to(ref0.v, (rows.size, ref0.v.size))
-        parts.append(simulate_batch(plant, controller, run.reference, duration=horizon,
-                                    q0=q[rows], v0=v0,
-                                    dt=run.dt, tau_max=lim, error_bound=10.0 * (E + 1.0),
-                                    eps=(eps,), realism=prof, envelope=env, transient=T,
-                                    threads=THREADS))
+        return simulate_batch(plant, controller, run.reference, duration=horizon, q0=q[rows],
+                              v0=v0, dt=run.dt, tau_max=lim, error_bound=10.0 * (E + 1.0),
+                              eps=(eps,), realism=prof, envelope=env, transient=T,
+                              threads=THREADS, fail_after=T if fail_fast else None)
+
+    parts: list[BatchResult] = []
+    if fail_fast:  # the probe: a few corners at the payload's ends, cheap to fail on
+        C = fixed - 2 * q.shape[1]
+        probe = np.arange(0, C, max(1, C // PROBE))
+        parts = [batch(probe, m) for m in dict.fromkeys((levels[0], levels[-1]))]
+        if not any(np.isfinite(p.failed_at) for p in parts):
+            parts = []  # passed: the whole set decides
+    for j, m in enumerate(levels if not parts else []):
+        rows = np.arange(fixed, q.shape[0])[(np.arange(q.shape[0] - fixed) % len(levels)) == j]
+        if payload is None or j in (0, len(levels) - 1):  # the fixed points at both ends
+            rows = np.concatenate([np.arange(fixed), rows])
+        parts.append(batch(rows, m))
+        if np.isfinite(parts[-1].failed_at):
+            break  # a payload level failed: the verdict is known
     res = _merge(parts)
     return _verdict(res, T, lim, eps, chattering, samples, candidates, horizon, torque_limits,
                     realism, env, stated_set(E, samples, fixed, payload, len(levels)
@@ -209,8 +238,10 @@ def _merge(parts: list[BatchResult]) -> BatchResult:
     cat = {k: np.concatenate([getattr(p, k) for p in parts])
            for k, v in first.__dict__.items() if isinstance(v, np.ndarray) and k != "eps"
            and getattr(v, "ndim", 0) >= 1 and k not in ("q", "tau")}
+    ended = [p.failed_at for p in parts if np.isfinite(p.failed_at)]
     return BatchResult(eps=first.eps, t_end=first.t_end, dt=first.dt,
-                       transient=first.transient, **cat)
+                       transient=first.transient, failed_at=min(ended, default=float("nan")),
+                       **cat)
 
 
 def _verdict(res: BatchResult, T: float, lim: np.ndarray, eps: float,
@@ -229,7 +260,8 @@ def _verdict(res: BatchResult, T: float, lim: np.ndarray, eps: float,
     over = int((chat > budget).sum()) if budget is not None else 0
     at_limit = int((res.saturated > 0).sum())
     last = res.last_saturated
-    passed = bool(not failed.any() and not unsettled and worst < T and not over)
+    passed = bool(not failed.any() and not unsettled and worst < T and not over
+                  and not np.isfinite(res.failed_at))
     return {"passed": passed, "initial_conditions": int(res.size), "draws": samples,
             "candidates": int(candidates), "epsilon": scenario_epsilon(samples, BETA,
                                                                        candidates),
@@ -243,7 +275,8 @@ def _verdict(res: BatchResult, T: float, lim: np.ndarray, eps: float,
             "chattering": chat_max, "chattering_budget": budget, "horizon": horizon,
             "torque_limits": bool(torque_limits), "band": eps,
             "realism": None if realism is None else realism.name,
-            "envelope": None if env is None else env.to_dict(), "set": stated}
+            "envelope": None if env is None else env.to_dict(), "set": stated,
+            "ended_at": float(res.failed_at)}
 
 
 def reaching_amplification(run: Any, E: float, *, samples: int = 256, seed: int = 0,

@@ -35,11 +35,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..exceptions import FixedTimeRobotError, InvalidArgumentError
+from .grammar import parse_float
 
 __all__ = ["MAX_DEPTH", "MAX_DOCUMENT_BYTES", "MAX_TABLE_BYTES", "MAX_URDF_BYTES", "Table",
-           "TIME_COLUMNS", "file_kind", "read_bytes", "decode_text", "parse_document",
-           "load_document", "check_document", "read_table", "number", "integer", "one_of",
-           "array_of", "nullable"]
+           "TIME_COLUMNS", "file_kind", "read_bytes", "open_regular", "decode_text",
+           "parse_document", "load_document", "check_document", "read_table", "number",
+           "integer", "one_of", "array_of", "nullable"]
 
 #: the deepest nesting of lists and objects a JSON or TOML document may have
 MAX_DEPTH = 32
@@ -93,7 +94,36 @@ def read_bytes(path: str | os.PathLike[str], what: str, *, max_bytes: int,
     """
     p = Path(path)
     try:
-        # no blocking on a FIFO, and the kind is that of what was opened (fstat), not a guess
+        with open_regular(p, what, max_bytes=max_bytes, error=error, missing=missing) as fh:
+            data = fh.read(max_bytes + 1)
+    except OSError as exc:
+        raise _open_error(p, what, exc, error, missing) from None
+    if len(data) > max_bytes:  # it grew while being read
+        raise error(f"{what} {p} has more than the {max_bytes / 2**20:g} MiB a {what} may have")
+    return data
+
+
+def open_regular(path: str | os.PathLike[str], what: str, *, max_bytes: int,
+                 error: ErrorType = InvalidArgumentError,
+                 missing: ErrorType | None = None) -> io.BufferedReader:
+    """A regular file of at most ``max_bytes``, opened for reading (binary), with the checks of
+    :func:`read_bytes` made on the open file itself; for files read in parts (an ``.npz``).
+
+    Args:
+        path: the file (a symlink to a regular file is followed).
+        what: what it should be, for the messages.
+        max_bytes: the size cap [bytes].
+        error: the error class for every refusal.
+        missing: the error class when the file does not exist (default ``error``).
+
+    Returns:
+        The open file (the caller closes it).
+
+    Raises:
+        FixedTimeRobotError: (``error``/``missing``) what :func:`read_bytes` refuses.
+    """
+    p = Path(path)
+    try:  # no blocking on a FIFO, and the kind is that of what was opened (fstat), not a guess
         fd = os.open(p, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
     except OSError as exc:
         if exc.errno == errno.EISDIR:
@@ -101,22 +131,17 @@ def read_bytes(path: str | os.PathLike[str], what: str, *, max_bytes: int,
         raise _open_error(p, what, exc, error, missing) from None
     try:
         st = os.fstat(fd)
-        if stat.S_ISREG(st.st_mode) and st.st_size <= max_bytes:
-            with os.fdopen(fd, "rb", closefd=False) as fh:
-                data = fh.read(max_bytes + 1)
     except OSError as exc:
-        raise _open_error(p, what, exc, error, missing) from None
-    finally:
         os.close(fd)
-    if not stat.S_ISREG(st.st_mode):
-        raise error(f"{what} {p} is {file_kind(st.st_mode)}, not a regular file; give a "
-                    "regular file")
-    if st.st_size > max_bytes:
+        raise _open_error(p, what, exc, error, missing) from None
+    if not stat.S_ISREG(st.st_mode) or st.st_size > max_bytes:
+        os.close(fd)
+        if not stat.S_ISREG(st.st_mode):
+            raise error(f"{what} {p} is {file_kind(st.st_mode)}, not a regular file; give a "
+                        "regular file")
         raise error(f"{what} {p} has {st.st_size / 2**20:.1f} MiB, more than the "
                     f"{max_bytes / 2**20:g} MiB a {what} may have")
-    if len(data) > max_bytes:  # it grew while being read
-        raise error(f"{what} {p} has more than the {max_bytes / 2**20:g} MiB a {what} may have")
-    return data
+    return os.fdopen(fd, "rb")  # type: ignore[return-value]
 
 
 _BOMS = ((b"\xef\xbb\xbf", "utf-8"), (b"\xff\xfe\x00\x00", "utf-32-le"),
@@ -306,13 +331,27 @@ def check_document(doc: Any, schema: Mapping[str, Any], where: str,
     errors = list(_validator(schema).iter_errors(doc))
     if not errors:
         return
-    e = min(errors, key=lambda x: (len(x.absolute_path), [str(k) for k in x.absolute_path]))
+    def first(es: Any) -> Any:
+        return min(es, key=lambda x: (len(x.absolute_path), [str(k) for k in x.absolute_path]))
+
+    def inside(c: Any, e: Any) -> bool:  # of the form it has, failing inside it
+        return len(c.absolute_path) > len(e.absolute_path) or c.validator in (
+            "additionalProperties", "required")
+
+    e = first(errors)
+    while e.validator == "anyOf" and any(inside(c, e) for c in e.context):
+        e = first([c for c in e.context if inside(c, e)])
     key = _key(e.absolute_path)
     if e.validator == "required":
         name = next(n for n in e.validator_value if isinstance(e.instance, Mapping)
                     and n not in e.instance)
         desc = e.schema.get("properties", {}).get(name, {}).get("description", "given")
         raise error(f"{where}: {_key([*e.absolute_path, name])} is missing; it must be {desc}")
+    if e.validator == "additionalProperties" and e.validator_value is False:
+        known = list(e.schema.get("properties", {}))
+        extra = next(k for k in e.instance if k not in known)
+        raise error(f"{where}: unknown key {_key([*e.absolute_path, extra])}; the keys "
+                    f"{'of ' + key if key else 'here'} are {', '.join(known)}")
     desc = e.schema.get("description")
     if desc is None:
         raise error(f"{where}: {key or 'the document'}: {e.message}")
@@ -367,7 +406,7 @@ class Table:
 
 def _finite_cells(row: list[str], line: int, where: str, error: ErrorType) -> list[float]:
     try:
-        values = [float(x) for x in row]
+        values = [parse_float(x) for x in row]  # the one grammar: ASCII decimals
     except ValueError:
         raise error(f"{where}: row {line} is not all numbers: {row}") from None
     if "_" in "".join(row) or not all(map(math.isfinite, values)):

@@ -13,8 +13,9 @@ Each cycle :math:`k`, with the robot's time :math:`t_k` (from the backend):
 6. the watchdog's command checks (sustained limiting, error bound).
 
 The run ends at its duration (robot time) or when a check trips; either way the safe stop damps
-the arm to rest and the backend holds. Ctrl-C (and SIGTERM, which the command line turns into
-Ctrl-C) is a safe stop too. Everything is recorded in the format of
+the arm to rest and the backend holds. Ctrl-C (and SIGTERM, SIGHUP and SIGQUIT, which the
+command line turns into Ctrl-C, naming the signal) is a safe stop too. Everything is recorded
+in the format of
 :func:`~fixedtime_robot.sim.simulator.simulate` (:class:`~fixedtime_robot.sim.results.
 SimulationResult`: ``tau`` is the applied torque in the law's convention,
 :math:`\tau^{sent}_k + \hat g(q_k)` on a robot that adds gravity), so ``play``, ``plot`` and the
@@ -268,8 +269,9 @@ def run_loop(backend: Backend, controller: Controller, reference: Trajectory, *,
                 on_status(status)
             if t >= duration - 0.5 * dt:
                 break
-    except KeyboardInterrupt:
-        reason, dog.detail = "interrupted", "interrupted (Ctrl-C or SIGTERM)"
+    except KeyboardInterrupt as exc:  # the command line names the signal
+        said = exc.args[0] if exc.args else "Ctrl-C"
+        reason, dog.detail = "interrupted", f"interrupted ({said})"
     except BackendError as exc:
         reason, dog.detail = "robot-error", str(exc)
     wall_time = time.perf_counter() - started
@@ -343,14 +345,24 @@ def _status(t: float, q: Array, rq: Array, sent: Array, tau_max: Array, window: 
     return LiveStatus(t, float(np.linalg.norm(q - rq)), head, jitter, over)
 
 
+#: the damping phase of the safe stop lasts at most this many time constants ``stop_time``: by
+#: then the first-order decay has taken off all but e^-5 (0.7 %) of the velocity, and what is
+#: left is the drift the nominal model's gravity error drives (:math:`T\,\Delta g / \hat M`;
+#: 0.7 rad/s on ur3_robot at its nominal masses), which only the hold stops
+DAMP_TIME_CONSTANTS = 5.0
+
+
 def _safe_stop(backend: Backend, stopper: SafeStop, limiter: TorqueLimiter, pending: Any,
                pacer: Pacer | None, adds_g: bool, safety: SafetyLimits,
                t0: float) -> dict[str, Any]:
-    """Damp to rest through the limiters, then hold (module docstring of ``safety``)."""
+    """Damp to rest through the limiters, then hold (module docstring of ``safety``): the
+    damping turns into the hold once slower than ``hold_velocity`` or after
+    :data:`DAMP_TIME_CONSTANTS` x ``stop_time``, whichever comes first."""
     rows: list[tuple[float, Array, Array, Array, Array]] = []
     note, ignored = "at rest", 0
     limiter.tau_max = np.asarray(backend.limits.tau_max, dtype=float)  # not the law's scale
     started = None
+    clipped = rated = cycles = 0
     while True:
         try:
             st = pending
@@ -364,6 +376,9 @@ def _safe_stop(backend: Backend, stopper: SafeStop, limiter: TorqueLimiter, pend
             if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
                 note = "the state was not finite: held at once"
                 break
+            if stopper.q_rest is None and \
+                    st.t - started >= DAMP_TIME_CONSTANTS * safety.stop_time:
+                stopper.q_rest = q + safety.stop_time * v  # the drift: hold where it would go
             g = stopper.gravity(q) if adds_g else 0.0
             want = stopper.torque(q, v)
             sent = np.empty(backend.n)
@@ -371,11 +386,15 @@ def _safe_stop(backend: Backend, stopper: SafeStop, limiter: TorqueLimiter, pend
                 note = f"the stop torque was not finite at t = {st.t - t0:.4g} s: held at once"
                 break
             backend.write_torque(sent)
+            cycles += 1
+            clipped += limiter.clipped > 0
+            rated += limiter.rate_limited > 0
             rows.append((st.t - t0, q, v, sent + g, want))
             if stopper.at_rest(v):
                 break
             if st.t - started > safety.stop_timeout:
-                note = f"not at rest after {safety.stop_timeout:g} s: held anyway"
+                note = _not_at_rest(safety, v, clipped / cycles, rated / cycles,
+                                    stopper.q_rest is not None)
                 break
         except KeyboardInterrupt:  # the stop is short: finish it
             ignored += 1
@@ -394,3 +413,24 @@ def _safe_stop(backend: Backend, stopper: SafeStop, limiter: TorqueLimiter, pend
             break
     return {"rows": rows, "note": note, "q_rest": stopper.q_rest,
             "ignored_interrupts": ignored}
+
+
+def _not_at_rest(safety: SafetyLimits, v: Array, clipped: float, rated: float,
+                 holding: bool) -> str:
+    """The stop line of a safe stop that did not reach rest by ``stop_timeout``: which joint
+    still moves, and why (the torque or rate limits, or a model the hold cannot absorb)."""
+    i = int(np.argmax(np.abs(v)))
+    if clipped >= 0.2:
+        why = (f"the stop torque was at the robot's torque limits {clipped:.0%} of the time: "
+               "the arm needs more torque to stop than the robot gives")
+    elif rated >= 0.2:
+        why = (f"the torque-rate limit held the stop torque back {rated:.0%} of the time "
+               "(--torque-rate)")
+    elif not holding:
+        why = (f"it stayed faster than the hold velocity {safety.hold_velocity:g} rad/s "
+               "(a stop_timeout shorter than the damping)")
+    else:
+        why = ("the nominal model differs from the arm more than the hold (time constant "
+               f"{safety.stop_time:g} s) absorbs")
+    return (f"not at rest after {safety.stop_timeout:g} s: joint {i + 1} still at "
+            f"{abs(float(v[i])):.3g} rad/s, because {why}; the backend holds it now")

@@ -106,10 +106,21 @@ class SimBackend(_Plant):
     def connect(self) -> None:
         """Build the plant and the realism state at ``q0, v0``."""
         dyn = Dynamics(self.robot.model)
-        self.rs = start_realism(self.realism, self.n, self.period, model=dyn.model,
-                                tau_max=self.limits.tau_max, substeps=self.substeps,
-                                q0=self.q0, v0=self.v0)
-        if self.rs is not None:
+
+        def fresh() -> Any:
+            return start_realism(self.realism, self.n, self.period, model=dyn.model,
+                                 tau_max=self.limits.tau_max, substeps=self.substeps,
+                                 q0=self.q0, v0=self.v0)
+
+        self.rs = fresh()
+        if self.rs is not None:  # load the realism's kernels now, not in the first cycle
+            # (~60 ms: past the run loop's deadline), then start it again from its seed
+            self.rs.plant(dyn)
+            self.rs.sense(0, self.q0.copy(), self.v0.copy())
+            self.rs.actuate(0, np.zeros(self.n))
+            if self.rs.implicit:
+                self.rs.friction_step(self.q0, self.v0, self.q0.copy(), self.v0.copy())
+            self.rs = fresh()
             dyn, self.fwd = self.rs.plant(dyn)  # payload; the smooth friction, if chosen
         else:
             self.fwd = dyn.forward_dynamics

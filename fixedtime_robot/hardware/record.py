@@ -13,6 +13,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..controllers.base import Controller
+from ..files.manifest import replace_result
 from ..files.outputs import atomic_write
 from ..sim.results import SimulationResult
 from ..sim.verdict import judge
@@ -24,13 +25,15 @@ from .timing import TimingReport
 if TYPE_CHECKING:
     import pinocchio as pin
 
-__all__ = ["RobotRun", "EXIT_CODE", "recorded_rows", "robot_run"]
+__all__ = ["RobotRun", "EXIT_CODE", "RUN_FILES", "recorded_rows", "robot_run"]
 
 Array = NDArray[np.float64]
 
 #: the exit code of each result status (the command line's table): a run that reached its end
 #: exits 0 whether it settled or not (``--settle-by`` makes not settling an exit 1)
 EXIT_CODE = {"settled": 0, "not-settled": 0, "completed": 0, "interrupted": 130}
+#: the files a robot run writes in its directory (``stop/``: only after a safe stop)
+RUN_FILES = ("result.npz", "result.json", "timing.npz", "stop/result.npz", "stop/result.json")
 
 
 @dataclass
@@ -60,23 +63,30 @@ class RobotRun:
 
     def save(self, directory: str | os.PathLike[str]) -> Path:
         """``result.npz`` + ``result.json`` (as ``simulate``), ``stop/`` (the safe stop) and
-        ``timing.npz`` (periods, work per cycle, the torque sent), each written atomically.
+        ``timing.npz`` (periods, work per cycle, the torque sent), each written atomically; the
+        files of a previous run there that this one did not write are removed
+        (:func:`~fixedtime_robot.files.manifest.replace_result`).
 
         Args:
             directory: the result directory.
 
         Returns:
             The directory.
+
+        Raises:
+            OutputPathError: a file cannot be written (a full disk, ...; one line naming it).
         """
         out = self.result.save(directory)
+        written = [out / "result.npz", out / "result.json"]
         if self.stop is not None:
             self.stop.save(out / "stop")
-        else:  # no stop this time: a previous run's stop/ must not pass for this one's
-            for name in ("result.npz", "result.json"):
-                (out / "stop" / name).unlink(missing_ok=True)
+            written += [out / "stop" / "result.npz", out / "stop" / "result.json"]
         arrays = {"periods": self.timing.periods, "work": self.timing.work,
                   "tau_sent": self.tau_sent, "dt": np.array(self.timing.dt)}
-        atomic_write(out / "timing.npz", lambda fh: np.savez_compressed(fh, **arrays))
+        written.append(atomic_write(out / "timing.npz",
+                                    lambda fh: np.savez_compressed(fh, **arrays)))
+        # the whole record: a previous run's stop/ (or any other file of it) does not stay
+        replace_result(out, written, "run", legacy=RUN_FILES)
         return out
 
 

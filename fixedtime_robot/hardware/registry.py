@@ -1,10 +1,10 @@
 """The registry of backends: every robot the loop can drive, by name.
 
 The bundled backends are listed here, one module each: :mod:`.plants` (``sim``, ``mujoco``),
-:mod:`.franka` (``franka``, ``pip install -e ".[franka]"``) and :mod:`.ur` (``ur``,
-``pip install -e ".[ur]"``). A driver is imported only when its backend is made, so the base
-install needs none. A backend of your own joins with :func:`register_backend` (recipe in
-``docs/hardware.md``).
+:mod:`.franka` (``franka``, ``pip install -e ".[franka]"``), :mod:`.ur` (``ur``,
+``pip install -e ".[ur]"``) and :mod:`.ros2` (``ros2``, ``pip install -e ".[ros2]"``). A
+driver is imported only when its backend is made, so the base install needs none. A backend
+of your own joins with :func:`register_backend` (recipe in ``docs/hardware.md``).
 
 A factory takes the :class:`~fixedtime_robot.sim.build.Run` the controller file built (the arm,
 its start, its period, its realism) and the backend's options (``host`` and the backend's own),
@@ -21,7 +21,7 @@ import numpy as np
 
 from ..exceptions import InvalidArgumentError, UnknownNameError
 from ..sim.build import Run
-from . import franka, plants, ur
+from . import franka, plants, ros2, ur
 from .backend import Backend
 
 __all__ = ["BACKENDS", "BackendEntry", "register_backend", "make_backend"]
@@ -62,6 +62,10 @@ BACKENDS: dict[str, BackendEntry] = {
         BackendEntry("ur", ur.ur_from_run,
                      "a UR e-Series through ur_rtde directTorque at 500 Hz "
                      "(pip install -e \".[ur]\")", True, ur.OPTIONS),
+        BackendEntry("ros2", ros2.ros2_from_run,
+                     "an arm behind ros2_control's topics: JointState in, "
+                     "JointGroupEffortController out, paced by the states "
+                     "(pip install -e \".[ros2]\")", False, ros2.OPTIONS),
     )
 }
 

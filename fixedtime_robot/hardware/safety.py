@@ -23,7 +23,7 @@ stop reason:
 ``error-bound``     :math:`\|e\| = \|q - q_d\| >` ``error_bound``
 ``torque-limit``    the request past :math:`\tau_{max}` for ``limit_time`` without a break
 ``torque-rate``     the request past :math:`\dot\tau_{max}` for ``limit_time`` without a break
-``interrupted``     Ctrl-C or SIGTERM
+``interrupted``     Ctrl-C, SIGTERM, SIGHUP or SIGQUIT
 ==================  ====================================================================
 
 **Safe stop** (:class:`SafeStop`), through the nominal model, in two phases. While the arm moves
@@ -43,7 +43,10 @@ gravity error; a hold toward a pose fixed while the arm is still fast would figh
 through the same rate limit and the robot's own torque limits (not ``tau_scale``, which limits
 the law), until :math:`\|\dot q\|_\infty <` ``rest_velocity`` for ``rest_time``; then the
 backend holds (brakes or its position controller). A stop that does not reach rest within
-``stop_timeout`` holds anyway and says so.
+``stop_timeout`` holds anyway, and its line says which joint still moves and why. The damping
+lasts at most five time constants (:data:`~fixedtime_robot.hardware.loop.DAMP_TIME_CONSTANTS`):
+what is left then is the drift the nominal model's gravity error drives, which only the hold
+stops.
 """
 
 from __future__ import annotations

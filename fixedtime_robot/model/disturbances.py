@@ -15,6 +15,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..exceptions import InvalidArgumentError
+from ..files.grammar import parse_float
 from ..files.inputs import read_table
 
 if TYPE_CHECKING:
@@ -23,6 +24,9 @@ if TYPE_CHECKING:
 __all__ = ["Disturbance", "PaperD1", "ConstantDisturbance", "SineDisturbance",
            "TabulatedDisturbance", "disturbance_from_dict", "parse_disturbance",
            "equivalent_disturbance"]
+
+#: the largest magnitude of a number in a ``constant:`` or ``sine:`` spec [N m, rad/s]
+MAX_SPEC_VALUE = 1e9
 
 
 class Disturbance:
@@ -220,10 +224,16 @@ def parse_disturbance(spec: str, n: int) -> Disturbance | None:
 
     def numbers(part: str, sep: str) -> list[float]:
         try:
-            return [float(x) for x in part.split(sep) if x.strip()]
+            values = [parse_float(x) for x in part.split(sep) if x.strip()]
         except ValueError:
             raise InvalidArgumentError(
-                f"--disturbance {spec!r}: {part!r} is not a number list; use {forms}") from None
+                f"--disturbance {spec!r}: {part!r} is not a number list (ASCII decimals); use "
+                f"{forms}") from None
+        if not all(abs(x) <= MAX_SPEC_VALUE for x in values):  # nan and inf too
+            raise InvalidArgumentError(
+                f"--disturbance {spec!r}: {part!r} has a value outside [-{MAX_SPEC_VALUE:g}, "
+                f"{MAX_SPEC_VALUE:g}] [N m, rad/s]")
+        return values
 
     d: Disturbance | None
     if low == "none":

@@ -25,7 +25,8 @@ import pinocchio as pin
 from ..exceptions import NonPhysicalInertiaError, UnsupportedRobotError, URDFParseError
 
 __all__ = ["SUPPORTED_JOINTS", "FLOATING_JOINTS", "GEAR_TAG", "ROTOR_TAG", "GRAVITY_TAG",
-           "MAX_EFFORT", "MAX_POSITION", "MAX_REFLECTED_INERTIA",
+           "MAX_EFFORT", "MAX_POSITION", "MAX_REFLECTED_INERTIA", "MAX_LINKS",
+           "MAX_MOVING_JOINTS",
            "call_capturing_fd2", "urdfdom_reason", "check_urdfdom_messages", "check_values",
            "check_tree", "parse_xml", "check_link_inertias", "check_tensor",
            "check_model_inertias", "rotor_inertia", "urdf_gravity", "check_structure",
@@ -45,6 +46,13 @@ MAX_EFFORT = 1e9
 MAX_POSITION = 1e6
 #: the largest reflected rotor inertia G^2 J [kg m^2] of a transmission
 MAX_REFLECTED_INERTIA = 1e6
+#: the most links (and the most joints) a URDF may have: the checks, Pinocchio's model and the
+#: bounds all grow with it (the largest example-robot-data robot, tiago_dual, has 130)
+MAX_LINKS = 1000
+#: the most movable (not fixed) joints: Pinocchio's data grows as n^3 (a 100-joint chain takes
+#: 70 MB, 300 joints 1.7 GB, 1000 joints more memory than this machine has); tiago_dual, the
+#: largest example-robot-data robot, has 101
+MAX_MOVING_JOINTS = 128
 #: a decimal number as urdfdom reads one (no underscores, no hex, no inner spaces)
 _DECIMAL = re.compile(r"[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?|[+-]?(nan|inf|infinity)",
                       re.IGNORECASE)
@@ -174,14 +182,34 @@ def check_values(root: ET.Element, path: Path) -> None:
 
 
 def check_tree(root: ET.Element, path: Path) -> None:
-    """The joints must form a tree: Pinocchio's parser crashes the process on a loop."""
+    """The joints must form a tree: Pinocchio's parser crashes the process on a loop.
+
+    Linear in the tree's size (each link is walked once); at most :data:`MAX_LINKS` links and
+    joints, of which at most :data:`MAX_MOVING_JOINTS` move.
+
+    Raises:
+        URDFParseError: more than :data:`MAX_LINKS` links or joints, more than
+            :data:`MAX_MOVING_JOINTS` movable joints, or a joint name given twice.
+        UnsupportedRobotError: a kinematic loop (a link with two parents, or a cycle).
+    """
+    links, joint_els = root.findall("link"), root.findall("joint")
+    if max(len(links), len(joint_els)) > MAX_LINKS:
+        raise URDFParseError(f"{path.name}: {len(links)} links and {len(joint_els)} joints; "
+                             f"at most {MAX_LINKS} of each are supported")
+    moving = sum(j.get("type") != "fixed" for j in joint_els)
+    if moving > MAX_MOVING_JOINTS:
+        raise URDFParseError(f"{path.name}: {moving} movable joints; at most "
+                             f"{MAX_MOVING_JOINTS} are supported (the model's memory grows as "
+                             "n^3): make joints fixed, or split the robot")
+    seen_names: set[str] = set()
+    for j in joint_els:
+        name = j.get("name", "")
+        if name in seen_names:
+            raise URDFParseError(f"{path.name}: joint '{name}' is defined more than once; "
+                                 "joint names must be unique")
+        seen_names.add(name)
     parent_of: dict[str, tuple[str, str]] = {}
-    names = [j.get("name", "") for j in root.findall("joint")]
-    twice = sorted({n for n in names if names.count(n) > 1})
-    if twice:
-        raise URDFParseError(f"{path.name}: joint '{twice[0]}' is defined more than once; "
-                             "joint names must be unique")
-    for joint in root.findall("joint"):
+    for joint in joint_els:
         p_el, c_el = joint.find("parent"), joint.find("child")
         if p_el is None or c_el is None:
             continue  # urdfdom says which is missing
@@ -193,16 +221,22 @@ def check_tree(root: ET.Element, path: Path) -> None:
                 f"'{parent_of[child][1]}' and '{name}'; only trees (serial or branched arms) "
                 "are supported: remove one of the joints")
         parent_of[child] = (parent, name)
+    done: set[str] = set()  # links whose path to a root is known to be loop-free
     for start in parent_of:
-        seen, link = [start], start
-        while link in parent_of:
-            link = parent_of[link][0]
-            if link in seen:
-                joints = [parent_of[x][1] for x in seen[seen.index(link):]]
+        path_links: list[str] = []
+        on_path: set[str] = set()
+        link = start
+        while link in parent_of and link not in done:
+            if link in on_path:
+                cycle = path_links[path_links.index(link):]
+                joints = [parent_of[x][1] for x in cycle]
                 raise UnsupportedRobotError(
                     f"{path.name}: kinematic loop through joints {joints}; only trees are "
                     "supported: remove one of the joints")
-            seen.append(link)
+            on_path.add(link)
+            path_links.append(link)
+            link = parent_of[link][0]
+        done.update(path_links)
 
 
 def parse_xml(data: bytes, path: Path) -> ET.Element:

@@ -26,10 +26,7 @@ the realism's implicit friction after each period's RK4
 from __future__ import annotations
 
 import math
-import os
 from collections.abc import Sequence
-from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -37,14 +34,14 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..controllers.base import Controller
 from ..exceptions import InvalidArgumentError
-from ..files.outputs import atomic_write
 from ..files.progress import Task, task
 from ..jit import kernel
 from ..model.disturbances import Disturbance
 from ..model.dynamics import Dynamics
 from ..model.robots import Robot
 from ..trajectories import Reference, Trajectory
-from .envelope import STOP_REASONS, Envelope, EnvelopeWatch
+from .batch_result import BatchResult
+from .envelope import Envelope, EnvelopeWatch
 from .realism import Realism
 from .sensing import start_realism
 from .simulator import (
@@ -56,97 +53,9 @@ from .simulator import (
     torque_limits,
 )
 
-__all__ = ["BatchResult", "simulate_batch"]
+__all__ = ["simulate_batch"]  # BatchResult: .batch_result (imported here too)
 
 Array = NDArray[np.float64]
-
-
-@dataclass
-class BatchResult:
-    r"""Per-trajectory outcomes of a batch.
-
-    Attributes:
-        eps: settling thresholds ``(E,)``.
-        settling: time [s] to stay within each threshold, ``(B, E)``; nan when not settled by
-            the end, or diverged.
-        diverged: ``(B,)`` True where the state became non-finite or passed the error bound.
-        diverged_at: time [s] of divergence ``(B,)``, nan where none.
-        initial_error: ||e(0)|| ``(B,)``.
-        final_error: ||e|| at the last finite sample ``(B,)``.
-        max_error: largest ||e|| ``(B,)``.
-        saturated: number of samples with a joint at its torque limit ``(B,)`` (clipped, or
-            put there by the law's allocation).
-        last_saturated: time [s] of the last such sample ``(B,)``, nan where none: Theorem 1's
-            premise (no saturation) holds from there on.
-        peak_torque: the largest requested torque :math:`\max_k|\tau^{cmd}_{k,i}|` [N m]
-            per trajectory and joint ``(B, n)`` (before the saturation).
-        stopped: ``(B,)`` True where the envelope's watchdog stopped the trajectory (not
-            counted as diverged).
-        stop_reason: the watchdog's code per trajectory ``(B,)``, an index of
-            :data:`~fixedtime_robot.sim.envelope.STOP_REASONS` (0: none).
-        stopped_at: time [s] of the stop ``(B,)``, nan where none.
-        peak_rate: the largest torque rate sent, :math:`\max_k|\tau_{k,i} -
-            \tau_{k-1,i}|/dt` [N m/s] per trajectory and joint ``(B, n)`` (the first sample
-            against the torque the arm held before it).
-        chattering: the sent torque's total variation per second after the transient,
-            :math:`\sum_{k \ge k_{tr}}\sum_i|\tau_{k,i} - \tau_{k-1,i}| / (t_{end} -
-            t_{tr})` [N m/s] ``(B,)`` (nan where the trajectory stopped before the end).
-        transient: :math:`t_{tr}` [s], the start of the chattering's window.
-        t_end: final time [s].
-        dt: control period [s].
-        q: full positions ``(N, B, n)`` when recorded, else None.
-        tau: full applied torques ``(N, B, n)`` when recorded, else None.
-        meta: anything the caller wants kept.
-    """
-
-    eps: Array
-    settling: Array
-    diverged: NDArray[np.bool_]
-    diverged_at: Array
-    initial_error: Array
-    final_error: Array
-    max_error: Array
-    saturated: NDArray[np.int64]
-    last_saturated: Array
-    peak_torque: Array
-    t_end: float
-    dt: float
-    stopped: NDArray[np.bool_] = field(default_factory=lambda: np.zeros(0, bool))
-    stop_reason: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, np.int64))
-    stopped_at: Array = field(default_factory=lambda: np.zeros(0))
-    peak_rate: Array = field(default_factory=lambda: np.zeros((0, 0)))
-    chattering: Array = field(default_factory=lambda: np.zeros(0))
-    transient: float = 0.0
-    q: Array | None = None
-    tau: Array | None = None
-    meta: dict[str, Any] = field(default_factory=dict)
-
-    @property
-    def size(self) -> int:
-        """Number of trajectories B."""
-        return int(self.diverged.size)
-
-    def stop_reasons(self) -> dict[str, int]:
-        """How many trajectories the watchdog stopped, per reason (none: empty)."""
-        codes = np.asarray(self.stop_reason, dtype=np.int64)
-        return {STOP_REASONS[c]: int((codes == c).sum()) for c in np.unique(codes) if c}
-
-    def save(self, path: str | os.PathLike[str]) -> Path:
-        """Write the arrays to an ``.npz`` file (meta is not kept)."""
-        p = Path(path)
-        p = p if p.suffix == ".npz" else p.with_name(p.name + ".npz")  # as numpy names it
-        arrays = {k: v for k, v in self.__dict__.items() if isinstance(v, np.ndarray)}
-        return atomic_write(p, lambda fh: np.savez_compressed(fh, t_end=self.t_end, dt=self.dt,
-                                                              transient=self.transient,
-                                                              **arrays))
-
-    @classmethod
-    def load(cls, path: str | os.PathLike[str]) -> BatchResult:
-        """Read a file written by :meth:`save`."""
-        with np.load(path) as z:
-            d = {k: z[k] for k in z.files}
-        return cls(**{k: (float(v) if k in ("t_end", "dt", "transient") else v)
-                      for k, v in d.items()})
 
 
 def simulate_batch(
@@ -169,6 +78,7 @@ def simulate_batch(
     realism: Realism | Sequence[Realism] | str | None = None,
     envelope: Envelope | None = None,
     transient: float | None = None,
+    fail_after: float | None = None,
 ) -> BatchResult:
     r"""Run B closed loops in lockstep.
 
@@ -203,6 +113,10 @@ def simulate_batch(
             ``stopped``. The rate limit starts from the nominal gravity
             :math:`\hat g(q_0)`, as the run loop's. None: the torque limits only.
         transient: the start of the chattering's window [s] (default half the duration).
+        fail_after: end the batch at its first proven failure, for a verification that
+            needs every trajectory to pass: a trajectory diverged or stopped, or outside the
+            threshold at a sample at or after this time [s] (``failed_at`` records
+            when). None runs to ``duration`` (or ``hold``).
 
     Returns:
         The :class:`BatchResult`.
@@ -230,6 +144,11 @@ def simulate_batch(
     watch = EnvelopeWatch(envelope, dyn.model, dt, lim, q, initial, controller, k_tr)
     lim = watch.tau_max
     d_all = stage_disturbances(disturbance, N, dt, substeps)
+    # the first sample from which a trajectory outside the band is a proven failure (-1: none)
+    if fail_after is not None and hold is not None:
+        raise InvalidArgumentError("fail_after and hold end a batch early for opposite "
+                                   "reasons: give one of them")
+    k_fail = -1 if fail_after is None else int(math.ceil(fail_after / dt - 1e-9))
 
     active = np.ones(B, dtype=bool)
     last_out = np.full((B, eps_a.size), -1, dtype=np.int64)
@@ -254,17 +173,19 @@ def simulate_batch(
         with task(f"simulate {B} runs of {controller.name}", total=N, unit="step") as bar:
             N = _fused(dyn, controller, ref_all, t, q, v, lim, bound, eps_a, h, substeps,
                        d_all, hold, threads, last_out, diverged_at, max_err, final_err,
-                       saturated, last_sat, peak, active, q_rec, tau_rec, watch, bar=bar)
+                       saturated, last_sat, peak, active, q_rec, tau_rec, watch, k_fail,
+                       bar=bar)
         return _result(N, t, dt, eps_a, last_out, active, diverged_at, initial, final_err,
-                       max_err, saturated, last_sat, peak, q_rec, tau_rec, watch)
+                       max_err, saturated, last_sat, peak, q_rec, tau_rec, watch, k_fail)
     idx = np.arange(B)
     under = "" if rs is None else f" under {rs.name}"
     with task(f"simulate {B} runs of {controller.name}{under}", total=N, unit="step") as bar:
         N = _generic(N, t, dt, h, substeps, controller, ref_all, d_all, lim, bound, eps_a,
                      hold, record, q, v, idx, rs, fwd, watch, last_out, active, diverged_at,
-                     max_err, final_err, saturated, last_sat, peak, q_rec, tau_rec, bar)
+                     max_err, final_err, saturated, last_sat, peak, q_rec, tau_rec, k_fail,
+                     bar)
     return _result(N, t, dt, eps_a, last_out, active, diverged_at, initial, final_err, max_err,
-                   saturated, last_sat, peak, q_rec, tau_rec, watch)
+                   saturated, last_sat, peak, q_rec, tau_rec, watch, k_fail)
 
 
 def _generic(N: int, t: Array, dt: float, h: float, substeps: int, controller: Controller,
@@ -273,9 +194,12 @@ def _generic(N: int, t: Array, dt: float, h: float, substeps: int, controller: C
              rs: Any, fwd: Any, watch: EnvelopeWatch, last_out: NDArray[np.int64],
              active: NDArray[np.bool_], diverged_at: Array, max_err: Array, final_err: Array,
              saturated: NDArray[np.int64], last_sat: NDArray[np.int64], peak: Array,
-             q_rec: Array | None, tau_rec: Array | None, bar: Task | None) -> int:
+             q_rec: Array | None, tau_rec: Array | None, k_fail: int,
+             bar: Task | None) -> int:
     """The generic loop of :func:`simulate_batch` (realism, continuous joints): fills the
-    outputs in place and returns the number of samples run."""
+    outputs in place and returns the number of samples run (``k_fail``: the first sample at
+    which a trajectory outside a threshold ends the batch, and a stop at any sample
+    does; -1: neither)."""
     B = q.shape[0]
     stride = max(1, N // 100)
     for k in range(N):
@@ -306,8 +230,8 @@ def _generic(N: int, t: Array, dt: float, h: float, substeps: int, controller: C
         last_out[idx[rows], cols] = k
         if record:
             q_rec[k, idx], tau_rec[k, idx] = qa, tau
-        if k == N - 1:
-            break
+        if k == N - 1 or (0 <= k_fail <= k and rows.size):
+            return k + 1
         if hold is not None and k * dt >= hold and \
                 np.all(last_out[idx] <= k - int(round(hold / dt))):
             N = k + 1  # every live trajectory has been inside for `hold`: stop here
@@ -330,6 +254,8 @@ def _generic(N: int, t: Array, dt: float, h: float, substeps: int, controller: C
             diverged_at[bad] = t[k + 1]
             idx = idx[ok]
             controller.keep_rows(np.flatnonzero(ok))  # the law's per-row state, as the fused
+            if k_fail >= 0:  # a failure: the verification's verdict is known
+                return k + 1
     return N
 
 
@@ -337,7 +263,8 @@ def _result(N: int, t: Array, dt: float, eps_a: Array, last_out: NDArray[np.int6
             active: NDArray[np.bool_], diverged_at: Array, initial: Array, final_err: Array,
             max_err: Array, saturated: NDArray[np.int64], last_sat: NDArray[np.int64],
             peak: Array, q_rec: Array | None, tau_rec: Array | None,
-            watch: EnvelopeWatch) -> BatchResult:
+            watch: EnvelopeWatch, k_fail: int) -> BatchResult:
+    failed_at = float(t[N - 1]) if k_fail >= 0 and N < t.size else float("nan")
     t = t[:N]
     settled_idx = last_out + 1
     settling = np.where(last_out >= N - 1, np.nan, t[np.minimum(settled_idx, N - 1)])
@@ -355,7 +282,8 @@ def _result(N: int, t: Array, dt: float, eps_a: Array, last_out: NDArray[np.int6
                        q=None if q_rec is None else q_rec[:N],
                        tau=None if tau_rec is None else tau_rec[:N],
                        stopped=watch.stopped, stop_reason=watch.reason, stopped_at=watch.at,
-                       peak_rate=watch.rate_peak / dt, chattering=chat, transient=t_tr)
+                       peak_rate=watch.rate_peak / dt, chattering=chat, transient=t_tr,
+                       failed_at=failed_at)
 
 
 @kernel
@@ -406,10 +334,11 @@ def _fused(dyn: Dynamics, controller: Controller, ref_all: Reference, t: Array, 
            d_all: Array | None, hold: float | None, threads: int, last_out: NDArray[np.int64],
            diverged_at: Array, max_err: Array, final_err: Array, saturated: NDArray[np.int64],
            last_sat: NDArray[np.int64], peak: Array, active: NDArray[np.bool_],
-           q_rec: Array | None, tau_rec: Array | None, watch: EnvelopeWatch, *,
+           q_rec: Array | None, tau_rec: Array | None, watch: EnvelopeWatch, k_fail: int, *,
            bar: Task | None = None) -> int:
     """The hot path of :func:`simulate_batch` (module docstring); fills the outputs in place and
-    returns the number of samples run (``bar``: the progress task, advanced every 1 %)."""
+    returns the number of samples run (``bar``: the progress task, advanced every 1 %;
+    ``k_fail`` as :func:`_generic`'s)."""
     N = t.size
     B, n = q0.shape
     dt = h * substeps
@@ -437,8 +366,8 @@ def _fused(dyn: Dynamics, controller: Controller, ref_all: Reference, t: Array, 
         halt = watch.rows(k, q, v, RQ[k], TC[:m], tau, idx)  # the watchdog, the limiters
         if q_rec is not None and tau_rec is not None:
             q_rec[k, idx], tau_rec[k, idx] = q, tau
-        if k == N - 1:
-            break
+        if k == N - 1 or (0 <= k_fail <= k and latest == k):
+            return k + 1
         if hold_steps is not None and k * dt >= hold and latest <= k - hold_steps:
             return k + 1  # every live trajectory has been inside for `hold`: stop here
         qs, vs, aq, av, a, okm = QS[:m], VS[:m], AQ[:m], AV[:m], ACC[:m], ok[:m]
@@ -467,6 +396,8 @@ def _fused(dyn: Dynamics, controller: Controller, ref_all: Reference, t: Array, 
             m = keep.size
             Q[:m], V[:m], idx = Q[keep], V[keep], idx[keep]
             controller.keep_rows(keep)
+            if k_fail >= 0:  # a failure: the verification's verdict is known
+                return k + 1
             if not m:  # all stopped: as the generic loop, the batch still spans the duration
                 return N
     return N

@@ -21,6 +21,12 @@ estimate is stored under ``cache_dir("bounds")`` (:func:`~fixedtime_robot.files.
 A run built from the cache is the run built from a fresh estimate, bit for bit: a fresh
 estimate, too, is returned as read back from its JSON document. Inside a command
 (:func:`~fixedtime_robot.files.progress.reporting`) reuse is said in one line.
+
+A cached entry is an input: it is read through the one size-capped reader, carries the digests
+of its key and of its document (:func:`~fixedtime_robot.files.cache.read_cached`), and its
+document is checked by the same schema code as a user's bounds file (:data:`BOUNDS_SCHEMA`,
+no key beyond it, then :class:`~fixedtime_robot.bounds.Bounds`' own relations). An entry that
+fails any of it is ignored, said in one line, and estimated again: never trusted.
 """
 
 from __future__ import annotations
@@ -47,8 +53,11 @@ from ..bounds import (
     inertia_spread,
     with_passivity,
 )
+from ..bounds.container import BOUNDS_SCHEMA
 from ..controllers.controller_file import model_fingerprint, urdf_fingerprint
+from ..exceptions import InvalidArgumentError
 from ..files.cache import read_cached, write_cached
+from ..files.inputs import array_of, check_document, integer, number
 from ..files.progress import note
 from ..files.serialization import to_jsonable
 from ..model.payload import PayloadRange
@@ -110,6 +119,54 @@ def _key(what: str, plant: Robot, nominal: pin.Model | None,
             "options": dict(options)}
 
 
+def _strict(schema: Mapping[str, Any]) -> dict[str, Any]:
+    """``schema`` with no key beyond its properties."""
+    return {**schema, "additionalProperties": False}
+
+
+_POS = number("a finite number > 0", exclusiveMinimum=0)
+#: the schema of a cached inertia spread (:class:`~fixedtime_robot.bounds.InertiaSpread`)
+SPREAD_SCHEMA = {
+    "type": "object", "description": "an inertia spread (an object)", "additionalProperties": False,
+    "required": ["m1", "m2", "c_scalar", "D", "c_diagonal", "samples"],
+    "properties": {"m1": _POS, "m2": _POS,
+                   "c_scalar": number("a number in [0, 1]", minimum=0, maximum=1),
+                   "c_diagonal": number("a number in [0, 1]", minimum=0, maximum=1),
+                   "D": array_of(_POS, "a list of numbers > 0, one per joint", minItems=1),
+                   "samples": integer("an integer >= 1", minimum=1)}}
+#: the schema of each cached value, by what it is (the user's file's schema, strict)
+VALUE_SCHEMAS: dict[str, Mapping[str, Any]] = {
+    "bounds": _strict(BOUNDS_SCHEMA),
+    "passivity bounds": _strict(BOUNDS_SCHEMA["properties"]["passivity"]["anyOf"][1]),
+    "inertia spread": SPREAD_SCHEMA}
+_BUILD: dict[str, Callable[[dict[str, Any]], Any]] = {
+    "bounds": lambda v: Bounds(**v),
+    "passivity bounds": lambda v: PassivityBounds(**v),
+    "inertia spread": lambda v: InertiaSpread(**{**v, "D": tuple(v["D"])}),
+}
+
+
+def _entry_check(what: str) -> Callable[[Any], None]:
+    """A check of a cached document ``{"value", "seconds"}``: the value's schema
+    (:data:`VALUE_SCHEMAS`) and the object it makes."""
+    schema = {"type": "object", "description": "an object of value and seconds",
+              "additionalProperties": False, "required": ["value"],
+              "properties": {"value": VALUE_SCHEMAS.get(what, {"type": "object",
+                                                                "description": "an object"}),
+                             "seconds": number("a time >= 0 [s]", minimum=0)}}
+
+    def check(doc: Any) -> None:
+        check_document(doc, schema, f"cached {what}")
+        build = _BUILD.get(what)
+        if build is not None:
+            try:
+                build(dict(doc["value"]))
+            except (TypeError, ValueError) as exc:
+                raise InvalidArgumentError(f"cached {what}: {exc}") from None
+
+    return check
+
+
 def cached(what: str, plant: Robot, nominal: pin.Model | None, options: Mapping[str, Any],
            compute: Callable[[], dict[str, Any]], *, say: bool = True) -> dict[str, Any]:
     """``compute()``'s document for this plant, nominal model and options: from the cache if
@@ -127,7 +184,7 @@ def cached(what: str, plant: Robot, nominal: pin.Model | None, options: Mapping[
         The document, as read back from JSON (the same whether cached or fresh).
     """
     key = _key(what, plant, nominal, options)
-    hit = read_cached(KIND, key)
+    hit = read_cached(KIND, key, _entry_check(what))
     if hit is not None:
         took = hit.doc.get("seconds")
         if say:

@@ -16,14 +16,19 @@ import pinocchio as pin
 from ..bounds import PASSIVITY_LAWS, Bounds
 from ..controllers import Controller
 from ..controllers.registry import CONTROLLERS, make_controller_from_bounds
-from ..exceptions import InvalidArgumentError, InvalidBoundError, UnknownNameError
-from ..model.configuration import to_angles, unwrap_path
+from ..exceptions import (
+    FixedTimeRobotError,
+    InvalidArgumentError,
+    InvalidBoundError,
+    UnknownNameError,
+)
+from ..model.configuration import to_angles
 from ..model.disturbances import Disturbance, parse_disturbance
 from ..model.dynamics import Dynamics
 from ..model.payload import PayloadRange, payload_frame
 from ..model.robots import Robot
 from ..model.uncertainty import perturb_model
-from ..trajectories import Trajectory, Waypoints
+from ..trajectories import Trajectory
 from .bounds_cache import cached_estimate, cached_passivity
 from .noise import fit_to_bench, sensing_layer
 from .realism import Realism, resolve_realism
@@ -31,8 +36,9 @@ from .results import SimulationResult
 from .scenarios import SCENARIOS, Scenario, default_scenario
 from .simulator import simulate
 from .spec import RunSpec
+from .user_reference import check_inside_limits, user_reference
 
-__all__ = ["Run", "build_run", "build", "warn_payload_outside"]
+__all__ = ["Run", "build_run", "build", "warn_payload_outside", "arm_record", "check_arm"]
 
 
 @dataclass
@@ -179,6 +185,7 @@ def build(spec: RunSpec) -> Run:
     plant = spec.load_robot()
     if cf is not None:
         cf.check_urdf(plant.urdf_path)
+        check_arm(cf, plant)
     if sc.robot is not None and plant.name != sc.robot:
         raise InvalidArgumentError(
             f"scenario {scenario!r} is written for {sc.robot}, not {plant.name}; use "
@@ -199,6 +206,10 @@ def build(spec: RunSpec) -> Run:
                                      uncertainty_set, seed)
     if payload is not None:
         nominal_desc = {**nominal_desc, "payload": payload.to_dict()}
+    if cf is None and (spec.lock_joints is not None or spec.armature is not None):
+        # the arm as it was built on request (what a design's controller file keeps, so a
+        # later command need not repeat --lock and --armature); the default arm needs none
+        nominal_desc = {**nominal_desc, "arm": arm_record(plant)}
     if cf is not None:
         cf.check(plant.urdf_path, nominal)
         nominal_desc = {**nominal_desc, "controller_file": cf.nominal_sha256}
@@ -208,11 +219,12 @@ def build(spec: RunSpec) -> Run:
     d_M = dist.bound if dist is not None else 0.0
     user_ref, forms = None, {}  # checked before any bound is estimated
     if reference is not None or spec.frame is not None or spec.retime:
-        user_ref, forms["reference"] = _user_reference(reference, plant, spec.frame, spec.q0,
-                                                       spec.retime)
+        user_ref, forms["reference"] = user_reference(
+            reference, plant, spec.frame, spec.q0, spec.retime,
+            hold=lambda: sc.trajectory(plant))  # the start of the joints a CSV does not name
         if duration is None and hasattr(user_ref, "t_end"):
             duration = float(user_ref.t_end)
-        _check_inside_limits(user_ref, plant, sc.duration if duration is None else duration)
+        check_inside_limits(user_ref, plant, sc.duration if duration is None else duration)
 
     laws = tuple(spec.bound_laws or (controller,))
     b = _bounds(spec, bounds, sc, scenario, plant, nominal, laws, d_M, seed, payload)
@@ -229,8 +241,13 @@ def build(spec: RunSpec) -> Run:
     ctrl = make_controller_from_bounds(controller, Dynamics(nominal), b, dt=spec.dt, **params)
     designed = (cf.design or {}) if cf is not None and controller == cf.law else {}
     # the profile: the one given (``"ideal"`` said), else the one the file was designed for
-    sensing = resolve_realism(spec.realism if spec.realism is not None
-                              else designed.get("realism"))
+    try:
+        sensing = resolve_realism(spec.realism if spec.realism is not None
+                                  else designed.get("realism"))
+    except FixedTimeRobotError as exc:
+        if spec.realism is not None:
+            raise
+        raise InvalidArgumentError(f"controller file: design.realism: {exc}") from None
     if cf is not None and payload is not None:
         warn_payload_outside(payload, sensing)
     # realism: phi="auto" knows the noise (through the file's velocity filter) and the delay;
@@ -306,6 +323,58 @@ def _nominal(spec: RunSpec, plant: Robot, sc: Scenario, mass_scale: float | None
                 {"uncertainty": uncertainty, "seed": seed})
     scale = sc.mass_scale if mass_scale is None else mass_scale
     return perturb_model(plant.model, mass_scale=scale), {"mass_scale": scale}
+
+
+def arm_record(robot: Robot) -> dict[str, Any]:
+    """How the arm was built, as a controller file keeps it (its ``arm``): the source, the
+    movable joints, the locked joints and where the rotor inertia came from.
+
+    Args:
+        robot: the loaded arm.
+
+    Returns:
+        A JSON-ready dict.
+    """
+    return {"source": robot.source, "joints": list(robot.joint_names),
+            "locked_joints": list(robot.locked_joints),
+            "armature_source": robot.armature_source}
+
+
+def check_arm(cf: Any, plant: Robot) -> None:
+    """Refuse an arm built otherwise than the controller file's, naming the cause: other locked
+    joints (``--lock``), other movable joints, or another rotor inertia (``--armature``).
+
+    Args:
+        cf: the :class:`~fixedtime_robot.controllers.controller_file.ControllerFile`.
+        plant: the arm about to run.
+
+    Raises:
+        FingerprintMismatchError: the arm differs from the file's.
+    """
+    from ..controllers.controller_file import FingerprintMismatchError
+
+    def said(locks: Any) -> str:
+        return ", ".join(locks) if locks else "no joint"
+
+    redo = "run `fixedtime-robot design` again for this arm"
+    if cf.locked_joints is not None and set(plant.locked_joints) != set(cf.locked_joints):
+        raise FingerprintMismatchError(
+            f"this controller file was designed with {said(cf.locked_joints)} locked, this run "
+            f"locks {said(plant.locked_joints)}: drop --lock (the file's locks are used) or "
+            f"{redo}")
+    joints = (cf.arm or {}).get("joints")
+    if len(cf.armature) != plant.n or (joints is not None and joints != plant.joint_names):
+        designed = f"{len(cf.armature)} movable joints" + (f" ({', '.join(joints)})"
+                                                           if joints else "")
+        raise FingerprintMismatchError(
+            f"this controller file was designed for {designed}, {plant.name} moves {plant.n} "
+            f"here ({', '.join(plant.joint_names)}; locked: {said(plant.locked_joints)}): give "
+            f"the design's --lock (a file that records its locks needs none) or {redo}")
+    if not np.allclose(plant.armature, cf.armature, rtol=1e-12, atol=0.0):
+        raise FingerprintMismatchError(
+            f"this controller file was designed with rotor inertia {list(cf.armature)} kg m^2, "
+            f"this arm has {plant.armature.tolist()} ({plant.armature_source}): drop "
+            f"--armature (the file's is used) or {redo}")
 
 
 def warn_payload_outside(payload: PayloadRange, sensing: Realism | None) -> None:
@@ -405,81 +474,6 @@ def _check_bounds_nominal(bounds: Bounds, nominal: pin.Model, source: str) -> No
             f"{source} was estimated for another nominal model (fingerprint "
             f"{recorded[:12]}...); estimate it with the same --mass-scale, --armature and "
             "--lock as this run, or drop --bounds")
-
-
-def _user_reference(reference: Any, plant: Robot, frame: str | None = None,
-                    q_init: Any = None, retime: bool = False) -> tuple[Trajectory, str]:
-    """A given trajectory, or waypoints read from a CSV, with columns in the robot's order
-    (waypoints of Pinocchio's configuration, nq columns with cos/sin pairs for continuous
-    joints, are read as angles, unwrapped along the path); or poses of ``frame``
-    (TaskWaypoints, or a CSV with a pose header) turned into a joint reference by IK
-    (preferred posture ``q_init``; ``retime``: stretch too fast a timing). Also what was
-    read."""
-    from ..model.ik import joint_reference
-    from ..model.taskspace import TaskWaypoints, is_pose_csv
-
-    if isinstance(reference, (str, os.PathLike)) and is_pose_csv(reference):
-        reference = TaskWaypoints.from_csv(reference)
-    if isinstance(reference, TaskWaypoints):
-        if frame is not None and reference.frame not in (None, frame):
-            raise InvalidArgumentError(f"the poses are of {reference.frame!r}, not of the frame "
-                                       f"{frame!r} given; give one frame")
-        posture = None if q_init is None else np.asarray(q_init, dtype=float).reshape(-1)
-        if posture is not None and posture.shape != (plant.n,):
-            raise InvalidArgumentError(f"q0 must be {plant.n} joint positions [rad] (also the "
-                                       f"IK's preferred posture), got {posture.tolist()}")
-        task = reference if frame is None else reference.with_frame(frame)
-        return (joint_reference(plant, task, q_init=posture, retime=retime),
-                f"poses of {task.frame or 'the tool frame'} (inverse kinematics)")
-    if frame is not None or retime:
-        said = (f"frame {frame!r} names the frame" if frame is not None
-                else "retime stretches the times")
-        raise InvalidArgumentError(
-            f"{said} of a pose reference, and this run has "
-            f"{'none' if reference is None else 'a joint reference'}; give poses (a CSV with "
-            "the header t,x,y,z[,qx,qy,qz,qw] or t,x,y,z,roll,pitch,yaw)")
-    if not isinstance(reference, (Trajectory, str, os.PathLike)):
-        raise InvalidArgumentError(f"reference must be a Trajectory, TaskWaypoints or a CSV "
-                                   f"path, got {reference!r}")
-    ref = reference if isinstance(reference, Trajectory) else Waypoints.from_csv(reference)
-    names = getattr(ref, "names", None)
-    m = plant.model
-    if isinstance(ref, Waypoints) and names and names != plant.joint_names \
-            and sorted(names) == sorted(plant.joint_names):
-        ref = ref.reordered(plant.joint_names)
-    if isinstance(ref, Waypoints) and ref.n == m.nq != plant.n and ref.velocities is None:
-        read = unwrap_path(m, ref.positions, what="the reference")
-        return Waypoints(ref.times, read.q, kind=ref.kind, names=plant.joint_names,
-                         source=ref.source), read.text
-    if ref.n != plant.n:
-        pin_q = f" or Pinocchio's nq = {m.nq} configuration (positions only)" \
-            if m.nq != plant.n else ""
-        raise InvalidArgumentError(
-            f"the reference has {ref.n} joint columns, {plant.name} has {plant.n} movable "
-            f"joints ({', '.join(plant.joint_names)}){pin_q}")
-    return ref, f"joint angles (n = {plant.n})"
-
-
-def _check_inside_limits(ref: Trajectory, plant: Robot, duration: float) -> None:
-    """Refuse a reference that leaves the URDF's joint position limits."""
-    m = plant.model
-    bounded = np.zeros(plant.n, bool)
-    for j in range(1, m.njoints):
-        jm = m.joints[j]
-        if jm.nq == jm.nv:
-            lo_j, hi_j = m.lowerPositionLimit[jm.idx_q], m.upperPositionLimit[jm.idx_q]
-            bounded[jm.idx_v] = bool(np.isfinite(lo_j) and np.isfinite(hi_j) and hi_j > lo_j)
-    lo, hi = plant.position_limits
-    t = np.linspace(0.0, duration, 2001)
-    q = ref(t).q
-    bad = bounded & ((q < lo - 1e-9) | (q > hi + 1e-9)).any(axis=0)
-    if bad.any():
-        i = int(np.flatnonzero(bad)[0])
-        k = int(np.argmax(np.maximum(lo[i] - q[:, i], q[:, i] - hi[i])))
-        raise InvalidArgumentError(
-            f"the reference leaves the joint limits: {plant.joint_names[i]} reaches "
-            f"{q[k, i]:.4g} at t = {t[k]:.3g} s, outside [{lo[i]:.4g}, {hi[i]:.4g}]; move "
-            "the waypoints inside the limits or space them further apart")
 
 
 def _custom_description(sc: Scenario, ref: Trajectory | None, dist: Disturbance | None) -> str:

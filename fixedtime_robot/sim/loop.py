@@ -227,8 +227,9 @@ def load_controller(path: str | os.PathLike[str] | ControllerFile, robot: Any = 
         robot: the arm (bundled name, URDF path or loaded robot); default the file's.
         saturate: clip the torque to the URDF's effort limits.
         package_dirs: directories for ``package://`` URIs (default: the file's).
-        lock_joints: joints to lock.
-        armature: rotor inertia replacing the URDF's (must match the file's).
+        lock_joints: joints to lock (default: the file's, when it records them).
+        armature: rotor inertia replacing the URDF's (must match the file's; default: the
+            file's, when it was given to the design).
 
     Returns:
         The :class:`LoopController` (its ``robot`` is the arm loaded here).
@@ -243,8 +244,10 @@ def load_controller(path: str | os.PathLike[str] | ControllerFile, robot: Any = 
     if robot is None:
         robot = cf.source or cf.robot
     if not hasattr(robot, "model"):
-        robot = load_robot(robot, package_dirs=cf.package_dirs if package_dirs is None
-                           else package_dirs, lock_joints=lock_joints, armature=armature)
+        robot = load_robot(  # the arm as the file built it, unless told otherwise
+            robot, package_dirs=cf.package_dirs if package_dirs is None else package_dirs,
+            lock_joints=cf.locked_joints if lock_joints is None else lock_joints,
+            armature=cf.armature_given if armature is None else armature)
     run = build_run(robot, controller_file=cf, dt=cf.dt)
     return LoopController(run.controller, run.tau_max, cf.dt, saturate=saturate,
                           robot=run.robot)

@@ -20,8 +20,6 @@ from __future__ import annotations
 import json
 import os
 import uuid
-import zipfile
-import zlib
 from dataclasses import dataclass, field
 from functools import cached_property
 from importlib import metadata
@@ -31,7 +29,14 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..exceptions import CorruptResultError, InvalidArgumentError, ResultNotFoundError
+from ..exceptions import (
+    CorruptResultError,
+    InvalidArgumentError,
+    OutputPathError,
+    ResultNotFoundError,
+)
+from ..files.inputs import array_of, check_document, load_document
+from ..files.npz import declared_arrays, load_npz
 from ..files.outputs import commit_temps, write_temp
 from ..files.serialization import to_jsonable
 from .metrics import Metrics, compute_metrics
@@ -48,6 +53,28 @@ __all__ = ["SimulationResult", "package_versions", "ARRAYS"]
 ARRAYS = ("t", "q", "v", "q_des", "v_des", "a_des", "tau", "tau_cmd", "e", "s")
 MEASURED = ("q_meas", "v_meas")  # what the controller saw (realism); optional in old files
 NPZ, JSON = "result.npz", "result.json"
+#: the longest a loaded result may last [s] (about 28 hours); its times start at 0 or later
+MAX_DURATION = 1e5
+#: the size cap of ``result.json`` [bytes]
+MAX_JSON_BYTES = 64 * 2**20
+_TEXT = {"type": "string", "description": "a string"}
+_TEXTS = array_of(_TEXT, "a list of strings")
+#: What a loaded ``result.json`` must be where it is read back: the robot it ran on (its
+#: name, URDF, package directories, joints) and the status and message as text.
+RESULT_JSON_SCHEMA = {
+    "type": "object", "description": "an object (a result written by `simulate --out`)",
+    "properties": {
+        "status": _TEXT, "message": _TEXT,
+        "robot": {"type": "object", "description": "an object describing the robot",
+                  "properties": {"name": _TEXT, "source": _TEXT, "urdf": _TEXT,
+                                 "package_dirs": _TEXTS, "joints": _TEXTS,
+                                 "locked_joints": _TEXTS,
+                                 "armature": array_of({"type": "number", "description":
+                                                       "a finite number"},
+                                                      "a list of finite numbers")}},
+        "verdict": {"type": ["object", "null"], "description": "an object or null"},
+        "nominal": {"type": ["object", "null"], "description": "an object or null"},
+        "reference": {"type": ["object", "null"], "description": "an object or null"}}}
 
 
 def package_versions() -> dict[str, str]:
@@ -208,9 +235,17 @@ class SimulationResult:
 
         Returns:
             The directory.
+
+        Raises:
+            OutputPathError: it cannot be written (a full disk, a file where the directory must
+                go, ...: one line naming the path; no temporary file is left).
         """
         out = Path(directory)
-        out.mkdir(parents=True, exist_ok=True)
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:  # a file or a dangling symlink there, a full disk, ...
+            raise OutputPathError(f"cannot write the result in {out}: "
+                                  f"{exc.strerror or exc}; choose another directory") from None
         save_id = uuid.uuid4().hex
         arrays = {"tau_max": self.tau_max,
                   **{k: getattr(self, k) for k in (*ARRAYS, *MEASURED)},
@@ -241,7 +276,12 @@ class SimulationResult:
             The result.
 
         Raises:
-            ResultNotFoundError: no ``result.npz``/``result.json`` there, or unreadable.
+            ResultNotFoundError: no ``result.npz``/``result.json`` there.
+            CorruptResultError: unreadable, not regular files, too large, arrays declared
+                above :data:`~fixedtime_robot.files.npz.MAX_ARRAY_BYTES` (refused before
+                loading), not real numbers (a complex ``q``), of the wrong shapes, times that
+                are not finite, are negative, do not increase or pass :data:`MAX_DURATION`,
+                or a ``result.json`` not of :data:`RESULT_JSON_SCHEMA`.
         """
         d = Path(directory)
         if not (d / NPZ).is_file() or not (d / JSON).is_file():
@@ -249,28 +289,27 @@ class SimulationResult:
                 f"no result in {d}: expected {NPZ} and {JSON} (written by "
                 "`fixedtime-robot simulate --out DIR`)"
             )
-        try:
-            with np.load(d / NPZ, allow_pickle=False) as z:
-                missing = [k for k in (*ARRAYS, "tau_max") if k not in z.files]
-                if missing:
-                    raise CorruptResultError(f"damaged result in {d}: {NPZ} lacks {missing}")
-                arrays = {k: z[k] for k in (*ARRAYS, "tau_max")}
-                arrays.update({k: z[k] for k in (*MEASURED, "tau_friction") if k in z.files})
-                npz_id = str(z["save_id"]) if "save_id" in z.files else None
-            doc = json.loads((d / JSON).read_text())
-        except CorruptResultError:
-            raise
-        except (OSError, ValueError, KeyError, EOFError, RecursionError, zipfile.BadZipFile,
-                zlib.error) as exc:
-            raise CorruptResultError(f"damaged result in {d}: {type(exc).__name__}: {exc}; "
-                                     "re-run the simulation") from None
+        names = (*ARRAYS, "tau_max", *MEASURED, "tau_friction", "save_id")
+        # the sizes the archive declares are checked before a byte of an array is allocated
+        declared = declared_arrays(d / NPZ, "damaged result", error=CorruptResultError,
+                                   allowed=("save_id",))
+        missing = [k for k in (*ARRAYS, "tau_max") if k not in declared]
+        if missing:
+            raise CorruptResultError(f"damaged result in {d}: {NPZ} lacks {missing}")
+        _check_shapes({k: v.shape for k, v in declared.items() if k in names[:-1]}, d)
+        arrays = load_npz(d / NPZ, names, "damaged result", error=CorruptResultError)
+        npz_id = str(arrays.pop("save_id")) if "save_id" in arrays else None
+        _check_times(arrays["t"], d)
+        doc = load_document(d / JSON, "damaged result", error=CorruptResultError,
+                            max_bytes=MAX_JSON_BYTES)
         if not isinstance(doc, dict):
             raise CorruptResultError(f"damaged result in {d}: {JSON} holds a "
                                      f"{type(doc).__name__}, not an object")
         if doc.pop("save_id", None) != npz_id:
             raise CorruptResultError(f"mismatched result in {d}: {NPZ} and {JSON} come from "
                                      "different saves; re-run the simulation")
-        _check_shapes(arrays, d)
+        check_document(doc, RESULT_JSON_SCHEMA, f"damaged result {d / JSON}",
+                       CorruptResultError)
         status, message = doc.pop("status", "completed"), doc.pop("message", "")
         for key in ("metrics", "versions", "samples"):
             doc.pop(key, None)
@@ -282,18 +321,38 @@ class SimulationResult:
             raise CorruptResultError(f"damaged result in {d}: {JSON}: {exc}") from None
 
 
-def _check_shapes(arrays: dict[str, np.ndarray], d: Path) -> None:
-    """``t`` (N,), every other record (N, n), ``tau_max`` (n,), all real numbers."""
-    t, q = arrays["t"], arrays["q"]
-    bad = [k for k, a in arrays.items() if not np.issubdtype(a.dtype, np.number)]
-    if bad or t.ndim != 1 or t.size < 1 or q.ndim != 2:
+def _check_shapes(shapes: dict[str, tuple[int, ...]], d: Path) -> None:
+    """``t`` (N,), every other record (N, n), ``tau_max`` (n,): from the shapes the archive
+    declares, before loading."""
+    t, q = shapes["t"], shapes["q"]
+    if len(t) != 1 or t[0] < 1 or len(q) != 2:
         raise CorruptResultError(f"damaged result in {d}: t must be (N,) and q (N, n) numbers, "
-                                 f"got {t.shape} and {q.shape}" + (f"; not numeric: {bad}"
-                                                                   if bad else ""))
-    N, n = t.size, q.shape[1]
-    wrong = [f"{k} {arrays[k].shape}" for k in ARRAYS[1:] if arrays[k].shape != (N, n)]
-    if arrays["tau_max"].shape != (n,):
-        wrong.append(f"tau_max {arrays['tau_max'].shape}")
+                                 f"got {t} and {q}")
+    N, n = t[0], q[1]
+    wrong = [f"{k} {shapes[k]}" for k in (*ARRAYS[1:], *MEASURED, "tau_friction")
+             if k in shapes and shapes[k] != (N, n)]
+    if shapes["tau_max"] != (n,):
+        wrong.append(f"tau_max {shapes['tau_max']}")
     if wrong:
         raise CorruptResultError(f"damaged result in {d}: expected ({N}, {n}) arrays and "
                                  f"tau_max ({n},), got {', '.join(wrong)}")
+
+
+def _check_times(t: np.ndarray, d: Path) -> None:
+    """Sample times: finite, from 0 on, strictly increasing, at most :data:`MAX_DURATION`."""
+    t = np.asarray(t, dtype=float)
+    if not np.all(np.isfinite(t)):
+        k = int(np.flatnonzero(~np.isfinite(t))[0])
+        raise CorruptResultError(f"damaged result in {d}: t[{k}] = {t[k]} is not a finite "
+                                 "time")
+    if t[0] < 0:
+        raise CorruptResultError(f"damaged result in {d}: t[0] = {t[0]:g} s is negative; "
+                                 "times start at 0")
+    steps = np.diff(t)
+    if np.any(steps <= 0):
+        k = int(np.flatnonzero(steps <= 0)[0])
+        raise CorruptResultError(f"damaged result in {d}: times must increase, got t[{k}] = "
+                                 f"{t[k]:g} s then t[{k + 1}] = {t[k + 1]:g} s")
+    if t[-1] > MAX_DURATION:
+        raise CorruptResultError(f"damaged result in {d}: t[-1] = {t[-1]:g} s is past the "
+                                 f"{MAX_DURATION:g} s a result may last")

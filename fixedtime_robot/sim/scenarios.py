@@ -41,6 +41,9 @@ _CT = dict(Kp=100.0, Kd=20.0)
 # sampling-aware layer in the continuous runs.
 _PASSIVITY_A: dict[str, Any] = dict(K1=2.0, K2=2.0, delta=0.01)
 _PASSIVITY_C: dict[str, Any] = {**_PASSIVITY_A, "phi": "auto"}
+#: the metric form's TSMC and FTSMC siblings (issue 31) where the metric form is continuous
+_SIBLINGS_C: dict[str, Any] = {law: {"delta": 0.01, "phi": "auto"}
+                               for law in ("tsmc-metric", "ftsmc-metric")}
 
 
 @dataclass(frozen=True)
@@ -119,25 +122,29 @@ SCENARIOS: dict[str, Scenario] = {
                PaperStep65(), (1.0, 1.5),
                {"fixed-tsmc": {**_FIXED_SIM, "phi": _C}, "tsmc": {**_TSMC, "phi": _C},
                 "ftsmc": {**_FTSMC, "phi": _C}, "computed-torque": _CT,
-                "fixed-tsmc-passivity": _PASSIVITY_C, "fixed-tsmc-metric": _PASSIVITY_C}),
+                "fixed-tsmc-passivity": _PASSIVITY_C, "fixed-tsmc-metric": _PASSIVITY_C,
+                **_SIBLINGS_C}),
         _paper("paper-C", "run C (figs 7-8): reference (65) from [3, 2.5] with d1, continuous",
                PaperStep65(), (3.0, 2.5),
                {"fixed-tsmc": {**_FIXED_SIM, "phi": _C}, "ftsmc": {**_FTSMC, "phi": _C},
                 "tsmc": {**_TSMC, "phi": _C}, "computed-torque": _CT,
-                "fixed-tsmc-passivity": _PASSIVITY_C, "fixed-tsmc-metric": _PASSIVITY_C},
+                "fixed-tsmc-passivity": _PASSIVITY_C, "fixed-tsmc-metric": _PASSIVITY_C,
+                **_SIBLINGS_C},
                disturbance=PaperD1()),
         _paper("paper-D", "run D (figs 9-10): as C with K0 = diag(5, 4)",
                PaperStep65(), (3.0, 2.5),
                {"fixed-tsmc": {**_FIXED_SIM, "K0": [5.0, 4.0], "phi": _C},
                 "ftsmc": {**_FTSMC, "phi": _C}, "tsmc": {**_TSMC, "phi": _C},
                 "computed-torque": _CT,
-                "fixed-tsmc-passivity": _PASSIVITY_C, "fixed-tsmc-metric": _PASSIVITY_C},
+                "fixed-tsmc-passivity": _PASSIVITY_C, "fixed-tsmc-metric": _PASSIVITY_C,
+                **_SIBLINGS_C},
                disturbance=PaperD1()),
         _paper("paper-E", "run E (figs 11-13): reference (72) with d1, continuous",
                PaperSine72(), (1.0, 1.5),
                {"fixed-tsmc": {**_FIXED_SIM, "phi": _C}, "ftsmc": {**_FTSMC, "phi": _C},
                 "tsmc": {**_TSMC, "phi": _C}, "computed-torque": _CT,
-                "fixed-tsmc-passivity": _PASSIVITY_C, "fixed-tsmc-metric": _PASSIVITY_C},
+                "fixed-tsmc-passivity": _PASSIVITY_C, "fixed-tsmc-metric": _PASSIVITY_C,
+                **_SIBLINGS_C},
                disturbance=PaperD1(), duration=10.0),
         _paper("paper-X", "experiment (figs 17-20) replayed: horizontal plane, tau_max = 30 N m",
                ExperimentX(), (0.0, 0.0),
@@ -145,7 +152,8 @@ SCENARIOS: dict[str, Scenario] = {
                                    K0=[4.0, 3.0], K1=2.0, K2=2.0, phi=_C),
                 "tsmc": {**_TSMC, "phi": _C}, "ftsmc": {**_FTSMC, "k2": 3.0, "phi": _C},
                 "computed-torque": _CT,
-                "fixed-tsmc-passivity": _PASSIVITY_C, "fixed-tsmc-metric": _PASSIVITY_C},
+                "fixed-tsmc-passivity": _PASSIVITY_C, "fixed-tsmc-metric": _PASSIVITY_C,
+                **_SIBLINGS_C},
                duration=10.0, gravity=False, tau_max=(30.0, 30.0),
                bounds=Bounds.from_values(m1=0.09, m2=0.2, c=0.5, b0=15.0, b1=3.0, b2=4.0,
                                          robot=PAPER_ROBOT)),
@@ -155,7 +163,8 @@ SCENARIOS: dict[str, Scenario] = {
                   "fixed-tsmc-passivity": {"phi": "auto"},
                   "fixed-tsmc": {**_FIXED_ARMS, "phi": "auto"},
                   "tsmc": {**_TSMC, "tuning": "arm"}, "ftsmc": {**_FTSMC, "tuning": "arm"},
-                  "computed-torque": {}},
+                  "computed-torque": {}, "tsmc-metric": {"phi": "auto"},
+                  "ftsmc-metric": {"phi": "auto"}},
                  robot=None, preconditioner="auto"),
     )
 }

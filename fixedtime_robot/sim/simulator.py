@@ -41,9 +41,10 @@ from .realism import Realism
 from .results import SimulationResult
 from .sensing import start_realism
 
-__all__ = ["simulate", "check_timing", "MAX_SUBSTEPS", "check_memory", "rk4_hold", "rk4_stage",
-           "rk4_stage_rows", "saturate", "stage_disturbances", "torque_limits",
-           "warn_outside_limits"]
+__all__ = ["simulate", "check_timing", "check_work", "MAX_PLANT_STEPS", "MAX_BATCH_STEPS",
+           "MAX_SUBSTEPS",
+           "check_memory", "rk4_hold", "rk4_stage", "rk4_stage_rows", "saturate",
+           "stage_disturbances", "torque_limits", "warn_outside_limits"]
 
 Array = NDArray[np.float64]
 
@@ -98,6 +99,12 @@ def _warn_velocity_limits(plant: Robot | Dynamics, t: Array, v: Array) -> None:
 
 #: the most RK4 steps of the plant per control period
 MAX_SUBSTEPS = 10_000
+#: the most plant steps (control periods x substeps) one run may take: about an hour at the
+#: ~30 000 RK4 steps/s of a small arm here (a 3000 s run at dt = 1e-3 s is 3e6)
+MAX_PLANT_STEPS = 10**8
+#: the most row-steps (trajectories x control periods) one batch of runs may take (a campaign,
+#: a design's verification): 24 times the default campaign on su2020_2dof, hours on two cores
+MAX_BATCH_STEPS = 10**10
 
 
 def _real(x: Any) -> bool:
@@ -117,7 +124,32 @@ def check_timing(duration: float, dt: float, substeps: int) -> int:
     if not (_real(substeps) and int(substeps) == substeps and 1 <= substeps <= MAX_SUBSTEPS):
         raise InvalidArgumentError(f"substeps must be an integer in [1, {MAX_SUBSTEPS}], got "
                                    f"{substeps!r}")
+    check_work(duration, dt, substeps)
     return int(round(duration / dt)) + 1
+
+
+def check_work(duration: float, dt: float, substeps: int = 1, rows: int = 1,
+               cap: float = MAX_PLANT_STEPS, what: str = "the run") -> float:
+    """Refuse, before any work, a run whose plant steps ``duration / dt x substeps`` (x
+    ``rows`` trajectories) exceed ``cap``; the product is computed in floats (no overflow).
+
+    Returns:
+        The number of plant steps.
+
+    Raises:
+        InvalidArgumentError: over the cap; the message names the product and the cap.
+    """
+    steps = float(duration) / float(dt) * float(substeps) * float(rows)
+    if not steps <= cap:
+        factors = f"duration/dt x substeps = {float(duration):g}/{float(dt):g} x {substeps}"
+        if rows != 1:
+            factors += f" x {rows} trajectories"
+        raise InvalidArgumentError(
+            f"{what} would take {factors} = {steps:.3g} {'plant' if rows == 1 else 'trajectory'} "
+            f"steps, over the cap of "
+            f"{cap:.3g}; use a shorter duration, a larger dt or fewer substeps"
+            + (" or trajectories" if rows != 1 else ""))
+    return steps
 
 
 def torque_limits(plant: Robot | Dynamics, tau_max: ArrayLike | None, n: int) -> Array:

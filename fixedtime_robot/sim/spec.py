@@ -222,22 +222,25 @@ class RunSpec:
 
     def load_robot(self) -> Robot:
         """The arm as a loaded :class:`~fixedtime_robot.model.robots.Robot` (itself when the
-        spec holds one), with the spec's rotor inertia, locked joints and package directories
-        (none given: the controller file's).
+        spec holds one), with the spec's rotor inertia, locked joints and package directories;
+        those not given are the controller file's, the arm as it was designed (its
+        ``arm.locked_joints``, the ``armature`` it was given, its ``package_dirs``).
 
         Raises:
             FixedTimeRobotError: what :func:`~fixedtime_robot.model.robots.load_robot` rejects.
         """
         if isinstance(self.robot, Robot):
             return self.robot
+        cf = self.controller_file
+        lock, armature = self.lock_joints, self.armature
+        if cf is not None:
+            lock = cf.locked_joints if lock is None else lock
+            armature = cf.armature_given if armature is None else armature
         if isinstance(self.robot, pin.Model) or isinstance(getattr(self.robot, "model", None),
                                                             pin.Model):
-            return robot_from_model(self.robot, lock_joints=self.lock_joints,
-                                    armature=self.armature)
-        cf = self.controller_file
+            return robot_from_model(self.robot, lock_joints=lock, armature=armature)
         dirs = self.package_dirs or tuple(cf.package_dirs if cf is not None else ())
-        return load_robot(self.robot, package_dirs=dirs, lock_joints=self.lock_joints,
-                          armature=self.armature)
+        return load_robot(self.robot, package_dirs=dirs, lock_joints=lock, armature=armature)
 
     def replace(self, **changes: Any) -> RunSpec:
         """A copy with ``changes`` (field names of :class:`RunSpec`).

@@ -10,7 +10,11 @@ and [::], and the child outlives its parent's SIGTERM. This module replaces that
   No socket is opened and no process started.
 - :func:`serve_scene` serves a recorded scene to browsers from this process's own tornado
   loop, bound to ``127.0.0.1``. There is no server process to leave behind: the listening
-  socket closes with the command.
+  socket closes with the command. It answers only requests whose ``Host:`` is the address
+  and the name it serves (``127.0.0.1:PORT``, ``localhost:PORT``: a DNS-rebinding page names
+  its own host), and websockets only from its own origin (``http://`` and one of those).
+  A viewer that disconnects, or sends a message that is not JSON, is one line on stderr
+  (:func:`note`), never a traceback.
 """
 
 from __future__ import annotations
@@ -23,11 +27,26 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-__all__ = ["SceneRecorder", "recording_visualizer", "serve_scene", "HOST"]
+__all__ = ["SceneRecorder", "recording_visualizer", "serve_scene", "HOST", "allowed_hosts",
+           "MAX_MESSAGE_BYTES", "note"]
 
 #: The only address a server of this package listens on.
 HOST = "127.0.0.1"
 DEFAULT_PORT = 7000
+#: the largest websocket message [bytes] a viewer may send (meshcat's viewer sends none but
+#: captured images, which this server does not ask for)
+MAX_MESSAGE_BYTES = 64 * 2**10
+
+
+def allowed_hosts(port: int) -> frozenset[str]:
+    """The ``Host:`` values (and origins' ``host:port``) the server at ``port`` answers."""
+    return frozenset({f"{HOST}:{port}", f"localhost:{port}"})
+
+
+def note(text: str) -> None:
+    """One line on stderr about the server (a viewer that left, a refused request)."""
+    print(f"fixedtime-robot: play: {' '.join(str(text).split())}", file=sys.stderr,
+          flush=True)
 
 
 class _ReplySink:
@@ -130,27 +149,22 @@ def serve_scene(recorder: SceneRecorder, *, seconds: float | None = None,
     """
     import tornado.web
     from meshcat.servers.zmqserver import VIEWER_HTML, VIEWER_ROOT, StaticFileHandlerNoCache
-    from meshcat.servers.zmqserver import WebSocketHandler as _MeshcatWS
-
-    class _Quiet(_MeshcatWS):  # meshcat's handler prints every connection to stderr
-        def open(self) -> None:
-            self.bridge.websocket_pool.add(self)
-            self.bridge.send_scene(self)
-
-        def on_close(self) -> None:
-            self.bridge.websocket_pool.discard(self)
 
     bridge = recorder.bridge
+    hosts: set[str] = set()  # filled in once the port is known
     app = tornado.web.Application([
-        (r"/static/(.*)", StaticFileHandlerNoCache,
+        (r"/static/(.*)", _static_handler(StaticFileHandlerNoCache, hosts),
          {"path": VIEWER_ROOT, "default_filename": VIEWER_HTML}),
-        (r"/", _Quiet, {"bridge": bridge}),
-    ])
+        (r"/", _scene_handler(hosts), {"bridge": bridge}),
+    ], default_handler_class=_refusing_handler(hosts),
+        websocket_max_message_size=MAX_MESSAGE_BYTES,
+        log_function=lambda handler: None)  # refusals are said by note(), once
 
     stop = threading.Event()
 
     async def run() -> str:
         server, p = _listen(app, port)
+        hosts.update(allowed_hosts(p))
         url = f"http://{HOST}:{p}/static/"
         bridge.web_url = recorder.web_url = url
         try:
@@ -186,6 +200,105 @@ def serve_scene(recorder: SceneRecorder, *, seconds: float | None = None,
         return str(out[0])
     finally:
         sys.stderr.flush()
+
+
+def _host_ok(handler: Any, hosts: set[str]) -> bool:
+    """The request's ``Host:`` is one the server serves; else a 403 and one line."""
+    host = handler.request.headers.get("Host", "")
+    if host.lower() in hosts:
+        return True
+    note(f"refused a request for Host {host[:80]!r} from {handler.request.remote_ip}: this "
+         f"server answers {' and '.join(sorted(hosts))} only")
+    handler.set_status(403)
+    handler.finish("403: this playback server answers its own address only")
+    return False
+
+
+def _static_handler(base: type, hosts: set[str]) -> type:
+    """meshcat's static files, for requests whose ``Host:`` is the server's only."""
+    class Static(base):  # type: ignore[misc, valid-type]
+        def prepare(self) -> None:
+            if _host_ok(self, hosts):
+                super().prepare()
+
+        def log_exception(self, *args: Any) -> None:  # a viewer that left mid-file: no trace
+            note(f"a viewer's request ended early ({args[1] if len(args) > 1 else ''})")
+
+    return Static
+
+
+def _refusing_handler(hosts: set[str]) -> type:
+    """Every other path: 404 (403 for a foreign ``Host:``)."""
+    import tornado.web
+
+    class Other(tornado.web.RequestHandler):
+        def prepare(self) -> None:
+            if _host_ok(self, hosts):
+                self.set_status(404)
+                self.finish("404: not found")
+
+    return Other
+
+
+def _scene_handler(hosts: set[str]) -> type:
+    """The scene's websocket: its own host and origin only, the scene sent once (a viewer that
+    leaves mid-scene stops the sending), one line for a disconnect or a bad message."""
+    import json
+    from urllib.parse import urlsplit
+
+    import tornado.web
+    import tornado.websocket
+    from meshcat.servers.tree import walk
+    from tornado.iostream import StreamClosedError
+
+    class Scene(tornado.websocket.WebSocketHandler):
+        def initialize(self, bridge: Any) -> None:
+            self.bridge = bridge
+
+        def prepare(self) -> None:
+            if not _host_ok(self, hosts):
+                raise tornado.web.Finish()
+            origin = self.request.headers.get("Origin")  # checked here whatever Sec-Fetch-Site
+            if origin is not None and not self.check_origin(origin):  # says (a rebound page
+                self.set_status(403)  # is "same-origin" to the browser)
+                raise tornado.web.Finish("403: only this server's own pages may connect")
+
+        def check_origin(self, origin: str) -> bool:
+            parts = urlsplit(origin)
+            ok = parts.scheme == "http" and parts.netloc.lower() in hosts
+            if not ok:
+                note(f"refused a websocket from origin {origin[:80]!r} "
+                     f"({self.request.remote_ip}): only this server's own pages may connect")
+            return ok
+
+        async def open(self) -> None:
+            self.bridge.websocket_pool.add(self)
+            try:
+                for node in walk(self.bridge.tree):
+                    for msg in (node.object, *node.properties, node.transform, node.animation):
+                        if msg is not None:
+                            await self.write_message(msg, binary=True)
+            except (tornado.websocket.WebSocketClosedError, StreamClosedError):
+                pass  # on_close says it, once
+
+        def on_message(self, message: str | bytes) -> None:
+            try:
+                json.loads(message)
+            except (ValueError, TypeError) as exc:
+                note(f"ignored a viewer's message that is not JSON ({len(message)} bytes: "
+                     f"{type(exc).__name__}) from {self.request.remote_ip}")
+                return
+            # meshcat's viewer sends JSON only for captured images, which are not asked for
+
+        def log_exception(self, *args: Any) -> None:  # one line, never a traceback
+            note(f"a viewer's connection failed ({args[1] if len(args) > 1 else ''})")
+
+        def on_close(self) -> None:
+            self.bridge.websocket_pool.discard(self)
+            note(f"a viewer disconnected ({self.request.remote_ip}, code "
+                 f"{self.close_code})")
+
+    return Scene
 
 
 def _outcome(run: Callable[[], Any]) -> Any:

@@ -23,7 +23,9 @@ from __future__ import annotations
 import hashlib
 import json
 import logging
+import os
 import shutil
+import stat
 import tempfile
 import warnings
 from dataclasses import dataclass
@@ -34,18 +36,20 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
-from ..files.cache import cache_dir
+from ..exceptions import FixedTimeRobotError, InvalidArgumentError
+from ..files.cache import ENV, CacheEntryWarning, cache_dir, private_dir
+from ..files.inputs import check_document, decode_text, file_kind, parse_document, read_bytes
 from ..files.progress import open_task
 from ..model.robots import Robot
 
 __all__ = ["MeshPart", "visual_geometry", "resolve_mesh", "simplified_mesh", "MAX_FACES",
-           "DEFAULT_COLOR"]
+           "DEFAULT_COLOR", "PARTS_SCHEMA", "MAX_MESH_BYTES"]
 
 #: triangles kept per visual mesh file (Panda: 11 files, about 30 000 triangles in all)
 MAX_FACES = 3000
 #: colour of a mesh that neither carries colours nor has a URDF material (RGBA in [0, 1])
 DEFAULT_COLOR = (0.75, 0.75, 0.78, 1.0)
-_FORMAT = 1  # bump when the cached layout changes
+_FORMAT = 2  # bump when the cached layout changes
 
 
 @dataclass(frozen=True)
@@ -123,48 +127,146 @@ def _rgba(visual: Any) -> tuple[float, float, float, float] | None:
     return tuple(float(x) for x in np.round(arr / 255.0, 3))  # type: ignore[return-value]
 
 
+_COLOR = {"type": "array", "items": {"type": "number", "minimum": 0, "maximum": 1},
+          "minItems": 4, "maxItems": 4, "description": "an RGBA colour, 4 numbers in [0, 1]"}
+#: The schema of a mesh-cache entry's ``parts.json``: its key, and per part a file of the
+#: entry's own directory (``part-K.stl``, no path), its colour, its triangles and its SHA-256.
+PARTS_SCHEMA = {
+    "type": "object", "description": "a mesh-cache index (an object)",
+    "additionalProperties": False, "required": ["format", "key", "parts"],
+    "properties": {
+        "format": {"const": _FORMAT, "description": f"{_FORMAT}"},
+        "key": {"type": "string", "description": "the entry's key"},
+        "parts": {"type": "array", "minItems": 1, "description": "a list of parts",
+                  "items": {"type": "object", "additionalProperties": False,
+                            "required": ["file", "color", "faces", "sha256"],
+                            "description": "a part: file, color, faces, sha256",
+                            "properties": {
+                                "file": {"type": "string", "pattern": r"^part-[0-9]{1,6}\.stl$",
+                                         "description": "part-K.stl, a file of the entry"},
+                                "color": {"anyOf": [{"type": "null"}, _COLOR],
+                                          "description": "null or an RGBA colour, 4 numbers "
+                                                         "in [0, 1]"},
+                                "faces": {"type": "integer", "minimum": 0,
+                                          "description": "an integer >= 0"},
+                                "sha256": {"type": "string", "pattern": "^[0-9a-f]{64}$",
+                                           "description": "a SHA-256 (64 hex digits)"}}}}}}
+#: the size caps of a mesh file the URDF names, of a cached part and of an entry's index
+MAX_MESH_BYTES = 256 * 2**20
+_MAX_PART_BYTES = 64 * 2**20
+_MAX_INDEX_BYTES = 2**20
+
+
+def _mesh_top(cache: Path | None) -> Path:
+    """The mesh cache's directory: ``cache``, else the package's; when that cannot be
+    written, this user's private ``fixedtime-robot-UID/meshes`` of the temporary directory
+    (mode 0700, owned by this user: :func:`~fixedtime_robot.files.cache.private_dir`), else
+    none (OSError). Never a directory another user could plant."""
+    top = cache if cache is not None else cache_dir("meshes")
+    if top is not None:
+        try:
+            top.mkdir(mode=0o700, parents=True, exist_ok=True)
+            if top.is_dir() and os.access(top, os.W_OK | os.X_OK):
+                return top
+        except OSError:
+            pass
+    uid = os.getuid() if hasattr(os, "getuid") else "user"
+    own = private_dir(Path(tempfile.gettempdir()) / f"fixedtime-robot-{uid}")
+    mine = None if own is None else private_dir(own / "meshes")
+    if mine is None:
+        raise OSError(f"no mesh cache can be written ({top or 'no home directory'}, nor a "
+                      f"private directory of {tempfile.gettempdir()}); set {ENV} to a "
+                      "writable directory")
+    return mine
+
+
+def _cached_parts(root: Path, key: str) -> list[MeshPart] | None:
+    """The parts of the entry ``root``, or None when absent; a damaged or foreign entry (a
+    part outside its directory, a symlink, a digest that differs, an index not of
+    :data:`PARTS_SCHEMA`) is said in one line and None."""
+    index = root / "parts.json"
+    try:
+        st = os.lstat(root)
+    except OSError:
+        return None
+    try:
+        if not stat.S_ISDIR(st.st_mode):
+            raise InvalidArgumentError(f"{root} is {file_kind(st.st_mode)}, not a directory")
+        text = decode_text(read_bytes(index, "mesh-cache index", max_bytes=_MAX_INDEX_BYTES),
+                           f"mesh-cache index {index}")
+        doc = parse_document(text, f"mesh-cache index {index}")
+        check_document(doc, PARTS_SCHEMA, f"mesh-cache index {index}")
+        if doc["key"] != key:
+            raise InvalidArgumentError(f"{index} is stored under another key")
+        parts = []
+        for p in doc["parts"]:
+            path = root / p["file"]
+            pst = os.lstat(path)
+            if not stat.S_ISREG(pst.st_mode) or path.resolve().parent != root.resolve():
+                raise InvalidArgumentError(f"part {path} is {file_kind(pst.st_mode)} or a "
+                                           "symlink, not a file of its entry")
+            data = read_bytes(path, "mesh-cache part", max_bytes=_MAX_PART_BYTES)
+            if hashlib.sha256(data).hexdigest() != p["sha256"]:
+                raise InvalidArgumentError(f"part {path}: its digest does not match")
+            parts.append(MeshPart(path, None if p["color"] is None else
+                                  tuple(float(x) for x in p["color"]), int(p["faces"])))
+        return parts
+    except (FixedTimeRobotError, OSError) as exc:
+        warnings.warn(f"mesh cache entry {root} ignored ({' '.join(str(exc).split())}); "
+                      "simplifying the mesh again", CacheEntryWarning, stacklevel=4)
+        return None
+
+
+def _discard(root: Path) -> None:
+    """Remove a cache entry: a symlink or a file itself (never what it points to)."""
+    try:
+        if root.is_symlink() or not root.is_dir():
+            root.unlink()
+        else:
+            shutil.rmtree(root, ignore_errors=True)
+    except OSError:
+        pass
+
+
 def simplified_mesh(path: Path, *, scale: NDArray[np.float64] | None = None,
                     max_faces: int = MAX_FACES, cache: Path | None = None) -> list[MeshPart]:
     """Read a mesh file, split it by colour, decimate it and cache the pieces as binary STL.
 
+    A cache entry is a directory named by the key (the file's SHA-256 and the settings): its
+    ``parts.json`` (:data:`PARTS_SCHEMA`) names files of that directory only, each with its
+    SHA-256; an entry that does not match is said in one line and made again.
+
     Args:
-        path: the mesh file (any format trimesh reads: DAE, STL, OBJ, GLB, ...).
+        path: the mesh file (any format trimesh reads: DAE, STL, OBJ, GLB, ...; a regular
+            file of at most :data:`MAX_MESH_BYTES`).
         scale: the URDF's ``scale`` (3,), baked into the vertices.
         max_faces: triangles kept for the whole file, shared by the colours by size (the
             decimation reaches its target to within a few percent).
         cache: cache directory (default :func:`~fixedtime_robot.files.cache.cache_dir`
-            ``("meshes")``; the temporary directory if it
-            cannot be written).
+            ``("meshes")``; there is no shared fallback).
 
     Returns:
         The parts, one per colour.
 
     Raises:
         ValueError: trimesh cannot read the file or it holds no triangles.
+        OSError: no cache directory can be written.
+        FixedTimeRobotError: the mesh file is not a regular file, or too large.
     """
     import trimesh
 
     scale = np.ones(3) if scale is None else np.asarray(scale, float).reshape(3)
-    digest = hashlib.sha256(path.read_bytes())
+    source = read_bytes(path, "mesh file", max_bytes=MAX_MESH_BYTES)
+    digest = hashlib.sha256(source)
     digest.update(json.dumps([_FORMAT, max_faces, scale.round(9).tolist()]).encode())
     key = digest.hexdigest()[:24]
-    top = cache or cache_dir("meshes")
-    try:
-        top.mkdir(parents=True, exist_ok=True)
-    except OSError:  # an unwritable cache: work in the temporary directory instead
-        top = Path(tempfile.gettempdir()) / "fixedtime-robot-meshes"
-        top.mkdir(parents=True, exist_ok=True)
+    top = _mesh_top(cache)
     root = top / key
-    index = root / "parts.json"
-    if index.is_file():
-        try:
-            parts = _parts(root, json.loads(index.read_text()))
-            if all(p.path.is_file() for p in parts):
-                return parts
-        except (ValueError, KeyError, TypeError):
-            pass
-    if root.exists():  # a damaged entry is rebuilt
-        shutil.rmtree(root, ignore_errors=True)
+    parts = _cached_parts(root, key)
+    if parts is not None:
+        return parts
+    if os.path.lexists(root):  # a damaged entry is rebuilt
+        _discard(root)
 
     scene = trimesh.load(str(path), force="scene")
     groups: dict[Any, list[Any]] = {}
@@ -193,20 +295,17 @@ def simplified_mesh(path: Path, *, scale: NDArray[np.float64] | None = None,
             except (ImportError, ValueError):  # no fast_simplification: keep it whole
                 pass
         name = f"part-{k}.stl"
-        (tmp / name).write_bytes(mesh.export(file_type="stl"))
+        data = mesh.export(file_type="stl")
+        (tmp / name).write_bytes(data)
         doc.append({"file": name, "color": None if color is None else list(color),
-                    "faces": int(len(mesh.faces))})
-    (tmp / "parts.json").write_text(json.dumps(doc))
+                    "faces": int(len(mesh.faces)), "sha256": hashlib.sha256(data).hexdigest()})
+    (tmp / "parts.json").write_text(json.dumps({"format": _FORMAT, "key": key, "parts": doc}))
     try:
         tmp.rename(root)  # atomic: readers see a whole entry or none
     except OSError:  # another process cached the same content meanwhile
         shutil.rmtree(tmp, ignore_errors=True)
-    return _parts(root, doc)
-
-
-def _parts(root: Path, doc: list[dict[str, Any]]) -> list[MeshPart]:
     return [MeshPart(root / p["file"], None if p["color"] is None else tuple(p["color"]),
-                     int(p["faces"])) for p in doc]
+                     p["faces"]) for p in doc]
 
 
 def _material_colors(urdf: Any) -> dict[str, tuple[float, ...]]:

@@ -35,7 +35,15 @@ from .meshcat_server import recording_visualizer, serve_scene
 from .meshes import visual_geometry
 from .recording import Recording
 
-__all__ = ['Scene', 'load_scene', 'animate', 'playback_html', 'write_html', 'serve', 'shape_model']
+__all__ = ['Scene', 'load_scene', 'animate', 'playback_html', 'write_html', 'serve', 'shape_model',
+           'MAX_FRAMES', 'MAX_GEOMETRIES', 'frame_rate']
+
+#: the most animation frames of a playback (a page grows by about 1.5 kB a frame: 6000 frames
+#: are about 9 MB); a longer run is played at a lower frame rate, said in one line
+MAX_FRAMES = 6000
+#: the most geometries (``<visual>`` or ``<collision>`` elements) a playback draws; more is
+#: refused in one line (``--meshes shapes`` draws one shape per body)
+MAX_GEOMETRIES = 5000
 
 GHOST_COLOR = np.array([0.25, 0.6, 1.0, 0.35])
 PATH_COLOR = 0x2E86DE
@@ -132,6 +140,8 @@ def load_scene(result: Recording, *, meshes: str = "visual",
     if meshes not in ("collision", "visual", "shapes"):
         raise InvalidArgumentError(f"meshes must be collision, visual or shapes, got {meshes!r}")
     robot = described_robot(result.meta.get("robot"), "playback", package_dirs)
+    if meshes != "shapes":
+        _check_geometry_count(robot.urdf_path, meshes)
     model = robot.model
     geom = pin.GeometryModel()
     if meshes == "visual":  # the URDF's visuals with their colours, simplified and cached
@@ -153,9 +163,40 @@ def load_scene(result: Recording, *, meshes: str = "visual",
     return Scene(model, geom, "meshes", result)
 
 
+def _check_geometry_count(urdf: Any, meshes: str) -> None:
+    """Refuse, in one line, a URDF with more than :data:`MAX_GEOMETRIES` elements to draw."""
+    import xml.etree.ElementTree as ET
+
+    if urdf is None or not Path(urdf).is_file():
+        return  # the loader has said what is missing
+    tag = "collision" if meshes == "collision" else "visual"
+    count = 0
+    for _, el in ET.iterparse(str(urdf)):  # the file load_robot has checked and parsed
+        count += el.tag == tag
+        el.clear()
+        if count > MAX_GEOMETRIES:
+            raise InvalidArgumentError(
+                f"{Path(urdf).name} has more than {MAX_GEOMETRIES} <{tag}> elements, over "
+                f"the cap of {MAX_GEOMETRIES} a playback draws; use --meshes shapes")
+
+
+def frame_rate(result: Recording, fps: float) -> float:
+    """The frame rate a playback of ``result`` uses: ``fps``, or lower so that the run has at
+    most :data:`MAX_FRAMES` frames."""
+    t_end = float(result.t[-1])
+    if not np.isfinite(t_end) or t_end <= 0:
+        return fps
+    return min(float(fps), (MAX_FRAMES - 1) / t_end)
+
+
 def _frames(result: Recording, fps: float) -> np.ndarray:
     t_end = float(result.t[-1])
-    times = np.arange(0.0, t_end + 1e-9, 1.0 / fps)
+    rate = frame_rate(result, fps)
+    if rate < fps:
+        warnings.warn(f"playback: a {t_end:.4g} s run at {fps:g} fps would be "
+                      f"{int(t_end * fps) + 1} frames, over the cap of {MAX_FRAMES}: played "
+                      f"at {rate:.3g} fps instead", UserWarning, stacklevel=3)
+    times = np.arange(0.0, t_end + 1e-9, 1.0 / rate)[:MAX_FRAMES]
     return np.searchsorted(result.t, times - 1e-9).clip(0, result.t.size - 1)
 
 
@@ -225,7 +266,7 @@ def animate(scene: Scene, vis: Any, *, fps: float = 30.0, ghost: bool = True) ->
     off = 1.1 * extent * direction / np.linalg.norm(direction)
     vis["/Cameras/default/rotated/<object>"].set_property("position",
                                                           [off[0], off[2], -off[1]])
-    anim = Animation(default_framerate=fps)
+    anim = Animation(default_framerate=frame_rate(res, fps))
     saved = viz.viewer
     bar = open_task("playback: frames", total=len(idx), unit="frame")
     for frame, k in enumerate(idx):
