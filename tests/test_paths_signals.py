@@ -259,6 +259,18 @@ def test_a_directory_written_before_manifests_loses_only_the_commands_own_names(
                                                      "result.npz"]
 
 
+def test_a_manifest_never_removes_a_file_through_a_symlinked_folder(tmp_path):
+    out, elsewhere = tmp_path / "r", tmp_path / "elsewhere"
+    out.mkdir()
+    elsewhere.mkdir()
+    (elsewhere / "thesis.tex").write_text("mine")
+    (out / "law").symlink_to(elsewhere, target_is_directory=True)
+    (out / MANIFEST).write_text(json.dumps({"files": ["law/thesis.tex", "../x", "/etc/hosts"]}))
+    assert main(["simulate", "su2020_2dof", "--duration", "0.1", "--no-plot", "--out",
+                 str(out)]) == 0
+    assert (elsewhere / "thesis.tex").read_text() == "mine"
+
+
 # ------------------------------------------------------ 2. the safe stop reaches rest
 def _stop_after(robot: str, path: Path, duration: float, **kw) -> tuple[dict, np.ndarray]:
     if not path.exists():

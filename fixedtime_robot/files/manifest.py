@@ -73,9 +73,13 @@ def previous_files(directory: str | os.PathLike[str],
         except (ValueError, KeyError, TypeError):
             names = []
     found = []
+    base = Path(os.path.realpath(d))
     for name in names:
         p = _inside(d, name)
-        if p is not None and os.path.lexists(p):
+        # its folder resolved inside the directory too (a symlinked folder leads out of it)
+        if p is not None and os.path.lexists(p) and (
+                Path(os.path.realpath(p.parent)) == base
+                or base in Path(os.path.realpath(p.parent)).parents):
             found.append(p)
     return found
 
