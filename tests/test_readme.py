@@ -44,7 +44,7 @@ def test_the_slow_marker_is_declared_and_the_at_scale_checks_carry_it():
     assert any(m.startswith("slow:") for m in markers)
     tests = README.parent / "tests"
     for path, name in (("test_batch.py", "ten_thousand_initial_conditions"),
-                       ("test_design.py", "the_design_campaign_script"),
+                       ("test_design_campaign.py", "the_design_campaign_script"),
                        ("test_meshes_panda_browser.py",
                         "panda_with_its_visual_meshes_shows_its_materials")):
         text = (tests / path).read_text()
