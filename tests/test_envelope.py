@@ -197,19 +197,20 @@ def test_a_failing_verification_ends_at_its_probes_first_sample_past_T(panda):
     assert 0.05 <= v["ended_at"] <= 0.05 + 2 * panda.dt < v["horizon"]
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("T", [2.0, 0.05])  # passes; fails at its first sample past T
-def test_a_verification_that_ends_at_its_first_failure_gives_the_same_verdict(panda, T):
-    law = _metric(panda, torque_rate=1000.0, K1=1.0, K2=0.5)
-    kw = dict(samples=4, envelope=envelope_of("franka"))
-    fast = verify.verify_gains(panda, law, T, 0.05, **kw)
-    full = verify.verify_gains(panda, law, T, 0.05, fail_fast=False, **kw)
-    assert fast["passed"] == full["passed"] == (T == 2.0)
-    assert np.isnan(full["ended_at"])
+@pytest.mark.parametrize("T", [4.0, 0.05])  # passes (settled by 2.7 s); fails past T
+def test_a_verification_that_ends_at_its_first_failure_gives_the_same_verdict(T):
+    run = build_run("su2020_2dof", "generic", "fixed-tsmc-metric", duration=1.0)
+    law = _metric(run, torque_rate=2000.0)
+    kw = dict(samples=4, envelope=envelope_of("urdf", 2000.0))
+    fast = verify.verify_gains(run, law, T, 0.05, **kw)
+    full = verify.verify_gains(run, law, T, 0.05, fail_fast=False, **kw)
+    assert fast["passed"] == full["passed"] == (T == 4.0)
+    assert np.isnan(full["ended_at"]) and full["initial_conditions"] == 4 + 2 * 2 + 4
     if fast["passed"]:
         assert np.isnan(fast["ended_at"]) and fast["max_settling"] == full["max_settling"]
+        assert fast["initial_conditions"] == full["initial_conditions"]
     else:  # ended at the first sample at or after T with a trajectory outside the band
-        assert T <= fast["ended_at"] <= T + 2 * panda.dt < full["horizon"]
+        assert T <= fast["ended_at"] <= T + 2 * run.dt < full["horizon"]
 
 
 def test_envelopes_are_registered_by_name():
