@@ -32,8 +32,12 @@ def test_a_franka_envelope_design_runs_10_s_on_the_sim_backend_inside_the_rate(
     cf = ControllerFile.load(franka_file)
     d = cf.design
     out = tmp_path / "run"
+    # the sim backend is paced to the wall clock: on CI's 2 cores shared by 4 workers a state
+    # can come 20 ms late (the default deadline), which says nothing of the law; the envelope's
+    # own checks (torque, rate, joint and velocity limits, error bound) stay as they are
     argv = ["run", "panda", "--backend", "sim", "--controller-file", str(franka_file),
-            "--torque-rate", "1000", "--duration", "10", "--out", str(out), "--no-progress"]
+            "--torque-rate", "1000", "--duration", "10", "--deadline", "1", "--out", str(out),
+            "--no-progress"]
     assert main(argv + (["--relative"] if relative else [])) == 0
     r = SimulationResult.load(out)
     assert r.status == "settled" and r.meta["safety"]["reason"] == "completed"
