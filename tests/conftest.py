@@ -18,6 +18,7 @@ from hypothesis import settings
 from fixedtime_robot.model.dynamics import Dynamics
 from fixedtime_robot.model.robots import load_robot
 from fixedtime_robot.model.uncertainty import perturb_model
+from fixedtime_robot.sim import bounds_cache
 
 _OWN_CACHE = None
 if not os.environ.get("FIXEDTIME_ROBOT_CACHE"):
@@ -71,3 +72,24 @@ def paper_nominal_dyn(paper_nominal):
 @pytest.fixture
 def rng():
     return np.random.default_rng(12345)
+
+
+@pytest.fixture
+def own_cache(tmp_path, monkeypatch):
+    """A fresh, empty cache directory for this test."""
+    monkeypatch.setenv("FIXEDTIME_ROBOT_CACHE", str(tmp_path / "cache"))
+    return tmp_path / "cache"
+
+
+@pytest.fixture
+def estimates(monkeypatch):
+    """Counts the estimates actually made (not read from the cache)."""
+    made = []
+    real = bounds_cache.estimate_bounds
+
+    def counting(*args, **kw):
+        made.append(kw.get("samples"))
+        return real(*args, **kw)
+
+    monkeypatch.setattr(bounds_cache, "estimate_bounds", counting)
+    return made

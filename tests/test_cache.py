@@ -28,27 +28,6 @@ TWO_LINK = """<robot name="{name}">
 </robot>"""
 
 
-@pytest.fixture
-def own_cache(tmp_path, monkeypatch):
-    """A fresh, empty cache directory for this test."""
-    monkeypatch.setenv("FIXEDTIME_ROBOT_CACHE", str(tmp_path / "cache"))
-    return tmp_path / "cache"
-
-
-@pytest.fixture
-def estimates(monkeypatch):
-    """Counts the estimates actually made (not read from the cache)."""
-    made = []
-    real = bounds_cache.estimate_bounds
-
-    def counting(*args, **kw):
-        made.append(kw.get("samples"))
-        return real(*args, **kw)
-
-    monkeypatch.setattr(bounds_cache, "estimate_bounds", counting)
-    return made
-
-
 def arm(tmp_path, mass=2.0, name="arm"):
     path = tmp_path / f"{name}.urdf"
     path.write_text(TWO_LINK.format(name=name, mass=mass))

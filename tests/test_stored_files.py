@@ -26,7 +26,6 @@ from fixedtime_robot.exceptions import (
 )
 from fixedtime_robot.files import cache as cache_mod
 from fixedtime_robot.files.cache import CacheEntryWarning, cache_dir, content_digest
-from fixedtime_robot.sim import bounds_cache
 from fixedtime_robot.sim.results import SimulationResult
 from tests.test_cache import arm
 
@@ -35,25 +34,6 @@ def one_line(capsys) -> str:
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("fixedtime-robot: error: "), err
     return err[0]
-
-
-@pytest.fixture
-def own_cache(tmp_path, monkeypatch):
-    monkeypatch.setenv("FIXEDTIME_ROBOT_CACHE", str(tmp_path / "cache"))
-    return tmp_path / "cache"
-
-
-@pytest.fixture
-def estimates(monkeypatch):
-    made = []
-    real = bounds_cache.estimate_bounds
-
-    def counting(*args, **kw):
-        made.append(kw.get("samples"))
-        return real(*args, **kw)
-
-    monkeypatch.setattr(bounds_cache, "estimate_bounds", counting)
-    return made
 
 
 def entry(own_cache) -> Path:
