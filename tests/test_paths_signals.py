@@ -11,7 +11,6 @@ import hashlib
 import json
 import os
 import re
-import selectors
 import shutil
 import signal
 import subprocess
@@ -22,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from test_cli_hardening import read_until  # tests/ is on sys.path
 
 from fixedtime_robot.cli import main
 from fixedtime_robot.design.target import design
@@ -320,20 +320,6 @@ def default_signals() -> None:
     in the background would hand them on ignored, and an ignored signal stays ignored)."""
     for sig in SIGNALS:
         signal.signal(sig, signal.SIG_DFL)
-
-
-def read_until(proc: subprocess.Popen, pattern: str, timeout: float) -> str:
-    text, deadline = "", time.monotonic() + timeout
-    sel = selectors.DefaultSelector()
-    sel.register(proc.stderr, selectors.EVENT_READ)
-    while time.monotonic() < deadline and not re.search(pattern, text):
-        if sel.select(0.2):
-            chunk = os.read(proc.stderr.fileno(), 4096)
-            if not chunk:
-                break
-            text += chunk.decode(errors="replace")
-    sel.close()
-    return text
 
 
 @pytest.mark.parametrize("sig", SIGNALS, ids=lambda s: signal.Signals(s).name)
