@@ -118,12 +118,17 @@ def cli(*args: str, **kw) -> subprocess.Popen:
                             stderr=subprocess.PIPE, text=True, **kw)
 
 
-def until(p: subprocess.Popen, pattern: str) -> str:
-    """Read ``p``'s stderr until a line matches ``pattern`` (or it ends); what was read."""
+def until(p: subprocess.Popen, t: float) -> str:
+    """Read ``p``'s stderr until its live status reaches robot time ``t`` [s] (or it ends).
+
+    Returns what was read. The status comes every 0.5 s of robot time but not on the dot
+    (0.496, 1.000, ... paced by the robot), so the time is compared as a number.
+    """
     seen = []
     for line in p.stderr:
         seen.append(line)
-        if re.match(pattern, line):
+        m = re.match(r"t +(\d+\.\d+) s", line)
+        if m and float(m.group(1)) >= t:
             break
     return "".join(seen)
 
@@ -213,7 +218,7 @@ def test_a_robot_node_that_dies_mid_run_stops_the_backend_on_its_deadline(panda_
     try:
         p = cli("--controller-file", panda_file, "--duration", "30", "--deadline", "0.25",
                 "--out", str(tmp_path / "run"))
-        seen = until(p, r"t +1\.\d+ s")  # the live status: under way at 1 s of robot time
+        seen = until(p, 1.0)  # the live status: under way at 1 s of robot time
         node.kill()  # SIGKILL: no goodbye on the topics
         out, err = p.communicate(timeout=60)
         err = seen + err
@@ -243,7 +248,7 @@ def test_a_robot_that_adds_gravity_then_sigint_mid_run_a_safe_stop_through_the_t
     try:
         p = cli("--controller-file", panda_file, "--duration", "30", "--deadline", "0.5",
                 "--robot-adds-gravity", "--out", str(tmp_path / "run"))
-        seen = until(p, r"t +0\.[5-9]\d* s")  # the live status: under way at 0.5 s
+        seen = until(p, 0.45)  # the live status: under way at about 0.5 s
         p.send_signal(signal.SIGINT)
         out, err = p.communicate(timeout=60)
         err = seen + err
@@ -252,7 +257,7 @@ def test_a_robot_that_adds_gravity_then_sigint_mid_run_a_safe_stop_through_the_t
     assert p.returncode == 130 and "interrupted (Ctrl-C)" in err, out + err
     assert "safe stop: at rest" in out, out
     r = SimulationResult.load(tmp_path / "run")
-    assert r.status == "interrupted" and 0.5 <= r.t[-1] < 30
+    assert r.status == "interrupted" and 0.45 <= r.t[-1] < 30
     assert r.meta["backend"]["adds"]["gravity"] is True
     # the node's own g(q) instead of the law's 0.8x one: RMS ||e|| after 0.3 s was 10 mrad
     # (80 mrad with gravity twice, the backend not told the robot adds it; measured)
