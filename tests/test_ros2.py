@@ -48,6 +48,15 @@ def need_ros2() -> None:
         pytest.skip("the ros2 extra is not installed (pip install -e \".[ros2]\")")
 
 
+def ros_env(monkeypatch: pytest.MonkeyPatch) -> None:
+    """This process on the test's domain; what the backend sets is undone after the test."""
+    for key, value in ENV.items():
+        if key.startswith(("ROS_", "FASTDDS_")):
+            monkeypatch.setenv(key, value)
+    for key in ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE"):
+        monkeypatch.delenv(key, raising=False)
+
+
 def shm() -> set[str]:
     """Fast DDS's shared-memory segments now."""
     return {p.name for p in Path("/dev/shm").glob("*fastrtps_*")}
@@ -112,6 +121,29 @@ class Node:
         self.proc.communicate(timeout=20)
 
 
+def udp_addresses(pids: list[int]) -> set[str]:
+    """The local IPv4 addresses of the UDP sockets the processes ``pids`` hold."""
+    inodes = set()
+    for pid in pids:
+        for fd in Path(f"/proc/{pid}/fd").iterdir():
+            try:
+                link = os.readlink(fd)
+            except OSError:  # closed meanwhile
+                continue
+            if link.startswith("socket:["):
+                inodes.add(link[8:-1])
+    found = set()
+    for line in Path("/proc/net/udp").read_text().splitlines()[1:]:
+        fields = line.split()
+        if fields[9] in inodes:
+            raw = bytes.fromhex(fields[1].split(":")[0])[::-1]  # little-endian hex
+            found.add(".".join(str(b) for b in raw))
+    six = Path("/proc/net/udp6").read_text().splitlines()[1:] if Path("/proc/net/udp6").exists() \
+        else []
+    found |= {"ipv6" for line in six if line.split()[9] in inodes}
+    return found
+
+
 def cli(*args: str, **kw) -> subprocess.Popen:
     return subprocess.Popen([sys.executable, "-m", "fixedtime_robot", "run", "panda",
                              "--backend", "ros2", *args], env=ENV, stdout=subprocess.PIPE,
@@ -141,9 +173,7 @@ def test_panda_tracks_on_the_ros2_node_like_the_sim_backend_then_holds(panda_fil
     from fixedtime_robot.hardware.session import run_robot
 
     need_ros2()
-    for key, value in ENV.items():  # the dry run in this process, on the node's domain
-        if key.startswith(("ROS_", "FASTDDS_")):
-            monkeypatch.setenv(key, value)
+    ros_env(monkeypatch)  # the dry run in this process, on the node's domain
     before = shm()
     load = os.getloadavg()
     # the mapping by name: the node names the joints in reverse order, with a finger extra
@@ -219,6 +249,8 @@ def test_a_robot_node_that_dies_mid_run_stops_the_backend_on_its_deadline(panda_
         p = cli("--controller-file", panda_file, "--duration", "30", "--deadline", "0.25",
                 "--out", str(tmp_path / "run"))
         seen = until(p, 1.0)  # the live status: under way at 1 s of robot time
+        # LOCALHOST, and the node a service: every socket of both on 127.0.0.1 (ros2_io.py)
+        bound = udp_addresses(ours())
         node.kill()  # SIGKILL: no goodbye on the topics
         out, err = p.communicate(timeout=60)
         err = seen + err
@@ -227,6 +259,7 @@ def test_a_robot_node_that_dies_mid_run_stops_the_backend_on_its_deadline(panda_
         if p.poll() is None:
             p.kill()
     assert p.returncode == 1, out + err
+    assert bound and bound <= {"127.0.0.1"}, bound
     assert re.search(r"stopped \((deadline|stale-state)\)", err), err
     r = SimulationResult.load(tmp_path / "run")
     assert r.status == "safety-stop" and r.meta["safety"]["reason"] in ("deadline",
@@ -278,9 +311,7 @@ def test_a_joint_trajectory_topic_becomes_a_checked_joint_reference(monkeypatch)
     from fixedtime_robot.hardware.ros2_io import RosNode, control_qos, reference_from_topic
     from fixedtime_robot.sim.build import build_run
 
-    for k, v in ENV.items():
-        if k.startswith(("ROS_", "FASTDDS_")):
-            monkeypatch.setenv(k, v)
+    ros_env(monkeypatch)
     spec = RunSpec("panda")
     names = spec.load_robot().joint_names
     q0 = np.array([0.0, 0.1, 0.2, -1.3, 0.3, 2.2, 0.4])

@@ -12,6 +12,15 @@ and Fast DDS's shared-memory transport leaves ``/dev/shm/fastrtps_*`` segments b
 that is killed. ``ROS_DOMAIN_ID`` and ``ROS_AUTOMATIC_DISCOVERY_RANGE`` (``LOCALHOST`` for a
 robot on this machine, ``SUBNET`` for one on the network) are the user's.
 
+**Loopback.** rmw_fastrtps's ``LOCALHOST`` confines discovery, not the sockets: measured here, it
+still binds UDP ports on 0.0.0.0 and the host's address and opens shared memory. Where the range
+is ``LOCALHOST`` (and always for the simulated robot node, a service this package starts), and no
+Fast DDS profile of the user's is set, :func:`ros_environment` loads the package's profile
+``fastdds_loopback.xml`` instead (``FASTRTPS_DEFAULT_PROFILES_FILE``, the range then ``SUBNET``
+so that rmw_fastrtps applies the profile as it is): UDPv4 on 127.0.0.1 only, no shared memory,
+no multicast, discovery by unicast to 127.0.0.1. Every socket then binds 127.0.0.1, and a peer
+that runs with the plain ``LOCALHOST`` range still discovers it (measured both ways).
+
 **QoS** (:data:`QOS_DEPTH`, :func:`control_qos`): reliable, keep last, depth 1, volatile, for
 the states and the commands. Reliable because best effort lost 23-59 % of the messages here;
 depth 1 because only the newest state or command matters: an older one in a queue would be
@@ -28,6 +37,7 @@ from __future__ import annotations
 import os
 import time
 from collections.abc import Callable, Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -48,12 +58,34 @@ EXTRA = "ros2"
 QOS_DEPTH = 1
 
 
-def ros_environment() -> dict[str, str]:
-    """Set ``FASTDDS_BUILTIN_TRANSPORTS=UDPv4`` unless it is set (module docstring); return
-    the ROS environment in force, for a result's metadata."""
+#: the Fast DDS profile that binds every socket to 127.0.0.1 (module docstring)
+LOOPBACK_PROFILE = Path(__file__).with_name("fastdds_loopback.xml")
+#: the variables through which a user gives Fast DDS a profile of their own
+PROFILE_VARIABLES = ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE")
+
+
+def ros_environment(loopback: bool | None = None) -> dict[str, str]:
+    """Set the process's DDS environment before rclpy starts (module docstring).
+
+    ``FASTDDS_BUILTIN_TRANSPORTS=UDPv4`` unless it is set, and the loopback profile where it
+    applies.
+
+    Args:
+        loopback: bind every socket to 127.0.0.1; ``None``: where the user's
+            ``ROS_AUTOMATIC_DISCOVERY_RANGE`` is ``LOCALHOST``. A profile of the user's
+            (:data:`PROFILE_VARIABLES`) always wins.
+
+    Returns:
+        The ROS environment in force, for a result's metadata.
+    """
     os.environ.setdefault("FASTDDS_BUILTIN_TRANSPORTS", "UDPv4")
+    if loopback is None:
+        loopback = os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "").upper() == "LOCALHOST"
+    if loopback and not any(os.environ.get(k) for k in PROFILE_VARIABLES):
+        os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(LOOPBACK_PROFILE)
+        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "SUBNET"  # the profile confines it
     keys = ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_STATIC_PEERS",
-            "FASTDDS_BUILTIN_TRANSPORTS", "RMW_IMPLEMENTATION")
+            "FASTDDS_BUILTIN_TRANSPORTS", "RMW_IMPLEMENTATION", *PROFILE_VARIABLES)
     return {k: os.environ[k] for k in keys if k in os.environ}
 
 
@@ -73,19 +105,20 @@ class RosNode:
     Args:
         name: the node's name.
         what: the backend that needs ROS 2, for the message of a missing extra.
+        loopback: as :func:`ros_environment`'s.
 
     Raises:
         BackendNotInstalledError: the ``ros2`` extra is not installed.
         BackendError: rclpy could not start (its reason).
     """
 
-    def __init__(self, name: str, what: str = "ros2") -> None:
+    def __init__(self, name: str, what: str = "ros2", loopback: bool | None = None) -> None:
         rclpy = require("rclpy", EXTRA, what)
         from rclpy.context import Context
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.signals import SignalHandlerOptions
 
-        self.env = ros_environment()
+        self.env = ros_environment(loopback)
         self.context = Context()
         try:
             rclpy.init(args=[], context=self.context,

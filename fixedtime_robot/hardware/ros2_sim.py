@@ -120,7 +120,7 @@ def main(argv: list[str] | None = None) -> int:
         robot, dt, q0 = _plant(args)
         from .ros2_io import RosNode
 
-        ros = RosNode("fixedtime_robot_sim")
+        ros = RosNode("fixedtime_robot_sim", loopback=True)  # a service: 127.0.0.1 only
     except FixedTimeRobotError as exc:
         print(f"ros2_sim: error: {' '.join(str(exc).split())}", file=sys.stderr)
         return 2
