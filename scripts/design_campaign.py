@@ -158,13 +158,19 @@ def main(argv: list[str] | None = None) -> int:
                    help="independent draws of each design's verification (design's default)")
     p.add_argument("--targets", help="comma list of targets [s] for every arm (default: each "
                    "arm's own, ARMS)")
+    p.add_argument("--arms", help="comma list of the arms of ARMS to run (default: all)")
     p.add_argument("--docs", action="store_true", help="write its section of docs/design.md")
     args = p.parse_args(argv)
+    arms = [a for a in ARMS if not args.arms or a[0] in args.arms.split(",")]
+    if args.arms and (unknown := set(args.arms.split(",")) - {a[0] for a in ARMS}):
+        p.error(f"--arms: {', '.join(sorted(unknown))} not in {', '.join(a[0] for a in ARMS)}")
+    if args.docs and len(arms) < len(ARMS):
+        p.error("--docs writes the whole table: run it without --arms")
     targets = [float(t) for t in args.targets.split(",")] if args.targets else None
     t0 = time.perf_counter()
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
-        for robot, law, arm_targets in ARMS:
+        for robot, law, arm_targets in arms:
             for T in (targets or arm_targets):
                 r = check(robot, law, T, max_initial_error=args.max_initial_error,
                           samples=args.samples, bound_samples=args.bound_samples,

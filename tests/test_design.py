@@ -23,10 +23,19 @@ TARGETS = {"su2020_2dof": (10.0, 5.0, 2.0), "panda": (5.0, 2.0)}
 DRAWS = 20  # independent draws of each verification (the command's default is 200)
 
 
+class Designs(dict):
+    """``design(robot, T)`` for each (robot, T) asked for, made once when first asked for: the
+    quick part asks for the 2-DOF arm's only (Panda's take minutes: its cases are slow)."""
+
+    def __missing__(self, key: tuple[str, float]) -> object:
+        robot, T = key
+        self[key] = design(robot, T, bound_samples=SAMPLES, verify_samples=DRAWS)
+        return self[key]
+
+
 @pytest.fixture(scope="module")
-def designs() -> dict[tuple[str, float], object]:
-    return {(robot, T): design(robot, T, bound_samples=SAMPLES, verify_samples=DRAWS)
-            for robot in TARGETS for T in TARGETS[robot]}
+def designs() -> Designs:
+    return Designs()
 
 
 @pytest.mark.slow
@@ -46,7 +55,7 @@ def test_design_meets_each_target_and_effort_rises_as_the_target_falls(designs, 
     assert all(a < b for a, b in zip(efforts, efforts[1:]))
 
 
-@pytest.mark.parametrize("robot", ["su2020_2dof", "panda"])
+@pytest.mark.parametrize("robot", ["su2020_2dof", pytest.param("panda", marks=pytest.mark.slow)])
 def test_designed_gains_are_verified_with_the_torque_limits_and_the_file_states_both_times(
         designs, robot):
     for T in TARGETS[robot]:

@@ -13,20 +13,22 @@ from test_design import DRAWS, SAMPLES  # tests/ is on sys.path
 @pytest.mark.slow
 def test_the_design_campaign_script_settles_every_trajectory_before_each_target():
     # the acceptance campaign (docs/design.md) with 5 instead of 250 initial errors a decade
-    # and 20 instead of 200 verification draws
+    # and 20 instead of 200 verification draws, on the arms test_design.py does not design
+    # (Panda's designs, minutes each, are checked there)
     import subprocess
     import sys
     from pathlib import Path
 
     script = Path(__file__).resolve().parents[1] / "scripts" / "design_campaign.py"
     run = subprocess.run([sys.executable, str(script), "--initial-conditions", "5",
-                          "--verify-samples", str(DRAWS), "--bound-samples", str(SAMPLES)],
+                          "--verify-samples", str(DRAWS), "--bound-samples", str(SAMPLES),
+                          "--arms", "su2020_2dof,xarm7,ur5"],
                          capture_output=True, text=True,
                          timeout=1200)
     assert run.returncode == 0, run.stdout + run.stderr
     lines = [ln for ln in run.stdout.splitlines() if " at T = " in ln]
-    assert len(lines) == 7 and not any("refused" in ln for ln in lines)
-    assert [ln.split(" at T = ")[0] for ln in lines].count("panda / fixed-tsmc-metric") == 2
+    assert len(lines) == 5 and not any("refused" in ln for ln in lines)
+    assert [ln.split(" at T = ")[0] for ln in lines].count("su2020_2dof / fixed-tsmc") == 3
     for ln in lines:
         target = float(re.search(r"at T = ([\d.]+) s", ln).group(1))
         on = re.search(r"limits on: 20 trajectories, largest settling ([\d.]+) s, 0 diverged, "
