@@ -237,6 +237,20 @@ def test_a_second_run_into_the_same_out_replaces_the_first(panda_file, tmp_path,
     assert SimulationResult.load(out / "stop").meta["safety"]["reason"] == "completed"
 
 
+def test_reproduce_into_a_result_directory_replaces_that_result_and_keeps_the_users_files(
+        tmp_path, capsys):
+    out = tmp_path / "r"
+    out.mkdir()
+    (out / "notes.txt").write_text("the user's own")
+    assert main(["simulate", "su2020_2dof", "--duration", "0.1", "--out", str(out)]) == 0
+    assert main(["reproduce", "--out", str(out), "--no-progress"]) == 0
+    names = {p.name for p in out.iterdir()}
+    assert not names & {"result.npz", "result.json", "result.png"}  # simulate's result went
+    assert {"notes.txt", "report.md", "fig02.png", MANIFEST} <= names
+    listed = json.loads((out / MANIFEST).read_text())
+    assert listed["written_by"] == "fixedtime-robot reproduce" and "report.md" in listed["files"]
+
+
 def test_a_page_play_wrote_into_a_result_goes_with_that_result(tmp_path):
     out = tmp_path / "r"
     assert main(["simulate", "su2020_2dof", "--duration", "0.1", "--no-plot", "--out",

@@ -23,3 +23,24 @@ def test_every_script_has_a_docstring_and_a_main_guard():
         text = path.read_text()
         assert text.startswith('"""'), path
         assert 'if __name__ == "__main__":' in text, path
+
+
+def test_the_reproduction_digests_find_no_difference_with_themselves_and_name_a_changed_array(
+        tmp_path):
+    sys.path.insert(0, str(SCRIPTS))
+    try:
+        import reproduction_digests as rd
+    finally:
+        sys.path.remove(str(SCRIPTS))
+    mine = rd.digests({"A": ("paper-A", ("fixed-tsmc", "tsmc"))})
+    # every array of both laws' results: time, states, references, torques, surfaces
+    assert {k.split("/")[1] for k in mine} == {"fixed-tsmc", "tsmc"}
+    assert {"A/fixed-tsmc/t", "A/fixed-tsmc/q", "A/tsmc/tau"} <= set(mine)
+    assert all(len(v.split()[-1]) == 64 for v in mine.values())
+    path = tmp_path / "digests.txt"
+    path.write_text("".join(f"{k} {v}\n" for k, v in mine.items()))
+    assert rd.differences(mine, rd.read(path)) == []
+    tau = mine["A/tsmc/tau"]
+    edited = dict(mine, **{"A/tsmc/tau": tau[:-1] + ("1" if tau.endswith("0") else "0")})
+    edited.pop("A/fixed-tsmc/t")
+    assert rd.differences(mine, edited) == ["A/fixed-tsmc/t", "A/tsmc/tau"]

@@ -7,6 +7,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
+from ..files.manifest import replace_result, touched
 from ..files.outputs import check_output_dir
 from . import common
 
@@ -34,8 +35,9 @@ def reproduce(out: str, *, realism: Any = None) -> int:
     """
     from ..analysis.reproduction import reproduce as reproduce_runs
 
-    check_output_dir(out, "--out")
+    check_output_dir(out, "--out", touched(out, ()))
     rep = reproduce_runs(out, progress=lambda label: print(label, flush=True), realism=realism)
+    replace_result(out, rep.files, "reproduce")  # no file of another result left beside it
     for c in rep.claims:
         print(f"[{'holds' if c.holds else 'FAILS'}] {c.text}: {c.measured}")
     print(f"wrote {len(rep.files)} files into {out} (report: {Path(out) / 'report.md'})")
