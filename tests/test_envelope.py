@@ -142,6 +142,7 @@ def test_epsilon_takes_the_union_bound_over_the_candidates_verified_on_the_same_
     assert verify.scenario_epsilon(200) == pytest.approx(math.log(1e3) / 200)
     assert verify.scenario_epsilon(200, 1e-3, 3) == pytest.approx(math.log(3e3) / 200)
     assert verify.scenario_epsilon(200, 1e-3, 3) > verify.scenario_epsilon(200)
+    assert verify.scenario_epsilon(5) == 1.0  # ln(1e3) > 5 draws: a bound of 1, not 1.38
 
 
 def test_the_horizon_covers_one_period_of_the_reference_or_its_end():

@@ -145,6 +145,33 @@ def test_numbers_at_the_edge_are_refused_against_a_stated_range(argv, says, caps
     assert time.monotonic() - t0 < 20
 
 
+@pytest.fixture(scope="module")
+def paper_cf(tmp_path_factory) -> str:
+    path = tmp_path_factory.mktemp("cf") / "cf.json"
+    assert main(["design", "su2020_2dof", "--T", "5", "--bound-samples", "64",
+                 "--verify-samples", "8", "--no-progress", "--out", str(path)]) == 0
+    return str(path)
+
+
+@pytest.mark.parametrize("option, value, says", [
+    ("--velocity-scale", "1e308", r"velocity_scale must be in \(0, 1\] .* or inf for none, got "
+                                  r"1e\+308"),
+    ("--velocity-scale", "5", r"velocity_scale must be in \(0, 1\] .*, got 5\.0"),
+    ("--joint-margin", "1e308", r"the joint margin 1e\+308 leaves no room inside joint 1 "
+                                r"\(joint1\)'s position limits \[-3\.14159, 3\.14159\]: give a "
+                                r"margin below 3\.14159"),
+    ("--torque-scale", "5", r"tau_scale must be in \(0, 1\], got 5\.0"),
+])
+def test_run_safety_options_out_of_their_range_are_one_line_before_any_motion(
+        paper_cf, option, value, says, capsys, tmp_path):
+    code, err = run_cli(["run", "su2020_2dof", "--controller-file", paper_cf, "--backend", "sim",
+                         "--relative", "--duration", "0.05", "--no-progress", option, value,
+                         "--out", str(tmp_path / "r")], capsys)
+    assert code == 2 and re.search(says, err), err
+    assert "warning" not in err  # no overflow on the way (the check comes before the sums)
+    assert not (tmp_path / "r").exists()  # refused before the run: nothing moved, no record
+
+
 # ----------------------------------------------------------------------------- work caps
 def test_substeps_times_steps_over_the_cap_is_refused_before_any_work(capsys, tmp_path):
     t0 = time.monotonic()

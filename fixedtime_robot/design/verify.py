@@ -80,8 +80,9 @@ def scenario_epsilon(N: int, beta: float = BETA, candidates: int = 1) -> float:
     r"""The failure probability that 0 failures in ``N`` independent draws bound at confidence
     :math:`1 - \beta`, for the one kept of ``candidates`` verified on the same draws:
     :math:`\varepsilon = \ln(K/\beta)/N` (from :math:`(1-\varepsilon)^N \le
-    e^{-\varepsilon N} = \beta/K` and the union bound over the K candidates)."""
-    return math.log(max(int(candidates), 1) / beta) / N
+    e^{-\varepsilon N} = \beta/K` and the union bound over the K candidates), at most 1: fewer
+    than :math:`\ln(K/\beta)` draws bound nothing (a probability of 1)."""
+    return min(1.0, math.log(max(int(candidates), 1) / beta) / N)
 
 
 def _corners(n: int, rng: np.random.Generator) -> np.ndarray:

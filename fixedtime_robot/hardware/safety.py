@@ -152,7 +152,10 @@ class SafetyLimits:
             raise InvalidArgumentError(f"safety: stale_cycles must be an integer >= 1, got "
                                        f"{self.stale_cycles!r}")
         _positive("joint_margin [rad]", self.joint_margin, inf=False, zero=True)
-        _positive("velocity_scale", self.velocity_scale)
+        if 1 < _positive("velocity_scale", self.velocity_scale) < math.inf:
+            raise InvalidArgumentError(f"safety: velocity_scale must be in (0, 1] (a fraction of "
+                                       f"the URDF's velocity limits) or inf for none, got "
+                                       f"{self.velocity_scale!r}")
         if not 0 < float(self.tau_scale) <= 1:
             raise InvalidArgumentError(f"safety: tau_scale must be in (0, 1], got "
                                        f"{self.tau_scale!r}")

@@ -101,7 +101,10 @@ class Envelope:
         if not math.isfinite(float(self.joint_margin)):
             raise InvalidArgumentError(f"envelope: joint_margin must be finite, got "
                                        f"{self.joint_margin!r}")
-        _positive("velocity_scale", self.velocity_scale)
+        if 1 < _positive("velocity_scale", self.velocity_scale) < math.inf:
+            raise InvalidArgumentError(f"envelope: velocity_scale must be in (0, 1] (a fraction of "
+                                       f"the URDF's velocity limits) or inf for none, got "
+                                       f"{self.velocity_scale!r}")
         _positive("error_bound [rad]", self.error_bound)
         _positive("limit_time [s]", self.limit_time, zero=True)
 

@@ -404,6 +404,12 @@ def check_reference(model: pin.Model, reference: Trajectory, duration: float, *,
     if not (math.isfinite(margin) and margin >= 0):
         raise InvalidArgumentError(f"feasibility: joint_margin must be a finite number >= 0 "
                                    f"rad, got {joint_margin}")
+    room = np.where(np.isfinite(hi - lo), (hi - lo) / 2, np.inf)  # (n,)
+    if np.any(margin >= room):
+        i = int(np.argmax(margin >= room))
+        raise InvalidArgumentError(
+            f"the joint margin {margin:g} leaves no room inside joint {i + 1} ({names[i]})'s "
+            f"position limits [{lo[i]:g}, {hi[i]:g}]: give a margin below {room[i]:g}")
     lo, hi = lo + margin, hi - margin
     unit_t = ["N" if p else "N m" for p in prismatic]
     results = {
