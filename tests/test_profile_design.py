@@ -84,6 +84,26 @@ def test_the_adaptation_is_one_clipped_gradient_step_per_call_on_the_position_er
     assert np.array_equal(ff._theta, [[0.4, 0.2], [0.8, 0.5]])
 
 
+@pytest.mark.parametrize("clock", [(0.002, -100.0, 1e9), (0.002, 1e9), (0.002, 0.5)])
+def test_a_jump_of_the_clock_holds_the_estimates_and_says_so(run, clock):
+    ff = _adaptive(run, time=0.5, error=5e-3, range=0.5)
+    ref = Reference(np.zeros(2), np.array([0.3, -0.2]), np.zeros(2))
+    q, v = np.array([2e-3, 1e-3]), np.zeros(2)
+    ff.compute_torque(0.0, q, v, ref)
+    ff.compute_torque(1e-3, q, v, ref)  # one step of 1 ms
+    before = ff._theta.copy()
+    ff.compute_torque(clock[0], q, v, ref)  # another 1 ms: a step, no warning
+    assert not np.array_equal(ff._theta, before)
+    held = ff._theta.copy()
+    for t in clock[1:]:
+        with pytest.warns(RuntimeWarning, match="the time jumped from .* held over it"):
+            ff.compute_torque(t, 100 * q, v, ref)
+        assert np.array_equal(ff._theta, held)  # not driven to the ends of the box
+    ff.compute_torque(clock[-1] + 1e-3, q, v, ref)  # the clock runs on from there: steps again
+    assert not np.array_equal(ff._theta, held)
+    assert np.all(ff._theta > ff.box[0]) and np.all(ff._theta < ff.box[1])
+
+
 def test_each_row_of_a_batch_adapts_on_its_own_and_a_batch_keeps_the_rows_it_keeps(run):
     ff, one = _adaptive(run), _adaptive(run)
     rng = np.random.default_rng(3)

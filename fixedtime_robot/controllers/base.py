@@ -9,6 +9,7 @@ After each call, :attr:`Controller.s` holds the sliding variable it used, same s
 from __future__ import annotations
 
 import inspect
+import warnings
 from abc import ABC, abstractmethod
 from typing import TYPE_CHECKING, Any, ClassVar
 
@@ -20,6 +21,11 @@ from ..model.dynamics import Dynamics, shape_errors
 from ..trajectories import Reference
 from ..validation import in_range, positive_diagonal
 from .layer import BoundaryLayer
+
+#: the longest time step [s] a law with state in time (an integrator, an adaptation)
+#: integrates: a longer one, or one backwards, is a jump of the caller's clock (a paused loop,
+#: a new run without :meth:`Controller.reset`) and is not integrated, with a warning
+MAX_STEP = 0.1
 
 if TYPE_CHECKING:
     from ..bounds import Bounds
@@ -255,9 +261,19 @@ class Controller(ABC):
     def _elapsed(self, t: float) -> float:
         """The time [s] since the previous call of a run, and ``t`` kept as that call's time:
         0 on the first call (``self._t`` None, as a law with state that advances in time sets
-        it in :meth:`reset` or when its state restarts) or when ``t`` did not advance."""
+        it in :meth:`reset` or when its state restarts), when ``t`` did not advance, and over a
+        jump of the clock (backwards, or more than :data:`MAX_STEP`: warned, not integrated)."""
         last, self._t = self._t, float(t)
-        return t - last if last is not None and t > last else 0.0
+        if last is None:
+            return 0.0
+        step = float(t) - last
+        if 0.0 <= step <= MAX_STEP:
+            return step
+        warnings.warn(f"{type(self).__name__}: the time jumped from {last:g} s to {float(t):g} s "
+                      f"({'backwards' if step < 0 else f'more than {MAX_STEP:g} s'}); the "
+                      "law's state was held over it, not integrated (call reset() before a new "
+                      "run)", RuntimeWarning, stacklevel=4)
+        return 0.0
 
     def reset(self) -> None:
         """Clear run-time state before a new run."""
