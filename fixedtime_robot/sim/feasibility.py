@@ -63,8 +63,7 @@ Array = NDArray[np.float64]
 
 #: the quantities checked, in the order a refusal names them
 QUANTITIES = ("torque", "velocity", "position", "torque-rate")
-#: the most samples one check evaluates (a 100 s reference at 1 ms; a longer one is sampled
-#: this many times, evenly)
+#: the most samples one check evaluates (a 100 s reference at 1 ms; a longer one: evenly)
 MAX_SAMPLES = 100_001
 _PRISMATIC = ("JointModelPX", "JointModelPY", "JointModelPZ", "JointModelPrismaticUnaligned")
 
@@ -405,8 +404,8 @@ def check_reference(model: pin.Model, reference: Trajectory, duration: float, *,
         raise InvalidArgumentError(f"feasibility: joint_margin must be a finite number >= 0 "
                                    f"rad, got {joint_margin}")
     room = np.where(np.isfinite(hi - lo), (hi - lo) / 2, np.inf)  # (n,)
-    if np.any(margin >= room):
-        i = int(np.argmax(margin >= room))
+    if np.any(tight := margin >= room):
+        i = int(np.argmax(tight))
         raise InvalidArgumentError(
             f"the joint margin {margin:g} leaves no room inside joint {i + 1} ({names[i]})'s "
             f"position limits [{lo[i]:g}, {hi[i]:g}]: give a margin below {room[i]:g}")
