@@ -156,3 +156,13 @@ def test_an_unknown_gain_name_is_refused_with_the_laws_gain_names(law):
                        if law not in ("computed-torque", "computed-torque-integral") else
                        rf"{law} has no gain 'foo'; its gains are .*\bKp\b"):
         build_run("su2020_2dof", "paper-A", law, gains={"foo": 1.0})
+
+
+def test_package_dirs_none_or_one_path_load_and_a_number_is_refused_in_one_line(tmp_path):
+    from fixedtime_robot import load_robot
+    from fixedtime_robot.exceptions import InvalidArgumentError
+
+    assert load_robot("su2020_2dof", package_dirs=None).package_dirs == ()
+    assert str(tmp_path) in load_robot("su2020_2dof", package_dirs=tmp_path).package_dirs
+    with pytest.raises(InvalidArgumentError, match="package_dirs must be a list, got 5"):
+        load_robot("su2020_2dof", package_dirs=5)

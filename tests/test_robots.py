@@ -233,13 +233,17 @@ def test_massless_moving_leaf_is_rejected(tmp_path):
         load_robot(urdf(tmp_path, body))
 
 
-def test_unlocked_mimic_joint_gets_a_clear_error_and_locking_fixes_it(tmp_path):
-    body = "\n".join([link("base"), link("l1"), link("l2"), joint("j1", "base", "l1"),
-                      joint("j2", "l1", "l2", extra='<mimic joint="j1"/>')])
+def test_a_mimic_group_is_locked_whole_with_a_note_and_locking_a_follower_locks_its_leader(
+        tmp_path):
+    body = "\n".join([link("base"), link("l1"), link("l2"), link("l3"),
+                      joint("j1", "base", "l1"),
+                      joint("j2", "l1", "l2", extra='<mimic joint="j1"/>'),
+                      joint("j0", "l2", "l3")])
     path = urdf(tmp_path, body)
-    with pytest.raises(UnsupportedRobotError, match="'j2' mimics 'j1'.*--lock j2"):
-        load_robot(path)
-    assert load_robot(path, lock_joints=["j2"]).n == 1
+    with pytest.warns(UserWarning, match="locked as a group.*j1 \\(j2 = 1 j1\\).*--lock j1"):
+        robot = load_robot(path)
+    assert robot.joint_names == ["j0"] and set(robot.locked_joints) == {"j1", "j2"}
+    assert load_robot(path, lock_joints=["j2"]).joint_names == ["j0"]
 
 
 def test_locking_an_unknown_joint_names_the_joints(paper_robot):

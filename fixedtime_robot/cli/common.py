@@ -56,7 +56,7 @@ from ..validation import (  # noqa: F401 - the numeric types, used as common.X b
 )
 
 __all__ = ["PROG", "POS_INT", "NONNEG_INT", "POS_FLOAT", "NONNEG_FLOAT", "BOUND", "NAME", "FPS",
-           "floats", "parse_value", "parse_gains", "parse_armature", "names", "law_names",
+           "floats", "parse_value", "parse_gains", "parse_armature", "names", "law_names", "locks",
            "add_robot", "add_nominal", "add_model", "add_run", "add_law", "add_laws", "add_bounds",
            "add_motion", "add_duration", "add_realism", "add_html", "add_progress",
            "add_settle_by", "SETTLE_BY", "settle_by_failure", "refuse_renamed",
@@ -151,7 +151,13 @@ HELP: dict[str, str] = {
     "robot": "bundled name (see `robots`), any example-robot-data name, or a URDF path",
     "--armature": "rotor inertia [kg m^2]: one value or a comma list per joint (replaces the "
                   "URDF's drake:rotor_inertia)",
-    "--lock": "lock a joint at its neutral position (repeatable; default: the bundled arm's)",
+    "--lock": "lock a joint at its neutral position (repeatable; default: the bundled arm's, "
+              "or its family's: so101 like so100; `--lock none`: none). A mimic joint's group "
+              "is locked whole (leader and followers, at multiplier x leader + offset)",
+    "--balance-inertia": "repair link inertias no rigid body has (a small negative principal "
+                         "moment, a broken triangle inequality, a massless moving leaf) by "
+                         "the nearest physical ones, said per link (a controller file "
+                         "remembers it)",
     "--package-dir": "directory for package:// mesh URIs (repeatable)",
     "--mass-scale": "the URDF is the true plant; the nominal model's masses and inertias are "
                     "this factor x its own (default: the scenario's, 0.8)",
@@ -236,11 +242,29 @@ def _add(p: Any, flag: str, **kw: Any) -> None:
 
 
 def add_robot(p: argparse.ArgumentParser) -> None:
-    """The arm: ``robot``, ``--armature``, ``--lock``, ``--package-dir``."""
+    """The arm: ``robot``, ``--armature``, ``--lock``, ``--balance-inertia``,
+    ``--package-dir``."""
     p.add_argument("robot", help=HELP["robot"])
     _add(p, "--armature", metavar="J")
     _add(p, "--lock", action="append", metavar="JOINT")
+    _add(p, "--balance-inertia", action="store_true", default=None)
     _add(p, "--package-dir", action="append", default=[], metavar="DIR")
+
+
+def locks(given: Sequence[str] | None) -> list[str] | None:
+    """``--lock`` items as the joints to lock: None (the default lock) when not given, none
+    for ``--lock none``.
+
+    Raises:
+        InvalidArgumentError: ``none`` beside joint names.
+    """
+    if given is None or "none" not in given:
+        return None if given is None else list(given)
+    others = [j for j in given if j != "none"]
+    if others:
+        raise InvalidArgumentError(f"--lock none locks no joint; drop it or the joint names "
+                                   f"{others}")
+    return []
 
 
 def add_nominal(p: argparse.ArgumentParser) -> None:
@@ -422,7 +446,8 @@ def run_spec(args: argparse.Namespace) -> RunSpec:
         gains.update(parse_gains([f"phi={a['phi']}"]))
     q0 = a.get("q0")
     spec = RunSpec(
-        a["robot"], armature=parse_armature(a.get("armature")), lock_joints=a.get("lock"),
+        a["robot"], armature=parse_armature(a.get("armature")), lock_joints=locks(a.get("lock")),
+        balance_inertia=a.get("balance_inertia"),
         package_dirs=tuple(a.get("package_dir") or ()), mass_scale=a.get("mass_scale"),
         uncertainty=a.get("mass_uncertainty"), uncertainty_set=a.get("uncertainty_set"),
         seed=a.get("seed", 0), scenario=a.get("scenario"), reference=a.get("reference"),

@@ -40,7 +40,16 @@ def info(spec: RunSpec) -> int:
     lo, hi = robot.position_limits
     print(f"{robot.name}: {robot.n} DOF from {robot.urdf_path} ({robot.source})")
     if robot.locked_joints:
-        print(f"locked joints: {', '.join(robot.locked_joints)}")
+        print(f"locked joints: {', '.join(robot.locked_joints)}" + (
+            f" (by default, like the bundled {robot.default_lock}'s; --lock none: no default "
+            "lock)"
+            if robot.default_lock else ""))
+    for g in robot.mimic_groups:
+        print(f"mimic group, locked whole at the leader's neutral position: {g.describe()}")
+    if robot.balance_inertia:
+        print(f"inertias repaired (--balance-inertia): {len(robot.inertia_repairs)} links")
+        for r in robot.inertia_repairs:
+            print(f"  {r.line()}")
     print(f"gravity: {robot.gravity.tolist()} m/s^2")
     print(f"rotor inertia (armature) source: {robot.armature_source}")
     print(f"{'joint':<24} {'type':<22} {'lower':>9} {'upper':>9} {'effort':>8} {'body mass':>10}"

@@ -22,16 +22,20 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--all", action="store_true",
                    help="also every robot that loads by name from example-robot-data (any of "
                    "them works as ROBOT), with its DOF and whether it passes the URDF checks")
+    p.add_argument("--balance-inertia", action="store_true",
+                   help=common.HELP["--balance-inertia"] + "; here: load each one so")
     common.add_progress(p)
-    p.set_defaults(call=lambda a: robots(every=a.all))
+    p.set_defaults(call=lambda a: robots(every=a.all, balance_inertia=a.balance_inertia))
 
 
-def robots(every: bool = False) -> int:
+def robots(every: bool = False, balance_inertia: bool = False) -> int:
     """List the bundled robots with DOF, source and effort limits; with ``every``, then every
     robot example-robot-data installs, loaded and checked.
 
     Args:
         every: also list example-robot-data's robots.
+        balance_inertia: load each with its non-physical inertias repaired (the count of
+            repaired links is shown).
 
     Returns:
         0.
@@ -63,15 +67,20 @@ def robots(every: bool = False) -> int:
             with warnings.catch_warnings(record=True) as said:  # counted, not printed
                 warnings.simplefilter("always")
                 try:
-                    r = load_robot(name)
+                    r = load_robot(name, balance_inertia=balance_inertia)
+                    fixed = len(r.inertia_repairs)
+                    notes = [w for w in said if "--balance-inertia" not in str(w.message)]
                     rows.append(f"{name:<28} {r.n:>3}  pass" + (
-                        f" ({len(said)} warnings on loading, e.g. {said[0].message})"
-                        if said else ""))
+                        f" ({fixed} link inertia{'s' if fixed > 1 else ''} repaired)"
+                        if fixed else "") + (
+                        f" ({len(notes)} warnings on loading, e.g. {notes[0].message})"
+                        if notes else ""))
                     passed += 1
                 except FixedTimeRobotError as exc:
                     rows.append(f"{name:<28} {'-':>3}  fail: {' '.join(str(exc).split())}")
             bar.update()
     print("\n".join(rows))
-    print(f"{passed} of {len(names)} pass the URDF checks (fixed base, physical inertias, a "
-          "movable joint, no unlocked mimic joint) and run as ROBOT")
+    print(f"{passed} of {len(names)} pass the URDF checks (fixed base, physical inertias"
+          f"{' after --balance-inertia' if balance_inertia else ''}, a movable joint left "
+          "after locking; mimic groups locked) and run as ROBOT")
     return 0

@@ -96,7 +96,8 @@ def _add_ros2(p: argparse.ArgumentParser) -> None:
 
 
 def _spec(a: argparse.Namespace) -> RunSpec:
-    spec = RunSpec(a.robot, armature=common.parse_armature(a.armature), lock_joints=a.lock,
+    spec = RunSpec(a.robot, armature=common.parse_armature(a.armature),
+                   lock_joints=common.locks(a.lock), balance_inertia=a.balance_inertia,
                    package_dirs=tuple(a.package_dir or ()), reference=a.reference,
                    duration=a.duration, controller_file=a.controller_file,
                    payload=common.payload(a))

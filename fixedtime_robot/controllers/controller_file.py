@@ -51,7 +51,7 @@ from .registry import CONTROLLERS
 
 __all__ = ["ControllerFile", "FingerprintMismatchError", "urdf_fingerprint",
            "model_fingerprint", "FORMAT", "CONTROLLER_FILE_SCHEMA", "GAINS_SCHEMA",
-           "DESIGN_SCHEMA", "FRICTION_SCHEMA", "ARM_SCHEMA"]
+           "DESIGN_SCHEMA", "FRICTION_SCHEMA", "ARM_SCHEMA", "REPAIR_SCHEMA"]
 
 #: the ``format`` field of a controller file
 FORMAT = "fixedtime-robot controller v1"
@@ -144,12 +144,29 @@ DESIGN_SCHEMA = {
             array_of(nullable(_POS), "a list of cut-offs > 0 [Hz] or null", minItems=1)),
     },
 }
+_MOMENTS = array_of(number("a finite number [kg m^2]"), "3 principal moments [kg m^2]",
+                    minItems=3, maxItems=3)
+#: One link's inertia repair (:class:`~fixedtime_robot.model.inertia_repair.InertiaRepair`).
+REPAIR_SCHEMA = {
+    "type": "object", "additionalProperties": False,
+    "description": "an object of link, defect, before, after, change, relative, joint, mass",
+    "required": ["link", "defect", "before", "after"],
+    "properties": {
+        "link": _STRING,
+        "defect": {"enum": ["negative", "triangle", "massless"],
+                   "description": "'negative', 'triangle' or 'massless'"},
+        "before": _MOMENTS, "after": _MOMENTS, "change": _NONNEG,
+        "relative": nullable(_NONNEG, "a finite number >= 0 or null"),
+        "joint": nullable(_STRING, "a joint's name or null"), "mass": _NONNEG}}
 #: How the arm was built (issue 32): a later command rebuilds it the same way unasked.
 ARM_SCHEMA = {
     "type": "object", "additionalProperties": False,
-    "description": "an object of source, joints, locked_joints, armature_source",
+    "description": "an object of source, joints, locked_joints, armature_source, "
+                   "balance_inertia, inertia_repairs",
     "required": ["source", "joints", "locked_joints", "armature_source"],
     "properties": {
+        "balance_inertia": _BOOL,
+        "inertia_repairs": array_of(REPAIR_SCHEMA, "a list of inertia repairs (objects)"),
         "source": {"enum": ["fixedtime-robot", "example-robot-data", "path", "model"],
                    "description": "'fixedtime-robot', 'example-robot-data', 'path' or "
                                   "'model'"},
@@ -299,8 +316,9 @@ class ControllerFile:
         package_dirs: the directories ``package://`` mesh URIs were resolved against (a run
             from the file uses them unless given others, so its playback finds the meshes).
         arm: how the arm was built (:data:`ARM_SCHEMA`: its source, movable joints, locked
-            joints and where its rotor inertia came from), so a later command rebuilds it the
-            same way without ``--lock`` or ``--armature`` repeated (empty in a file written
+            joints, where its rotor inertia came from, and its inertia repairs), so a later
+            command rebuilds it the same way without ``--lock``, ``--armature`` or
+            ``--balance-inertia`` repeated (empty in a file written
             before it was kept). A ``nominal`` holding ``"arm"`` (the record
             :func:`~fixedtime_robot.sim.build.build_run` adds) gives it.
     """
@@ -334,6 +352,12 @@ class ControllerFile:
         """The joints the design locked, or None for a file that does not say."""
         locks = (self.arm or {}).get("locked_joints")
         return None if locks is None else tuple(locks)
+
+    @property
+    def balance_inertia(self) -> bool:
+        """Whether the design repaired the arm's inertias (``--balance-inertia``): a later
+        command repairs them again unasked."""
+        return (self.arm or {}).get("balance_inertia") is True
 
     @property
     def armature_given(self) -> list[float] | None:
@@ -386,8 +410,9 @@ class ControllerFile:
                 f"this controller file was designed for another nominal model (nominal "
                 f"{self.nominal}, rotor inertia {self.armature}; fingerprint "
                 f"{self.nominal_sha256[:12]}..., this arm's {got[:12]}...): the URDF, the "
-                "joints and the rotor inertia are the file's, so the file's nominal or "
-                "nominal_sha256 was edited, or this version builds the model otherwise; run "
+                "joints, the rotor inertia and the inertia repairs are the file's, so the "
+                "file's nominal or nominal_sha256 was edited, or this version builds the model "
+                "otherwise; run "
                 "`fixedtime-robot design` again")
 
     def check_urdf(self, urdf_path: str | os.PathLike[str]) -> None:

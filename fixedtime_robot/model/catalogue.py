@@ -14,7 +14,7 @@ from ..exceptions import FixedTimeRobotError, RobotNotFoundError
 
 __all__ = ["BundledRobot", "BUNDLED_ROBOTS", "list_robots", "example_robot_data_share",
            "bundled_urdf", "find_example_robot", "example_robot_names", "similar_robot_names",
-           "loadable_alternative"]
+           "loadable_alternative", "family_lock"]
 
 
 @dataclass(frozen=True)
@@ -169,4 +169,25 @@ def loadable_alternative(name: str, load: Callable[[str], object]) -> str | None
                 return other
             except FixedTimeRobotError:
                 continue
+    return None
+
+
+def family_lock(path: Path, movable: set[str]) -> BundledRobot | None:
+    """The bundled arm of the same family whose default lock an example-robot-data arm takes:
+    one whose URDF is in the same description package (``so_arm_description``: ``so101`` like
+    the bundled ``so100``, ``panda_collision`` like ``panda``) and whose locked joints
+    (its gripper) are all movable joints of this one.
+
+    Args:
+        path: the example-robot-data URDF loaded by name.
+        movable: the names of its movable joints.
+
+    Returns:
+        The bundled entry, or None (no family, or the family locks nothing).
+    """
+    package = path.parent.parent.name
+    for entry in BUNDLED_ROBOTS.values():
+        if entry.source == "example-robot-data" and entry.lock_joints and \
+                Path(entry.urdf).parts[0] == package and set(entry.lock_joints) <= movable:
+            return entry
     return None

@@ -20,7 +20,11 @@ MuJoCo's URDF import differs from the package's plant by default, and each diffe
 - **fixed links are fused** into their parents (``fusestatic``, on by default for URDF). Kept
   on: Pinocchio also merges a fixed link's inertia into its parent body, so neither M nor the
   bias changes; only body frames disappear. Locked joints (Panda's fingers, locked at 0) are
-  turned into fixed joints first, which is what Pinocchio's ``buildReducedModel`` does;
+  turned into fixed joints first, which is what Pinocchio's ``buildReducedModel`` does (a
+  locked mimic follower at a non-zero offset has it folded into its origin);
+- **inertias repaired** by ``--balance-inertia`` are written into the URDF MuJoCo compiles, as
+  the same projection (its own ``balanceinertia`` averages instead); a massless leaf is left
+  to ``boundinertia``;
 - **zero-inertia point masses are refused** ("mass and inertia of moving bodies must be larger
   than mjMINVAL"): the paper's arm has two. The compiler's ``boundinertia`` raises every
   principal moment to at least ``boundinertia`` (default 1e-14 kg m^2 here). A body's inertia
@@ -40,6 +44,8 @@ from typing import Any
 import numpy as np
 
 from ..exceptions import FixedTimeRobotError, UnsupportedRobotError
+from .inertia_repair import balance_link_inertias
+from .locking import lock_positions
 from .robots import Robot
 
 __all__ = ["mujoco_model", "mass_matrix", "MuJoCoNotInstalledError"]
@@ -62,12 +68,16 @@ def _mujoco() -> Any:
 def _stripped_urdf(robot: Robot, boundinertia: float) -> str:
     """The robot's URDF without geometry, extensions or locked joints, for MuJoCo's compiler."""
     root = ET.parse(robot.urdf_path).getroot()
+    if robot.inertia_repairs:  # the tensors Pinocchio's plant has (the same projection)
+        root = balance_link_inertias(root, robot.urdf_path)[0]
+    at = lock_positions(robot.mimic_groups)
     for link in root.findall("link"):
         for tag in ("visual", "collision"):
             for el in link.findall(tag):
                 link.remove(el)
     for joint in root.findall("joint"):
         if joint.get("name") in robot.locked_joints:
+            _fold(joint, at.get(joint.get("name", ""), 0.0))  # a follower's m * 0 + o
             joint.set("type", "fixed")  # locked at 0, Pinocchio's neutral for these joints
             for el in joint.findall("mimic") + joint.findall("limit"):
                 joint.remove(el)
@@ -77,6 +87,30 @@ def _stripped_urdf(robot: Robot, boundinertia: float) -> str:
     ET.SubElement(ET.SubElement(root, "mujoco"), "compiler", fusestatic="true",
                   discardvisual="true", boundinertia=repr(float(boundinertia)))
     return ET.tostring(root, encoding="unicode")
+
+
+def _fold(joint: ET.Element, q: float) -> None:
+    """Move a joint locked at ``q`` [rad or m] (not 0) into its origin, so that fixed it
+    places its child where the locked joint did."""
+    if q == 0.0:
+        return
+    import pinocchio as pin
+
+    origin = joint.find("origin")
+    if origin is None:
+        origin = ET.SubElement(joint, "origin")
+    xyz = np.array([float(v) for v in origin.get("xyz", "0 0 0").split()])
+    R = pin.rpy.rpyToMatrix(*[float(v) for v in origin.get("rpy", "0 0 0").split()])
+    axis_el = joint.find("axis")
+    axis = np.array([float(v) for v in (axis_el.get("xyz", "1 0 0") if axis_el is not None
+                                        else "1 0 0").split()])
+    axis /= np.linalg.norm(axis)
+    if joint.get("type") == "prismatic":
+        xyz = xyz + R @ axis * q
+    else:
+        R = R @ pin.AngleAxis(q, axis).matrix()
+    origin.set("xyz", " ".join(repr(float(v)) for v in xyz))
+    origin.set("rpy", " ".join(repr(float(v)) for v in pin.rpy.matrixToRpy(R)))
 
 
 def mujoco_model(robot: Robot, *, dt: float = 1e-3, boundinertia: float = 1e-14) -> Any:

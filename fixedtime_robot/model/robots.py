@@ -16,9 +16,12 @@ would otherwise surface later as a NaN or a wrong answer, and says so in one lin
   effort limit (:class:`URDFParseError`). A ``<limit>`` whose values are all 0 is the common
   "unspecified" convention and means no limit; ``effort="0" velocity="0"`` beside real position
   limits (what CAD exporters write) means no torque limit too, with a warning;
-- a floating base, no movable joint, an unlocked mimic joint (:class:`UnsupportedRobotError`);
+- a floating base, no movable joint (:class:`UnsupportedRobotError`); a mimic joint's group is
+  locked whole (:mod:`~fixedtime_robot.model.locking`), a ``<mimic>`` on a fixed joint ignored;
 - negative mass, an inertia tensor that is not positive semi-definite or breaks the triangle
-  inequality, a moving body with neither mass nor inertia (:class:`NonPhysicalInertiaError`).
+  inequality, a moving body with neither mass nor inertia (:class:`NonPhysicalInertiaError`);
+  ``balance_inertia=True`` (``--balance-inertia``) repairs the last three instead, said per
+  link (:mod:`~fixedtime_robot.model.inertia_repair`).
 
 URDF has no field for rotor inertia or gravity. Two extension elements carry them, and are read
 here:
@@ -33,6 +36,7 @@ here:
 from __future__ import annotations
 
 import os
+import xml.etree.ElementTree as ET
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -54,10 +58,33 @@ from .catalogue import (
     BUNDLED_ROBOTS,
     bundled_urdf,
     example_robot_data_share,
+    family_lock,
     find_example_robot,
     loadable_alternative,
 )
 from .configuration import configuration as pinocchio_configuration
+from .inertia_repair import (
+    InertiaRepair,
+    balance_link_inertias,
+    balance_massless,
+    measure_repairs,
+    refuse_beyond_tolerance,
+    say_repairs,
+)
+from .locking import (
+    MimicGroup,
+    check_lock_names,
+    check_mimic_values,
+    expand_locks,
+    fixed_joint_names,
+    fixed_mimics,
+    lock_positions,
+    mimic_groups,
+    moving_mimics,
+    reduce_model,
+    xml_mimic_groups,
+)
+from .tool import tool_frame
 from .urdf_checks import (
     call_capturing_fd2,
     check_link_inertias,
@@ -93,6 +120,11 @@ class Robot:
         locked_joints: names of the joints removed by locking.
         armature_source: where the rotor inertia came from: ``"urdf"``, ``"argument"`` or
             ``"none"`` (all zero). Always stated, never silent.
+        balance_inertia: whether the loader was asked to repair non-physical inertias.
+        inertia_repairs: what it repaired, per link.
+        mimic_groups: the URDF's coupled joints (each group locked whole).
+        default_lock: the bundled arm whose default lock this one took (``"so100"`` for
+            ``so101``), or None.
         extra: anything else a loader wants to record.
     """
 
@@ -103,6 +135,10 @@ class Robot:
     source: str = "path"
     locked_joints: tuple[str, ...] = ()
     armature_source: str = "none"
+    balance_inertia: bool = False
+    inertia_repairs: tuple[InertiaRepair, ...] = ()
+    mimic_groups: tuple[MimicGroup, ...] = ()
+    default_lock: str | None = None
     extra: dict[str, Any] = field(default_factory=dict)
 
     @property
@@ -171,41 +207,8 @@ class Robot:
             "armature": self.armature.tolist(),
             "armature_source": self.armature_source,
             "gravity": self.gravity.tolist(),
+            "balance_inertia": self.balance_inertia,
         }
-
-
-def reduce_model(model: pin.Model, lock: Sequence[str],
-                 geometries: Sequence[pin.GeometryModel] = ()
-                 ) -> tuple[pin.Model, list[pin.GeometryModel]]:
-    """Lock joints at the neutral position (``pin.buildReducedModel``), geometries alongside.
-
-    Pinocchio refuses a joint whose name is also a link's (SO-100's ``gripper``): the link's
-    frame is renamed for the call and named back afterwards.
-
-    Args:
-        model: the full model (not modified).
-        lock: names of the joints to lock.
-        geometries: geometry models of ``model`` to reduce with it.
-
-    Returns:
-        The reduced model and the reduced geometry models.
-    """
-    model = pin.Model(model)
-    tag = "@fixedtime-robot-body"
-    for i, f in enumerate(model.frames):
-        if f.name in lock and f.type != pin.FrameType.JOINT:
-            f.name += tag
-            model.frames[i] = f
-    ids = [model.getJointId(j) for j in lock]
-    if geometries:
-        reduced, geoms = pin.buildReducedModel(model, list(geometries), ids, pin.neutral(model))
-    else:
-        reduced, geoms = pin.buildReducedModel(model, ids, pin.neutral(model)), []
-    for i, f in enumerate(reduced.frames):
-        if f.name.endswith(tag):
-            f.name = f.name[: -len(tag)]
-            reduced.frames[i] = f
-    return reduced, list(geoms)
 
 
 def load_robot(
@@ -215,23 +218,30 @@ def load_robot(
     lock_joints: Sequence[str] | None = None,
     armature: float | Sequence[float] | None = None,
     gravity: Sequence[float] | None = None,
+    balance_inertia: bool = False,
 ) -> Robot:
     """Load a fixed-base arm by bundled name or URDF path, and check it.
 
     An example-robot-data name whose URDF does not load (``ur3``: a bare description) names
-    the ones that do (``ur3_robot``) in the message.
+    the ones that do (``ur3_robot``) in the message. One loaded by name takes the default lock
+    of the bundled arm of its family (``so101``: the gripper, like ``so100``).
 
     Args:
         robot: a bundled name (see :func:`list_robots`), any URDF stem in example-robot-data
             (e.g. ``"ur3_robot"``), or a path to a URDF file.
         package_dirs: directories that ``package://`` mesh URIs resolve against (meshes are only
-            needed for playback).
+            needed for playback); one path or ``None`` too.
         lock_joints: joint names locked at their neutral position. ``None`` keeps the bundled
-            default (Panda's fingers); ``[]`` locks nothing.
+            default (Panda's fingers, or the family's); ``[]`` locks nothing. A mimic joint's
+            group is locked whole whatever is named (with a note when none of it is).
         armature: rotor inertia [kg m^2] for every joint (scalar) or per joint (``(n,)``). It
             replaces what the URDF's ``drake:rotor_inertia`` says. ``None`` keeps the URDF's.
         gravity: gravity vector [m/s^2], ``(3,)``; ``None`` keeps the URDF's
             ``fixedtime:gravity`` or ``[0, 0, -9.81]``.
+        balance_inertia: repair the inertias no rigid body has (a negative principal moment
+            within a tolerance, a broken triangle inequality, a massless moving leaf) by the
+            nearest physical ones, each said in one warning
+            (:mod:`~fixedtime_robot.model.inertia_repair`).
 
     Returns:
         The checked :class:`Robot`.
@@ -239,13 +249,15 @@ def load_robot(
     Raises:
         RobotNotFoundError: unknown name or missing file.
         URDFParseError: the URDF parser rejects the file; the message quotes its reason.
-        UnsupportedRobotError: floating base, no movable joint, unlocked mimic joint.
-        NonPhysicalInertiaError: a link inertia no rigid body can have.
-        InvalidArgumentError: a lock name that is not a joint, or a bad armature shape.
+        UnsupportedRobotError: floating base, no movable joint, a chain of mimics.
+        NonPhysicalInertiaError: a link inertia no rigid body can have (not repaired).
+        InvalidArgumentError: a lock name that is not a movable joint, or a bad armature
+            shape.
     """
     try:
         return _load_robot(robot, package_dirs=package_dirs, lock_joints=lock_joints,
-                           armature=armature, gravity=gravity)
+                           armature=armature, gravity=gravity,
+                           balance_inertia=bool(balance_inertia))
     except (URDFParseError, UnsupportedRobotError, NonPhysicalInertiaError) as exc:
         name = str(robot)  # a bundled arm or a path: no other name meant
         other = None if name in BUNDLED_ROBOTS or os.path.lexists(name) \
@@ -260,7 +272,8 @@ def _load_robot(robot: str | os.PathLike[str], *,
                 package_dirs: Sequence[str | os.PathLike[str]] = (),
                 lock_joints: Sequence[str] | None = None,
                 armature: float | Sequence[float] | None = None,
-                gravity: Sequence[float] | None = None) -> Robot:
+                gravity: Sequence[float] | None = None,
+                balance_inertia: bool = False) -> Robot:
     """:func:`load_robot` without the hint of another name."""
     name = str(robot)
     if lock_joints is not None and (isinstance(lock_joints, str) or not all(
@@ -268,7 +281,8 @@ def _load_robot(robot: str | os.PathLike[str], *,
         raise InvalidArgumentError(f"lock_joints must be a list of joint names, got "
                                    f"{lock_joints!r}")
     entry = BUNDLED_ROBOTS.get(name)
-    dirs = tuple(str(d) for d in package_dirs)
+    one = isinstance(package_dirs, (str, os.PathLike))  # one directory, as a list of one
+    dirs = tuple(map(str, [package_dirs] if one else _iterable(package_dirs or (), "package_dirs")))
     if entry is not None:
         path, default_dirs = bundled_urdf(entry)
         source = entry.source
@@ -303,22 +317,35 @@ def _load_robot(robot: str | os.PathLike[str], *,
     check_values(root, path)
     g_urdf = urdf_gravity(root, path)
     rotor = rotor_inertia(root, path)
-    model, error, printed = call_capturing_fd2(lambda: pin.buildModelFromUrdf(str(path)))
+    fixed_mimics(root, path)
+    mimic = bool(moving_mimics(root))
+    built, repairs = (balance_link_inertias(root, path) if balance_inertia else (root, []))
+    text = ET.tostring(built, encoding="unicode") if built is not root else None
+
+    def build(mimic: bool) -> Any:
+        return call_capturing_fd2(lambda: pin.buildModelFromUrdf(str(path), mimic=mimic)
+                                  if text is None else pin.buildModelFromXML(text, mimic=mimic))
+
+    model, error, printed = build(mimic)
+    if mimic and error is not None and "mimic" in str(error).lower():  # read from the XML
+        (model, error, printed), mimic = build(False), False
     if error is not None or model is None:
         raise URDFParseError(f"{path.name}: not a valid URDF: {urdfdom_reason(printed)}")
     check_urdfdom_messages(printed, path)
 
-    check_link_inertias(root, path)
+    check_link_inertias(built, path)
     check_model_inertias(model, path.name)
+    groups = mimic_groups(model) if mimic else xml_mimic_groups(root, model, path)
+    check_mimic_values(groups, path)
+    family = None
+    if entry is None and lock_joints is None and source == "example-robot-data":
+        family = family_lock(path, {str(n) for n in model.names[1:]} - fixed_joint_names(root))
+        lock = family.lock_joints if family is not None else ()
+    check_lock_names(model, lock, path.name, fixed_joint_names(root))
+    lock = expand_locks(lock, groups, path.name)
     check_structure(model, root, path, lock)
-    unknown = [j for j in lock if not model.existJointName(j)]
-    if unknown:
-        raise InvalidArgumentError(
-            f"{path.name}: cannot lock {unknown}: no such joint; joints are "
-            f"{[str(n) for n in model.names[1:]]}"
-        )
     if lock:
-        model, _ = reduce_model(model, lock)
+        model, _ = reduce_model(model, lock, positions=lock_positions(groups))
 
     if gravity is not None:
         model.gravity.linear = _gravity(gravity)
@@ -336,7 +363,12 @@ def _load_robot(robot: str | os.PathLike[str], *,
                 arm[model.joints[model.getJointId(jname)].idx_v] = value
         model.armature = arm
         armature_source = "urdf"
+    if balance_inertia:
+        repairs += balance_massless(model)
     check_mass_matrix(model, path)
+    repairs = measure_repairs(model, root, repairs)
+    refuse_beyond_tolerance(root, path, repairs)
+    say_repairs(path.name, repairs)
     return Robot(
         name=entry.name if entry is not None else name,
         model=model,
@@ -345,6 +377,10 @@ def _load_robot(robot: str | os.PathLike[str], *,
         source=source,
         locked_joints=lock,
         armature_source=armature_source,
+        balance_inertia=balance_inertia,
+        inertia_repairs=tuple(repairs),
+        mimic_groups=tuple(groups),
+        default_lock=family.name if family is not None else None,
     )
 
 
@@ -411,21 +447,20 @@ def robot_from_model(
     m = pin.Model(m)
     label = name or str(m.name) or "model"
     lock = tuple(lock_joints or ())
+    check_lock_names(m, lock, label)
+    groups = mimic_groups(m)
+    lock = expand_locks(lock, groups, label)
     check_structure(m, None, Path(label), lock)
     check_model_inertias(m, label)
-    unknown = [j for j in lock if not m.existJointName(j)]
-    if unknown:
-        raise InvalidArgumentError(f"{label}: cannot lock {unknown}: no such joint; joints are "
-                                   f"{[str(n) for n in m.names[1:]]}")
     if lock:
-        m = pin.buildReducedModel(m, [m.getJointId(j) for j in lock], pin.neutral(m))
+        m, _ = reduce_model(m, lock)
     source = "model"
     if armature is not None:
         m.armature = _armature(armature, m.nv)
         source = "argument"
     check_mass_matrix(m, Path(label))
     return Robot(name=label, model=m, urdf_path=Path(f"<pinocchio model {label}>"),
-                 source="model", locked_joints=lock,
+                 source="model", locked_joints=lock, mimic_groups=tuple(groups),
                  armature_source=source if np.any(m.armature > 0) or source == "argument"
                  else "none")
 
@@ -433,7 +468,8 @@ def robot_from_model(
 def described_robot(desc: Any, needs: str, package_dirs: Any = ()) -> Robot:
     """The arm a record describes (:meth:`Robot.describe`, a result's ``meta["robot"]``), loaded
     again: a bundled arm by name, another by its URDF, with the same locked joints and the
-    package directories it records (after ``package_dirs``).
+    package directories it records (after ``package_dirs``), its inertias repaired if they
+    were (``balance_inertia``).
 
     Args:
         desc: the description.
@@ -458,35 +494,5 @@ def described_robot(desc: Any, needs: str, package_dirs: Any = ()) -> Robot:
     bundled = desc.get("source") != "path"  # by name: the loader adds its package dirs
     return load_robot(desc["name"] if bundled else desc["urdf"],
                       package_dirs=[*map(str, package_dirs), *desc.get("package_dirs", [])],
-                      lock_joints=desc.get("locked_joints", []))
-
-
-def tool_frame(model: pin.Model) -> int:
-    """The tool frame: the deepest BODY or OP frame carried by the last joint.
-
-    That is the end of the kinematic chain (Panda's ``panda_hand_tcp``, UR5's ``tool0``, the
-    paper's arm's ``tool``), not the last link's centre of mass. Ties go to the frame farthest
-    from the joint, then to the later one.
-
-    Args:
-        model: the Pinocchio model.
-
-    Returns:
-        The frame index.
-    """
-    last = model.njoints - 1
-
-    def depth(i: int) -> int:
-        d, seen = 0, {i}
-        while model.frames[i].parentFrame not in seen:
-            i = model.frames[i].parentFrame
-            seen.add(i)
-            d += 1
-        return d
-
-    kinds = (pin.FrameType.BODY, pin.FrameType.OP_FRAME)
-    best = [(depth(i), float(np.linalg.norm(f.placement.translation)), i)
-            for i, f in enumerate(model.frames) if f.parentJoint == last and f.type in kinds]
-    if not best:  # a joint without bodies: its own frame
-        return next(i for i, f in enumerate(model.frames) if f.parentJoint == last)
-    return max(best)[2]
+                      lock_joints=desc.get("locked_joints", []),
+                      balance_inertia=desc.get("balance_inertia") is True)

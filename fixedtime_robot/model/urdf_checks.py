@@ -54,6 +54,8 @@ MAX_LINKS = 1000
 #: largest example-robot-data robot, has 101
 MAX_MOVING_JOINTS = 128
 #: a decimal number as urdfdom reads one (no underscores, no hex, no inner spaces)
+#: how a refusal of a repairable inertia ends: the option that repairs it
+_FIX = " (or load with --balance-inertia: the nearest physical inertia, said per link)"
 _DECIMAL = re.compile(r"[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?|[+-]?(nan|inf|infinity)",
                       re.IGNORECASE)
 
@@ -283,12 +285,12 @@ def check_tensor(inertia: np.ndarray, where: str, tol: float = 1e-9) -> None:
     if lam[0] < -scale:
         raise NonPhysicalInertiaError(
             f"{where} has an inertia tensor with a negative principal moment {lam[0]:.4g} "
-            "kg m^2; all principal moments must be >= 0"
+            f"kg m^2; all principal moments must be >= 0{_FIX}"
         )
     if lam[0] + lam[1] < lam[2] - scale:
         raise NonPhysicalInertiaError(
             f"{where} has principal moments {lam.round(6).tolist()} that violate the triangle "
-            "inequality (I1 + I2 >= I3); no rigid body has them"
+            f"inequality (I1 + I2 >= I3); no rigid body has them{_FIX}"
         )
 
 
@@ -353,6 +355,11 @@ def urdf_gravity(root: ET.Element, path: Path) -> list[float] | None:
 
 def check_structure(model: pin.Model, root: ET.Element | None, path: Path,
                      lock: Sequence[str]) -> None:
+    """Fixed base, supported joint types (a mimic joint only when locked), a movable joint left.
+
+    Raises:
+        UnsupportedRobotError: a floating base, an unsupported joint, nothing left to move.
+    """
     for j in range(1, model.njoints):
         short = model.joints[j].shortname()
         if short.startswith(FLOATING_JOINTS):
@@ -360,18 +367,12 @@ def check_structure(model: pin.Model, root: ET.Element | None, path: Path,
                 f"{path.name}: joint '{model.names[j]}' is a floating base ({short}); this tool "
                 "controls fixed-base arms: make the root joint fixed in the URDF"
             )
+        if short == "JointModelMimic" and model.names[j] in lock:
+            continue  # locked with its group (model.locking)
         if not short.startswith(SUPPORTED_JOINTS):
             raise UnsupportedRobotError(
                 f"{path.name}: joint '{model.names[j]}' has unsupported type {short}; use "
                 "revolute, continuous, prismatic or fixed joints, or lock it"
-            )
-    for joint in root.findall("joint") if root is not None else ():
-        mimic = joint.find("mimic")
-        name = joint.get("name", "?")
-        if mimic is not None and name not in lock:
-            raise UnsupportedRobotError(
-                f"{path.name}: joint '{name}' mimics '{mimic.get('joint')}'; mimic joints are not "
-                f"supported: lock it (lock_joints=['{name}'] or --lock {name})"
             )
     movable = [j for j in range(1, model.njoints) if model.names[j] not in lock]
     if not movable:
@@ -393,7 +394,7 @@ def check_mass_matrix(model: pin.Model, path: Path) -> None:
             raise NonPhysicalInertiaError(
                 f"{path.name}: link '{body}' (moved by joint '{model.names[j]}') has no mass and "
                 "no inertia, and nothing beyond it does, so M(q) is singular; give it an "
-                "<inertial> or a rotor inertia"
+                f"<inertial> or a rotor inertia{_FIX}"
             )
     data = model.createData()
     rng = np.random.default_rng(0)

@@ -206,7 +206,8 @@ def build(spec: RunSpec) -> Run:
                                      uncertainty_set, seed)
     if payload is not None:
         nominal_desc = {**nominal_desc, "payload": payload.to_dict()}
-    if cf is None and (spec.lock_joints is not None or spec.armature is not None):
+    if cf is None and (spec.lock_joints is not None or spec.armature is not None
+                       or plant.balance_inertia):
         # the arm as it was built on request (what a design's controller file keeps, so a
         # later command need not repeat --lock and --armature); the default arm needs none
         nominal_desc = {**nominal_desc, "arm": arm_record(plant)}
@@ -337,12 +338,16 @@ def arm_record(robot: Robot) -> dict[str, Any]:
     """
     return {"source": robot.source, "joints": list(robot.joint_names),
             "locked_joints": list(robot.locked_joints),
-            "armature_source": robot.armature_source}
+            "armature_source": robot.armature_source,
+            **({"balance_inertia": True,
+                "inertia_repairs": [r.to_dict() for r in robot.inertia_repairs]}
+               if robot.balance_inertia else {})}
 
 
 def check_arm(cf: Any, plant: Robot) -> None:
     """Refuse an arm built otherwise than the controller file's, naming the cause: other locked
-    joints (``--lock``), other movable joints, or another rotor inertia (``--armature``).
+    joints (``--lock``), other inertia repairs (``--balance-inertia``), other movable joints,
+    or another rotor inertia (``--armature``).
 
     Args:
         cf: the :class:`~fixedtime_robot.controllers.controller_file.ControllerFile`.
@@ -362,6 +367,14 @@ def check_arm(cf: Any, plant: Robot) -> None:
             f"this controller file was designed with {said(cf.locked_joints)} locked, this run "
             f"locks {said(plant.locked_joints)}: drop --lock (the file's locks are used) or "
             f"{redo}")
+    links = [", ".join(x) or "none" for x in ([r["link"] for r in (cf.arm or {}).get(
+        "inertia_repairs", [])], [r.link for r in plant.inertia_repairs])]
+    if links[0] != links[1]:  # the flag on an arm it does not change changes nothing
+        raise FingerprintMismatchError(
+            f"this controller file was designed {'with' if cf.balance_inertia else 'without'} "
+            f"--balance-inertia (repaired links: {links[0]}), this arm is loaded "
+            f"{'with' if plant.balance_inertia else 'without'} it (repaired links: {links[1]}): "
+            f"drop --balance-inertia (the file's choice is used) or {redo}")
     joints = (cf.arm or {}).get("joints")
     if len(cf.armature) != plant.n or (joints is not None and joints != plant.joint_names):
         designed = f"{len(cf.armature)} movable joints" + (f" ({', '.join(joints)})"

@@ -247,7 +247,8 @@ def load_controller(path: str | os.PathLike[str] | ControllerFile, robot: Any = 
         robot = load_robot(  # the arm as the file built it, unless told otherwise
             robot, package_dirs=cf.package_dirs if package_dirs is None else package_dirs,
             lock_joints=cf.locked_joints if lock_joints is None else lock_joints,
-            armature=cf.armature_given if armature is None else armature)
+            armature=cf.armature_given if armature is None else armature,
+            balance_inertia=cf.balance_inertia)
     run = build_run(robot, controller_file=cf, dt=cf.dt)
     return LoopController(run.controller, run.tau_max, cf.dt, saturate=saturate,
                           robot=run.robot)

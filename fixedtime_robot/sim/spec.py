@@ -48,6 +48,7 @@ RUN_SPEC_SCHEMA = {
         "duration": nullable(number("a duration > 0 [s]", exclusiveMinimum=0)),
         "mass_scale": nullable(number("a factor > 0", exclusiveMinimum=0)),
         "uncertainty": _FRACTION, "uncertainty_set": _FRACTION,
+        "balance_inertia": nullable({"type": "boolean", "description": "true or false"}),
         "lock_joints": nullable({"type": "array", "uniqueItems": True,
                                  "items": {"type": "string", "description": "a joint name"},
                                  "description": "joint names, each once"}),
@@ -87,6 +88,8 @@ class RunSpec:
             URDF's.
         lock_joints: joints to lock (default: the bundled robot's).
         package_dirs: directories for ``package://`` mesh URIs.
+        balance_inertia: repair the inertias no rigid body has, by the nearest physical ones
+            (default: the controller file's choice, else no).
         mass_scale: the URDF is the true plant; nominal masses and inertias = this factor times
             its (default: the scenario's, 0.8).
         uncertainty: the URDF is the true plant; the nominal factors are drawn uniform in
@@ -141,6 +144,7 @@ class RunSpec:
     armature: float | Sequence[float] | None = None
     lock_joints: Sequence[str] | None = None
     package_dirs: Sequence[str] = ()
+    balance_inertia: bool | None = None
     # the nominal model the law knows
     mass_scale: float | None = None
     uncertainty: float | None = None
@@ -222,9 +226,10 @@ class RunSpec:
 
     def load_robot(self) -> Robot:
         """The arm as a loaded :class:`~fixedtime_robot.model.robots.Robot` (itself when the
-        spec holds one), with the spec's rotor inertia, locked joints and package directories;
-        those not given are the controller file's, the arm as it was designed (its
-        ``arm.locked_joints``, the ``armature`` it was given, its ``package_dirs``).
+        spec holds one), with the spec's rotor inertia, locked joints, package directories and
+        inertia repair; those not given are the controller file's, the arm as it was designed
+        (its ``arm.locked_joints``, the ``armature`` it was given, its ``package_dirs``, its
+        ``arm.balance_inertia``).
 
         Raises:
             FixedTimeRobotError: what :func:`~fixedtime_robot.model.robots.load_robot` rejects.
@@ -232,15 +237,17 @@ class RunSpec:
         if isinstance(self.robot, Robot):
             return self.robot
         cf = self.controller_file
-        lock, armature = self.lock_joints, self.armature
+        lock, armature, balance = self.lock_joints, self.armature, self.balance_inertia
         if cf is not None:
             lock = cf.locked_joints if lock is None else lock
             armature = cf.armature_given if armature is None else armature
+            balance = cf.balance_inertia if balance is None else balance
         if isinstance(self.robot, pin.Model) or isinstance(getattr(self.robot, "model", None),
                                                             pin.Model):
             return robot_from_model(self.robot, lock_joints=lock, armature=armature)
         dirs = self.package_dirs or tuple(cf.package_dirs if cf is not None else ())
-        return load_robot(self.robot, package_dirs=dirs, lock_joints=lock, armature=armature)
+        return load_robot(self.robot, package_dirs=dirs, lock_joints=lock, armature=armature,
+                          balance_inertia=bool(balance))
 
     def replace(self, **changes: Any) -> RunSpec:
         """A copy with ``changes`` (field names of :class:`RunSpec`).

@@ -360,7 +360,8 @@ def _plant_model(meta: Mapping[str, Any]) -> pin.Model | None:
                            package_dirs=list(desc.get("package_dirs") or []),
                            lock_joints=list(desc.get("locked_joints") or []),
                            armature=desc.get("armature"),
-                           gravity=meta.get("gravity", desc.get("gravity")))
+                           gravity=meta.get("gravity", desc.get("gravity")),
+                           balance_inertia=desc.get("balance_inertia") is True)
     except (FixedTimeRobotError, KeyError, TypeError, ValueError, OSError):
         return None
     return robot.model
