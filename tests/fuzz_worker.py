@@ -3,10 +3,13 @@
 Started by tests/test_fuzz.py. A case is ``{"kind": "urdf", "text": ...}`` (load it with
 load_robot) or ``{"kind": "cli", "argv": [...]}`` (run the command line in-process; with
 ``"file": [name, latin-1 text]`` the bytes are written to a fresh file first and ``@@F`` in
-``argv`` names it). The reply
-says how it ended: ``error`` (a package error, with its message), ``model`` (loaded, with
-``valid`` and ``why``), ``exit`` (the CLI's code and stderr) or ``crash`` (another exception,
-with its traceback). A segfault or a hang ends the process; the test restarts it.
+``argv`` names it; ``"env"`` sets environment variables for the case only; ``"audit": true``
+lists in the reply every path the case opened (an audit hook); ``"started": true`` writes the
+line ``{"started": true}`` as soon as the sim backend's loop has recorded a sample, so that the
+test can signal the loop at a moment of its own). The reply says how it ended: ``error`` (a
+package error, with its message), ``model`` (loaded, with ``valid`` and ``why``), ``exit``
+(the CLI's code, stdout and stderr) or ``crash`` (another exception, with its traceback). A
+segfault or a hang ends the process; the test restarts it.
 """
 
 from __future__ import annotations
@@ -67,6 +70,57 @@ def run_urdf(text: str, tmp: str) -> dict:
     return {"outcome": "model", "valid": not why, "why": why, "n": robot.n}
 
 
+#: the paths opened while a case with ``"audit"`` runs (None: not listening)
+OPENED: list[str] | None = None
+
+
+def _audit(event: str, args: tuple) -> None:
+    if OPENED is not None and event == "open" and isinstance(args[0], (str, bytes)):
+        OPENED.append(os.fsdecode(args[0]))
+
+
+@contextlib.contextmanager
+def case_env(env: dict[str, str] | None):
+    """The case's environment variables, restored afterwards."""
+    saved = {k: os.environ.get(k) for k in env or {}}
+    os.environ.update(env or {})
+    try:
+        yield
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+def announce_start(proto) -> None:
+    """Once the sim backend's loop has recorded its first sample (its second torque command
+    returned), say so on the protocol pipe (only while a case asks for it). A signal before
+    that moment is not fuzzed: see test_fuzz.py's test of the first sample."""
+    from fixedtime_robot.hardware import plants
+
+    real = plants.SimBackend.write_torque
+
+    def write_torque(self, tau) -> None:
+        real(self, tau)
+        if WANT_START[0]:
+            WANT_START[0] -= 1
+            if not WANT_START[0]:
+                proto.write(json.dumps({"started": True}) + "\n")
+
+    plants.SimBackend.write_torque = write_torque
+
+
+WANT_START = [0]  # torque commands to wait for before saying "started"
+#: stop signals that came while no command ran (a second signal after the command ended)
+LATE = [0]
+
+
+def _late(signum: int, frame) -> None:
+    LATE[0] += 1
+
+
 def run_cli(argv: list[str], file: list[str] | None, tmp: str) -> dict:
     from fixedtime_robot.cli import main
 
@@ -83,9 +137,9 @@ def run_cli(argv: list[str], file: list[str] | None, tmp: str) -> dict:
                 code = main(argv)
             except SystemExit as exc:
                 code = exc.code
-    except Exception:  # noqa: BLE001
+    except BaseException:  # noqa: BLE001 - a KeyboardInterrupt that escaped is a crash too
         return {"outcome": "crash", "traceback": traceback.format_exc(), "stderr": err.getvalue()}
-    return {"outcome": "exit", "code": code, "stderr": err.getvalue()}
+    return {"outcome": "exit", "code": code, "stderr": err.getvalue(), "stdout": out.getvalue()}
 
 
 def main() -> None:
@@ -95,6 +149,11 @@ def main() -> None:
     import fixedtime_robot.cli  # noqa: F401 - warm up before the first case
     import fixedtime_robot.model.robots  # noqa: F401
 
+    global OPENED
+    sys.addaudithook(_audit)
+    announce_start(proto)
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP, signal.SIGQUIT):
+        signal.signal(sig, _late)  # between commands a signal is counted, not fatal
     proto.write(json.dumps({"ready": True}) + "\n")
     with tempfile.TemporaryDirectory() as tmp:
         for line in sys.stdin:
@@ -104,7 +163,13 @@ def main() -> None:
             elif case["kind"] == "segfault":  # for the test of crash isolation itself
                 os.kill(os.getpid(), signal.SIGSEGV)
             else:
-                reply = run_cli(case["argv"], case.get("file"), tmp)
+                OPENED = [] if case.get("audit") else None
+                WANT_START[0] = 2 if case.get("started") else 0
+                with case_env(case.get("env")):
+                    reply = run_cli(case["argv"], case.get("file"), tmp)
+                if OPENED is not None:
+                    reply["opened"], OPENED = OPENED, None
+                reply["late"], LATE[0] = LATE[0], 0
             proto.write(json.dumps(reply) + "\n")
 
 

@@ -26,89 +26,47 @@ CSV cells), Dask addresses (other schemes, malformed ports, TCP servers that are
 60 cases ending in exit code 2 and one line; and 120 requests to a live ``play`` server (foreign
 ``Host:`` and ``Origin``, websocket messages that are not JSON, oversized, abrupt closes), each
 answered with its expected status while the server's stderr holds no traceback.
+
+Issue 34, item 10 (tests/fuzz_stored.py, tests/fuzz_results.py, tests/fuzz_stage.py; about
+60 s): damaged bounds-cache entries (JSON, types, digests, keys, layouts, FIFOs, symlinks,
+files past the cap) end in a reuse of the intact entry or in one line saying it was ignored,
+with the reference output either way (never a tampered value); damaged mesh-cache entries
+(``parts.json`` naming files outside the entry, symlinked or FIFO parts, bad colours) give the
+pristine cache's page and never open the secret file beside the entry; a controller file with
+one section out of its schema is one line and exit 2, or runs as written; a damaged result
+given to ``play`` is one line and exit 2, or a page; and SIGINT, SIGTERM, SIGHUP or SIGQUIT at
+a generated moment of ``run --backend sim`` (the worker says when its loop has recorded a
+sample) is exit 130, a safe stop at rest and a record SimulationResult.load reads. 60 cases
+each (52 signals), every input file's SHA-256 the same before and after each case.
 """
 
 from __future__ import annotations
 
 import json
+import os
 import selectors
+import shutil
 import subprocess
 import sys
-import tempfile
-import xml.etree.ElementTree as ET
 from pathlib import Path
 
+import fuzz_results
+import fuzz_stage
+import fuzz_stored
 import fuzz_surfaces
+import numpy as np
 import pytest
-from fuzz_inputs import (
-    READERS,
-    SPECIAL_INPUTS,
-    base_documents,
-    file_case,
-    make_special_nodes,
-    nodes_replaced,
-)
+from fuzz_argv import bad_argv, check_cli_reply
+from fuzz_harness import Worker, digests, one_line_reply
+from fuzz_inputs import READERS, base_documents, file_case, make_special_nodes, nodes_replaced
+from fuzz_urdfs import BASE, apply, check_urdf_reply, mutation
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 #: an at-scale check (about 2 minutes): left out of the README's quick command
 pytestmark = pytest.mark.slow
-
-WORKER = Path(__file__).with_name("fuzz_worker.py")
-CASE_TIMEOUT = 30.0  # [s] a case slower than this is a hang
-
-
-class Worker:
-    """One interpreter that runs cases until it dies; restarted on demand."""
-
-    def __init__(self) -> None:
-        self.proc: subprocess.Popen | None = None
-        self.log = tempfile.TemporaryFile()
-        self.restarts = 0  # crashes and hangs: the next case starts a new worker
-        self.cases = 0
-        self.files = 0  # cases that carry an input file
-        self.kinds: dict[str, int] = {}
-
-    def _start(self) -> None:
-        self.proc = subprocess.Popen([sys.executable, str(WORKER)], stdin=subprocess.PIPE,
-                                     stdout=subprocess.PIPE, stderr=self.log, text=True,
-                                     bufsize=1)
-        assert json.loads(self._read(60.0) or "{}").get("ready"), "fuzz worker did not start"
-
-    def _read(self, timeout: float) -> str | None:
-        sel = selectors.DefaultSelector()
-        sel.register(self.proc.stdout, selectors.EVENT_READ)
-        ready = sel.select(timeout)
-        sel.close()
-        return self.proc.stdout.readline() if ready else None
-
-    def stop(self) -> None:
-        if self.proc is not None:
-            self.proc.kill()
-            self.proc.wait()
-            self.proc = None
-
-    def run(self, case: dict) -> dict:
-        if self.proc is not None and self.proc.poll() is not None:
-            self.proc = None
-        if self.proc is None:
-            self._start()
-        self.cases += 1
-        self.kinds[case["kind"]] = self.kinds.get(case["kind"], 0) + 1
-        self.files += case.get("sort") == "file"
-        self.proc.stdin.write(json.dumps(case) + "\n")
-        self.proc.stdin.flush()
-        line = self._read(CASE_TIMEOUT)
-        if line is None:
-            self.stop()
-            self.restarts += 1
-            return {"outcome": "hang"}
-        if not line:
-            code = self.proc.wait()
-            self.proc = None
-            self.restarts += 1
-            return {"outcome": "crash", "traceback": f"worker died with exit code {code}"}
-        return json.loads(line)
+#: the paper's arm's URDF, an input of most cases
+URDF = Path(__file__).resolve().parents[1] / "urdf" / "su2020_2dof.urdf"
 
 
 @pytest.fixture(scope="module")
@@ -119,164 +77,6 @@ def worker():
 
 
 # ----------------------------------------------------------------------------- URDFs
-BASE = """<?xml version="1.0"?>
-<robot name="fuzz">
-  <link name="base"/>
-  <link name="l1"><inertial><origin xyz="0 0 0.1" rpy="0 0 0"/><mass value="2"/>
-    <inertia ixx="0.02" ixy="0" ixz="0" iyy="0.02" iyz="0" izz="0.01"/></inertial></link>
-  <link name="l2"><inertial><origin xyz="0.1 0 0" rpy="0 0 0"/><mass value="1"/>
-    <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial></link>
-  <link name="l3"><inertial><origin xyz="0 0 0.05" rpy="0 0 0"/><mass value="0.5"/>
-    <inertia ixx="0.005" ixy="0" ixz="0" iyy="0.005" iyz="0" izz="0.002"/></inertial></link>
-  <link name="tool"><inertial><origin xyz="0 0 0.02" rpy="0 0 0"/><mass value="0.2"/>
-    <inertia ixx="0.001" ixy="0" ixz="0" iyy="0.001" iyz="0" izz="0.001"/></inertial></link>
-  <joint name="j1" type="revolute"><parent link="base"/><child link="l1"/>
-    <origin xyz="0 0 0.1" rpy="0 0 0"/><axis xyz="0 0 1"/>
-    <limit lower="-2" upper="2" effort="50" velocity="3"/></joint>
-  <joint name="j2" type="continuous"><parent link="l1"/><child link="l2"/>
-    <origin xyz="0 0 0.2" rpy="0 0 0"/><axis xyz="0 1 0"/>
-    <limit effort="30" velocity="3"/></joint>
-  <joint name="j3" type="prismatic"><parent link="l2"/><child link="l3"/>
-    <origin xyz="0.2 0 0" rpy="0 0 0"/><axis xyz="1 0 0"/>
-    <limit lower="0" upper="0.3" effort="100" velocity="1"/></joint>
-  <joint name="tool_joint" type="fixed"><parent link="l3"/><child link="tool"/>
-    <origin xyz="0 0 0.1" rpy="0 0 0"/></joint>
-</robot>
-"""
-LINKS = ["base", "l1", "l2", "l3", "tool"]
-JOINTS = ["j1", "j2", "j3", "tool_joint"]
-
-# (element path below a link or joint, attribute)
-VALUE_SITES = [
-    ("link", "inertial/mass", "value"), ("link", "inertial/origin", "xyz"),
-    ("link", "inertial/origin", "rpy"),
-    *[("link", "inertial/inertia", k) for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")],
-    ("joint", "origin", "xyz"), ("joint", "origin", "rpy"), ("joint", "axis", "xyz"),
-    *[("joint", "limit", k) for k in ("lower", "upper", "effort", "velocity")],
-]
-NUMBERS = ["nan", "-nan", "inf", "-inf", "-1", "0", "-0", "1e12", "1e-12", "1e309", "-1e12",
-           "heavy", "", " ", "1 2", "1 2 3 4", "0 0 0", "1,2,3", "0x10", "1e", "+5", "3.5",
-           "1_000", " 2 ", "2abc", "1e300", "1e200", "down", "0 -9.81", "0 0 nan"]
-value = st.one_of(st.sampled_from(NUMBERS),
-                  st.floats(allow_nan=True, allow_infinity=True).map(repr),
-                  st.lists(st.floats(-1e3, 1e3), min_size=3, max_size=3)
-                  .map(lambda v: " ".join(map(repr, v))))
-
-LINK_PARTS = ["whole", "inertial", "inertial/mass", "inertial/inertia", "inertial/origin"]
-JOINT_PARTS = ["whole", "origin", "axis", "limit", "parent", "child"]
-JOINT_TYPES = ["floating", "planar", "fixed", "bogus", "continuous", "prismatic", "revolute", ""]
-
-
-def find(root: ET.Element, kind: str, name: str) -> ET.Element | None:
-    return next((e for e in root.findall(kind) if e.get("name") == name), None)
-
-
-@st.composite
-def mutation(draw) -> tuple:
-    kind = draw(st.sampled_from(["value", "value", "value", "remove", "structure", "raw",
-                                 "extension"]))
-    if kind == "extension":  # fixedtime:gravity, drake:rotor_inertia and drake:gear_ratio
-        return ("extension", draw(st.sampled_from(["gravity", "rotor", "gear"])),
-                draw(st.sampled_from(JOINTS[:3])), draw(value))
-    if kind == "value":
-        site = draw(st.sampled_from(VALUE_SITES))
-        owner = draw(st.sampled_from(LINKS[1:] if site[0] == "link" else JOINTS))
-        return ("value", site, owner, draw(value))
-    if kind == "remove":
-        owner = draw(st.sampled_from(LINKS + JOINTS))
-        return ("remove", owner, draw(st.sampled_from(
-            LINK_PARTS if owner in LINKS else JOINT_PARTS)))
-    if kind == "structure":
-        what = draw(st.sampled_from(["loop", "type", "mimic", "dup-link", "dup-joint",
-                                     "dangling", "second-root", "self", "root-tag"]))
-        return ("structure", what, draw(st.sampled_from(LINKS)), draw(st.sampled_from(JOINTS)),
-                draw(st.sampled_from(JOINT_TYPES)))
-    return ("raw", draw(st.integers(0, len(BASE))), draw(st.sampled_from(["cut", "junk"])))
-
-
-def apply(mutations: list[tuple]) -> str:
-    root = ET.fromstring(BASE.split("?>", 1)[1])
-    raw = None
-    for m in mutations:
-        if m[0] == "value":
-            (owner_kind, sub, attr), owner, v = m[1], m[2], m[3]
-            el = find(root, owner_kind, owner)
-            target = el.find(sub) if el is not None else None
-            if target is None and el is not None:
-                target = ET.SubElement(el, sub.split("/")[-1]) if "/" not in sub else None
-            if target is not None:
-                target.set(attr, v)
-        elif m[0] == "remove":
-            el = find(root, "link", m[1]) or find(root, "joint", m[1])
-            if el is None:
-                continue
-            if m[2] == "whole":
-                root.remove(el)
-                continue
-            parent_path, _, leaf = m[2].rpartition("/")
-            holder = el.find(parent_path) if parent_path else el
-            child = holder.find(leaf) if holder is not None else None
-            if child is not None:
-                holder.remove(child)
-        elif m[0] == "extension":
-            add_extension(root, *m[1:])
-        elif m[0] == "structure":
-            what, link, joint, jtype = m[1:]
-            j = find(root, "joint", joint)
-            if what == "loop":
-                ET.SubElement(root, "joint", name="loop", type="revolute").extend([
-                    ET.Element("parent", link="tool"), ET.Element("child", link=link),
-                    ET.Element("axis", xyz="1 0 0"),
-                    ET.Element("limit", lower="-1", upper="1", effort="1", velocity="1")])
-            elif what == "type" and j is not None:
-                j.set("type", jtype)
-            elif what == "mimic" and j is not None:
-                ET.SubElement(j, "mimic", joint="j1", multiplier="1")
-            elif what == "dup-link":
-                root.append(ET.fromstring(f'<link name="{link}"/>'))
-            elif what == "dup-joint" and j is not None:
-                root.append(ET.fromstring(ET.tostring(j)))
-            elif what == "dangling" and j is not None:
-                j.find("child").set("link", "nowhere") if j.find("child") is not None else None
-            elif what == "second-root":
-                root.append(ET.fromstring('<link name="orphan"><inertial><mass value="1"/>'
-                                          '<inertia ixx="1" ixy="0" ixz="0" iyy="1" iyz="0" '
-                                          'izz="1"/></inertial></link>'))
-            elif what == "self" and j is not None and j.find("child") is not None:
-                j.find("child").set("link", j.find("parent").get("link"))
-            elif what == "root-tag":
-                root.tag = "robots"
-        else:
-            raw = m
-    text = '<?xml version="1.0"?>\n' + ET.tostring(root, encoding="unicode")
-    if raw is not None:
-        pos = raw[1] % max(len(text), 1)
-        text = text[:pos] if raw[2] == "cut" else text[:pos] + "<<&junk>" + text[pos:]
-    return text
-
-
-def add_extension(root: ET.Element, what: str, joint: str, v: str) -> None:
-    """An extension element with the value ``v``: gravity, or a transmission's rotor inertia
-    (with a sound gear ratio) or gear ratio (with a sound rotor inertia)."""
-    if what == "gravity":
-        ET.SubElement(root, "{urn:fixedtime-robot}gravity", xyz=v)
-        return
-    tr = ET.SubElement(root, "transmission", name=f"t_{joint}")
-    ET.SubElement(tr, "joint", name=joint)
-    act = ET.SubElement(tr, "actuator", name=f"m_{joint}")
-    ET.SubElement(act, "{http://drake.mit.edu}rotor_inertia",
-                  value=v if what == "rotor" else "1e-4")
-    ET.SubElement(act, "{http://drake.mit.edu}gear_ratio", value=v if what == "gear" else "50")
-
-
-def check_urdf_reply(reply: dict, text: str) -> None:
-    assert reply["outcome"] in ("error", "model"), (reply, text)
-    if reply["outcome"] == "error":
-        assert reply["message"].strip() and "\n" not in reply["message"].strip(), reply
-    else:
-        assert reply["valid"], (reply["why"], text)
-
-
 URDF_CASES = 1000
 ARGV_CASES = 500
 FILE_CASES = 260
@@ -321,125 +121,6 @@ def fixtures(tmp_path_factory, bases):
     MADE.update(make_special_nodes(d))
     return d
 
-
-RUN_BAD = [
-    ("--gain", ["K0=abc", "K0=nan", "K0=inf", "K0=-1", "K0=5 4", "alpha=2", "alpha=nan",
-                "beta=0", "k=-1", "K1=1e400", "phi=-1", "phi=wide", "delta=-1", "K0=1,,x",
-                "K0", "=5"]),
-    ("--q0", ["a,b", "nan,nan", "inf,0", "1", "1,2,3", "", ",", "1e400,0"]),
-    ("--dt", ["0", "-1", "nan", "inf", "x", ""]),
-    ("--substeps", ["0", "-1", "1.5", "x"]),
-    ("--duration", ["0", "-1", "nan", "inf", "1e9", "x"]),
-    ("--max-error", ["-1", "0", "nan", "-inf", "x"]),
-    ("--mass-scale", ["0", "-1", "nan", "inf"]),
-    ("--mass-uncertainty", ["1.5", "-0.1", "nan", "inf", "x"]),
-    ("--scenario", ["paper-Z", "x", ""]),
-    ("--bounds", ["/no/such.json", "@list.json", "@null.json", "@file"]),
-    ("--armature", ["x", "-1", "nan", "1,2,3", "inf"]),
-    ("--lock", ["nojoint", ""]),
-    ("--phi", ["wide", "-1", "nan", "inf"]),
-    ("--seed", ["x", "1.5", "-1"]),
-    ("--bogus", ["1"]),
-    ("--substeps", ["1000000000", "10001"]),
-    ("--lock", [["joint1", "--lock", "joint1"]]),
-    ("--disturbance", ["constant:nan", "constant:inf", "constant:1e400", "sine:nan,3",
-                       "sine:1,1e400", "constant:", "@pipe.csv", "@zero.csv", "@link-fifo"]),
-    ("--controller-file", [*SPECIAL_INPUTS, "@pipe.json", "@zero.json",
-                           ["@controller.json", "--dt", "0.002"],
-                           ["@controller.json", "--gain", "K0=3"],
-                           ["@controller.json", "--phi", "0.1"],
-                           ["@controller.json", "--mass-scale", "0.9"]]),
-    ("--bounds", ["@pipe.json", "@zero.json", "@link-chr", "@loop-a", "@res"]),
-    ("--realism", ["@pipe.json", "@pipe.toml", "@zero.json", "@zero.toml"]),
-    ("--reference", ["@pipe.csv", "@zero.csv", "@link-fifo", "@loop-a", "@res"]),
-    ("--realism-set", ["delay=abc", "delay=-1", "delay=1e300", "dac_bits=x", "viscous=nan",
-                       "velocity=3", "bogus=1", "x"]),
-]
-#: output targets that are not results: each must be refused, and still be what it was
-SPECIALS_OUT = ["@fifo", "@chr", "@link-chr", "@link-fifo", "@loop-a"]
-BAD = {
-    "simulate": [*RUN_BAD, ("--law", ["pid", "x", "", ["tsmc", "--controller-file",
-                                                        "@controller.json"]]),
-                 ("--out", ["@file", *SPECIALS_OUT]), ("--html", SPECIALS_OUT)],
-    "compare": [*RUN_BAD, ("--laws", ["pid", "fixed-tsmc,x"]),
-                ("--out", ["@file", *SPECIALS_OUT])],
-    "design": [("--out", SPECIALS_OUT), ("--T", ["0", "-1", "nan", "x"]),
-               ("--controller-file", SPECIAL_INPUTS), ("--lock", [["joint1", "--lock",
-                                                                   "joint1"]])],
-    "bounds": [("--bound-samples", ["0", "-1", "x"]), ("--holdout", ["-1", "x"]),
-               ("--margin", ["-1", "nan", "inf"]), ("--disturbance-bound", ["-1", "nan"]),
-               ("--gain", ["foo=2", "K0=abc", "n=3", "K0=5 4", "auto=1"]),
-               ("--json", ["@res", *SPECIALS_OUT]), ("--mass-uncertainty", ["1.5", "nan"]),
-               ("--preconditioner", ["x"]), ("--controller-file", SPECIAL_INPUTS)],
-    "info": [("--bound-samples", ["0", "-5", "x"]), ("--armature", ["x", "-1"]),
-             ("--lock", ["no", ["joint1", "--lock", "joint1"]]), ("--seed", ["-1"])],
-    "play": [("--fps", ["0", "-1", "nan", "1000", "x"]), ("--seconds", ["0", "-1", "nan"]),
-             ("--meshes", ["x"]), ("--html", ["@res", *SPECIALS_OUT]),
-             ("--controller-file", SPECIAL_INPUTS)],
-    "campaign": [("--error-scales", ["nan", "inf", "-1", "0", "x", "", "1,,nan"]),
-                 ("--initial-conditions", ["0"]), ("--hold", ["-1", "nan"]),
-                 ("--workers", ["0", "-1", "100000"]),
-                 ("--chunk", ["0"]), ("--duration", ["0", "nan"]), ("--dt", ["0", "inf"]),
-                 ("--saturation", ["x"]), ("--scheduler", ["tcp://127.0.0.1:9", "nonsense"]),
-                 ("--laws", ["pid", ""]), ("--out", ["@file", *SPECIALS_OUT]),
-                 ("--scenario", ["x"])],
-    "reproduce": [("--out", SPECIALS_OUT), ("--realism", ["@pipe.json", "x"])],
-}
-BASE_ARGS = {
-    "simulate": ["--duration", "0.01", "--no-plot"],
-    "compare": ["--duration", "0.01"],
-    "bounds": ["--bound-samples", "64", "--holdout", "0"],
-    "info": ["--bound-samples", "16"],
-    "play": [],
-    "campaign": ["--initial-conditions", "2", "--duration", "0.05", "--error-scales", "1",
-                 "--laws", "fixed-tsmc", "--saturation", "off", "--workers", "1",
-                 "--no-progress"],
-    "design": ["--T", "5", "--bound-samples", "64", "--out", "@design.json"],
-    "reproduce": [],
-}
-robot_names = st.one_of(st.sampled_from(["/no/such.urdf", "@bad.urdf", "@res", "@file",
-                                         "@pipe.urdf", "@zero.urdf", "@loop-a", "@fifo"]),
-                        st.text(st.characters(blacklist_categories=("Cs",),
-                                              blacklist_characters="\x00/"), max_size=12)
-                        .map(lambda t: f"nobot-{t}"))
-
-
-@st.composite
-def bad_argv(draw, d: Path) -> list[str]:
-    cmd = draw(st.sampled_from(sorted(BAD)))
-    base = list(BASE_ARGS[cmd])
-    if cmd == "play":
-        head = [str(d / "nothing-here") if draw(st.booleans()) else str(d / "res")]
-    else:
-        head = [] if cmd == "reproduce" else ["su2020_2dof"]
-    if cmd not in ("play", "reproduce") and draw(st.integers(0, 5)) == 0:
-        head = [draw(robot_names)]  # a bad robot, with otherwise good options
-        bad = []
-    else:
-        flag, values = draw(st.sampled_from(BAD[cmd]))
-        v = draw(st.sampled_from(values))
-        bad = [flag, *(v if isinstance(v, list) else [v])]
-        if flag in base:  # argparse keeps the last value: drop the good one
-            i = base.index(flag)
-            del base[i:i + 2]
-    if cmd in ("simulate", "compare", "campaign") and "--out" not in bad:
-        base += ["--out", str(d / "out")]
-    if cmd == "bounds" and "--json" not in bad:
-        base += ["--json", str(d / "b.json")]
-    if cmd == "play" and "--html" not in bad and head[0].endswith("res"):
-        bad = bad or ["--fps", "0"]
-    argv = [cmd, *head, *base, *bad]
-    return [str(d / a[1:]) if a.startswith("@") else a for a in argv]
-
-
-def check_cli_reply(reply: dict, argv: list[str]) -> None:
-    assert reply["outcome"] == "exit", (reply, argv)
-    err = reply["stderr"].strip().splitlines()
-    assert reply["code"] == 2, (reply, argv)
-    assert "Traceback" not in reply["stderr"], (reply, argv)
-    errors = [ln for ln in err if ln.startswith("fixedtime-robot: error: ")]
-    assert len(errors) == 1 and all(ln.startswith("fixedtime-robot: ") for ln in err), \
-        (reply, argv)
 
 
 @settings(max_examples=ARGV_CASES, deadline=None,
@@ -587,11 +268,226 @@ def test_playback_server_requests_get_their_status_and_no_traceback(play_server,
                                            for ln in text.splitlines() if ln.strip()), text[-2000:]
 
 
+# ----------------------------------------------------------------------------- issue 34, item 10
+# stored files (bounds-cache entries, mesh-cache parts), controller-file sections, results given
+# to play, signals during run: each at least 50 generated cases (tests/fuzz_stored.py,
+# tests/fuzz_results.py), and every input file the same afterwards (its SHA-256)
+STORED_CASES = 60  # per surface: bounds-cache entries, mesh-cache parts, sections, results
+SIGNAL_CASES = 52
+_STORED_SETTINGS = settings(max_examples=STORED_CASES, deadline=None, suppress_health_check=[
+    HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+
+
+@pytest.fixture(scope="module")
+def stage(worker, tmp_path_factory, bases):
+    return fuzz_stage.build_stage(worker, tmp_path_factory.mktemp("fuzzstage"),
+                                  bases["controller.json"])
+
+
+def _count(surface: str) -> None:
+    SURFACES[surface] = SURFACES.get(surface, 0) + 1
+
+
+@_STORED_SETTINGS
+@given(data=st.data())
+def test_a_damaged_bounds_cache_entry_is_reused_intact_or_ignored_said_and_estimated_again(
+        worker, stage, data):
+    command = data.draw(st.sampled_from(sorted(stage.caches)))
+    pristine, names, _ = stage.caches[command]
+    cache = fuzz_stage.fresh(pristine, stage.d / "cache")
+    entry = cache / "bounds" / data.draw(st.sampled_from(names))
+    damage = data.draw(fuzz_stored.bounds_entry_damage(json.loads(entry.read_text())))
+    outside = stage.d / "outside"
+    fuzz_stored.outside_files(outside, entry.read_text())
+    intact = fuzz_stored.damage_entry(entry, damage, outside)
+    inputs = [outside, URDF]
+    before = digests(*inputs)
+    _count("bounds-cache entries")
+    reply = worker.run({"kind": "cli", "argv": stage.argv(fuzz_stage.CACHE_COMMANDS[command]),
+                        "env": {"FIXEDTIME_ROBOT_CACHE": str(cache)}})
+    fuzz_stage.check_cache_reply(reply, stage, command, entry, intact)
+    assert digests(*inputs) == before, "an input file changed"
+
+
+@_STORED_SETTINGS
+@given(data=st.data())
+def test_a_damaged_mesh_cache_entry_gives_the_same_page_and_never_reads_outside_it(
+        worker, stage, data):
+    cache = fuzz_stage.fresh(stage.mesh_cache, stage.d / "mesh-cache")
+    root = data.draw(st.sampled_from(fuzz_stage.entries(cache)))
+    damage = data.draw(fuzz_stored.mesh_entry_damage(json.loads(
+        (root / "parts.json").read_text())))
+    outside = stage.d / "mesh-outside"
+    if os.path.lexists(outside):
+        shutil.rmtree(outside)
+    outside.mkdir()
+    (outside / "secret.stl").write_bytes(b"solid secret\nendsolid secret\n")
+    shutil.copy(root / "parts.json", outside / "parts.json")
+    intact = fuzz_stored.damage_mesh_entry(root, damage, outside)
+    page = stage.d / "fuzz-page.html"
+    page.unlink(missing_ok=True)
+    inputs = [outside, *stage.mesh_inputs]
+    before = digests(*inputs)
+    _count("mesh-cache parts")
+    reply = worker.run({"kind": "cli", "argv": ["play", str(stage.d / "mesh-res"), "--html",
+                                                str(page)],
+                        "env": {"FIXEDTIME_ROBOT_CACHE": str(cache)}, "audit": True})
+    fuzz_stage.check_mesh_reply(reply, stage, page, root, outside / "secret.stl", intact)
+    assert digests(*inputs) == before, "an input file changed"
+
+
+@_STORED_SETTINGS
+@given(data=st.data())
+def test_a_controller_file_section_out_of_its_schema_is_one_line_or_runs_as_written(
+        worker, stage, bases, data):
+    from fixedtime_robot.controllers.controller_file import ControllerFile
+
+    path, how, value, blob = data.draw(fuzz_results.section_mutant(
+        fuzz_results.section_base(bases["controller.json"])))
+    cf = stage.d / "section.json"
+    cf.write_bytes(blob)
+    before = digests(cf, URDF)
+    _count("controller-file sections")
+    reply = worker.run({"kind": "cli", "argv": [
+        "simulate", "su2020_2dof", "--controller-file", str(cf), "--duration", "0.01",
+        "--no-plot", "--out", str(stage.d / "section-out")]})
+    one_line_reply(reply, (0, 1, 2))
+    assert digests(cf, URDF) == before, "an input file changed"
+    if reply["code"] != 2:  # it ran: as written, never read as something else
+        assert how in ("value", "delete") or path[:-1] in fuzz_results.FREE_FORM, (path, reply)
+        loaded = ControllerFile.load(cf).to_dict()
+        if how == "value":
+            assert fuzz_results.same(fuzz_results._get(loaded, path), value), (path, value)
+
+
+@_STORED_SETTINGS
+@given(data=st.data())
+def test_a_damaged_result_given_to_play_is_one_line_or_a_page(worker, stage, data):
+    d = fuzz_stage.fresh(stage.result, stage.d / "damaged-res")
+    doc = json.loads((d / "result.json").read_text())
+    sort, what = data.draw(fuzz_results.result_damage(
+        fuzz_results.arrays_of(d / "result.npz"), doc))
+    if sort == "arrays":
+        fuzz_results.save_arrays(d / "result.npz", what)
+    elif sort == "npz":
+        (d / "result.npz").write_bytes(what)
+    elif sort == "json":
+        (d / "result.json").write_bytes(what)
+    else:
+        fuzz_results.damage_urdf(d, doc, what, stage.d / "mesh-res" / "arm.urdf")
+    page = stage.d / "result-page.html"
+    page.unlink(missing_ok=True)
+    inputs = [d / "result.npz", d / "result.json", URDF]
+    before = digests(*inputs)
+    _count("result files for play")
+    reply = worker.run({"kind": "cli", "argv": ["play", str(d), "--html", str(page)]})
+    fuzz_stage.check_play_reply(reply, page)
+    assert digests(*inputs) == before, "an input file changed"
+
+
+@settings(max_examples=SIGNAL_CASES, deadline=None,
+          suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+@given(plan=fuzz_results.signal_plan())
+def test_a_signal_during_run_is_a_safe_stop_at_rest_with_the_record_saved(worker, stage, plan):
+    from fixedtime_robot.sim.results import SimulationResult
+
+    out = stage.d / "run-out"
+    if out.exists():
+        shutil.rmtree(out)
+    before = digests(stage.controller, URDF)
+    _count("signals during run")
+    reply = worker.run_signalled({"kind": "cli", "argv": [  # a loaded machine: a lax deadline
+        "run", "su2020_2dof", "--backend", "sim", "--controller-file", str(stage.controller),
+        "--duration", "60", "--relative", "--deadline", "0.5", "--out", str(out),
+        "--no-progress"]}, plan)
+    assert not reply.get("never_started"), reply
+    one_line_reply(reply, (130,))
+    assert f"saved in {out}" in reply["stderr"] and "safe stop: at rest" in reply["stdout"], reply
+    record = SimulationResult.load(out)
+    assert (record.status, record.meta["safety"]["reason"]) == ("interrupted", "interrupted")
+    said = {fuzz_results.signal_name(sig) for k, (_, sig) in enumerate(plan)
+            if k == 0 or plan[k][0] < 0.005}  # two at once: either may be the one caught
+    assert record.meta["safety"]["detail"] in {f"interrupted ({s})" for s in said}, \
+        record.meta["safety"]
+    assert abs(SimulationResult.load(out / "stop").v[-1]).max() < 0.01
+    assert digests(stage.controller, URDF) == before, "an input file changed"
+
+
+@pytest.mark.parametrize("name, change", [
+    ("q", lambda v: v.astype(np.float16)), ("q_des", lambda v: v.astype(np.float32)),
+    ("q", lambda v: v * np.nan), ("q_des", lambda v: np.where(v > 1, np.inf, v))])
+def test_the_results_the_fuzz_found_are_played_or_refused_in_one_line(worker, stage, name,
+                                                                      change):
+    # found by the fuzz: a float16 q reached Pinocchio (a traceback), a NaN one the camera's SVD
+    d = fuzz_stage.fresh(stage.result, stage.d / "found-res")
+    arrays = fuzz_results.arrays_of(d / "result.npz")
+    fuzz_results.save_arrays(d / "result.npz", {**arrays, name: change(arrays[name])})
+    page = stage.d / "found-page.html"
+    page.unlink(missing_ok=True)
+    reply = worker.run({"kind": "cli", "argv": ["play", str(d), "--html", str(page)]})
+    fuzz_stage.check_play_reply(reply, page)
+    finite = np.isfinite(change(arrays[name])).all()
+    assert reply["code"] == (0 if finite else 2) and (finite or "is not finite" in
+                                                     reply["stderr"]), reply
+
+
+@pytest.mark.parametrize("what, change", [
+    ("inertia spread", lambda v: {**v, "m1": 3 * v["m2"]}),
+    ("inertia spread", lambda v: {**v, "c_scalar": 0.5 * v["c_scalar"]}),
+    ("passivity bounds", lambda v: {**v, "mu1": 3 * v["mu2"]})])
+def test_a_cached_spread_or_passivity_bound_that_is_no_bound_is_ignored(worker, stage, what,
+                                                                          change):
+    # its digest made to match: the relations, not the digest, refuse it (the spread's were
+    # missing: info printed lambda(M^-1) in [0.59, 0.197])
+    cache = fuzz_stage.fresh(stage.caches["info"][0], stage.d / "found-cache")
+    (entry,) = [p for p in (cache / "bounds").glob("*.json")
+                if json.loads(p.read_text())["key"]["what"] == what]
+    e = json.loads(entry.read_text())
+    doc = {**e["doc"], "value": change(e["doc"]["value"])}
+    entry.write_text(json.dumps({**e, "doc": doc, "sha256": fuzz_stored._digest(doc)}))
+    reply = worker.run({"kind": "cli", "argv": stage.argv(fuzz_stage.CACHE_COMMANDS["info"]),
+                        "env": {"FIXEDTIME_ROBOT_CACHE": str(cache)}})
+    fuzz_stage.check_cache_reply(reply, stage, "info", entry, False)
+
+
+@pytest.mark.xfail(strict=True, reason="a signal before run's first sample saves a record of 0 "
+                   "samples, which SimulationResult.load refuses, and no safe stop runs")
+def test_a_signal_before_the_first_sample_of_run_still_leaves_a_loadable_record(
+        stage, monkeypatch, capsys):
+    """The moment the fuzz above leaves out: the signal lands between the backend's start and
+    the loop's first recorded sample."""
+    import signal
+
+    from fixedtime_robot.cli import main
+    from fixedtime_robot.hardware import plants
+    from fixedtime_robot.sim.results import SimulationResult
+
+    real, reads = plants.SimBackend.read_state, []
+
+    def read_state(self):
+        state = real(self)
+        reads.append(1)
+        if len(reads) == 2:  # the loop's first read (the first is the session's own)
+            os.kill(os.getpid(), signal.SIGINT)
+        return state
+
+    monkeypatch.setattr(plants.SimBackend, "read_state", read_state)
+    out = stage.d / "run-first"
+    assert main(["run", "su2020_2dof", "--backend", "sim", "--controller-file",
+                 str(stage.controller), "--duration", "60", "--relative", "--out", str(out),
+                 "--no-progress"]) == 130
+    capsys.readouterr()
+    assert SimulationResult.load(out).t.size >= 1
+    assert abs(SimulationResult.load(out / "stop").v[-1]).max() < 0.01
+
+
 def test_the_fuzz_ran_50_cases_or_more_on_each_of_issue_34s_surfaces():
     # runs last in this module: counts the cases of the tests above, 0 tracebacks and hangs
     if not SURFACES:
         pytest.skip("selected without the surface fuzz tests above")
-    print(f"cases per surface: {SURFACES}")  # shown with -s / -rP
+    print("cases per surface: " + ", ".join(f"{k} {v}" for k, v in SURFACES.items()))  # -s/-rP
     for surface in ("numeric options", "disturbance specs", "realism settings", "CSV cells",
-                    "Dask addresses", "playback requests"):
+                    "Dask addresses", "playback requests", "bounds-cache entries",
+                    "mesh-cache parts", "controller-file sections", "result files for play",
+                    "signals during run"):
         assert SURFACES.get(surface, 0) >= 50, SURFACES

@@ -139,10 +139,22 @@ VALUE_SCHEMAS: dict[str, Mapping[str, Any]] = {
     "bounds": _strict(BOUNDS_SCHEMA),
     "passivity bounds": _strict(BOUNDS_SCHEMA["properties"]["passivity"]["anyOf"][1]),
     "inertia spread": SPREAD_SCHEMA}
+
+
+def _spread(v: dict[str, Any]) -> InertiaSpread:
+    """A cached spread, which must be one: 0 < m1 <= m2 and c_scalar = (m2 - m1)/(m1 + m2)
+    (its schema alone takes an inverted interval)."""
+    m1, m2 = v["m1"], v["m2"]
+    if not (0 < m1 <= m2 and abs(v["c_scalar"] - (m2 - m1) / (m1 + m2)) <= 1e-9):
+        raise ValueError(f"need 0 < m1 <= m2 and c_scalar = (m2 - m1)/(m1 + m2), got m1 = "
+                         f"{m1}, m2 = {m2}, c_scalar = {v['c_scalar']}")
+    return InertiaSpread(**{**v, "D": tuple(v["D"])})
+
+
 _BUILD: dict[str, Callable[[dict[str, Any]], Any]] = {
     "bounds": lambda v: Bounds(**v),
     "passivity bounds": lambda v: PassivityBounds(**v),
-    "inertia spread": lambda v: InertiaSpread(**{**v, "D": tuple(v["D"])}),
+    "inertia spread": _spread,
 }
 
 

@@ -299,6 +299,8 @@ class SimulationResult:
         _check_shapes({k: v.shape for k, v in declared.items() if k in names[:-1]}, d)
         arrays = load_npz(d / NPZ, names, "damaged result", error=CorruptResultError)
         npz_id = str(arrays.pop("save_id")) if "save_id" in arrays else None
+        # float64 records whatever real dtype was stored (Pinocchio takes no float16 or int q)
+        arrays = {k: v.astype(np.float64, copy=False) for k, v in arrays.items()}
         _check_times(arrays["t"], d)
         doc = load_document(d / JSON, "damaged result", error=CorruptResultError,
                             max_bytes=MAX_JSON_BYTES)

@@ -217,6 +217,12 @@ def animate(scene: Scene, vis: Any, *, fps: float = 30.0, ghost: bool = True) ->
     from pinocchio.visualize import MeshcatVisualizer
 
     res = scene.result
+    for name in ("q", "q_des"):  # what is drawn: a damaged result's NaN is no configuration
+        bad = ~np.isfinite(np.asarray(getattr(res, name), float).reshape(len(res.t), -1)).all(1)
+        if bad.any():
+            k = int(np.flatnonzero(bad)[0])
+            raise InvalidArgumentError(f"playback: {name} at t = {float(res.t[k]):.6g} s is not "
+                                       "finite: nothing to draw there")
     dyn = Dynamics(scene.model)
     idx = _frames(res, fps)
     # workspace: joint positions over the run, for centring and framing
