@@ -450,8 +450,6 @@ def test_a_cached_spread_or_passivity_bound_that_is_no_bound_is_ignored(worker, 
     fuzz_stage.check_cache_reply(reply, stage, "info", entry, False)
 
 
-@pytest.mark.xfail(strict=True, reason="a signal before run's first sample saves a record of 0 "
-                   "samples, which SimulationResult.load refuses, and no safe stop runs")
 def test_a_signal_before_the_first_sample_of_run_still_leaves_a_loadable_record(
         stage, monkeypatch, capsys):
     """The moment the fuzz above leaves out: the signal lands between the backend's start and

@@ -363,6 +363,38 @@ def test_each_signal_during_run_is_a_safe_stop_at_rest_with_the_record_saved(
     assert "safe stop: at rest" in stdout
 
 
+@pytest.mark.parametrize("when", ["start", "first read"])
+def test_a_signal_while_torque_control_starts_still_stops_safely_and_saves_one_sample(
+        panda_file, tmp_path, monkeypatch, capsys, when):
+    from fixedtime_robot.hardware import plants
+
+    start, read, reads = plants.SimBackend.start, plants.SimBackend.read_state, []
+
+    def started(self):
+        start(self)
+        if when == "start":  # inside backend.start(): before the loop's first read
+            os.kill(os.getpid(), signal.SIGTERM)
+
+    def read_state(self):
+        reads.append(1)
+        st = read(self)
+        if when == "first read" and len(reads) == 2:  # the loop's first read (1: connect's)
+            os.kill(os.getpid(), signal.SIGTERM)
+        return st
+
+    monkeypatch.setattr(plants.SimBackend, "start", started)
+    monkeypatch.setattr(plants.SimBackend, "read_state", read_state)
+    out = tmp_path / "r"
+    assert main(["run", "panda", "--controller-file", str(panda_file), "--duration", "60",
+                 "--out", str(out), "--no-progress"]) == 130
+    cap = capsys.readouterr()
+    assert "Traceback" not in cap.err and "interrupted (SIGTERM)" in cap.err
+    r = SimulationResult.load(out)  # one sample: the state the signal found, nothing commanded
+    assert r.t.size == 1 and r.status == "interrupted" and np.all(np.isfinite(r.q))
+    assert np.abs(SimulationResult.load(out / "stop").v[-1]).max() < 0.01
+    assert "safe stop: at rest" in cap.out
+
+
 def test_sighup_to_a_campaigns_group_keeps_the_finished_tasks_as_sigterm_does(tmp_path):
     out = tmp_path / "c"
     proc = subprocess.Popen([*CLI, "campaign", "su2020_2dof", "--laws", "fixed-tsmc",

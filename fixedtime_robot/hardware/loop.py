@@ -209,14 +209,19 @@ def run_loop(backend: Backend, controller: Controller, reference: Trajectory, *,
     reason, k, pending, t0 = "completed", 0, None, None
     limiter: TorqueLimiter | None = None
     restore = _realtime(priority)
+    at_start: KeyboardInterrupt | None = None
     try:
         backend.start()
+    except KeyboardInterrupt as exc:  # the signal came while torque control started
+        at_start = exc
     except BaseException:
         restore()
         raise
     started = time.perf_counter()
     overruns = 0
     try:
+        if at_start is not None:
+            raise at_start
         if pacer is not None:
             pacer.start()
         while k < N:
@@ -272,6 +277,10 @@ def run_loop(backend: Backend, controller: Controller, reference: Trajectory, *,
     except KeyboardInterrupt as exc:  # the command line names the signal
         said = exc.args[0] if exc.args else "Ctrl-C"
         reason, dog.detail = "interrupted", f"interrupted ({said})"
+        if k == 0:  # before the first command: the state now starts the record and the stop
+            limiter, pending = _first_sample(backend, stopper, rec, T, wall, tau_max, dtau, dt,
+                                             adds_g, truth, applied)
+            k, t0 = (1, pending.t) if pending is not None else (0, t0)
     except BackendError as exc:
         reason, dog.detail = "robot-error", str(exc)
     wall_time = time.perf_counter() - started
@@ -289,6 +298,28 @@ def run_loop(backend: Backend, controller: Controller, reference: Trajectory, *,
     rows = recorded_rows(rec, k, reference, T, grid, RQ, RV, RA)
     return robot_run(rows, T, k, reason, dog.detail, controller, reference, backend, safety,
                      timing, stop, meta, duration, wall_time, model=model)
+
+
+def _first_sample(backend: Backend, stopper: SafeStop, rec: dict[str, Array], T: Array,
+                  wall: Array, tau_max: Array, dtau: Array, dt: float, adds_g: bool,
+                  truth: Any, applied: Any) -> tuple[TorqueLimiter | None, Any]:
+    """A run interrupted before its first command: one state read, recorded as the run's only
+    sample with the torque that held the arm (nothing was commanded), and the limiter the safe
+    stop starts from; ``(None, None)`` when the robot gives no state (it is held then)."""
+    try:
+        st = backend.read_state()
+    except (BackendError, KeyboardInterrupt):
+        return None, None
+    qm, vm = np.asarray(st.q, dtype=float), np.asarray(st.v, dtype=float)
+    g = stopper.gravity(qm) if np.all(np.isfinite(qm)) else np.zeros(backend.n)
+    hold = np.zeros(backend.n) if adds_g else g  # what the loop's limiter starts from
+    q, v = (qm, vm) if truth is None else truth()
+    rec["q"][0], rec["v"][0], rec["qm"][0], rec["vm"][0] = q, v, qm, vm
+    rec["tc"][0] = rec["sent"][0] = hold
+    rec["tau"][0] = (hold + g if adds_g else hold) if applied is None else applied()
+    rec["s"][0] = 0.0
+    T[0], wall[0] = 0.0, time.perf_counter()
+    return TorqueLimiter(tau_max, dtau, dt, hold), st
 
 
 def _realtime(priority: int) -> Callable[[], None]:
