@@ -157,6 +157,14 @@ def test_a_damaged_section_on_the_command_line_is_exit_2_in_one_line(tmp_path, b
     assert f"controller file {p}" in one_line(capsys)
 
 
+def test_a_gain_given_as_null_where_the_law_needs_a_number_is_named(tmp_path, base, capsys):
+    gain = next(k for k, v in base["gains"].items() if isinstance(v, float))
+    p = write(tmp_path, edited(base, f"gains.{gain}", None))
+    assert main(["simulate", "su2020_2dof", "--controller-file", str(p), "--duration", "0.01",
+                 "--no-plot", "--out", str(tmp_path / "o")]) == 2
+    assert f"given null: {gain} (give a number)" in one_line(capsys)
+
+
 @pytest.mark.parametrize("name", ["cf.json", "cf_lab.json", "cf_ct.json"])
 @pytest.mark.slow
 def test_what_design_writes_is_in_the_schema(tmp_path, name):

@@ -76,7 +76,7 @@ def make_controller(name: str, nominal: Dynamics, **gains: Any) -> Controller:
     try:
         return cls(nominal, **gains)
     except TypeError as exc:
-        raise InvalidGainError(f"{name}: {exc}") from None
+        raise _gain_error(name, exc, gains) from None
 
 
 def make_controller_from_bounds(name: str, nominal: Dynamics, bounds: Bounds, *,
@@ -104,7 +104,15 @@ def make_controller_from_bounds(name: str, nominal: Dynamics, bounds: Bounds, *,
     try:
         return cls.from_bounds(nominal, bounds, dt=dt, **gains)
     except TypeError as exc:
-        raise InvalidGainError(f"{name}: {exc}") from None
+        raise _gain_error(name, exc, gains) from None
+
+
+def _gain_error(name: str, exc: TypeError, gains: dict[str, Any]) -> InvalidGainError:
+    """A law's TypeError on its gains, naming the gains given as null (a controller file's
+    ``null``, ``--gain r=none``) when there are any: most are numbers."""
+    nulls = sorted(k for k, v in gains.items() if v is None)
+    said = f"; given null: {', '.join(nulls)} (give a number)" if nulls else ""
+    return InvalidGainError(f"{name}: {exc}{said}")
 
 
 def _check_names(name: str, gains: dict[str, Any], *signatures: Any) -> None:
