@@ -63,6 +63,34 @@ def test_a_running_maximum_still_rising_is_a_shortfall_and_a_flat_one_is_not():
     assert shortfalls(flat) == []
 
 
+def test_a_refined_maximum_that_stays_is_no_shortfall_where_the_sampled_one_still_rises():
+    # Panda's beta_C: sampled 0.366 -> 0.407 from 2048 to 4096 samples, refined 0.495 at both
+    sampled = {"b2": [[2048, 0.366], [4096, 0.407]]}
+    assert shortfalls(_estimated(running_max=sampled,
+                                 refined_max={"b2": [[2048, 0.4952], [4096, 0.4952]]})) == []
+    (short,) = shortfalls(_estimated(running_max=sampled,
+                                     refined_max={"b2": [[2048, 0.45], [4096, 0.4952]]}))
+    assert short.rising == pytest.approx({"b2": 0.4952 / 0.45 - 1})
+    assert "the refined maximum of b2 rose 10.0% over the last doubling" in short.describe()
+    (short,) = shortfalls(_estimated(running_max=sampled))  # an estimate without refinement
+    assert "the running maximum of b2 rose 11.2%" in short.describe()
+
+
+def test_only_the_parts_the_law_in_use_needs_are_checked():
+    from fixedtime_robot.bounds import PassivityBounds
+
+    b = _estimated(running_max={"b2": [[2048, 2.0], [4096, 2.2]]})
+    b.passivity = PassivityBounds(beta_M=1.0, beta_C=1.0, beta_g=1.0, beta_d=0.0, mu1=0.5,
+                                  mu2=1.5, M_bar=2.0, M_d=2.0, nu=1.0, diagnostics={
+                                      "samples": 4096, "margin": 0.05,
+                                      "running_max": {"beta_C": [[2048, 1.0], [4096, 1.3]]}})
+    parts = {law: [x.part for x in shortfalls(b, law)] for law in (None, "fixed-tsmc",
+                                                                  "fixed-tsmc-metric")}
+    assert parts[None] == ["the paper's law's and the baselines'", "the passivity form's"]
+    assert parts["fixed-tsmc"] == ["the paper's law's and the baselines'"]
+    assert parts["fixed-tsmc-metric"] == ["the passivity form's"]
+
+
 def test_the_suggested_samples_follow_the_rule_of_three():
     b = _estimated(holdout={"samples": 12288, "violations": {"b2": 4, "m1": 0},
                             "worst_ratio": {"b2": 1.034, "m1": 0.99}})
@@ -81,6 +109,13 @@ def test_bounds_panda_fixed_tsmc_at_its_defaults_reports_no_violation_or_ends_wi
                       r"violations", out)
     assert found and int(found.group(1)) == 12288
     if int(found.group(2)):
-        assert WARNING.search(err), err
+        advice = WARNING.search(err)
+        assert advice, err
+        # the advice, followed, lowers what it reported: no violation left, no warning
+        assert main(bounds_cli(tmp_path, "panda", "--bound-samples", advice.group(3))) == 0
+        out, err = capsys.readouterr()
+        assert re.search(r"hold-out: \d+ fresh samples, 0 violations", out), out
+        assert "warning" not in err, err
     else:
         assert "hold-out samples exceed them" not in err
+    assert "rose" not in err  # the refined maxima stay put at 4096 samples

@@ -5,9 +5,17 @@ signs say it has not converged:
 
 - **hold-out violations**: fresh samples beyond the reported bounds (``diagnostics["holdout"]``,
   sized by :func:`~fixedtime_robot.bounds.sampling.holdout_size`);
-- **a rising running maximum**: over the last doubling of the samples (:math:`N/2 \to N`) the
-  sampled extreme moved by more than the margin, so the margin is unlikely to cover the next
-  doubling.
+- **a rising maximum**: over the last doubling of the samples (:math:`N/2 \to N`) the extreme
+  the estimate reports moved by more than the margin, so the margin is unlikely to cover the
+  next doubling. The extreme compared is the refined one (the local searches from the worst
+  samples, run again on the first half: ``diagnostics["refined_max"]``) where the estimate has
+  it, else the sampled running maximum. The sampled one alone misleads: on Panda the sampled
+  maximum of beta_C rose 11 % from 2048 to 4096 samples and again at 16384, while the refined
+  one, which the bound reports, stayed at 0.4952 from 4096 on; more samples, as that warning
+  advised, only made the sampled rise larger.
+
+Only the parts the law in use needs are checked (``law``): the paper's for the constant-M0
+laws, the passivity form's for the laws on the nominal model (and both for the others).
 
 :func:`shortfalls` lists them, each with the worst excess and a sample count that would resolve
 it: with :math:`v` violations in :math:`H` fresh samples, about a fraction :math:`p = v/H` of the
@@ -23,9 +31,10 @@ from typing import Any
 import numpy as np
 
 from .container import Bounds
+from .estimate import PASSIVITY_LAWS
 from .passivity import PASSIVITY_SIGNS
 
-__all__ = ["Shortfall", "shortfalls"]
+__all__ = ["Shortfall", "shortfalls", "CONSTANT_M0_LAWS"]
 
 #: a running extreme this close to 0 is numerical noise (a quantity the pair has none of)
 _NOISE = 1e-9
@@ -42,8 +51,9 @@ class Shortfall:
         holdout: fresh samples checked (0: none).
         violations: how many of them exceeded the reported bounds, per quantity.
         excess: the worst excess per violated quantity, as a fraction (0.12: 12 % beyond).
-        rising: quantity -> how far its sampled extreme moved over the last doubling, as a
+        rising: quantity -> how far its extreme moved over the last doubling, as a
             fraction, where that exceeds the margin.
+        refined: the quantities of ``rising`` whose extreme is the refined one.
         suggested: a sample count that would resolve it (a power of 2).
     """
 
@@ -54,6 +64,7 @@ class Shortfall:
     excess: dict[str, float] = field(default_factory=dict)
     rising: dict[str, float] = field(default_factory=dict)
     suggested: int = 0
+    refined: frozenset[str] = frozenset()
 
     @property
     def total(self) -> int:
@@ -73,8 +84,9 @@ class Shortfall:
                         + ", ".join(f"{k} {v}" for k, v in self.violations.items() if v)
                         + f"; worst: {worst} by {_percent(self.excess[worst])})")
         if self.rising:
-            said.append("the running maximum of " + ", ".join(
-                f"{k} rose {v:.1%}" for k, v in self.rising.items())
+            said.append(", ".join(
+                f"the {'refined' if k in self.refined else 'running'} maximum of {k} rose "
+                f"{v:.1%}" for k, v in self.rising.items())
                 + f" over the last doubling to {self.samples} samples (more than the margin)")
         return (f"{self.part} bounds are not converged: {'; '.join(said)}; estimate with "
                 f"{samples_flag} {self.suggested} (or more) before trusting them")
@@ -102,9 +114,9 @@ def _part(part: str, diag: dict[str, Any], samples: int, margin: float,
     violations = {k: int(v) for k, v in (ho.get("violations") or {}).items() if v}
     excess = {k: float(ho["worst_ratio"][k]) - 1.0 for k in violations
               if k in (ho.get("worst_ratio") or {})}
-    rising = {}
+    rising, refined = {}, diag.get("refined_max") or {}
     for k, series in (diag.get("running_max") or {}).items():
-        r = _rise(series, signs.get(k, 1.0))
+        r = _rise(refined.get(k, series), signs.get(k, 1.0))
         if r > margin:
             rising[k] = r
     if not violations and not rising:
@@ -114,28 +126,33 @@ def _part(part: str, diag: dict[str, Any], samples: int, margin: float,
     if violations and H:
         need = max(need, int(np.ceil(3.0 * H / sum(violations.values()))))
     return Shortfall(part, samples, H, violations, excess, rising,
-                     1 << int(np.ceil(np.log2(need))))
+                     1 << int(np.ceil(np.log2(need))), frozenset(rising).intersection(refined))
 
 
-def shortfalls(bounds: Bounds) -> list[Shortfall]:
+#: the laws with the paper's constant M0: they need the paper's part of the bounds alone
+CONSTANT_M0_LAWS = frozenset({"fixed-tsmc", "tsmc", "ftsmc"})
+
+
+def shortfalls(bounds: Bounds, law: str | None = None) -> list[Shortfall]:
     """What says the estimate is not converged yet, per part (empty: nothing does).
 
     Args:
         bounds: estimated bounds (given ones have nothing to check).
+        law: the law in use: only the part it needs (module docstring); None: every part.
 
     Returns:
-        One :class:`Shortfall` per part that has hold-out violations or a rising running
-        maximum.
+        One :class:`Shortfall` per part that has hold-out violations or a rising maximum.
     """
     if bounds.mode == "given":
         return []
     out = []
-    paper = _part("the paper's law's and the baselines'", bounds.diagnostics, bounds.samples,
-                  bounds.margin, {"m1": -1.0})
+    paper = None if law in PASSIVITY_LAWS else _part(
+        "the paper's law's and the baselines'", bounds.diagnostics, bounds.samples,
+        bounds.margin, {"m1": -1.0})
     if paper is not None:
         out.append(paper)
     p = bounds.passivity
-    if p is not None:
+    if p is not None and law not in CONSTANT_M0_LAWS:
         d = p.diagnostics
         found = _part("the passivity form's", d, int(d.get("samples", bounds.samples)),
                       float(d.get("margin", bounds.margin)), PASSIVITY_SIGNS)

@@ -115,19 +115,21 @@ def estimate_bounds(
     r = evaluate_in_chunks(ev.evaluate, s, label=f"{label}: sampling")
     lam_min, lam_max = r["lam_min"], r["lam_max"]
     r["m1"], r["m2"] = lam_min, lam_max
-    raw, refine_gain = extremes(ev.all, sampler, s, r, {"m1": -1.0, "m2": 1.0}, refine,
-                                label=f"{label}: refining")
+    found = extremes(ev.all, sampler, s, r, {"m1": -1.0, "m2": 1.0}, refine,
+                     label=f"{label}: refining")
+    raw, refine_gain, refined = dict(found.raw), dict(found.gain), dict(found.refined)
     m1, m2 = raw["m1"], raw["m2"]
     c = (m2 - m1) / (m1 + m2)
     if not c < 1:
         raise InvalidBoundError(f"c = {c:.6g} >= 1; the model bounds are degenerate")
     ev.m0 = 2.0 / (m1 + m2)
     r.update(ev.fixed(r))
-    more, gain = extremes(ev.all, sampler, s, r, dict.fromkeys(
+    more = extremes(ev.all, sampler, s, r, dict.fromkeys(
         ("b2", "b0_gravity", "baseline_b2", "baseline_b0_torque", "baseline_b0_disturbance"),
         1.0), refine, label=f"{label}: refining")
-    raw.update(more)
-    refine_gain.update(gain)
+    raw.update(more.raw)
+    refine_gain.update(more.gain)
+    refined.update(more.refined)
     raw["b0_disturbance"] = 2.0 / (m1 + m2) * m2 / np.sqrt(Dv.min()) * disturbance_bound
     raw["b0"] = raw["b0_gravity"] + raw["b0_disturbance"]
     raw["baseline_b0"] = raw["baseline_b0_torque"] \
@@ -154,6 +156,7 @@ def estimate_bounds(
                                                    "baseline_b0_torque")},
         },
         "refine_gain": refine_gain,
+        "refined_max": refined,
     }
     if holdout:
         bounds.diagnostics["holdout"] = _paper_holdout(bounds, ev, sampler, holdout, seed + 1)

@@ -239,7 +239,8 @@ def estimate_passivity(
     s = sampler.sobol(N, seed)
     label = f"bounds {plant.name}: passivity"
     r = evaluate_in_chunks(ev, s, label=f"{label} sampling")
-    raw, gain = extremes(ev, sampler, s, r, PASSIVITY_SIGNS, refine, label=f"{label} refining")
+    found = extremes(ev, sampler, s, r, PASSIVITY_SIGNS, refine, label=f"{label} refining")
+    raw, gain = dict(found.raw), found.gain
     f = 1.0 + margin
     n = plant.n
     reported = {k: (v / f if PASSIVITY_SIGNS[k] < 0 else v * f) for k, v in raw.items()}
@@ -253,6 +254,7 @@ def estimate_passivity(
         "q_lower": sampler.lo.tolist(), "q_upper": sampler.hi.tolist(),
         "running_max": {k: running_max(r[k], sign) for k, sign in PASSIVITY_SIGNS.items()},
         "refine_gain": gain,
+        "refined_max": found.refined,
     }
     raw_out = dict(raw)
     raw_out["beta_d"] = raw["beta_d"] * disturbance_bound

@@ -41,6 +41,7 @@ The functions here take the quantity evaluator as a callable ``evaluate(samples,
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -60,7 +61,7 @@ from .family import (
 )
 
 __all__ = ["Family", "Terms", "body_models", "worst_level", "PAYLOAD_LEVELS", "check_estimation",
-           "plant_family", "Sampler", "running_max", "refine", "extremes", "holdout",
+           "plant_family", "Sampler", "running_max", "refine", "extremes", "Extremes", "holdout",
            "holdout_size", "revolution_box", "evaluate_in_chunks"]
 
 Array = NDArray[np.float64]
@@ -186,11 +187,29 @@ def evaluate_in_chunks(evaluate: Callable[[dict[str, Array]], dict[str, Array]],
     return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
 
 
+@dataclass(frozen=True)
+class Extremes:
+    """What :func:`extremes` found.
+
+    Attributes:
+        raw: quantity -> its extreme, sampled and refined.
+        gain: quantity -> the refined over the sampled extreme.
+        refined: quantity -> ``[[N/2, extreme from the first half], [N, raw]]``, each sampled
+            and refined the same way (with refinement only): whether the extreme the estimate
+            reports still moves with the sample count (a sampled running maximum keeps rising
+            where the refinement already found the supremum).
+    """
+
+    raw: dict[str, float]
+    gain: dict[str, float]
+    refined: dict[str, list[list[float]]]
+
+
 def extremes(evaluate: Callable[[dict[str, Array]], dict[str, Array]], sampler: Sampler,
              s: dict[str, Array], r: Mapping[str, Array], signs: Mapping[str, float],
-             starts: int, label: str = "bounds: refining") -> tuple[dict[str, float],
-                                                                    dict[str, float]]:
-    """The sampled extreme of each quantity, refined from its worst samples.
+             starts: int, label: str = "bounds: refining") -> Extremes:
+    """The sampled extreme of each quantity, refined from its worst samples, and the same from
+    the first half of the samples.
 
     Args:
         evaluate: the quantity evaluator.
@@ -202,16 +221,22 @@ def extremes(evaluate: Callable[[dict[str, Array]], dict[str, Array]], sampler: 
         label: the progress task's description.
 
     Returns:
-        ``(raw, refine_gain)``: the extremes and the refined over the sampled extreme.
+        The :class:`Extremes`.
     """
-    raw, gain = {}, {}
+    raw, gain, refined = {}, {}, {}
+    N = len(next(iter(s.values())))
+    half = {k: v[:N // 2] for k, v in s.items()}
     with threadpool_limits(limits=1), \
             task(label, total=len(signs) if starts else None, unit="quantity") as bar:
         for key, sign in signs.items():  # BLAS threads on 14-variable searches cost 7x
             bar.describe(f"{label} {key}")
             raw[key], gain[key] = _extreme(evaluate, sampler, s, r[key], key, sign, starts)
+            if starts and N >= 32:
+                first, _ = _extreme(evaluate, sampler, half, r[key][:N // 2], key, sign,
+                                    starts)
+                refined[key] = [[N // 2, first], [N, raw[key]]]
             bar.update()
-    return raw, gain
+    return Extremes(raw, gain, refined)
 
 
 def _extreme(evaluate: Callable[[dict[str, Array]], dict[str, Array]], sampler: Sampler,

@@ -141,7 +141,7 @@ def bounds(spec: RunSpec, *, json_out: str | None = None,
     doc["theorem1"] = {"law": law_name, "gains": gains, **T._asdict()}
     atomic_write_text(out, json.dumps(doc, indent=2) + "\n")
     print(f"wrote {out}")
-    for short in shortfalls(b):  # last: what the reader must not miss
+    for short in shortfalls(b, law_name):  # last: what the reader must not miss
         warnings.warn(short.describe(), stacklevel=2)
     return 0
 
