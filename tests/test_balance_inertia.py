@@ -210,3 +210,45 @@ def test_mujocos_plant_of_a_repaired_arm_has_pinocchios_mass_matrix(tmp_path):
     mujoco.mj_forward(m, d)
     M = pin.crba(robot.model, robot.model.createData(), np.array([0.4, -0.7]))
     np.testing.assert_allclose(mass_matrix(m, d), np.triu(M) + np.triu(M, 1).T, rtol=1e-10)
+
+
+@pytest.mark.filterwarnings("ignore:.*--balance-inertia")
+@pytest.mark.filterwarnings("ignore::UserWarning")
+def test_a_design_with_a_lock_and_the_repair_runs_every_command_with_no_option_repeated(
+        tmp_path, capsys):
+    body = "\n".join([LINK.format("base", GOOD, "0 0 0"), LINK.format("l1", GOOD, "0 0 0"),
+                      LINK.format("l2", ALLEGRO, "0.3 -0.2 0.5"), LINK.format("l3", GOOD, "0 0 0"),
+                      JOINT.format("j1", "base", "l1"), JOINT.format("j2", "l1", "l2"),
+                      JOINT.format("j3", "l2", "l3")])
+    robot = tmp_path / "arm3.urdf"
+    robot.write_text(f'<?xml version="1.0"?>\n<robot name="arm3">\n{body}\n</robot>\n')
+    cf = tmp_path / "cf.json"
+    assert main(["design", str(robot), "--T", "5", "--lock", "j3", "--balance-inertia",
+                 "--bound-samples", "64", "--verify-samples", "8", "--no-progress",
+                 "--out", str(cf)]) == 0
+    capsys.readouterr()
+    file = ["--controller-file", str(cf)]
+    for argv in (["simulate", str(robot), *file, "--duration", "0.2", "--no-plot", "--out",
+                  str(tmp_path / "sim")],
+                 ["compare", str(robot), *file, "--duration", "0.2", "--out",
+                  str(tmp_path / "cmp")],
+                 ["campaign", str(robot), *file, "--initial-conditions", "2", "--error-scales",
+                  "0.1", "--duration", "0.5", "--workers", "1", "--no-progress", "--out",
+                  str(tmp_path / "camp")],
+                 ["play", str(tmp_path / "sim"), "--html", "--meshes", "shapes"],
+                 ["run", str(robot), *file, "--backend", "sim", "--relative", "--duration",
+                  "0.2", "--no-progress", "--out", str(tmp_path / "run")]):
+        code = main(argv)
+        err = capsys.readouterr().err
+        assert code in (0, 1) and "error" not in err, (argv[0], err)  # 1: a verdict, not input
+    for d in ("sim", "run"):
+        meta = result_meta(tmp_path / d)
+        assert meta["robot"]["locked_joints"] == ["j3"] and meta["robot"]["n"] == 2, meta["robot"]
+        assert meta["robot"]["balance_inertia"] is True
+    assert (tmp_path / "sim" / "playback.html").is_file()
+
+
+def result_meta(path: Path) -> dict:
+    from fixedtime_robot.sim.results import SimulationResult
+
+    return SimulationResult.load(path).meta

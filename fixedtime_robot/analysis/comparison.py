@@ -329,7 +329,10 @@ def siblings_for_the_target(law_spec: dict[str, RunSpec], cf: Any) -> dict[str, 
         if c not in SIBLING_LAWS or c == cf.law:
             continue
         try:
-            d = design(s.replace(controller_file=None, law=c), float(target), max_initial_error=E,
+            # the arm as the file built it (locks, rotor inertia, repairs), without its law
+            arm = s.replace(controller_file=None, law=c,
+                            robot=s.replace(controller_file=cf).load_robot())
+            d = design(arm, float(target), max_initial_error=E,
                        envelope=Envelope.from_dict(env) if env else None,
                        torque_limits=bool(made.get("torque_limits", True)),
                        verify_samples=int(made.get("verified_draws", 200)),
