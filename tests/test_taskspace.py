@@ -50,6 +50,19 @@ def panda():
 
 
 @pytest.fixture(scope="module")
+def eight(panda, tmp_path_factory):
+    """Panda with its left finger free (8 DOF): its URDF without the fingers' mimic tag, so
+    that locking the right finger leaves the left one (a mimic group is locked whole)."""
+    import re
+    from pathlib import Path
+
+    text = re.sub(r"<mimic\b[^>]*/>", "", Path(panda.urdf_path).read_text())
+    path = tmp_path_factory.mktemp("panda8") / "panda.urdf"
+    path.write_text(text)
+    return load_robot(path, lock_joints=["panda_finger_joint2"])
+
+
+@pytest.fixture(scope="module")
 def ur5():
     return load_robot("ur5")
 
@@ -145,10 +158,9 @@ def test_another_frame_is_tracked_by_name(panda):
         to_joint_reference(panda, task.with_frame("gripper"), solver="clik")
 
 
-def test_a_joint_the_ik_holds_at_its_limit_stays_inside_between_the_samples(panda):
+def test_a_joint_the_ik_holds_at_its_limit_stays_inside_between_the_samples(panda, eight):
     # Panda with its left finger free: the tool frame is that finger, which rests at 0, its
     # lower limit; the spline between IK samples at the limit itself would overshoot by 1e-6
-    eight = load_robot("panda", lock_joints=["panda_finger_joint2"])
     qs = [np.append(q, 0.0) for q in reachable(panda, home(panda), 2, seed=7)]
     ref = to_joint_reference(eight, poses(eight, qs, [0.0, 1.0]), solver="clik")
     assert ref.task.frame == "panda_leftfinger"
@@ -248,7 +260,7 @@ def test_bad_options_are_refused_in_one_line(panda, panda_task):
         to_joint_reference(panda, panda_task.positions)
 
 
-def test_the_same_poses_are_solved_once_per_arm(monkeypatch, panda):
+def test_the_same_poses_are_solved_once_per_arm(monkeypatch, panda, eight):
     import fixedtime_robot.model.ik as ik
 
     calls, solve = [], ik.to_joint_reference
@@ -262,8 +274,7 @@ def test_the_same_poses_are_solved_once_per_arm(monkeypatch, panda):
     assert joint_reference(load_robot("panda", armature=0.1), task) is first  # same kinematics
     assert len(calls) == 1
     assert joint_reference(panda, task.retimed([0.0, 2.0])).t_end == 2.0  # other times
-    eight = load_robot("panda", lock_joints=["panda_finger_joint2"])  # other kinematics
-    assert joint_reference(eight, task).n == 8
+    assert joint_reference(eight, task).n == 8  # other kinematics
     joint_reference(panda, task, q_init=home(panda) + 0.01)  # another posture
     assert len(calls) == 4
 
