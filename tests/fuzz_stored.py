@@ -161,10 +161,13 @@ def damage_entry(path: Path, damage: tuple[str, object], outside: Path) -> bool 
         data = what.encode() if sort == "json" else what
         path.write_bytes(data)
         try:
-            return json.loads(data.decode("utf-16" if data[:2] == b"\xff\xfe" else "utf-8-sig")) \
-                == intact
+            read = json.loads(data.decode("utf-16" if data[:2] == b"\xff\xfe" else "utf-8-sig"))
         except ValueError:
             return False
+        if json.dumps(read, sort_keys=True) == json.dumps(intact, sort_keys=True):
+            return True
+        # equal as Python values but not as JSON (0 for 0.0): its digest may or may not match
+        return None if read == intact else False
     intact_copy, tampered = outside / "intact.json", outside / "tampered.json"
     text = path.read_text()
     path.unlink()

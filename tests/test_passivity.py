@@ -260,15 +260,16 @@ def test_twenty_unknown_true_plants_track_with_uncertainty_set_bounds(panda, pan
 @pytest.mark.slow
 def test_the_passivity_form_settles_before_its_t_over_four_decades(panda):
     """CI-sized twin of docs/fixed_time.md's 10^4-condition campaign: same decades and setting
-    (discontinuous law, no saturation, 0.1 ms hold), 200 initial conditions."""
+    (discontinuous law, no saturation, 0.1 ms hold), 100 initial conditions (20 a decade: the
+    slow part's time; tests/test_batch.py runs 10^4 of the paper's law)."""
     res = run_campaign("panda", controllers=("fixed-tsmc-passivity",),
-                       error_scales=(0.003, 0.03, 0.3, 3.0, 30.0), samples=40,
-                       saturation=(False,), dt=1e-4, hold=0.2, duration=6.0, chunk=40,
+                       error_scales=(0.003, 0.03, 0.3, 3.0, 30.0), samples=20,
+                       saturation=(False,), dt=1e-4, hold=0.2, duration=6.0, chunk=20,
                        workers=2, seed=21, gains={"phi": None},
                        inside_limits=False)  # Theorem 1's setting: not clipped to the limits
     T = res.T_by_controller["fixed-tsmc-passivity"]
     assert T <= 10.0 and res.delta == 0.005
-    assert sum(c.samples for c in res.cells) == 200
+    assert sum(c.samples for c in res.cells) == 100
     assert max(c.scale for c in res.cells) / min(c.scale for c in res.cells) >= 1e4
     for c in res.cells:
         assert c.n_diverged == 0 and c.n_unsettled == 0

@@ -395,6 +395,27 @@ def test_a_signal_while_torque_control_starts_still_stops_safely_and_saves_one_s
     assert "safe stop: at rest" in cap.out
 
 
+def test_a_signal_while_run_reports_does_not_cut_the_report_short(panda_file, tmp_path,
+                                                                    monkeypatch, capsys):
+    from fixedtime_robot.cli import simulate as simulate_cli
+
+    real = simulate_cli.summary
+
+    def summary(res):
+        os.kill(os.getpid(), signal.SIGTERM)  # the robot holds, the record is written
+        return real(res)
+
+    monkeypatch.setattr(simulate_cli, "summary", summary)  # run imports it from there
+    out = tmp_path / "r"
+    code = main(["run", "panda", "--controller-file", str(panda_file), "--duration", "0.2",
+                 "--out", str(out), "--no-progress"])
+    cap = capsys.readouterr()
+    assert code in (0, 1) and "interrupted" not in cap.err, cap.err  # the run had ended
+    assert f"wrote {out}/result.npz" in cap.out
+    assert cap.out.rstrip().splitlines()[-1].startswith(("settled", "not settled")), cap.out
+    assert SimulationResult.load(out).t.size == 201
+
+
 def test_sighup_to_a_campaigns_group_keeps_the_finished_tasks_as_sigterm_does(tmp_path):
     out = tmp_path / "c"
     proc = subprocess.Popen([*CLI, "campaign", "su2020_2dof", "--laws", "fixed-tsmc",

@@ -8,7 +8,7 @@ import argparse
 import contextlib
 import signal
 import sys
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -198,41 +198,43 @@ def run(spec: RunSpec, backend: str, *, host: str | None = None, relative: bool 
         except OSError:  # the terminal went away (SIGHUP follows): the loop goes on to its stop
             pass
 
-    with _one_interrupt():  # the first signal stops the robot safely; the record is saved
+    with _one_interrupt() as settle:  # the first signal stops the robot safely; the record
+        # is saved and said: a later signal is counted, not raised, until the verdict is out
         rr = run_robot(spec, backend, host=host, safety=limits, relative=relative,
                        on_status=None if quiet else status, priority=priority, feasible=True,
                        **(options or {}))
+        settle()  # the robot holds: no signal cuts the record or its report short
         saved, failed_write = _save(rr, out_dir)  # before any print: the terminal may be gone
-    if tty and not quiet:
-        print(file=sys.stderr)
-    res = rr.result
-    print(f"{res.meta['robot']['name']} / {backend} / {res.meta['controller']} "
-          f"({len(res.meta['tau_max'])} DOF, dt = {res.meta['dt']:g} s)")
-    print(summary(res))
-    print(rr.timing.describe())
-    if rr.stop is not None:
-        st = res.meta["safety"]
-        print(f"safe stop: {st.get('note')}; {st.get('duration', 0.0):.3g} s from "
-              f"{st.get('v_start', float('nan')):.3g} to {st.get('v_end', float('nan')):.3g} "
-              "rad/s")
-    print(f"wrote {saved}/result.npz, result.json, timing.npz"
-          + (", stop/" if rr.stop is not None else ""))
-    sys.stdout.flush()  # what was printed, then the stop line, then the verdict
-    if failed_write is not None:
-        print(f"{common.PROG}: error: {failed_write}; the record was saved in {saved} "
-              "instead", file=sys.stderr)
-    if rr.exit_code == 130:
-        print(f"{common.PROG}: interrupted: {res.message}; saved in {saved}", file=sys.stderr)
-    elif rr.exit_code:
-        print(f"{common.PROG}: {res.message}", file=sys.stderr)
-    failed = None if rr.exit_code else common.settle_by_failure(res.verdict, settle_by)
-    if failed:
-        print(failed, file=sys.stderr)
-    sys.stderr.flush()
-    print(res.verdict.line(), flush=True)  # the last line: the verdict, stop or not
-    if failed_write is not None:
-        return 2
-    return 1 if failed else rr.exit_code
+        if tty and not quiet:
+            print(file=sys.stderr)
+        res = rr.result
+        print(f"{res.meta['robot']['name']} / {backend} / {res.meta['controller']} "
+              f"({len(res.meta['tau_max'])} DOF, dt = {res.meta['dt']:g} s)")
+        print(summary(res))
+        print(rr.timing.describe())
+        if rr.stop is not None:
+            st = res.meta["safety"]
+            print(f"safe stop: {st.get('note')}; {st.get('duration', 0.0):.3g} s from "
+                  f"{st.get('v_start', float('nan')):.3g} to {st.get('v_end', float('nan')):.3g} "
+                  "rad/s")
+        print(f"wrote {saved}/result.npz, result.json, timing.npz"
+              + (", stop/" if rr.stop is not None else ""))
+        sys.stdout.flush()  # what was printed, then the stop line, then the verdict
+        if failed_write is not None:
+            print(f"{common.PROG}: error: {failed_write}; the record was saved in {saved} "
+                  "instead", file=sys.stderr)
+        if rr.exit_code == 130:
+            print(f"{common.PROG}: interrupted: {res.message}; saved in {saved}", file=sys.stderr)
+        elif rr.exit_code:
+            print(f"{common.PROG}: {res.message}", file=sys.stderr)
+        failed = None if rr.exit_code else common.settle_by_failure(res.verdict, settle_by)
+        if failed:
+            print(failed, file=sys.stderr)
+        sys.stderr.flush()
+        print(res.verdict.line(), flush=True)  # the last line: the verdict, stop or not
+        if failed_write is not None:
+            return 2
+        return 1 if failed else rr.exit_code
 
 
 #: the signals that end a command (the command line raises KeyboardInterrupt on each)
@@ -241,13 +243,14 @@ _STOP_SIGNALS = tuple(getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP"
 
 
 @contextlib.contextmanager
-def _one_interrupt() -> Iterator[list[int]]:
+def _one_interrupt() -> Iterator[Callable[[], None]]:
     """The first signal that ends the command raises KeyboardInterrupt (the loop's safe stop);
-    any after it is counted, not raised: the stop, the record and its writing are not cut
-    short (SIGKILL still ends the process).
+    any after it is counted, not raised: the stop, the record, its writing and what is said of
+    it are not cut short (SIGKILL still ends the process).
 
     Yields:
-        The signals received, in order.
+        What the caller calls once the robot is at rest and the record made: from then on
+        every signal is counted, not raised, to the end of the block.
     """
     came: list[int] = []
     saved: dict[int, Any] = {}
@@ -255,10 +258,13 @@ def _one_interrupt() -> Iterator[list[int]]:
     def later(signum: int, frame: Any) -> None:
         came.append(signum)
 
-    def first(signum: int, frame: Any) -> None:
-        came.append(signum)
+    def settle() -> None:
         for other in saved:
             signal.signal(other, later)
+
+    def first(signum: int, frame: Any) -> None:
+        came.append(signum)
+        settle()
         raise KeyboardInterrupt("Ctrl-C" if signum == signal.SIGINT else
                                 signal.Signals(signum).name)
 
@@ -269,7 +275,7 @@ def _one_interrupt() -> Iterator[list[int]]:
     except ValueError:  # not the main thread: the caller's handlers stay
         pass
     try:
-        yield came
+        yield settle
     finally:
         for signum, handler in saved.items():
             signal.signal(signum, handler)
