@@ -31,6 +31,20 @@ def pytest_sessionfinish(session, exitstatus):
         shutil.rmtree(_OWN_CACHE, ignore_errors=True)
 
 
+#: the longest modules of the slow part (measured, longest first): pytest-xdist's ``--dist
+#: loadfile`` hands out files in collection order, so these start first and the short ones fill
+#: in around them (collected in name order, the two longest came last: the run's tail waited on
+#: them with a core idle)
+LONGEST_FIRST = ("test_design.py", "test_profile_design.py", "test_batch.py",
+                 "test_envelope_acceptance.py", "test_passivity.py", "test_design_campaign.py",
+                 "test_docs.py", "test_fuzz.py")
+
+
+def pytest_collection_modifyitems(session, config, items):
+    rank = {name: i for i, name in enumerate(LONGEST_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: the rest keep
+
+
 # Seed every generator: hypothesis draws the same examples on every run.
 settings.register_profile("seeded", derandomize=True)
 settings.load_profile("seeded")
