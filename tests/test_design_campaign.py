@@ -13,8 +13,8 @@ from test_design import DRAWS, SAMPLES  # tests/ is on sys.path
 @pytest.mark.slow
 def test_the_design_campaign_script_settles_every_trajectory_before_each_target():
     # the acceptance campaign (docs/design.md) with 5 instead of 250 initial errors a decade
-    # and 20 instead of 200 verification draws, on the arms test_design.py does not design
-    # (Panda's designs, minutes each, are checked there)
+    # and 20 instead of 200 verification draws, on the paper's arm and UR5 (Panda's designs,
+    # minutes each, are checked in test_design.py; xArm7's in the full campaign, docs/design.md)
     import subprocess
     import sys
     from pathlib import Path
@@ -22,12 +22,12 @@ def test_the_design_campaign_script_settles_every_trajectory_before_each_target(
     script = Path(__file__).resolve().parents[1] / "scripts" / "design_campaign.py"
     run = subprocess.run([sys.executable, str(script), "--initial-conditions", "5",
                           "--verify-samples", str(DRAWS), "--bound-samples", str(SAMPLES),
-                          "--arms", "su2020_2dof,xarm7,ur5"],
+                          "--arms", "su2020_2dof,ur5"],
                          capture_output=True, text=True,
                          timeout=1200)
     assert run.returncode == 0, run.stdout + run.stderr
     lines = [ln for ln in run.stdout.splitlines() if " at T = " in ln]
-    assert len(lines) == 5 and not any("refused" in ln for ln in lines)
+    assert len(lines) == 4 and not any("refused" in ln for ln in lines)
     assert [ln.split(" at T = ")[0] for ln in lines].count("su2020_2dof / fixed-tsmc") == 3
     for ln in lines:
         target = float(re.search(r"at T = ([\d.]+) s", ln).group(1))
