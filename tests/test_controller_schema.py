@@ -23,6 +23,7 @@ from fixedtime_robot.controllers.controller_file import (
 from fixedtime_robot.exceptions import FixedTimeRobotError, InvalidArgumentError
 from fixedtime_robot.sim.scenarios import SCENARIOS
 from tests.fuzz_inputs import base_documents
+from tests.test_input_files import one_line  # the one error line of a refused command
 
 GIVEN = {"m1": 0.1, "m2": 10.0, "b0": 10.0, "b1": 1.0, "b2": 1.0}
 #: a design section as `design --realism lab` writes it (the keys the schema checks)
@@ -32,12 +33,6 @@ DESIGN = {"target_T": 5.0, "max_initial_error": 1.0, "band": 0.01, "T_verified":
           "friction_compensation": {"viscous": 0.4, "coulomb": 0.8,
                                     "adaptation": {"time": 0.5, "error": 0.005, "range": 0.5,
                                                    "speeds": [0.66, 0.47]}}}
-
-
-def one_line(capsys) -> str:
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and err[0].startswith("fixedtime-robot: error: "), err
-    return err[0]
 
 
 @pytest.fixture(scope="module")
