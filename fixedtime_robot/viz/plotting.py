@@ -3,7 +3,10 @@
 Figures are built as :class:`matplotlib.figure.Figure` objects, never through ``pyplot``, so
 nothing here selects a backend or registers a figure with pyplot: in Jupyter a returned figure
 shows inline, and writing a PNG (:func:`save_figure`) needs no display. Legends name the URDF's
-joints (``result.meta["robot"]["joints"]``), limit lines are labelled, overlaid runs differ in
+joints (``result.meta["robot"]["joints"]``) and sit outside the panels, right of them, so they
+cover no data. Torque panels are scaled to the torques they show (1.08 times the peak); a limit
+is drawn, labelled, where it lies in that view, and a limit above it is named in the legend as
+``(above the view)``, so a limit the run does not reach still shows. Overlaid runs differ in
 line style and width so that none hides another, and log axes stop at the data's own floor
 (:func:`log_floor`) instead of 1e-12.
 """
@@ -11,6 +14,7 @@ line style and width so that none hides another, and log axes stop at the data's
 from __future__ import annotations
 
 import os
+import textwrap
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -18,6 +22,7 @@ from typing import Any
 import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
 from numpy.typing import ArrayLike
 
 from ..files.outputs import atomic_write
@@ -30,6 +35,10 @@ __all__ = ["InlineFigure", "result_figure", "comparison_figure", "save_figure", 
 #: line styles of overlaid runs, in order (drawn thick-under-thin so that equal lines show)
 STYLES = ("-", "--", "-.", ":")
 LIMIT_STYLE = dict(color="k", lw=0.8, ls=(0, (6, 3)), alpha=0.7)
+#: where every legend goes: outside the panel, right of its top edge (constrained layout makes
+#: room), so that none covers the data
+OUTSIDE = dict(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
+ABOVE = "(above the view)"
 
 
 class InlineFigure(Figure):
@@ -97,16 +106,65 @@ def _run_style(k: int, runs: int, samples: int = 0) -> dict[str, object]:
     return style
 
 
-def _limit_lines(ax: Axes, limit: float, label: str | None, peak: float = 0.0) -> Any:
-    """Dashed lines at +-limit, kept inside the view (the torques' ``peak`` too); the upper
-    line (None without a limit)."""
+def _torque_span(ax: Axes, tau: ArrayLike, limits: ArrayLike = ()) -> float:
+    """Scale ``ax`` to the torques shown: +-1.08 times their finite peak (without one, all
+    zero or NaN, the smallest finite limit, else 1 N m); the span."""
+    values = np.abs(np.asarray(tau, float))
+    peak = float(values[np.isfinite(values)].max(initial=0.0))
+    lims = np.asarray(limits, float)
+    lims = lims[np.isfinite(lims) & (lims > 0)]
+    span = 1.08 * (peak if peak > 0 else float(lims.min()) if lims.size else 1.0)
+    ax.set_ylim(-span, span)
+    return span
+
+
+def _above(label: str) -> list[Any]:
+    """Legend entries of a limit above the view: an upward arrow with ``label``, then
+    ``(above the view)`` without a handle."""
+    return [Line2D([], [], ls="none", marker=r"$\uparrow$", color="k", label=label),
+            Line2D([], [], color="none", label=ABOVE)]
+
+
+def _limit_lines(ax: Axes, limit: float, span: float) -> list[Any]:
+    """Dashed lines at +-limit when the limit lies in the view (``limit <= span``); the legend
+    entries: the labelled line, or for a limit above the view :func:`_above` (none without a
+    limit)."""
     if not np.isfinite(limit):
-        return None
+        return []
+    label = f"limit ±{limit:g} N m"
+    if limit > span:
+        return _above(label)
     line = ax.axhline(limit, label=label, **LIMIT_STYLE)  # type: ignore[arg-type]
     ax.axhline(-limit, **LIMIT_STYLE)  # type: ignore[arg-type]
-    span = 1.08 * max(limit, peak)
-    ax.set_ylim(-span, span)
-    return line
+    return [line]
+
+
+def _joint_limits(ax: Axes, limits: ArrayLike, span: float, names: Sequence[str],
+                  colors: Sequence[str]) -> list[Any]:
+    """Per-joint limits: a dashed pair in the joint's colour for each limit in the view; the
+    legend entries, the ones above the view named in one label."""
+    entries: list[Any] = []
+    above: dict[float, list[str]] = {}
+    for i, lim in enumerate(np.asarray(limits, float)):
+        if np.isfinite(lim) and lim > span:
+            above.setdefault(float(lim), []).append(names[i])
+        elif np.isfinite(lim):
+            for y in (lim, -lim):
+                ax.axhline(y, color=colors[i], lw=0.7, ls=(0, (6, 3)))
+            if not entries:
+                entries.append(Line2D([], [], label="limits (dashed, joint colour)",
+                                      **LIMIT_STYLE))  # type: ignore[arg-type]
+    if above:
+        said = [textwrap.fill(f"±{lim:g} N m: {', '.join(who)}", 34, subsequent_indent="  ")
+                for lim, who in sorted(above.items(), reverse=True)]
+        entries += _above("limits above the view:\n" + "\n".join(said))[:1]
+    return entries
+
+
+def _handles(ax: Axes, entries: Sequence[Any]) -> list[Any]:
+    """The labelled artists of ``ax`` and then those of ``entries`` not among them."""
+    own = ax.get_legend_handles_labels()[0]
+    return own + [h for h in entries if h not in own]
 
 
 def _panels(fig: Figure, count: int) -> list[Axes]:
@@ -125,9 +183,11 @@ def _panels(fig: Figure, count: int) -> list[Axes]:
 
 
 def result_figure(result: Recording, *, title: str | None = None) -> Figure:
-    """Errors per joint, ||e|| on a log scale, and applied torques with their limits; for a
-    task-space reference also the tool frame's position error on a log scale (the record's
-    ``tool_error``, when it has one).
+    """Errors per joint, ||e|| on a log scale, and applied torques scaled to their peak with the
+    limits in that view (dashed; one limit for all joints in black, else each joint's in its
+    colour, and those above the view named in the legend); for a task-space reference also the
+    tool frame's position error on a log scale (the record's ``tool_error``, when it has one).
+    The legends sit right of the panels.
 
     Args:
         result: the run.
@@ -141,7 +201,7 @@ def result_figure(result: Recording, *, title: str | None = None) -> Figure:
     names = joint_labels(result)
     n = len(names)
     tool = getattr(result, "tool_error", None)
-    fig = InlineFigure(figsize=(8, 8 if tool is None else 10), layout="constrained")
+    fig = InlineFigure(figsize=(9.5, 8 if tool is None else 10), layout="constrained")
     ax = fig.subplots(3 if tool is None else 4, 1, sharex=True)
     t = result.t
     colors = [f"C{i % 10}" for i in range(n)]
@@ -150,27 +210,22 @@ def result_figure(result: Recording, *, title: str | None = None) -> Figure:
         ax[0].plot(t, result.e[:, i], lw=1, ls=style, color=colors[i], label=name)
         ax[2].plot(t, result.tau[:, i], lw=0.9, ls=style, color=colors[i], label=name)
     ax[0].set_ylabel("e [rad]")
-    ax[0].legend(loc="upper right", ncol=min(4, n), fontsize=7)
+    ncol = 1 if n <= 12 else 2
+    ax[0].legend(ncol=ncol, fontsize=7, **OUTSIDE)  # type: ignore[arg-type]
     norm = result.error_norm
     semilog_floored(ax[1], t, norm, log_floor(norm), lw=1, color="k")
     ax[1].set_ylabel("||e|| [rad]")
     ax[1].grid(True, which="both", alpha=0.3)
     finite = result.tau_max[np.isfinite(result.tau_max)]
-    peak = float(np.nanmax(np.abs(result.tau), initial=0.0))
+    span = _torque_span(ax[2], result.tau, result.tau_max)
     if finite.size and np.allclose(finite, finite[0]) and finite.size == n:
-        _limit_lines(ax[2], float(finite[0]), f"limit ±{finite[0]:g} N m", peak)
-    else:  # one dashed pair per joint, in the joint's colour
-        for i in range(n):
-            if np.isfinite(result.tau_max[i]):
-                ax[2].axhline(result.tau_max[i], color=colors[i], lw=0.7, ls=(0, (6, 3)))
-                ax[2].axhline(-result.tau_max[i], color=colors[i], lw=0.7, ls=(0, (6, 3)))
-        if finite.size:
-            ax[2].plot([], [], label="limits (dashed, joint colour)", **LIMIT_STYLE)
-            span = 1.08 * max(peak, float(finite.max()))  # every limit in view
-            ax[2].set_ylim(-span, span)
+        limits = _limit_lines(ax[2], float(finite[0]), span)
+    else:  # one dashed pair per joint in view, in the joint's colour
+        limits = _joint_limits(ax[2], result.tau_max, span, names, colors)
     ax[2].set_ylabel("tau [N m]")
     ax[-1].set_xlabel("t [s]")
-    ax[2].legend(loc="upper right", ncol=min(4, n + 1), fontsize=7)
+    ax[2].legend(handles=_handles(ax[2], limits), ncol=ncol, fontsize=7,
+                 **OUTSIDE)  # type: ignore[arg-type]
     if tool is not None:
         mm = 1e3 * np.asarray(tool.position)
         semilog_floored(ax[3], t, mm, log_floor(mm), lw=1, color="k")
@@ -190,14 +245,17 @@ def comparison_figure(results: Mapping[str, Recording], *, quantity: str = "erro
     """Overlay several runs, one panel per joint (every joint unless ``joints`` picks some).
 
     Overlaid runs differ in colour, dash pattern, width (earlier runs wider and underneath) and
-    marker (at staggered samples), so two runs that coincide both show. Torque panels keep their
-    effort limits in view. With more than four panels they are laid out in two columns (three
-    beyond twelve); when ``joints`` leaves some out, the figure's title says which are shown.
+    marker (at staggered samples), so two runs that coincide both show. Torque panels are scaled
+    to the runs' peak torque on that joint: the effort limit is drawn where it lies in that
+    view, else the panel's legend names it ``(above the view)``. The legends (the runs, in the
+    first panel, and each panel's limit) sit right of the panels. With more than four panels
+    they are laid out in two columns (three beyond twelve); when ``joints`` leaves some out,
+    the figure's title says which are shown.
 
     Args:
         results: label -> run (on the same robot).
         quantity: ``"error"`` (||e|| log scale and e per joint) or ``"torque"`` (torque per
-            joint with its limits).
+            joint, with its limit where in view).
         title: figure title.
         joints: joint indices to show (default: all of them).
 
@@ -219,7 +277,7 @@ def comparison_figure(results: Mapping[str, Recording], *, quantity: str = "erro
     error = quantity == "error"
     count = len(shown) + error
     cols = 1 if count <= 4 else 2 if count <= 12 else 3
-    fig = InlineFigure(figsize=(8 if cols == 1 else 6 * cols, 2.1 * -(-count // cols) + 0.7),
+    fig = InlineFigure(figsize=(9 if cols == 1 else 6.8 * cols, 2.1 * -(-count // cols) + 0.7),
                        layout="constrained")
     ax = _panels(fig, count)
     runs = len(results)
@@ -237,12 +295,17 @@ def comparison_figure(results: Mapping[str, Recording], *, quantity: str = "erro
             ax[row].set_ylabel(f"e {names[i]} [rad]")
             continue
         limit = float(first.tau_max[i])
-        peak = max(float(np.nanmax(np.abs(r.tau[:, i]), initial=0.0)) for r in results.values())
-        line = _limit_lines(ax[row], limit, f"limit ±{limit:g} N m", peak)
+        span = _torque_span(ax[row], np.concatenate([r.tau[:, i] for r in results.values()]),
+                            [limit])
+        limits = _limit_lines(ax[row], limit, span)
         ax[row].set_ylabel(f"tau {names[i]} [N m]")
-        if line is not None and row > 0:  # the runs are named once, in the first panel
-            ax[row].legend(handles=[line], loc="upper right", fontsize=7)
-    ax[0].legend(loc="upper right", fontsize=8)
+        if limits and row > 0:  # the runs are named once, in the first panel
+            ax[row].legend(handles=limits, fontsize=7, **OUTSIDE)  # type: ignore[arg-type]
+        elif row == 0:
+            ax[0].legend(handles=_handles(ax[0], limits), fontsize=8,
+                         **OUTSIDE)  # type: ignore[arg-type]
+    if error:
+        ax[0].legend(fontsize=8, **OUTSIDE)  # type: ignore[arg-type]
     left_out = [names[i] for i in range(len(names)) if i not in shown]
     fig.suptitle(title + (f"{' - ' if title else ''}joints {', '.join(names[i] for i in shown)}"
                           f" of {len(names)} (chosen; not shown: {', '.join(left_out)})"
@@ -316,7 +379,7 @@ def campaign_figure(result: CampaignRecord) -> Figure:
     from .plotting import InlineFigure
 
     sats = sorted({c.saturation for c in result.cells})
-    fig = InlineFigure(figsize=(6 * len(sats), 4), layout="constrained")
+    fig = InlineFigure(figsize=(6 * len(sats) + 1.5, 4), layout="constrained")
     axes = fig.subplots(1, len(sats), squeeze=False, sharey=True)
     for ax, sat in zip(axes[0], sats):
         marked = False
@@ -350,7 +413,7 @@ def campaign_figure(result: CampaignRecord) -> Figure:
                      "(outside Theorem 1)")
         ax.grid(True, which="both", alpha=0.3)
     axes[0, 0].set_ylabel(f"time to ||e|| <= {result.delta:g} [s]")
-    axes[0, -1].legend(fontsize=7)
+    axes[0, -1].legend(fontsize=7, **OUTSIDE)  # type: ignore[arg-type]
     return fig
 
 
