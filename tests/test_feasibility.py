@@ -5,17 +5,19 @@ position, and where design, run, simulate and campaign use it."""
 from __future__ import annotations
 
 import json
+import warnings
 from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 import pytest
+from test_mimic import BAXTER_OTHERS
 
 from fixedtime_robot.analysis.campaign_records import CampaignResult, Cell
 from fixedtime_robot.cli import main
 from fixedtime_robot.exceptions import FixedTimeRobotError, InfeasibleReferenceError
 from fixedtime_robot.model.payload import with_payload
-from fixedtime_robot.model.robots import load_robot
+from fixedtime_robot.model.robots import BUNDLED_ROBOTS, load_robot
 from fixedtime_robot.model.uncertainty import perturb_model
 from fixedtime_robot.sim.build import build_run
 from fixedtime_robot.sim.feasibility import (
@@ -26,7 +28,7 @@ from fixedtime_robot.sim.feasibility import (
 )
 from fixedtime_robot.sim.realism import resolve_realism
 from fixedtime_robot.sim.scenarios import SCENARIOS
-from fixedtime_robot.trajectories import Constant, Waypoints
+from fixedtime_robot.trajectories import Constant, Sinusoid, Waypoints
 
 POSE = np.array([0.0, -0.3, 0.0, -1.8, 0.0, 1.6, 0.8])  # panda, arm reaching forward
 
@@ -290,3 +292,31 @@ def test_simulate_warns_in_one_line_on_an_infeasible_reference_and_goes_on(fast_
     assert warned[0].startswith("fixedtime-robot: warning: infeasible reference: the reference "
                                 "needs ")
     assert (out / "result.json").exists()
+
+
+@pytest.mark.parametrize("arm", sorted(BUNDLED_ROBOTS))
+def test_the_generic_reference_of_every_bundled_arm_keeps_its_mid_range_home(arm):
+    robot = load_robot(arm)
+    lo, hi = robot.position_limits
+    ref = SCENARIOS["generic"].trajectory(robot)
+    np.testing.assert_allclose(ref.home, Sinusoid.inside_limits(lo, hi).home)
+
+
+@pytest.mark.parametrize("arm, locks", [("talos_left_arm", []), ("baxter", BAXTER_OTHERS)])
+def test_an_arm_that_cannot_hold_its_mid_range_pose_gets_a_generic_reference_it_can_follow(
+        arm, locks):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # talos' mimic tags on fixed joints, noted on loading
+        robot = load_robot(arm, lock_joints=locks)
+    lo, hi = robot.position_limits
+    ref = SCENARIOS["generic"].trajectory(robot)
+    mid = Sinusoid(Sinusoid.inside_limits(lo, hi).home, ref.amplitude, ref.frequency, ref.phase)
+    kw = dict(tau_max=robot.effort_limit, joint_margin=0.01, joint_names=robot.joint_names)
+    # on the true model (the plant the run meets; the nominal one is 0.8x lighter)
+    held_out = check_reference(robot.model, mid, 5.0, **kw)
+    assert not held_out.ok and held_out.peaks["torque"] > 1.0  # why the home moved
+    f = check_reference(robot.model, ref, 5.0, **kw)
+    assert f.ok, f.line()
+    assert f.peaks["torque"] <= 0.8 + 0.01  # 80 % (checked every 10 ms; here every 1 ms)
+    assert np.all(ref.home - ref.amplitude >= lo) and np.all(ref.home + ref.amplitude <= hi)
+    assert np.max(ref.amplitude) > 0.0

@@ -1,9 +1,9 @@
 """Named runs: robot + nominal model + reference + initial state + controller + gains + bounds.
 
 The paper's runs (SPEC's table) are ``paper-A`` ... ``paper-E`` and ``paper-X`` on
-``su2020_2dof``; ``generic`` fits any arm (a smooth reference inside the joint limits, an initial
-offset, a 20% lighter nominal model, bounds estimated by sampling, the diagonal preconditioner and
-the sampling-aware boundary layer).
+``su2020_2dof``; ``generic`` fits any arm (a smooth reference inside the joint limits, about a
+home its torque limits can hold, an initial offset, a 20% lighter nominal model, bounds
+estimated by sampling, the diagonal preconditioner and the sampling-aware boundary layer).
 
 >>> run = build_run("su2020_2dof", "paper-A")          # doctest: +SKIP
 >>> result = run.simulate()                             # doctest: +SKIP
@@ -19,6 +19,7 @@ import numpy as np
 
 from ..bounds import Bounds
 from ..model.disturbances import Disturbance, PaperD1
+from ..model.dynamics import Dynamics
 from ..model.robots import Robot
 from ..trajectories import ExperimentX, PaperSine72, PaperStep65, Sinusoid, Trajectory
 
@@ -90,17 +91,60 @@ class Scenario:
         return self.reference if isinstance(self.reference, Trajectory) else self.reference(robot)
 
 
+#: the share of a torque limit the generic reference may need on the true model (the rest is
+#: the law's room to correct an error), and how many poses the search for a home tries
+_TORQUE_SHARE = 0.8
+_HOMES = 512
+
+
+def _torque_ratio(robot: Robot, ref: Sinusoid, tau_max: np.ndarray, *, dt: float = 0.01) -> float:
+    r"""The largest :math:`|\tau_i| / \tau_{\max,i}` the reference needs on the true model
+    (inverse dynamics every ``dt`` over one period)."""
+    plant = Dynamics(robot.model)
+    tau = np.array([plant.inverse_dynamics(*ref(float(t)))
+                    for t in np.arange(0.0, ref.period, dt)])  # (N, n)
+    return float(np.max(np.abs(tau) / tau_max))
+
+
+def _torque_home(robot: Robot, ref: Sinusoid, tau_max: np.ndarray) -> Sinusoid:
+    r"""The generic reference moved where the arm can hold it: where the mid-range home needs
+    more than :data:`_TORQUE_SHARE` of a torque limit (a long arm held out against gravity,
+    talos_left_arm, baxter), the home becomes the pose of least :math:`\max_i |g_i(q)| /
+    \tau_{\max,i}` among seeded draws inside the inner half of the joint ranges, and the
+    amplitudes halve until the reference fits (at most three times). Unchanged where it
+    already fits, and kept as it is when nothing fits (the feasibility check then refuses it,
+    naming the joint)."""
+    if _torque_ratio(robot, ref, tau_max) <= _TORQUE_SHARE:
+        return ref
+    lo, hi = robot.position_limits
+    mid, half = ref.home, np.where(np.isfinite(hi - lo), 0.25 * (hi - lo), np.pi / 2)
+    rng = np.random.default_rng(0)
+    plant = Dynamics(robot.model)
+    homes = np.vstack([mid, mid + half * rng.uniform(-1.0, 1.0, (_HOMES, mid.size))])
+    ratios = [float(np.max(np.abs(plant.gravity(h)) / tau_max)) for h in homes]
+    home = homes[int(np.argmin(ratios))]
+    for shrink in (1.0, 0.5, 0.25, 0.125):
+        moved = Sinusoid(home, shrink * ref.amplitude, ref.frequency, ref.phase)
+        if _torque_ratio(robot, moved, tau_max) <= _TORQUE_SHARE:
+            return moved
+    return ref
+
+
 def _generic_reference(robot: Robot) -> Trajectory:
     """Sinusoids inside the joint limits, each at most half its joint's URDF velocity limit
     (kinova's 0.63 rad/s joints; the other half is the room a law needs to correct an error
-    inside the velocity watchdog, ``design --envelope``)."""
+    inside the velocity watchdog, ``design --envelope``), about a home the arm can hold inside
+    its torque limits (:func:`_torque_home`)."""
     lo, hi = robot.position_limits
     ref = Sinusoid.inside_limits(lo, hi, fraction=0.3, max_amplitude=0.4, period=4.0)
     vlim = np.asarray(robot.model.velocityLimit, dtype=float)
     cap = np.where((vlim > 0) & np.isfinite(vlim), 0.5 * vlim / ref.frequency, np.inf)
-    if np.all(ref.amplitude <= cap):
+    if np.any(ref.amplitude > cap):
+        ref = Sinusoid(ref.home, np.minimum(ref.amplitude, cap), ref.frequency, ref.phase)
+    tau_max = np.asarray(robot.effort_limit, dtype=float)
+    if not np.any(np.isfinite(tau_max)):
         return ref
-    return Sinusoid(ref.home, np.minimum(ref.amplitude, cap), ref.frequency, ref.phase)
+    return _torque_home(robot, ref, np.where(np.isfinite(tau_max), tau_max, np.inf))
 
 
 def _paper(name: str, description: str, reference: Trajectory, q0: tuple[float, ...],
@@ -157,7 +201,8 @@ SCENARIOS: dict[str, Scenario] = {
                duration=10.0, gravity=False, tau_max=(30.0, 30.0),
                bounds=Bounds.from_values(m1=0.09, m2=0.2, c=0.5, b0=15.0, b1=3.0, b2=4.0,
                                          robot=PAPER_ROBOT)),
-        Scenario("generic", "any arm: sinusoids inside the joint limits, 0.1 rad initial offset",
+        Scenario("generic", "any arm: sinusoids inside the joint and torque limits, 0.1 rad "
+                 "initial offset",
                  _generic_reference, None, 5.0,
                  {"fixed-tsmc-metric": {"phi": "auto"},
                   "fixed-tsmc-passivity": {"phi": "auto"},
