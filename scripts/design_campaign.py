@@ -84,7 +84,8 @@ def _gains(g: dict[str, Any]) -> str:
 
 def table(rows: list[dict[str, Any]]) -> str:
     """The Markdown table of the rows."""
-    head = ("| arm / law | target [s] | covered \\|\\|e(0)\\|\\| [rad] | gains | "
+    head = ("<!-- table: design/campaign -->\n"
+            "| arm / law | target [s] | covered \\|\\|e(0)\\|\\| [rad] | gains | "
             "T_cert = Ts + Te [s] (premise held) | T_verified [s] (N, epsilon) | met by | "
             "limits on: largest settling [s], diverged / unsettled of | limits off: largest "
             "settling [s], diverged / unsettled |\n" + "|---" * 9 + "|")
@@ -160,6 +161,8 @@ def main(argv: list[str] | None = None) -> int:
                    "arm's own, ARMS)")
     p.add_argument("--arms", help="comma list of the arms of ARMS to run (default: all)")
     p.add_argument("--docs", action="store_true", help="write its section of docs/design.md")
+    p.add_argument("--table", type=Path, help="also write the table (its rows, the docs' "
+                   "columns) to this Markdown file")
     args = p.parse_args(argv)
     arms = [a for a in ARMS if not args.arms or a[0] in args.arms.split(",")]
     if args.arms and (unknown := set(args.arms.split(",")) - {a[0] for a in ARMS}):
@@ -191,6 +194,8 @@ def main(argv: list[str] | None = None) -> int:
                     + ("" if r["ok"] else "  <-- FAILS")), flush=True)
     wall = time.perf_counter() - t0
     print(f"{wall:.0f} s")
+    if args.table:
+        args.table.write_text(table(rows) + "\n")
     if args.docs:
         write_section(DOCS / "design.md", section(rows, args, wall))
         print(f"wrote {DOCS / 'design.md'}")

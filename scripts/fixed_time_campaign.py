@@ -22,11 +22,20 @@ PASSIVITY_SCALES = (0.003, 0.03, 0.3, 3.0, 30.0)
 KHZ_SCALES = (0.01, 0.1, 1.0, 10.0)
 
 
-def _table(res: CampaignResult) -> str:
+def table_id(args: argparse.Namespace) -> str:
+    """The ID of a section's table in docs/fixed_time.md (its ``<!-- table: ID -->`` marker,
+    read by tests/test_stale_campaigns.py)."""
+    if args.khz:
+        return f"fixed_time/{args.robot}-khz"
+    return "fixed_time/paper-arm" if args.robot == "su2020_2dof" else \
+        f"fixed_time/{args.robot}-passivity"
+
+
+def _table(res: CampaignResult, args: argparse.Namespace) -> str:
     rows = res.rows()
-    return "| " + " | ".join(escape(c) for c in COLUMNS) + " |\n|" + "---|" * len(COLUMNS) \
-        + "\n" + "\n".join("| " + " | ".join(escape(r[c]) for c in COLUMNS) + " |"
-                           for r in rows)
+    return f"<!-- table: {table_id(args)} -->\n| " + " | ".join(escape(c) for c in COLUMNS) \
+        + " |\n|" + "---|" * len(COLUMNS) + "\n" \
+        + "\n".join("| " + " | ".join(escape(r[c]) for c in COLUMNS) + " |" for r in rows)
 
 
 def paper_section(res: CampaignResult, args: argparse.Namespace, wall: float) -> str:
@@ -70,7 +79,9 @@ is not a guarantee there (why it loses its lead under saturation was not analyse
 
 ![settling time against initial error](figures/fixed_time.png)
 
-{_table(res)}
+Every cell, as `python scripts/fixed_time_campaign.py --docs` writes it:
+
+{_table(res, args)}
 """
 
 
@@ -113,7 +124,7 @@ the 1 ms runs of `docs/gallery.md` smooth, but the theorem does not cover the la
 smallest initial error, 0.003 rad, is below delta: that row checks that the law keeps
 ||e|| <= delta from the start.
 
-{_table(res)}
+{_table(res, args)}
 """
 
 
@@ -150,8 +161,44 @@ Theorem 1's premise (no torque at a limit) fails there: "yes, from the last torq
 each trajectory settled within T_cert of its own last sample at a limit, where the premise
 holds again (`docs/passivity_form.md`, "the metric form").
 
-{_table(res)}
+{_table(res, args)}
 """
+
+
+def settings(robot: str = "su2020_2dof", *, law: str | None = None, samples: int = 2000,
+             dt: float | None = None, khz: bool = False, workers: int | None = None,
+             scheduler: str | None = None) -> argparse.Namespace:
+    """The settings of one campaign as the command line gives them (its defaults filled in)."""
+    args = argparse.Namespace(robot=robot, law=law, samples=samples, dt=dt, khz=khz,
+                              workers=workers, scheduler=scheduler)
+    paper = robot == "su2020_2dof"
+    if khz:
+        args.law = law or "fixed-tsmc-metric"
+        args.dt, args.scales, args.hold = 1e-3, KHZ_SCALES, 1.0
+    else:
+        args.law = law or ("fixed-tsmc" if paper else "fixed-tsmc-passivity")
+        args.dt = dt or (1e-3 if paper else 1e-4)
+        args.scales = PAPER_SCALES if paper else PASSIVITY_SCALES
+        args.hold = 2.0 if paper else 0.2
+    return args
+
+
+def campaign(args: argparse.Namespace, *, out: Path | None = None, progress: bool = True,
+             **subset) -> CampaignResult:
+    """Run the campaign of ``args`` (:func:`settings`); ``subset`` narrows it for a check at a
+    reduced size (``error_scales``, ``controllers``, ``saturation``) and leaves the rest as the
+    docs' run has it."""
+    if args.khz:
+        kw = dict(controllers=(args.law,), saturation=(False, True), chunk=500)
+    elif args.robot == "su2020_2dof":  # Theorem 1's setting: initial errors not clipped
+        kw = dict(inside_limits=False)
+    else:
+        kw = dict(controllers=(args.law,), saturation=(False,), duration=6.0, chunk=1000,
+                  gains={"phi": None}, inside_limits=False)
+    kw.update({"error_scales": args.scales, **subset})
+    return run_campaign(args.robot, samples=args.samples, dt=args.dt, hold=args.hold,
+                        workers=args.workers, scheduler=args.scheduler, out=out,
+                        progress=progress, **kw)
 
 
 def write_section(doc: Path, key: str, text: str) -> None:
@@ -181,14 +228,11 @@ def main() -> None:
     p.add_argument("--docs", action="store_true", help="write its section of docs/fixed_time.md")
     args = p.parse_args()
     paper = args.robot == "su2020_2dof"
+    args = settings(args.robot, law=args.law, samples=args.samples, dt=args.dt, khz=args.khz,
+                    workers=args.workers, scheduler=args.scheduler)
     if args.khz:
-        args.law = args.law or "fixed-tsmc-metric"
-        args.dt, args.scales, args.hold = 1e-3, KHZ_SCALES, 1.0
         started = time.perf_counter()
-        res = run_campaign(args.robot, controllers=(args.law,), samples=args.samples,
-                           error_scales=args.scales, saturation=(False, True), dt=args.dt,
-                           hold=args.hold, chunk=500, workers=args.workers,
-                           scheduler=args.scheduler, progress=True)
+        res = campaign(args)
         text = khz_section(res, args, time.perf_counter() - started)
         if args.docs:
             write_section(DOCS / "fixed_time.md", f"{args.robot}:{args.law}:1khz", text)
@@ -196,23 +240,9 @@ def main() -> None:
         else:
             print(text)
         return
-    args.law = args.law or ("fixed-tsmc" if paper else "fixed-tsmc-passivity")
-    args.dt = args.dt or (1e-3 if paper else 1e-4)
-    args.scales = PAPER_SCALES if paper else PASSIVITY_SCALES
-    args.hold = 2.0 if paper else 0.2
     out = Path(tempfile.mkdtemp())
     started = time.perf_counter()
-    # Theorem 1's setting over four decades: initial errors past the joint range, not clipped
-    if paper:
-        res = run_campaign(args.robot, samples=args.samples, error_scales=args.scales,
-                           workers=args.workers, scheduler=args.scheduler, out=out,
-                           progress=True, dt=args.dt, hold=args.hold, inside_limits=False)
-    else:
-        res = run_campaign(args.robot, controllers=(args.law,), samples=args.samples,
-                           error_scales=args.scales, saturation=(False,), dt=args.dt,
-                           hold=args.hold, duration=6.0, chunk=1000, workers=args.workers,
-                           scheduler=args.scheduler, gains={"phi": None}, out=out,
-                           progress=True, inside_limits=False)
+    res = campaign(args, out=out)
     wall = time.perf_counter() - started
     text = paper_section(res, args, wall) if paper else passivity_section(res, args, wall)
     if args.docs:

@@ -246,13 +246,16 @@ the simulator, or put there by the metric form's allocation. "status" is the run
 from some time to its end), `not-settled` (it reached its end outside the band), `diverged` or
 `error-bound`.
 
+<!-- table: gallery/runs -->
 {head}
 {body}
 
 ## Who wins
 
-Among the runs that reached their end without saturation after 1 s:
+Among the runs that reached their end without saturation after 1 s (taken from the table above
+by the same `python scripts/gallery.py`):
 
+<!-- table: gallery/who-wins -->
 {winners(rows)}
 
 ## Reading it

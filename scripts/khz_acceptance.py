@@ -25,14 +25,16 @@ DT = 1e-3  # [s]
 START, END = "<!-- khz-acceptance -->", "<!-- /khz-acceptance -->"
 
 
-def campaign_rows(arm: str, samples: int, law: str) -> list[dict]:
-    """Diverged, unsettled and worst settling per (limits, phi) over SCALES."""
+def campaign_rows(arm: str, samples: int, law: str, workers: int | None = None,
+                  scales: tuple[float, ...] = SCALES) -> list[dict]:
+    """Diverged, unsettled and worst settling per (limits, phi) over ``scales`` (``workers``:
+    local processes, default the CPU count)."""
     rows = []
     for phi in ("auto", "none"):
         gains = {"phi": None} if phi == "none" else None
-        res = run_campaign(arm, controllers=(law,), samples=samples, error_scales=SCALES,
+        res = run_campaign(arm, controllers=(law,), samples=samples, error_scales=scales,
                            saturation=(False, True), dt=DT, hold=1.0, chunk=1000,
-                           gains=gains)
+                           gains=gains, workers=workers)
         T = res.T_by_controller[law]
         for sat in (False, True):
             cells = [c for c in res.cells if c.saturation == sat]
@@ -90,6 +92,7 @@ def table(camp: list[dict], track: list[dict], samples: int, law: str, wall: flo
              f"{samples} initial conditions per scale at {list(SCALES)} rad, seed 0. A cell "
              "reads \"diverged + unsettled / N, worst settling [s]\"; T is the T_cert the run "
              "prints. Tracking is the `generic` run as `simulate` runs it.", "",
+             "<!-- table: passivity_form/khz-acceptance -->",
              "| arm | T_cert [s] | limits off, φ auto / none | limits on, φ auto / none | "
              "RMS after 2 s, on / off [rad] | saturated after 1 s | chattering on / off "
              "[N m/s] |", "|---|---|---|---|---|---|---|"]

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from fixedtime_robot.analysis.tables import escape
 from fixedtime_robot.design.common import BASELINE_LAWS, FIXED_TIME_LAWS
 from fixedtime_robot.exceptions import FixedTimeRobotError
 from fixedtime_robot.sim.build import build_run
@@ -82,8 +83,9 @@ def table(rows: list[dict]) -> list[str]:
            "(`fixedtime_robot/design/profile.py`).", ""]
     for arm in ARMS:
         for profile in PROFILES:
-            out += [f"**{arm} under `{profile}`** (RMS ‖e‖ after T [rad]; chattering [N m/s]; "
-                    "saturated samples)", "",
+            out += [f"**{arm} under `{profile}`** (`python scripts/profile_designs.py --docs`; "
+                    "RMS ‖e‖ after T [rad]; chattering [N m/s]; saturated samples)", "",
+                    f"<!-- table: realism/designs-{arm}-{profile} -->",
                     "| law | designed for the ideal plant | designed for the profile | "
                     "ratio | verdict (profile design) |", "|---|---|---|---|---|"]
             for law in LAWS:
@@ -111,7 +113,8 @@ def table(rows: list[dict]) -> list[str]:
                          if a and b and "refused" not in a and "refused" not in b else "-")
                 verdict = b.get("verdict", "-") if b and "refused" not in b else "-"
                 verdict = verdict.split(";")[0]  # the verdict, not its reasons
-                out.append(f"| {law} | {text[0]} | {text[1]} | {ratio} | {verdict} |")
+                out.append(f"| {law} | {escape(text[0])} | {escape(text[1])} | {ratio} | "
+                           f"{escape(verdict)} |")
             out.append("")
     out += ["**Read across.** Per arm and profile, the least RMS after T among the designs for "
             "the profile, and the default law's (fixed-tsmc-metric) against the 1e-2 rad mark:",

@@ -70,17 +70,24 @@ def fmt(x: float) -> str:
     return f"{x:.2e}"
 
 
-def figures_table(rows: dict[str, bench.BenchFigures], label: str = "law") -> str:
-    head = (f"| {label} | completed | max ‖e‖ after 5 s [rad] | RMS ‖e‖ after 2 s [rad] | "
-            "chattering [N m/s] | saturated after 1 s |\n|---|---|---|---|---|---|")
+def marker(id: str) -> str:
+    """The line above a table that names it for tests/docs_tables.py (``realism/ID``)."""
+    return f"<!-- table: realism/{id} -->"
+
+
+def figures_table(rows: dict[str, bench.BenchFigures], label: str = "law", id: str = "") -> str:
+    head = (marker(id) + "\n" if id else "") + (
+        f"| {label} | completed | max ‖e‖ after 5 s [rad] | RMS ‖e‖ after 2 s [rad] | "
+        "chattering [N m/s] | saturated after 1 s |\n|---|---|---|---|---|---|")
     body = [f"| {escape(k)} | {'yes' if f.completed else 'NO'} | {fmt(f.max_after_5)} | "
             f"{fmt(f.rms_after_2)} | {f.chattering:.3g} | {f.saturated_after_1:.1%} |"
             for k, f in rows.items()]
     return "\n".join([head, *body])
 
 
-def claims_table(claims: list[Any]) -> str:
-    lines = ["| claim | measured | verdict |", "|---|---|---|"]
+def claims_table(claims: list[Any], id: str = "") -> str:
+    lines = [marker(id)] if id else []
+    lines += ["| claim | measured | verdict |", "|---|---|---|"]
     lines += [f"| {escape(c.text)} | {escape(c.measured)} | {'holds' if c.holds else 'FAILS'} |"
               for c in claims]
     return "\n".join(lines)
@@ -92,13 +99,19 @@ def fixed_time_laws() -> list[str]:
             if n.startswith("fixed-tsmc") or hasattr(cls, "convergence_time")]
 
 
-def panda_rows(progress: Any) -> tuple[dict[str, Any], list[str]]:
-    laws = ["computed-torque", *fixed_time_laws()]
+def panda_rows(progress: Any, laws: list[str] | None = None,
+               labels: tuple[str, ...] = ("ideal", "industrial"),
+               ) -> tuple[dict[str, Any], list[str]]:
+    """Panda's generic scenario with each law ideal and under ``industrial`` (and the paper's
+    law's three variants under it); ``laws``, ``labels``: a subset (the stale check's)."""
+    laws = laws or ["computed-torque", *fixed_time_laws()]
     ind = PROFILES["industrial"]
     out: dict[str, Any] = {}
     notes = []
     for law in laws:
         for label, realism in (("ideal", None), ("industrial", "industrial")):
+            if label not in labels:
+                continue
             progress(f"panda {law} {label}")
             try:
                 run = build_run("panda", "generic", law, realism=realism)
@@ -107,7 +120,7 @@ def panda_rows(progress: Any) -> tuple[dict[str, Any], list[str]]:
                 notes.append(f"{law}: could not run ({exc})")
                 break
             out[(law, label)] = (res, run.meta.get("realism_layer"))
-        if law == "fixed-tsmc" and (law, "industrial") in out:
+        if law == "fixed-tsmc" and (law, "industrial") in out and len(labels) == 2:
             # the same law built without the sensing-aware layer, under the same realism
             plain = build_run("panda", "generic", law).simulate(realism=ind)
             out[(law, "industrial, layer not adapted")] = (plain, None)
@@ -124,7 +137,8 @@ def panda_rows(progress: Any) -> tuple[dict[str, Any], list[str]]:
 
 
 def panda_table(rows: dict[Any, Any]) -> str:
-    head = ("| law | realism | RMS ‖e‖ after 2 s [rad] | max ‖e‖ after 2 s [rad] | worst joint "
+    head = (marker("panda-industrial") + "\n"
+            "| law | realism | RMS ‖e‖ after 2 s [rad] | max ‖e‖ after 2 s [rad] | worst joint "
             "(max \\|e_i\\| after 2 s) | chattering [N m/s] | saturated samples after 2 s |\n"
             "|---|---|---|---|---|---|---|")
     body = []
@@ -154,7 +168,8 @@ def sweeps_section(path: Path) -> str:
         vals = ss[0]["values"]
         lab = [("2^" + str(int(np.log2(v)))) if sweep == "encoder" else
                ("raw" if not np.isfinite(v) else f"{v:g}") for v in vals]
-        lines += [f"**{sweep}**", "", "| law | " + " | ".join(lab) + " |",
+        lines += [f"**{sweep}** (`python scripts/realism_sweeps.py`, then this report)", "",
+                  marker(f"sweep-{sweep}"), "| law | " + " | ".join(lab) + " |",
                   "|---|" + "---|" * len(vals)]
         for s in ss:
             lines.append(f"| {s['law']} | " + " | ".join(
@@ -178,7 +193,8 @@ def other_law_lines(panda: dict[Any, Any]) -> list[str]:
         ideal = panda.get((law, "ideal"))
         m, r = res.metrics, ref[0].metrics
         out += ["", f"`{law}` under `industrial`: RMS {fmt(m.rms_after)} rad, "
-                f"{r.rms_after / m.rms_after:.0f}x below the paper's law there"
+                + (f"{r.rms_after / m.rms_after:.0f}x below" if m.rms_after <= r.rms_after
+                   else f"{m.rms_after / r.rms_after:.1f}x above") + " the paper's law there"
                 + (f" ({m.rms_after / ideal[0].metrics.rms_after:.0f}x its own ideal RMS)"
                    if ideal else "")
                 + f"; chattering {m.chattering:.3g} N m/s"
@@ -226,6 +242,59 @@ def sweep_prose(path: Path) -> str:
         + "; ".join(f"{sw}: " + ", ".join(f"{grow[sw][k]:.2f} ({NAMES[k]})" for k in bench.LAWS)
                     for sw in grow)
         + ": the unmodelled plant is where the Fixed TSMC's large switching gain pays.")
+
+
+def grid_rows(law: str, grid: list[Any], choice: dict[str, Any]) -> str:
+    """The tuning grid of ``law``: RMS / chattering per layer width and estimator, the choice
+    in bold."""
+    by = {(p.law, p.phi, p.estimator): p.figures for p in grid}
+    ests = list(bench.ESTIMATORS)
+    lines = [marker(f"grid-{law}"), "| φ | " + " | ".join(ests) + " |",
+             "|---|" + "---|" * len(ests)]
+    for phi in bench.PHIS:
+        cells = []
+        for e in ests:
+            f = by[(law, phi, e)]
+            mark = "**" if choice.get(law) and (choice[law].phi, choice[law].estimator) == (
+                phi, e) else ""
+            cells.append(f"{mark}{f.rms_after_2:.1e} / {f.chattering:.2g}{mark}")
+        lines.append(f"| {phi:g} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def choice_rows(choice: dict[str, Any]) -> list[str]:
+    """The rows of the table of each law's choice within the budget."""
+    return [f"| {NAMES[k]} | {v.phi:g} | {v.estimator} |" if v else f"| {NAMES[k]} | none "
+            "within budget | |" for k, v in choice.items()]
+
+
+def winner_line(b: float, winners: dict[float, dict[str, Any]]) -> str:
+    """The row of budget ``b``: its winner, the winner's RMS and its margin over the second."""
+    c = {k: v for k, v in winners[b].items() if v is not None}
+    if not c:
+        return f"| {b:.0e} | none within budget | | |"
+    order = sorted(c.values(), key=lambda p: p.figures.rms_after_2)
+    margin = (1 - order[0].figures.rms_after_2 / order[1].figures.rms_after_2) \
+        if len(order) > 1 else float("nan")
+    missing = [NAMES[k] for k, v in winners[b].items() if v is None]
+    return (f"| {b:.0e} | {NAMES[order[0].law]} ({order[0].phi:g}, {order[0].estimator}) "
+            f"| {fmt(order[0].figures.rms_after_2)} | "
+            + (f"{margin:.0%} below {NAMES[order[1].law]} "
+               f"({fmt(order[1].figures.rms_after_2)})" if len(order) > 1 else "-")
+            + (f"; {', '.join(missing)}: nothing within budget" if missing else "") + " |")
+
+
+def profile_rows() -> list[str]:
+    """The rows of the profiles' table: every Realism parameter of the three profiles."""
+    rows = []
+    for f in dataclasses.fields(Realism):
+        if f.name in ("name", "seed", "payload_frame"):
+            continue
+        vals = [PROFILES[k].to_dict()[f.name] for k in ("ideal", "lab", "industrial")]
+        rows.append(f"| `{f.name}` | " + " | ".join(
+            "-" if v is None else f"{v:.7g}" if isinstance(v, float) else str(v) for v in vals)
+            + f" | {escape(SOURCES.get(f.name, ''))} |")
+    return rows
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -289,42 +358,6 @@ def main(argv: list[str] | None = None) -> int:
     def best_phi(law: str, estimator: str) -> float:
         return min(bench.PHIS, key=lambda phi: by[(law, phi, estimator)].rms_after_2)
 
-    def grid_rows(law: str) -> str:
-        ests = list(bench.ESTIMATORS)
-        lines = ["| φ | " + " | ".join(ests) + " |", "|---|" + "---|" * len(ests)]
-        for phi in bench.PHIS:
-            cells = []
-            for e in ests:
-                f = by[(law, phi, e)]
-                mark = "**" if choice.get(law) and (choice[law].phi, choice[law].estimator) == (
-                    phi, e) else ""
-                cells.append(f"{mark}{f.rms_after_2:.1e} / {f.chattering:.2g}{mark}")
-            lines.append(f"| {phi:g} | " + " | ".join(cells) + " |")
-        return "\n".join(lines)
-
-    def winner_line(b: float) -> str:
-        c = {k: v for k, v in winners[b].items() if v is not None}
-        if not c:
-            return f"| {b:.0e} | none within budget | | |"
-        order = sorted(c.values(), key=lambda p: p.figures.rms_after_2)
-        margin = (1 - order[0].figures.rms_after_2 / order[1].figures.rms_after_2) \
-            if len(order) > 1 else float("nan")
-        missing = [NAMES[k] for k, v in winners[b].items() if v is None]
-        return (f"| {b:.0e} | {NAMES[order[0].law]} ({order[0].phi:g}, {order[0].estimator}) "
-                f"| {fmt(order[0].figures.rms_after_2)} | "
-                + (f"{margin:.0%} below {NAMES[order[1].law]} "
-                   f"({fmt(order[1].figures.rms_after_2)})" if len(order) > 1 else "-")
-                + (f"; {', '.join(missing)}: nothing within budget" if missing else "") + " |")
-
-    prof_rows = []
-    for f in dataclasses.fields(Realism):
-        if f.name in ("name", "seed", "payload_frame"):
-            continue
-        vals = [PROFILES[k].to_dict()[f.name] for k in ("ideal", "lab", "industrial")]
-        prof_rows.append(f"| `{f.name}` | " + " | ".join(
-            "-" if v is None else f"{v:.7g}" if isinstance(v, float) else str(v) for v in vals)
-            + f" | {escape(SOURCES.get(f.name, ''))} |")
-
     lines = [
         "# From simulation to the bench: sensing, timing, actuators and friction",
         "",
@@ -371,9 +404,13 @@ def main(argv: list[str] | None = None) -> int:
         "",
         "## Profiles",
         "",
+        "Every parameter of the three profiles (`fixedtime_robot.sim.realism.PROFILES`, as "
+        "`python scripts/realism_report.py` writes them) and where its value comes from:",
+        "",
+        marker("profiles"),
         "| parameter | ideal | lab | industrial | where the value comes from |",
         "|---|---|---|---|---|",
-        *prof_rows,
+        *profile_rows(),
         "",
         "A FILE profile is JSON or TOML with any of these keys and an optional "
         "`profile = \"lab\"` base; `--realism-set NAME=VALUE` sets one parameter on top. "
@@ -385,17 +422,22 @@ def main(argv: list[str] | None = None) -> int:
         "Run X replays the experiment's settings (Section 5: Table 1 gains, φ = 0.005 for all "
         "three laws, τ_max = 30 N m, 1 kHz) on the paper's arm in a horizontal plane.",
         "",
-        "**Ideal sensing** (today's simulator):",
+        "**Ideal sensing** (today's simulator; `python scripts/realism_report.py`):",
         "",
-        figures_table({NAMES[k]: v for k, v in f_ideal.items()}),
+        figures_table({NAMES[k]: v for k, v in f_ideal.items()}, id="run-x-ideal"),
         "",
-        claims_table(claims_ideal),
+        "The paper's hardware claims on these runs (`python scripts/realism_report.py`):",
         "",
-        "**Under `lab`** (same gains; this table is `tests/test_realism_bench.py`):",
+        claims_table(claims_ideal, id="run-x-ideal-claims"),
         "",
-        figures_table({NAMES[k]: v for k, v in f_lab.items()}),
+        "**Under `lab`** (same gains; `python scripts/realism_report.py`; this table is also "
+        "`tests/test_realism_bench.py`):",
         "",
-        claims_table(claims_lab),
+        figures_table({NAMES[k]: v for k, v in f_lab.items()}, id="run-x-lab"),
+        "",
+        "The claims under `lab` (`python scripts/realism_report.py`):",
+        "",
+        claims_table(claims_lab, id="run-x-lab-claims"),
         "",
         "Plainly: under bench sensing all three laws still track to a few mrad (the first claim "
         "holds); the Fixed TSMC "
@@ -420,7 +462,7 @@ def main(argv: list[str] | None = None) -> int:
         "The paper's simulation claims (runs A-E and X, `fixedtime-robot reproduce --realism "
         "lab`), checked as in `docs/paper_reproduction.md` but under `lab`:",
         "",
-        claims_table(sim_claims),
+        claims_table(sim_claims, id="simulation-claims-lab"),
         "",
         "## The same tuning effort for every law",
         "",
@@ -432,22 +474,29 @@ def main(argv: list[str] | None = None) -> int:
         "average a 2.5 N m step per joint per sample, 8% of τ_max: a noisy but usable torque "
         "command for a 30 N m servo). For each law the point of least RMS ‖e‖ after 2 s within "
         "the budget is chosen (bold). The grid ran on the batched simulator, one batch per law "
-        "and φ with one trajectory per estimator. Cells: RMS [rad] / chattering [N m/s].",
+        "and φ with one trajectory per estimator (`python scripts/realism_report.py`). Cells: "
+        "RMS [rad] / chattering [N m/s].",
         "",
     ]
     for law in bench.LAWS:
-        lines += [f"**{NAMES[law]}**", "", grid_rows(law), ""]
+        lines += [f"**{NAMES[law]}**" + ("" if law == bench.LAWS[0] else
+                                          " (the same grid, `python scripts/realism_report.py`)"),
+                  "", grid_rows(law, grid, choice), ""]
     lines += [
-        "Choices and run X with them:",
+        "Choices (`python scripts/realism_report.py` picks them from the grid):",
         "",
+        marker("choices"),
         "| law | φ | velocity estimator |",
         "|---|---|---|",
-        *[f"| {NAMES[k]} | {v.phi:g} | {v.estimator} |" if v else f"| {NAMES[k]} | none "
-          "within budget | |" for k, v in choice.items()],
+        *choice_rows(choice),
         "",
-        figures_table({NAMES[k]: v for k, v in f_tuned.items()}),
+        "Run X with them (`python scripts/realism_report.py`):",
         "",
-        claims_table(claims_tuned) if claims_tuned else "",
+        figures_table({NAMES[k]: v for k, v in f_tuned.items()}, id="run-x-tuned"),
+        "",
+        "The claims with them (`python scripts/realism_report.py`):" if claims_tuned else "",
+        "",
+        claims_table(claims_tuned, id="run-x-tuned-claims") if claims_tuned else "",
         "",
         ("**Result:** within the budget, the "
          f"{NAMES[win.law]} wins with RMS {fmt(win.figures.rms_after_2)} rad, "
@@ -457,11 +506,13 @@ def main(argv: list[str] | None = None) -> int:
                                    for p in ranked[2:]) + ". "
          if win is not None else "**Result:** fewer than two laws meet the budget. ")
         + "The verdict depends on the budget, so here it is at every budget on the same grid "
-        "(the winner, its RMS, and how far below the second it is):",
+        "(the winner, its RMS, and how far below the second it is; "
+        "`python scripts/realism_report.py`):",
         "",
+        marker("budgets"),
         "| budget [N m/s] | winner (φ, estimator) | RMS [rad] | margin |",
         "|---|---|---|---|",
-        *[winner_line(b) for b in BUDGETS],
+        *[winner_line(b, winners) for b in BUDGETS],
         "",
         "So under bench sensing the Fixed TSMC's advantage is no longer the paper's 6-10x "
         f"(ideal run X: {f_ideal['tsmc'].max_after_5 / f_ideal['fixed-tsmc'].max_after_5:.0f}x "
@@ -475,8 +526,9 @@ def main(argv: list[str] | None = None) -> int:
         "",
         "The generic scenario (sinusoids inside the joint limits, 0.1 rad initial offset, 20% "
         "lighter nominal masses, 5 s) on example-robot-data's Panda (no rotor inertia in its "
-        "URDF), with computed torque and every registered fixed-time law: "
-        + ", ".join(f"`{x}`" for x in fixed_time_laws()) + ".",
+        "URDF), with computed torque and every registered law that states a convergence time "
+        "(the Fixed TSMC's forms and the metric chassis' finite-time surfaces): "
+        + ", ".join(f"`{x}`" for x in fixed_time_laws()) + " (`python scripts/realism_report.py`).",
         "",
         panda_table(panda),
         "",
@@ -543,6 +595,15 @@ def main(argv: list[str] | None = None) -> int:
         "6. **Fixed time:** Theorem 1 assumes the exact state and no delay. Under a realism the "
         "campaign still reports max settling time against T, labelled outside the theorem's "
         "setting; the errors settle into a band set by the sensing, not to zero.",
+        # measured by the profile designs' runs (scripts/profile_designs.py, ADAPTATION)
+        '7. **Friction:** give the controller the friction you identified (`nominal_viscous`, '
+        '`nominal_coulomb` in a profile) and let `design --realism` adapt it online '
+        '(`fixedtime_robot/controllers/friction_feedforward.py`): on a light joint a residual '
+        'Coulomb torque of a few tenths of a N m is a stuck error that no layer closes at 1 '
+        'kHz with a delay. On kinova under `lab`, the same profile design with the identified '
+        'model fixed at 0.8 of the truth leaves RMS 0.133 rad after T (0.2 rad on the last '
+        "joint); adapted within ±50 % of it, 2.5e-3 rad (`ADAPTATION`'s comment gives the "
+        'sweep of the adaptation time).',
         "",
     ]
     out = Path(args.out)

@@ -76,6 +76,23 @@ def run_sweep(task: tuple[str, str, float]) -> dict[str, Any]:
     return {"law": law, "sweep": sweep, "values": [float(v) for v in values], **out}
 
 
+def sweep_point(law: str, sweep: str, value: float, duration: float = 10.0) -> tuple[float, float]:
+    """One cell of a sweep, on the single simulator: (RMS after 2 s, chattering).
+
+    The same run as the cell of :func:`run_sweep` (the batch equals the single simulator to
+    1e-9 under the deterministic lab profile), without a batch's set-up: what the stale check
+    of docs/realism.md regenerates.
+    """
+    from fixedtime_robot.sim.build import build_run
+    from fixedtime_robot.sim.realism import PROFILES
+
+    realism = dataclasses.replace(PROFILES["lab"], **_fields(sweep, value))
+    res = build_run("su2020_2dof", "paper-X", law, duration=duration).simulate(realism=realism)
+    err = res.error_norm  # the true error
+    return (float(np.sqrt(np.nanmean(err[res.t >= 2.0] ** 2))),
+            float(np.nansum(np.abs(np.diff(res.tau, axis=0))) / duration))
+
+
 def plot(data: list[dict[str, Any]], path: Path) -> Path:
     """Two rows (RMS error, chattering) by one column per sweep."""
     import matplotlib

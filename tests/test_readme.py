@@ -29,7 +29,8 @@ TEST_COMMANDS = ('.venv/bin/python -m pytest -q -n auto -m "not slow"',
 def test_the_readme_setup_and_test_commands_are_the_ones_ci_runs():
     text = README.read_text()
     ci = (README.parent / ".ci" / "run").read_text()
-    assert '.venv/bin/pip install -e ".[test]"' in text and 'pip install -q -e ".[test]"' in ci
+    assert '.venv/bin/pip install -e ".[test]"' in text
+    assert re.search(r'pip install -q -e "\.\[test[,\]]', ci)  # the test extra (and others)
     ci_tests = [ln.strip() for ln in ci.splitlines() if "-m pytest" in ln]
     assert ci_tests == list(TEST_COMMANDS)  # both parts, the quick one first
     readme_tests = [ln.strip() for ln in text.splitlines() if "-m pytest" in ln]
@@ -50,7 +51,9 @@ def test_the_slow_marker_is_declared_and_the_at_scale_checks_carry_it():
         text = (tests / path).read_text()
         (start,) = [m.start() for m in re.finditer(rf"^def test_\w*{name}", text, re.M)]
         head = text[:start].rstrip().splitlines()
-        assert "@pytest.mark.slow" in head[-2:], (path, name)
+        # slow by its own mark, or by the stale-figure check's (docs_tables.checks_table)
+        assert any("@pytest.mark.slow" in ln or "@checks_table(" in ln for ln in head[-2:]), \
+            (path, name)
 
 
 def test_every_file_the_readme_links_exists():
