@@ -22,6 +22,7 @@ from ..model.disturbances import Disturbance, PaperD1
 from ..model.dynamics import Dynamics
 from ..model.robots import Robot
 from ..trajectories import ExperimentX, PaperSine72, PaperStep65, Sinusoid, Trajectory
+from .feasibility import inverse_dynamics
 
 __all__ = ["Scenario", "SCENARIOS", "default_scenario", "default_controllers", "PAPER_ROBOT",
            "PAPER_BOUNDS"]
@@ -100,9 +101,7 @@ _HOMES = 512
 def _torque_ratio(robot: Robot, ref: Sinusoid, tau_max: np.ndarray, *, dt: float = 0.01) -> float:
     r"""The largest :math:`|\tau_i| / \tau_{\max,i}` the reference needs on the true model
     (inverse dynamics every ``dt`` over one period)."""
-    plant = Dynamics(robot.model)
-    tau = np.array([plant.inverse_dynamics(*ref(float(t)))
-                    for t in np.arange(0.0, ref.period, dt)])  # (N, n)
+    tau = inverse_dynamics(robot.model, ref, np.arange(0.0, ref.period, dt))  # (N, n)
     return float(np.max(np.abs(tau) / tau_max))
 
 
@@ -141,10 +140,8 @@ def _generic_reference(robot: Robot) -> Trajectory:
     cap = np.where((vlim > 0) & np.isfinite(vlim), 0.5 * vlim / ref.frequency, np.inf)
     if np.any(ref.amplitude > cap):
         ref = Sinusoid(ref.home, np.minimum(ref.amplitude, cap), ref.frequency, ref.phase)
-    tau_max = np.asarray(robot.effort_limit, dtype=float)
-    if not np.any(np.isfinite(tau_max)):
-        return ref
-    return _torque_home(robot, ref, np.where(np.isfinite(tau_max), tau_max, np.inf))
+    tau_max = robot.effort_limit  # inf where the URDF gives none
+    return _torque_home(robot, ref, tau_max) if np.any(np.isfinite(tau_max)) else ref
 
 
 def _paper(name: str, description: str, reference: Trajectory, q0: tuple[float, ...],
