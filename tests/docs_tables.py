@@ -39,6 +39,8 @@ RULE = re.compile(r"^\|\s*:?-{3,}")
 #: a command a reader can type: a script, the CLI, a benchmark or pytest
 COMMAND = re.compile(r"`(?:nice [^`]*|\.venv/bin/)?(?:python3? (?:-m )?(?:scripts|benchmarks|"
                      r"fixedtime_robot|pytest)|fixedtime-robot |pytest )[^`]*`")
+#: a number as the docs print it (``1.5``, ``.5``, ``-2e-03``)
+NUMBER = re.compile(r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?")
 CHECKS = re.compile(r"checks_table\(((?:\s*\"[\w./-]+\",?)+)\s*\)")
 
 
@@ -144,12 +146,17 @@ def number(cell: str) -> float:
     """The first number of a cell (``**0.465**``, ``2.95e+04``, ``1.2 × 10^-3``, ``12 %``);
     NaN when it has none."""
     text = plain(cell).replace("−", "-").replace(",", "")
-    m = re.search(r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?", text)
+    m = NUMBER.search(text)
     if m is None:
         return math.nan
     value = float(m.group(0))
     p = re.match(r"\s*[×x]\s*10\^?\(?([-+]?\d+)\)?", text[m.end():])
     return value * 10.0 ** int(p.group(1)) if p else value
+
+
+def numbers(cell: str) -> list[float]:
+    """Every number of a cell, in order (a sentence of figures: "0.884 s, 2.9e-05 rad")."""
+    return [float(x) for x in NUMBER.findall(plain(cell).replace("−", "-"))]
 
 
 @dataclass(frozen=True)

@@ -11,7 +11,6 @@ tables and the boundary layer's rows at the paper's φ.
 from __future__ import annotations
 
 import math
-import re
 import warnings
 from pathlib import Path
 
@@ -23,6 +22,7 @@ from docs_tables import (
     checks_table,
     compare,
     number,
+    numbers,
     paired,
     plain,
     read_tables,
@@ -34,17 +34,12 @@ from fixedtime_robot.analysis.reproduction import check_claims, run_all
 from fixedtime_robot.sim.build import build_run
 
 
-def _numbers(cell: str) -> list[float]:
-    return [number(m) for m in re.findall(r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?",
-                                          plain(cell).replace("−", "-"))]
-
-
 def _every_number(committed, regenerated, key: list[str], column: str, tol: Tol) -> list[str]:
     """Like :func:`compare` for a column of sentences: every number of the cell, in order."""
     problems, pairs = paired(committed, regenerated, key)
     for where, k, old, new in pairs:
         a, b = old[committed.column(column)], new[committed.column(column)]
-        na, nb = _numbers(a), _numbers(b)
+        na, nb = numbers(a), numbers(b)
         if len(na) != len(nb) or not all(tol.accepts(x, y) for x, y in zip(na, nb)):
             problems.append(f"{where}: row {k}, {column!r}: docs say {a!r}, now {b!r} "
                             f"(tolerance {tol} on each number)")
@@ -124,7 +119,7 @@ def layer_rows(paper_runs, committed) -> tuple[list[list[str]], list[str]]:
                             gains={"phi": "auto"}).simulate()
             d = res.meta["diagnostics"]
             used = [d["phi_min_used"], d["phi_max_used"]]
-            if not all(LAYER_RANGE.accepts(a, b) for a, b in zip(_numbers(phi), used)):
+            if not all(LAYER_RANGE.accepts(a, b) for a, b in zip(numbers(phi), used)):
                 problems.append(f"{committed.path.name}:{committed.line} ({committed.id}): row "
                                 f"{run}, the auto φ range: docs say {phi!r}, now [{used[0]:.3g}, "
                                 f"{used[1]:.3g}] (tolerance {LAYER_RANGE})")
@@ -262,18 +257,15 @@ def delay_rows(tmp_path) -> list[list[str]]:
 def delay_problems(committed, rows) -> list[str]:
     """Every cell of the delay table: a number to :data:`DELAY_CELL`; a stop or a blank the
     same."""
-    where = f"{committed.path.name}:{committed.line} ({committed.id})"
-    old = committed.keyed(["design"])
-    problems = [f"{where}: row {r[0]!r} regenerated but not in the docs" for r in rows
-                if plain(r[0]) not in {k[0] for k in old}]
-    for r in rows:
-        for name, a, b in zip(committed.header[1:], old.get((plain(r[0]),), [])[1:], r[1:]):
-            numbers = not (math.isnan(number(a)) or math.isnan(number(b)))
-            if not (DELAY_CELL.accepts(number(a), number(b)) if numbers
+    problems, pairs = paired(committed, rows, ["design"])
+    for where, k, old, new in pairs:
+        for name, a, b in zip(committed.header[1:], old[1:], new[1:]):
+            figures = not (math.isnan(number(a)) or math.isnan(number(b)))
+            if not (DELAY_CELL.accepts(number(a), number(b)) if figures
                     else plain(a) == plain(b)):
-                problems.append(f"{where}: row {r[0]!r}, d = {name.removeprefix('d = ')}: "
+                problems.append(f"{where}: row {k[0]!r}, d = {name.removeprefix('d = ')}: "
                                 f"docs say {a!r}, now {b!r}"
-                                + (f" (tolerance {DELAY_CELL})" if numbers else ""))
+                                + (f" (tolerance {DELAY_CELL})" if figures else ""))
     return problems
 
 

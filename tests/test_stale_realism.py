@@ -20,6 +20,7 @@ from collections.abc import Sequence
 from typing import Any
 
 import pytest
+from docs_tables import NUMBER as PRINTED
 from docs_tables import (
     ROOT,
     Table,
@@ -44,7 +45,7 @@ import realism_report as report  # noqa: E402
 import realism_sweeps as sweeps  # noqa: E402
 
 DOC = "realism.md"
-NUMBER = re.compile(r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?|nan")
+NUMBER = re.compile(PRINTED.pattern + "|nan")  # a cell may print nan
 
 #: run X's figures (3 significant digits): max and RMS of a deterministic rerun to 2 %, the
 #: chattering (total variation of a switching torque, the figure most sensitive to a flipped
