@@ -376,8 +376,6 @@ def campaign_figure(result: CampaignRecord) -> Figure:
     Returns:
         A new :class:`~matplotlib.figure.Figure`.
     """
-    from .plotting import InlineFigure
-
     sats = sorted({c.saturation for c in result.cells})
     fig = InlineFigure(figsize=(6 * len(sats) + 1.5, 4), layout="constrained")
     axes = fig.subplots(1, len(sats), squeeze=False, sharey=True)
@@ -419,6 +417,4 @@ def campaign_figure(result: CampaignRecord) -> Figure:
 
 def plot_campaign(result: CampaignRecord, path: Path) -> Path:
     """Write :func:`campaign_figure` as a PNG."""
-    from .plotting import save_figure
-
     return save_figure(campaign_figure(result), path, dpi=100)
