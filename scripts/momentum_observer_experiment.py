@@ -27,7 +27,6 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
-import pinocchio as pin
 
 from fixedtime_robot.controllers.base import Controller
 from fixedtime_robot.controllers.controller_file import ControllerFile
@@ -38,6 +37,7 @@ from fixedtime_robot.design.profile import sensing_band
 from fixedtime_robot.hardware.loop import check_start, run_loop
 from fixedtime_robot.hardware.safety import SafetyLimits
 from fixedtime_robot.hardware.session import prepare
+from fixedtime_robot.model.dynamics import Dynamics
 from fixedtime_robot.sim.metrics import chattering_index, settling_time
 from fixedtime_robot.sim.realism import resolve_realism
 from fixedtime_robot.sim.spec import RunSpec
@@ -50,7 +50,7 @@ class MomentumObserver(WrappedLaw):
 
     Args:
         law: the law.
-        nominal: the nominal model (what the observer knows).
+        nominal: the nominal model (what the observer knows): its M̂, Ĉ and ĝ.
         K_O: observer gain per joint [1/s], ``(n,)`` or one value.
         dt: control period [s].
         lowpass: a first-order low-pass on r per joint [Hz] (None: none).
@@ -58,12 +58,12 @@ class MomentumObserver(WrappedLaw):
 
     key = "momentum_observer"
 
-    def __init__(self, law: Controller, nominal: pin.Model, K_O: np.ndarray, dt: float,
+    def __init__(self, law: Controller, nominal: Dynamics, K_O: np.ndarray, dt: float,
                  lowpass: np.ndarray | None = None) -> None:
         super().__init__(law)
         n = self.n
         self.__dict__.update(
-            model=nominal, data=nominal.createData(), dt=float(dt),
+            model=nominal, dt=float(dt),
             K_O=np.broadcast_to(np.asarray(K_O, float), (n,)).copy(),
             a=None if lowpass is None else
             1.0 - np.exp(-2 * np.pi * np.broadcast_to(np.asarray(lowpass, float), (n,)) * dt))
@@ -77,11 +77,9 @@ class MomentumObserver(WrappedLaw):
 
     def _estimate(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """r_k from the measured state, and the applied (filtered) estimate."""
-        m, d, s = self.model, self.data, self.__dict__
-        M = pin.crba(m, d, q)
-        p = (np.triu(M) + np.triu(M, 1).T) @ v
-        s["beta"] = pin.computeCoriolisMatrix(m, d, q, v).T @ v \
-            - pin.computeGeneralizedGravity(m, d, q)
+        m, s = self.model, self.__dict__
+        p = m.mass_matrix(q) @ v
+        s["beta"] = m.coriolis_matrix(q, v).T @ v - m.gravity(q)
         if s["p0"] is None:
             s["p0"] = p.copy()
         s["r"] = self.K_O * (p - s["p0"] - s["integral"])
@@ -120,8 +118,8 @@ def one(args: argparse.Namespace, payload: float, relative: bool) -> dict:
     law = FixedTSMCMetric(base.nominal, **{**base.params, "phi": args.phi})
     controller: Controller = VelocityFilter(law, list(per_joint(args.velocity_filter)), run.dt)
     if np.any(per_joint(args.K_O) > 0):
-        controller = MomentumObserver(controller, run.nominal, per_joint(args.K_O), run.dt,
-                                      per_joint(args.lowpass))
+        controller = MomentumObserver(controller, Dynamics(run.nominal), per_joint(args.K_O),
+                                      run.dt, per_joint(args.lowpass))
     controller.set_torque_limits(np.asarray(backend.limits.tau_max, float))
     safety = SafetyLimits(dtau_max=args.torque_rate)
     backend.connect()
