@@ -264,7 +264,9 @@ def test_a_robot_node_that_dies_mid_run_stops_the_backend_on_its_deadline(panda_
     r = SimulationResult.load(tmp_path / "run")
     assert r.status == "safety-stop" and r.meta["safety"]["reason"] in ("deadline",
                                                                         "stale-state")
-    assert 1.0 < r.t[-1] < 30.0 and r.metrics is not None
+    # under way at 1 s (the status said so) and stopped long before its 30 s: the node can
+    # die right after the status of t = 1.000 s, and then the record ends on that sample
+    assert 1.0 <= r.t[-1] < 30.0 and r.metrics is not None
     assert "the robot stopped publishing" in r.meta["safety"]["note"]
     assert ours() == []
     # a killed node leaves Fast DDS's segments behind (docs/hardware.md): remove its own
