@@ -326,3 +326,22 @@ def test_run_prints_the_verdict_last_and_exits_1_when_not_settled_by_settle_by(p
     assert main([*args, "--out", str(tmp_path / "b"), "--settle-by", "0.01"]) == 1
     err = capsys.readouterr().err
     assert "not settled by 0.01 s (--settle-by 0.01): settled at " in err
+
+
+def test_the_run_loop_gives_an_allocating_law_the_robots_torque_limits(tmp_path):
+    # the metric form keeps its torque inside the limits it is given: the run loop gives it
+    # the backend's (x tau_scale), as simulate does, so a run at 40 % of Panda's torque is not
+    # the law asking past them for 50 cycles (the torque-limit stop of the passivity form,
+    # which does not allocate, in the trigger test above)
+    path = design("panda", 5.0, bound_samples=128, verify=False).controller_file.save(
+        tmp_path / "metric.json")
+    run, be = prepare(_spec(str(path)), "sim")
+    assert run.controller.name == "fixed-tsmc-metric"
+    be.connect()
+    rr = run_loop(be, run.controller, run.reference, nominal=run.nominal,
+                  model=run.robot.model, duration=1.0, pace=False,
+                  safety=SafetyLimits(tau_scale=0.4))
+    lim = 0.4 * np.asarray(be.limits.tau_max, float)
+    assert rr.reason == "completed", rr.result.message
+    assert np.all(np.abs(rr.result.tau_cmd) <= lim * (1 + 1e-9))
+    assert np.isclose(np.abs(rr.result.tau_cmd).max(axis=0) / lim, 1.0, atol=1e-6).any()

@@ -8,16 +8,20 @@ import json
 import numpy as np
 import pytest
 
+from fixedtime_robot.controllers.disturbance_observer import DisturbanceObserver
 from fixedtime_robot.controllers.friction_feedforward import ADAPTATION, FrictionFeedforward
 from fixedtime_robot.design.profile import (
     DEFAULT_BAND,
+    OBSERVER_GAIN_MAX,
     profile_disturbance,
     reference_speeds,
     sensing_band,
 )
 from fixedtime_robot.design.target import design
+from fixedtime_robot.design.verify import BAND_SHARE
 from fixedtime_robot.exceptions import InvalidArgumentError
 from fixedtime_robot.sim.build import build_run
+from fixedtime_robot.sim.envelope import envelope_of
 from fixedtime_robot.sim.realism import PROFILES, Realism, resolve_realism
 from fixedtime_robot.trajectories import Reference
 
@@ -197,11 +201,58 @@ def test_what_the_controller_knows_does_not_change_the_bench():
 
 @pytest.fixture(scope="module")
 def profile_file(tmp_path_factory):
+    """A design for ``lab`` without the disturbance observer: the law carries the profile."""
     d = design(ARM, 5.0, scenario="generic", law="fixed-tsmc-metric", realism="lab",
-               verify_samples=20, bound_samples=512)
+               verify_samples=20, bound_samples=512, observer=False)
     path = tmp_path_factory.mktemp("profile") / "c.json"
     d.controller_file.save(path)
     return d, path
+
+
+@pytest.fixture(scope="module")
+def observed_file(tmp_path_factory):
+    """The default design for ``lab`` with a payload range: the observer beside the law."""
+    d = design(ARM, 5.0, scenario="generic", law="fixed-tsmc-metric", realism="lab",
+               verify_samples=20, bound_samples=512, payload="0:0.5")
+    path = tmp_path_factory.mktemp("observed") / "c.json"
+    d.controller_file.save(path)
+    return d, path
+
+
+def test_a_design_for_a_profile_with_friction_puts_an_observer_beside_the_bare_law(
+        observed_file):
+    d, path = observed_file
+    doc = json.loads(path.read_text())["design"]
+    assert "friction_compensation" not in doc  # the observer estimates the friction
+    obs = doc["disturbance_observer"]
+    assert len(obs["gain"]) == 2 and all(0 < g <= OBSERVER_GAIN_MAX for g in obs["gain"])
+    ideal = build_run(ARM, "generic", "fixed-tsmc-metric", bound_samples=512)
+    assert d.controller_file.bounds["disturbance_bound"] == pytest.approx(
+        ideal.meta["disturbance_bound"])  # the law's bounds are the bare model's
+    v = d.verification
+    measured = v["band_measured"]  # the band: a step of the ladder, held on the corners
+    assert v["band"] in measured["ladder"] and doc["band"] == v["band"]
+    k = measured["ladder"].index(v["band"])
+    assert k >= 1 and measured["worst_settling"][k - 1] <= BAND_SHARE * 5.0
+    assert v["passed"] and v["max_settling"] < 5.0 and d.met_by == "T_verified"
+    run = build_run(ARM, controller_file=path)
+    assert isinstance(run.controller, DisturbanceObserver)
+    assert run.controller.K_O.tolist() == obs["gain"]
+    res = run.simulate(duration=5.0)
+    assert res.verdict.kind == "settled" and res.verdict.band == pytest.approx(doc["band"])
+
+
+def test_a_profile_the_law_carries_alone_gets_no_observer(profile_file):
+    # lab's friction without a payload or a rate limit (the profile_file's design, but with
+    # the observer allowed), and a profile of sensing and delay alone inside a rate limit
+    d = design(ARM, 5.0, scenario="generic", law="fixed-tsmc-metric", realism="lab",
+               verify_samples=20, bound_samples=512)
+    assert "disturbance_observer" not in d.controller_file.design
+    assert d.controller_file.gains == profile_file[0].controller_file.gains
+    d = design(ARM, 5.0, scenario="generic", law="fixed-tsmc-metric",
+               realism=Realism(delay=1, encoder_counts=10000.0), verify_samples=10,
+               bound_samples=512, envelope=envelope_of("urdf", 1000.0))
+    assert "disturbance_observer" not in d.controller_file.design
 
 
 def test_a_design_for_a_profile_records_it_and_raises_the_disturbance_bound(profile_file):

@@ -52,6 +52,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--chattering", type=common.RATE, default=1e4, metavar="NM_PER_S",
                    help="chattering budget: each verified trajectory's torque total variation "
                    "per second after T, summed over joints [N m/s] (default 1e4)")
+    p.add_argument("--no-observer", action="store_true",
+                   help="under --realism, no disturbance observer beside the law (by default "
+                   "one estimates the payload, friction and model error from the measured "
+                   "motion and the command subtracts it; its band is then measured on the "
+                   "verification's corners)")
     # the reference the user will run (default the scenario's), checked against the envelope
     common._add(p, "--reference", metavar="FILE.csv")
     common._add(p, "--frame", type=common.NAME)
@@ -63,7 +68,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(call=lambda a: design(
         common.run_spec(a), a.T, out=a.out, max_initial_error=_covered(a),
         margin_hold=a.margin_hold, torque_limits=not a.no_torque_limits,
-        verify_samples=a.verify_samples, envelope=_envelope(a), chattering=a.chattering))
+        verify_samples=a.verify_samples, envelope=_envelope(a), chattering=a.chattering,
+        observer=not a.no_observer))
 
 
 def _covered(a: argparse.Namespace) -> float:
@@ -90,7 +96,7 @@ def _envelope(a: argparse.Namespace) -> Any:
 def design(spec: RunSpec, T: float, *, out: str, max_initial_error: float = 1.0,
            margin_hold: float = 0.5, torque_limits: bool = True,
            verify_samples: int = 200, envelope: Any = None,
-           chattering: float | None = None) -> int:
+           chattering: float | None = None, observer: bool = True) -> int:
     """Design the spec's law for the target ``T`` and write the controller file.
 
     Args:
@@ -103,6 +109,7 @@ def design(spec: RunSpec, T: float, *, out: str, max_initial_error: float = 1.0,
         verify_samples: independent initial errors of the verification.
         envelope: the robot's envelope of the verification (None: the URDF's torque limits).
         chattering: the chattering budget [N m/s] of the verification.
+        observer: under a profile, a disturbance observer beside the law.
 
     Returns:
         0.
@@ -116,7 +123,7 @@ def design(spec: RunSpec, T: float, *, out: str, max_initial_error: float = 1.0,
     path = check_output_file(out, "--out")
     d = design_run(spec, T, max_initial_error=max_initial_error, kappa_h=margin_hold,
                    torque_limits=torque_limits, verify_samples=verify_samples,
-                   envelope=envelope, chattering=chattering)
+                   envelope=envelope, chattering=chattering, observer=observer)
     print(d.summary())
     feasibility = d.controller_file.design.get("feasibility")
     if feasibility:

@@ -87,6 +87,7 @@ from .grid import EXPONENTS_BETA, EXPONENTS_R, GainGrid, screen_grid
 from .profile import (
     compensation_of,
     hold_factor,
+    observer_of_run,
     profile_record,
     reference_speeds,
     sensing_band,
@@ -245,7 +246,7 @@ def design_fixed_time(spec: RunSpec, T: float, *, max_initial_error: float = 1.0
                       verify: bool = True, verify_samples: int = 200,
                       search_exponents: bool = True, velocity_filter: bool = True,
                       envelope: Envelope | None = None, chattering: float | None = None,
-                      payload: Any = None) -> Design:
+                      payload: Any = None, observer: bool = True) -> Design:
     """The least-effort gains of the spec's fixed-time law that meet ``T`` (module
     docstring), for the run the spec builds (its arm, nominal model, bounds, scenario and
     control period ``spec.dt``), verified on the bench's terms
@@ -282,6 +283,9 @@ def design_fixed_time(spec: RunSpec, T: float, *, max_initial_error: float = 1.0
         chattering: the budget [N m/s] on each verified trajectory's torque variation per
             second after T (None: reported, not a condition).
         payload: ``(low, high, frame)``: the payload range [kg] the verification draws over.
+        observer: under a profile, put a disturbance observer beside the law
+            (:func:`~.profile.observer_for`; its band is then measured,
+            :func:`~fixedtime_robot.design.verify.verify_gains`); False: none.
 
     Returns:
         The :class:`Design` (its ``controller_file`` is ready to save).
@@ -299,8 +303,12 @@ def design_fixed_time(spec: RunSpec, T: float, *, max_initial_error: float = 1.0
     law, dt, seed = spec.law_name, spec.dt, spec.seed
     run = build_run(spec.replace(law=law))
     profile = run.realism  # a design for a realism profile (.profile), or None
-    compensation = compensation_of(profile, reference_speeds(run.reference, run.duration))
     vfilter = velocity_filter_of_run(profile, run) if velocity_filter else None
+    dob = observer_of_run(profile, run) if observer else None
+    # the observer estimates the friction too: a nominal model beside it is not added (with
+    # both, the wrist of a Panda passed its velocity limit within 0.1 s, docs/design.md)
+    compensation = None if dob else compensation_of(profile, reference_speeds(run.reference,
+                                                                             run.duration))
     hold = hold_factor(profile)
     kappa_h_eff, kappa_r_eff = kappa_h * hold, kappa_r * hold
     b, p, n = run.bounds, run.controller.params, run.robot.n
@@ -345,12 +353,14 @@ def design_fixed_time(spec: RunSpec, T: float, *, max_initial_error: float = 1.0
         if rate is not None and law == "fixed-tsmc-metric":  # the law stays inside the rate
             gains["torque_rate"] = list(rate) if isinstance(rate, tuple) else rate
         ctrl = fit_to_bench(make_controller_from_bounds(law, Dynamics(run.nominal), b, dt=dt,
-                                                        **gains), profile, compensation, vfilter)
+                                                        **gains), profile, compensation, vfilter,
+                            observer=dob)
         v = verify_gains(run, ctrl, T, E, samples=verify_samples, seed=seed,
                          torque_limits=torque_limits, realism=profile,
                          band=sensing_band(profile, ctrl, vfilter), envelope=envelope,
                          chattering=chattering, payload=payload,
-                         candidates=len(attempts) + 1) if verify else None
+                         candidates=len(attempts) + 1, measure_band=dob is not None
+                         ) if verify else None
         return gains, ctrl, {"limit_scale": shrink, "gains": {
             k_: gains[k_] for k_ in ("k", "K1", "K2", "kappa0", "K0", "r", "beta")
             if k_ in gains}, **(v or {})}
@@ -421,7 +431,8 @@ def design_fixed_time(spec: RunSpec, T: float, *, max_initial_error: float = 1.0
             longer = verify_gains(run, fastest_ctrl, horizon, E, samples=verify_samples,
                                   seed=seed, torque_limits=torque_limits, realism=profile,
                                   band=sensing_band(profile, fastest_ctrl, vfilter),
-                                  envelope=envelope, chattering=chattering, payload=payload)
+                                  envelope=envelope, chattering=chattering, payload=payload,
+                                  measure_band=dob is not None)
             if longer["passed"]:
                 feasible = max(smallest0, 1.05 * longer["max_settling"])
         named = (f"the smallest feasible T is {round_up(feasible)} s" if feasible is not None
@@ -469,8 +480,8 @@ def design_fixed_time(spec: RunSpec, T: float, *, max_initial_error: float = 1.0
         nominal_sha256=model_fingerprint(run.nominal), dt=dt, theorem1=t1._asdict(),
         design={"target_T": T, "max_initial_error": E, "kappa_h": kappa_h_eff,
                 "kappa_r": kappa_reach, "reaching_amplification": accel_of[E],
-                **profile_record(profile, compensation, sensing_band(profile, ctrl, vfilter),
-                                 vfilter),
+                **profile_record(profile, compensation, sensing_band(profile, ctrl, vfilter)
+                                 if v is None else v["band"], vfilter, dob),
                 **verified, "verification": v, "attempts": attempts,
                 "effort_estimate": eff_best, "binding": binding, "usage": usage,
                 "smallest_T": smallest0, "torque_limits": torque_limits,

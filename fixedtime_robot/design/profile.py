@@ -68,7 +68,9 @@ from ..sim.sensing import RealismState
 
 __all__ = ["DEFAULT_BAND", "ProfileDisturbance", "profile_disturbance", "sensing_band",
            "hold_factor", "compensation_of", "reference_speeds", "profile_record",
-           "velocity_filter_of_run", "velocity_filter_for", "VELOCITY_FILTER"]
+           "velocity_filter_of_run", "velocity_filter_for", "VELOCITY_FILTER", "observer_for",
+           "observer_of_run", "OBSERVER_GAIN_MAX", "OBSERVER_LOWPASS", "OBSERVER_NOISE_SHARE",
+           "OBSERVER_ARM_SHARE", "HEAVY_LINK"]
 
 
 @dataclass(frozen=True)
@@ -254,13 +256,84 @@ def velocity_filter_for(realism: Realism | None, dt: float, inertia: np.ndarray,
     return VELOCITY_FILTER
 
 
+#: the disturbance observer's largest gain K_O [1/s] (its lag, 5 ms, stays above the
+#: period's and the profile's delay)
+OBSERVER_GAIN_MAX = 200.0
+#: the low-pass on the observer's estimate [Hz]
+OBSERVER_LOWPASS = 40.0
+#: the share of a joint's torque limit the observer's noise torque may take on a light link
+OBSERVER_NOISE_SHARE = 0.1
+#: ... and on the arm's heavy links, which share one gain (the worst of them at this share)
+OBSERVER_ARM_SHARE = 0.25
+#: a link is heavy (the arm's, not the wrist's) when its M̂_ii is at least this share of the
+#: largest
+HEAVY_LINK = 0.1
+
+
+def observer_for(realism: Realism | None, dt: float, inertia: np.ndarray,
+                 tau_max: np.ndarray) -> dict[str, Any] | None:
+    r"""The disturbance observer a design for ``realism`` adds
+    (:mod:`~fixedtime_robot.controllers.disturbance_observer`), or None without a profile.
+
+    The observer's estimate carries the velocity noise as the torque
+    :math:`K_{O,i}\hat M_{ii}\varepsilon_{v,i}` (:math:`\varepsilon_v` the bench's velocity
+    error bound), so the noise keeps joint :math:`i` within a share :math:`s` of its limit at
+    :math:`g_i(s) = s\,\tau_{\max,i}/(\hat M_{ii}\varepsilon_{v,i})`. With the inertia
+    error the estimate's loop is :math:`\dot r = -K_O\hat M M^{-1} r + \dots`: stable for
+    any inertia error when :math:`K_O` is one number, not when strongly coupled joints have
+    different gains (a Panda's joints 1 and 3 are coupled at 0.98 in
+    :math:`\hat M_{13}/\sqrt{\hat M_{11}\hat M_{33}}`; per-joint gains 22, 11, 34 and 36 put
+    its corners past the velocity limit with a 1.5 kg payload). So:
+
+    - the arm's heavy links (:math:`\hat M_{ii} \ge` :data:`HEAVY_LINK` of the largest) share
+      one gain, :math:`\min_i g_i(s_a)` with :math:`s_a` = :data:`OBSERVER_ARM_SHARE` (a gain
+      of 11 1/s instead of 28 left 6 of 16 corners of a 3 kg Panda past its velocity limit);
+    - the light links (the wrist, whose coupling torque is small) each get
+      :math:`\min(g_i(s), K_{\max})`, :math:`s` = :data:`OBSERVER_NOISE_SHARE`,
+      :math:`K_{\max}` = :data:`OBSERVER_GAIN_MAX` (200 instead of 95 on a Panda's joint 6
+      left 1.3e-2 rad RMS with 3 kg, against 5.4e-3);
+
+    with a low-pass of :data:`OBSERVER_LOWPASS` on the estimate. On the bundled Panda under
+    ``lab``: 28 1/s on joints 1-4, then 189, 95 and 200 (``docs/design.md``).
+
+    Args:
+        realism: the profile, or None.
+        dt: control period [s].
+        inertia: the nominal :math:`\hat M_{ii}` per joint [kg m^2] ``(n,)`` (at the start).
+        tau_max: torque limits [N m] ``(n,)`` (inf: the gain's cap).
+    """
+    if realism is None:
+        return None
+    n = len(inertia)
+    M = np.asarray(inertia, float)
+    noise = M * velocity_noise_bound(realism, dt, n)
+    lim = np.asarray(tau_max, float)
+
+    def g(share: float) -> np.ndarray:
+        return np.minimum(np.divide(share * lim, noise, out=np.full(n, OBSERVER_GAIN_MAX),
+                                    where=(noise > 0) & np.isfinite(lim)), OBSERVER_GAIN_MAX)
+
+    heavy = M >= HEAVY_LINK * M.max()
+    gain = np.where(heavy, g(OBSERVER_ARM_SHARE)[heavy].min(), g(OBSERVER_NOISE_SHARE))
+    return {"gain": [float(round(x, 3)) for x in gain], "lowpass": OBSERVER_LOWPASS}
+
+
+def observer_of_run(realism: Realism | None, run: Any) -> dict[str, Any] | None:
+    r""":func:`observer_for` of a :class:`~fixedtime_robot.sim.build.Run` (its period, its
+    nominal :math:`\hat M_{ii}` at its start, its torque limits)."""
+    inertia = np.diagonal(Dynamics(run.nominal).mass_matrix(np.asarray(run.q0, float)))
+    return observer_for(realism, run.dt, inertia, run.tau_max)
+
+
 def profile_record(realism: Realism | None, compensation: dict[str, Any] | None,
-                   band: float, velocity_filter: Any = None) -> dict[str, Any]:
+                   band: float, velocity_filter: Any = None,
+                   observer: dict[str, Any] | None = None) -> dict[str, Any]:
     """What a controller file's ``design`` records of the profile it was designed for: the
-    profile's parameters, the band, the friction compensation and the velocity filter (empty
-    without a profile)."""
+    profile's parameters, the band, the friction compensation, the velocity filter and the
+    disturbance observer (empty without a profile)."""
     if realism is None:
         return {}
     return {"realism": realism.to_dict(), "band": float(band),
             **({"friction_compensation": compensation} if compensation else {}),
-            **({"velocity_filter": velocity_filter} if velocity_filter else {})}
+            **({"velocity_filter": velocity_filter} if velocity_filter else {}),
+            **({"disturbance_observer": observer} if observer else {})}

@@ -51,6 +51,7 @@ from ..sim.spec import RunSpec
 from .common import InfeasibleTargetError
 from .profile import (
     compensation_of,
+    observer_of_run,
     profile_record,
     reference_speeds,
     sensing_band,
@@ -125,7 +126,8 @@ class SiblingDesign:
 def design_sibling(spec: RunSpec, T: float, *, max_initial_error: float = 1.0,
                    torque_limits: bool = True, verify_samples: int = 200,
                    velocity_filter: bool = True, envelope: Envelope | None = None,
-                   chattering: float | None = None, payload: Any = None) -> SiblingDesign:
+                   chattering: float | None = None, payload: Any = None,
+                   observer: bool = True) -> SiblingDesign:
     """The first candidate of :data:`CANDIDATES` whose verification passes (module docstring),
     for the run the spec builds (the default law's run: arm, nominal model, bounds, scenario,
     ``spec.dt``, profile).
@@ -142,6 +144,7 @@ def design_sibling(spec: RunSpec, T: float, *, max_initial_error: float = 1.0,
             the chassis's rate box (None: the URDF's torque limits only).
         chattering: the verification's chattering budget [N m/s] (None: reported only).
         payload: ``(low, high, frame)`` [kg], the payload range the draws cover.
+        observer: under a profile, a disturbance observer beside the law (its band measured).
 
     Returns:
         The :class:`SiblingDesign`.
@@ -152,8 +155,12 @@ def design_sibling(spec: RunSpec, T: float, *, max_initial_error: float = 1.0,
     law, dt, seed = spec.law_name, spec.dt, spec.seed
     run = build_run(spec.replace(law=law))
     profile, b, E = run.realism, run.bounds, float(max_initial_error)
-    compensation = compensation_of(profile, reference_speeds(run.reference, run.duration))
     vfilter = velocity_filter_of_run(profile, run) if velocity_filter else None
+    dob = observer_of_run(profile, run) if observer else None
+    # the observer estimates the friction too: a nominal model beside it is not added (with
+    # both, the wrist of a Panda passed its velocity limit within 0.1 s, docs/design.md)
+    compensation = None if dob else compensation_of(profile, reference_speeds(run.reference,
+                                                                             run.duration))
     nom = Dynamics(run.nominal)
     # the common band: the default law's (its delta, or its reachable band under the profile)
     default = make_controller_from_bounds("fixed-tsmc-metric", nom, b, dt=dt, phi="auto")
@@ -168,11 +175,11 @@ def design_sibling(spec: RunSpec, T: float, *, max_initial_error: float = 1.0,
         if rate is not None:
             gains["torque_rate"] = list(rate) if isinstance(rate, tuple) else rate
         ctrl = fit_to_bench(make_controller_from_bounds(law, nom, b, dt=dt, **gains), profile,
-                            compensation, vfilter)
+                            compensation, vfilter, observer=dob)
         v = verify_gains(run, ctrl, T, E, samples=verify_samples, seed=seed,
                          torque_limits=torque_limits, realism=profile, band=band,
                          envelope=envelope, chattering=chattering, payload=payload,
-                         candidates=len(attempts) + 1)
+                         candidates=len(attempts) + 1, measure_band=dob is not None)
         attempts.append({"sliding_share": share, "gains": {k: gains[k] for k in (
             "lam", "edot_max")}, **v})
         if v["passed"]:
@@ -198,7 +205,7 @@ def design_sibling(spec: RunSpec, T: float, *, max_initial_error: float = 1.0,
         urdf_sha256=urdf_fingerprint(robot.urdf_path),
         nominal_sha256=model_fingerprint(run.nominal), dt=dt,
         design={"target_T": T, "max_initial_error": E,
-                **profile_record(profile, compensation, band, vfilter),
+                **profile_record(profile, compensation, v["band"], vfilter, dob),
                 "T_verified": v["max_settling"], "T_cert_premise_held": False,
                 "verified_initial_conditions": v["initial_conditions"],
                 "verified_draws": v["draws"], "epsilon": v["epsilon"], "beta": v["beta"],

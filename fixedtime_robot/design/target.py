@@ -40,7 +40,7 @@ __all__ = ["design"]
 def design(robot: RunSpec | Any, T: float, *, max_initial_error: float = 1.0,
            kappa_h: float = 0.5, kappa_r: float = 1.8, torque_limits: bool = True,
            verify: bool = True, verify_samples: int = 200, search_exponents: bool = True,
-           envelope: Any = None, chattering: float | None = None,
+           envelope: Any = None, chattering: float | None = None, observer: bool = True,
            **fields: Any) -> Design | BaselineDesign | SiblingDesign:
     r"""The gains of the spec's law for the target ``T``, for the ideal plant or, with the
     spec's ``realism``, for that profile (:mod:`.profile`).
@@ -48,9 +48,16 @@ def design(robot: RunSpec | Any, T: float, *, max_initial_error: float = 1.0,
     For a profile, the bounds are estimated with :math:`d_M` raised by the profile's
     :func:`~.profile.profile_disturbance`, the law runs with the profile's nominal friction
     (adapted online within the box the bound covers) and a layer fitted to its sensing, and
-    (fixed-time laws) the verification runs under the profile into its reachable band. The
-    controller file records the profile, the band, the compensation and the disturbance, and
-    a run from it uses that profile unless told otherwise.
+    (fixed-time laws) the verification runs under the profile into its reachable band. With
+    ``observer`` (the default) a disturbance observer beside the law takes the profile's
+    disturbance, the payload and the friction instead (:func:`~.profile.observer_for`): the
+    law's bounds are the bare nominal model's, no nominal friction is added, the payload range
+    is drawn by the verification, and the band is measured. It is added where the law cannot
+    carry the profile alone: a payload or a payload range, or friction inside a torque-rate
+    limit (kinova under ``lab`` without either tracks better without it: 2.5e-3 against
+    1.3e-2 rad RMS). The controller file records the profile, the band, the observer or the
+    compensation, and the disturbance, and a run from it uses that profile unless told
+    otherwise.
 
     Before any design, the reference the run will follow (the spec's ``reference``, else the
     scenario's) is checked against the robot's envelope on the nominal model, with the
@@ -68,7 +75,8 @@ def design(robot: RunSpec | Any, T: float, *, max_initial_error: float = 1.0,
     realism = resolve_realism(spec.realism)
     how = dict(max_initial_error=max_initial_error, kappa_h=kappa_h, kappa_r=kappa_r,
                torque_limits=torque_limits, verify=verify, verify_samples=verify_samples,
-               search_exponents=search_exponents, envelope=envelope, chattering=chattering)
+               search_exponents=search_exponents, envelope=envelope, chattering=chattering,
+               observer=observer)
     base = build_run(spec.replace(realism=None))  # the reference, d(t)'s bound, the limits
     feasibility = _feasible(base, realism)
     if realism is None:
@@ -77,9 +85,21 @@ def design(robot: RunSpec | Any, T: float, *, max_initial_error: float = 1.0,
     pd = profile_disturbance(realism, base.robot.model, base.reference, base.duration,
                              base.tau_max, adaptation_range=compensation["adaptation"]["range"]
                              if compensation else None)
+    # with a disturbance observer the law's robust term covers what the observer leaves, for
+    # which there is no bound (T_verified only): where the law cannot carry the profile alone,
+    # a payload (or a payload range), or friction inside a torque-rate limit
+    loaded = max(pd.payload) > 0 or _payload_of(spec) is not None
+    rated = envelope is not None and torque_limits and envelope.torque_rate is not None
+    observed = bool(observer and spec.law_name not in BASELINE_LAWS
+                    and (loaded or (rated and max(pd.friction) > 0)))
+    how["observer"] = observed
     opts = {**(spec.bound_options or {}),
-            "disturbance_bound": float(base.meta["disturbance_bound"]) + pd.total}
+            "disturbance_bound": float(base.meta["disturbance_bound"])
+            + (0.0 if observed else pd.total)}
     profiled = spec.replace(realism=realism, bound_options=opts)
+    if observed:  # the law's bounds are the nominal model's; the payload range is verified
+        how["payload"] = _payload_of(spec)
+        profiled = profiled.replace(payload=None)
     try:
         d = _design(profiled, T, **how)
     except InfeasibleTargetError:
@@ -123,8 +143,8 @@ def _design(robot: RunSpec | Any, T: float, *, max_initial_error: float = 1.0,
             kappa_h: float = 0.5, kappa_r: float = 1.8, torque_limits: bool = True,
             verify: bool = True, verify_samples: int = 200, search_exponents: bool = True,
             velocity_filter: bool = True, envelope: Any = None,
-            chattering: float | None = None,
-            **fields: Any) -> Design | BaselineDesign | SiblingDesign:
+            chattering: float | None = None, observer: bool = True,
+            payload: Any = "spec", **fields: Any) -> Design | BaselineDesign | SiblingDesign:
     """The gains of the spec's law (default: the arm's default law) for the target ``T``.
 
     Args:
@@ -143,6 +163,10 @@ def _design(robot: RunSpec | Any, T: float, *, max_initial_error: float = 1.0,
         envelope: the robot's :class:`~fixedtime_robot.sim.envelope.Envelope` the
             verification runs inside (fixed-time laws; None: the URDF's torque limits only).
         chattering: the verification's chattering budget [N m/s] (fixed-time laws).
+        observer: under a profile, a disturbance observer beside the law, its band measured
+            (fixed-time laws and the metric form's siblings; False: none).
+        payload: ``(low, high, frame)`` [kg], the payload range the verification draws
+            over, or ``"spec"`` for the spec's (the range its bounds hold over).
         **fields: :class:`~fixedtime_robot.sim.spec.RunSpec` fields (``law``, ``dt``,
             ``mass_scale``, ``bound_samples``, ...), replacing a given spec's.
 
@@ -161,6 +185,7 @@ def _design(robot: RunSpec | Any, T: float, *, max_initial_error: float = 1.0,
         raise InvalidArgumentError(f"--max-initial-error must be > 0 rad, got "
                                    f"{max_initial_error}")
     law = spec.law_name
+    drawn = _payload_of(spec) if payload == "spec" else payload
     if law in SIBLING_LAWS:  # no Theorem 1: designed by the default law's verification
         if not verify:
             raise InvalidArgumentError(f"{law} has no Theorem 1: its design is its "
@@ -168,7 +193,7 @@ def _design(robot: RunSpec | Any, T: float, *, max_initial_error: float = 1.0,
         return design_sibling(spec.replace(law=law), T, max_initial_error=max_initial_error,
                               torque_limits=torque_limits, verify_samples=verify_samples,
                               velocity_filter=velocity_filter, envelope=envelope,
-                              chattering=chattering, payload=_payload_of(spec))
+                              chattering=chattering, payload=drawn, observer=observer)
     check_law(law)
     if law in BASELINE_LAWS:  # no Theorem 1: each baseline's own bound
         return design_baseline(spec.replace(law=law), T, max_initial_error=max_initial_error)
@@ -177,7 +202,7 @@ def _design(robot: RunSpec | Any, T: float, *, max_initial_error: float = 1.0,
                              verify=verify, verify_samples=verify_samples,
                              search_exponents=search_exponents,
                              velocity_filter=velocity_filter, envelope=envelope,
-                             chattering=chattering, payload=_payload_of(spec))
+                             chattering=chattering, payload=drawn, observer=observer)
 
 
 def _payload_of(spec: RunSpec) -> Any:

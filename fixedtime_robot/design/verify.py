@@ -36,6 +36,15 @@ draws bound the probability that a draw from the same distribution fails by
 were verified on the same draws and one kept, the union bound gives
 :math:`\varepsilon = \ln(K/\beta)/N` (:func:`scenario_epsilon`; :math:`\beta = 10^{-3}`).
 
+**A measured band.** A law with a disturbance observer has no formula for the band its noise
+leaves it in (:mod:`~fixedtime_robot.controllers.disturbance_observer`). Its band is then
+measured first, on the probe's corners alone (deterministic points, none of the N draws): the
+smallest step of the ladder :math:`\varepsilon_0 \cdot` :data:`BAND_STEP` :math:`^k` (from
+the sensing band :math:`\varepsilon_0` up to :data:`BAND_MAX`) that every corner settles
+into by :data:`BAND_SHARE` :math:`T` and keeps to the horizon's end, one step up for margin.
+The whole set is then verified into that band as above, so the statement over the draws
+keeps its :math:`\varepsilon`.
+
 Theorem 1 assumes no torque at a limit. The verification records, per trajectory, the last
 sample at a limit (clipped by the simulator, or put at a bound of its torque or rate box by
 the law's own allocation): where there is none on every trajectory, the premise of
@@ -59,7 +68,8 @@ from ..sim.envelope import Envelope, bounded_limits
 from ..sim.simulator import MAX_BATCH_STEPS, check_work
 
 __all__ = ["verify_gains", "verification_set", "verification_horizon", "scenario_epsilon",
-           "reaching_amplification", "stated_set", "BETA", "MAX_CORNERS", "PAYLOAD_LEVELS"]
+           "reaching_amplification", "stated_set", "BETA", "MAX_CORNERS", "PAYLOAD_LEVELS",
+           "BAND_MAX", "BAND_STEP", "BAND_SHARE"]
 
 #: the confidence parameter of the scenario statement: confidence 1 - BETA
 BETA = 1e-3
@@ -72,6 +82,12 @@ PAYLOAD_LEVELS = 4
 #: corners the probe of a verification that ends at its first failure runs first (at the
 #: payload range's ends), over the whole horizon: a failing candidate fails there for less
 PROBE = 16
+#: the widest band a measured band may be [rad]
+BAND_MAX = 0.05
+#: the ratio of the measured band's ladder
+BAND_STEP = 1.25
+#: the share of T by which every probe corner must be in a measured band's step
+BAND_SHARE = 0.5
 #: threads of the verification's batched Pinocchio calls (two cores: 1.9x on Panda)
 THREADS = max(1, min(2, os.cpu_count() or 1))
 
@@ -144,7 +160,8 @@ def verify_gains(run: Any, controller: Any, T: float, E: float, *, samples: int 
                  seed: int = 0, torque_limits: bool = True, realism: Any = None,
                  band: float | None = None, envelope: Envelope | None = None,
                  chattering: float | None = None, payload: Any = None,
-                 candidates: int = 1, fail_fast: bool = True) -> dict[str, Any]:
+                 candidates: int = 1, fail_fast: bool = True,
+                 measure_band: bool = False) -> dict[str, Any]:
     """Simulate the held loop from the verification set (module docstring).
 
     Args:
@@ -170,6 +187,8 @@ def verify_gains(run: Any, controller: Any, T: float, E: float, *, samples: int 
             or outside the band at or after T): the verdict is then known to be a failure and
             the counts are those of the rows run up to ``ended_at``. False runs every batch
             of the whole set out.
+        measure_band: measure the band on the probe's corners first (module docstring),
+            from ``band`` up; the whole set is then verified into it.
 
     Returns:
         ``passed``, ``initial_conditions`` (all), ``draws`` (N), ``epsilon`` and ``beta`` (the
@@ -181,9 +200,10 @@ def verify_gains(run: Any, controller: Any, T: float, E: float, *, samples: int 
         limit, 0 without limits), ``peak_rate`` [N m/s] and ``chattering`` [N m/s] (the
         largest over the trajectories), ``chattering_budget``, ``horizon`` [s],
         ``torque_limits``, ``band`` [rad], ``realism`` (the profile's name, None for the
-        exact loop), ``envelope``, ``set`` (the stated set, :func:`stated_set`) and
+        exact loop), ``envelope``, ``set`` (the stated set, :func:`stated_set`),
         ``ended_at`` [s] (the first proven failure that ended the verification, nan when it
-        ran out).
+        ran out) and, with ``measure_band``, ``band_measured`` (the ladder, the probe's
+        corners and their worst settling per step).
     """
     ref0 = run.reference(0.0)
     lo, hi = bounded_limits(run.robot.model)
@@ -198,8 +218,9 @@ def verify_gains(run: Any, controller: Any, T: float, E: float, *, samples: int 
     check_work(horizon, run.dt, rows=q.shape[0] * max(1, candidates), cap=MAX_BATCH_STEPS,
                what="the verification")  # before any run: samples x horizon / dt, bounded
 
-    def batch(rows: np.ndarray, m: float) -> BatchResult:
-        """The rows ``rows`` of the set, with the payload ``m`` [kg]."""
+    def batch(rows: np.ndarray, m: float, eps_: tuple[float, ...] | None = None,
+              fail: bool = fail_fast) -> BatchResult:
+        """The rows ``rows`` of the set, with the payload ``m`` [kg], into ``eps_``."""
         plant, prof = run.robot, realism
         if m > 0 and realism is not None:
             prof = dataclasses.replace(realism, payload=float(m), payload_frame=payload[2])
@@ -208,14 +229,33 @@ def verify_gains(run: Any, controller: Any, T: float, E: float, *, samples: int 
         v0 = np.broadcast_to(ref0.v, (rows.size, ref0.v.size))
         return simulate_batch(plant, controller, run.reference, duration=horizon, q0=q[rows],
                               v0=v0, dt=run.dt, tau_max=lim, error_bound=10.0 * (E + 1.0),
-                              eps=(eps,), realism=prof, envelope=env, transient=T,
-                              threads=THREADS, fail_after=T if fail_fast else None)
+                              eps=eps_ or (eps,), realism=prof, envelope=env, transient=T,
+                              threads=THREADS, fail_after=T if fail else None)
 
     parts: list[BatchResult] = []
-    if fail_fast:  # the probe: a few corners at the payload's ends, cheap to fail on
-        C = fixed - 2 * q.shape[1]
-        probe = np.arange(0, C, max(1, C // PROBE))
-        parts = [batch(probe, m) for m in dict.fromkeys((levels[0], levels[-1]))]
+    C = fixed - 2 * q.shape[1]
+    probe = np.arange(0, C, max(1, C // PROBE))
+    ends = list(dict.fromkeys((levels[0], levels[-1])))
+    measured: dict[str, Any] = {}
+    if measure_band:  # the band from the probe's corners (module docstring)
+        steps = max(1, int(np.floor(np.log(BAND_MAX / eps) / np.log(BAND_STEP) + 1e-9)))
+        ladder = tuple(float(x) for x in eps * BAND_STEP ** np.arange(steps + 1))
+        parts = [batch(probe, m, ladder, fail=False) for m in ends]
+        res = _merge(parts)
+        failed = res.diverged | res.stopped
+        worst = [float(np.max(res.settling[:, k])) if not failed.any() else float("nan")
+                 for k in range(len(ladder))]
+        held = [k for k, w in enumerate(worst) if w <= BAND_SHARE * T]  # nan: False
+        measured = {"ladder": list(ladder), "corners": int(res.size), "worst_settling": worst,
+                    "share_of_T": BAND_SHARE}
+        band_ok = bool(held) and held[0] + 1 < len(ladder)
+        if band_ok:
+            eps, parts = float(ladder[held[0] + 1]), []
+        else:  # no step holds: the probe's verdict, into the widest step
+            res.eps, res.settling = res.eps[-1:], res.settling[:, -1:]
+            eps, parts = float(ladder[-1]), [res]
+    elif fail_fast:  # the probe: a few corners at the payload's ends, cheap to fail on
+        parts = [batch(probe, m) for m in ends]
         if not any(np.isfinite(p.failed_at) for p in parts):
             parts = []  # passed: the whole set decides
     for j, m in enumerate(levels if not parts else []):
@@ -226,9 +266,13 @@ def verify_gains(run: Any, controller: Any, T: float, E: float, *, samples: int 
         if np.isfinite(parts[-1].failed_at):
             break  # a payload level failed: the verdict is known
     res = _merge(parts)
-    return _verdict(res, T, lim, eps, chattering, samples, candidates, horizon, torque_limits,
-                    realism, env, stated_set(E, samples, fixed, payload, len(levels)
-                                             if payload is not None else 0))
+    out = _verdict(res, T, lim, eps, chattering, samples, candidates, horizon, torque_limits,
+                   realism, env, stated_set(E, samples, fixed, payload, len(levels)
+                                            if payload is not None else 0))
+    if measure_band:
+        out["passed"] = out["passed"] and band_ok
+        out["band_measured"] = measured
+    return out
 
 
 def _merge(parts: list[BatchResult]) -> BatchResult:

@@ -194,6 +194,7 @@ def run_loop(backend: Backend, controller: Controller, reference: Trajectory, *,
         safety = dataclasses.replace(safety, deadline=float("inf"))
     dog = Watchdog(safety, model, dt)
     tau_max = np.asarray(backend.limits.tau_max, dtype=float) * safety.tau_scale
+    controller.set_torque_limits(tau_max)  # a law that allocates keeps inside them, as in sim
     try:
         dtau = np.broadcast_to(np.asarray(backend.limits.dtau_max if safety.dtau_max is None
                                           else safety.dtau_max, dtype=float), (n,))

@@ -254,8 +254,9 @@ def build(spec: RunSpec) -> Run:
     # realism: phi="auto" knows the noise (through the file's velocity filter) and the delay;
     # the file's nominal friction model goes into the law's feedforward
     comp, vfilter = designed.get("friction_compensation"), designed.get("velocity_filter")
+    observer = designed.get("disturbance_observer")
     layer = sensing_layer(ctrl, sensing, filter_cutoff=vfilter)
-    ctrl = fit_to_bench(ctrl, None, comp, vfilter, dt=spec.dt)
+    ctrl = fit_to_bench(ctrl, None, comp, vfilter, dt=spec.dt, observer=observer)
 
     ref = sc.trajectory(plant) if user_ref is None else user_ref
     if ref.n != plant.n:
@@ -292,6 +293,7 @@ def build(spec: RunSpec) -> Run:
         **({"design_realism": designed["realism"]} if designed.get("realism") else {}),
         **({"friction_compensation": comp} if comp else {}),
         **({"velocity_filter": vfilter} if vfilter else {}),
+        **({"disturbance_observer": observer} if observer else {}),
         **({"stated_time": dict(zip(("T", "kind"), cf.stated_time)),
             "design_summary": (cf.design or {}).get("summary")}
            if cf is not None and controller == cf.law and cf.stated_time is not None else {}),

@@ -210,10 +210,11 @@ def sensing_layer(controller: Any, realism: Realism | None, eta: float = 1.0,
 
 def fit_to_bench(controller: Any, realism: Realism | None,
                  compensation: dict[str, Any] | None = None,
-                 velocity_filter: Any = None, dt: float | None = None) -> Any:
+                 velocity_filter: Any = None, dt: float | None = None,
+                 observer: dict[str, Any] | None = None) -> Any:
     """The law as it runs on a profile's bench: its own velocity filter, its auto layer fitted
-    to the sensing through that filter (:func:`sensing_layer`, on the law itself), and the
-    nominal friction in its feedforward.
+    to the sensing through that filter (:func:`sensing_layer`, on the law itself), a
+    disturbance observer around them, and the nominal friction in its feedforward.
 
     Args:
         controller: the law just built (its layer is changed in place).
@@ -227,17 +228,23 @@ def fit_to_bench(controller: Any, realism: Realism | None,
             period), or None.
         dt: the control period [s] the filter is stepped at (default the law's ``dt``; a law
             without one, e.g. computed torque, needs it given).
+        observer: ``{"gain": K_O [1/s], "lowpass": f_r [Hz]}`` (a
+            :class:`~fixedtime_robot.controllers.disturbance_observer.DisturbanceObserver`),
+            or None.
 
     Returns:
         The law to run: ``controller``, or it wrapped.
     """
+    from ..controllers.disturbance_observer import DisturbanceObserver
     from ..controllers.friction_feedforward import FrictionFeedforward
     from ..controllers.velocity_filter import VelocityFilter
 
     sensing_layer(controller, realism, filter_cutoff=velocity_filter)
-    law = controller
+    law, period = controller, controller.dt if dt is None else dt
     if np.isfinite(cutoffs(velocity_filter, controller.n)).any():
-        law = VelocityFilter(law, velocity_filter, controller.dt if dt is None else dt)
+        law = VelocityFilter(law, velocity_filter, period)
+    if observer:
+        law = DisturbanceObserver(law, observer["gain"], observer.get("lowpass"), period)
     if compensation:
         law = FrictionFeedforward(law, compensation["viscous"], compensation["coulomb"],
                                   **{k: compensation[k] for k in ("velocity", "adaptation")
