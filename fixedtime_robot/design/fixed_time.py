@@ -386,7 +386,8 @@ def design_fixed_time(spec: RunSpec, T: float, *, max_initial_error: float = 1.0
                 if not verify or rec["passed"]:
                     passing.append((rec.get("peak_torque_ratio", 0.0), eff, point, grid, gains,
                                     ctrl, rec))
-                if not verify or (rec["passed"] and rec["premise_held"]):
+                # under a profile Theorem 1 does not apply: the first that passes is kept
+                if not verify or (rec["passed"] and (rec["premise_held"] or profile)):
                     break
             if passing:
                 break

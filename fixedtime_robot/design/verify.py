@@ -27,8 +27,9 @@ band before :math:`T` and stays in it to the horizon's end, and, with a chatteri
 its sent torque's total variation per second after :math:`T` is within it. Its worst settling
 time is :math:`T_{verified}`. Every trajectory must pass, so a verification ends at its first
 proven failure (a trajectory diverged, stopped, or outside the band at a sample at or after
-:math:`T`), after a probe of :data:`PROBE` corners over the whole horizon: a failing
-candidate costs a fraction of a passing one (``design`` under a profile screens up to a dozen).
+:math:`T`), after a probe of :data:`PROBE` corners over the whole horizon, which also ends it
+when a corner is past the chattering budget: a failing candidate costs a fraction of a passing
+one (``design`` under a profile screens up to a dozen).
 
 **The statement.** By the scenario approach (Campi and Garatti), 0 failures in N independent
 draws bound the probability that a draw from the same distribution fails by
@@ -256,7 +257,7 @@ def verify_gains(run: Any, controller: Any, T: float, E: float, *, samples: int 
             eps, parts = float(ladder[-1]), [res]
     elif fail_fast:  # the probe: a few corners at the payload's ends, cheap to fail on
         parts = [batch(probe, m) for m in ends]
-        if not any(np.isfinite(p.failed_at) for p in parts):
+        if not any(np.isfinite(p.failed_at) or _over(p, chattering) for p in parts):
             parts = []  # passed: the whole set decides
     for j, m in enumerate(levels if not parts else []):
         rows = np.arange(fixed, q.shape[0])[(np.arange(q.shape[0] - fixed) % len(levels)) == j]
@@ -273,6 +274,11 @@ def verify_gains(run: Any, controller: Any, T: float, E: float, *, samples: int 
         out["passed"] = out["passed"] and band_ok
         out["band_measured"] = measured
     return out
+
+
+def _over(res: BatchResult, budget: float | None) -> bool:
+    """Some trajectory of ``res`` ran out its horizon past the chattering budget."""
+    return budget is not None and bool(np.any(res.chattering > budget))
 
 
 def _merge(parts: list[BatchResult]) -> BatchResult:
