@@ -72,7 +72,8 @@ def base_documents() -> dict[str, bytes]:
                 "T_cert": 4.98, "T_cert_premise_held": False, "target_met_by": "T_verified",
                 "velocity_filter": 25.0,  # every section a design writes, for the mutations
                 "friction_compensation": {"viscous": 0.4, "coulomb": 0.8, "adaptation": {
-                    "time": 0.5, "error": 0.005, "range": 0.5, "speeds": [0.66, 0.47]}}})
+                    "time": 0.5, "error": 0.005, "range": 0.5, "speeds": [0.66, 0.47]}},
+                "disturbance_observer": {"gain": [30.0, 200.0], "lowpass": 40.0}})
     lab = {k: v for k, v in PROFILES["lab"].to_dict().items() if v is not None}
     toml = "\n".join(f"{k} = {json.dumps(v)}" for k, v in lab.items()) + "\n"
     return {"controller.json": json.dumps(cf.to_dict()).encode(),

@@ -295,3 +295,15 @@ def test_a_robust_design_from_an_uncertainty_set_rebuilds_the_same_law_from_its_
     run = build_run("su2020_2dof", controller_file=path)
     assert run.bounds.mode == "uncertainty-set" and run.meta["nominal"]["uncertainty_set"] == 0.1
     assert run.controller.convergence_time().T == pytest.approx(d.T, abs=1e-12) and d.T <= 5.0
+
+
+def test_a_candidate_whose_probe_corners_chatter_past_the_budget_ends_after_the_probe():
+    # the budget is a condition on every trajectory: a corner past it fails the candidate,
+    # so the verification stops at the probe instead of running the whole set out
+    run = build_run("su2020_2dof", None, "fixed-tsmc-metric", bound_samples=SAMPLES)
+    free = verify_gains(run, run.controller, 2.0, 0.2, samples=8, chattering=None)
+    assert free["passed"] and free["initial_conditions"] == 4 + 4 + 8  # corners, axes, draws
+    budget = 0.5 * free["chattering"]  # below what the corners do
+    tight = verify_gains(run, run.controller, 2.0, 0.2, samples=8, chattering=budget)
+    assert not tight["passed"] and tight["over_budget"] >= 1
+    assert tight["initial_conditions"] < free["initial_conditions"]  # the probe's corners only
