@@ -250,11 +250,13 @@ def verify_gains(run: Any, controller: Any, T: float, E: float, *, samples: int 
         measured = {"ladder": list(ladder), "corners": int(res.size), "worst_settling": worst,
                     "share_of_T": BAND_SHARE}
         band_ok = bool(held) and held[0] + 1 < len(ladder)
-        if band_ok:
-            eps, parts = float(ladder[held[0] + 1]), []
-        else:  # no step holds: the probe's verdict, into the widest step
-            res.eps, res.settling = res.eps[-1:], res.settling[:, -1:]
-            eps, parts = float(ladder[-1]), [res]
+        k = held[0] + 1 if band_ok else len(ladder) - 1
+        eps = float(ladder[k])
+        if band_ok and not _over(res, chattering):
+            parts = []  # the whole set decides, into the measured band
+        else:  # no step holds, or a corner chatters past the budget: the probe's verdict
+            res.eps, res.settling = res.eps[k:k + 1], res.settling[:, k:k + 1]
+            parts = [res]
     elif fail_fast:  # the probe: a few corners at the payload's ends, cheap to fail on
         parts = [batch(probe, m) for m in ends]
         if not any(np.isfinite(p.failed_at) or _over(p, chattering) for p in parts):
