@@ -85,13 +85,11 @@ from ..sim.spec import RunSpec
 from .common import InfeasibleTargetError, round_up, verification_failures
 from .grid import EXPONENTS_BETA, EXPONENTS_R, GainGrid, screen_grid
 from .profile import (
-    compensation_of,
+    bench_additions,
     hold_factor,
-    observer_of_run,
     profile_record,
     reference_speeds,
     sensing_band,
-    velocity_filter_of_run,
 )
 from .verify import reaching_amplification, scenario_epsilon, verify_gains
 
@@ -303,12 +301,8 @@ def design_fixed_time(spec: RunSpec, T: float, *, max_initial_error: float = 1.0
     law, dt, seed = spec.law_name, spec.dt, spec.seed
     run = build_run(spec.replace(law=law))
     profile = run.realism  # a design for a realism profile (.profile), or None
-    vfilter = velocity_filter_of_run(profile, run) if velocity_filter else None
-    dob = observer_of_run(profile, run) if observer else None
-    # the observer estimates the friction too: a nominal model beside it is not added (with
-    # both, the wrist of a Panda passed its velocity limit within 0.1 s, docs/design.md)
-    compensation = None if dob else compensation_of(profile, reference_speeds(run.reference,
-                                                                             run.duration))
+    bench = bench_additions(profile, run, velocity_filter=velocity_filter, observer=observer)
+    compensation, vfilter, dob = bench.compensation, bench.velocity_filter, bench.observer
     hold = hold_factor(profile)
     kappa_h_eff, kappa_r_eff = kappa_h * hold, kappa_r * hold
     b, p, n = run.bounds, run.controller.params, run.robot.n

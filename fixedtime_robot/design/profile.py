@@ -70,7 +70,7 @@ __all__ = ["DEFAULT_BAND", "ProfileDisturbance", "profile_disturbance", "sensing
            "hold_factor", "compensation_of", "reference_speeds", "profile_record",
            "velocity_filter_of_run", "velocity_filter_for", "VELOCITY_FILTER", "observer_for",
            "observer_of_run", "OBSERVER_GAIN_MAX", "OBSERVER_LOWPASS", "OBSERVER_NOISE_SHARE",
-           "OBSERVER_ARM_SHARE", "HEAVY_LINK"]
+           "OBSERVER_ARM_SHARE", "HEAVY_LINK", "BenchAdditions", "bench_additions"]
 
 
 @dataclass(frozen=True)
@@ -323,6 +323,37 @@ def observer_of_run(realism: Realism | None, run: Any) -> dict[str, Any] | None:
     nominal :math:`\hat M_{ii}` at its start, its torque limits)."""
     inertia = np.diagonal(Dynamics(run.nominal).mass_matrix(np.asarray(run.q0, float)))
     return observer_for(realism, run.dt, inertia, run.tau_max)
+
+
+@dataclass(frozen=True)
+class BenchAdditions:
+    """What a design for a profile puts around the law (:func:`bench_additions`).
+
+    Attributes:
+        compensation: the nominal friction model in the feedforward
+            (:func:`compensation_of`), or None.
+        velocity_filter: the law's own velocity filter [Hz] (:func:`velocity_filter_for`), or
+            None.
+        observer: the disturbance observer (:func:`observer_for`), or None.
+    """
+
+    compensation: dict[str, Any] | None
+    velocity_filter: float | None
+    observer: dict[str, Any] | None
+
+
+def bench_additions(realism: Realism | None, run: Any, *, velocity_filter: bool = True,
+                    observer: bool = False) -> BenchAdditions:
+    """The additions around the law of a design for ``realism`` on a
+    :class:`~fixedtime_robot.sim.build.Run`: its velocity filter (``velocity_filter``), its
+    disturbance observer (``observer``), and the nominal friction feedforward, which is not
+    added beside an observer (the observer estimates the friction too; with both, the wrist
+    of a Panda passed its velocity limit within 0.1 s, ``docs/design.md``)."""
+    dob = observer_of_run(realism, run) if observer else None
+    return BenchAdditions(
+        None if dob else compensation_of(realism, reference_speeds(run.reference,
+                                                                   run.duration)),
+        velocity_filter_of_run(realism, run) if velocity_filter else None, dob)
 
 
 def profile_record(realism: Realism | None, compensation: dict[str, Any] | None,

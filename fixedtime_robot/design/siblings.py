@@ -50,12 +50,9 @@ from ..sim.noise import fit_to_bench
 from ..sim.spec import RunSpec
 from .common import InfeasibleTargetError
 from .profile import (
-    compensation_of,
-    observer_of_run,
+    bench_additions,
     profile_record,
-    reference_speeds,
     sensing_band,
-    velocity_filter_of_run,
 )
 from .verify import scenario_epsilon, verify_gains
 
@@ -155,12 +152,8 @@ def design_sibling(spec: RunSpec, T: float, *, max_initial_error: float = 1.0,
     law, dt, seed = spec.law_name, spec.dt, spec.seed
     run = build_run(spec.replace(law=law))
     profile, b, E = run.realism, run.bounds, float(max_initial_error)
-    vfilter = velocity_filter_of_run(profile, run) if velocity_filter else None
-    dob = observer_of_run(profile, run) if observer else None
-    # the observer estimates the friction too: a nominal model beside it is not added (with
-    # both, the wrist of a Panda passed its velocity limit within 0.1 s, docs/design.md)
-    compensation = None if dob else compensation_of(profile, reference_speeds(run.reference,
-                                                                             run.duration))
+    bench = bench_additions(profile, run, velocity_filter=velocity_filter, observer=observer)
+    compensation, vfilter, dob = bench.compensation, bench.velocity_filter, bench.observer
     nom = Dynamics(run.nominal)
     # the common band: the default law's (its delta, or its reachable band under the profile)
     default = make_controller_from_bounds("fixed-tsmc-metric", nom, b, dt=dt, phi="auto")

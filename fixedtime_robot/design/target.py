@@ -88,7 +88,8 @@ def design(robot: RunSpec | Any, T: float, *, max_initial_error: float = 1.0,
     # with a disturbance observer the law's robust term covers what the observer leaves, for
     # which there is no bound (T_verified only): where the law cannot carry the profile alone,
     # a payload (or a payload range), or friction inside a torque-rate limit
-    loaded = max(pd.payload) > 0 or _payload_of(spec) is not None
+    drawn = _payload_of(spec)
+    loaded = max(pd.payload) > 0 or drawn is not None
     rated = envelope is not None and torque_limits and envelope.torque_rate is not None
     observed = bool(observer and spec.law_name not in BASELINE_LAWS
                     and (loaded or (rated and max(pd.friction) > 0)))
@@ -98,7 +99,7 @@ def design(robot: RunSpec | Any, T: float, *, max_initial_error: float = 1.0,
             + (0.0 if observed else pd.total)}
     profiled = spec.replace(realism=realism, bound_options=opts)
     if observed:  # the law's bounds are the nominal model's; the payload range is verified
-        how["payload"] = _payload_of(spec)
+        how["payload"] = drawn
         profiled = profiled.replace(payload=None)
     try:
         d = _design(profiled, T, **how)
