@@ -41,7 +41,7 @@ import numpy as np
 from ..exceptions import InvalidArgumentError
 from ..trajectories import Reference
 from .base import Array, Controller
-from .velocity_filter import lowpass_coefficient
+from .velocity_filter import lowpass_coefficient, per_joint_cutoffs
 from .wrapped import WrappedLaw
 
 __all__ = ["DisturbanceObserver"]
@@ -69,8 +69,7 @@ class DisturbanceObserver(WrappedLaw):
                                        f"got {dt!r}")
         try:
             K_O = np.broadcast_to(np.asarray(gain, dtype=float), (self.n,)).copy()
-            raw = np.broadcast_to(np.asarray(lowpass, dtype=object), (self.n,))
-            f_r = np.array([np.nan if x is None else float(x) for x in raw])
+            f_r, valid = per_joint_cutoffs(lowpass, self.n)
         except (TypeError, ValueError):
             raise InvalidArgumentError(f"disturbance observer: gain and lowpass must be one "
                                        f"number or {self.n} each, got {gain!r} and {lowpass!r}"
@@ -78,7 +77,7 @@ class DisturbanceObserver(WrappedLaw):
         if not np.all(np.isfinite(K_O) & (K_O >= 0)):
             raise InvalidArgumentError(f"disturbance observer: gain K_O must be finite and >= 0 "
                                        f"[1/s], got {gain!r}")
-        if np.any(~np.isnan(f_r) & ~(np.isfinite(f_r) & (f_r > 0))):
+        if not valid:
             raise InvalidArgumentError(f"disturbance observer: lowpass must be > 0 [Hz] (or "
                                        f"None), got {lowpass!r}")
         self.K_O, self.f_r, self.observer_dt = K_O, f_r, float(dt)  # (n,) [1/s], (n,) [Hz]

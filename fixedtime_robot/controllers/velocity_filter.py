@@ -27,7 +27,7 @@ from ..trajectories import Reference
 from .base import Array, Controller
 from .wrapped import WrappedLaw
 
-__all__ = ["VelocityFilter", "lowpass_coefficient"]
+__all__ = ["VelocityFilter", "lowpass_coefficient", "per_joint_cutoffs"]
 
 
 def lowpass_coefficient(cutoff: Any, dt: float) -> Any:
@@ -37,6 +37,18 @@ def lowpass_coefficient(cutoff: Any, dt: float) -> Any:
     fc = np.asarray(np.nan if cutoff is None else cutoff, dtype=float)
     return np.where(np.isnan(fc), 1.0, 1.0 - np.exp(-2.0 * np.pi * np.where(np.isnan(fc), 0.0,
                                                                             fc) * dt))
+
+
+def per_joint_cutoffs(cutoff: Any, n: int) -> tuple[Array, bool]:
+    """Cut-offs [Hz] per joint ``(n,)`` from one value or ``n`` (None for an unfiltered joint:
+    nan), and whether every given one is a finite number > 0.
+
+    Raises:
+        TypeError, ValueError: neither one value nor ``n``, or an entry that is no number.
+    """
+    raw = np.broadcast_to(np.asarray(cutoff, dtype=object), (n,))
+    fc = np.array([np.nan if x is None else float(x) for x in raw])
+    return fc, not np.any(~np.isnan(fc) & ~(np.isfinite(fc) & (fc > 0)))
 
 
 class VelocityFilter(WrappedLaw):
@@ -60,13 +72,12 @@ class VelocityFilter(WrappedLaw):
             raise InvalidArgumentError(f"velocity filter: dt must be a finite number > 0, got "
                                        f"{dt!r}")
         try:
-            raw = np.broadcast_to(np.asarray(cutoff, dtype=object), (self.n,))
-            fc = np.array([np.nan if x is None else float(x) for x in raw])
+            fc, valid = per_joint_cutoffs(cutoff, self.n)
         except (TypeError, ValueError):
             raise InvalidArgumentError(f"velocity filter: cutoff must be one number or {self.n} "
                                        f"(None for an unfiltered joint) [Hz], got {cutoff!r}"
                                        ) from None
-        if np.any(~np.isnan(fc) & ~(np.isfinite(fc) & (fc > 0))):
+        if not valid:
             raise InvalidArgumentError(f"velocity filter: a cutoff must be a finite number > 0 "
                                        f"[Hz] (or None), got {cutoff!r}")
         self.cutoff = fc                                    # (n,) [Hz], nan: unfiltered
