@@ -31,6 +31,8 @@ from pathlib import Path
 
 import numpy as np
 
+from fixedtime_robot.sim.results import SimulationResult
+
 #: per arm: the design's envelope options and the payload range's top [kg]
 ARMS = {
     "panda": (["--envelope", "franka"], 3.0),
@@ -67,9 +69,8 @@ def check_run(arm: str, cf: dict, payload: float, relative: bool, out: Path,
             "--realism-set", f"payload={payload:g}", "--out", str(out)]
     done = cli(*argv, *(["--relative"] if relative else []))
     d = cf["design"]
-    meta = json.loads((out / "result.json").read_text())
-    data, timing = np.load(out / "result.npz"), np.load(out / "timing.npz")
-    t, e = data["t"], np.linalg.norm(data["e"], axis=1)
+    r, timing = SimulationResult.load(out), np.load(out / "timing.npz")
+    t, e = r.t, np.linalg.norm(r.e, axis=1)
     T, band, dt = float(d["target_T"]), float(d["band"]), float(cf["dt"])
     outside = np.flatnonzero(e > band)
     settled = float(t[outside[-1] + 1]) if outside.size and outside[-1] + 1 < t.size else (
@@ -81,7 +82,7 @@ def check_run(arm: str, cf: dict, payload: float, relative: bool, out: Path,
     span = max(t[-1] - T, dt)
     chattering = float(rate[after].sum() * dt / span) if after.any() else float("nan")
     rms = float(np.sqrt(np.mean(e[t >= T] ** 2))) if (t >= T).any() else float("nan")
-    reason = meta["meta"]["safety"]["reason"] if "meta" in meta else meta["safety"]["reason"]
+    reason = r.meta["safety"]["reason"]
     checks = {"no stop": reason == "completed",
               "settled by T_verified": settled <= float(d["T_verified"]) + 5 * dt,
               "RMS": rms <= RMS_MAX, "rate": float(rate.max()) <= RATE + 1e-6,
