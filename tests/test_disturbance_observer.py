@@ -18,6 +18,7 @@ from fixedtime_robot.controllers.wrapped import WrappedLaw
 from fixedtime_robot.design.profile import (
     HEAVY_LINK,
     OBSERVER_ARM_SHARE,
+    OBSERVER_COUPLED,
     OBSERVER_GAIN_MAX,
     OBSERVER_LOWPASS,
     OBSERVER_NOISE_SHARE,
@@ -157,6 +158,27 @@ def test_the_design_gives_the_heavy_links_one_gain_and_each_light_link_its_own()
     assert K.max() <= OBSERVER_GAIN_MAX and K[-1] == OBSERVER_GAIN_MAX
     assert o["lowpass"] == OBSERVER_LOWPASS
     assert observer_for(None, DT, inertia, tau_max) is None
+
+
+def test_strongly_coupled_joints_share_the_least_gain_of_their_group():
+    """A Kinova-like inertia: joint 5 (light) coupled at 0.84 to joint 3 (heavy) takes the heavy
+    links' gain; joints 1 and 4 (both light, coupled at 0.73) share the smaller of theirs;
+    joint 6, coupled at 0.41 (under the threshold), keeps its own."""
+    lab = PROFILES["lab"]
+    d = np.array([0.01, 1.2, 0.26, 0.06, 0.02, 0.003])  # M_ii [kg m^2]
+    c = np.eye(6)
+    for i, j, x in ((2, 4, -0.84), (0, 3, 0.73), (3, 5, 0.41)):
+        c[i, j] = c[j, i] = x
+    M = np.sqrt(d)[:, None] * c * np.sqrt(d)[None, :]
+    np.linalg.cholesky(M)  # a mass matrix: positive definite
+    tau_max = np.array([40.0, 80.0, 40.0, 20.0, 20.0, 20.0])
+    own = np.array(observer_for(lab, DT, d, tau_max)["gain"])  # the diagonal alone: no groups
+    K = np.array(observer_for(lab, DT, M, tau_max)["gain"])
+    assert 0.41 < OBSERVER_COUPLED <= 0.73
+    assert K[1] == K[2] == K[4] == min(own[1], own[4]) < own[4]
+    assert K[0] == K[3] == min(own[0], own[3]) < own[0]
+    assert K[5] == own[5]
+    assert np.all(K <= own)  # grouping only ever lowers a gain
 
 
 @pytest.fixture(scope="module")

@@ -69,8 +69,9 @@ from ..sim.sensing import RealismState
 __all__ = ["DEFAULT_BAND", "ProfileDisturbance", "profile_disturbance", "sensing_band",
            "hold_factor", "compensation_of", "reference_speeds", "profile_record",
            "velocity_filter_of_run", "velocity_filter_for", "VELOCITY_FILTER", "observer_for",
-           "observer_of_run", "OBSERVER_GAIN_MAX", "OBSERVER_LOWPASS", "OBSERVER_NOISE_SHARE",
-           "OBSERVER_ARM_SHARE", "HEAVY_LINK", "BenchAdditions", "bench_additions"]
+           "observer_of_run", "OBSERVER_COUPLED", "OBSERVER_GAIN_MAX", "OBSERVER_LOWPASS",
+           "OBSERVER_NOISE_SHARE", "OBSERVER_ARM_SHARE", "HEAVY_LINK", "BenchAdditions",
+           "bench_additions"]
 
 
 @dataclass(frozen=True)
@@ -265,6 +266,8 @@ OBSERVER_LOWPASS = 40.0
 OBSERVER_NOISE_SHARE = 0.1
 #: ... and on the arm's heavy links, which share one gain (the worst of them at this share)
 OBSERVER_ARM_SHARE = 0.25
+#: joints coupled at least this much in the nominal inertia share one observer gain
+OBSERVER_COUPLED = 0.7
 #: a link is heavy (the arm's, not the wrist's) when its M̂_ii is at least this share of the
 #: largest
 HEAVY_LINK = 0.1
@@ -282,16 +285,21 @@ def observer_for(realism: Realism | None, dt: float, inertia: np.ndarray,
     error the estimate's loop is :math:`\dot r = -K_O\hat M M^{-1} r + \dots`: stable for
     any inertia error when :math:`K_O` is one number, not when strongly coupled joints have
     different gains (a Panda's joints 1 and 3 are coupled at 0.98 in
-    :math:`\hat M_{13}/\sqrt{\hat M_{11}\hat M_{33}}`; per-joint gains 22, 11, 34 and 36 put
-    its corners past the velocity limit with a 1.5 kg payload). So:
+    :math:`c_{ij} = \hat M_{ij}/\sqrt{\hat M_{ii}\hat M_{jj}}`; per-joint gains 22, 11, 34 and
+    36 put its corners past the velocity limit with a 1.5 kg payload). So:
 
     - the arm's heavy links (:math:`\hat M_{ii} \ge` :data:`HEAVY_LINK` of the largest) share
       one gain, :math:`\min_i g_i(s_a)` with :math:`s_a` = :data:`OBSERVER_ARM_SHARE` (a gain
       of 11 1/s instead of 28 left 6 of 16 corners of a 3 kg Panda past its velocity limit);
-    - the light links (the wrist, whose coupling torque is small) each get
-      :math:`\min(g_i(s), K_{\max})`, :math:`s` = :data:`OBSERVER_NOISE_SHARE`,
-      :math:`K_{\max}` = :data:`OBSERVER_GAIN_MAX` (200 instead of 95 on a Panda's joint 6
-      left 1.3e-2 rad RMS with 3 kg, against 5.4e-3);
+    - the light links each get :math:`\min(g_i(s), K_{\max})`, :math:`s` =
+      :data:`OBSERVER_NOISE_SHARE`, :math:`K_{\max}` = :data:`OBSERVER_GAIN_MAX` (200 instead
+      of 95 on a Panda's joint 6 left 1.3e-2 rad RMS with 3 kg, against 5.4e-3);
+    - joints coupled at :math:`|c_{ij}| \ge` :data:`OBSERVER_COUPLED` (with ``inertia`` the
+      whole :math:`\hat M`) share the least gain of their group, the heavy links' group
+      included (a Kinova's joint 5, :math:`\hat M_{55}` = 0.025 kg m^2, is coupled at 0.84 to
+      joint 3: at 200 1/s beside the arm's 57, 4 of 29 of its design's verification draws in
+      the exact loop, its velocity filter kept, passed the velocity limit within 35 ms; 1 with
+      the group's 57);
 
     with a low-pass of :data:`OBSERVER_LOWPASS` on the estimate. On the bundled Panda under
     ``lab``: 28 1/s on joints 1-4, then 189, 95 and 200 (``docs/design.md``).
@@ -299,13 +307,15 @@ def observer_for(realism: Realism | None, dt: float, inertia: np.ndarray,
     Args:
         realism: the profile, or None.
         dt: control period [s].
-        inertia: the nominal :math:`\hat M_{ii}` per joint [kg m^2] ``(n,)`` (at the start).
+        inertia: the nominal :math:`\hat M(q_0)` [kg m^2] ``(n, n)``, or its diagonal
+            :math:`\hat M_{ii}` ``(n,)`` (no coupling groups then).
         tau_max: torque limits [N m] ``(n,)`` (inf: the gain's cap).
     """
     if realism is None:
         return None
-    n = len(inertia)
-    M = np.asarray(inertia, float)
+    Mq = np.asarray(inertia, float)
+    M = np.diagonal(Mq).copy() if Mq.ndim == 2 else Mq
+    n = len(M)
     noise = M * velocity_noise_bound(realism, dt, n)
     lim = np.asarray(tau_max, float)
 
@@ -314,15 +324,22 @@ def observer_for(realism: Realism | None, dt: float, inertia: np.ndarray,
                                     where=(noise > 0) & np.isfinite(lim)), OBSERVER_GAIN_MAX)
 
     heavy = M >= HEAVY_LINK * M.max()
-    gain = np.where(heavy, g(OBSERVER_ARM_SHARE)[heavy].min(), g(OBSERVER_NOISE_SHARE))
+    gain = np.where(heavy, g(OBSERVER_ARM_SHARE), g(OBSERVER_NOISE_SHARE))
+    group = np.where(heavy, int(np.argmax(heavy)), np.arange(n))  # the heavy links: one group
+    if Mq.ndim == 2:
+        d = np.sqrt(np.maximum(M, np.finfo(float).tiny))
+        coupled = np.abs(Mq) / np.outer(d, d) >= OBSERVER_COUPLED
+        for i, j in zip(*np.nonzero(np.triu(coupled, 1))):  # merge the two groups
+            group[group == group[j]] = group[i]
+    gain = np.array([gain[group == group[i]].min() for i in range(n)])
     return {"gain": [float(round(x, 3)) for x in gain], "lowpass": OBSERVER_LOWPASS}
 
 
 def observer_of_run(realism: Realism | None, run: Any) -> dict[str, Any] | None:
     r""":func:`observer_for` of a :class:`~fixedtime_robot.sim.build.Run` (its period, its
-    nominal :math:`\hat M_{ii}` at its start, its torque limits)."""
-    inertia = np.diagonal(Dynamics(run.nominal).mass_matrix(np.asarray(run.q0, float)))
-    return observer_for(realism, run.dt, inertia, run.tau_max)
+    nominal :math:`\hat M` at its start, its torque limits)."""
+    M = Dynamics(run.nominal).mass_matrix(np.asarray(run.q0, float))
+    return observer_for(realism, run.dt, M, run.tau_max)
 
 
 @dataclass(frozen=True)
