@@ -14,7 +14,7 @@ user types it. Every run is checked on the acceptance's terms:
   within the file's budget.
 
     python scripts/bench_acceptance.py panda                     # design, then 6 runs
-    python scripts/bench_acceptance.py kinova xarm7 --controller-file DIR
+    python scripts/bench_acceptance.py kinova xarm7 --controller-file DIR --rt-priority 80
 
 It prints a Markdown table of the runs and exits 1 when a check fails.
 """
@@ -62,11 +62,12 @@ def design(arm: str, T: float, out: Path) -> tuple[float, str]:
 
 
 def check_run(arm: str, cf: dict, payload: float, relative: bool, out: Path,
-              duration: float) -> dict:
+              duration: float, rt_priority: int | None = None) -> dict:
     """One run of the file on the sim backend, and its figures against the acceptance."""
     argv = ["run", arm, "--backend", "sim", "--controller-file", str(cf["path"]), "--realism",
             "lab", "--torque-rate", f"{RATE:g}", "--duration", f"{duration:g}",
-            "--realism-set", f"payload={payload:g}", "--out", str(out)]
+            "--realism-set", f"payload={payload:g}", "--out", str(out),
+            *(["--rt-priority", str(rt_priority)] if rt_priority else [])]
     done = cli(*argv, *(["--relative"] if relative else []))
     d = cf["design"]
     r, timing = SimulationResult.load(out), np.load(out / "timing.npz")
@@ -100,6 +101,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--controller-file", type=Path, default=None,
                    help="a directory of ARM.json files to run instead of designing")
     p.add_argument("--duration", type=float, default=10.0, help="each run [s]")
+    p.add_argument("--rt-priority", type=int, default=None,
+                   help="run each loop under SCHED_FIFO at this priority (`run --rt-priority`): "
+                        "on a shared VM a scheduling gap past the 20 ms deadline otherwise "
+                        "stops a run whatever the law does")
     args = p.parse_args(argv)
     work = Path(tempfile.mkdtemp(prefix="bench-"))
     failed = 0
@@ -120,7 +125,7 @@ def main(argv: list[str] | None = None) -> int:
         for payload in (0.0, top / 2, top):
             for relative in (False, True):
                 r = check_run(arm, cf, payload, relative, work / f"{arm}-{payload:g}-{relative}",
-                              args.duration)
+                              args.duration, args.rt_priority)
                 bad = [k for k, ok in r["checks"].items() if not ok]
                 failed += bool(bad)
                 print(f"| {payload:g} | {r['start']} | {r['stop']} | {r['settled']:.3f} | "

@@ -42,7 +42,7 @@ _PER_JOINT = one_of("a finite number >= 0, or a list of them, one per joint", _N
 #: "adaptation"]}``): numbers >= 0 [N m s/rad, N m], one or one per joint
 FRICTION_SCHEMA = {
     "type": "object", "additionalProperties": False, "required": ["viscous", "coulomb"],
-    "description": "an object of viscous, coulomb [, velocity, adaptation]",
+    "description": "an object of viscous, coulomb [, velocity, adaptation, at]",
     "properties": {
         "viscous": _PER_JOINT, "coulomb": _PER_JOINT,
         "velocity": number("the smooth sign's width, a finite number > 0 [rad/s]",
@@ -56,7 +56,9 @@ FRICTION_SCHEMA = {
                                   "range": number("a number in (0, 1]", exclusiveMinimum=0,
                                                   maximum=1),
                                   "speeds": array_of(_NONNEG, "a list of speeds >= 0 [rad/s], "
-                                                     "one per joint")}})}}
+                                                     "one per joint")}}),
+        "at": {"enum": ["reference", "surface"],
+               "description": "'reference' or 'surface' (the velocity the model is taken at)"}}}
 #: the disturbance observer a design adds (``{"gain"[, "lowpass"]}``): K_O >= 0 [1/s] and a
 #: low-pass > 0 [Hz] (null: none), one or one per joint
 OBSERVER_SCHEMA = {

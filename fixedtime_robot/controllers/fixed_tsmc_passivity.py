@@ -315,6 +315,24 @@ class FixedTSMCPassivity(Controller):
             nle1[:], nle2[:] = nom.nle(q, x1), nom.nle(q, x2)
         return M, nle1, nle2, qr_dot, qr_ddot
 
+    def reference_velocity(self, q: Array, v: Array, rq: Array, rv: Array,
+                           ra: Array) -> Array:
+        r"""The surface's reference velocity :math:`\dot q_r = \dot q - s` (20) of the surface
+        hook (:attr:`surface_row`; :math:`\dot q_d - K_1 S_\alpha(e) - K_2
+        \operatorname{Sig}^\beta(e)` here), from C-contiguous ``(n,)`` or ``(B, n)`` arrays
+        (:meth:`~.base.Controller.rows`), without the law's feedback or its state.
+
+        Returns:
+            :math:`\dot q_r` [rad/s], ``q``'s shape.
+        """
+        s, qr_dot, qr_ddot, x1, x2 = (np.empty_like(q) for _ in range(5))
+        if q.ndim == 1:
+            self.surface_row(q, v, rq, rv, ra, self._G, self._S, s, qr_dot, qr_ddot, x1, x2)
+        else:
+            self.surface_rows.variant(1)(q, v, rq, rv, ra, self._G, self._S, s, qr_dot,
+                                         qr_ddot, x1, x2)
+        return qr_dot
+
     def torque_rows(self, t: float, q: Array, v: Array, rq: Array, rv: Array, ra: Array,
                     tau_cmd: Array, s: Array, threads: int = 1) -> None:
         M, nle1, nle2, qr_dot, qr_ddot = self._phase1_rows(q, v, rq, rv, ra, s, threads)

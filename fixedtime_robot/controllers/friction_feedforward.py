@@ -14,6 +14,25 @@ velocity near 0 flips it at the sample rate). The bounds then cover only the res
 (:func:`~fixedtime_robot.design.profile.profile_disturbance`). Without a nominal model
 nothing is assumed and nothing is added.
 
+**At the surface's reference velocity** (``at="surface"``). On a joint whose friction
+outweighs its inertia over a period (:math:`\hat M_{ii}/\hat B_i` of a millisecond: an
+xArm7's wrist under ``lab``), the law's :math:`\hat M`-scaled torque cannot move it and the
+reference's velocity says nothing of the error: the joint sticks. There the model is taken at
+the law's :math:`\dot q_r = \dot q_d - K_1 S_\alpha(e) - K_2\operatorname{Sig}^\beta(e)`
+(:meth:`~.fixed_tsmc_passivity.FixedTSMCPassivity.reference_velocity`, the measured state),
+as in Slotine and Li's adaptive law, whose regressor is taken at :math:`\dot q_r`:
+
+.. math:: \tau = \tau_{law} + \hat B\,\dot q_r + \hat F_c \tanh(\dot q_r / v_\varepsilon),
+
+so the Coulomb term pushes against the error, a sliding-mode term per joint whose gain the
+adaptation below raises to the true level (each :math:`\dot q_d` of the rules then reads
+:math:`\dot q_r`). There :math:`\tanh(\dot q_r/v_\varepsilon) \approx -\operatorname{sgn} e`
+wherever the reference is slow, so the Coulomb rule integrates :math:`|e|` itself, fast from a
+large error (a Kinova's joint 4 from 0.2 rad had its estimate at the box's top in 12 ms, and,
+its velocity following the torque within :math:`\hat M_{ii}/\hat B_i`, its 0.84 rad/s limit
+in 15 ms; with the error clipped to :math:`\pm\varepsilon_a`, tried and not kept, an
+xArm7's joint 5 then took 0.9 s into its band from rest with 1 kg: ``docs/design.md``).
+
 The wrapper keeps the law's interface (``compute_torque``, the hot paths ``torque_into`` and
 ``torque_rows``, its gains, layer and Theorem 1): every attribute it does not define is the
 law's.
@@ -57,7 +76,7 @@ from .base import Array, Controller
 from .wrapped import WrappedLaw
 
 __all__ = ["FrictionFeedforward", "COMPENSATION_VELOCITY", "ADAPTATION", "friction_row",
-           "friction_rows"]
+           "friction_rows", "AT"]
 
 #: :math:`v_\varepsilon` [rad/s]: the width of the compensation's smooth sign
 COMPENSATION_VELOCITY = 0.01
@@ -69,6 +88,8 @@ COMPENSATION_VELOCITY = 0.01
 #: 1.0e-3 / 1.4e-3 / 2.2e-3 / 6.4e-3 rad (docs/realism.md); 0.5 s is a middle, not a tuned,
 #: choice
 ADAPTATION = {"time": 0.5, "error": 5e-3, "range": 0.5}
+#: the velocities the model may be taken at, and what the file says of each
+AT = {"reference": "the reference's velocity", "surface": "the surface's reference velocity"}
 
 
 def _per_joint(name: str, x: ArrayLike, n: int) -> Array:
@@ -163,18 +184,30 @@ class FrictionFeedforward(WrappedLaw):
         adaptation: None (a fixed model), or ``{"time": tau_a [s], "error": eps_a [rad],
             "range": rho in (0, 1], "speeds": (n,) [rad/s]}`` (missing keys: :data:`ADAPTATION`;
             ``speeds`` is needed where a viscous level is > 0).
+        at: the velocity the model is taken at: ``"reference"`` (:math:`\dot q_d`) or
+            ``"surface"`` (the law's :math:`\dot q_r`; a law with a surface hook).
 
     Raises:
-        InvalidArgumentError: a negative or non-finite level, a velocity that is not > 0, or
-            an adaptation setting out of its range.
+        InvalidArgumentError: a negative or non-finite level, a velocity that is not > 0, an
+            adaptation setting out of its range, or ``at`` neither of the two (or
+            ``"surface"`` around a law without a surface).
     """
 
     key = "friction_compensation"
 
     def __init__(self, law: Controller, viscous: ArrayLike, coulomb: ArrayLike,
                  velocity: float = COMPENSATION_VELOCITY,
-                 adaptation: dict[str, Any] | None = None) -> None:
+                 adaptation: dict[str, Any] | None = None, at: str = "reference") -> None:
         super().__init__(law)
+        if at not in AT:
+            raise InvalidArgumentError(f"friction compensation: at must be one of "
+                                       f"{', '.join(AT)}, got {at!r}")
+        if at == "surface" and not hasattr(law, "reference_velocity"):
+            raise InvalidArgumentError(f"friction compensation: at='surface' needs a law with a "
+                                       f"surface hook (the passivity form's family), got "
+                                       f"{getattr(law, 'name', type(law).__name__)}; use "
+                                       f"at='reference'")
+        self.at = at
         self.B_hat = _per_joint("viscous", viscous, self.n)    # (n,) [N m s/rad]
         self.Fc_hat = _per_joint("coulomb", coulomb, self.n)   # (n,) [N m]
         if not (np.isfinite(velocity) and velocity > 0):
@@ -211,18 +244,20 @@ class FrictionFeedforward(WrappedLaw):
     def compute_torque(self, t: float, q: Array, v: Array, ref: Reference) -> Array:
         """The law's torque plus the (adapted) nominal friction at ``ref.v`` (``q``'s
         shape)."""
-        qc, _, rq, rv, _ = self.rows(q, v, ref)
-        f = self._friction(t, qc, rq, rv, 1)
+        qc, vc, rq, rv, ra = self.rows(q, v, ref)
+        f = self._friction(t, qc, vc, rq, rv, ra, 1)
         tau = np.array(self.law.compute_torque(t, q, v, ref), dtype=float)
         self.law.set_offset(None)
         return tau + f
 
-    def _friction(self, t: float, q: Array, rq: Array, rv: Array, threads: int) -> Array:
+    def _friction(self, t: float, q: Array, v: Array, rq: Array, rv: Array, ra: Array,
+                  threads: int) -> Array:
         """The adaptation step and the friction of this call [N m] (``q``'s shape), handed to
         the law as the torque added after it (a law that allocates keeps the sum inside its
         box: :meth:`~.base.Controller.set_offset`)."""
         f = np.zeros(q.shape)
-        self._add(t, q, rq, rv, f, threads)
+        x = rv if self.at == "reference" else self.law.reference_velocity(q, v, rq, rv, ra)
+        self._add(t, q, rq, x, f, threads)
         self.law.set_offset(f)
         return f
 
@@ -239,7 +274,7 @@ class FrictionFeedforward(WrappedLaw):
                     tau_cmd: Array, s: Array) -> None:
         """The law's hot path, then the (adapted) nominal friction added to ``tau_cmd``
         ``(n,)``."""
-        f = self._friction(t, q, rq, rv, 1)
+        f = self._friction(t, q, v, rq, rv, ra, 1)
         self.law.torque_into(t, q, v, rq, rv, ra, tau_cmd, s)
         self.law.set_offset(None)
         tau_cmd += f
@@ -248,7 +283,7 @@ class FrictionFeedforward(WrappedLaw):
                     tau_cmd: Array, s: Array, threads: int = 1) -> None:
         """The law's batched hot path, then the (adapted) nominal friction added to
         ``tau_cmd`` ``(B, n)``."""
-        f = self._friction(t, q, rq, rv, threads)
+        f = self._friction(t, q, v, rq, rv, ra, threads)
         self.law.torque_rows(t, q, v, rq, rv, ra, tau_cmd, s, threads)
         self.law.set_offset(None)
         tau_cmd += f
@@ -275,7 +310,7 @@ class FrictionFeedforward(WrappedLaw):
     def describe(self) -> dict[str, Any]:
         """The nominal friction model (and its adaptation), JSON-ready."""
         out: dict[str, Any] = {"viscous": self.B_hat.tolist(), "coulomb": self.Fc_hat.tolist(),
-                               "velocity": self.v_eps, "at": "the reference's velocity"}
+                               "velocity": self.v_eps, "at": self.at}
         if self.adaptation is not None:
             out["adaptation"] = {**self.adaptation,
                                  "speeds": self.adaptation["speeds"].tolist()}

@@ -71,7 +71,7 @@ __all__ = ["DEFAULT_BAND", "ProfileDisturbance", "profile_disturbance", "sensing
            "velocity_filter_of_run", "velocity_filter_for", "VELOCITY_FILTER", "observer_for",
            "observer_of_run", "OBSERVER_COUPLED", "OBSERVER_GAIN_MAX", "OBSERVER_LOWPASS",
            "OBSERVER_NOISE_SHARE", "OBSERVER_ARM_SHARE", "HEAVY_LINK", "BenchAdditions",
-           "bench_additions"]
+           "bench_additions", "friction_dominated", "OBSERVER_LAG"]
 
 
 @dataclass(frozen=True)
@@ -335,6 +335,38 @@ def observer_for(realism: Realism | None, dt: float, inertia: np.ndarray,
     return {"gain": [float(round(x, 3)) for x in gain], "lowpass": OBSERVER_LOWPASS}
 
 
+#: the observer's lag at its cap [s], :math:`1/K_{\max} + 1/(2\pi f_r)`: a joint whose
+#: nominal viscous time constant :math:`\hat M_{ii}/\hat B_i` is shorter is
+#: friction-dominated (:func:`friction_dominated`)
+OBSERVER_LAG = 1.0 / OBSERVER_GAIN_MAX + 1.0 / (2.0 * np.pi * OBSERVER_LOWPASS)
+
+
+def friction_dominated(realism: Realism | None, inertia: np.ndarray) -> np.ndarray:
+    r"""The joints whose friction outweighs their inertia within the observer's lag:
+    :math:`\hat M_{ii} < \hat B_i\,` :data:`OBSERVER_LAG` (:math:`\hat B` the profile's
+    ``nominal_viscous``; none without one).
+
+    On such a joint the law's :math:`\hat M`-scaled torque is far under the Coulomb level,
+    and the observer, which takes the friction for a disturbance, compensates the damping a lag
+    late: a positive feedback on a joint that settles within :math:`\hat M_{ii}/\hat B_i`.
+    An xArm7's joint 7 (:math:`\hat M_{77}` = 1e-4 kg m^2, 0.25 ms under ``lab``) then sticks
+    and slips through 0.5 rad; with the nominal friction at the law's :math:`\dot q_r`,
+    adapted, instead of the observer, its error after 1 s was 7e-4 rad (``docs/design.md``).
+
+    Args:
+        realism: the profile, or None.
+        inertia: the nominal :math:`\hat M_{ii}` [kg m^2] ``(n,)``.
+
+    Returns:
+        A mask ``(n,)``.
+    """
+    M = np.asarray(inertia, float)
+    if realism is None:
+        return np.zeros(M.shape, bool)
+    B = np.broadcast_to(np.asarray(realism.nominal_viscous, float), M.shape)
+    return (B > 0) & (M < B * OBSERVER_LAG)
+
+
 def observer_of_run(realism: Realism | None, run: Any) -> dict[str, Any] | None:
     r""":func:`observer_for` of a :class:`~fixedtime_robot.sim.build.Run` (its period, its
     nominal :math:`\hat M` at its start, its torque limits)."""
@@ -361,16 +393,28 @@ class BenchAdditions:
 
 def bench_additions(realism: Realism | None, run: Any, *, velocity_filter: bool = True,
                     observer: bool = False) -> BenchAdditions:
-    """The additions around the law of a design for ``realism`` on a
+    r"""The additions around the law of a design for ``realism`` on a
     :class:`~fixedtime_robot.sim.build.Run`: its velocity filter (``velocity_filter``), its
     disturbance observer (``observer``), and the nominal friction feedforward, which is not
     added beside an observer (the observer estimates the friction too; with both, the wrist
-    of a Panda passed its velocity limit within 0.1 s, ``docs/design.md``)."""
+    of a Panda passed its velocity limit within 0.1 s, ``docs/design.md``) but on the
+    friction-dominated joints (:func:`friction_dominated`): there the observer's gain is 0
+    and the nominal friction, adapted, is taken at the law's :math:`\dot q_r`
+    (``at="surface"``) on those joints alone."""
+    comp = compensation_of(realism, reference_speeds(run.reference, run.duration))
     dob = observer_of_run(realism, run) if observer else None
-    return BenchAdditions(
-        None if dob else compensation_of(realism, reference_speeds(run.reference,
-                                                                   run.duration)),
-        velocity_filter_of_run(realism, run) if velocity_filter else None, dob)
+    if dob is not None:
+        inertia = np.diagonal(Dynamics(run.nominal).mass_matrix(np.asarray(run.q0, float)))
+        weak = friction_dominated(realism, inertia)
+        if comp is None or not weak.any():
+            comp = None
+        else:
+            dob = {**dob, "gain": [0.0 if w else g for g, w in zip(dob["gain"], weak)]}
+            only = {k: np.where(weak, np.broadcast_to(np.asarray(comp[k], float), weak.shape),
+                                0.0).tolist() for k in ("viscous", "coulomb")}
+            comp = {**comp, **only, "at": "surface"}
+    return BenchAdditions(comp, velocity_filter_of_run(realism, run) if velocity_filter
+                          else None, dob)
 
 
 def profile_record(realism: Realism | None, compensation: dict[str, Any] | None,

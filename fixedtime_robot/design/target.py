@@ -51,8 +51,10 @@ def design(robot: RunSpec | Any, T: float, *, max_initial_error: float = 1.0,
     (fixed-time laws) the verification runs under the profile into its reachable band. With
     ``observer`` (the default) a disturbance observer beside the law takes the profile's
     disturbance, the payload and the friction instead (:func:`~.profile.observer_for`): the
-    law's bounds are the bare nominal model's, no nominal friction is added, the payload range
-    is drawn by the verification, and the band is measured. It is added where the law cannot
+    law's bounds are the bare nominal model's, no nominal friction is added but on the
+    friction-dominated joints, which take it at the law's :math:`\dot q_r` in the observer's
+    stead (:func:`~.profile.bench_additions`), the payload range is drawn by the verification,
+    and the band is measured. It is added where the law cannot
     carry the profile alone: a payload or a payload range, or friction inside a torque-rate
     limit (kinova under ``lab`` without either tracks better without it: 2.5e-3 against
     1.3e-2 rad RMS). The controller file records the profile, the band, the observer or the

@@ -219,7 +219,7 @@ def fit_to_bench(controller: Any, realism: Realism | None,
     Args:
         controller: the law just built (its layer is changed in place).
         realism: the profile, or None.
-        compensation: ``{"viscous", "coulomb"[, "velocity", "adaptation"]}`` (a
+        compensation: ``{"viscous", "coulomb"[, "velocity", "adaptation", "at"]}`` (a
             :class:`~fixedtime_robot.controllers.friction_feedforward.FrictionFeedforward`),
             or None.
         velocity_filter: the controller's low-pass cutoff [Hz], one or per joint (None for an
@@ -247,6 +247,6 @@ def fit_to_bench(controller: Any, realism: Realism | None,
         law = DisturbanceObserver(law, observer["gain"], observer.get("lowpass"), period)
     if compensation:
         law = FrictionFeedforward(law, compensation["viscous"], compensation["coulomb"],
-                                  **{k: compensation[k] for k in ("velocity", "adaptation")
+                                  **{k: compensation[k] for k in ("velocity", "adaptation", "at")
                                      if k in compensation})
     return law
