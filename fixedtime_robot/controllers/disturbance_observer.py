@@ -52,7 +52,7 @@ class DisturbanceObserver(WrappedLaw):
 
     Args:
         law: the law (possibly inside its velocity filter).
-        gain: :math:`K_O` [1/s] > 0, one value or one per joint (0: that joint unobserved).
+        gain: :math:`K_O` [1/s] >= 0, one value or one per joint (0: that joint unobserved).
         lowpass: :math:`f_r` [Hz] > 0 on :math:`r`, one value or one per joint (None: none).
         dt: the control period [s] the observer is stepped at (one call per sample), > 0.
 

@@ -71,7 +71,7 @@ __all__ = ["DEFAULT_BAND", "ProfileDisturbance", "profile_disturbance", "sensing
            "velocity_filter_of_run", "velocity_filter_for", "VELOCITY_FILTER", "observer_for",
            "observer_of_run", "OBSERVER_COUPLED", "OBSERVER_GAIN_MAX", "OBSERVER_LOWPASS",
            "OBSERVER_NOISE_SHARE", "OBSERVER_ARM_SHARE", "HEAVY_LINK", "BenchAdditions",
-           "bench_additions", "friction_dominated", "OBSERVER_LAG"]
+           "bench_additions", "friction_dominated", "OBSERVER_LAG", "start_inertia"]
 
 
 @dataclass(frozen=True)
@@ -219,11 +219,17 @@ VELOCITY_FILTER = 25.0
 NOISE_TORQUE_SHARE = 0.1
 
 
+def start_inertia(run: Any) -> np.ndarray:
+    r"""The nominal :math:`\hat M(q_0)` [kg m^2] ``(n, n)`` of a
+    :class:`~fixedtime_robot.sim.build.Run` at its start (what the design's additions are
+    sized on)."""
+    return Dynamics(run.nominal).mass_matrix(np.asarray(run.q0, float))
+
+
 def velocity_filter_of_run(realism: Realism | None, run: Any) -> float | None:
     r""":func:`velocity_filter_for` of a :class:`~fixedtime_robot.sim.build.Run`: its period,
     its nominal :math:`\hat M_{ii}` at its start and its torque limits."""
-    inertia = np.diagonal(Dynamics(run.nominal).mass_matrix(np.asarray(run.q0, float)))
-    return velocity_filter_for(realism, run.dt, inertia, run.tau_max)
+    return velocity_filter_for(realism, run.dt, np.diagonal(start_inertia(run)), run.tau_max)
 
 
 def velocity_filter_for(realism: Realism | None, dt: float, inertia: np.ndarray,
@@ -370,8 +376,7 @@ def friction_dominated(realism: Realism | None, inertia: np.ndarray) -> np.ndarr
 def observer_of_run(realism: Realism | None, run: Any) -> dict[str, Any] | None:
     r""":func:`observer_for` of a :class:`~fixedtime_robot.sim.build.Run` (its period, its
     nominal :math:`\hat M` at its start, its torque limits)."""
-    M = Dynamics(run.nominal).mass_matrix(np.asarray(run.q0, float))
-    return observer_for(realism, run.dt, M, run.tau_max)
+    return observer_for(realism, run.dt, start_inertia(run), run.tau_max)
 
 
 @dataclass(frozen=True)
@@ -401,11 +406,11 @@ def bench_additions(realism: Realism | None, run: Any, *, velocity_filter: bool 
     friction-dominated joints (:func:`friction_dominated`): there the observer's gain is 0
     and the nominal friction, adapted, is taken at the law's :math:`\dot q_r`
     (``at="surface"``) on those joints alone."""
+    M = start_inertia(run)
     comp = compensation_of(realism, reference_speeds(run.reference, run.duration))
-    dob = observer_of_run(realism, run) if observer else None
+    dob = observer_for(realism, run.dt, M, run.tau_max) if observer else None
     if dob is not None:
-        inertia = np.diagonal(Dynamics(run.nominal).mass_matrix(np.asarray(run.q0, float)))
-        weak = friction_dominated(realism, inertia)
+        weak = friction_dominated(realism, np.diagonal(M))
         if comp is None or not weak.any():
             comp = None
         else:
@@ -413,8 +418,9 @@ def bench_additions(realism: Realism | None, run: Any, *, velocity_filter: bool 
             only = {k: np.where(weak, np.broadcast_to(np.asarray(comp[k], float), weak.shape),
                                 0.0).tolist() for k in ("viscous", "coulomb")}
             comp = {**comp, **only, "at": "surface"}
-    return BenchAdditions(comp, velocity_filter_of_run(realism, run) if velocity_filter
-                          else None, dob)
+    vfilter = velocity_filter_for(realism, run.dt, np.diagonal(M), run.tau_max) \
+        if velocity_filter else None
+    return BenchAdditions(comp, vfilter, dob)
 
 
 def profile_record(realism: Realism | None, compensation: dict[str, Any] | None,
