@@ -10,7 +10,7 @@ import pytest
 
 from fixedtime_robot.cli import main
 from fixedtime_robot.controllers.controller_file import ControllerFile, FingerprintMismatchError
-from fixedtime_robot.design.common import InfeasibleTargetError
+from fixedtime_robot.design.common import InfeasibleTargetError, verification_failures
 from fixedtime_robot.design.fixed_time import reaching_amplification, verify_gains
 from fixedtime_robot.design.target import design
 from fixedtime_robot.sim.build import build_run
@@ -307,3 +307,17 @@ def test_a_candidate_whose_probe_corners_chatter_past_the_budget_ends_after_the_
     tight = verify_gains(run, run.controller, 2.0, 0.2, samples=8, chattering=budget)
     assert not tight["passed"] and tight["over_budget"] >= 1
     assert tight["initial_conditions"] < free["initial_conditions"]  # the probe's corners only
+
+
+def test_a_band_wider_than_the_covered_error_fails_the_verification_and_says_so():
+    """Settling into a band wider than the set it starts from proves nothing (a controller
+    file refuses such a band): the verification fails whatever the trajectories did, after its
+    probe alone."""
+    run = build_run("su2020_2dof", "generic", "fixed-tsmc-metric", bound_samples=SAMPLES)
+    ok = verify_gains(run, run.controller, 2.0, 0.05, samples=2, band=0.04)
+    wide = verify_gains(run, run.controller, 2.0, 0.05, samples=2, band=0.06)
+    assert ok["passed"] and "band_past_error" not in ok
+    assert not wide["passed"] and wide["band_past_error"] == 0.05
+    assert wide["initial_conditions"] < ok["initial_conditions"]  # the probe, no more
+    assert verification_failures(wide, 2.0) == ("its band 0.06 rad is wider than the covered "
+                                                "error 0.05 rad")

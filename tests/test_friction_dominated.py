@@ -13,10 +13,13 @@ import pytest
 from fixedtime_robot.controllers.controller_file import ControllerFile
 from fixedtime_robot.controllers.friction_feedforward import FrictionFeedforward
 from fixedtime_robot.design.profile import (
+    OBSERVER_COUPLED,
     OBSERVER_LAG,
     bench_additions,
     compensation_of,
+    coupling_groups,
     friction_dominated,
+    observer_for,
     observer_of_run,
     reference_speeds,
 )
@@ -71,6 +74,28 @@ def test_at_the_surface_the_coulomb_term_pushes_against_the_error_where_the_refe
     at_surface.torque_into(0.0, q, v, ref.q, ref.v, ref.a, tau, s)
     assert np.allclose(tau, at_surface.compute_torque(0.0, q, v, ref), atol=1e-12)
     assert at_surface.describe()["at"] == "surface" and at_ref.describe()["at"] == "reference"
+
+
+@pytest.mark.parametrize("share, sign", [(0.0, +1), (1.0, 0), (2.0, -1)])
+def test_at_the_surface_the_adaptation_follows_the_sliding_variable(law, share, sign):
+    r"""The Coulomb estimate moves by -gamma_F tanh(q_r / v_eps) s / lambda: up while the joint
+    sticks (s = -q_r), still on the surface, down once it runs past q_r. A rule on the error e
+    would raise it in all three (e has one sign)."""
+    a = {"time": 0.5, "error": 5e-3, "range": 0.5, "speeds": [1.0, 1.0]}
+    ff = FrictionFeedforward(law, B_HAT, FC_HAT, velocity=V_EPS, adaptation=a, at="surface")
+    q = np.array([0.4, -0.3])
+    ref = Reference(np.array([0.6, -0.5]), np.zeros(2), np.zeros(2))  # e = (-0.2, +0.2)
+    qr = law.reference_velocity(*law.rows(q, np.zeros(2), ref))
+    v = share * qr  # stuck, on the surface, twice its speed
+    ff.compute_torque(0.0, q, v, ref)  # the first call of a run: no step
+    ff.compute_torque(1e-3, q, v, ref)
+    dF = ff.diagnostics()["friction_estimate"]["coulomb"] - FC_HAT
+    d = law.delta  # the surface's slope at the band: s(e = delta, at rest) / delta
+    lam = (law.K1 * d ** law.alpha + law.K2 * d ** law.beta) / d
+    gamma_F = a["range"] * FC_HAT / (a["time"] * a["error"])
+    expected = -1e-3 * gamma_F * np.tanh(qr / V_EPS) * (v - qr) / lam
+    assert np.allclose(dF, expected, rtol=1e-9, atol=1e-15)
+    assert np.all(np.sign(np.round(dF, 15)) == sign)
 
 
 def test_a_bad_at_or_a_law_without_a_surface_is_refused_in_one_line(law):
@@ -153,3 +178,41 @@ def test_a_friction_dominated_joint_gets_the_friction_at_the_surface_and_no_obse
     plain = bench_additions(lab, run, velocity_filter=False, observer=False).compensation
     assert plain == compensation_of(lab, reference_speeds(run.reference, run.duration))
     assert "at" not in plain
+
+
+def _wrist_pair() -> pin.Model:
+    """A 1 kg upper link on RY, then two RX joints at one point: the first link's own
+    inertia 1.5e-3 kg m^2, the second's 3e-3, so M_23 = M_33 = 3e-3 and M_22 = 4.5e-3
+    (coupling sqrt(3 / 4.5) = 0.82); only the last is friction-dominated under lab."""
+    model = pin.Model()
+    j = model.addJoint(0, pin.JointModelRY(), pin.SE3.Identity(), "shoulder")
+    model.appendBodyToJoint(j, pin.Inertia(1.0, np.array([0.0, 0.0, 0.25]),
+                                           np.diag([0.01, 0.01, 0.01])), pin.SE3.Identity())
+    place = pin.SE3(np.eye(3), np.array([0.0, 0.0, 0.5]))
+    for i, I in enumerate((1.5e-3, 3e-3)):
+        j = model.addJoint(j, pin.JointModelRX(), place if i == 0 else pin.SE3.Identity(),
+                           f"wrist{i}")
+        model.appendBodyToJoint(j, pin.Inertia(1e-6, np.zeros(3), np.diag([I, I, I])),
+                                pin.SE3.Identity())
+    return model
+
+
+def test_a_joint_coupled_to_a_friction_dominated_one_keeps_an_observer_at_the_arms_gain():
+    """Its estimate carries the neighbour's stick-slip through the coupling: at its own (the
+    cap's) gain it would feed it back a lag late, so it takes the arm's slower gain; the
+    friction model stays on the friction-dominated joint alone."""
+    lab = PROFILES["lab"]
+    q0 = np.array([0.2, 0.1, -0.3])
+    run = SimpleNamespace(nominal=_wrist_pair(), q0=q0, reference=Constant(q0), duration=1.0,
+                          dt=1e-3, tau_max=np.array([0.3, 10.0, 10.0]))  # a slow shoulder
+    M = Dynamics(run.nominal).mass_matrix(q0)
+    c = M[1, 2] / np.sqrt(M[1, 1] * M[2, 2])
+    assert c >= OBSERVER_COUPLED and abs(M[0, 1]) < 1e-9 and abs(M[0, 2]) < 1e-9
+    assert friction_dominated(lab, np.diagonal(M)).tolist() == [False, False, True]
+    assert coupling_groups(M).tolist() == [0, 1, 1]
+    alone = observer_for(lab, run.dt, np.diagonal(M), run.tau_max)["gain"]  # no groups
+    assert alone[0] < alone[1]  # the shoulder (the arm's one heavy link) is the slower
+    b = bench_additions(lab, run, velocity_filter=False, observer=True)
+    assert b.observer["gain"] == [alone[0], alone[0], 0.0]
+    assert b.compensation["coulomb"] == [0.0, 0.0, lab.nominal_coulomb]
+    assert b.compensation["at"] == "surface"

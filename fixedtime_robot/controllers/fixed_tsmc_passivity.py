@@ -325,13 +325,25 @@ class FixedTSMCPassivity(Controller):
         Returns:
             :math:`\dot q_r` [rad/s], ``q``'s shape.
         """
-        s, qr_dot, qr_ddot, x1, x2 = (np.empty_like(q) for _ in range(5))
+        return self._surface(q, v, rq, rv, ra)[1]
+
+    def sliding_variable(self, q: Array, v: Array, rq: Array, rv: Array, ra: Array) -> Array:
+        r"""The surface hook's sliding variable s (:math:`\dot e + K_1 S_\alpha(e) + K_2
+        \operatorname{Sig}^\beta(e)` here), as :meth:`reference_velocity` takes its arrays.
+
+        Returns:
+            s [units of s], ``q``'s shape.
+        """
+        return self._surface(q, v, rq, rv, ra)[0]
+
+    def _surface(self, q: Array, v: Array, rq: Array, rv: Array, ra: Array) -> list[Array]:
+        """The surface hook's outputs ``[s, qr_dot, qr_ddot, x1, x2]``, ``q``'s shape each."""
+        out = [np.empty_like(q) for _ in range(5)]
         if q.ndim == 1:
-            self.surface_row(q, v, rq, rv, ra, self._G, self._S, s, qr_dot, qr_ddot, x1, x2)
+            self.surface_row(q, v, rq, rv, ra, self._G, self._S, *out)
         else:
-            self.surface_rows.variant(1)(q, v, rq, rv, ra, self._G, self._S, s, qr_dot,
-                                         qr_ddot, x1, x2)
-        return qr_dot
+            self.surface_rows.variant(1)(q, v, rq, rv, ra, self._G, self._S, *out)
+        return out
 
     def torque_rows(self, t: float, q: Array, v: Array, rq: Array, rv: Array, ra: Array,
                     tau_cmd: Array, s: Array, threads: int = 1) -> None:

@@ -25,13 +25,19 @@ as in Slotine and Li's adaptive law, whose regressor is taken at :math:`\dot q_r
 .. math:: \tau = \tau_{law} + \hat B\,\dot q_r + \hat F_c \tanh(\dot q_r / v_\varepsilon),
 
 so the Coulomb term pushes against the error, a sliding-mode term per joint whose gain the
-adaptation below raises to the true level (each :math:`\dot q_d` of the rules then reads
-:math:`\dot q_r`). There :math:`\tanh(\dot q_r/v_\varepsilon) \approx -\operatorname{sgn} e`
-wherever the reference is slow, so the Coulomb rule integrates :math:`|e|` itself, fast from a
-large error (a Kinova's joint 4 from 0.2 rad had its estimate at the box's top in 12 ms, and,
-its velocity following the torque within :math:`\hat M_{ii}/\hat B_i`, its 0.84 rad/s limit
-in 15 ms; with the error clipped to :math:`\pm\varepsilon_a`, tried and not kept, an
-xArm7's joint 5 then took 0.9 s into its band from rest with 1 kg: ``docs/design.md``).
+adaptation below brings to the true level. There the rules read :math:`\dot q_r` for each
+:math:`\dot q_d` and the surface's own error :math:`s_i/\lambda_i` for :math:`e_i`
+(:math:`s = \dot q - \dot q_r` as measured, :math:`\lambda_i` the surface's slope at the band,
+:math:`s_i(e = \delta, \dot e = 0)/\delta`, about :math:`K_{1,i}\delta^{\alpha-1}`, so that
+:math:`s/\lambda` is the position error a sliding residual maps to), as in Slotine and Li's
+rule :math:`\dot{\hat\theta} = -\Gamma Y^\top s`:
+the estimate rises while the joint sticks (:math:`s = -\dot q_r`), rests on the surface and
+falls once the joint runs past :math:`\dot q_r`. On the error :math:`e` itself,
+:math:`\tanh(\dot q_r/v_\varepsilon) \approx -\operatorname{sgn} e` wherever the reference
+is slow, so the rule only ever raised the estimate (a Kinova's joint 4 from 0.2 rad had it
+at the box's top in 12 ms, and its 0.84 rad/s limit in 15 ms; on the sliding variable, none of
+the 86 corners and draws of its design's verification set stopped on joint 4 or 6 at 0 kg, one
+each with 1 kg: ``docs/design.md``).
 
 The wrapper keeps the law's interface (``compute_torque``, the hot paths ``torque_into`` and
 ``torque_rows``, its gains, layer and Theorem 1): every attribute it does not define is the
@@ -105,14 +111,16 @@ def _per_joint(name: str, x: ArrayLike, n: int) -> Array:
 
 
 @kernel
-def friction_row(q: Array, rq: Array, rv: Array, G: Array, box: Array, theta: Array, dt: float,
+def friction_row(err: Array, rv: Array, G: Array, box: Array, theta: Array, dt: float,
                  v_eps: float, tau: Array) -> None:
     r"""One arm: the adaptation's step over ``dt`` (module docstring; none for ``dt <= 0``),
     then :math:`\hat B\dot q_d + \hat F_c\tanh(\dot q_d/v_\varepsilon)` added to ``tau``.
 
     Args:
-        q, rq, rv: the measured positions and the reference's positions and velocities
-            ``(n,)``.
+        err: the error the rules integrate ``(n,)`` [rad]: :math:`e = q - q_d`, or the
+            surface's :math:`s/\lambda` (``at="surface"``).
+        rv: the velocity the model is taken at ``(n,)`` [rad/s]: :math:`\dot q_d`, or
+            :math:`\dot q_r`.
         G: the rates :math:`[\gamma_B, \gamma_F]` ``(2, n)``.
         box: the estimates' box ``[lo, hi]`` ``(2, 2, n)``.
         theta: the estimates :math:`[\hat B, \hat F_c]` ``(2, n)``, updated in place.
@@ -120,10 +128,10 @@ def friction_row(q: Array, rq: Array, rv: Array, G: Array, box: Array, theta: Ar
         v_eps: the smooth sign's width [rad/s].
         tau: the torque ``(n,)`` [N m], added to in place.
     """
-    for i in range(q.shape[0]):
+    for i in range(err.shape[0]):
         y = np.tanh(rv[i] / v_eps)
         if dt > 0.0:
-            e = q[i] - rq[i]
+            e = err[i]
             b = theta[0, i] - dt * G[0, i] * rv[i] * e
             f = theta[1, i] - dt * G[1, i] * y * e
             theta[0, i] = min(max(b, box[0, 0, i]), box[1, 0, i])
@@ -132,11 +140,11 @@ def friction_row(q: Array, rq: Array, rv: Array, G: Array, box: Array, theta: Ar
 
 
 @kernel
-def friction_rows(q: Array, rq: Array, rv: Array, G: Array, box: Array, theta: Array,
+def friction_rows(err: Array, rv: Array, G: Array, box: Array, theta: Array,
                   dt: float, v_eps: float, tau: Array) -> None:
     """:func:`friction_row` on each row of ``(B, n)`` arrays (``theta`` ``(B, 2, n)``)."""
-    for b in prange(q.shape[0]):
-        friction_row(q[b], rq[b], rv[b], G, box, theta[b], dt, v_eps, tau[b])
+    for b in prange(err.shape[0]):
+        friction_row(err[b], rv[b], G, box, theta[b], dt, v_eps, tau[b])
 
 
 def _adaptation(spec: Any, n: int, B0: Array, Fc0: Array) -> dict[str, Any] | None:
@@ -208,6 +216,9 @@ class FrictionFeedforward(WrappedLaw):
                                        f"{getattr(law, 'name', type(law).__name__)}; use "
                                        f"at='reference'")
         self.at = at
+        if at == "surface":  # the surface's slope: s at the error delta, at rest, over delta
+            z, band = np.zeros(self.n), float(law.delta)
+            self._lam = np.abs(law.sliding_variable(np.full(self.n, band), z, z, z, z)) / band
         self.B_hat = _per_joint("viscous", viscous, self.n)    # (n,) [N m s/rad]
         self.Fc_hat = _per_joint("coulomb", coulomb, self.n)   # (n,) [N m]
         if not (np.isfinite(velocity) and velocity > 0):
@@ -256,18 +267,22 @@ class FrictionFeedforward(WrappedLaw):
         the law as the torque added after it (a law that allocates keeps the sum inside its
         box: :meth:`~.base.Controller.set_offset`)."""
         f = np.zeros(q.shape)
-        x = rv if self.at == "reference" else self.law.reference_velocity(q, v, rq, rv, ra)
-        self._add(t, q, rq, x, f, threads)
+        if self.at == "reference":
+            x, err = rv, q - rq
+        else:
+            x = self.law.reference_velocity(q, v, rq, rv, ra)
+            err = self.law.sliding_variable(q, v, rq, rv, ra) / self._lam
+        self._add(t, np.ascontiguousarray(err), x, f, threads)
         self.law.set_offset(f)
         return f
 
-    def _add(self, t: float, q: Array, rq: Array, rv: Array, tau: Array, threads: int) -> None:
+    def _add(self, t: float, err: Array, rv: Array, tau: Array, threads: int) -> None:
         """The adaptation step and the friction, added to ``tau`` in place (the kernels)."""
-        dt = self._advance(t, q.shape)
-        if q.ndim == 1:
-            friction_row(q, rq, rv, self.gamma, self.box, self._theta, dt, self.v_eps, tau)
+        dt = self._advance(t, err.shape)
+        if err.ndim == 1:
+            friction_row(err, rv, self.gamma, self.box, self._theta, dt, self.v_eps, tau)
         else:
-            friction_rows.variant(threads)(q, rq, rv, self.gamma, self.box, self._theta, dt,
+            friction_rows.variant(threads)(err, rv, self.gamma, self.box, self._theta, dt,
                                            self.v_eps, tau)
 
     def torque_into(self, t: float, q: Array, v: Array, rq: Array, rv: Array, ra: Array,

@@ -56,9 +56,13 @@ def check_law(law: str) -> None:
 
 
 def verification_failures(v: dict[str, Any], T: float) -> str:
-    """A verification's (:func:`~.verify.verify_gains`) failures in words: diverged, stopped
-    (with the reasons), unsettled, over the chattering budget; for one that ended at its first
-    failure, what had failed by then (``T``: its target [s])."""
+    """A verification's (:func:`~.verify.verify_gains`) failures in words: a band wider than
+    the covered error, or diverged, stopped (with the reasons), unsettled, over the chattering
+    budget; for one that ended at its first failure, what had failed by then (``T``: its
+    target [s])."""
+    if "band_past_error" in v:
+        return (f"its band {v['band']:.3g} rad is wider than the covered error "
+                f"{v['band_past_error']:g} rad")
     stops = ", ".join(f"{k} {c}" for k, c in (v.get("stop_reasons") or {}).items())
     failed = (f"{v['diverged']} diverged, {v.get('stopped', 0)} stopped by the watchdog"
               + (f" ({stops})" if stops else ""))

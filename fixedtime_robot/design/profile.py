@@ -71,7 +71,8 @@ __all__ = ["DEFAULT_BAND", "ProfileDisturbance", "profile_disturbance", "sensing
            "velocity_filter_of_run", "velocity_filter_for", "VELOCITY_FILTER", "observer_for",
            "observer_of_run", "OBSERVER_COUPLED", "OBSERVER_GAIN_MAX", "OBSERVER_LOWPASS",
            "OBSERVER_NOISE_SHARE", "OBSERVER_ARM_SHARE", "HEAVY_LINK", "BenchAdditions",
-           "bench_additions", "friction_dominated", "OBSERVER_LAG", "start_inertia"]
+           "bench_additions", "friction_dominated", "coupling_groups",
+           "OBSERVER_LAG", "start_inertia"]
 
 
 @dataclass(frozen=True)
@@ -333,12 +334,31 @@ def observer_for(realism: Realism | None, dt: float, inertia: np.ndarray,
     gain = np.where(heavy, g(OBSERVER_ARM_SHARE), g(OBSERVER_NOISE_SHARE))
     group = np.where(heavy, int(np.argmax(heavy)), np.arange(n))  # the heavy links: one group
     if Mq.ndim == 2:
-        d = np.sqrt(np.maximum(M, np.finfo(float).tiny))
-        coupled = np.abs(Mq) / np.outer(d, d) >= OBSERVER_COUPLED
-        for i, j in zip(*np.nonzero(np.triu(coupled, 1))):  # merge the two groups
-            group[group == group[j]] = group[i]
+        group = coupling_groups(Mq, group)
     gain = np.array([gain[group == group[i]].min() for i in range(n)])
     return {"gain": [float(round(x, 3)) for x in gain], "lowpass": OBSERVER_LOWPASS}
+
+
+def coupling_groups(inertia: np.ndarray, group: np.ndarray | None = None) -> np.ndarray:
+    r"""The joints' groups under coupling: ``group`` (default each joint its own) with every two
+    joints coupled at :math:`|\hat M_{ij}|/\sqrt{\hat M_{ii}\hat M_{jj}} \ge`
+    :data:`OBSERVER_COUPLED` merged, transitively.
+
+    Args:
+        inertia: the nominal :math:`\hat M(q_0)` [kg m^2] ``(n, n)``.
+        group: a label per joint ``(n,)`` to start from (joints with one label are one group).
+
+    Returns:
+        A label per joint ``(n,)``: joints with one label are one group.
+    """
+    Mq = np.asarray(inertia, float)
+    n = Mq.shape[0]
+    out = np.arange(n) if group is None else np.array(group, dtype=int)
+    d = np.sqrt(np.maximum(np.diagonal(Mq), np.finfo(float).tiny))
+    coupled = np.abs(Mq) / np.outer(d, d) >= OBSERVER_COUPLED
+    for i, j in zip(*np.nonzero(np.triu(coupled, 1))):  # merge the two groups
+        out[out == out[j]] = out[i]
+    return out
 
 
 #: the observer's lag at its cap [s], :math:`1/K_{\max} + 1/(2\pi f_r)`: a joint whose
@@ -405,16 +425,27 @@ def bench_additions(realism: Realism | None, run: Any, *, velocity_filter: bool 
     of a Panda passed its velocity limit within 0.1 s, ``docs/design.md``) but on the
     friction-dominated joints (:func:`friction_dominated`): there the observer's gain is 0
     and the nominal friction, adapted, is taken at the law's :math:`\dot q_r`
-    (``at="surface"``) on those joints alone."""
+    (``at="surface"``) on those joints alone. A joint coupled to one
+    (:func:`coupling_groups`) keeps its observer at no more than the arm's gain (the heavy
+    links'): its estimate carries the neighbour's stick-slip through the coupling, and at the
+    cap's 9 ms lag it fed it back as the neighbour's own observer would (a Kinova's joint 1,
+    coupled at 0.73 to its joint 4, on the 86 corners and draws of its design's verification
+    set at 0 and 1 kg: past its velocity limit on 16 and 26 at 200 1/s, on 5 and 14 with the
+    friction model instead of an observer, on 7 and 10 at the arm's 57 1/s)."""
     M = start_inertia(run)
     comp = compensation_of(realism, reference_speeds(run.reference, run.duration))
     dob = observer_for(realism, run.dt, M, run.tau_max) if observer else None
     if dob is not None:
-        weak = friction_dominated(realism, np.diagonal(M))
+        d = np.diagonal(M)
+        weak = friction_dominated(realism, d)
+        group = coupling_groups(M)
+        near = np.isin(group, group[weak]) & ~weak  # coupled to a friction-dominated joint
+        arm = min(g for g, h in zip(dob["gain"], d >= HEAVY_LINK * d.max()) if h)
         if comp is None or not weak.any():
             comp = None
         else:
-            dob = {**dob, "gain": [0.0 if w else g for g, w in zip(dob["gain"], weak)]}
+            dob = {**dob, "gain": [0.0 if w else min(g, arm) if c else g
+                                   for g, w, c in zip(dob["gain"], weak, near)]}
             only = {k: np.where(weak, np.broadcast_to(np.asarray(comp[k], float), weak.shape),
                                 0.0).tolist() for k in ("viscous", "coulomb")}
             comp = {**comp, **only, "at": "surface"}

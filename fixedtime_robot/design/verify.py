@@ -203,8 +203,9 @@ def verify_gains(run: Any, controller: Any, T: float, E: float, *, samples: int 
         ``torque_limits``, ``band`` [rad], ``realism`` (the profile's name, None for the
         exact loop), ``envelope``, ``set`` (the stated set, :func:`stated_set`),
         ``ended_at`` [s] (the first proven failure that ended the verification, nan when it
-        ran out) and, with ``measure_band``, ``band_measured`` (the ladder, the probe's
-        corners and their worst settling per step).
+        ran out), with ``measure_band``, ``band_measured`` (the ladder, the probe's
+        corners and their worst settling per step), and ``band_past_error`` (E [rad], failed)
+        where the band is wider than the covered error.
     """
     ref0 = run.reference(0.0)
     lo, hi = bounded_limits(run.robot.model)
@@ -261,6 +262,8 @@ def verify_gains(run: Any, controller: Any, T: float, E: float, *, samples: int 
         parts = [batch(probe, m) for m in ends]
         if not any(np.isfinite(p.failed_at) or _over(p, chattering) for p in parts):
             parts = []  # passed: the whole set decides
+    if eps > E and not parts:  # the band alone fails it: the probe's figures, no more
+        parts = [batch(probe, m) for m in ends]
     for j, m in enumerate(levels if not parts else []):
         rows = np.arange(fixed, q.shape[0])[(np.arange(q.shape[0] - fixed) % len(levels)) == j]
         if payload is None or j in (0, len(levels) - 1):  # the fixed points at both ends
@@ -275,6 +278,8 @@ def verify_gains(run: Any, controller: Any, T: float, E: float, *, samples: int 
     if measure_band:
         out["passed"] = out["passed"] and band_ok
         out["band_measured"] = measured
+    if eps > E:  # settled into a band wider than the set it starts from: not a convergence
+        out["passed"], out["band_past_error"] = False, float(E)
     return out
 
 
