@@ -34,7 +34,7 @@ so s speeds up by at most :math:`(u/\varphi)\mu_2` with
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar, NamedTuple
 
 import numpy as np
 import pinocchio as pin
@@ -53,7 +53,19 @@ from .theory import PASSIVITY_SURFACE, ConvergenceTime, passivity_convergence_ti
 if TYPE_CHECKING:
     from ..bounds import Bounds
 
-__all__ = ["FixedTSMCPassivity", "passivity_phase1", "passivity_phase2"]
+__all__ = ["FixedTSMCPassivity", "Surface", "passivity_phase1", "passivity_phase2"]
+
+
+class Surface(NamedTuple):
+    r"""What the surface hook gives at a state (:meth:`FixedTSMCPassivity.surface`).
+
+    Attributes:
+        s: the sliding variable [units of s], the state's shape.
+        qr_dot: the reference velocity :math:`\dot q_r` [rad/s], the state's shape.
+    """
+
+    s: Array
+    qr_dot: Array
 
 SQRT5 = math.sqrt(5.0)
 
@@ -315,35 +327,28 @@ class FixedTSMCPassivity(Controller):
             nle1[:], nle2[:] = nom.nle(q, x1), nom.nle(q, x2)
         return M, nle1, nle2, qr_dot, qr_ddot
 
+    def surface(self, q: Array, v: Array, rq: Array, rv: Array, ra: Array) -> Surface:
+        r"""The surface hook (:attr:`surface_row`) on C-contiguous ``(n,)`` or ``(B, n)``
+        arrays (:meth:`~.base.Controller.rows`), without the law's feedback or its state: its
+        sliding variable s (:math:`\dot e + K_1 S_\alpha(e) + K_2\operatorname{Sig}^\beta(e)`
+        here) and reference velocity :math:`\dot q_r` (:math:`\dot q - s`, (20), here).
+
+        Returns:
+            The :class:`Surface`, ``q``'s shape each.
+        """
+        s, qr_dot, qr_ddot, x1, x2 = (np.empty_like(q) for _ in range(5))
+        if q.ndim == 1:
+            self.surface_row(q, v, rq, rv, ra, self._G, self._S, s, qr_dot, qr_ddot, x1, x2)
+        else:
+            self.surface_rows.variant(1)(q, v, rq, rv, ra, self._G, self._S, s, qr_dot,
+                                         qr_ddot, x1, x2)
+        return Surface(s, qr_dot)
+
     def reference_velocity(self, q: Array, v: Array, rq: Array, rv: Array,
                            ra: Array) -> Array:
-        r"""The surface's reference velocity :math:`\dot q_r = \dot q - s` (20) of the surface
-        hook (:attr:`surface_row`; :math:`\dot q_d - K_1 S_\alpha(e) - K_2
-        \operatorname{Sig}^\beta(e)` here), from C-contiguous ``(n,)`` or ``(B, n)`` arrays
-        (:meth:`~.base.Controller.rows`), without the law's feedback or its state.
-
-        Returns:
-            :math:`\dot q_r` [rad/s], ``q``'s shape.
-        """
-        return self._surface(q, v, rq, rv, ra)[1]
-
-    def sliding_variable(self, q: Array, v: Array, rq: Array, rv: Array, ra: Array) -> Array:
-        r"""The surface hook's sliding variable s (:math:`\dot e + K_1 S_\alpha(e) + K_2
-        \operatorname{Sig}^\beta(e)` here), as :meth:`reference_velocity` takes its arrays.
-
-        Returns:
-            s [units of s], ``q``'s shape.
-        """
-        return self._surface(q, v, rq, rv, ra)[0]
-
-    def _surface(self, q: Array, v: Array, rq: Array, rv: Array, ra: Array) -> list[Array]:
-        """The surface hook's outputs ``[s, qr_dot, qr_ddot, x1, x2]``, ``q``'s shape each."""
-        out = [np.empty_like(q) for _ in range(5)]
-        if q.ndim == 1:
-            self.surface_row(q, v, rq, rv, ra, self._G, self._S, *out)
-        else:
-            self.surface_rows.variant(1)(q, v, rq, rv, ra, self._G, self._S, *out)
-        return out
+        r"""The surface's reference velocity :math:`\dot q_r` [rad/s] (:meth:`surface`),
+        ``q``'s shape."""
+        return self.surface(q, v, rq, rv, ra).qr_dot
 
     def torque_rows(self, t: float, q: Array, v: Array, rq: Array, rv: Array, ra: Array,
                     tau_cmd: Array, s: Array, threads: int = 1) -> None:

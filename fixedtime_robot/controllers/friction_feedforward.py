@@ -19,7 +19,7 @@ outweighs its inertia over a period (:math:`\hat M_{ii}/\hat B_i` of a milliseco
 xArm7's wrist under ``lab``), the law's :math:`\hat M`-scaled torque cannot move it and the
 reference's velocity says nothing of the error: the joint sticks. There the model is taken at
 the law's :math:`\dot q_r = \dot q_d - K_1 S_\alpha(e) - K_2\operatorname{Sig}^\beta(e)`
-(:meth:`~.fixed_tsmc_passivity.FixedTSMCPassivity.reference_velocity`, the measured state),
+(:meth:`~.fixed_tsmc_passivity.FixedTSMCPassivity.surface`, the measured state),
 as in Slotine and Li's adaptive law, whose regressor is taken at :math:`\dot q_r`:
 
 .. math:: \tau = \tau_{law} + \hat B\,\dot q_r + \hat F_c \tanh(\dot q_r / v_\varepsilon),
@@ -210,7 +210,7 @@ class FrictionFeedforward(WrappedLaw):
         if at not in AT:
             raise InvalidArgumentError(f"friction compensation: at must be one of "
                                        f"{', '.join(AT)}, got {at!r}")
-        if at == "surface" and not hasattr(law, "reference_velocity"):
+        if at == "surface" and not hasattr(law, "surface"):
             raise InvalidArgumentError(f"friction compensation: at='surface' needs a law with a "
                                        f"surface hook (the passivity form's family), got "
                                        f"{getattr(law, 'name', type(law).__name__)}; use "
@@ -218,7 +218,7 @@ class FrictionFeedforward(WrappedLaw):
         self.at = at
         if at == "surface":  # the surface's slope: s at the error delta, at rest, over delta
             z, band = np.zeros(self.n), float(law.delta)
-            self._lam = np.abs(law.sliding_variable(np.full(self.n, band), z, z, z, z)) / band
+            self._lam = np.abs(law.surface(np.full(self.n, band), z, z, z, z).s) / band
         self.B_hat = _per_joint("viscous", viscous, self.n)    # (n,) [N m s/rad]
         self.Fc_hat = _per_joint("coulomb", coulomb, self.n)   # (n,) [N m]
         if not (np.isfinite(velocity) and velocity > 0):
@@ -270,8 +270,8 @@ class FrictionFeedforward(WrappedLaw):
         if self.at == "reference":
             x, err = rv, q - rq
         else:
-            x = self.law.reference_velocity(q, v, rq, rv, ra)
-            err = self.law.sliding_variable(q, v, rq, rv, ra) / self._lam
+            sf = self.law.surface(q, v, rq, rv, ra)  # one call of the hook: s and q_r
+            x, err = sf.qr_dot, sf.s / self._lam
         self._add(t, np.ascontiguousarray(err), x, f, threads)
         self.law.set_offset(f)
         return f

@@ -71,7 +71,7 @@ __all__ = ["DEFAULT_BAND", "ProfileDisturbance", "profile_disturbance", "sensing
            "velocity_filter_of_run", "velocity_filter_for", "VELOCITY_FILTER", "observer_for",
            "observer_of_run", "OBSERVER_COUPLED", "OBSERVER_GAIN_MAX", "OBSERVER_LOWPASS",
            "OBSERVER_NOISE_SHARE", "OBSERVER_ARM_SHARE", "HEAVY_LINK", "BenchAdditions",
-           "bench_additions", "friction_dominated", "coupling_groups",
+           "bench_additions", "friction_dominated", "coupling_groups", "heavy_links",
            "OBSERVER_LAG", "start_inertia"]
 
 
@@ -330,13 +330,20 @@ def observer_for(realism: Realism | None, dt: float, inertia: np.ndarray,
         return np.minimum(np.divide(share * lim, noise, out=np.full(n, OBSERVER_GAIN_MAX),
                                     where=(noise > 0) & np.isfinite(lim)), OBSERVER_GAIN_MAX)
 
-    heavy = M >= HEAVY_LINK * M.max()
+    heavy = heavy_links(M)
     gain = np.where(heavy, g(OBSERVER_ARM_SHARE), g(OBSERVER_NOISE_SHARE))
     group = np.where(heavy, int(np.argmax(heavy)), np.arange(n))  # the heavy links: one group
     if Mq.ndim == 2:
         group = coupling_groups(Mq, group)
     gain = np.array([gain[group == group[i]].min() for i in range(n)])
     return {"gain": [float(round(x, 3)) for x in gain], "lowpass": OBSERVER_LOWPASS}
+
+
+def heavy_links(inertia: np.ndarray) -> np.ndarray:
+    r"""The arm's heavy links: :math:`\hat M_{ii} \ge` :data:`HEAVY_LINK` of the largest, a
+    mask ``(n,)`` from the diagonal ``(n,)`` [kg m^2]."""
+    M = np.asarray(inertia, float)
+    return M >= HEAVY_LINK * M.max()
 
 
 def coupling_groups(inertia: np.ndarray, group: np.ndarray | None = None) -> np.ndarray:
@@ -438,12 +445,12 @@ def bench_additions(realism: Realism | None, run: Any, *, velocity_filter: bool 
     if dob is not None:
         d = np.diagonal(M)
         weak = friction_dominated(realism, d)
-        group = coupling_groups(M)
-        near = np.isin(group, group[weak]) & ~weak  # coupled to a friction-dominated joint
-        arm = min(g for g, h in zip(dob["gain"], d >= HEAVY_LINK * d.max()) if h)
         if comp is None or not weak.any():
             comp = None
         else:
+            group = coupling_groups(M)
+            near = np.isin(group, group[weak]) & ~weak  # coupled to a friction-dominated joint
+            arm = float(np.min(np.asarray(dob["gain"])[heavy_links(d)]))  # the arm's gain
             dob = {**dob, "gain": [0.0 if w else min(g, arm) if c else g
                                    for g, w, c in zip(dob["gain"], weak, near)]}
             only = {k: np.where(weak, np.broadcast_to(np.asarray(comp[k], float), weak.shape),
