@@ -321,3 +321,18 @@ def test_a_band_wider_than_the_covered_error_fails_the_verification_and_says_so(
     assert wide["initial_conditions"] < ok["initial_conditions"]  # the probe, no more
     assert verification_failures(wide, 2.0) == ("its band 0.06 rad is wider than the covered "
                                                 "error 0.05 rad")
+
+
+def test_a_band_no_step_of_the_ladder_holds_fails_the_verification_and_says_so():
+    """A measured band needs its probe corners inside a step by BAND_SHARE T: a target too
+    short for that fails, and the failure names the ladder and when the corners got in, not
+    the settling figures of a set that was never run."""
+    run = build_run("su2020_2dof", "generic", "fixed-tsmc-metric", bound_samples=SAMPLES)
+    v = verify_gains(run, run.controller, 0.05, 0.05, samples=2, band=0.01, measure_band=True)
+    m = v["band_measured"]
+    assert not v["passed"] and not m["held"]
+    assert not any(w <= m["share_of_T"] * 0.05 for w in m["worst_settling"] if w is not None)
+    text = verification_failures(v, 0.05)
+    assert text.startswith(f"no measured band: of the steps {m['ladder'][0]:.3g}-"
+                           f"{m['ladder'][-1]:.3g} rad, none below the widest held")
+    assert text.count(" s") >= len(m["ladder"]) and "0.025 s" in text

@@ -3,6 +3,7 @@ words), and the rounding of the T it names."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -10,7 +11,7 @@ import numpy as np
 from ..exceptions import FixedTimeRobotError, InvalidArgumentError
 
 __all__ = ["FIXED_TIME_LAWS", "BASELINE_LAWS", "SIBLING_LAWS", "InfeasibleTargetError",
-           "check_law", "round_up", "verification_failures"]
+           "check_law", "largest_covered", "round_up", "verification_failures"]
 
 #: the laws ``design`` tunes with Theorem 1 (:mod:`.fixed_time`)
 FIXED_TIME_LAWS = ("fixed-tsmc", "fixed-tsmc-passivity", "fixed-tsmc-metric")
@@ -18,6 +19,20 @@ FIXED_TIME_LAWS = ("fixed-tsmc", "fixed-tsmc-passivity", "fixed-tsmc-metric")
 BASELINE_LAWS = ("tsmc", "ftsmc", "computed-torque", "computed-torque-integral")
 #: the metric form's TSMC and FTSMC siblings, designed by the verification (:mod:`.siblings`)
 SIBLING_LAWS = ("tsmc-metric", "ftsmc-metric")
+
+
+def largest_covered(feasible: Callable[[float], bool], E: float) -> float | None:
+    """The largest covered error in [E/1000, E] at which ``feasible`` holds (a bisection on
+    log E, to 5%, rounded down to 2 digits), or None when it fails even at E/1000."""
+    lo = E * 1e-3
+    if not feasible(lo):
+        return None
+    hi = E
+    while hi / lo > 1.05:
+        mid = float(np.sqrt(lo * hi))
+        lo, hi = (mid, hi) if feasible(mid) else (lo, mid)
+    step = 10.0 ** (np.floor(np.log10(lo)) - 1)  # rounded down to 2 digits: still feasible
+    return float(np.floor(lo / step + 1e-9) * step)
 
 
 def round_up(x: float, digits: int = 4) -> str:
@@ -63,6 +78,14 @@ def verification_failures(v: dict[str, Any], T: float) -> str:
     if "band_past_error" in v:
         return (f"its band {v['band']:.3g} rad is wider than the covered error "
                 f"{v['band_past_error']:g} rad")
+    m = v.get("band_measured") or {}
+    if m and not m.get("held", True):  # no step of the ladder, with one above it, held
+        w = [f"{x:.3g} s" if x is not None and np.isfinite(x) else "never"
+             for x in m["worst_settling"]]
+        return (f"no measured band: of the steps {m['ladder'][0]:.3g}-{m['ladder'][-1]:.3g} "
+                f"rad, none below the widest held on the probe's {m['corners']} corners from "
+                f"{m['share_of_T']:g} T = {m['share_of_T'] * T:.3g} s to the horizon's end "
+                f"(the worst settling into each: {', '.join(w)})")
     stops = ", ".join(f"{k} {c}" for k, c in (v.get("stop_reasons") or {}).items())
     failed = (f"{v['diverged']} diverged, {v.get('stopped', 0)} stopped by the watchdog"
               + (f" ({stops})" if stops else ""))

@@ -38,7 +38,15 @@ independent draws over the covered range). The first whose every verified torque
 inside its limits is kept (Theorem 1's premise held); when none did, the passing one with the
 least **verified peak torque** over its limit. When no gains meet the target by Theorem 1, the
 fastest gains the hold allows are verified, and accepted when their verified settling meets it:
-with the torque limits on, saturation, not Theorem 1, sets the pace at large errors. The
+with the torque limits on, saturation, not Theorem 1, sets the pace at large errors. Under a
+profile, when those fail, the **gentle** gains are verified next: the surface with the least
+nominal time from the covered error to its layer (:func:`~fixedtime_robot.design.grid.
+layer_time`, which the verified settling follows; Theorem 1's :math:`T_e` bounds every
+start) and the least-effort reaching gains whose :math:`T_s` is within
+:data:`~fixedtime_robot.design.grid.REACH_SHARE` of the target. Where the surface sets the pace, the
+fastest reaching buys little time and swings the torque a rate limit makes slow to take back
+(a Kinova's joints passed their velocity limits within 20-65 ms with it; the gentle gains
+stopped none, ``docs/design.md``). The
 controller file states both times: :math:`T_{cert}` and whether its premise held, and
 :math:`T_{verified}`, the worst verified settling, with the scenario statement (0 failures in
 N draws: failure probability :math:`\le \ln(1/\beta)/N` at confidence :math:`1 - \beta`), and
@@ -68,7 +76,6 @@ The grid spans :math:`k, K_1, K_2 \in [10^{-2}, 10^3]` and :math:`g_0, \kappa_0 
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -82,8 +89,8 @@ from ..sim.build import build_run
 from ..sim.envelope import Envelope
 from ..sim.noise import fit_to_bench
 from ..sim.spec import RunSpec
-from .common import InfeasibleTargetError, round_up, verification_failures
-from .grid import EXPONENTS_BETA, EXPONENTS_R, GainGrid, screen_grid
+from .common import InfeasibleTargetError, largest_covered, round_up, verification_failures
+from .grid import EXPONENTS_BETA, EXPONENTS_R, REACH_SHARE, GainGrid, layer_time, screen_grid
 from .profile import (
     bench_additions,
     hold_factor,
@@ -123,20 +130,6 @@ def _surface_speed_limit(run: Any, envelope: Envelope | None) -> float:
 def _rate_text(rate: Any) -> str:
     """A torque-rate limit [N m/s] as text: one value, or the list."""
     return f"{rate:g}" if not isinstance(rate, list) else "/".join(f"{x:g}" for x in rate)
-
-
-def _largest_covered(feasible: Callable[[float], bool], E: float) -> float | None:
-    """The largest covered error in [E/1000, E] at which ``feasible`` holds (a bisection on
-    log E, to 5%, rounded down to 2 digits), or None when it fails even at E/1000."""
-    lo = E * 1e-3
-    if not feasible(lo):
-        return None
-    hi = E
-    while hi / lo > 1.05:
-        mid = float(np.sqrt(lo * hi))
-        lo, hi = (mid, hi) if feasible(mid) else (lo, mid)
-    step = 10.0 ** (np.floor(np.log10(lo)) - 1)  # rounded down to 2 digits: still feasible
-    return float(np.floor(lo / step + 1e-9) * step)
 
 
 @dataclass
@@ -315,24 +308,36 @@ def design_fixed_time(spec: RunSpec, T: float, *, max_initial_error: float = 1.0
     kappa_reach = p["kappa_r"] if law == "fixed-tsmc-metric" else kappa_r_eff
     accel_of: dict[float, float] = {}
 
-    def screen(E_: float, shrink: float, T_s: float = T) -> tuple[list[Any], float, Any]:
+    def screen(E_: float, shrink: float, T_s: float = T) -> tuple[list[Any], float, list[Any]]:
         """The least-effort point of each exponent pair meeting T (by effort), the smallest
-        T_cert, and the point that has it, at covered error E_."""
+        T_cert, and the fallback's points at covered error E_: the fastest by T_cert and,
+        under a profile (where Theorem 1 does not hold), the gentle one (the least Ts + the
+        surface's time to its layer, :func:`~.grid.layer_time`, with the least-effort
+        reaching within :data:`~.grid.REACH_SHARE` of the target)."""
         if E_ not in accel_of:
             accel_of[E_] = (2.0 * b.m2 / (b.m1 + b.m2) if law == "fixed-tsmc" else
                             reaching_amplification(run, E_, seed=seed)
                             if law == "fixed-tsmc-passivity" else 1.0)
-        found, smallest, fastest = [], np.inf, None
+        found, smallest, fastest, gentle, quickest = [], np.inf, None, None, np.inf
         for r_, beta_ in exponents:
             g = GainGrid(law, b, n, E_, alpha, beta_, r_, delta, accel_of[E_])
-            best, sm, fast = screen_grid(T_s, g.Ts, g.Te, g.s0, g.surf, g.effort, g.reach_gain, r_,
-                                         dt, kappa_h_eff * shrink, kappa_reach * shrink,
-                                         s_max, effort_max, g.floor)
+            args = (g.Ts, g.Te, g.s0, g.surf, g.effort, g.reach_gain, r_, dt,
+                    kappa_h_eff * shrink, kappa_reach * shrink, s_max, effort_max, g.floor)
+            best, sm, fast = screen_grid(T_s, *args)
             if best is not None:
                 found.append((best[0], best[1], g))
             if sm < smallest:
                 smallest, fastest = sm, (fast, g)
-        return sorted(found, key=lambda x: x[0]), smallest, fastest
+            if profile is not None:
+                pick = layer_time(E_, alpha, beta_, delta)
+                soft = screen_grid(T_s, *args, pick=pick, reach_max=REACH_SHARE * T_s)[2]
+                t_soft = np.inf if soft is None else float(g.Ts[soft[2:]] + pick[soft[:2]])
+                if t_soft < quickest:
+                    quickest, gentle = t_soft, (soft, g)
+        fallback = [x for x in (fastest, gentle) if x is not None and x[0] is not None]
+        if len(fallback) == 2 and fallback[0] == fallback[1]:  # the same point twice
+            fallback.pop()
+        return sorted(found, key=lambda x: x[0]), smallest, fallback
 
     rate = None if envelope is None or not torque_limits else envelope.torque_rate
     s_max = _surface_speed_limit(run, envelope if torque_limits else None)
@@ -389,16 +394,18 @@ def design_fixed_time(spec: RunSpec, T: float, *, max_initial_error: float = 1.0
             chosen = min(passing, key=lambda x: (x[0], x[1]))
             break
         # T_cert cannot meet T: the fastest gains the hold allows, if their verified settling
-        # does (with the torque limits on, saturation, not Theorem 1, sets the pace)
-        if verify and fastest is not None and fastest[0] is not None:
-            point, grid = fastest
+        # does (with the torque limits on, saturation, not Theorem 1, sets the pace); under a
+        # profile then the gentle ones, whose reaching swings less torque
+        for m, (point, grid) in enumerate(fastest if verify else []):
             gains, ctrl, rec = check(point, grid, shrink)
             attempts.append(rec)
-            fastest_ctrl = ctrl
+            fastest_ctrl = ctrl if m == 0 else fastest_ctrl
             if rec["passed"]:
                 chosen = (rec["peak_torque_ratio"], float(grid.effort(grid.s0[point[0],
                           point[1]])[point[2], point[3]]), point, grid, gains, ctrl, rec)
                 break
+        if chosen is not None:
+            break
         if not found and not verify:
             break
     why = "the 1 ms hold" if dt == 1e-3 else f"the {dt:g} s hold"
@@ -408,7 +415,7 @@ def design_fixed_time(spec: RunSpec, T: float, *, max_initial_error: float = 1.0
                 + (f", gain-dependent effort <= {effort_max:.3g} N m for the rate limit"
                    if np.isfinite(effort_max) else "") + ")")
     if chosen is None and not attempts:
-        covered = _largest_covered(lambda E_: bool(screen(E_, 1.0)[0]), E)
+        covered = largest_covered(lambda E_: bool(screen(E_, 1.0)[0]), E)
         alt = ("" if covered is None else
                f", or T = {T:g} s with --max-initial-error {covered:.2g}")
         if not np.isfinite(smallest0):

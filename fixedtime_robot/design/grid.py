@@ -12,7 +12,8 @@ import numpy as np
 
 from ..controllers.theory import comparison_time, metric_reaching_coefficients
 
-__all__ = ["GainGrid", "screen_grid", "surface_grid", "EXPONENTS_R", "EXPONENTS_BETA"]
+__all__ = ["GainGrid", "screen_grid", "surface_grid", "layer_time", "EXPONENTS_R",
+           "EXPONENTS_BETA"]
 
 _K = np.logspace(-2, 3, 41)      # k
 _G = np.logspace(-3, 4, 57)      # g0 (paper's law: K0 = g0 M0) or kappa0
@@ -20,6 +21,8 @@ _K12 = np.logspace(-2, 3, 41)    # K1, K2
 #: the exponents searched besides the scenario's: r of Sig^r(s), beta of Sig^beta(e)
 EXPONENTS_R = (1.2, 1.3, 1.5, 2.0)
 EXPONENTS_BETA = (1.2, 1.5, 2.0)
+#: the share of the target the gentle fallback's reaching may take (:func:`screen_grid`)
+REACH_SHARE = 0.1
 
 
 def surface_grid(E: float, alpha: float, beta: float, delta: float) -> tuple[Any, Any, Any, Any]:
@@ -31,15 +34,30 @@ def surface_grid(E: float, alpha: float, beta: float, delta: float) -> tuple[Any
     return K1, K2, s0, slope
 
 
+def layer_time(E: float, alpha: float, beta: float, delta: float, points: int = 200) -> Any:
+    r"""Over the (K1, K2) grid: the nominal sliding time [s] from the covered error to the
+    layer, :math:`t_\delta = \int_\delta^E de\,/\,(K_1 S_\alpha(e) + K_2 e^\beta)` (the
+    surface (20) on one joint; trapezoids on a log grid of ``points`` errors; 0 at
+    :math:`E \le \delta`). Where Theorem 1's :math:`T_e` bounds every start, this is the time
+    the surface takes from the covered error, which the verified settling follows."""
+    K1, K2 = np.meshgrid(_K12, _K12, indexing="ij")
+    if E <= delta:
+        return np.zeros_like(K1)
+    e = np.geomspace(delta, E, points)  # (p,)
+    w = 1.0 / (K1[..., None] * e ** alpha + K2[..., None] * e ** beta)  # (41, 41, p)
+    return (0.5 * (w[..., 1:] + w[..., :-1]) * np.diff(e)).sum(axis=-1)
+
+
 Point = tuple[int, int, int, int]
 
 
 def screen_grid(T: float, Ts: Any, Te: Any, s0: Any, surf: Any, effort: Callable[[Any], Any],
             reach_gain: Any, r: float, dt: float, kappa_h: float, kappa_r: float,
-            s_max: float = np.inf, effort_max: float = np.inf, floor: float = 0.0
+            s_max: float = np.inf, effort_max: float = np.inf, floor: float = 0.0,
+            pick: Any = None, reach_max: float = np.inf
             ) -> tuple[tuple[float, Point] | None, float, Point | None]:
     r"""The least-effort grid point meeting ``T`` under the hold limits, the smallest T they
-    allow, and the point that has it.
+    allow, and the fastest point.
 
     Args:
         T: the target [s].
@@ -58,13 +76,22 @@ def screen_grid(T: float, Ts: Any, Te: Any, s0: Any, surf: Any, effort: Callable
         effort_max: the largest gain-dependent effort, the estimate less ``floor`` [N m]:
             the torque a torque-rate limit lets swing within the watchdog's time.
         floor: the part of the effort estimate the bounds set, whatever the gains [N m].
+        pick: the sliding time on the (K1, K2) grid [s] the fastest point minimizes, with
+            ``Ts`` (None: ``Te``, Theorem 1's T). Given one (e.g. :func:`layer_time`), the
+            fastest point's reaching gains are the least effort whose ``Ts`` is at most
+            ``reach_max`` [s] (e.g. :data:`REACH_SHARE` of the target), or the surface's
+            fastest reaching when it has none that quick: where the surface sets the pace, a
+            stronger reaching buys little time and swings torque the rate and velocity limits
+            punish.
 
     Returns:
         ``(effort, (i, j, a, c))`` of the chosen point (None when none meets T), the smallest
-        T over the points within the limits (inf when there is none) and that point (None).
+        T over the points within the limits (inf when there is none) and the point with the
+        least ``Ts + pick`` (None).
     """
     best: tuple[float, Point] | None = None
-    smallest, fastest = np.inf, None
+    smallest, fastest, quickest = np.inf, None, np.inf
+    pick = Te if pick is None else pick
     for i in range(s0.shape[0]):
         for j in range(s0.shape[1]):
             if dt * surf[i, j] > kappa_h or s0[i, j] > s_max:
@@ -74,11 +101,17 @@ def screen_grid(T: float, Ts: Any, Te: Any, s0: Any, surf: Any, effort: Callable
             if not ok.any():
                 continue
             T_ij = Ts + Te[i, j]
-            T_ok = np.where(ok, T_ij, np.inf)
-            if T_ok.min() < smallest:
-                smallest = float(T_ok.min())
-                a, c = np.unravel_index(int(np.argmin(T_ok)), T_ok.shape)
-                fastest = (i, j, int(a), int(c))
+            smallest = min(smallest, float(np.where(ok, T_ij, np.inf).min()))
+            if pick is Te:  # the fastest reaching
+                P_ok = np.where(ok, T_ij, np.inf)
+            else:  # the least effort that reaches within reach_max
+                quick = Ts <= max(reach_max, float(np.where(ok, Ts, np.inf).min()))
+                P_ok = np.where(ok & quick, eff, np.inf)
+            if np.isfinite(P_ok.min()):
+                a, c = np.unravel_index(int(np.argmin(P_ok)), P_ok.shape)
+                if Ts[a, c] + pick[i, j] < quickest:
+                    quickest = float(Ts[a, c] + pick[i, j])
+                    fastest = (i, j, int(a), int(c))
             meet = ok & (T_ij <= T)
             if meet.any():
                 e_m = np.where(meet, eff, np.inf)

@@ -248,9 +248,9 @@ def verify_gains(run: Any, controller: Any, T: float, E: float, *, samples: int 
         worst = [float(np.max(res.settling[:, k])) if not failed.any() else float("nan")
                  for k in range(len(ladder))]
         held = [k for k, w in enumerate(worst) if w <= BAND_SHARE * T]  # nan: False
-        measured = {"ladder": list(ladder), "corners": int(res.size), "worst_settling": worst,
-                    "share_of_T": BAND_SHARE}
         band_ok = bool(held) and held[0] + 1 < len(ladder)
+        measured = {"ladder": list(ladder), "corners": int(res.size), "worst_settling": worst,
+                    "share_of_T": BAND_SHARE, "held": band_ok}
         k = held[0] + 1 if band_ok else len(ladder) - 1
         eps = float(ladder[k])
         if band_ok and not _over(res, chattering):
