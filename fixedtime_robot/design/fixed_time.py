@@ -308,12 +308,13 @@ def design_fixed_time(spec: RunSpec, T: float, *, max_initial_error: float = 1.0
     kappa_reach = p["kappa_r"] if law == "fixed-tsmc-metric" else kappa_r_eff
     accel_of: dict[float, float] = {}
 
-    def screen(E_: float, shrink: float, T_s: float = T) -> tuple[list[Any], float, list[Any]]:
+    def screen(E_: float, shrink: float, T_s: float = T, gentle_too: bool = False
+               ) -> tuple[list[Any], float, list[Any]]:
         """The least-effort point of each exponent pair meeting T (by effort), the smallest
         T_cert, and the fallback's points at covered error E_: the fastest by T_cert and,
-        under a profile (where Theorem 1 does not hold), the gentle one (the least Ts + the
-        surface's time to its layer, :func:`~.grid.layer_time`, with the least-effort
-        reaching within :data:`~.grid.REACH_SHARE` of the target)."""
+        with ``gentle_too`` under a profile (where Theorem 1 does not hold), the gentle one
+        (the least Ts + the surface's time to its layer, :func:`~.grid.layer_time`, with the
+        least-effort reaching within :data:`~.grid.REACH_SHARE` of the target)."""
         if E_ not in accel_of:
             accel_of[E_] = (2.0 * b.m2 / (b.m1 + b.m2) if law == "fixed-tsmc" else
                             reaching_amplification(run, E_, seed=seed)
@@ -328,7 +329,7 @@ def design_fixed_time(spec: RunSpec, T: float, *, max_initial_error: float = 1.0
                 found.append((best[0], best[1], g))
             if sm < smallest:
                 smallest, fastest = sm, (fast, g)
-            if profile is not None:
+            if gentle_too and profile is not None:
                 pick = layer_time(E_, alpha, beta_, delta)
                 soft = screen_grid(T_s, *args, pick=pick, reach_max=REACH_SHARE * T_s)[2]
                 t_soft = np.inf if soft is None else float(g.Ts[soft[2:]] + pick[soft[:2]])
@@ -369,7 +370,7 @@ def design_fixed_time(spec: RunSpec, T: float, *, max_initial_error: float = 1.0
     smallest0 = None
     for attempt in range((_ATTEMPTS if profile is None else 2) if verify else 1):
         shrink = _SHRINK ** attempt
-        found, smallest, fastest = screen(E, shrink)
+        found, smallest, fastest = screen(E, shrink, gentle_too=verify)
         smallest0 = smallest if smallest0 is None else smallest0
         # Theorem 1 meets T: the least verified peak torque among the three least-effort pairs
         # (in effort order, until one keeps every torque inside its limit)

@@ -91,7 +91,7 @@ def screen_grid(T: float, Ts: Any, Te: Any, s0: Any, surf: Any, effort: Callable
     """
     best: tuple[float, Point] | None = None
     smallest, fastest, quickest = np.inf, None, np.inf
-    pick = Te if pick is None else pick
+    gentle, pick = pick is not None, Te if pick is None else pick
     for i in range(s0.shape[0]):
         for j in range(s0.shape[1]):
             if dt * surf[i, j] > kappa_h or s0[i, j] > s_max:
@@ -102,11 +102,11 @@ def screen_grid(T: float, Ts: Any, Te: Any, s0: Any, surf: Any, effort: Callable
                 continue
             T_ij = Ts + Te[i, j]
             smallest = min(smallest, float(np.where(ok, T_ij, np.inf).min()))
-            if pick is Te:  # the fastest reaching
-                P_ok = np.where(ok, T_ij, np.inf)
-            else:  # the least effort that reaches within reach_max
+            if gentle:  # the least effort that reaches within reach_max
                 quick = Ts <= max(reach_max, float(np.where(ok, Ts, np.inf).min()))
                 P_ok = np.where(ok & quick, eff, np.inf)
+            else:  # the fastest reaching
+                P_ok = np.where(ok, T_ij, np.inf)
             if np.isfinite(P_ok.min()):
                 a, c = np.unravel_index(int(np.argmin(P_ok)), P_ok.shape)
                 if Ts[a, c] + pick[i, j] < quickest:
