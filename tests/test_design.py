@@ -13,6 +13,7 @@ from fixedtime_robot.controllers.controller_file import ControllerFile, Fingerpr
 from fixedtime_robot.design.common import InfeasibleTargetError, verification_failures
 from fixedtime_robot.design.fixed_time import reaching_amplification, verify_gains
 from fixedtime_robot.design.target import design
+from fixedtime_robot.design.verify import BAND_SHARE
 from fixedtime_robot.sim.build import build_run
 
 SAMPLES = 128  # bounds with few samples: fast, and the same file serves every command
@@ -323,16 +324,34 @@ def test_a_band_wider_than_the_covered_error_fails_the_verification_and_says_so(
                                                 "error 0.05 rad")
 
 
+def test_a_band_held_only_after_half_the_target_is_measured_by_the_target_itself():
+    """Where the probe corners hold no step of the ladder by BAND_SHARE T (a surface the
+    velocity limits keep slow), the band is the smallest step they hold by T, one step up."""
+    run = build_run("su2020_2dof", "generic", "fixed-tsmc-metric", bound_samples=SAMPLES)
+    first = verify_gains(run, run.controller, 2.0, 0.05, samples=2, band=0.01,
+                         measure_band=True)["band_measured"]
+    w = first["worst_settling"]
+    T = 1.9 * min(w[:-1])  # no step but the last held by T/2; the first held by T
+    assert w[0] <= T
+    v = verify_gains(run, run.controller, T, 0.05, samples=2, band=0.01, measure_band=True)
+    m = v["band_measured"]
+    assert m["held"] and m["share_of_T"] == 1.0
+    assert all(x > BAND_SHARE * T for x in m["worst_settling"][:-1])
+    k = next(i for i, x in enumerate(m["worst_settling"]) if x <= T)
+    assert v["band"] == m["ladder"][k + 1]
+
+
 def test_a_band_no_step_of_the_ladder_holds_fails_the_verification_and_says_so():
-    """A measured band needs its probe corners inside a step by BAND_SHARE T: a target too
-    short for that fails, and the failure names the ladder and when the corners got in, not
-    the settling figures of a set that was never run."""
+    """A measured band needs its probe corners inside a step by BAND_SHARE T, or failing that
+    by T: a target too short for either fails, and the failure names the ladder and when the
+    corners got in, not the settling figures of a set that was never run."""
     run = build_run("su2020_2dof", "generic", "fixed-tsmc-metric", bound_samples=SAMPLES)
     v = verify_gains(run, run.controller, 0.05, 0.05, samples=2, band=0.01, measure_band=True)
     m = v["band_measured"]
     assert not v["passed"] and not m["held"]
-    assert not any(w <= m["share_of_T"] * 0.05 for w in m["worst_settling"] if w is not None)
+    assert m["share_of_T"] == 1.0
+    assert not any(w <= 0.05 for w in m["worst_settling"][:-1] if w is not None)
     text = verification_failures(v, 0.05)
     assert text.startswith(f"no measured band: of the steps {m['ladder'][0]:.3g}-"
                            f"{m['ladder'][-1]:.3g} rad, none below the widest held")
-    assert text.count(" s") >= len(m["ladder"]) and "0.025 s" in text
+    assert text.count(" s") >= len(m["ladder"]) and "from T = 0.05 s" in text

@@ -25,6 +25,7 @@ from fixedtime_robot.design.profile import (
     observer_for,
 )
 from fixedtime_robot.exceptions import InvalidArgumentError
+from fixedtime_robot.model.disturbances import Disturbance
 from fixedtime_robot.model.dynamics import Dynamics
 from fixedtime_robot.sim.noise import velocity_noise_bound
 from fixedtime_robot.sim.realism import PROFILES
@@ -100,31 +101,71 @@ def test_batched_rows_match_one_arm_at_a_time_and_a_dropped_row_keeps_the_others
 
 
 class AddOutside(WrappedLaw):
-    """A wrapper outside the observer that adds a constant torque ``f`` after it (as the
-    friction feedforward does), telling the law through its offset."""
+    """A wrapper outside the observer that adds a torque ``f(t)`` after it (as the friction
+    feedforward does), telling the law through its offset."""
 
     def __init__(self, law, f):
         super().__init__(law)
-        self.f = np.asarray(f, float)
+        if callable(f):
+            self.f = f
+        else:
+            const = np.asarray(f, float)
+            self.f = lambda t: const
 
     def compute_torque(self, t, q, v, ref):
-        self.law.set_offset(np.broadcast_to(self.f, np.shape(q)))
+        f = np.broadcast_to(self.f(t), np.shape(q))
+        self.law.set_offset(f)
         tau = self.law.compute_torque(t, q, v, ref)
         self.law.set_offset(None)
-        return tau + self.f
+        return tau + f
 
 
-def test_an_outer_offset_is_counted_in_the_command_the_observer_holds():
-    # on the exact model the only torque beyond the law's is the outer f, which the observer
-    # is told of: it estimates no disturbance, and the hold keeps its static error K_P e = f
-    # (had the observer left f out of the command, it would estimate f and cancel it)
+class Reversal(Disturbance):
+    """A Coulomb-like torque ``d0`` that reverses at ``t0`` [s]: ``d0`` before, ``-d0`` after."""
+
+    def __init__(self, d0, t0):
+        super().__init__(len(d0))
+        self.d0, self.t0 = np.asarray(d0, float), float(t0)
+
+    def __call__(self, t):
+        sign = np.where(np.asarray(t) < self.t0, 1.0, -1.0)
+        return sign[..., None] * self.d0
+
+
+def test_the_observer_estimates_what_an_outer_model_leaves_so_a_wrong_model_is_corrected():
+    # on the exact model an outer torque f is a model of a disturbance the plant does not
+    # have: the observer counts it in its model, not its command, so it reads f back as the
+    # residual and cancels it, and the hold keeps no static error (had it counted f as
+    # command, it would estimate nothing and the hold would keep K_P e = f)
     nominal = Dynamics(two_link())
     q = np.array([0.2, 0.1])
     f = np.array([1.0, -0.5])
     obs = DisturbanceObserver(Hold(nominal), 50.0, None, DT)
     res = simulate(nominal, AddOutside(obs, f), Constant(q), duration=2.0, q0=q, dt=DT,
                    tau_max=np.inf)
-    assert np.allclose(KP * res.e[-1], f, rtol=0.02)
+    plain = simulate(nominal, AddOutside(Hold(nominal), f), Constant(q), duration=2.0, q0=q,
+                     dt=DT, tau_max=np.inf)
+    assert np.allclose(KP * plain.e[-1], f, rtol=0.02)  # the wrong model, uncorrected
+    assert np.linalg.norm(KP * res.e[-1]) < 0.02 * np.linalg.norm(f)
+
+
+def test_a_friction_model_outside_the_observer_takes_a_reversal_at_once():
+    # the plant's disturbance reverses (a Coulomb torque at a velocity reversal); a model of it
+    # outside the observer cancels the step the sample it happens, and the observer, left
+    # only the residual, adds no lag: the hold barely moves. The observer alone takes the
+    # step a lag late, so the arm swings
+    nominal = Dynamics(two_link())
+    q = np.array([0.2, 0.1])
+    d = Reversal(np.array([-1.0, 0.5]), 0.5)  # the plant's M qdd + C qd + g + d = tau
+    both = simulate(nominal, AddOutside(DisturbanceObserver(Hold(nominal), 50.0, None, DT),
+                                        d), Constant(q), duration=1.0, q0=q,
+                    dt=DT, tau_max=np.inf, disturbance=d)
+    alone = simulate(nominal, DisturbanceObserver(Hold(nominal), 50.0, None, DT), Constant(q),
+                     duration=1.0, q0=q, dt=DT, tau_max=np.inf, disturbance=d)
+    after = both.t >= 0.5
+    swing = np.abs(alone.e[after]).max()
+    assert swing > 0.1 * np.abs(d.d0).max() / KP  # the observer alone: a lag's swing
+    assert np.abs(both.e[after]).max() < 0.05 * swing
 
 
 @pytest.mark.parametrize("gain, lowpass, says", [

@@ -1,5 +1,6 @@
-"""Issue 30's flow on Panda at scale: a design inside the Franka's envelope, run on the sim
-backend with the FCI's rate limit, and its claim checked on fresh draws from the stated set."""
+"""Issue 30's flow at scale: a design inside the Franka's envelope, run on the sim backend with
+the FCI's rate limit, and its claim checked on fresh draws from the stated set; a Kinova's
+design for lab and a payload range, run inside its band."""
 
 from __future__ import annotations
 
@@ -78,3 +79,41 @@ def test_the_envelope_tables_panda_row_is_current(franka_file):
                     f"accepted, T_verified = {d['T_verified']:.3f} s over {N} initial errors", ""]]
     assert_current(compare(committed, regenerated, ["design"], {"result": Tol(abs=0.003)}))
     assert int(said.group(2)) == N, (said.group(0), N)
+
+
+@pytest.fixture(scope="module")
+def kinova_file(tmp_path_factory) -> Path:
+    """The Kinova row of issue 30 (lab, its URDF's limits and 1000 N m/s, 0-1 kg), with 20 of
+    the 200 draws: its surface is slow (T_cert 11.8 s), so the fallback's gentle gains."""
+    out = tmp_path_factory.mktemp("kinova") / "kinova.json"
+    assert main(["design", "kinova", "--T", "3", "--realism", "lab", "--envelope", "urdf",
+                 "--torque-rate", "1000", "--payload", "0:1", "--verify-samples", "20",
+                 "--bound-samples", "1024", "--out", str(out), "--no-progress"]) == 0
+    return out
+
+
+@pytest.mark.parametrize("payload, relative", [(0.0, False), (1.0, True)])
+def test_a_kinova_design_for_lab_and_a_payload_range_runs_10_s_inside_its_band(
+        kinova_file, tmp_path, payload, relative):
+    """Beside the observer, the friction model on every joint (the observer estimating what it
+    leaves): from the scenario's start with no payload and from ``--relative`` with the whole
+    range, no stop, settled by T_verified and stayed, RMS after T within 1e-2 rad."""
+    cf = ControllerFile.load(kinova_file)
+    d = cf.design
+    assert d["target_met_by"] == "T_verified" and d["T_verified"] <= 3.0
+    comp, gain = d["friction_compensation"], d["disturbance_observer"]["gain"]
+    assert comp["at"] == "surface" and comp["coulomb"] == 0.8 and min(gain) > 0
+    out = tmp_path / "run"
+    argv = ["run", "kinova", "--backend", "sim", "--controller-file", str(kinova_file),
+            "--torque-rate", "1000", "--duration", "10", "--deadline", "1", "--realism-set",
+            f"payload={payload:g}", "--out", str(out), "--no-progress"]
+    assert main(argv + (["--relative"] if relative else [])) == 0
+    r = SimulationResult.load(out)
+    assert r.meta["safety"]["reason"] == "completed"
+    e = np.linalg.norm(r.e, axis=1)
+    outside = np.flatnonzero(e > d["band"])
+    assert (r.t[outside[-1] + 1] if outside.size else 0.0) <= d["T_verified"] + 5 * cf.dt
+    assert np.sqrt(np.mean(e[r.t >= d["target_T"]] ** 2)) <= 1e-2
+    sent = np.load(out / "timing.npz")["tau_sent"]  # what the loop sent, before the actuator
+    sent = sent[np.isfinite(sent).all(axis=1)]
+    assert (np.abs(np.diff(sent, axis=0)) / cf.dt).max() <= 1000.0 + 1e-6

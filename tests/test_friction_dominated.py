@@ -157,8 +157,8 @@ def _arm(tip_mass: float) -> pin.Model:
 
 
 @pytest.mark.parametrize("tip_mass, weak", [(0.01, True), (1.0, False)])
-def test_a_friction_dominated_joint_gets_the_friction_at_the_surface_and_no_observer(tip_mass,
-                                                                                    weak):
+def test_beside_an_observer_every_joint_gets_the_friction_model_and_a_weak_one_the_arms_gain(
+        tip_mass, weak):
     lab = PROFILES["lab"]
     q0 = np.array([0.3, -0.4])
     run = SimpleNamespace(nominal=_arm(tip_mass), q0=q0, reference=Constant(q0), duration=1.0,
@@ -167,13 +167,13 @@ def test_a_friction_dominated_joint_gets_the_friction_at_the_surface_and_no_obse
     assert friction_dominated(lab, np.diagonal(M)).tolist() == [False, weak]
     alone = observer_of_run(lab, run)
     b = bench_additions(lab, run, velocity_filter=False, observer=True)
-    if not weak:  # as before: the observer alone, its own gains
-        assert b.compensation is None and b.observer == alone
-        return
-    assert b.observer["gain"] == [alone["gain"][0], 0.0]
+    # the friction model on every joint, at the surface, beside the observer (which then
+    # estimates what the model leaves); a friction-dominated joint's observer at the arm's gain
+    arm = alone["gain"][0]  # the one heavy link's
+    assert b.observer["gain"] == [arm, min(arm, alone["gain"][1]) if weak else alone["gain"][1]]
     c = b.compensation
-    assert c["at"] == "surface" and c["viscous"] == [0.0, lab.nominal_viscous]
-    assert c["coulomb"] == [0.0, lab.nominal_coulomb] and c["adaptation"]["range"] > 0
+    assert c["at"] == "surface" and c["viscous"] == lab.nominal_viscous
+    assert c["coulomb"] == lab.nominal_coulomb and c["adaptation"]["range"] > 0
     # without the observer the whole nominal model, at the reference's velocity, as before
     plain = bench_additions(lab, run, velocity_filter=False, observer=False).compensation
     assert plain == compensation_of(lab, reference_speeds(run.reference, run.duration))
@@ -199,8 +199,7 @@ def _wrist_pair() -> pin.Model:
 
 def test_a_joint_coupled_to_a_friction_dominated_one_keeps_an_observer_at_the_arms_gain():
     """Its estimate carries the neighbour's stick-slip through the coupling: at its own (the
-    cap's) gain it would feed it back a lag late, so it takes the arm's slower gain; the
-    friction model stays on the friction-dominated joint alone."""
+    cap's) gain it would feed it back a lag late, so it takes the arm's slower gain."""
     lab = PROFILES["lab"]
     q0 = np.array([0.2, 0.1, -0.3])
     run = SimpleNamespace(nominal=_wrist_pair(), q0=q0, reference=Constant(q0), duration=1.0,
@@ -213,6 +212,6 @@ def test_a_joint_coupled_to_a_friction_dominated_one_keeps_an_observer_at_the_ar
     alone = observer_for(lab, run.dt, np.diagonal(M), run.tau_max)["gain"]  # no groups
     assert alone[0] < alone[1]  # the shoulder (the arm's one heavy link) is the slower
     b = bench_additions(lab, run, velocity_filter=False, observer=True)
-    assert b.observer["gain"] == [alone[0], alone[0], 0.0]
-    assert b.compensation["coulomb"] == [0.0, 0.0, lab.nominal_coulomb]
+    assert b.observer["gain"] == [alone[0], alone[0], alone[0]]
+    assert b.compensation["coulomb"] == lab.nominal_coulomb
     assert b.compensation["at"] == "surface"

@@ -223,7 +223,8 @@ def test_a_design_for_a_profile_with_friction_puts_an_observer_beside_the_bare_l
         observed_file):
     d, path = observed_file
     doc = json.loads(path.read_text())["design"]
-    assert "friction_compensation" not in doc  # the observer estimates the friction
+    comp = doc["friction_compensation"]  # the model, at the surface; the observer its residual
+    assert (comp["viscous"], comp["coulomb"], comp["at"]) == (0.4, 0.8, "surface")
     obs = doc["disturbance_observer"]
     assert len(obs["gain"]) == 2 and all(0 < g <= OBSERVER_GAIN_MAX for g in obs["gain"])
     ideal = build_run(ARM, "generic", "fixed-tsmc-metric", bound_samples=512)
@@ -236,8 +237,8 @@ def test_a_design_for_a_profile_with_friction_puts_an_observer_beside_the_bare_l
     assert k >= 1 and measured["worst_settling"][k - 1] <= BAND_SHARE * 5.0
     assert v["passed"] and v["max_settling"] < 5.0 and d.met_by == "T_verified"
     run = build_run(ARM, controller_file=path)
-    assert isinstance(run.controller, DisturbanceObserver)
-    assert run.controller.K_O.tolist() == obs["gain"]
+    assert isinstance(run.controller.law, DisturbanceObserver)  # inside the friction model
+    assert run.controller.law.K_O.tolist() == obs["gain"]
     res = run.simulate(duration=5.0)
     assert res.verdict.kind == "settled" and res.verdict.band == pytest.approx(doc["band"])
 
@@ -399,3 +400,23 @@ def test_simulate_from_a_profile_file_prints_the_friction_model_it_adapted_to(pr
     estimate = saved["diagnostics"]["friction_estimate"]
     assert coulomb == pytest.approx(estimate["coulomb"], rel=1e-2)
     assert all(0.4 <= c <= 1.2 for c in estimate["coulomb"])  # lab's 0.8 +- 50 %
+
+
+def test_realism_set_alone_changes_the_controller_files_profile_not_the_ideal_one(profile_file):
+    """``run ... --controller-file F --realism-set payload=1`` means the file's profile with a
+    payload: on the ideal one, a law designed for lab's friction has its friction model
+    push a frictionless wrist past its velocity limit within a sample."""
+    from argparse import Namespace
+
+    from fixedtime_robot.cli import common
+
+    path = profile_file[1]
+    on_file = common.realism(Namespace(realism=None, realism_set=["payload=1"],
+                                       controller_file=str(path)))
+    assert on_file.payload == 1.0 and on_file.coulomb == PROFILES["lab"].coulomb
+    alone = common.realism(Namespace(realism=None, realism_set=["payload=1"],
+                                     controller_file=None))
+    assert alone.payload == 1.0 and alone.coulomb == 0.0
+    said = common.realism(Namespace(realism="ideal", realism_set=["payload=1"],
+                                    controller_file=str(path)))
+    assert said.coulomb == 0.0  # --realism said: the file's profile is not used

@@ -203,7 +203,7 @@ HELP: dict[str, str] = {
                  "industrial, or a JSON/TOML file (docs/realism.md); in design: the profile "
                  "to design and verify for",
     "--realism-set": "set one realism parameter, e.g. encoder_counts=40000 or delay=2 "
-                     "(repeatable; on top of --realism)",
+                     "(repeatable; on top of --realism, or of the controller file's profile)",
     "--html": "also write a self-contained playback HTML file (default path: playback.html "
               "in the result directory)",
     "--settle-by": "exit 1 (after saving) unless the run settled into its band by this time: "
@@ -431,7 +431,20 @@ def realism(args: argparse.Namespace) -> Any:
     given = getattr(args, "realism", None)
     if not sets and given is not None and str(given) in ("ideal", "none"):
         return "ideal"  # said: not the controller file's profile either
+    if sets and given is None and getattr(args, "controller_file", None):
+        given = _designed_realism(args.controller_file)  # the sets go on the file's profile
     return resolve_realism(given, sets)
+
+
+def _designed_realism(path: Any) -> Any:
+    """A controller file's ``design.realism``, or None (none, or a file building reports)."""
+    from ..controllers.controller_file import ControllerFile
+    from ..exceptions import FixedTimeRobotError
+
+    try:
+        return (ControllerFile.load(path).design or {}).get("realism")
+    except (FixedTimeRobotError, OSError):
+        return None
 
 
 def run_spec(args: argparse.Namespace) -> RunSpec:

@@ -28,6 +28,19 @@ With the model error :math:`\mu = \lambda_{\min}(M^{-1}\hat M)` the loop's pole 
 Theorem 1 does not cover the observer (its residual :math:`d - \bar r` has no bound where the
 Coulomb friction reverses: a step); a design with it states T_verified only.
 
+**Beside a friction model.** A wrapper outside the observer (the nominal friction
+feedforward :math:`\hat f` of
+:class:`~fixedtime_robot.controllers.friction_feedforward.FrictionFeedforward`) adds its torque
+after it. The observer counts that torque as part of its nominal model, not of the command:
+:math:`\tau_{k-1}` above is the law's command less :math:`\bar r`, without :math:`\hat f`, so
+:math:`\hat d_k = d + \hat f`, the friction the model leaves, and the applied
+:math:`\tau_{law} - \bar r + \hat f` tends to :math:`\tau_{law} - d` as before. The model
+takes the Coulomb reversal at once and the observer only its residual and the payload's
+weight: on a Kinova's joint 5, whose observer its coupling slows to the arm's 57 1/s, the
+reversal errors fell from 0.044 to 0.015 rad (``docs/design.md``). Counted as a command, the
+estimate would cancel the model and the sum compensate the friction twice (86 of 86 of that
+Kinova's verification set stopped at its velocity limit).
+
 The observer's state is per trajectory: a batch that drops rows keeps the state of the rows
 it keeps. It reads the velocity as measured (a velocity filter of the law's sits inside it).
 """
@@ -117,7 +130,7 @@ class DisturbanceObserver(WrappedLaw):
         call()
         self.law.set_offset(None)
         tau_cmd -= r_bar
-        self._tau_prev = tau_cmd + outer  # the whole command the plant is given
+        self._tau_prev = tau_cmd.copy()  # the command less the outer model's torque
 
     def compute_torque(self, t: float, q: Array, v: Array, ref: Reference) -> Array:
         """The law's torque less the estimate (``q``'s shape)."""

@@ -84,7 +84,7 @@ def verification_failures(v: dict[str, Any], T: float) -> str:
              for x in m["worst_settling"]]
         return (f"no measured band: of the steps {m['ladder'][0]:.3g}-{m['ladder'][-1]:.3g} "
                 f"rad, none below the widest held on the probe's {m['corners']} corners from "
-                f"{m['share_of_T']:g} T = {m['share_of_T'] * T:.3g} s to the horizon's end "
+                f"T = {T:.3g} s to the horizon's end "
                 f"(the worst settling into each: {', '.join(w)})")
     stops = ", ".join(f"{k} {c}" for k, c in (v.get("stop_reasons") or {}).items())
     failed = (f"{v['diverged']} diverged, {v.get('stopped', 0)} stopped by the watchdog"

@@ -21,8 +21,11 @@ _K12 = np.logspace(-2, 3, 41)    # K1, K2
 #: the exponents searched besides the scenario's: r of Sig^r(s), beta of Sig^beta(e)
 EXPONENTS_R = (1.2, 1.3, 1.5, 2.0)
 EXPONENTS_BETA = (1.2, 1.5, 2.0)
-#: the share of the target the gentle fallback's reaching may take (:func:`screen_grid`)
-REACH_SHARE = 0.1
+#: the share of the target the gentle fallback's reaching may take (:func:`screen_grid`): on a
+#: Kinova at T = 3 s (lab, 0-1 kg, urdf+rate), 0.1 picked k = 4.2, kappa0 = 17.8 (one 1 kg
+#: corner of 352 past joint 4's velocity limit at 17 ms), 0.15 k = 2.4, kappa0 = 13.3 (none),
+#: 0.2 k = 1.8, kappa0 = 10 (none, but settling in 2.8 s of the 3)
+REACH_SHARE = 0.15
 
 
 def surface_grid(E: float, alpha: float, beta: float, delta: float) -> tuple[Any, Any, Any, Any]:

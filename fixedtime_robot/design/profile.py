@@ -380,11 +380,13 @@ def friction_dominated(realism: Realism | None, inertia: np.ndarray) -> np.ndarr
     ``nominal_viscous``; none without one).
 
     On such a joint the law's :math:`\hat M`-scaled torque is far under the Coulomb level,
-    and the observer, which takes the friction for a disturbance, compensates the damping a lag
+    and an observer that takes the friction for a disturbance compensates the damping a lag
     late: a positive feedback on a joint that settles within :math:`\hat M_{ii}/\hat B_i`.
     An xArm7's joint 7 (:math:`\hat M_{77}` = 1e-4 kg m^2, 0.25 ms under ``lab``) then sticks
     and slips through 0.5 rad; with the nominal friction at the law's :math:`\dot q_r`,
     adapted, instead of the observer, its error after 1 s was 7e-4 rad (``docs/design.md``).
+    With the model in the observer's (:func:`bench_additions`) the observer sees only the
+    model's error, and such a joint keeps one at the arm's gain.
 
     Args:
         realism: the profile, or None.
@@ -427,35 +429,44 @@ def bench_additions(realism: Realism | None, run: Any, *, velocity_filter: bool 
                     observer: bool = False) -> BenchAdditions:
     r"""The additions around the law of a design for ``realism`` on a
     :class:`~fixedtime_robot.sim.build.Run`: its velocity filter (``velocity_filter``), its
-    disturbance observer (``observer``), and the nominal friction feedforward, which is not
-    added beside an observer (the observer estimates the friction too; with both, the wrist
-    of a Panda passed its velocity limit within 0.1 s, ``docs/design.md``) but on the
-    friction-dominated joints (:func:`friction_dominated`): there the observer's gain is 0
-    and the nominal friction, adapted, is taken at the law's :math:`\dot q_r`
-    (``at="surface"``) on those joints alone. A joint coupled to one
-    (:func:`coupling_groups`) keeps its observer at no more than the arm's gain (the heavy
-    links'): its estimate carries the neighbour's stick-slip through the coupling, and at the
-    cap's 9 ms lag it fed it back as the neighbour's own observer would (a Kinova's joint 1,
-    coupled at 0.73 to its joint 4, on the 86 corners and draws of its design's verification
-    set at 0 and 1 kg: past its velocity limit on 16 and 26 at 200 1/s, on 5 and 14 with the
-    friction model instead of an observer, on 7 and 10 at the arm's 57 1/s)."""
+    disturbance observer (``observer``), and the profile's nominal friction in the
+    feedforward, adapted.
+
+    Beside an observer the friction model is taken at the law's :math:`\dot q_r`
+    (``at="surface"``) on every joint, and the observer estimates only what the model leaves
+    (:mod:`~fixedtime_robot.controllers.disturbance_observer`): the model takes each Coulomb
+    reversal at once, the observer the residual and the payload's weight a lag later. Issue
+    30's bench (``scripts/bench_acceptance.py``, 6 runs of 10 s per arm, ``docs/design.md``),
+    RMS of ||e|| after T: a Kinova (0-1 kg) 1.3e-3 to 3.4e-3 rad; with the model on its
+    friction-dominated joints and joint 5 alone, 1.1e-2 to 1.4e-2 from the scenario's start
+    and 3.2e-2 to 3.3e-2 from ``--relative`` (joint 1, light and slowed by its coupling to the
+    arm's 57 1/s, outrun by its reversals of 0.8 N m on 0.015 kg m^2), with joint 1 too
+    6.3e-3 to 1.1e-2 (joints 3 and 5); a Panda (0-3 kg) 3.0e-3 to 6.2e-3 against
+    5.1e-3 to 8.4e-3 with the observer alone; an xArm7 (0-1 kg) 1.5e-3 to 2.8e-3 against
+    6.4e-3 to 7.9e-3 with the model on its friction-dominated joints alone.
+
+    A friction-dominated joint (:func:`friction_dominated`) and every joint coupled to one
+    (:func:`coupling_groups`) keep their observer at no more than the arm's gain (the heavy
+    links'). On the friction-dominated joint an observer at the cap compensates the model's
+    damping error a lag late; its neighbour's estimate carries the stick-slip through the
+    coupling, and at the cap's 9 ms lag fed it back as the neighbour's own observer would (a
+    Kinova's joint 1, coupled at 0.73 to its joint 4, on the 86 corners and draws of its
+    design's verification set at 0 and 1 kg, before the model was in the observer's: past
+    its velocity limit on 16 and 26 at 200 1/s, on 7 and 10 at the arm's 57 1/s). At the
+    arm's gain the observer carries the payload's weight on those joints too: an xArm7's
+    joint 5 left its band at 1 kg from ``--relative`` without it (gain 0). Without a nominal
+    friction model the observer takes the whole friction."""
     M = start_inertia(run)
     comp = compensation_of(realism, reference_speeds(run.reference, run.duration))
     dob = observer_for(realism, run.dt, M, run.tau_max) if observer else None
-    if dob is not None:
+    if dob is not None and comp is not None:
         d = np.diagonal(M)
         weak = friction_dominated(realism, d)
-        if comp is None or not weak.any():
-            comp = None
-        else:
-            group = coupling_groups(M)
-            near = np.isin(group, group[weak]) & ~weak  # coupled to a friction-dominated joint
-            arm = float(np.min(np.asarray(dob["gain"])[heavy_links(d)]))  # the arm's gain
-            dob = {**dob, "gain": [0.0 if w else min(g, arm) if c else g
-                                   for g, w, c in zip(dob["gain"], weak, near)]}
-            only = {k: np.where(weak, np.broadcast_to(np.asarray(comp[k], float), weak.shape),
-                                0.0).tolist() for k in ("viscous", "coulomb")}
-            comp = {**comp, **only, "at": "surface"}
+        group = coupling_groups(M)
+        near = np.isin(group, group[weak])  # friction-dominated, or coupled to one
+        arm = float(np.min(np.asarray(dob["gain"])[heavy_links(d)]))  # the arm's gain
+        dob = {**dob, "gain": [min(g, arm) if c else g for g, c in zip(dob["gain"], near)]}
+        comp = {**comp, "at": "surface"}
     vfilter = velocity_filter_for(realism, run.dt, np.diagonal(M), run.tau_max) \
         if velocity_filter else None
     return BenchAdditions(comp, vfilter, dob)

@@ -42,7 +42,10 @@ leaves it in (:mod:`~fixedtime_robot.controllers.disturbance_observer`). Its ban
 measured first, on the probe's corners alone (deterministic points, none of the N draws): the
 smallest step of the ladder :math:`\varepsilon_0 \cdot` :data:`BAND_STEP` :math:`^k` (from
 the sensing band :math:`\varepsilon_0` up to :data:`BAND_MAX`) that every corner settles
-into by :data:`BAND_SHARE` :math:`T` and keeps to the horizon's end, one step up for margin.
+into by :data:`BAND_SHARE` :math:`T` and keeps to the horizon's end, one step up for margin;
+where no step is held that early, the smallest held from :math:`T` on (a surface the velocity
+limits keep slow: a Kinova's, whose 0.157 rad/s of room from 0.2 rad leave it a nominal
+1.5 s to its sensing band alone; ``docs/design.md``).
 The whole set is then verified into that band as above, so the statement over the draws
 keeps its :math:`\varepsilon`.
 
@@ -247,10 +250,13 @@ def verify_gains(run: Any, controller: Any, T: float, E: float, *, samples: int 
         failed = res.diverged | res.stopped
         worst = [float(np.max(res.settling[:, k])) if not failed.any() else float("nan")
                  for k in range(len(ladder))]
-        held = [k for k, w in enumerate(worst) if w <= BAND_SHARE * T]  # nan: False
-        band_ok = bool(held) and held[0] + 1 < len(ladder)
+        for share in (BAND_SHARE, 1.0):  # a step with one above it, by the share, else by T
+            held = [k for k, w in enumerate(worst[:-1]) if w <= share * T]  # nan: False
+            if held:
+                break
+        band_ok = bool(held)
         measured = {"ladder": list(ladder), "corners": int(res.size), "worst_settling": worst,
-                    "share_of_T": BAND_SHARE, "held": band_ok}
+                    "share_of_T": share, "held": band_ok}
         k = held[0] + 1 if band_ok else len(ladder) - 1
         eps = float(ladder[k])
         if band_ok and not _over(res, chattering):
