@@ -331,8 +331,8 @@ def test_a_band_held_only_after_half_the_target_is_measured_by_the_target_itself
     first = verify_gains(run, run.controller, 2.0, 0.05, samples=2, band=0.01,
                          measure_band=True)["band_measured"]
     w = first["worst_settling"]
-    T = 1.9 * min(w[:-1])  # no step but the last held by T/2; the first held by T
-    assert w[0] <= T
+    assert w[0] < 2.0 * min(w[:-1])  # a T exists with no step but the last held by T/2, the
+    T = 0.5 * (w[0] + 2.0 * min(w[:-1]))  # first held by T: midway, samples from either edge
     v = verify_gains(run, run.controller, T, 0.05, samples=2, band=0.01, measure_band=True)
     m = v["band_measured"]
     assert m["held"] and m["share_of_T"] == 1.0

@@ -102,7 +102,7 @@ class DisturbanceObserver(WrappedLaw):
     def reset_observer(self) -> None:
         """Forget the estimates and the last sample."""
         self._v_prev: Array | None = None    # (n,) or (B, n)
-        self._tau_prev: Array | None = None  # what was commanded last, the outer offset in
+        self._tau_prev: Array | None = None  # what was commanded last, less the outer offset
         self._r: Array | None = None         # r_k
         self._r_bar: Array | None = None     # the low-passed estimate the command subtracts
 
@@ -154,8 +154,9 @@ class DisturbanceObserver(WrappedLaw):
                      lambda: self.law.torque_rows(t, q, v, rq, rv, ra, tau_cmd, s, threads))
 
     def set_offset(self, offset: Any) -> None:
-        """The torque a wrapper outside adds after this one (the observer counts it in the
-        command it holds, and the law's allocation keeps the sum in its box)."""
+        """The torque a wrapper outside adds after this one (the observer counts it in its
+        model, not in the command it holds, and the law's allocation keeps the sum in its
+        box)."""
         self._outer = None if offset is None else np.asarray(offset, dtype=float)
 
     def keep_rows(self, rows: Any) -> None:
